@@ -1,0 +1,182 @@
+// graspmap object info | object sample
+#include <fstream>
+
+#include <fmt/format.h>
+
+#include "commands.h"
+#include "graspmap/core/error.h"
+#include "graspmap/objects/object_model.h"
+
+namespace graspmap::cli {
+namespace {
+
+using objects::ObjectModel;
+
+nlohmann::json VecJson(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
+
+struct ObjectFlags {
+  std::string spec;
+  std::string radius, height, size, radii, mass, com, gravity;
+  double spacing = objects::ObjectParams{}.point_spacing;
+  std::uint64_t seed = 1;
+  bool json = false;
+  std::string out;
+};
+
+Eigen::Vector3d Vec3Flag(const std::string& text, const std::string& flag) {
+  const auto v = ParseNumberList(text, flag);
+  Require(v.size() == 3, "{} = {}: need 3 comma-separated numbers", flag, text);
+  return {v[0], v[1], v[2]};
+}
+double NumberFlag(const std::string& text, const std::string& flag) {
+  const auto v = ParseNumberList(text, flag);
+  Require(v.size() == 1, "{} = {}: need one number", flag, text);
+  return v[0];
+}
+
+void AddObjectOptions(CLI::App* cmd, ObjectFlags& f) {
+  cmd->add_option("OBJ", f.spec,
+                  "cylinder | box | sphere | ellipsoid (with size flags or spec cylinder:r=..,h=..), ycb:NAME, or a mesh (STL/OBJ/PLY/OFF) or object .toml")
+      ->required();
+  cmd->add_option("--radius", f.radius, "Cylinder or sphere radius (m)");
+  cmd->add_option("--height", f.height, "Cylinder height (m)");
+  cmd->add_option("--size", f.size, "Box size x,y,z (m)");
+  cmd->add_option("--radii", f.radii, "Ellipsoid semi-axes a,b,c (m)");
+  cmd->add_option("--mass", f.mass, "Override the mass (kg)");
+  cmd->add_option("--com", f.com, "Override the centre of mass x,y,z (object frame, m)");
+  cmd->add_option("--gravity", f.gravity, "Gravity direction in the object frame (default 0,0,-1)");
+  cmd->add_option("--spacing", f.spacing, "Point shell spacing (m)")->capture_default_str();
+  cmd->add_option("--seed", f.seed, "Seed of the point shell sampling")->capture_default_str();
+}
+
+ObjectModel LoadFromFlags(const ObjectFlags& f) {
+  objects::ObjectSource source = objects::ParseObjectSpec(f.spec);
+  const bool prim = source.primitive != objects::PrimitiveKind::kNone;
+  auto need_prim = [&](const std::string& flag, bool ok) {
+    Require(ok, "{} does not apply to object {}", flag, f.spec);
+  };
+  if (!f.radius.empty()) {
+    need_prim("--radius", source.primitive == objects::PrimitiveKind::kCylinder || source.primitive == objects::PrimitiveKind::kSphere);
+    source.radius = NumberFlag(f.radius, "--radius");
+  }
+  if (!f.height.empty()) {
+    need_prim("--height", source.primitive == objects::PrimitiveKind::kCylinder);
+    source.height = NumberFlag(f.height, "--height");
+  }
+  if (!f.size.empty()) {
+    need_prim("--size", source.primitive == objects::PrimitiveKind::kBox);
+    source.box_size = Vec3Flag(f.size, "--size");
+  }
+  if (!f.radii.empty()) {
+    need_prim("--radii", source.primitive == objects::PrimitiveKind::kEllipsoid);
+    source.semi_axes = Vec3Flag(f.radii, "--radii");
+  }
+  (void)prim;
+  objects::ObjectParams params;
+  params.point_spacing = f.spacing;
+  params.seed = f.seed;
+  if (!f.mass.empty()) params.mass = NumberFlag(f.mass, "--mass");
+  if (!f.com.empty()) params.com_O = Vec3Flag(f.com, "--com");
+  if (!f.gravity.empty()) params.gravity_O = Vec3Flag(f.gravity, "--gravity");
+  return objects::LoadObject(source, params);
+}
+
+void Info(const ObjectFlags& f) {
+  const ObjectModel obj = LoadFromFlags(f);
+  const auto& m = obj.mass();
+  const auto& r = obj.report();
+  const auto& c = obj.inscribed_cylinder();
+  const Eigen::Matrix3d& I = m.inertia_com;
+  nlohmann::json j{
+      {"name", obj.name()},
+      {"source", obj.source_path().string()},
+      {"hash", obj.content_hash()},
+      {"volume", m.volume},
+      {"mass", m.mass},
+      {"mass_overridden", m.mass_overridden},
+      {"com", VecJson(m.com_O)},
+      {"com_overridden", m.com_overridden},
+      {"inertia", {{I(0, 0), I(0, 1), I(0, 2)}, {I(1, 0), I(1, 1), I(1, 2)}, {I(2, 0), I(2, 1), I(2, 2)}}},
+      {"surface_area", obj.surface_area()},
+      {"bbox", {{"min", VecJson(obj.bbox_O().min())}, {"max", VecJson(obj.bbox_O().max())}, {"size", VecJson(obj.bbox_O().sizes())}}},
+      {"inscribed_cylinder", {{"up", VecJson(c.up_O)}, {"r_c", c.r_c}, {"h_t", c.h_t}, {"h_b", c.h_b}}},
+      {"watertight", r.watertight},
+      {"mesh", {{"input_vertices", r.input_vertices}, {"input_triangles", r.input_triangles}, {"triangles", r.triangles},
+                {"components", r.components}, {"self_intersecting", r.self_intersecting}, {"repairs", r.notes}}},
+      {"point_spacing", obj.shell().spacing},
+      {"point_count", obj.shell().size()}};
+  if (f.json) {
+    PrintJson(j);
+    return;
+  }
+  fmt::print("object {}\n  volume {:.6g} m^3, mass {:.4g} kg{}, com ({:.5f}, {:.5f}, {:.5f}){}\n", obj.name(), m.volume, m.mass,
+             m.mass_overridden ? " (given)" : " (uniform density)", m.com_O.x(), m.com_O.y(), m.com_O.z(), m.com_overridden ? " (given)" : "");
+  const auto s = obj.bbox_O().sizes();
+  fmt::print("  bbox {:.4f} x {:.4f} x {:.4f} m, area {:.5f} m^2\n", s.x(), s.y(), s.z(), obj.surface_area());
+  fmt::print("  inscribed cylinder r_c {:.4f} m, h_t {:.4f} m, h_b {:.4f} m\n", c.r_c, c.h_t, c.h_b);
+  fmt::print("  mesh {} triangles, {} component(s), watertight {}{}\n", r.triangles, r.components, r.watertight ? "yes" : "no",
+             r.self_intersecting ? ", self-intersecting" : "");
+  for (const auto& note : r.notes) fmt::print("  repaired: {}\n", note);
+  fmt::print("  point shell {} points at {} m spacing\n", obj.shell().size(), obj.shell().spacing);
+}
+
+void Sample(const ObjectFlags& f) {
+  Require(!f.out.empty(), "--out is required (pts.ply or pts.json)");
+  const std::filesystem::path out(f.out);
+  const auto ext = out.extension().string();
+  Require(ext == ".ply" || ext == ".json", "--out {}: need a .ply or .json file", f.out);
+  const ObjectModel obj = LoadFromFlags(f);
+  const auto& shell = obj.shell();
+  const std::string tmp = f.out + ".tmp";
+  {
+    std::ofstream o(tmp, std::ios::trunc);
+    Require(static_cast<bool>(o), "{}: cannot write", tmp);
+    if (ext == ".ply") {
+      o << "ply\nformat ascii 1.0\ncomment graspmap point shell of " << obj.name() << ", inward normals\n";
+      o << "element vertex " << shell.size() << "\nproperty float x\nproperty float y\nproperty float z\n";
+      o << "property float nx\nproperty float ny\nproperty float nz\nend_header\n";
+      for (std::size_t i = 0; i < shell.size(); ++i) {
+        o << fmt::format("{:.9g} {:.9g} {:.9g} {:.9g} {:.9g} {:.9g}\n", shell.p_O[i].x(), shell.p_O[i].y(), shell.p_O[i].z(),
+                         shell.n_O[i].x(), shell.n_O[i].y(), shell.n_O[i].z());
+      }
+    } else {
+      nlohmann::json pts = nlohmann::json::array();
+      for (std::size_t i = 0; i < shell.size(); ++i) {
+        std::vector<int> nb(shell.neighbors.begin() + shell.neighbor_begin[i], shell.neighbors.begin() + shell.neighbor_begin[i + 1]);
+        pts.push_back({{"p", VecJson(shell.p_O[i])}, {"n", VecJson(shell.n_O[i])}, {"s", VecJson(shell.s_O[i])}, {"neighbors", nb}});
+      }
+      o << nlohmann::json{{"object", obj.name()}, {"spacing", shell.spacing}, {"frame", "object"},
+                          {"normals", "inward; t = n x s"}, {"points", pts}}.dump() << "\n";
+    }
+    o.flush();
+    Require(static_cast<bool>(o), "{}: write failed", tmp);
+  }
+  std::filesystem::rename(tmp, out);
+  nlohmann::json j{{"object", obj.name()}, {"points", shell.size()}, {"spacing", shell.spacing}, {"out", f.out}};
+  if (f.json) {
+    PrintJson(j);
+  } else {
+    fmt::print("wrote {} points of {} to {}\n", shell.size(), obj.name(), f.out);
+  }
+}
+
+}  // namespace
+
+void RegisterObjectCommands(CLI::App& app) {
+  auto* object = app.add_subcommand("object", "Inspect objects: meshes, primitives and bundled YCB objects");
+  object->require_subcommand(1);
+  auto info_flags = std::make_shared<ObjectFlags>();
+  auto* info = object->add_subcommand("info", "Volume, mass, CM, bbox, inscribed cylinder, watertightness, point count");
+  AddObjectOptions(info, *info_flags);
+  info->add_flag("--json", info_flags->json, "Print JSON");
+  info->callback([info_flags] { Info(*info_flags); });
+
+  auto sample_flags = std::make_shared<ObjectFlags>();
+  auto* sample = object->add_subcommand("sample", "Write the point shell (p, n, s and neighbours) to PLY or JSON");
+  AddObjectOptions(sample, *sample_flags);
+  sample->add_option("--out,-o", sample_flags->out, "Output file, .ply or .json")->required();
+  sample->add_flag("--json", sample_flags->json, "Print a JSON summary");
+  sample->callback([sample_flags] { Sample(*sample_flags); });
+}
+
+}  // namespace graspmap::cli

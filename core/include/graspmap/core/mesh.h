@@ -1,0 +1,38 @@
+#pragma once
+// Indexed triangle meshes and their loading (STL, OBJ, PLY, OFF, DAE via assimp).
+#include <array>
+#include <filesystem>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+namespace graspmap {
+
+struct TriangleMesh {
+  std::vector<Eigen::Vector3d> vertices;
+  std::vector<std::array<int, 3>> triangles;
+
+  bool empty() const { return triangles.empty(); }
+};
+
+struct MeshLoadOptions {
+  // Per-axis scale applied to the vertices (URDF <mesh scale="...">).
+  Eigen::Vector3d scale = Eigen::Vector3d::Ones();
+};
+
+// Loads every triangle of every mesh in the file, with node transforms applied and
+// vertices welded by exact position (STL stores a triangle soup; OBJ splits vertices by
+// normal). COLLADA files keep their own axes: the <up_axis> is ignored, as URDF
+// consumers expect link-frame coordinates. Throws Error naming the file when it is
+// missing, unreadable or holds no triangles.
+TriangleMesh LoadMeshFile(const std::filesystem::path& path, const MeshLoadOptions& options = {});
+
+// Axis-aligned bounds of the vertices; {+inf, -inf} for an empty mesh.
+Eigen::AlignedBox3d Bounds(const TriangleMesh& mesh);
+
+// Welds vertices with identical coordinates and drops triangles that reference a
+// vertex twice. Returns the number of triangles dropped.
+int WeldExactDuplicates(TriangleMesh& mesh);
+
+}  // namespace graspmap

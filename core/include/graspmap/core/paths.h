@@ -1,0 +1,19 @@
+#pragma once
+#include <filesystem>
+#include <string>
+#include <string_view>
+
+namespace graspmap {
+
+// Directory of bundled data of one kind ("hands" or "objects"). Looked up, in order, in
+// $GRASPMAP_DATA_DIR/<kind>, <executable>/../share/graspmap/<kind>, and the source tree's
+// <kind>/data. Throws Error listing the places tried when none exists.
+std::filesystem::path BundledDataDir(std::string_view kind);
+
+// Per-user cache directory: $GRASPMAP_CACHE_DIR, else $XDG_CACHE_HOME/graspmap, else
+// $HOME/.cache/graspmap. Created on demand.
+std::filesystem::path CacheDir();
+
+std::string Version();
+
+}  // namespace graspmap

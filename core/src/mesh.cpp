@@ -1,0 +1,100 @@
+#include "graspmap/core/mesh.h"
+
+#include <map>
+#include <tuple>
+
+#include <assimp/Importer.hpp>
+#include <assimp/postprocess.h>
+#include <assimp/scene.h>
+
+#include "graspmap/core/error.h"
+
+namespace graspmap {
+namespace {
+
+void Collect(const aiScene& scene, const aiNode& node, const aiMatrix4x4& parent,
+             const Eigen::Vector3d& scale, TriangleMesh& out) {
+  const aiMatrix4x4 transform = parent * node.mTransformation;
+  for (unsigned m = 0; m < node.mNumMeshes; ++m) {
+    const aiMesh& mesh = *scene.mMeshes[node.mMeshes[m]];
+    const int base = static_cast<int>(out.vertices.size());
+    for (unsigned v = 0; v < mesh.mNumVertices; ++v) {
+      const aiVector3D p = transform * mesh.mVertices[v];
+      out.vertices.emplace_back(p.x * scale.x(), p.y * scale.y(), p.z * scale.z());
+    }
+    for (unsigned f = 0; f < mesh.mNumFaces; ++f) {
+      const aiFace& face = mesh.mFaces[f];
+      if (face.mNumIndices != 3) continue;  // points and lines carry no surface
+      out.triangles.push_back({base + static_cast<int>(face.mIndices[0]),
+                               base + static_cast<int>(face.mIndices[1]),
+                               base + static_cast<int>(face.mIndices[2])});
+    }
+  }
+  for (unsigned c = 0; c < node.mNumChildren; ++c) Collect(scene, *node.mChildren[c], transform, scale, out);
+}
+
+}  // namespace
+
+TriangleMesh LoadMeshFile(const std::filesystem::path& path, const MeshLoadOptions& options) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) Fail("{}: mesh file not found", path.string());
+  for (int i = 0; i < 3; ++i) {
+    if (!std::isfinite(options.scale[i]) || options.scale[i] == 0.0) {
+      Fail("{}: mesh scale component {} = {} is not a finite non-zero number", path.string(), i,
+           options.scale[i]);
+    }
+  }
+  Assimp::Importer importer;
+  importer.SetPropertyBool(AI_CONFIG_IMPORT_COLLADA_IGNORE_UP_DIRECTION, true);
+  // Drop normals and texture coordinates so that vertices are split by position only.
+  importer.SetPropertyInteger(AI_CONFIG_PP_RVC_FLAGS, aiComponent_NORMALS | aiComponent_TEXCOORDS |
+                                                         aiComponent_COLORS | aiComponent_TANGENTS_AND_BITANGENTS);
+  const aiScene* scene = importer.ReadFile(
+      path.string(), aiProcess_Triangulate | aiProcess_RemoveComponent | aiProcess_JoinIdenticalVertices);
+  if (scene == nullptr || scene->mRootNode == nullptr) {
+    Fail("{}: cannot parse mesh: {}", path.string(), importer.GetErrorString());
+  }
+  TriangleMesh mesh;
+  Collect(*scene, *scene->mRootNode, aiMatrix4x4(), options.scale, mesh);
+  for (const auto& v : mesh.vertices) {
+    if (!v.allFinite()) Fail("{}: mesh has a non-finite vertex coordinate", path.string());
+  }
+  WeldExactDuplicates(mesh);
+  if (mesh.triangles.empty()) Fail("{}: mesh has no triangles", path.string());
+  return mesh;
+}
+
+Eigen::AlignedBox3d Bounds(const TriangleMesh& mesh) {
+  Eigen::AlignedBox3d box;
+  for (const auto& v : mesh.vertices) box.extend(v);
+  return box;
+}
+
+int WeldExactDuplicates(TriangleMesh& mesh) {
+  std::map<std::tuple<double, double, double>, int> index;
+  std::vector<int> remap(mesh.vertices.size());
+  std::vector<Eigen::Vector3d> welded;
+  welded.reserve(mesh.vertices.size());
+  for (std::size_t i = 0; i < mesh.vertices.size(); ++i) {
+    const auto& v = mesh.vertices[i];
+    auto [it, inserted] = index.emplace(std::make_tuple(v.x(), v.y(), v.z()), static_cast<int>(welded.size()));
+    if (inserted) welded.push_back(v);
+    remap[i] = it->second;
+  }
+  std::vector<std::array<int, 3>> kept;
+  kept.reserve(mesh.triangles.size());
+  int dropped = 0;
+  for (const auto& t : mesh.triangles) {
+    const std::array<int, 3> r{remap[t[0]], remap[t[1]], remap[t[2]]};
+    if (r[0] == r[1] || r[1] == r[2] || r[0] == r[2]) {
+      ++dropped;
+      continue;
+    }
+    kept.push_back(r);
+  }
+  mesh.vertices = std::move(welded);
+  mesh.triangles = std::move(kept);
+  return dropped;
+}
+
+}  // namespace graspmap

@@ -1,0 +1,41 @@
+#pragma once
+// Forward kinematics and fingertip Jacobians (pinocchio-style: immutable model,
+// caller-owned data). All poses are in the palm frame P.
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "graspmap/hands/hand_model.h"
+
+namespace graspmap::hands {
+
+// Independent joint values of one finger, in Finger::dofs order; fixed capacity so that
+// hot loops do not allocate.
+using FingerQ = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxFingerDofs, 1>;
+// d p_PC / d q_finger, 3 x k, mimic chain rule included.
+using FingerJacobian = Eigen::Matrix<double, 3, Eigen::Dynamic, 0, 3, kMaxFingerDofs>;
+
+struct HandData {
+  std::vector<Eigen::Isometry3d> X_PL;  // every link, indexed like HandModel::links()
+  Eigen::VectorXd joint_values;         // every joint, indexed like HandModel::joints()
+};
+
+// Poses of every link in the palm frame for independent joint values q.
+void ForwardKinematics(const HandModel& model, const Eigen::VectorXd& q, HandData& data);
+
+struct FingertipState {
+  Eigen::Isometry3d X_PT = Eigen::Isometry3d::Identity();  // tip link pose
+  Eigen::Vector3d p_PC = Eigen::Vector3d::Zero();          // fingertip sphere centre
+  Eigen::Vector3d pad_axis_P = Eigen::Vector3d::UnitX();   // unit pad axis
+  bool mimic_within_limits = true;  // every coupled joint inside its own URDF limits
+};
+
+// Fingertip kinematics along the finger's own chain; J (optional) gets d p_PC / d q.
+void FingertipKinematics(const Finger& finger, const FingerQ& q_finger, FingertipState& state,
+                         FingerJacobian* J = nullptr);
+
+// Gathers a finger's joint values out of the hand's q.
+FingerQ FingerJointValues(const Finger& finger, const Eigen::VectorXd& q);
+
+}  // namespace graspmap::hands

@@ -1,0 +1,286 @@
+// Workspace cache files: little-endian binary, one file per hand and parameter set,
+// written atomically (temp file + rename) and closed by an XXH3-128 of its contents.
+#include <cstring>
+#include <fstream>
+#include <sstream>
+#include <type_traits>
+
+#include <unistd.h>
+
+#include <fmt/format.h>
+
+#include "graspmap/core/error.h"
+#include "graspmap/core/hash.h"
+#include "graspmap/hands/workspace.h"
+
+namespace graspmap::hands {
+namespace {
+
+constexpr char kMagic[8] = {'G', 'M', 'W', 'S', 'P', 'A', 'C', 'E'};
+constexpr std::uint32_t kFormatVersion = 1;
+constexpr std::size_t kDigestChars = 32;
+
+class Writer {
+ public:
+  template <typename T>
+  void Pod(const T& v) {
+    static_assert(std::is_trivially_copyable_v<T>);
+    out_.append(reinterpret_cast<const char*>(&v), sizeof(T));
+  }
+  template <typename T>
+  void Pod(const Eigen::Matrix<T, 3, 1>& v) {
+    for (int i = 0; i < 3; ++i) Pod<T>(v[i]);
+  }
+  void String(const std::string& s) {
+    Pod<std::uint64_t>(s.size());
+    out_.append(s);
+  }
+  template <typename T>
+  void Vector(const std::vector<T>& v) {
+    Pod<std::uint64_t>(v.size());
+    out_.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+  }
+  std::string& data() { return out_; }
+
+ private:
+  std::string out_;
+};
+
+class Reader {
+ public:
+  Reader(const std::string& data, std::string file) : data_(data), file_(std::move(file)) {}
+  template <typename T>
+  T Pod(const char* what) {
+    T v;
+    Need(sizeof(T), what);
+    std::memcpy(&v, data_.data() + pos_, sizeof(T));
+    pos_ += sizeof(T);
+    return v;
+  }
+  template <typename V>
+  V Vec3(const char* what) {
+    V v;
+    for (int i = 0; i < 3; ++i) v[i] = Pod<typename V::Scalar>(what);
+    return v;
+  }
+  std::string String(const char* what) {
+    const auto n = Pod<std::uint64_t>(what);
+    Need(n, what);
+    std::string s = data_.substr(pos_, n);
+    pos_ += n;
+    return s;
+  }
+  template <typename T>
+  std::vector<T> Vector(const char* what) {
+    const auto n = Pod<std::uint64_t>(what);
+    if (n > (data_.size() - pos_) / sizeof(T)) Corrupt(fmt::format("{} claims {} entries, more than the file holds", what, n));
+    std::vector<T> v(n);
+    std::memcpy(v.data(), data_.data() + pos_, n * sizeof(T));
+    pos_ += n * sizeof(T);
+    return v;
+  }
+  [[noreturn]] void Corrupt(const std::string& why) const {
+    Fail("{}: unreadable workspace cache: {}; delete it or rerun with --rebuild", file_, why);
+  }
+  std::size_t remaining() const { return data_.size() - pos_; }
+
+ private:
+  void Need(std::size_t n, const char* what) const {
+    if (n > data_.size() - pos_) Corrupt(fmt::format("truncated while reading {}", what));
+  }
+  const std::string& data_;
+  std::string file_;
+  std::size_t pos_ = 0;
+};
+
+void WriteParams(Writer& w, const WorkspaceParams& p) {
+  w.Pod(p.resolution);
+  w.Pod(p.convergence_tolerance);
+  w.Pod(p.initial_samples);
+  w.Pod(p.max_samples);
+  w.Pod(p.fixed_samples);
+  w.Pod(p.max_poses_per_voxel);
+  w.Pod(p.pose_merge_angle_deg);
+  w.Pod(p.distance_field_resolution);
+  w.Pod(p.distance_field_margin);
+}
+
+WorkspaceParams ReadParams(Reader& r) {
+  WorkspaceParams p;
+  p.resolution = r.Pod<double>("params");
+  p.convergence_tolerance = r.Pod<double>("params");
+  p.initial_samples = r.Pod<std::uint64_t>("params");
+  p.max_samples = r.Pod<std::uint64_t>("params");
+  p.fixed_samples = r.Pod<std::uint64_t>("params");
+  p.max_poses_per_voxel = r.Pod<int>("params");
+  p.pose_merge_angle_deg = r.Pod<double>("params");
+  p.distance_field_resolution = r.Pod<double>("params");
+  p.distance_field_margin = r.Pod<double>("params");
+  return p;
+}
+
+std::string ParamsKey(const WorkspaceParams& params) {
+  Writer w;
+  WriteParams(w, params);
+  return w.data();
+}
+
+}  // namespace
+
+class WorkspaceIo {
+ public:
+  static std::string Serialize(const HandWorkspace& ws) {
+    Writer w;
+    w.data().append(kMagic, sizeof(kMagic));
+    w.Pod(kFormatVersion);
+    w.String(ws.hand_name);
+    w.String(ws.hand_hash);
+    WriteParams(w, ws.params);
+    w.Pod(ws.build_seconds);
+    w.Pod<std::uint32_t>(static_cast<std::uint32_t>(ws.fingers.size()));
+    for (const auto& f : ws.fingers) {
+      w.Pod(f.resolution_);
+      w.Pod(f.min_index_);
+      w.Pod(f.dims_);
+      w.Pod(f.samples);
+      w.Pod(f.rounds);
+      w.Pod(f.last_round_growth);
+      w.Vector(f.cell_voxel_);
+      w.Vector(f.pose_begin_);
+      w.Vector(f.poses_);
+    }
+    for (const auto& d : ws.tip_fields) {
+      w.Pod(d.origin_T_);
+      w.Pod(d.dims_);
+      w.Pod(d.resolution_);
+      w.Pod(d.sphere_center_T_);
+      w.Pod(d.sphere_radius_);
+      w.Vector(d.values_);
+    }
+    Hasher h;
+    h.Update(w.data());
+    w.data().append(h.HexDigest());
+    return std::move(w.data());
+  }
+
+  static HandWorkspace Deserialize(const std::string& data, const std::string& file) {
+    Reader r(data, file);
+    if (data.size() < sizeof(kMagic) + kDigestChars || std::memcmp(data.data(), kMagic, sizeof(kMagic)) != 0) {
+      r.Corrupt("not a graspmap workspace file (bad magic)");
+    }
+    Hasher h;
+    h.Update(data.data(), data.size() - kDigestChars);
+    if (h.HexDigest() != data.substr(data.size() - kDigestChars)) r.Corrupt("checksum mismatch (truncated or modified)");
+    const std::string body = data.substr(sizeof(kMagic), data.size() - sizeof(kMagic) - kDigestChars);
+    Reader b(body, file);
+    const auto version = b.Pod<std::uint32_t>("format version");
+    if (version != kFormatVersion) b.Corrupt(fmt::format("format version {} (this graspmap reads {})", version, kFormatVersion));
+    HandWorkspace ws;
+    ws.hand_name = b.String("hand name");
+    ws.hand_hash = b.String("hand hash");
+    ws.params = ReadParams(b);
+    ws.build_seconds = b.Pod<double>("build time");
+    const auto nf = b.Pod<std::uint32_t>("finger count");
+    if (nf > 64) b.Corrupt(fmt::format("finger count {}", nf));
+    for (std::uint32_t i = 0; i < nf; ++i) {
+      FingerWorkspace f;
+      f.resolution_ = b.Pod<double>("finger grid");
+      f.min_index_ = b.Vec3<Eigen::Vector3i>("finger grid");
+      f.dims_ = b.Vec3<Eigen::Vector3i>("finger grid");
+      f.samples = b.Pod<std::uint64_t>("finger stats");
+      f.rounds = b.Pod<int>("finger stats");
+      f.last_round_growth = b.Pod<double>("finger stats");
+      f.cell_voxel_ = b.Vector<std::int32_t>("cells");
+      f.pose_begin_ = b.Vector<std::uint32_t>("pose offsets");
+      f.poses_ = b.Vector<VoxelPose>("poses");
+      const std::int64_t grid = f.dims_.cast<std::int64_t>().prod();
+      if ((f.dims_.array() < 0).any() || grid > (std::int64_t{1} << 32) || f.pose_begin_.size() != f.cell_voxel_.size() + 1 ||
+          f.pose_begin_.back() != f.poses_.size()) {
+        b.Corrupt(fmt::format("finger {} grid is inconsistent", i));
+      }
+      f.cell_of_voxel_.assign(static_cast<std::size_t>(grid), -1);
+      for (std::size_t c = 0; c < f.cell_voxel_.size(); ++c) {
+        const auto v = f.cell_voxel_[c];
+        if (v < 0 || v >= grid) b.Corrupt(fmt::format("finger {} cell {} outside the grid", i, c));
+        f.cell_of_voxel_[static_cast<std::size_t>(v)] = static_cast<std::int32_t>(c);
+      }
+      ws.fingers.push_back(std::move(f));
+    }
+    for (std::uint32_t i = 0; i < nf; ++i) {
+      TipDistanceField d;
+      d.origin_T_ = b.Vec3<Eigen::Vector3d>("tip field");
+      d.dims_ = b.Vec3<Eigen::Vector3i>("tip field");
+      d.resolution_ = b.Pod<double>("tip field");
+      d.sphere_center_T_ = b.Vec3<Eigen::Vector3d>("tip field");
+      d.sphere_radius_ = b.Pod<double>("tip field");
+      d.values_ = b.Vector<float>("tip field values");
+      if ((d.dims_.array() < 0).any() || static_cast<std::int64_t>(d.values_.size()) != d.dims_.cast<std::int64_t>().prod()) {
+        b.Corrupt(fmt::format("tip field {} is inconsistent", i));
+      }
+      ws.tip_fields.push_back(std::move(d));
+    }
+    if (b.remaining() != 0) b.Corrupt("trailing bytes");
+    return ws;
+  }
+};
+
+void SaveWorkspace(const HandWorkspace& workspace, const std::filesystem::path& file) {
+  const std::string data = WorkspaceIo::Serialize(workspace);
+  const auto tmp = file.string() + fmt::format(".tmp{}", static_cast<long>(::getpid()));
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) Fail("{}: cannot write workspace cache", tmp);
+    out.write(data.data(), static_cast<std::streamsize>(data.size()));
+    out.flush();
+    if (!out) Fail("{}: write failed (disk full?)", tmp);
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, file, ec);
+  if (ec) {
+    std::filesystem::remove(tmp, ec);
+    Fail("{}: cannot move workspace cache into place", file.string());
+  }
+}
+
+HandWorkspace LoadWorkspace(const std::filesystem::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) Fail("{}: unreadable workspace cache: cannot open; delete it or rerun with --rebuild", file.string());
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  if (in.bad()) Fail("{}: unreadable workspace cache: read error; delete it or rerun with --rebuild", file.string());
+  return WorkspaceIo::Deserialize(buffer.str(), file.string());
+}
+
+std::filesystem::path WorkspaceCachePath(const HandModel& model, const WorkspaceParams& params,
+                                         const std::filesystem::path& cache_dir) {
+  Hasher h;
+  h.Update(model.content_hash());
+  h.Update(ParamsKey(params));
+  h.UpdateValue(kFormatVersion);
+  return cache_dir / fmt::format("{}-{}.gmws", model.name(), h.HexDigest().substr(0, 16));
+}
+
+CachedWorkspace LoadOrBuildWorkspace(const HandModel& model, const WorkspaceParams& params,
+                                     const std::filesystem::path& cache_dir, bool force_rebuild) {
+  CachedWorkspace result;
+  result.file = WorkspaceCachePath(model, params, cache_dir);
+  std::error_code ec;
+  const bool exists = std::filesystem::exists(result.file, ec);
+  if (exists && !force_rebuild) {
+    HandWorkspace cached = LoadWorkspace(result.file);
+    if (cached.hand_hash == model.content_hash() && ParamsKey(cached.params) == ParamsKey(params) &&
+        cached.fingers.size() == model.fingers().size()) {
+      result.workspace = std::move(cached);
+      result.outcome = CacheOutcome::kHit;
+      return result;
+    }
+    result.outcome = CacheOutcome::kRebuiltStale;
+  } else {
+    result.outcome = exists ? CacheOutcome::kRebuiltStale : CacheOutcome::kBuiltMissing;
+  }
+  result.workspace = BuildWorkspace(model, params);
+  SaveWorkspace(result.workspace, result.file);
+  return result;
+}
+
+}  // namespace graspmap::hands

@@ -1,0 +1,158 @@
+#pragma once
+// Immutable object model (thesis 3.2): a checked, repaired, closed triangle mesh in the
+// object frame O (the mesh file's frame; primitives are centred at their CM), its mass
+// properties, a point shell with inward normals n and tangents s, t (n = s x t), the
+// neighbour graph for region growing, the inscribed cylinder of eq. 4.8, an FCL BVH and
+// an inside/outside test.
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "graspmap/core/mesh.h"
+
+namespace fcl {
+template <typename S>
+class CollisionGeometry;
+}
+
+namespace graspmap::objects {
+
+enum class PrimitiveKind { kNone, kCylinder, kBox, kSphere, kEllipsoid };
+
+// Where an object comes from: a primitive made by code, a bundled object ("ycb:NAME"),
+// a mesh file, or an object sidecar (.toml naming a mesh, mass and CM).
+struct ObjectSource {
+  PrimitiveKind primitive = PrimitiveKind::kNone;
+  std::filesystem::path path;  // mesh or sidecar, when primitive == kNone
+  // Primitive sizes (m). Cylinder: radius, height (axis z). Box: size. Sphere: radius.
+  // Ellipsoid: semi-axes. Defaults give the thesis cylinder (bbox 0.05 x 0.05 x 0.1245).
+  double radius = 0.025;
+  double height = 0.1245;
+  Eigen::Vector3d box_size{0.05, 0.05, 0.1245};
+  Eigen::Vector3d semi_axes{0.03, 0.025, 0.06};
+  int tessellation = 256;  // segments around a cylinder; sphere subdivision is derived
+  std::string name;        // display name
+};
+
+// "cylinder", "cylinder:r=0.03,h=0.1", "box:x=0.05,y=0.06,z=0.1", "sphere:r=0.04",
+// "ellipsoid:a=0.03,b=0.02,c=0.05", "ycb:006_mustard_bottle", or a path.
+ObjectSource ParseObjectSpec(std::string_view spec);
+std::vector<std::string> BundledObjectNames();  // "ycb:..." names
+
+struct ObjectParams {
+  double point_spacing = 0.003;      // target nearest-neighbour spacing of the point shell (m)
+  double neighbor_radius = 1.5;      // neighbour graph radius, in units of point_spacing
+  double candidate_factor = 6.0;     // candidates per final point for sample elimination
+  std::uint64_t seed = 1;            // every random choice derives from it
+  Eigen::Vector3d gravity_O{0.0, 0.0, -1.0};  // direction, normalised on use
+  std::optional<double> mass;        // kg; default: sidecar mass, else density * volume
+  std::optional<Eigen::Vector3d> com_O;  // overrides the uniform-density CM
+  double density = 1000.0;           // kg/m^3 when no mass is given
+};
+void Validate(const ObjectParams& params);
+
+struct MeshReport {
+  int input_vertices = 0;
+  int input_triangles = 0;
+  int triangles = 0;              // after repair
+  int merged_vertices = 0;        // exact duplicates welded
+  int removed_triangles = 0;      // degenerate or duplicate
+  int non_manifold_vertices = 0;  // split by the repair
+  int stitched_edges = 0;
+  bool reoriented = false;        // face orientation made outward
+  bool self_intersecting = false;  // reported, not repaired
+  int components = 0;
+  bool watertight = false;        // closed 2-manifold after repair
+  std::vector<std::string> notes;  // one line per repair made
+};
+
+struct MassProperties {
+  double volume = 0.0;  // m^3
+  double mass = 0.0;    // kg
+  Eigen::Vector3d com_O = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d inertia_com = Eigen::Matrix3d::Zero();  // about the CM, object axes (kg m^2)
+  Eigen::Vector3d uniform_com_O = Eigen::Vector3d::Zero();  // CM at uniform density
+  bool mass_overridden = false;
+  bool com_overridden = false;
+};
+
+struct PointShell {
+  std::vector<Eigen::Vector3d> p_O;  // points on the surface
+  std::vector<Eigen::Vector3d> n_O;  // unit inward normals
+  std::vector<Eigen::Vector3d> s_O;  // unit tangents, n = s x t
+  std::vector<Eigen::Vector3d> t_O;
+  std::vector<int> neighbor_begin;   // CSR: neighbours of i are neighbors[begin[i] .. begin[i+1])
+  std::vector<int> neighbors;
+  double spacing = 0.0;              // target spacing used
+  std::size_t size() const { return p_O.size(); }
+};
+
+// Largest cylinder coaxial with the gravity line through the CM that stays clear of the
+// surface (max volume), r_c, h_t, h_b of eq. 4.8. h_t is measured against gravity (up).
+struct InscribedCylinder {
+  Eigen::Vector3d up_O = Eigen::Vector3d::UnitZ();  // -gravity, unit
+  double r_c = 0.0;
+  double h_t = 0.0;
+  double h_b = 0.0;
+};
+
+class InsideTester;
+
+class ObjectModel {
+ public:
+  ObjectModel();
+  ~ObjectModel();
+  ObjectModel(ObjectModel&&) noexcept;
+  ObjectModel& operator=(ObjectModel&&) noexcept;
+
+  const std::string& name() const { return name_; }
+  const std::filesystem::path& source_path() const { return source_path_; }
+  const std::string& content_hash() const { return content_hash_; }
+  const TriangleMesh& mesh() const { return mesh_; }
+  const MeshReport& report() const { return report_; }
+  const MassProperties& mass() const { return mass_; }
+  const Eigen::AlignedBox3d& bbox_O() const { return bbox_O_; }
+  const PointShell& shell() const { return shell_; }
+  const InscribedCylinder& inscribed_cylinder() const { return cylinder_; }
+  const ObjectParams& params() const { return params_; }
+  double surface_area() const { return area_; }
+  std::shared_ptr<fcl::CollisionGeometry<double>> collision_geometry() const { return bvh_; }
+  // Strictly inside the closed mesh (exact predicates; points on the surface are outside).
+  bool IsInside(const Eigen::Vector3d& p_O) const;
+
+ private:
+  friend ObjectModel LoadObject(const ObjectSource&, const ObjectParams&);
+  std::string name_;
+  std::filesystem::path source_path_;
+  std::string content_hash_;
+  TriangleMesh mesh_;
+  MeshReport report_;
+  MassProperties mass_;
+  Eigen::AlignedBox3d bbox_O_;
+  PointShell shell_;
+  InscribedCylinder cylinder_;
+  ObjectParams params_;
+  double area_ = 0.0;
+  std::shared_ptr<fcl::CollisionGeometry<double>> bvh_;
+  std::unique_ptr<InsideTester> inside_;
+};
+
+// Loads, checks and repairs the mesh, and computes everything above. Throws Error naming
+// the file and reason for a missing or unreadable file, a mesh with no triangles, an
+// open mesh that stitching cannot close, or one with no enclosed volume.
+ObjectModel LoadObject(const ObjectSource& source, const ObjectParams& params = {});
+
+// Building blocks, exposed for tests.
+TriangleMesh MakePrimitiveMesh(const ObjectSource& source);
+MassProperties ComputeMassProperties(const TriangleMesh& closed_outward_mesh, double density);
+PointShell SamplePointShell(const TriangleMesh& mesh, const ObjectParams& params);
+InscribedCylinder ComputeInscribedCylinder(const TriangleMesh& mesh, const PointShell& shell,
+                                           const Eigen::Vector3d& com_O, const Eigen::Vector3d& gravity_O);
+
+}  // namespace graspmap::objects

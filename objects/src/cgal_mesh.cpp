@@ -1,0 +1,179 @@
+#include "cgal_mesh.h"
+
+#include <CGAL/AABB_face_graph_triangle_primitive.h>
+#include <CGAL/AABB_traits.h>
+#include <CGAL/AABB_tree.h>
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Polygon_mesh_processing/connected_components.h>
+#include <CGAL/Polygon_mesh_processing/manifoldness.h>
+#include <CGAL/Polygon_mesh_processing/measure.h>
+#include <CGAL/Polygon_mesh_processing/orient_polygon_soup.h>
+#include <CGAL/Polygon_mesh_processing/orientation.h>
+#include <CGAL/Polygon_mesh_processing/polygon_soup_to_polygon_mesh.h>
+#include <CGAL/Polygon_mesh_processing/repair_degeneracies.h>
+#include <CGAL/Polygon_mesh_processing/repair_polygon_soup.h>
+#include <CGAL/Polygon_mesh_processing/self_intersections.h>
+#include <CGAL/Polygon_mesh_processing/stitch_borders.h>
+#include <CGAL/Polygon_mesh_processing/triangulate_hole.h>
+#include <CGAL/Side_of_triangle_mesh.h>
+#include <CGAL/Surface_mesh.h>
+#include <CGAL/boost/graph/helpers.h>
+
+#include <cmath>
+#include <set>
+
+#include "graspmap/core/error.h"
+
+namespace graspmap::objects {
+namespace {
+
+using Kernel = CGAL::Exact_predicates_inexact_constructions_kernel;
+using Point = Kernel::Point_3;
+using Mesh = CGAL::Surface_mesh<Point>;
+namespace PMP = CGAL::Polygon_mesh_processing;
+
+Mesh ToSurfaceMesh(const TriangleMesh& input) {
+  Mesh mesh;
+  std::vector<Mesh::Vertex_index> v;
+  v.reserve(input.vertices.size());
+  for (const auto& p : input.vertices) v.push_back(mesh.add_vertex(Point(p.x(), p.y(), p.z())));
+  for (const auto& t : input.triangles) mesh.add_face(v[static_cast<std::size_t>(t[0])], v[static_cast<std::size_t>(t[1])], v[static_cast<std::size_t>(t[2])]);
+  return mesh;
+}
+
+TriangleMesh FromSurfaceMesh(const Mesh& mesh) {
+  TriangleMesh out;
+  std::vector<int> index(mesh.number_of_vertices() + mesh.number_of_removed_vertices(), -1);
+  for (auto v : mesh.vertices()) {
+    index[v.idx()] = static_cast<int>(out.vertices.size());
+    const Point& p = mesh.point(v);
+    out.vertices.emplace_back(p.x(), p.y(), p.z());
+  }
+  for (auto f : mesh.faces()) {
+    std::array<int, 3> t{};
+    int k = 0;
+    for (auto v : CGAL::vertices_around_face(mesh.halfedge(f), mesh)) {
+      if (k < 3) t[static_cast<std::size_t>(k)] = index[v.idx()];
+      ++k;
+    }
+    if (k == 3) out.triangles.push_back(t);
+  }
+  return out;
+}
+
+}  // namespace
+
+TriangleMesh RepairClosedMesh(const TriangleMesh& input, const std::string& file, MeshReport& report) {
+  report.input_vertices = static_cast<int>(input.vertices.size());
+  report.input_triangles = static_cast<int>(input.triangles.size());
+  if (input.triangles.empty()) Fail("{}: mesh has no triangles", file);
+
+  std::vector<Point> points;
+  points.reserve(input.vertices.size());
+  for (const auto& p : input.vertices) points.emplace_back(p.x(), p.y(), p.z());
+  std::vector<std::vector<std::size_t>> polygons;
+  polygons.reserve(input.triangles.size());
+  for (const auto& t : input.triangles) {
+    polygons.push_back({static_cast<std::size_t>(t[0]), static_cast<std::size_t>(t[1]), static_cast<std::size_t>(t[2])});
+  }
+  const std::size_t points_before = points.size(), polygons_before = polygons.size();
+  PMP::repair_polygon_soup(points, polygons);
+  report.merged_vertices = static_cast<int>(points_before - points.size());
+  report.removed_triangles = static_cast<int>(polygons_before - polygons.size());
+  if (report.merged_vertices > 0) report.notes.push_back(fmt::format("merged or dropped {} duplicate/isolated vertices", report.merged_vertices));
+  if (report.removed_triangles > 0) report.notes.push_back(fmt::format("removed {} degenerate or duplicate triangles", report.removed_triangles));
+  if (polygons.empty()) Fail("{}: mesh has no non-degenerate triangles", file);
+
+  const std::size_t before_orient = points.size();
+  if (!PMP::orient_polygon_soup(points, polygons)) {
+    report.non_manifold_vertices += static_cast<int>(points.size() - before_orient);
+    report.notes.push_back(fmt::format("split {} non-manifold vertices while orienting", points.size() - before_orient));
+  }
+  Mesh mesh;
+  PMP::polygon_soup_to_polygon_mesh(points, polygons, mesh);
+
+  if (!CGAL::is_closed(mesh)) {
+    report.stitched_edges = static_cast<int>(PMP::stitch_borders(mesh));
+    if (report.stitched_edges > 0) report.notes.push_back(fmt::format("stitched {} border edge pairs", report.stitched_edges));
+  }
+  // Zero-area triangles (collinear, distinct vertices) break normals; collapse them.
+  const std::size_t faces_before = mesh.number_of_faces();
+  PMP::remove_degenerate_faces(mesh);
+  mesh.collect_garbage();
+  if (mesh.number_of_faces() != faces_before) {
+    const auto removed = faces_before - mesh.number_of_faces();
+    report.removed_triangles += static_cast<int>(removed);
+    report.notes.push_back(fmt::format("collapsed {} zero-area triangles", removed));
+  }
+  const std::size_t split = PMP::duplicate_non_manifold_vertices(mesh);
+  // Tiny holes (a welded pinch in a scan, perimeter under 1 % of the bbox diagonal) are
+  // safe to fill; larger ones mean the mesh is really open and it is refused below.
+  if (!CGAL::is_closed(mesh)) {
+    const auto box = CGAL::Polygon_mesh_processing::bbox(mesh);
+    const double diag = std::sqrt(std::pow(box.xmax() - box.xmin(), 2) + std::pow(box.ymax() - box.ymin(), 2) + std::pow(box.zmax() - box.zmin(), 2));
+    std::vector<Mesh::Halfedge_index> holes;
+    std::set<Mesh::Halfedge_index> seen;
+    for (auto h : mesh.halfedges()) {
+      if (!mesh.is_border(h) || seen.count(h)) continue;
+      double perimeter = 0.0;
+      for (auto b : CGAL::halfedges_around_face(h, mesh)) {
+        seen.insert(b);
+        perimeter += std::sqrt(CGAL::squared_distance(mesh.point(mesh.source(b)), mesh.point(mesh.target(b))));
+      }
+      if (perimeter <= 0.01 * diag) holes.push_back(h);
+    }
+    int filled = 0;
+    for (auto h : holes) {
+      std::vector<Mesh::Face_index> faces_out;
+      PMP::triangulate_hole(mesh, h, std::back_inserter(faces_out));
+      ++filled;
+    }
+    if (filled > 0) report.notes.push_back(fmt::format("filled {} tiny holes (perimeter <= 1% of the bbox diagonal)", filled));
+  }
+  if (split > 0) {
+    report.non_manifold_vertices += static_cast<int>(split);
+    report.notes.push_back(fmt::format("split {} non-manifold vertices", split));
+  }
+  if (!CGAL::is_closed(mesh)) {
+    std::size_t border = 0;
+    for (auto h : mesh.halfedges()) border += mesh.is_border(h) ? 1 : 0;
+    Fail("{}: open mesh: {} border edges remain after stitching; graspmap needs a closed surface", file, border);
+  }
+  auto fcc = mesh.add_property_map<Mesh::Face_index, std::size_t>("f:cc").first;
+  report.components = static_cast<int>(PMP::connected_components(mesh, fcc));
+  if (!PMP::is_outward_oriented(mesh)) {
+    PMP::reverse_face_orientations(mesh);
+    report.reoriented = true;
+    report.notes.push_back("reversed face orientation to point outward");
+  }
+  const double volume = PMP::volume(mesh);
+  if (!(volume > 0.0)) Fail("{}: closed mesh encloses no volume (volume = {} m^3)", file, volume);
+  report.self_intersecting = PMP::does_self_intersect(mesh);
+  if (report.self_intersecting) report.notes.push_back("self-intersecting: volume and inside tests are approximate");
+  report.watertight = true;
+  TriangleMesh out = FromSurfaceMesh(mesh);
+  report.triangles = static_cast<int>(out.triangles.size());
+  return out;
+}
+
+struct InsideTester::Impl {
+  using Primitive = CGAL::AABB_face_graph_triangle_primitive<Mesh>;
+  using Traits = CGAL::AABB_traits<Kernel, Primitive>;
+  using Tree = CGAL::AABB_tree<Traits>;
+  explicit Impl(const TriangleMesh& m) : mesh(ToSurfaceMesh(m)), tree(faces(mesh).first, faces(mesh).second, mesh) {
+    tree.build();
+    side = std::make_unique<CGAL::Side_of_triangle_mesh<Mesh, Kernel>>(tree);
+  }
+  Mesh mesh;
+  Tree tree;
+  std::unique_ptr<CGAL::Side_of_triangle_mesh<Mesh, Kernel>> side;
+};
+
+InsideTester::InsideTester(const TriangleMesh& closed_mesh) : impl_(std::make_unique<Impl>(closed_mesh)) {}
+InsideTester::~InsideTester() = default;
+
+bool InsideTester::Inside(const Eigen::Vector3d& p) const {
+  return (*impl_->side)(Point(p.x(), p.y(), p.z())) == CGAL::ON_BOUNDED_SIDE;
+}
+
+}  // namespace graspmap::objects

@@ -1,0 +1,28 @@
+#pragma once
+// CGAL-backed mesh checks and repair, and the inside test. Kept in one translation unit
+// of its own target: CGAL compiles slowly and adds -frounding-math.
+#include <memory>
+#include <string>
+
+#include "graspmap/core/mesh.h"
+#include "graspmap/objects/object_model.h"
+
+namespace graspmap::objects {
+
+// Merges duplicate points, drops degenerate and duplicate triangles, orients the soup,
+// stitches borders, splits non-manifold vertices and orients faces outward. Throws Error
+// naming `file` when the result is still open or encloses no volume.
+TriangleMesh RepairClosedMesh(const TriangleMesh& input, const std::string& file, MeshReport& report);
+
+class InsideTester {
+ public:
+  explicit InsideTester(const TriangleMesh& closed_mesh);
+  ~InsideTester();
+  bool Inside(const Eigen::Vector3d& p) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace graspmap::objects

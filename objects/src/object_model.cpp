@@ -1,0 +1,309 @@
+#include "graspmap/objects/object_model.h"
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <map>
+
+#include <fcl/fcl.h>
+#include <toml++/toml.h>
+
+#include "cgal_mesh.h"
+#include "graspmap/core/error.h"
+#include "graspmap/core/hash.h"
+#include "graspmap/core/paths.h"
+
+namespace graspmap::objects {
+
+ObjectModel::ObjectModel() = default;
+ObjectModel::~ObjectModel() = default;
+ObjectModel::ObjectModel(ObjectModel&&) noexcept = default;
+ObjectModel& ObjectModel::operator=(ObjectModel&&) noexcept = default;
+
+bool ObjectModel::IsInside(const Eigen::Vector3d& p_O) const { return inside_->Inside(p_O); }
+
+void Validate(const ObjectParams& p) {
+  Require(std::isfinite(p.point_spacing) && p.point_spacing >= 1e-4 && p.point_spacing <= 0.1,
+          "point_spacing = {}; need 0.0001..0.1 m", p.point_spacing);
+  Require(std::isfinite(p.neighbor_radius) && p.neighbor_radius >= 1.0 && p.neighbor_radius <= 4.0,
+          "neighbor_radius = {}; need 1..4 (units of point_spacing)", p.neighbor_radius);
+  Require(std::isfinite(p.candidate_factor) && p.candidate_factor >= 2.0 && p.candidate_factor <= 50.0,
+          "candidate_factor = {}; need 2..50", p.candidate_factor);
+  Require(p.gravity_O.allFinite() && p.gravity_O.norm() > 1e-9, "gravity = [{}, {}, {}]; need a finite non-zero vector",
+          p.gravity_O.x(), p.gravity_O.y(), p.gravity_O.z());
+  Require(!p.mass || (std::isfinite(*p.mass) && *p.mass > 0.0), "mass = {}; need a finite mass > 0 kg", p.mass.value_or(0.0));
+  Require(!p.com_O || p.com_O->allFinite(), "com has a non-finite coordinate");
+  Require(std::isfinite(p.density) && p.density > 0.0, "density = {}; need > 0 kg/m^3", p.density);
+}
+
+namespace {
+
+double ParseSpecNumber(std::string_view spec, std::string_view key, std::string_view text) {
+  double v = 0.0;
+  const auto* end = text.data() + text.size();
+  const auto [ptr, ec] = std::from_chars(text.data(), end, v);
+  if (ec != std::errc() || ptr != end || !std::isfinite(v)) Fail("object spec {}: {} = {} is not a finite number", spec, key, text);
+  return v;
+}
+
+}  // namespace
+
+ObjectSource ParseObjectSpec(std::string_view spec) {
+  ObjectSource s;
+  s.name = std::string(spec);
+  const auto colon = spec.find(':');
+  const std::string_view head = spec.substr(0, colon);
+  const std::string_view args = colon == std::string_view::npos ? std::string_view() : spec.substr(colon + 1);
+  static const std::map<std::string_view, PrimitiveKind> kinds{
+      {"cylinder", PrimitiveKind::kCylinder}, {"box", PrimitiveKind::kBox}, {"sphere", PrimitiveKind::kSphere}, {"ellipsoid", PrimitiveKind::kEllipsoid}};
+  if (head == "ycb") {
+    const auto dir = BundledDataDir("objects") / "ycb" / std::string(args);
+    const auto sidecar = dir / (std::string(args) + ".toml");
+    std::error_code ec;
+    if (args.empty() || !std::filesystem::is_regular_file(sidecar, ec)) {
+      std::string names;
+      for (const auto& n : BundledObjectNames()) names += (names.empty() ? "" : ", ") + n;
+      Fail("object {}: no such bundled object (have: {})", spec, names);
+    }
+    s.path = sidecar;
+    return s;
+  }
+  const auto kind = kinds.find(head);
+  if (kind == kinds.end()) {
+    s.path = std::filesystem::path(spec);
+    s.name = s.path.stem().string();
+    return s;
+  }
+  s.primitive = kind->second;
+  if (s.primitive == PrimitiveKind::kSphere) s.radius = 0.04;
+  std::size_t pos = 0;
+  while (pos < args.size()) {
+    const auto comma = args.find(',', pos);
+    const std::string_view item = args.substr(pos, comma == std::string_view::npos ? std::string_view::npos : comma - pos);
+    pos = comma == std::string_view::npos ? args.size() : comma + 1;
+    const auto eq = item.find('=');
+    if (eq == std::string_view::npos) Fail("object spec {}: item \"{}\" is not key=value", spec, item);
+    const std::string_view key = item.substr(0, eq);
+    const double v = ParseSpecNumber(spec, key, item.substr(eq + 1));
+    const bool cyl = s.primitive == PrimitiveKind::kCylinder, sph = s.primitive == PrimitiveKind::kSphere;
+    if ((cyl || sph) && key == "r") s.radius = v;
+    else if (cyl && key == "h") s.height = v;
+    else if (s.primitive == PrimitiveKind::kBox && (key == "x" || key == "y" || key == "z")) s.box_size[key[0] - 'x'] = v;
+    else if (s.primitive == PrimitiveKind::kEllipsoid && (key == "a" || key == "b" || key == "c")) s.semi_axes[key[0] - 'a'] = v;
+    else if (key == "n") s.tessellation = static_cast<int>(v);
+    else Fail("object spec {}: unknown key {} for {} (cylinder: r,h; box: x,y,z; sphere: r; ellipsoid: a,b,c; all: n)", spec, key, head);
+  }
+  return s;
+}
+
+std::vector<std::string> BundledObjectNames() {
+  std::vector<std::string> names{"cylinder", "box", "sphere", "ellipsoid"};
+  std::error_code ec;
+  const auto dir = BundledDataDir("objects") / "ycb";
+  std::vector<std::string> ycb;
+  for (const auto& e : std::filesystem::directory_iterator(dir, ec)) {
+    if (e.is_directory()) ycb.push_back("ycb:" + e.path().filename().string());
+  }
+  std::sort(ycb.begin(), ycb.end());
+  names.insert(names.end(), ycb.begin(), ycb.end());
+  return names;
+}
+
+MassProperties ComputeMassProperties(const TriangleMesh& mesh, double density) {
+  // Divergence theorem over tetrahedra (origin, a, b, c): volume det/6, first moment
+  // det (a+b+c)/24, second moment (covariance) det A C0 A^T with C0 = [2 1 1;1 2 1;1 1 2]/120.
+  // The origin is shifted to a vertex first to limit cancellation.
+  const Eigen::Vector3d o = mesh.vertices.empty() ? Eigen::Vector3d::Zero() : mesh.vertices.front();
+  Eigen::Matrix3d C0;
+  C0 << 2, 1, 1, 1, 2, 1, 1, 1, 2;
+  C0 /= 120.0;
+  double volume = 0.0;
+  Eigen::Vector3d moment = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (const auto& t : mesh.triangles) {
+    Eigen::Matrix3d A;
+    A.col(0) = mesh.vertices[static_cast<std::size_t>(t[0])] - o;
+    A.col(1) = mesh.vertices[static_cast<std::size_t>(t[1])] - o;
+    A.col(2) = mesh.vertices[static_cast<std::size_t>(t[2])] - o;
+    const double det = A.determinant();
+    volume += det / 6.0;
+    moment += det * (A.col(0) + A.col(1) + A.col(2)) / 24.0;
+    cov += det * A * C0 * A.transpose();
+  }
+  MassProperties m;
+  m.volume = volume;
+  const Eigen::Vector3d c = moment / volume;
+  m.uniform_com_O = c + o;
+  m.com_O = m.uniform_com_O;
+  m.mass = density * volume;
+  const Eigen::Matrix3d cov_com = cov - volume * c * c.transpose();
+  m.inertia_com = density * (cov_com.trace() * Eigen::Matrix3d::Identity() - cov_com);
+  return m;
+}
+
+InscribedCylinder ComputeInscribedCylinder(const TriangleMesh& mesh, const PointShell& shell, const Eigen::Vector3d& com_O,
+                                           const Eigen::Vector3d& gravity_O) {
+  InscribedCylinder cyl;
+  cyl.up_O = -gravity_O.normalized();
+  // Surface samples (mesh vertices and shell points) are the obstacles; the result is
+  // exact up to the sample spacing.
+  struct Blocker {
+    double rho, h;
+  };
+  std::vector<Blocker> blockers;
+  blockers.reserve(mesh.vertices.size() + shell.size());
+  double top = 0.0, bottom = 0.0;
+  auto add = [&](const Eigen::Vector3d& p) {
+    const Eigen::Vector3d d = p - com_O;
+    const double h = d.dot(cyl.up_O);
+    blockers.push_back({(d - h * cyl.up_O).norm(), h});
+    top = std::max(top, h);
+    bottom = std::max(bottom, -h);
+  };
+  for (const auto& v : mesh.vertices) add(v);
+  for (const auto& p : shell.p_O) add(p);
+  std::sort(blockers.begin(), blockers.end(), [](const Blocker& a, const Blocker& b) { return a.rho < b.rho; });
+  // Radius r admits the height interval bounded by the blockers with rho < r.
+  double z_hi = top, z_lo = bottom, best = -1.0;
+  for (std::size_t k = 0; k < blockers.size(); ++k) {
+    const double r = blockers[k].rho;
+    const double volume = r * r * (z_hi + z_lo);
+    if (r > 0.0 && volume > best) {
+      best = volume;
+      cyl.r_c = r;
+      cyl.h_t = z_hi;
+      cyl.h_b = z_lo;
+    }
+    if (blockers[k].h >= 0) z_hi = std::min(z_hi, blockers[k].h);
+    if (blockers[k].h <= 0) z_lo = std::min(z_lo, -blockers[k].h);
+  }
+  return cyl;
+}
+
+namespace {
+
+struct Sidecar {
+  std::filesystem::path mesh;
+  std::optional<double> mass;
+  std::optional<Eigen::Vector3d> com;
+  std::string name;
+};
+
+Sidecar ReadObjectSidecar(const std::filesystem::path& path) {
+  toml::table t;
+  try {
+    t = toml::parse_file(path.string());
+  } catch (const toml::parse_error& e) {
+    Fail("{}:{}:{}: TOML syntax error: {}", path.string(), e.source().begin.line, e.source().begin.column, e.description());
+  }
+  const std::string file = path.filename().string();
+  Sidecar s;
+  const auto mesh = t["mesh"].value<std::string>();
+  if (!mesh) Fail("{}: missing string field mesh", path.string());
+  s.mesh = path.parent_path() / *mesh;
+  s.name = t["name"].value_or(path.stem().string());
+  if (const toml::node* m = t.get("mass")) {
+    const auto v = m->value<double>();
+    if (!v || !std::isfinite(*v) || *v <= 0.0) Fail("mass = {} in {}; need a finite mass > 0 kg", v ? fmt::format("{}", *v) : "(not a number)", file);
+    s.mass = *v;
+  }
+  if (const toml::node* c = t.get("com")) {
+    const auto* arr = c->as_array();
+    if (arr == nullptr || arr->size() != 3) Fail("com in {} must be an array of 3 numbers", file);
+    Eigen::Vector3d v;
+    for (int i = 0; i < 3; ++i) {
+      const auto x = arr->get(static_cast<std::size_t>(i))->value<double>();
+      if (!x || !std::isfinite(*x)) Fail("com[{}] in {} is not a finite number", i, file);
+      v[i] = *x;
+    }
+    s.com = v;
+  }
+  return s;
+}
+
+}  // namespace
+
+ObjectModel LoadObject(const ObjectSource& source, const ObjectParams& params) {
+  Validate(params);
+  ObjectModel model;
+  model.params_ = params;
+  model.name_ = source.name;
+  TriangleMesh input;
+  std::string file;
+  std::optional<double> mass = params.mass;
+  // Plain flag + value: GCC 12 warns spuriously on std::optional<Eigen::Vector3d> here.
+  bool has_com = params.com_O.has_value();
+  Eigen::Vector3d com = params.com_O.value_or(Eigen::Vector3d::Zero());
+  Hasher hasher;
+  if (source.primitive != PrimitiveKind::kNone) {
+    input = MakePrimitiveMesh(source);
+    file = source.name;
+  } else {
+    std::filesystem::path mesh_path = source.path;
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(source.path, ec)) Fail("{}: object file not found", source.path.string());
+    if (source.path.extension() == ".toml") {
+      const Sidecar side = ReadObjectSidecar(source.path);
+      hasher.UpdateFile(source.path);
+      mesh_path = side.mesh;
+      if (!mass) mass = side.mass;
+      if (!has_com && side.com) {
+        has_com = true;
+        com = *side.com;
+      }
+      if (model.name_.rfind("ycb:", 0) != 0) model.name_ = side.name;
+    }
+    model.source_path_ = mesh_path;
+    file = mesh_path.string();
+    input = LoadMeshFile(mesh_path);
+  }
+  model.mesh_ = RepairClosedMesh(input, file, model.report_);
+  for (const auto& v : model.mesh_.vertices) {
+    hasher.Update(v.data(), sizeof(double) * 3);
+  }
+  for (const auto& t : model.mesh_.triangles) hasher.Update(t.data(), sizeof(int) * 3);
+
+  model.mass_ = ComputeMassProperties(model.mesh_, params.density);
+  if (mass) {
+    model.mass_.inertia_com *= *mass / model.mass_.mass;
+    model.mass_.mass = *mass;
+    model.mass_.mass_overridden = true;
+  }
+  if (has_com) {
+    // Inertia stays the uniform-density one about the uniform CM, shifted by parallel axes.
+    const Eigen::Vector3d d = com - model.mass_.uniform_com_O;
+    model.mass_.inertia_com -= model.mass_.mass * (d.squaredNorm() * Eigen::Matrix3d::Identity() - d * d.transpose());
+    model.mass_.com_O = com;
+    model.mass_.com_overridden = true;
+  }
+  model.bbox_O_ = Bounds(model.mesh_);
+  model.area_ = 0.0;
+  for (const auto& t : model.mesh_.triangles) {
+    const auto& a = model.mesh_.vertices[static_cast<std::size_t>(t[0])];
+    model.area_ += 0.5 * (model.mesh_.vertices[static_cast<std::size_t>(t[1])] - a).cross(model.mesh_.vertices[static_cast<std::size_t>(t[2])] - a).norm();
+  }
+  model.shell_ = SamplePointShell(model.mesh_, params);
+  model.cylinder_ = ComputeInscribedCylinder(model.mesh_, model.shell_, model.mass_.com_O, params.gravity_O);
+
+  auto bvh = std::make_shared<fcl::BVHModel<fcl::OBBRSSd>>();
+  std::vector<fcl::Triangle> tris;
+  tris.reserve(model.mesh_.triangles.size());
+  for (const auto& t : model.mesh_.triangles) tris.emplace_back(t[0], t[1], t[2]);
+  bvh->beginModel();
+  bvh->addSubModel(model.mesh_.vertices, tris);
+  bvh->endModel();
+  bvh->computeLocalAABB();
+  model.bvh_ = bvh;
+  model.inside_ = std::make_unique<InsideTester>(model.mesh_);
+
+  hasher.UpdateValue(model.mass_.mass);
+  hasher.Update(model.mass_.com_O.data(), sizeof(double) * 3);
+  hasher.UpdateValue(params.point_spacing);
+  hasher.UpdateValue(params.neighbor_radius);
+  hasher.UpdateValue(params.candidate_factor);
+  hasher.UpdateValue(params.seed);
+  model.content_hash_ = hasher.HexDigest();
+  return model;
+}
+
+}  // namespace graspmap::objects

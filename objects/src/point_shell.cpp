@@ -1,0 +1,154 @@
+// Point shell (thesis 3.2): uniform samples on the surface by weighted sample
+// elimination (Yuksel 2015) over area-weighted random candidates, with inward normals,
+// tangents and a radius neighbour graph.
+#include <cmath>
+#include <numbers>
+#include <queue>
+#include <random>
+
+#include <nanoflann.hpp>
+
+#include "graspmap/core/error.h"
+#include "graspmap/objects/object_model.h"
+
+namespace graspmap::objects {
+namespace {
+
+struct Cloud {
+  const std::vector<Eigen::Vector3d>* pts;
+  std::size_t kdtree_get_point_count() const { return pts->size(); }
+  double kdtree_get_pt(std::size_t i, std::size_t d) const { return (*pts)[i][static_cast<Eigen::Index>(d)]; }
+  template <class Box>
+  bool kdtree_get_bbox(Box&) const { return false; }
+};
+using KdTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, Cloud>, Cloud, 3>;
+
+// All pairs within `radius`, as CSR lists (excluding self), neighbours ascending.
+void RadiusNeighbors(const std::vector<Eigen::Vector3d>& pts, double radius, std::vector<int>& begin,
+                     std::vector<int>& list, std::vector<double>* dist = nullptr) {
+  Cloud cloud{&pts};
+  KdTree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+  tree.buildIndex();
+  begin.assign(1, 0);
+  list.clear();
+  if (dist) dist->clear();
+  std::vector<std::pair<unsigned, double>> matches;
+  nanoflann::SearchParams sp(32, 0.0, false);
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    matches.clear();
+    tree.radiusSearch(pts[i].data(), radius * radius, matches, sp);
+    std::sort(matches.begin(), matches.end());
+    for (const auto& [j, d2] : matches) {
+      if (j == i) continue;  // NOLINT
+      list.push_back(static_cast<int>(j));
+      if (dist) dist->push_back(std::sqrt(d2));
+    }
+    begin.push_back(static_cast<int>(list.size()));
+  }
+}
+
+}  // namespace
+
+PointShell SamplePointShell(const TriangleMesh& mesh, const ObjectParams& params) {
+  const double d = params.point_spacing;
+  // Triangle areas and outward unit normals.
+  std::vector<double> area(mesh.triangles.size());
+  std::vector<Eigen::Vector3d> normal(mesh.triangles.size());
+  double total = 0.0;
+  for (std::size_t f = 0; f < mesh.triangles.size(); ++f) {
+    const auto& t = mesh.triangles[f];
+    const Eigen::Vector3d& a = mesh.vertices[static_cast<std::size_t>(t[0])];
+    const Eigen::Vector3d c = (mesh.vertices[static_cast<std::size_t>(t[1])] - a).cross(mesh.vertices[static_cast<std::size_t>(t[2])] - a);
+    area[f] = 0.5 * c.norm();
+    normal[f] = area[f] > 0 ? c.normalized() : Eigen::Vector3d::UnitZ();
+    total += area[f];
+  }
+  // Hexagonal packing at spacing d covers (sqrt(3)/2) d^2 per point.
+  const double per_point = std::sqrt(3.0) / 2.0 * d * d;
+  const auto target = static_cast<std::size_t>(std::llround(total / per_point));
+  Require(target >= 8, "point_spacing = {} m gives {} points on a surface of {} m^2; need a spacing small enough for >= 8 points",
+          d, target, total);
+  Require(target <= 5'000'000, "point_spacing = {} m gives {} points; need <= 5e6 (choose a coarser spacing)", d, target);
+
+  // Area-weighted candidates; one seeded stream, consumed in triangle order.
+  std::mt19937_64 rng(params.seed * 0x9E3779B97F4A7C15ull + 0x5851F42D4C957F2Dull);
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  const double density = params.candidate_factor * static_cast<double>(target) / total;
+  std::vector<Eigen::Vector3d> cand;
+  std::vector<int> cand_face;
+  cand.reserve(static_cast<std::size_t>(params.candidate_factor * static_cast<double>(target) * 1.1));
+  for (std::size_t f = 0; f < mesh.triangles.size(); ++f) {
+    const double expected = area[f] * density;
+    auto count = static_cast<long>(std::floor(expected));
+    if (uni(rng) < expected - static_cast<double>(count)) ++count;
+    const auto& t = mesh.triangles[f];
+    const Eigen::Vector3d& a = mesh.vertices[static_cast<std::size_t>(t[0])];
+    const Eigen::Vector3d& b = mesh.vertices[static_cast<std::size_t>(t[1])];
+    const Eigen::Vector3d& c = mesh.vertices[static_cast<std::size_t>(t[2])];
+    for (long k = 0; k < count; ++k) {
+      const double r1 = std::sqrt(uni(rng)), r2 = uni(rng);
+      cand.push_back((1 - r1) * a + r1 * (1 - r2) * b + r1 * r2 * c);
+      cand_face.push_back(static_cast<int>(f));
+    }
+  }
+  Require(cand.size() >= target, "point shell: only {} candidates for {} points", cand.size(), target);
+
+  // Weighted sample elimination: r_max for a 2-D domain of area A is sqrt(A / (2 sqrt(3) N)).
+  const double r_max = std::sqrt(total / (2.0 * std::sqrt(3.0) * static_cast<double>(target)));
+  std::vector<int> nb_begin, nb;
+  std::vector<double> nb_dist;
+  RadiusNeighbors(cand, 2.0 * r_max, nb_begin, nb, &nb_dist);
+  auto w = [&](double dist) { return std::pow(1.0 - dist / (2.0 * r_max), 8.0); };
+  std::vector<double> weight(cand.size(), 0.0);
+  for (std::size_t i = 0; i < cand.size(); ++i) {
+    for (int k = nb_begin[i]; k < nb_begin[i + 1]; ++k) weight[i] += w(nb_dist[static_cast<std::size_t>(k)]);
+  }
+  std::priority_queue<std::pair<double, int>> heap;
+  for (std::size_t i = 0; i < cand.size(); ++i) heap.emplace(weight[i], static_cast<int>(i));
+  std::vector<char> removed(cand.size(), 0);
+  std::size_t alive = cand.size();
+  while (alive > target && !heap.empty()) {
+    const auto [wt, i] = heap.top();
+    heap.pop();
+    if (removed[static_cast<std::size_t>(i)] || wt != weight[static_cast<std::size_t>(i)]) continue;
+    removed[static_cast<std::size_t>(i)] = 1;
+    --alive;
+    for (int k = nb_begin[static_cast<std::size_t>(i)]; k < nb_begin[static_cast<std::size_t>(i) + 1]; ++k) {
+      const int j = nb[static_cast<std::size_t>(k)];
+      if (removed[static_cast<std::size_t>(j)]) continue;
+      weight[static_cast<std::size_t>(j)] -= w(nb_dist[static_cast<std::size_t>(k)]);
+      heap.emplace(weight[static_cast<std::size_t>(j)], j);
+    }
+  }
+
+  PointShell shell;
+  shell.spacing = d;
+  for (std::size_t i = 0; i < cand.size(); ++i) {
+    if (removed[i]) continue;
+    const Eigen::Vector3d n = -normal[static_cast<std::size_t>(cand_face[i])];  // inward
+    // s perpendicular to n, built from the coordinate axis least aligned with n; t = n x s
+    // so that s x t = n (thesis 3.2).
+    Eigen::Index axis = 0;
+    n.cwiseAbs().minCoeff(&axis);
+    const Eigen::Vector3d s = n.cross(Eigen::Vector3d::Unit(axis)).normalized();
+    shell.p_O.push_back(cand[i]);
+    shell.n_O.push_back(n);
+    shell.s_O.push_back(s);
+    shell.t_O.push_back(n.cross(s));
+  }
+  // Neighbour graph; points whose normals differ by more than 120 deg are not linked, so
+  // the graph does not jump across thin walls.
+  std::vector<int> begin, list;
+  RadiusNeighbors(shell.p_O, params.neighbor_radius * d, begin, list);
+  shell.neighbor_begin.assign(1, 0);
+  for (std::size_t i = 0; i < shell.size(); ++i) {
+    for (int k = begin[i]; k < begin[i + 1]; ++k) {
+      const int j = list[static_cast<std::size_t>(k)];
+      if (shell.n_O[i].dot(shell.n_O[static_cast<std::size_t>(j)]) >= -0.5) shell.neighbors.push_back(j);
+    }
+    shell.neighbor_begin.push_back(static_cast<int>(shell.neighbors.size()));
+  }
+  return shell;
+}
+
+}  // namespace graspmap::objects

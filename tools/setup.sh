@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# graspmap set-up for a fresh Debian 12 machine, run as root from the repository root.
+#   bash tools/setup.sh demo   install dependencies, build, run the default job
+#   bash tools/setup.sh test   install dependencies, build, run every test
+# Both are idempotent: apt skips what is installed and the build is incremental.
+set -euo pipefail
+mode=${1:-}
+case "$mode" in demo|test) ;; *) echo "usage: bash tools/setup.sh demo|test" >&2; exit 2 ;; esac
+cd "$(dirname "$0")/.."
+
+packages=(build-essential cmake ninja-build pkg-config python3
+  libeigen3-dev libfcl-dev libcgal-dev libtbb-dev libassimp-dev liburdfdom-dev libtinyxml2-dev
+  libtomlplusplus-dev libcli11-dev libspdlog-dev libfmt-dev nlohmann-json3-dev libnanoflann-dev
+  libxxhash-dev libgtest-dev libgmock-dev libbenchmark-dev)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -qq
+  apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+jobs=$(nproc)
+cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DGRASPMAP_WERROR=ON
+cmake --build build -j "$jobs"
+
+if [ "$mode" = demo ]; then
+  # The default job until the map pipeline exists: the bundled hand's finger workspaces
+  # and the thesis cylinder.
+  ./build/cli/graspmap workspace dlr_hit2_like
+  ./build/cli/graspmap object info cylinder
+else
+  ctest --test-dir build --output-on-failure -j "$jobs"
+fi

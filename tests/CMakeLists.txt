@@ -1,0 +1,29 @@
+include(GoogleTest)
+
+add_library(graspmap_test_support STATIC support/test_support.cpp)
+target_include_directories(graspmap_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
+target_link_libraries(graspmap_test_support PUBLIC graspmap::core GTest::gtest)
+target_compile_definitions(graspmap_test_support PUBLIC GRASPMAP_TEST_TMP="${CMAKE_CURRENT_BINARY_DIR}/tmp")
+graspmap_warnings(graspmap_test_support)
+
+function(graspmap_test name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE graspmap_test_support ${ARG_LIBS} GTest::gtest_main TBB::tbb)
+  graspmap_warnings(${name})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endfunction()
+
+graspmap_test(core_tests SOURCES core/test_core.cpp LIBS graspmap::core)
+graspmap_test(hands_tests SOURCES hands/test_hand_model.cpp hands/test_kinematics.cpp hands/test_workspace.cpp LIBS graspmap::hands)
+graspmap_test(objects_tests SOURCES objects/test_objects.cpp LIBS graspmap::objects fcl)
+
+# The CLI, end to end.
+add_test(NAME cli_tests COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli.py $<TARGET_FILE:graspmap>)
+set_tests_properties(cli_tests PROPERTIES TIMEOUT 600)
+
+# find_package(graspmap) from another project, against an installed tree.
+add_test(NAME package_find_package
+  COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/package
+          -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/package_work -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run.cmake)
+set_tests_properties(package_find_package PROPERTIES TIMEOUT 600)

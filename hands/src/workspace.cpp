@@ -371,6 +371,20 @@ class WorkspaceBuilder {
   }
 };
 
+FingerWorkspace BuildFingerWorkspace(const HandModel& model, int finger, const WorkspaceParams& params) {
+  Validate(params);
+  Require(finger >= 0 && finger < static_cast<int>(model.fingers().size()), "finger index {} out of range (hand {} has {})", finger,
+          model.name(), model.fingers().size());
+  return WorkspaceBuilder::BuildFinger(model, model.fingers()[static_cast<std::size_t>(finger)], params);
+}
+
+TipDistanceField BuildTipDistanceField(const HandModel& model, int finger, const WorkspaceParams& params) {
+  Validate(params);
+  Require(finger >= 0 && finger < static_cast<int>(model.fingers().size()), "finger index {} out of range (hand {} has {})", finger,
+          model.name(), model.fingers().size());
+  return WorkspaceBuilder::BuildTipField(model, model.fingers()[static_cast<std::size_t>(finger)], params);
+}
+
 HandWorkspace BuildWorkspace(const HandModel& model, const WorkspaceParams& params) {
   Validate(params);
   const auto start = std::chrono::steady_clock::now();

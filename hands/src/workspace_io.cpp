@@ -226,6 +226,9 @@ class WorkspaceIo {
 
 void SaveWorkspace(const HandWorkspace& workspace, const std::filesystem::path& file) {
   const std::string data = WorkspaceIo::Serialize(workspace);
+  std::error_code dir_ec;
+  std::filesystem::create_directories(file.parent_path(), dir_ec);
+  if (dir_ec) Fail("{}: cannot create cache directory: {}", file.parent_path().string(), dir_ec.message());
   const auto tmp = file.string() + fmt::format(".tmp{}", static_cast<long>(::getpid()));
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);

@@ -63,8 +63,14 @@ PointShell SamplePointShell(const TriangleMesh& mesh, const ObjectParams& params
     normal[f] = area[f] > 0 ? c.normalized() : Eigen::Vector3d::UnitZ();
     total += area[f];
   }
-  // Hexagonal packing at spacing d covers (sqrt(3)/2) d^2 per point.
-  const double per_point = std::sqrt(3.0) / 2.0 * d * d;
+  // Hexagonal packing at spacing h covers (sqrt(3)/2) h^2 per point. Sample elimination
+  // gives blue noise whose median nearest-neighbour distance is kBlueNoiseRatio h (measured
+  // on primitives and YCB meshes: 0.73, with 90 % of points within +-20 %), so the count
+  // is set for h = d / kBlueNoiseRatio: "spacing d" means the median nearest-neighbour
+  // distance is d.
+  constexpr double kBlueNoiseRatio = 0.733;
+  const double h = d / kBlueNoiseRatio;
+  const double per_point = std::sqrt(3.0) / 2.0 * h * h;
   const auto target = static_cast<std::size_t>(std::llround(total / per_point));
   Require(target >= 8, "point_spacing = {} m gives {} points on a surface of {} m^2; need a spacing small enough for >= 8 points",
           d, target, total);
@@ -136,16 +142,38 @@ PointShell SamplePointShell(const TriangleMesh& mesh, const ObjectParams& params
     shell.s_O.push_back(s);
     shell.t_O.push_back(n.cross(s));
   }
-  // Neighbour graph; points whose normals differ by more than 120 deg are not linked, so
-  // the graph does not jump across thin walls.
+  // Neighbour graph within neighbor_radius * d; points whose normals differ by more than
+  // 120 deg are not linked, so the graph does not jump across thin walls. A point left
+  // without neighbours (a gap in the blue noise) is linked to its nearest compatible point
+  // within twice that radius, in both directions, so region growing can reach it.
   std::vector<int> begin, list;
-  RadiusNeighbors(shell.p_O, params.neighbor_radius * d, begin, list);
-  shell.neighbor_begin.assign(1, 0);
+  std::vector<double> dist;
+  const double radius = params.neighbor_radius * d;
+  RadiusNeighbors(shell.p_O, 2.0 * radius, begin, list, &dist);
+  std::vector<std::vector<int>> adj(shell.size());
   for (std::size_t i = 0; i < shell.size(); ++i) {
+    int nearest = -1;
+    double nearest_d = 0.0;
     for (int k = begin[i]; k < begin[i + 1]; ++k) {
       const int j = list[static_cast<std::size_t>(k)];
-      if (shell.n_O[i].dot(shell.n_O[static_cast<std::size_t>(j)]) >= -0.5) shell.neighbors.push_back(j);
+      if (shell.n_O[i].dot(shell.n_O[static_cast<std::size_t>(j)]) < -0.5) continue;
+      const double dij = dist[static_cast<std::size_t>(k)];
+      if (dij <= radius) adj[i].push_back(j);
+      if (nearest < 0 || dij < nearest_d) {
+        nearest = j;
+        nearest_d = dij;
+      }
     }
+    if (adj[i].empty() && nearest >= 0) {
+      adj[i].push_back(nearest);
+      adj[static_cast<std::size_t>(nearest)].push_back(static_cast<int>(i));
+    }
+  }
+  shell.neighbor_begin.assign(1, 0);
+  for (auto& a : adj) {
+    std::sort(a.begin(), a.end());
+    a.erase(std::unique(a.begin(), a.end()), a.end());
+    shell.neighbors.insert(shell.neighbors.end(), a.begin(), a.end());
     shell.neighbor_begin.push_back(static_cast<int>(shell.neighbors.size()));
   }
   return shell;

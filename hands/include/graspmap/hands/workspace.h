@@ -114,6 +114,9 @@ struct HandWorkspace {
 };
 
 HandWorkspace BuildWorkspace(const HandModel& model, const WorkspaceParams& params);
+// One finger's voxmap and distance field (BuildWorkspace runs these for every finger).
+FingerWorkspace BuildFingerWorkspace(const HandModel& model, int finger, const WorkspaceParams& params);
+TipDistanceField BuildTipDistanceField(const HandModel& model, int finger, const WorkspaceParams& params);
 
 enum class CacheOutcome { kHit, kBuiltMissing, kRebuiltStale, kBuiltNoCache };
 struct CachedWorkspace {

@@ -1,0 +1,105 @@
+#!/usr/bin/env python3
+"""End-to-end tests of the graspmap CLI: help, version, JSON output, errors and exit codes."""
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+
+EXE = sys.argv[1]
+failures = []
+passed = 0
+
+
+def run(*args, env=None):
+    return subprocess.run([EXE, *args], capture_output=True, text=True, env=env, timeout=300)
+
+
+def check(name, cond, detail=""):
+    global passed
+    if cond:
+        passed += 1
+    else:
+        failures.append(f"{name}: {detail}")
+
+
+tmp = pathlib.Path(tempfile.mkdtemp(prefix="graspmap_cli_"))
+env = dict(os.environ, GRASPMAP_CACHE_DIR=str(tmp / "cache"))
+
+r = run("--version")
+check("version", r.returncode == 0 and r.stdout.startswith("graspmap 0."), r.stdout + r.stderr)
+for cmd in ([], ["hand"], ["hand", "info"], ["hand", "fk"], ["workspace"], ["object"], ["object", "info"], ["object", "sample"]):
+    r = run(*cmd, "--help")
+    check("help " + " ".join(cmd), r.returncode == 0 and "Usage" in r.stdout or "usage" in r.stdout.lower(), r.stderr)
+
+r = run("hand", "info", "dlr_hit2_like", "--json")
+j = json.loads(r.stdout)
+check("hand info dof", j["dof"] == 15 and len(j["fingers"]) == 5 and j["fingers"][0]["tip_radius"] == 0.011, r.stdout[:200])
+check("hand info limits", any(x["name"] == "index_dist" and x["mimic"]["joint"] == "index_med" for x in j["joints"]), "")
+
+r = run("hand", "fk", "barrett_bh282", "--q", "0.5,0.2,1.0,1.0", "--json")
+j = json.loads(r.stdout)
+check("fk links", len(j["links"]["bh_finger_13_link"]) == 7, r.stdout[:200])
+check("fk jacobian", len(j["fingers"]["f2"]["jacobian"]) == 3 and len(j["fingers"]["f2"]["jacobian"][0]) == 2, str(j["fingers"]["f2"]))
+
+r = run("hand", "fk", "barrett_bh282", "--q", "0.5,0.2")
+check("fk wrong count", r.returncode == 1 and "--q has 2 values; hand barrett_bh282 has 4" in r.stderr, r.stderr)
+r = run("hand", "fk", "barrett_bh282", "--q", "0.5,x,1,1")
+check("fk bad number", r.returncode == 1 and "item 1 (\"x\") is not a finite number" in r.stderr, r.stderr)
+r = run("hand", "fk", "barrett_bh282", "--q", "9,0,0,0")
+check("fk out of limits", r.returncode == 1 and "--q[0] = 9 for joint bh_j32_joint; need 0..2.44" in r.stderr, r.stderr)
+r = run("hand", "info", "nohand")
+check("unknown hand", r.returncode == 1 and "nohand: not a bundled hand" in r.stderr and r.stderr.count("\n") == 1, r.stderr)
+
+r = run("workspace", "barrett_bh282", "--resolution", "0.004", "--json", env=env)
+j = json.loads(r.stdout)
+check("workspace built", r.returncode == 0 and j["cache"] == "built" and len(j["fingers"]) == 3 and j["fingers"][0]["reachable_voxels"] > 1000, r.stdout[:300])
+r = run("workspace", "barrett_bh282", "--resolution", "0.004", "--json", env=env)
+j2 = json.loads(r.stdout)
+check("workspace cache hit", j2["cache"] == "hit" and j2["fingers"][0]["reachable_voxels"] == j["fingers"][0]["reachable_voxels"], r.stdout[:300])
+pathlib.Path(j2["cache_file"]).write_bytes(b"garbage")
+r = run("workspace", "barrett_bh282", "--resolution", "0.004", env=env)
+check("workspace unreadable cache", r.returncode == 1 and j2["cache_file"] in r.stderr and "unreadable workspace cache" in r.stderr, r.stderr)
+r = run("workspace", "barrett_bh282", "--resolution", "0", env=env)
+check("workspace bad resolution", r.returncode == 1 and "workspace resolution = 0" in r.stderr, r.stderr)
+
+r = run("object", "info", "cylinder", "--json")
+j = json.loads(r.stdout)
+check("object info", abs(j["bbox"]["size"][2] - 0.1245) < 1e-9 and j["watertight"] and j["point_count"] > 1000, r.stdout[:300])
+check("object cylinder", abs(j["inscribed_cylinder"]["r_c"] - 0.025) < 1e-4, str(j["inscribed_cylinder"]))
+r = run("object", "info", "cylinder", "--radius", "0.03", "--height", "0.1", "--mass", "0.5", "--json")
+j = json.loads(r.stdout)
+check("object flags", abs(j["bbox"]["size"][0] - 0.06) < 1e-9 and j["mass"] == 0.5, r.stdout[:300])
+r = run("object", "info", "box", "--radius", "0.1")
+check("object flag mismatch", r.returncode == 1 and "--radius does not apply to object box" in r.stderr, r.stderr)
+r = run("object", "info", "ycb:006_mustard_bottle", "--json")
+j = json.loads(r.stdout)
+check("ycb", abs(j["mass"] - 0.603) < 1e-12 and abs(j["volume"] * 1e6 - 612.0) < 0.1, r.stdout[:300])
+
+out = tmp / "pts.json"
+r = run("object", "sample", "sphere", "--spacing", "0.004", "--out", str(out), "--json")
+pts = json.loads(out.read_text())
+check("sample json", r.returncode == 0 and len(pts["points"]) > 100 and len(pts["points"][0]["s"]) == 3, r.stderr)
+nb_ok = all(i in pts["points"][j]["neighbors"] for i, p in enumerate(pts["points"]) for j in p["neighbors"])
+check("sample neighbours symmetric", nb_ok, "")
+ply = tmp / "pts.ply"
+r = run("object", "sample", "cylinder", "--out", str(ply))
+lines = ply.read_text().splitlines()
+check("sample ply", r.returncode == 0 and lines[0] == "ply" and any(l.startswith("element vertex") for l in lines), r.stderr)
+r = run("object", "sample", "cylinder", "--out", str(tmp / "pts.xyz"))
+check("sample bad ext", r.returncode == 1 and "need a .ply or .json file" in r.stderr, r.stderr)
+
+bad = tmp / "open.obj"
+bad.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\n")
+r = run("object", "info", str(bad))
+check("open mesh", r.returncode == 1 and str(bad) in r.stderr and "open mesh" in r.stderr, r.stderr)
+empty = tmp / "empty.stl"
+empty.write_text("solid e\nendsolid e\n")
+r = run("object", "info", str(empty))
+check("empty mesh", r.returncode == 1 and str(empty) in r.stderr, r.stderr)
+
+for f in failures:
+    print("FAIL", f)
+print(f"{passed} passed, {len(failures)} failed")
+sys.exit(1 if failures else 0)

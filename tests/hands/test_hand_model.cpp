@@ -1,0 +1,222 @@
+// Hand loading: URDF features, sidecar fields, bundled hands, and every bad input named
+// in the Foundation issue.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <numbers>
+
+#include "graspmap/core/mesh.h"
+#include "graspmap/hands/hand_model.h"
+#include "synthetic.h"
+
+namespace graspmap::hands {
+namespace {
+
+using ::testing::HasSubstr;
+using test::ErrorOf;
+
+TEST(LoadHand, PlanarFeaturesAndPackageMesh) {
+  const auto dir = test::FreshDir("hand_planar");
+  const HandModel m = LoadHand(test::WritePlanarHand(dir));
+  EXPECT_EQ(m.name(), "planar");
+  EXPECT_EQ(m.num_dofs(), 2);
+  ASSERT_EQ(m.fingers().size(), 1u);
+  EXPECT_EQ(m.fingers()[0].dofs, (std::vector<int>{0, 1}));
+  EXPECT_EQ(m.joints()[static_cast<std::size_t>(m.dof_joints()[0])].name, "j1");
+  EXPECT_DOUBLE_EQ(m.joints()[static_cast<std::size_t>(m.FindJoint("j2"))].effort, 1.0);
+  // package:// mesh resolved via the sidecar's package_path, scale honoured (2 cm cube).
+  const Link& l2 = m.links()[static_cast<std::size_t>(m.FindLink("l2"))];
+  ASSERT_EQ(l2.collisions.size(), 1u);
+  EXPECT_EQ(l2.collisions[0].kind, CollisionShape::Kind::kMesh);
+  const auto box = Bounds(*l2.collisions[0].mesh);
+  EXPECT_NEAR(box.sizes().x(), 0.02, 1e-12);
+  EXPECT_TRUE(l2.collisions[0].fcl_geometry != nullptr);
+  EXPECT_EQ(m.links()[static_cast<std::size_t>(m.FindLink("l1"))].collisions[0].kind, CollisionShape::Kind::kCylinder);
+  EXPECT_EQ(m.content_hash().size(), 32u);
+}
+
+TEST(LoadHand, ContinuousPrismaticAndNestedMimic) {
+  const auto dir = test::FreshDir("hand_mixed");
+  const HandModel m = LoadHand(test::WriteMixedHand(dir));
+  EXPECT_EQ(m.num_dofs(), 2);  // a and b; c and d are mimics
+  const Joint& a = m.joints()[static_cast<std::size_t>(m.FindJoint("a"))];
+  EXPECT_EQ(a.type, JointType::kContinuous);
+  EXPECT_DOUBLE_EQ(a.lower, -std::numbers::pi);
+  EXPECT_EQ(m.joints()[static_cast<std::size_t>(m.FindJoint("b"))].type, JointType::kPrismatic);
+  const Joint& c = m.joints()[static_cast<std::size_t>(m.FindJoint("c"))];
+  const Joint& d = m.joints()[static_cast<std::size_t>(m.FindJoint("d"))];
+  EXPECT_EQ(c.dof, a.dof);
+  EXPECT_DOUBLE_EQ(c.coeff, 2.0);
+  EXPECT_DOUBLE_EQ(c.offset, 0.1);
+  EXPECT_EQ(d.dof, a.dof);  // d = 0.5 c = 0.5 (2 a + 0.1)
+  EXPECT_DOUBLE_EQ(d.coeff, 1.0);
+  EXPECT_DOUBLE_EQ(d.offset, 0.05);
+  Eigen::VectorXd q(2);
+  q << 0.4, 0.05;
+  const Eigen::VectorXd full = FullJointValues(m, q);
+  EXPECT_DOUBLE_EQ(full[m.FindJoint("c")], 0.9);
+  EXPECT_DOUBLE_EQ(full[m.FindJoint("d")], 0.45);
+}
+
+TEST(LoadHand, BundledHands) {
+  struct Expect {
+    const char* name;
+    int dofs;
+    int fingers;
+  };
+  for (const Expect& e : {Expect{"dlr_hit2_like", 15, 5}, Expect{"dlr2_like", 12, 4}, Expect{"allegro_hand_right", 16, 4},
+                          Expect{"barrett_bh282", 4, 3}, Expect{"schunk_sdh", 7, 3}}) {
+    SCOPED_TRACE(e.name);
+    const HandModel m = LoadHand(ResolveHandPath(e.name));
+    EXPECT_EQ(m.num_dofs(), e.dofs);
+    EXPECT_EQ(static_cast<int>(m.fingers().size()), e.fingers);
+    for (int d : m.dof_joints()) EXPECT_GT(m.joints()[static_cast<std::size_t>(d)].effort, 0.0);
+  }
+}
+
+TEST(LoadHand, DlrHit2LikeFollowsThePublishedFacts) {
+  const HandModel m = LoadHand(ResolveHandPath("dlr_hit2_like"));
+  const double deg = std::numbers::pi / 180.0;
+  for (const Finger& f : m.fingers()) {
+    SCOPED_TRACE(f.name);
+    EXPECT_DOUBLE_EQ(f.radius, 0.011);
+    ASSERT_EQ(f.dofs.size(), 3u);
+    const auto& abd = m.joints()[static_cast<std::size_t>(m.FindJoint(f.name + "_abd"))];
+    const auto& prox = m.joints()[static_cast<std::size_t>(m.FindJoint(f.name + "_prox"))];
+    const auto& med = m.joints()[static_cast<std::size_t>(m.FindJoint(f.name + "_med"))];
+    const auto& dist = m.joints()[static_cast<std::size_t>(m.FindJoint(f.name + "_dist"))];
+    EXPECT_NEAR(abd.lower, -15 * deg, 1e-9);
+    EXPECT_NEAR(abd.upper, 15 * deg, 1e-9);
+    EXPECT_NEAR(prox.upper, 85 * deg, 1e-9);
+    EXPECT_NEAR(med.upper, 65 * deg, 1e-9);
+    EXPECT_EQ(dist.mimic_of, med.name);
+    EXPECT_DOUBLE_EQ(dist.coeff, 1.0);
+    EXPECT_NEAR(med.X_PJ.translation().norm(), 0.055, 1e-12);
+    EXPECT_NEAR(dist.X_PJ.translation().norm(), 0.025, 1e-12);
+    EXPECT_NEAR(f.p_LC.norm(), 0.025, 1e-12);
+    for (const auto* j : {&abd, &prox, &med}) EXPECT_DOUBLE_EQ(j->effort, 1.0);
+  }
+  EXPECT_TRUE(m.joints()[static_cast<std::size_t>(m.FindJoint("index_abd"))].X_PJ.translation().isApprox(Eigen::Vector3d(-0.0025, 0.0368, 0.1078)));
+}
+
+TEST(LoadHand, QOrderIsUrdfFileOrderAndMimicsAreCoupled) {
+  // Finger 3's joint comes first in bh282.urdf; j21 mimics j11 and the distal joints
+  // mimic the proximal ones with ratio 0.344.
+  const HandModel m = LoadHand(ResolveHandPath("barrett_bh282"));
+  std::vector<std::string> names;
+  for (int j : m.dof_joints()) names.push_back(m.joints()[static_cast<std::size_t>(j)].name);
+  EXPECT_EQ(names, (std::vector<std::string>{"bh_j32_joint", "bh_j11_joint", "bh_j12_joint", "bh_j22_joint"}));
+  const Joint& j21 = m.joints()[static_cast<std::size_t>(m.FindJoint("bh_j21_joint"))];
+  EXPECT_EQ(j21.dof, 1);
+  EXPECT_NEAR(m.joints()[static_cast<std::size_t>(m.FindJoint("bh_j13_joint"))].coeff, 0.3442622950819672, 1e-15);
+  // Finger f2 depends on the shared spread joint.
+  EXPECT_EQ(m.fingers()[static_cast<std::size_t>(m.FindFinger("f2"))].dofs, (std::vector<int>{1, 3}));
+}
+
+TEST(LoadHand, DaeAndStlMeshesAgree) {
+  // bh282.urdf uses COLLADA, bh282_stl.urdf the same meshes as STL.
+  const auto dir = test::FreshDir("hand_barrett_stl");
+  const auto src = ResolveHandPath("barrett_bh282").parent_path();
+  std::filesystem::copy(src, dir, std::filesystem::copy_options::recursive);
+  std::string side = test::ReadFile(dir / "barrett_bh282.toml");
+  side.replace(side.find("bh282.urdf"), 10, "bh282_stl.urdf");
+  test::WriteFile(dir / "barrett_bh282.toml", side);
+  const HandModel dae = LoadHand(src / "barrett_bh282.toml");
+  const HandModel stl = LoadHand(dir / "barrett_bh282.toml");
+  int meshes = 0;
+  for (std::size_t l = 0; l < dae.links().size(); ++l) {
+    for (std::size_t c = 0; c < dae.links()[l].collisions.size(); ++c) {
+      const auto& a = dae.links()[l].collisions[c];
+      const auto& b = stl.links()[l].collisions[c];
+      if (a.kind != CollisionShape::Kind::kMesh) continue;
+      ++meshes;
+      EXPECT_TRUE(Bounds(*a.mesh).min().isApprox(Bounds(*b.mesh).min(), 1e-5)) << a.mesh_path;
+      EXPECT_TRUE(Bounds(*a.mesh).max().isApprox(Bounds(*b.mesh).max(), 1e-5)) << a.mesh_path;
+      EXPECT_EQ(a.mesh->triangles.size(), b.mesh->triangles.size()) << a.mesh_path;
+    }
+  }
+  EXPECT_EQ(meshes, 10);
+  EXPECT_NE(dae.content_hash(), stl.content_hash());
+}
+
+// ---- bad input: one clear line naming the file and the problem ----
+
+TEST(LoadHandErrors, MissingSidecarAndUnknownBundledName) {
+  EXPECT_THAT(ErrorOf([] { LoadHand("/nonexistent/hand.toml"); }), HasSubstr("/nonexistent/hand.toml: hand sidecar file not found"));
+  EXPECT_THAT(ErrorOf([] { ResolveHandPath("no_such_hand"); }), HasSubstr("no_such_hand: not a bundled hand (allegro_hand_right"));
+}
+
+TEST(LoadHandErrors, MissingUrdf) {
+  const auto dir = test::FreshDir("hand_err_missing_urdf");
+  test::WritePlanarHand(dir);
+  std::filesystem::remove(dir / "planar.urdf");
+  EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), HasSubstr("planar.urdf: URDF file not found"));
+}
+
+TEST(LoadHandErrors, BrokenUrdf) {
+  const auto dir = test::FreshDir("hand_err_broken_urdf");
+  test::WritePlanarHand(dir, "<robot name=\"x\">\n<link name=\"palm\">\n</robot>\n");
+  const std::string e = ErrorOf([&] { LoadHand(dir / "planar.toml"); });
+  EXPECT_THAT(e, HasSubstr("planar.urdf"));
+  EXPECT_THAT(e, HasSubstr("broken URDF"));
+  // Well-formed XML that urdfdom rejects (joint to a missing link).
+  test::WritePlanarHand(dir, "<robot name=\"x\"><link name=\"palm\"/><joint name=\"j\" type=\"revolute\"><parent link=\"palm\"/><child link=\"ghost\"/><limit lower=\"0\" upper=\"1\" effort=\"1\" velocity=\"1\"/></joint></robot>");
+  EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), HasSubstr("broken URDF"));
+}
+
+TEST(LoadHandErrors, MissingMesh) {
+  const auto dir = test::FreshDir("hand_err_missing_mesh");
+  test::WritePlanarHand(dir);
+  std::filesystem::remove(dir / "pkgs" / "testpkg" / "meshes" / "cube.obj");
+  const std::string e = ErrorOf([&] { LoadHand(dir / "planar.toml"); });
+  EXPECT_THAT(e, HasSubstr("planar.urdf: link l2: mesh package://testpkg/meshes/cube.obj not found"));
+  std::string urdf = test::PlanarUrdf();
+  urdf.replace(urdf.find("package://testpkg/meshes/cube.obj"), 33, "meshes/nothere.stl");
+  test::WritePlanarHand(dir, urdf);
+  EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), HasSubstr("link l2: mesh file"));
+}
+
+TEST(LoadHandErrors, TipLinkThatDoesNotExist) {
+  const auto dir = test::FreshDir("hand_err_tip");
+  std::string side = test::PlanarSidecar();
+  side.replace(side.find("tip_link = \"tip\""), 16, "tip_link = \"nolink\"");
+  test::WritePlanarHand(dir, test::PlanarUrdf(), side);
+  EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), HasSubstr("tip_link = \"nolink\" in planar.toml [fingers.f]: no such link"));
+}
+
+TEST(LoadHandErrors, NanInSidecar) {
+  const auto dir = test::FreshDir("hand_err_nan");
+  std::string side = test::PlanarSidecar();
+  side.replace(side.find("sphere_radius = 0.01"), 20, "sphere_radius = nan");
+  test::WritePlanarHand(dir, test::PlanarUrdf(), side);
+  EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), HasSubstr("sphere_radius = nan in planar.toml [fingers.f]; need a finite number"));
+  side = test::PlanarSidecar();
+  side.replace(side.find("pad_axis = [1, 0, 0]"), 20, "pad_axis = [1, nan, 0]");
+  test::WritePlanarHand(dir, test::PlanarUrdf(), side);
+  EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), HasSubstr("pad_axis = nan in planar.toml"));
+}
+
+TEST(LoadHandErrors, SidecarSyntaxAndRanges) {
+  const auto dir = test::FreshDir("hand_err_syntax");
+  test::WritePlanarHand(dir, test::PlanarUrdf(), "name = \"x\nurdf = 3\n");
+  EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), HasSubstr("planar.toml:1:"));
+  test::WritePlanarHand(dir, test::PlanarUrdf(), test::PlanarSidecar("", "[open]\nj2 = 3.0\n"));
+  EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), HasSubstr("j2 = 3 in planar.toml [open]; need -2.5..2.5"));
+  test::WritePlanarHand(dir, test::PlanarUrdf(), test::PlanarSidecar("", "[torque_limits]\nj9 = 1.0\n"));
+  EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), HasSubstr("j9 in planar.toml [torque_limits]: no such joint"));
+}
+
+TEST(LoadHandErrors, ZeroEffortNeedsAnOverride) {
+  const auto dir = test::FreshDir("hand_err_effort");
+  std::string urdf = test::PlanarUrdf();
+  urdf.replace(urdf.find("effort=\"2\""), 10, "effort=\"0\"");
+  test::WritePlanarHand(dir, urdf);
+  EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), HasSubstr("joint j1: effort = 0 and no override"));
+  test::WritePlanarHand(dir, urdf, test::PlanarSidecar("", "[torque_limits]\ndefault = 0.7\n"));
+  const HandModel m = LoadHand(dir / "planar.toml");
+  EXPECT_DOUBLE_EQ(m.joints()[static_cast<std::size_t>(m.FindJoint("j1"))].effort, 0.7);
+  EXPECT_DOUBLE_EQ(m.joints()[static_cast<std::size_t>(m.FindJoint("j2"))].effort, 1.0);  // kept: URDF value is valid
+}
+
+}  // namespace
+}  // namespace graspmap::hands

@@ -1,0 +1,113 @@
+// Kinematics: analytic planar 2R, finite differences on every bundled hand, consistency of
+// the whole-hand and per-finger forward kinematics.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "graspmap/hands/hand_model.h"
+#include "graspmap/hands/kinematics.h"
+#include "synthetic.h"
+
+namespace graspmap::hands {
+namespace {
+
+constexpr double kFdStep = 1e-6;
+constexpr double kJacobianTol = 1e-7;  // central differences at h = 1e-6 on ~0.1 m chains
+constexpr double kExactTol = 1e-12;
+
+Eigen::VectorXd RandomQ(const HandModel& m, std::mt19937_64& rng) {
+  Eigen::VectorXd q(m.num_dofs());
+  for (int i = 0; i < m.num_dofs(); ++i) {
+    const Joint& j = m.joints()[static_cast<std::size_t>(m.dof_joints()[static_cast<std::size_t>(i)])];
+    q[i] = std::uniform_real_distribution<double>(j.lower, j.upper)(rng);
+  }
+  return q;
+}
+
+TEST(Kinematics, Planar2RMatchesClosedForm) {
+  const auto dir = test::FreshDir("kin_planar");
+  const HandModel m = LoadHand(test::WritePlanarHand(dir));
+  const Finger& f = m.fingers()[0];
+  for (double q1 : {-1.0, 0.0, 0.4, 2.0}) {
+    for (double q2 : {-2.0, 0.0, 0.7}) {
+      FingerQ q(2);
+      q << q1, q2;
+      FingertipState s;
+      FingerJacobian J;
+      FingertipKinematics(f, q, s, &J);
+      const double c1 = std::cos(q1), s1 = std::sin(q1), c12 = std::cos(q1 + q2), s12 = std::sin(q1 + q2);
+      EXPECT_NEAR((s.p_PC - Eigen::Vector3d(test::kL1 * c1 + test::kL2 * c12, test::kL1 * s1 + test::kL2 * s12, 0)).norm(), 0, kExactTol);
+      Eigen::Matrix<double, 3, 2> expected;
+      expected << -test::kL1 * s1 - test::kL2 * s12, -test::kL2 * s12, test::kL1 * c1 + test::kL2 * c12, test::kL2 * c12, 0, 0;
+      EXPECT_NEAR((J - expected).norm(), 0, kExactTol);
+      // Pad axis (tip +x) points along the second link.
+      EXPECT_NEAR((s.pad_axis_P - Eigen::Vector3d(c12, s12, 0)).norm(), 0, kExactTol);
+    }
+  }
+}
+
+void CheckFiniteDifferences(const HandModel& m, int samples) {
+  std::mt19937_64 rng(42);
+  HandData data;
+  for (int n = 0; n < samples; ++n) {
+    const Eigen::VectorXd q = RandomQ(m, rng);
+    ForwardKinematics(m, q, data);
+    for (const Finger& f : m.fingers()) {
+      SCOPED_TRACE(m.name() + "/" + f.name);
+      const FingerQ qf = FingerJointValues(f, q);
+      FingertipState s;
+      FingerJacobian J;
+      FingertipKinematics(f, qf, s, &J);
+      // Whole-hand FK and the finger chain agree.
+      const Eigen::Vector3d p_from_links = data.X_PL[static_cast<std::size_t>(f.tip_link)] * f.p_LC;
+      EXPECT_NEAR((p_from_links - s.p_PC).norm(), 0.0, 1e-12);
+      ASSERT_EQ(J.cols(), static_cast<Eigen::Index>(f.dofs.size()));
+      for (Eigen::Index k = 0; k < qf.size(); ++k) {
+        FingerQ plus = qf, minus = qf;
+        plus[k] += kFdStep;
+        minus[k] -= kFdStep;
+        FingertipState sp, sm;
+        FingertipKinematics(f, plus, sp);
+        FingertipKinematics(f, minus, sm);
+        const Eigen::Vector3d fd = (sp.p_PC - sm.p_PC) / (2 * kFdStep);
+        EXPECT_NEAR((fd - J.col(k)).norm(), 0.0, kJacobianTol) << "column " << k;
+      }
+    }
+  }
+}
+
+TEST(Kinematics, JacobianMatchesFiniteDifferencesOnEveryBundledHand) {
+  for (const auto& name : BundledHandNames()) CheckFiniteDifferences(LoadHand(ResolveHandPath(name)), 20);
+}
+
+TEST(Kinematics, JacobianMatchesFiniteDifferencesWithPrismaticAndNestedMimic) {
+  const auto dir = test::FreshDir("kin_mixed");
+  CheckFiniteDifferences(LoadHand(test::WriteMixedHand(dir)), 50);
+}
+
+TEST(Kinematics, MimicJointFollowsItsSource) {
+  const HandModel m = LoadHand(ResolveHandPath("dlr_hit2_like"));
+  Eigen::VectorXd q = m.q_open();
+  q[m.joints()[static_cast<std::size_t>(m.FindJoint("index_med"))].dof] = 0.5;
+  HandData data;
+  ForwardKinematics(m, q, data);
+  EXPECT_DOUBLE_EQ(data.joint_values[m.FindJoint("index_dist")], 0.5);
+  // Medial and distal links relative rotation equals the coupled angle.
+  const Eigen::Isometry3d X_md = data.X_PL[static_cast<std::size_t>(m.FindLink("index_medial"))].inverse() *
+                                 data.X_PL[static_cast<std::size_t>(m.FindLink("index_distal"))];
+  EXPECT_NEAR(Eigen::AngleAxisd(X_md.linear()).angle(), 0.5, 1e-12);
+}
+
+TEST(Kinematics, OpenDlrHandPointsAlongApproachAxis) {
+  const HandModel m = LoadHand(ResolveHandPath("dlr_hit2_like"));
+  for (const Finger& f : m.fingers()) {
+    FingertipState s;
+    FingertipKinematics(f, FingerJointValues(f, m.q_open()), s);
+    const auto& base = m.joints()[static_cast<std::size_t>(m.FindJoint(f.name + "_abd"))].X_PJ.translation();
+    // Straight finger: 55 + 25 + 25 mm along +z from its base.
+    EXPECT_NEAR((s.p_PC - base - Eigen::Vector3d(0, 0, 0.105)).norm(), 0.0, 1e-9) << f.name;
+  }
+}
+
+}  // namespace
+}  // namespace graspmap::hands

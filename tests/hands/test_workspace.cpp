@@ -1,0 +1,199 @@
+// Finger workspaces: analytic 2R annulus, stored poses reproduce their voxels, convergence
+// of the sampling, thread-count independence, tip distance field, and the disk cache.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include <tbb/global_control.h>
+
+#include "graspmap/hands/hand_model.h"
+#include "graspmap/hands/kinematics.h"
+#include "graspmap/hands/workspace.h"
+#include "synthetic.h"
+
+namespace graspmap::hands {
+namespace {
+
+using ::testing::HasSubstr;
+
+// A voxel holds every point within half a diagonal of its centre; float storage of q adds
+// far less than this slack.
+constexpr double kVoxelSlack = 1e-6;
+
+TEST(Workspace, Planar2RCoversTheAnnulus) {
+  const auto dir = test::FreshDir("ws_planar");
+  const HandModel m = LoadHand(test::WritePlanarHand(dir));
+  WorkspaceParams p;
+  p.resolution = 0.005;
+  const FingerWorkspace ws = BuildFingerWorkspace(m, 0, p);
+  const double res = p.resolution, half_diag = std::sqrt(3.0) / 2 * res;
+  ASSERT_GT(ws.num_reachable(), 0);
+  for (int c = 0; c < ws.num_reachable(); ++c) {
+    const Eigen::Vector3d centre = ws.CellCenter(c);
+    // |l1 - l2| <= r <= l1 + l2 in the z = 0 plane (joint limits trim the inner part).
+    EXPECT_LE(std::abs(centre.z()), res);
+    EXPECT_LE(centre.head<2>().norm(), test::kL1 + test::kL2 + half_diag);
+  }
+  // Random reachable configurations land in reachable voxels.
+  std::mt19937_64 rng(7);
+  int found = 0, total = 2000;
+  for (int n = 0; n < total; ++n) {
+    FingerQ q(2);
+    q << std::uniform_real_distribution<double>(-3, 3)(rng), std::uniform_real_distribution<double>(-2.5, 2.5)(rng);
+    FingertipState s;
+    FingertipKinematics(m.fingers()[0], q, s);
+    found += ws.FindCell(s.p_PC) >= 0 ? 1 : 0;
+  }
+  EXPECT_GE(found, total * 995 / 1000);
+  // The annulus area over the voxel face area bounds the voxel count (one layer in z or two).
+  const double area = M_PI * (std::pow(test::kL1 + test::kL2, 2) - std::pow(test::kL1 - test::kL2, 2));
+  EXPECT_GT(ws.num_reachable(), 0.9 * area / (res * res));
+  EXPECT_LT(ws.num_reachable(), 2.2 * (area / (res * res)) * 1.1);
+}
+
+TEST(Workspace, StoredPosesReproduceTheirVoxelAndPadAxis) {
+  const HandModel m = LoadHand(ResolveHandPath("allegro_hand_right"));
+  WorkspaceParams p;
+  p.resolution = 0.004;
+  for (int fi = 0; fi < static_cast<int>(m.fingers().size()); ++fi) {
+    const Finger& f = m.fingers()[static_cast<std::size_t>(fi)];
+    const FingerWorkspace ws = BuildFingerWorkspace(m, fi, p);
+    std::size_t several = 0;
+    for (int c = 0; c < ws.num_reachable(); c += 7) {
+      const auto poses = ws.Poses(c);
+      ASSERT_GE(poses.size(), 1u);
+      ASSERT_LE(static_cast<int>(poses.size()), p.max_poses_per_voxel);
+      several += poses.size() > 1;
+      for (const auto& pose : poses) {
+        FingerQ q(static_cast<Eigen::Index>(f.dofs.size()));
+        for (Eigen::Index d = 0; d < q.size(); ++d) q[d] = pose.q[static_cast<std::size_t>(d)];
+        FingertipState s;
+        FingertipKinematics(f, q, s);
+        EXPECT_LE((s.p_PC - ws.CellCenter(c)).cwiseAbs().maxCoeff(), p.resolution / 2 + kVoxelSlack);
+        EXPECT_NEAR((s.pad_axis_P - Eigen::Vector3d(pose.pad_axis_P[0], pose.pad_axis_P[1], pose.pad_axis_P[2])).norm(), 0.0, 1e-5);
+      }
+    }
+    // The Allegro finger is redundant (4 joints for 3-D positions): many voxels keep
+    // several distinct pad axes.
+    EXPECT_GT(several, 100u) << f.name;
+  }
+}
+
+TEST(Workspace, DoublingTheSamplesAddsUnderOnePercent) {
+  // The convergence test, on the real target: a dlr_hit2_like finger at 1 mm.
+  const HandModel m = LoadHand(ResolveHandPath("dlr_hit2_like"));
+  WorkspaceParams p;  // 1 mm, adaptive
+  const FingerWorkspace adaptive = BuildFingerWorkspace(m, 1, p);
+  WorkspaceParams doubled = p;
+  doubled.fixed_samples = 2 * adaptive.samples;
+  const FingerWorkspace more = BuildFingerWorkspace(m, 1, doubled);
+  const double growth = static_cast<double>(more.num_reachable() - adaptive.num_reachable()) / adaptive.num_reachable();
+  EXPECT_GE(growth, 0.0);
+  EXPECT_LT(growth, 0.01) << adaptive.samples << " samples: " << adaptive.num_reachable() << " -> " << more.num_reachable();
+  // Every voxel of the smaller set is in the larger one (nested sample prefixes).
+  for (int c = 0; c < adaptive.num_reachable(); c += 13) EXPECT_GE(more.FindCell(adaptive.CellCenter(c)), 0);
+}
+
+std::string Serialized(const HandWorkspace& ws, const std::filesystem::path& file) {
+  HandWorkspace copy = ws;
+  copy.build_seconds = 0.0;
+  SaveWorkspace(copy, file);
+  return test::ReadFile(file);
+}
+
+TEST(Workspace, IdenticalForOneAndTwoThreads) {
+  const HandModel m = LoadHand(ResolveHandPath("schunk_sdh"));
+  WorkspaceParams p;
+  p.resolution = 0.004;
+  const auto dir = test::FreshDir("ws_threads");
+  std::string one, two;
+  {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, 1);
+    one = Serialized(BuildWorkspace(m, p), dir / "one.gmws");
+  }
+  {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, 2);
+    two = Serialized(BuildWorkspace(m, p), dir / "two.gmws");
+  }
+  ASSERT_FALSE(one.empty());
+  EXPECT_TRUE(one == two);
+}
+
+TEST(Workspace, TipDistanceFieldMatchesSphereAndLinkGeometry) {
+  const HandModel m = LoadHand(ResolveHandPath("dlr_hit2_like"));
+  WorkspaceParams p;
+  p.distance_field_resolution = 0.001;
+  const TipDistanceField field = BuildTipDistanceField(m, 0, p);
+  const Finger& f = m.fingers()[0];
+  // Beyond the tip the sphere is the closest geometry.
+  for (double d : {0.002, 0.005, 0.0123, 0.02}) {
+    const Eigen::Vector3d probe = f.p_LC + Eigen::Vector3d(0.3, 0.2, 0.9).normalized() * (f.radius + d);
+    EXPECT_NEAR(field.Distance(probe), d, 0.6 * p.distance_field_resolution) << d;
+  }
+  // Beside the distal capsule (radius 9 mm about the link z axis, 0..25 mm).
+  EXPECT_NEAR(field.Distance(Eigen::Vector3d(0.019, 0.0, 0.008)), 0.010, 0.6e-3);
+  EXPECT_EQ(field.Distance(f.p_LC), 0.0);
+}
+
+TEST(WorkspaceCache, BuildHitAndRebuildOnChange) {
+  const auto dir = test::FreshDir("ws_cache");
+  const auto hand_dir = dir / "hand";
+  std::filesystem::copy(ResolveHandPath("dlr_hit2_like").parent_path(), hand_dir, std::filesystem::copy_options::recursive);
+  WorkspaceParams p;
+  p.resolution = 0.005;
+  const HandModel m = LoadHand(hand_dir / "dlr_hit2_like.toml");
+  const auto first = LoadOrBuildWorkspace(m, p, dir / "cache");
+  EXPECT_EQ(first.outcome, CacheOutcome::kBuiltMissing);
+  const auto second = LoadOrBuildWorkspace(m, p, dir / "cache");
+  EXPECT_EQ(second.outcome, CacheOutcome::kHit);
+  EXPECT_EQ(second.workspace.fingers[0].num_reachable(), first.workspace.fingers[0].num_reachable());
+  EXPECT_EQ(second.file, first.file);
+
+  // Editing the URDF changes the hand hash, so the old file is never used for it.
+  std::string urdf = test::ReadFile(hand_dir / "dlr_hit2_like.urdf");
+  urdf.replace(urdf.find("upper=\"1.483529864\""), 19, "upper=\"1.2\"");
+  test::WriteFile(hand_dir / "dlr_hit2_like.urdf", urdf);
+  const HandModel changed = LoadHand(hand_dir / "dlr_hit2_like.toml");
+  EXPECT_NE(changed.content_hash(), m.content_hash());
+  const auto third = LoadOrBuildWorkspace(changed, p, dir / "cache");
+  EXPECT_EQ(third.outcome, CacheOutcome::kBuiltMissing);
+  EXPECT_NE(third.file, first.file);
+  EXPECT_LT(third.workspace.fingers[0].num_reachable(), first.workspace.fingers[0].num_reachable());
+
+  // A file at the right path but for other inputs is stale: rebuilt, not used.
+  std::filesystem::copy_file(first.file, third.file, std::filesystem::copy_options::overwrite_existing);
+  const auto fourth = LoadOrBuildWorkspace(changed, p, dir / "cache");
+  EXPECT_EQ(fourth.outcome, CacheOutcome::kRebuiltStale);
+  EXPECT_EQ(fourth.workspace.hand_hash, changed.content_hash());
+}
+
+TEST(WorkspaceCache, UnreadableCacheIsAClearError) {
+  const auto dir = test::FreshDir("ws_cache_bad");
+  const auto sidecar = test::WritePlanarHand(dir);
+  const HandModel m = LoadHand(sidecar);
+  WorkspaceParams p;
+  p.resolution = 0.01;
+  const auto built = LoadOrBuildWorkspace(m, p, dir / "cache");
+  std::string bytes = test::ReadFile(built.file);
+  test::WriteFile(built.file, bytes.substr(0, bytes.size() / 2));
+  EXPECT_THAT(test::ErrorOf([&] { LoadOrBuildWorkspace(m, p, dir / "cache"); }),
+              HasSubstr(built.file.string() + ": unreadable workspace cache: checksum mismatch"));
+  test::WriteFile(built.file, "not a cache");
+  EXPECT_THAT(test::ErrorOf([&] { LoadOrBuildWorkspace(m, p, dir / "cache"); }), HasSubstr("bad magic"));
+  // --rebuild recovers.
+  EXPECT_EQ(LoadOrBuildWorkspace(m, p, dir / "cache", true).outcome, CacheOutcome::kRebuiltStale);
+  EXPECT_EQ(LoadOrBuildWorkspace(m, p, dir / "cache").outcome, CacheOutcome::kHit);
+}
+
+TEST(WorkspaceParams, ValidationNamesFieldAndValue) {
+  WorkspaceParams p;
+  p.resolution = 0.0;
+  EXPECT_THAT(test::ErrorOf([&] { Validate(p); }), HasSubstr("workspace resolution = 0; need 0.0001..0.05 m"));
+  p = {};
+  p.max_poses_per_voxel = 0;
+  EXPECT_THAT(test::ErrorOf([&] { Validate(p); }), HasSubstr("max_poses_per_voxel = 0"));
+}
+
+}  // namespace
+}  // namespace graspmap::hands

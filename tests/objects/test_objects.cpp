@@ -1,0 +1,320 @@
+// Objects: mass properties against closed forms, point shell spacing and inward normals,
+// neighbour graph, inscribed cylinder, repair and refusal of bad meshes, formats.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <numbers>
+
+#include <fcl/fcl.h>
+#include <fmt/format.h>
+#include <nanoflann.hpp>
+
+#include "graspmap/objects/object_model.h"
+#include "test_support.h"
+
+namespace graspmap::objects {
+namespace {
+
+using ::testing::HasSubstr;
+constexpr double kPi = std::numbers::pi;
+constexpr double kExactTol = 1e-10;  // relative, exact polyhedral formulas
+// Relative tessellation error of the primitives: a 256-gon loses (2 pi / n)^2 / 6 of a
+// circle's area; the level-5 icosphere about 1.6e-3 of the sphere's volume.
+constexpr double kCylinderTessTol = 1.1e-4;
+constexpr double kSphereTessTol = 2.5e-3;
+
+ObjectSource Spec(const std::string& s) { return ParseObjectSpec(s); }
+
+TEST(MassProperties, CylinderAgainstPolygonPrismAndClosedForm) {
+  ObjectSource src = Spec("cylinder");  // thesis cylinder, r 0.025, h 0.1245
+  const TriangleMesh mesh = MakePrimitiveMesh(src);
+  const MassProperties m = ComputeMassProperties(mesh, 1000.0);
+  const double r = 0.025, h = 0.1245, n = src.tessellation;
+  const double prism = 0.5 * n * r * r * std::sin(2 * kPi / n) * h;
+  EXPECT_NEAR(m.volume / prism, 1.0, kExactTol);
+  EXPECT_NEAR(m.volume / (kPi * r * r * h), 1.0, kCylinderTessTol);
+  EXPECT_NEAR(m.com_O.norm(), 0.0, 1e-12);
+  const double mass = m.mass;
+  EXPECT_NEAR(m.inertia_com(2, 2) / (0.5 * mass * r * r), 1.0, 2 * kCylinderTessTol);
+  EXPECT_NEAR(m.inertia_com(0, 0) / (mass * (3 * r * r + h * h) / 12), 1.0, 2 * kCylinderTessTol);
+  EXPECT_NEAR(m.inertia_com(0, 1), 0.0, 1e-12);
+}
+
+TEST(MassProperties, BoxIsExact) {
+  ObjectSource src = Spec("box:x=0.05,y=0.08,z=0.12");
+  const MassProperties m = ComputeMassProperties(MakePrimitiveMesh(src), 500.0);
+  const double a = 0.05, b = 0.08, c = 0.12, V = a * b * c;
+  EXPECT_NEAR(m.volume / V, 1.0, kExactTol);
+  EXPECT_NEAR(m.mass / (500.0 * V), 1.0, kExactTol);
+  EXPECT_NEAR(m.inertia_com(0, 0) / (m.mass * (b * b + c * c) / 12), 1.0, kExactTol);
+  EXPECT_NEAR(m.inertia_com(1, 1) / (m.mass * (a * a + c * c) / 12), 1.0, kExactTol);
+  EXPECT_NEAR(m.inertia_com(2, 2) / (m.mass * (a * a + b * b) / 12), 1.0, kExactTol);
+}
+
+TEST(MassProperties, OffsetBoxMovesTheCmNotTheInertia) {
+  TriangleMesh mesh = MakePrimitiveMesh(Spec("box:x=0.05,y=0.08,z=0.12"));
+  for (auto& v : mesh.vertices) v += Eigen::Vector3d(0.3, -0.2, 0.1);
+  const MassProperties m = ComputeMassProperties(mesh, 500.0);
+  EXPECT_NEAR((m.com_O - Eigen::Vector3d(0.3, -0.2, 0.1)).norm(), 0.0, 1e-12);
+  EXPECT_NEAR(m.inertia_com(2, 2) / (m.mass * (0.05 * 0.05 + 0.08 * 0.08) / 12), 1.0, 1e-9);
+}
+
+TEST(MassProperties, SphereAndEllipsoid) {
+  const MassProperties s = ComputeMassProperties(MakePrimitiveMesh(Spec("sphere:r=0.04")), 1000.0);
+  EXPECT_NEAR(s.volume / (4.0 / 3 * kPi * std::pow(0.04, 3)), 1.0, kSphereTessTol);
+  EXPECT_NEAR(s.inertia_com(1, 1) / (0.4 * s.mass * 0.04 * 0.04), 1.0, 2 * kSphereTessTol);
+  const MassProperties e = ComputeMassProperties(MakePrimitiveMesh(Spec("ellipsoid:a=0.03,b=0.02,c=0.05")), 1000.0);
+  EXPECT_NEAR(e.volume / (4.0 / 3 * kPi * 0.03 * 0.02 * 0.05), 1.0, kSphereTessTol);
+  EXPECT_NEAR(e.inertia_com(2, 2) / (e.mass * (0.03 * 0.03 + 0.02 * 0.02) / 5), 1.0, 2 * kSphereTessTol);
+}
+
+struct Cloud {
+  const std::vector<Eigen::Vector3d>* pts;
+  std::size_t kdtree_get_point_count() const { return pts->size(); }
+  double kdtree_get_pt(std::size_t i, std::size_t d) const { return (*pts)[i][static_cast<Eigen::Index>(d)]; }
+  template <class B>
+  bool kdtree_get_bbox(B&) const { return false; }
+};
+
+std::vector<double> NearestNeighbourDistances(const std::vector<Eigen::Vector3d>& pts) {
+  Cloud cloud{&pts};
+  nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<double, Cloud>, Cloud, 3> tree(3, cloud);
+  tree.buildIndex();
+  std::vector<double> out;
+  for (const auto& p : pts) {
+    unsigned idx[2];
+    double d2[2];
+    tree.knnSearch(p.data(), 2, idx, d2);
+    out.push_back(std::sqrt(d2[1]));
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+void CheckShell(const ObjectModel& obj) {
+  SCOPED_TRACE(obj.name());
+  const PointShell& shell = obj.shell();
+  const double d = shell.spacing;
+  ASSERT_GT(shell.size(), 100u);
+  // Spacing: the nearest-neighbour distance is d within +-20 % for the median and for
+  // at least 90 % of the points.
+  const auto nn = NearestNeighbourDistances(shell.p_O);
+  const double median = nn[nn.size() / 2];
+  EXPECT_NEAR(median / d, 1.0, 0.2);
+  const auto within = std::count_if(nn.begin(), nn.end(), [&](double x) { return std::abs(x / d - 1.0) <= 0.2; });
+  EXPECT_GE(static_cast<double>(within) / nn.size(), 0.9) << "median " << median / d << " p5 " << nn[nn.size() / 20] / d
+                                                           << " p95 " << nn[nn.size() * 19 / 20] / d;
+  // The count is that of hexagonal packing at d / 0.733 (see SamplePointShell).
+  EXPECT_NEAR(shell.size() / (obj.surface_area() / (std::sqrt(3.0) / 2 * std::pow(d / 0.733, 2))), 1.0, 0.01);
+  int bad_inside = 0, isolated = 0;
+  for (std::size_t i = 0; i < shell.size(); ++i) {
+    const auto &n = shell.n_O[i], &s = shell.s_O[i], &t = shell.t_O[i];
+    ASSERT_NEAR(n.norm(), 1.0, 1e-12);
+    ASSERT_NEAR(s.norm(), 1.0, 1e-12);
+    ASSERT_NEAR(s.dot(n), 0.0, 1e-12);
+    ASSERT_NEAR((s.cross(t) - n).norm(), 0.0, 1e-12);  // n = s x t (thesis 3.2)
+    // Inward: 1 mm along n is inside, 1 mm against it outside.
+    bad_inside += obj.IsInside(shell.p_O[i] + 0.001 * n) ? 0 : 1;
+    bad_inside += obj.IsInside(shell.p_O[i] - 0.001 * n) ? 1 : 0;
+    isolated += shell.neighbor_begin[i + 1] == shell.neighbor_begin[i] ? 1 : 0;
+    // Symmetric neighbour graph within 1.5 d (3 d for the nearest-point link of a gap).
+    for (int k = shell.neighbor_begin[i]; k < shell.neighbor_begin[i + 1]; ++k) {
+      const auto j = static_cast<std::size_t>(shell.neighbors[static_cast<std::size_t>(k)]);
+      ASSERT_LE((shell.p_O[i] - shell.p_O[j]).norm(), 3.0 * d + 1e-12);
+      const auto jb = shell.neighbors.begin() + shell.neighbor_begin[j], je = shell.neighbors.begin() + shell.neighbor_begin[j + 1];
+      ASSERT_TRUE(std::find(jb, je, static_cast<int>(i)) != je) << i << " -> " << j << " not symmetric";
+    }
+  }
+  EXPECT_EQ(bad_inside, 0);
+  EXPECT_EQ(isolated, 0);
+}
+
+TEST(PointShell, PrimitivesAndYcb) {
+  CheckShell(LoadObject(Spec("cylinder")));
+  CheckShell(LoadObject(Spec("box:x=0.06,y=0.04,z=0.1")));
+  CheckShell(LoadObject(Spec("ellipsoid")));
+  ObjectParams fine;
+  fine.point_spacing = 0.002;
+  CheckShell(LoadObject(Spec("ycb:006_mustard_bottle"), fine));
+}
+
+TEST(PointShell, SeededAndReproducible) {
+  ObjectParams p;
+  const auto a = LoadObject(Spec("cylinder"), p);
+  const auto b = LoadObject(Spec("cylinder"), p);
+  p.seed = 2;
+  const auto c = LoadObject(Spec("cylinder"), p);
+  EXPECT_EQ(a.shell().p_O, b.shell().p_O);
+  EXPECT_NE(a.shell().p_O, c.shell().p_O);
+  EXPECT_EQ(a.content_hash(), b.content_hash());
+  EXPECT_NE(a.content_hash(), c.content_hash());
+}
+
+TEST(InscribedCylinder, CylinderBoxAndSphere) {
+  const auto cyl = LoadObject(Spec("cylinder"));
+  const double d = cyl.shell().spacing;
+  EXPECT_NEAR(cyl.inscribed_cylinder().r_c, 0.025, 1e-4);
+  EXPECT_NEAR(cyl.inscribed_cylinder().h_t, 0.1245 / 2, 1e-9);
+  EXPECT_NEAR(cyl.inscribed_cylinder().h_b, 0.1245 / 2, 1e-9);
+  EXPECT_TRUE(cyl.bbox_O().sizes().isApprox(Eigen::Vector3d(0.05, 0.05, 0.1245), 1e-9));
+  const auto box = LoadObject(Spec("box:x=0.04,y=0.06,z=0.1"));
+  EXPECT_NEAR(box.inscribed_cylinder().r_c, 0.02, d);
+  EXPECT_NEAR(box.inscribed_cylinder().h_t + box.inscribed_cylinder().h_b, 0.1, 1e-9);
+  // Max-volume cylinder in a sphere of radius R: r = R sqrt(2/3), half height R / sqrt(3).
+  const auto sph = LoadObject(Spec("sphere:r=0.04"));
+  EXPECT_NEAR(sph.inscribed_cylinder().r_c, 0.04 * std::sqrt(2.0 / 3.0), d);
+  EXPECT_NEAR(sph.inscribed_cylinder().h_t, 0.04 / std::sqrt(3.0), d);
+  // Gravity along +x: the axis turns with it.
+  ObjectParams side;
+  side.gravity_O = Eigen::Vector3d(1, 0, 0);
+  const auto lying = LoadObject(Spec("cylinder"), side);
+  // The line of gravity crosses the disc of radius R: a cylinder around it of half height
+  // H has radius sqrt(R^2 - H^2); max volume at H = R / sqrt(3).
+  EXPECT_NEAR(lying.inscribed_cylinder().h_t, 0.025 / std::sqrt(3.0), d);
+  EXPECT_NEAR(lying.inscribed_cylinder().r_c, 0.025 * std::sqrt(2.0 / 3.0), d);
+  EXPECT_TRUE(lying.inscribed_cylinder().up_O.isApprox(Eigen::Vector3d(-1, 0, 0)));
+}
+
+TEST(ObjectModel, YcbMustardMatchesItsSource) {
+  const auto obj = LoadObject(Spec("ycb:006_mustard_bottle"));
+  // SOURCE.md: 612.0 cm^3, CM (-0.01505, -0.02311, 0.07504), YCB mass 0.603 kg.
+  EXPECT_NEAR(obj.mass().volume * 1e6, 612.0, 0.1);
+  EXPECT_NEAR((obj.mass().com_O - Eigen::Vector3d(-0.01505, -0.02311, 0.07504)).norm(), 0.0, 1e-5);
+  EXPECT_DOUBLE_EQ(obj.mass().mass, 0.603);
+  EXPECT_TRUE(obj.mass().mass_overridden);
+  EXPECT_TRUE(obj.report().watertight);
+  EXPECT_TRUE(obj.IsInside(obj.mass().com_O));
+}
+
+TEST(ObjectModel, MassAndComOverrides) {
+  ObjectParams p;
+  p.mass = 2.0;
+  p.com_O = Eigen::Vector3d(0.0, 0.0, 0.01);
+  const auto obj = LoadObject(Spec("cylinder"), p);
+  EXPECT_DOUBLE_EQ(obj.mass().mass, 2.0);
+  EXPECT_TRUE(obj.mass().com_O.isApprox(Eigen::Vector3d(0, 0, 0.01)));
+  // Parallel axis: about the new CM, Ixx drops by m d^2.
+  ObjectParams mass_only;
+  mass_only.mass = 2.0;
+  const auto base = LoadObject(Spec("cylinder"), mass_only);
+  EXPECT_NEAR(base.mass().inertia_com(0, 0) - obj.mass().inertia_com(0, 0), 2.0 * 0.01 * 0.01, 1e-12);
+}
+
+TEST(ObjectModel, CollisionBvhAndInsideTest) {
+  const auto obj = LoadObject(Spec("cylinder"));
+  fcl::CollisionObjectd body(obj.collision_geometry());
+  auto probe = std::make_shared<fcl::Sphered>(0.005);
+  fcl::CollisionObjectd ball(probe, Eigen::Matrix3d::Identity(), Eigen::Vector3d(0.028, 0, 0));
+  fcl::CollisionRequestd req;
+  fcl::CollisionResultd res;
+  fcl::collide(&body, &ball, req, res);
+  EXPECT_TRUE(res.isCollision());
+  ball.setTranslation(Eigen::Vector3d(0.032, 0, 0));
+  res.clear();
+  fcl::collide(&body, &ball, req, res);
+  EXPECT_FALSE(res.isCollision());
+  EXPECT_TRUE(obj.IsInside(Eigen::Vector3d(0.024, 0, 0.06)));
+  EXPECT_FALSE(obj.IsInside(Eigen::Vector3d(0.026, 0, 0)));
+  EXPECT_FALSE(obj.IsInside(Eigen::Vector3d(0, 0, 0.063)));
+}
+
+// ---- mesh formats, repair and refusal ----
+
+const char* kCube = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n";
+const char* kFaces[12] = {"1 4 3", "1 3 2", "5 6 7", "5 7 8", "1 2 6", "1 6 5", "4 8 7", "4 7 3", "1 5 8", "1 8 4", "2 3 7", "2 7 6"};
+
+std::string CubeObj(double scale, int skip_face = -1, int flip_face = -1) {
+  std::string s;
+  for (int i = 0; i < 8; ++i) {
+    const double x = (i == 1 || i == 2 || i == 5 || i == 6) ? scale : 0, y = (i == 2 || i == 3 || i == 6 || i == 7) ? scale : 0, z = i >= 4 ? scale : 0;
+    s += fmt::format("v {} {} {}\n", x, y, z);
+  }
+  for (int f = 0; f < 12; ++f) {
+    if (f == skip_face) continue;
+    std::string face = kFaces[f];
+    if (f == flip_face) std::reverse(face.begin(), face.end());
+    s += "f " + face + "\n";
+  }
+  return s;
+}
+
+TEST(MeshRepair, FlippedFaceAndInsideOutAreOriented) {
+  const auto dir = test::FreshDir("obj_repair");
+  test::WriteFile(dir / "flip.obj", CubeObj(0.1, -1, 4));
+  const auto a = LoadObject(Spec((dir / "flip.obj").string()));
+  EXPECT_NEAR(a.mass().volume, 1e-3, 1e-9);  // assimp reads single precision
+  // All faces reversed: the whole mesh is inside out.
+  std::string all = CubeObj(0.1);
+  std::string out;
+  for (std::size_t p = 0, q; p < all.size(); p = q + 1) {
+    q = all.find('\n', p);
+    std::string line = all.substr(p, q - p);
+    if (line[0] == 'f') std::reverse(line.begin() + 2, line.end());
+    out += line + "\n";
+  }
+  test::WriteFile(dir / "inside_out.obj", out);
+  const auto b = LoadObject(Spec((dir / "inside_out.obj").string()));
+  EXPECT_TRUE(b.report().reoriented);
+  EXPECT_NEAR(b.mass().volume, 1e-3, 1e-9);
+  EXPECT_TRUE(b.IsInside(Eigen::Vector3d(0.05, 0.05, 0.05)));
+}
+
+TEST(MeshRepair, FormatsAgree) {
+  const auto dir = test::FreshDir("obj_formats");
+  const TriangleMesh cube = MakePrimitiveMesh(Spec("box:x=0.1,y=0.1,z=0.1"));
+  std::string off = "OFF\n8 12 0\n", ply = "ply\nformat ascii 1.0\nelement vertex 8\nproperty float x\nproperty float y\nproperty float z\nelement face 12\nproperty list uchar int vertex_indices\nend_header\n";
+  std::string stl = "solid cube\n";
+  for (const auto& v : cube.vertices) {
+    off += fmt::format("{} {} {}\n", v.x(), v.y(), v.z());
+    ply += fmt::format("{} {} {}\n", v.x(), v.y(), v.z());
+  }
+  for (const auto& t : cube.triangles) {
+    off += fmt::format("3 {} {} {}\n", t[0], t[1], t[2]);
+    ply += fmt::format("3 {} {} {}\n", t[0], t[1], t[2]);
+    stl += "facet normal 0 0 0\nouter loop\n";
+    for (int k = 0; k < 3; ++k) {
+      const auto& v = cube.vertices[static_cast<std::size_t>(t[static_cast<std::size_t>(k)])];
+      stl += fmt::format("vertex {} {} {}\n", v.x(), v.y(), v.z());
+    }
+    stl += "endloop\nendfacet\n";
+  }
+  stl += "endsolid cube\n";
+  test::WriteFile(dir / "c.off", off);
+  test::WriteFile(dir / "c.ply", ply);
+  test::WriteFile(dir / "c.stl", stl);
+  for (const char* f : {"c.off", "c.ply", "c.stl"}) {
+    const auto obj = LoadObject(Spec((dir / f).string()));
+    EXPECT_NEAR(obj.mass().volume, 1e-3, 1e-9) << f;  // assimp reads single precision
+    EXPECT_EQ(obj.report().triangles, 12) << f;
+  }
+}
+
+TEST(MeshErrors, OpenEmptyAndMissing) {
+  const auto dir = test::FreshDir("obj_errors");
+  test::WriteFile(dir / "open.obj", CubeObj(0.1, 3));
+  EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec((dir / "open.obj").string())); }),
+              HasSubstr("open.obj: open mesh: 3 border edges remain"));
+  test::WriteFile(dir / "points.obj", kCube);
+  EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec((dir / "points.obj").string())); }), HasSubstr("points.obj"));
+  EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec((dir / "none.stl").string())); }), HasSubstr("none.stl: object file not found"));
+  test::WriteFile(dir / "flat.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 3 2\n");
+  EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec((dir / "flat.obj").string())); }), HasSubstr("flat.obj"));
+}
+
+TEST(ObjectSpec, ParsingAndErrors) {
+  const auto c = Spec("cylinder:r=0.03,h=0.2");
+  EXPECT_EQ(c.primitive, PrimitiveKind::kCylinder);
+  EXPECT_DOUBLE_EQ(c.radius, 0.03);
+  EXPECT_DOUBLE_EQ(c.height, 0.2);
+  EXPECT_THAT(test::ErrorOf([] { Spec("cylinder:r=abc"); }), HasSubstr("object spec cylinder:r=abc: r = abc is not a finite number"));
+  EXPECT_THAT(test::ErrorOf([] { Spec("box:r=1"); }), HasSubstr("unknown key r for box"));
+  EXPECT_THAT(test::ErrorOf([] { Spec("ycb:nothing"); }), HasSubstr("ycb:nothing: no such bundled object (have: cylinder"));
+  EXPECT_THAT(test::ErrorOf([] { MakePrimitiveMesh(Spec("cylinder:r=-1")); }), HasSubstr("radius = -1"));
+  ObjectParams p;
+  p.point_spacing = 0.0;
+  EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec("cylinder"), p); }), HasSubstr("point_spacing = 0; need 0.0001..0.1 m"));
+}
+
+}  // namespace
+}  // namespace graspmap::objects

@@ -1,0 +1,7 @@
+cmake_minimum_required(VERSION 3.25)
+project(graspmap_consumer LANGUAGES C CXX)
+set(CMAKE_CXX_STANDARD 20)
+find_package(graspmap 0.1 REQUIRED)
+add_executable(consumer consumer.cpp)
+target_link_libraries(consumer PRIVATE graspmap::hands graspmap::objects)
+target_compile_definitions(consumer PRIVATE DATA_DIR="${GRASPMAP_DATA_DIR}")

@@ -494,6 +494,7 @@ class HandLoader {
       link = model_.joints_[static_cast<std::size_t>(j)].parent_link;
     }
     std::reverse(joints.begin(), joints.end());
+    if (joints.size() > 32) Fail("finger {} in {}: {} joints between palm and tip; at most 32 supported", finger.name, sidecar_.file(), joints.size());
     std::set<int> dofs;
     for (int j : joints) {
       if (model_.joints_[static_cast<std::size_t>(j)].dof >= 0) dofs.insert(model_.joints_[static_cast<std::size_t>(j)].dof);

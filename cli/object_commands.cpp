@@ -51,7 +51,6 @@ void AddObjectOptions(CLI::App* cmd, ObjectFlags& f) {
 
 ObjectModel LoadFromFlags(const ObjectFlags& f) {
   objects::ObjectSource source = objects::ParseObjectSpec(f.spec);
-  const bool prim = source.primitive != objects::PrimitiveKind::kNone;
   auto need_prim = [&](const std::string& flag, bool ok) {
     Require(ok, "{} does not apply to object {}", flag, f.spec);
   };
@@ -71,7 +70,6 @@ ObjectModel LoadFromFlags(const ObjectFlags& f) {
     need_prim("--radii", source.primitive == objects::PrimitiveKind::kEllipsoid);
     source.semi_axes = Vec3Flag(f.radii, "--radii");
   }
-  (void)prim;
   objects::ObjectParams params;
   params.point_spacing = f.spacing;
   params.seed = f.seed;

@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <unordered_map>
 
 #include <fcl/fcl.h>
 #include <tbb/blocked_range.h>

@@ -17,6 +17,10 @@ BASES = {
 PROXIMAL, MEDIAL, DISTAL = 0.055, 0.025, 0.025
 TIP_RADIUS, LINK_RADIUS = 0.011, 0.009
 TORQUE = 1.0
+# The thumb module is mounted tilted away from the fingers, as on the real hand, so that
+# the open hand (every joint 0) spans about 8 cm between the thumb and finger pads and
+# fits around the thesis's 5 cm cylinder; flexion brings the thumb back across the palm.
+THUMB_TILT_DEG = 20.0
 
 
 def f(x):
@@ -59,8 +63,9 @@ def write(name, scale, fingers, title):
     for fn in fingers:
         base = tuple(v * s for v in BASES[fn])
         # Finger frame: z along the finger, +x palmar (flexion about +y moves the tip to +x).
-        # The thumb is turned by pi about z so that it flexes toward the fingers.
-        rpy = (0, 0, math.pi) if fn == "thumb" else (0, 0, 0)
+        # The thumb is turned by pi about z so that it flexes toward the fingers, and
+        # tilted about its y axis so that straight it points away from them (palm +x).
+        rpy = (0, -d(THUMB_TILT_DEG), math.pi) if fn == "thumb" else (0, 0, 0)
         urdf.append(f'  <link name="{fn}_base">\n' + inertial() + '  </link>\n')
         urdf.append(joint(f"{fn}_abd", "palm", f"{fn}_base", base, rpy, "1 0 0", -d(15), d(15)))
         urdf.append(f'  <link name="{fn}_proximal">\n' + inertial() + capsule(PROXIMAL * s, LINK_RADIUS * s) + '  </link>\n')

@@ -104,8 +104,11 @@ TEST(Kinematics, OpenDlrHandPointsAlongApproachAxis) {
     FingertipState s;
     FingertipKinematics(f, FingerJointValues(f, m.q_open()), s);
     const auto& base = m.joints()[static_cast<std::size_t>(m.FindJoint(f.name + "_abd"))].X_PJ.translation();
-    // Straight finger: 55 + 25 + 25 mm along +z from its base.
-    EXPECT_NEAR((s.p_PC - base - Eigen::Vector3d(0, 0, 0.105)).norm(), 0.0, 1e-9) << f.name;
+    // Straight finger: 55 + 25 + 25 mm along +z from its base; the thumb's mount is tilted
+    // 20 deg about y, away from the fingers (tools/make_dlr_hands.py).
+    const double tilt = f.name == "thumb" ? 20.0 * M_PI / 180.0 : 0.0;
+    const Eigen::Vector3d along(std::sin(tilt), 0.0, std::cos(tilt));
+    EXPECT_NEAR((s.p_PC - base - 0.105 * along).norm(), 0.0, 1e-9) << f.name;
   }
 }
 

@@ -11,7 +11,7 @@
   </link>
   <joint name="thumb_abd" type="revolute">
     <parent link="palm"/><child link="thumb_base"/>
-    <origin xyz="0.08708 0.06216 0.11018" rpy="0 0 3.141592654"/>
+    <origin xyz="0.08708 0.06216 0.11018" rpy="0 -0.3490658504 3.141592654"/>
     <axis xyz="1 0 0"/>
     <limit lower="-0.2617993878" upper="0.2617993878" effort="1" velocity="2.0"/>
   </joint>

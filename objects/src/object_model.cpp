@@ -184,6 +184,18 @@ InscribedCylinder ComputeInscribedCylinder(const TriangleMesh& mesh, const Point
 
 namespace {
 
+std::shared_ptr<fcl::CollisionGeometry<double>> MakeBvh(const TriangleMesh& mesh) {
+  auto bvh = std::make_shared<fcl::BVHModel<fcl::OBBRSSd>>();
+  std::vector<fcl::Triangle> tris;
+  tris.reserve(mesh.triangles.size());
+  for (const auto& t : mesh.triangles) tris.emplace_back(t[0], t[1], t[2]);
+  bvh->beginModel();
+  bvh->addSubModel(mesh.vertices, tris);
+  bvh->endModel();
+  bvh->computeLocalAABB();
+  return bvh;
+}
+
 struct Sidecar {
   std::filesystem::path mesh;
   std::optional<double> mass;
@@ -294,15 +306,7 @@ ObjectModel LoadObject(const ObjectSource& source, const ObjectParams& params) {
   model.shell_ = SamplePointShell(model.mesh_, params);
   model.cylinder_ = ComputeInscribedCylinder(model.mesh_, model.shell_, model.mass_.com_O, params.gravity_O);
 
-  auto bvh = std::make_shared<fcl::BVHModel<fcl::OBBRSSd>>();
-  std::vector<fcl::Triangle> tris;
-  tris.reserve(model.mesh_.triangles.size());
-  for (const auto& t : model.mesh_.triangles) tris.emplace_back(t[0], t[1], t[2]);
-  bvh->beginModel();
-  bvh->addSubModel(model.mesh_.vertices, tris);
-  bvh->endModel();
-  bvh->computeLocalAABB();
-  model.bvh_ = bvh;
+  model.bvh_ = MakeBvh(model.mesh_);
   model.inside_ = std::make_unique<InsideTester>(model.mesh_);
 
   hasher.UpdateValue(model.mass_.mass);
@@ -314,6 +318,44 @@ ObjectModel LoadObject(const ObjectSource& source, const ObjectParams& params) {
   hasher.UpdateValue(params.seed);
   model.content_hash_ = hasher.HexDigest();
   return model;
+}
+
+ObjectModel TransformObject(const ObjectModel& model, const Eigen::Isometry3d& X_NO) {
+  Require(X_NO.matrix().allFinite() && (X_NO.linear().transpose() * X_NO.linear() - Eigen::Matrix3d::Identity()).norm() < 1e-9 &&
+              X_NO.linear().determinant() > 0,
+          "TransformObject: X_NO is not a finite rigid transform");
+  const Eigen::Matrix3d R = X_NO.linear();
+  ObjectModel out;
+  out.name_ = model.name_;
+  out.source_path_ = model.source_path_;
+  out.report_ = model.report_;
+  out.params_ = model.params_;
+  out.params_.gravity_O = R * model.params_.gravity_O;
+  if (out.params_.com_O) out.params_.com_O = X_NO * *out.params_.com_O;
+  out.mesh_ = model.mesh_;
+  for (auto& v : out.mesh_.vertices) v = X_NO * v;
+  out.mass_ = model.mass_;
+  out.mass_.com_O = X_NO * model.mass_.com_O;
+  out.mass_.uniform_com_O = X_NO * model.mass_.uniform_com_O;
+  out.mass_.inertia_com = R * model.mass_.inertia_com * R.transpose();
+  out.bbox_O_ = Bounds(out.mesh_);
+  out.area_ = model.area_;
+  out.shell_ = model.shell_;
+  for (std::size_t k = 0; k < out.shell_.size(); ++k) {
+    out.shell_.p_O[k] = X_NO * model.shell_.p_O[k];
+    out.shell_.n_O[k] = R * model.shell_.n_O[k];
+    out.shell_.s_O[k] = R * model.shell_.s_O[k];
+    out.shell_.t_O[k] = R * model.shell_.t_O[k];
+  }
+  out.cylinder_ = model.cylinder_;
+  out.cylinder_.up_O = R * model.cylinder_.up_O;
+  out.bvh_ = MakeBvh(out.mesh_);
+  out.inside_ = std::make_unique<InsideTester>(out.mesh_);
+  Hasher hasher;
+  hasher.Update(model.content_hash_.data(), model.content_hash_.size());
+  hasher.Update(X_NO.matrix().data(), sizeof(double) * 16);
+  out.content_hash_ = hasher.HexDigest();
+  return out;
 }
 
 }  // namespace graspmap::objects

@@ -219,6 +219,51 @@ TEST(ObjectModel, CollisionBvhAndInsideTest) {
   EXPECT_FALSE(obj.IsInside(Eigen::Vector3d(0, 0, 0.063)));
 }
 
+// TransformObject moves every part of the model rigidly: points, frames, mass properties,
+// the inscribed cylinder, the BVH and the inside test.
+TEST(ObjectModel, TransformObjectMovesEverything) {
+  constexpr double kTol = 1e-12;
+  const auto obj = LoadObject(Spec("ycb:006_mustard_bottle"));
+  Eigen::Isometry3d X_NO = Eigen::Isometry3d::Identity();
+  X_NO.linear() = Eigen::AngleAxisd(1.1, Eigen::Vector3d(0.3, -1, 2).normalized()).toRotationMatrix();
+  X_NO.translation() = Eigen::Vector3d(0.4, 0.2, -0.7);
+  const auto moved = TransformObject(obj, X_NO);
+  ASSERT_EQ(moved.shell().size(), obj.shell().size());
+  for (std::size_t k = 0; k < obj.shell().size(); k += 97) {
+    EXPECT_LT((X_NO * obj.shell().p_O[k] - moved.shell().p_O[k]).norm(), kTol);
+    EXPECT_LT((X_NO.linear() * obj.shell().n_O[k] - moved.shell().n_O[k]).norm(), kTol);
+    EXPECT_LT((X_NO.linear() * obj.shell().s_O[k] - moved.shell().s_O[k]).norm(), kTol);
+  }
+  EXPECT_EQ(moved.shell().neighbors, obj.shell().neighbors);
+  EXPECT_LT((X_NO * obj.mass().com_O - moved.mass().com_O).norm(), kTol);
+  EXPECT_NEAR(moved.mass().mass, obj.mass().mass, kTol);
+  EXPECT_LT((X_NO.linear() * obj.mass().inertia_com * X_NO.linear().transpose() - moved.mass().inertia_com).norm(), kTol);
+  EXPECT_LT((X_NO.linear() * obj.inscribed_cylinder().up_O - moved.inscribed_cylinder().up_O).norm(), kTol);
+  EXPECT_EQ(moved.inscribed_cylinder().r_c, obj.inscribed_cylinder().r_c);
+  EXPECT_NE(moved.content_hash(), obj.content_hash());
+  // Inside test and BVH: a point just inside and one just outside along an inward normal.
+  const std::size_t k = obj.shell().size() / 2;
+  const Eigen::Vector3d in_O = obj.shell().p_O[k] + 0.002 * obj.shell().n_O[k];
+  const Eigen::Vector3d out_O = obj.shell().p_O[k] - 0.002 * obj.shell().n_O[k];
+  ASSERT_TRUE(obj.IsInside(in_O));
+  ASSERT_FALSE(obj.IsInside(out_O));
+  EXPECT_TRUE(moved.IsInside(X_NO * in_O));
+  EXPECT_FALSE(moved.IsInside(X_NO * out_O));
+  fcl::CollisionObjectd body(moved.collision_geometry());
+  fcl::CollisionObjectd ball(std::make_shared<fcl::Sphered>(0.001), Eigen::Matrix3d::Identity(), X_NO * in_O);
+  fcl::CollisionRequestd req;
+  fcl::CollisionResultd res;
+  fcl::collide(&body, &ball, req, res);
+  EXPECT_FALSE(res.isCollision());  // 2 mm inside, a 1 mm ball touches no triangle
+  ball.setTranslation(X_NO * obj.shell().p_O[k]);
+  res.clear();
+  fcl::collide(&body, &ball, req, res);
+  EXPECT_TRUE(res.isCollision());
+  Eigen::Isometry3d sheared = X_NO;
+  sheared.linear()(0, 1) += 0.1;
+  EXPECT_THAT(test::ErrorOf([&] { TransformObject(obj, sheared); }), HasSubstr("not a finite rigid transform"));
+}
+
 // ---- mesh formats, repair and refusal ----
 
 const char* kCube = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n";

@@ -132,6 +132,7 @@ class ObjectModel {
 
  private:
   friend ObjectModel LoadObject(const ObjectSource&, const ObjectParams&);
+  friend ObjectModel TransformObject(const ObjectModel&, const Eigen::Isometry3d&);
   std::string name_;
   std::filesystem::path source_path_;
   std::string content_hash_;
@@ -151,6 +152,13 @@ class ObjectModel {
 // the file and reason for a missing or unreadable file, a mesh with no triangles, an
 // open mesh that stitching cannot close, or one with no enclosed volume.
 ObjectModel LoadObject(const ObjectSource& source, const ObjectParams& params = {});
+
+// The same object expressed in another frame N, given X_NO: mesh, shell (same point
+// order), mass properties, inscribed cylinder, gravity and BVH all moved rigidly, so that
+// anything computed on it equals what is computed on `model` in frame O. Used by the
+// frame-invariance tests; a sampled shell is not frame independent, so moving the object
+// and loading it again would not give the same points.
+ObjectModel TransformObject(const ObjectModel& model, const Eigen::Isometry3d& X_NO);
 
 // Building blocks, exposed for tests.
 TriangleMesh MakePrimitiveMesh(const ObjectSource& source);

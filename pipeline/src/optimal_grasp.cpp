@@ -5,6 +5,7 @@
 #include <random>
 
 #include "graspmap/core/error.h"
+#include "ties.h"
 #include "ring_support.h"
 
 namespace graspmap::pipeline {
@@ -54,7 +55,7 @@ double Evaluate(std::span<const std::span<const FingerContact>> regions, std::sp
   ShootRayTorqueLimited(sc.grasp, gp, d, ray, sc.ray, sc.trial);
   ++out.evaluations;
   const double t = sc.trial.status == RayStatus::kNotForceClosure ? 0.0 : sc.trial.t;
-  if (t > out.t) {
+  if (ClearlyGreater(t, out.t)) {  // ties keep the grasp found first
     out.t = t;
     out.choice.assign(choice.begin(), choice.end());
     out.forces = sc.trial;
@@ -120,7 +121,7 @@ void FindOptimalGrasp(std::span<const std::span<const FingerContact>> regions, c
           Eigen::Vector4d f;
           const std::size_t k = first[static_cast<std::size_t>(i)] + p;
           const double v = RingSupport(region[p], sc.G[k], sc.JtG[k], sc.trial.facet_normal, gp, ray, f);
-          if (v > best) {
+          if (p == 0 || ClearlyGreater(v, best)) {  // ties go to the lower index
             best = v;
             current[static_cast<std::size_t>(i)] = static_cast<int>(p);
           }

@@ -53,6 +53,19 @@ namespace {
 using Matrix6 = Eigen::Matrix<double, 6, 6>;
 using Vector4 = Eigen::Vector4d;
 
+// A frame that moves with the object and hand: x along the disturbance's force (its
+// moment if it has no force), y from the first contact's normal (its tangent s when the
+// normal is nearly parallel to x), z = x cross y. Columns are F's axes in O.
+Eigen::Matrix3d RayFrame(const Wrench& d, const Contact& first) {
+  Eigen::Vector3d x = d.head<3>().squaredNorm() >= 1e-24 ? d.head<3>() : d.tail<3>();
+  x.normalize();
+  const Eigen::Vector3d& seed = std::abs(x.dot(first.n_O)) < 0.9 ? first.n_O : first.s_O;
+  const Eigen::Vector3d y = (seed - seed.dot(x) * x).normalized();
+  Eigen::Matrix3d R;
+  R << x, y, x.cross(y);
+  return R;
+}
+
 // Zheng's iteration (Alg. 5/6) for any support oracle. The thesis starts from a simplex
 // of m + 1 points of W around the origin and keeps the facet the ray crosses. We start
 // directly from a facet: six artificial points delta * (r + q_k), with q_k a regular
@@ -61,20 +74,29 @@ using Vector4 = Eigen::Vector4d;
 // that supports W; so any artificial point left in the final facet certifies that W has
 // no interior along the ray (not force closure, to within delta). The thesis's search
 // for the facet with min(c_j) >= 0 (lines 4-8) is the ratio test below.
+//
+// The simplex is built in a frame F made from the inputs (RayFrame), not from the object
+// axes, so that the iteration is covariant: moving the object and hand rigidly rotates
+// every iterate and gives the same t. This matters for Alg. 6, whose ring support is
+// approximate, so its result depends (by about 1%) on the path the iteration takes.
 template <class Support>
-void Shoot(int n, const Wrench& d, double delta, const RayShootingParams& params, RayShootingScratch& sc,
-           Support&& support, RayShootingResult& out) {
+void Shoot(int n, const Wrench& d, const Eigen::Matrix3d& R_OF, double delta, const RayShootingParams& params,
+           RayShootingScratch& sc, Support&& support, RayShootingResult& out) {
   const Wrench r = -d.normalized();
-  // Householder reflection taking e = 1/sqrt(6) to r; columns of H (I - 11^T/6) are the q_k.
+  Matrix6 B = Matrix6::Zero();  // wrenches in F -> in O: force and moment blocks rotate alike
+  B.topLeftCorner<3, 3>() = R_OF;
+  B.bottomRightCorner<3, 3>() = R_OF;
+  const Wrench r_F = B.transpose() * r;
+  // Householder reflection taking e = 1/sqrt(6) to r_F; columns of H (I - 11^T/6) are the q_k.
   const Wrench e = Wrench::Constant(1.0 / std::sqrt(6.0));
   Matrix6 H = Matrix6::Identity();
-  const Wrench v = e - r;
+  const Wrench v = e - r_F;
   if (v.squaredNorm() > 1e-24) H -= 2.0 * v * v.transpose() / v.squaredNorm();
   Matrix6 A;
   for (int k = 0; k < 6; ++k) {
     Wrench q = -Wrench::Constant(1.0 / 6.0);
     q(k) += 1.0;
-    A.col(k) = delta * (r + H * q);
+    A.col(k) = delta * (r + B * (H * q));
   }
   std::array<bool, 6> artificial;
   artificial.fill(true);
@@ -146,6 +168,7 @@ void Shoot(int n, const Wrench& d, double delta, const RayShootingParams& params
 void ShootRayUnitNormal(std::span<const Contact> contacts, const GraspParams& gp, const Wrench& d,
                         const RayShootingParams& params, RayShootingScratch& sc, RayShootingResult& out) {
   const int n = static_cast<int>(contacts.size());
+  Require(n >= 1 && n <= kMaxContacts, "ray shooting with {} contacts; need 1..{}", n, kMaxContacts);
   sc.G.resize(static_cast<std::size_t>(n));
   double scale = 0.0;
   for (int i = 0; i < n; ++i) {
@@ -177,12 +200,13 @@ void ShootRayUnitNormal(std::span<const Contact> contacts, const GraspParams& gp
     }
     return total;
   };
-  Shoot(n, d, 1e-7 * scale, params, sc, support, out);
+  Shoot(n, d, RayFrame(d, contacts[0]), 1e-7 * scale, params, sc, support, out);
 }
 
 void ShootRayTorqueLimited(std::span<const FingerContact> contacts, const GraspParams& gp, const Wrench& d,
                            const RayShootingParams& params, RayShootingScratch& sc, RayShootingResult& out) {
   const int n = static_cast<int>(contacts.size());
+  Require(n >= 1 && n <= kMaxContacts, "ray shooting with {} contacts; need 1..{}", n, kMaxContacts);
   sc.G.resize(static_cast<std::size_t>(n));
   sc.JtG.resize(static_cast<std::size_t>(n));
   double scale = 0.0;
@@ -209,7 +233,7 @@ void ShootRayTorqueLimited(std::span<const FingerContact> contacts, const GraspP
     }
     return total;
   };
-  Shoot(n, d, 1e-7 * scale, params, sc, support, out);
+  Shoot(n, d, RayFrame(d, contacts[0].contact), 1e-7 * scale, params, sc, support, out);
 }
 
 namespace {

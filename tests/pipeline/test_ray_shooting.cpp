@@ -212,6 +212,60 @@ TEST(RayShooting, RingMethodAgainstExactOn1000Cases) {
   EXPECT_GE(median, 0.97);
 }
 
+// Property: Alg. 5 and 6 are invariant under a rigid motion of the whole grasp (contacts,
+// Jacobians, disturbance and torque reference moved together). Alg. 5's support is exact,
+// so every case agrees. Alg. 6's ring support is a lower bound of the true support, so the
+// iteration can stop early, at a point that depends on its path; the iteration starts in
+// a frame that moves with the grasp, which makes nearly every case agree, and the rest
+// stay within the ring method's own accuracy (see RingMethodAgainstExactOn1000Cases).
+TEST(RayShooting, InvariantUnderRigidMotion) {
+  constexpr double kInvariance = 1e-6;      // relative; the iterations stop at a gap of 1e-6
+  constexpr double kRingPathSpread = 0.02;  // relative, for the Alg. 6 cases that differ
+  std::mt19937_64 rng(23);
+  std::normal_distribution<double> g;
+  RayShootingParams rp;
+  RayShootingScratch sc;
+  RayShootingResult a, b;
+  int checked = 0, ring_same = 0;
+  double ring_worst = 0.0;
+  for (const auto& tc : TorqueCases(200, 29)) {
+    const Eigen::Matrix3d R =
+        Eigen::AngleAxisd(3.0 * std::abs(g(rng)), Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized()).toRotationMatrix();
+    const Eigen::Vector3d shift(g(rng), g(rng), g(rng));
+    GraspParams p, moved_p;
+    moved_p.torque_reference_O = R * p.torque_reference_O + shift;
+    std::vector<FingerContact> moved = tc.fingers;
+    std::vector<Contact> plain, moved_plain;
+    for (auto& f : moved) {
+      plain.push_back(f.contact);
+      f.contact.p_O = R * f.contact.p_O + shift;
+      f.contact.n_O = R * f.contact.n_O;
+      f.contact.s_O = R * f.contact.s_O;
+      f.contact.t_O = R * f.contact.t_O;
+      f.J_O = R * f.J_O;
+      moved_plain.push_back(f.contact);
+    }
+    Wrench moved_d;
+    moved_d << R * tc.d.head<3>(), R * tc.d.tail<3>();
+    ShootRayTorqueLimited(tc.fingers, p, tc.d, rp, sc, a);
+    ShootRayTorqueLimited(moved, moved_p, moved_d, rp, sc, b);
+    ASSERT_EQ(a.status, b.status);
+    const double ring_diff = std::abs(a.t - b.t) / a.t;
+    ring_same += ring_diff <= kInvariance;
+    ring_worst = std::max(ring_worst, ring_diff);
+    EXPECT_LE(ring_diff, kRingPathSpread);
+    ShootRayUnitNormal(plain, p, tc.d, rp, sc, a);
+    ShootRayUnitNormal(moved_plain, moved_p, moved_d, rp, sc, b);
+    ASSERT_EQ(a.status, b.status);
+    EXPECT_NEAR(a.t, b.t, kInvariance * a.t);
+    ++checked;
+  }
+  EXPECT_EQ(checked, 200);
+  std::printf("Alg. 6 after a rigid motion: %d of %d equal within 1e-6, worst %.2e relative\n", ring_same, checked,
+              ring_worst);
+  EXPECT_GE(ring_same, checked * 95 / 100);
+}
+
 // The exact LP's own forces satisfy the same constraints, and the inscribed LP is below
 // the circumscribed one. (Not by a fixed factor: the normal-force and torque limits do
 // not scale with the cone's opening.)

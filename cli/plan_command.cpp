@@ -1,4 +1,5 @@
 // graspmap plan: the single-pose planner (thesis 3.5-3.6) for one hand pose.
+#include <bit>
 #include <cmath>
 
 #include <Eigen/Geometry>
@@ -27,7 +28,30 @@ struct PlanFlags {
   std::string cache_dir;
   bool optimal = false;
   std::string init = "random";
+  std::string fingers;  // comma-separated finger names; empty: all
 };
+
+// "thumb,index,middle" -> a bit per finger of the hand.
+std::uint32_t ParseFingerMask(const std::string& text, const hands::HandModel& hand) {
+  if (text.empty()) return kAllFingers;
+  std::uint32_t mask = 0;
+  std::size_t start = 0;
+  while (start <= text.size()) {
+    const std::size_t end = std::min(text.find(',', start), text.size());
+    const std::string name = text.substr(start, end - start);
+    std::string known;
+    int found = -1;
+    for (std::size_t i = 0; i < hand.fingers().size(); ++i) {
+      known += (i ? ", " : "") + hand.fingers()[i].name;
+      if (hand.fingers()[i].name == name) found = static_cast<int>(i);
+    }
+    Require(found >= 0, "--fingers = {}: hand {} has no finger \"{}\" (it has {})", text, hand.name(), name, known);
+    mask |= 1u << found;
+    start = end + 1;
+  }
+  Require(std::popcount(mask) >= 2, "--fingers = {}: need at least 2 fingers", text);
+  return mask;
+}
 
 // "x y z qw qx qy qz" (quaternion normalised), or 16 numbers, a row-major 4x4 matrix.
 Eigen::Isometry3d ParsePose(const std::string& text) {
@@ -77,6 +101,7 @@ void Plan(const PlanFlags& f) {
   params.icr.alpha = f.alpha;
   params.gravity_O = obj.params().gravity_O;
   params.optimal = f.optimal;
+  params.fingers = ParseFingerMask(f.fingers, hand);
   Require(f.init == "random" || f.init == "closest", "--init = {}; need random (Alg. 10) or closest (Alg. 3)", f.init);
   params.init = f.init == "closest" ? InitialGrasp::kClosest : InitialGrasp::kRandom;
   Validate(params, "flags");
@@ -136,6 +161,7 @@ void Plan(const PlanFlags& f) {
     const auto& sg = res.suggestion;
     json points = json::array();
     for (std::size_t i = 0; i < sg.points.size(); ++i) {
+      if (sg.points[i] < 0) continue;  // finger not allowed by --fingers
       const auto k = static_cast<std::size_t>(sg.points[i]);
       points.push_back({{"finger", hand.fingers()[i].name},
                         {"index", sg.points[i]},
@@ -198,6 +224,7 @@ void RegisterPlanCommand(CLI::App& app) {
   cmd->add_option("--resolution", f->resolution, "Workspace voxel size (m)")->capture_default_str();
   cmd->add_option("--cache-dir", f->cache_dir, "Workspace cache directory");
   cmd->add_option("--init", f->init, "Initial grasp: random (Alg. 10) or closest (Alg. 3)")->capture_default_str();
+  cmd->add_option("--fingers", f->fingers, "Fingers the grasp may use, comma-separated (default: all)");
   cmd->add_flag("--optimal", f->optimal, "Also search the regions for the contacts that hold the most (Alg. 7)");
   cmd->add_flag("--json", f->object.json, "Print JSON");
   cmd->callback([f] { Plan(*f); });

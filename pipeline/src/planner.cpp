@@ -10,6 +10,7 @@
 #include <fcl/fcl.h>
 
 #include "graspmap/core/error.h"
+#include "ties.h"
 
 namespace graspmap::pipeline {
 
@@ -183,41 +184,50 @@ void Suggest(const hands::HandModel& hand, const hands::HandWorkspace& ws, const
   const auto& shell = object.shell();
   const ContactPoints pts = PointsOf(shell);
   const std::size_t nf = hand.fingers().size();
-  if (nf < 2 || shell.size() == 0) return;
+  // The fingers allowed by params.fingers, the thumb first (or the first allowed one).
+  auto& used = sc.all_fingers;
+  used.clear();
+  int thumb = -1;
+  for (std::size_t f = 0; f < nf; ++f)
+    if (params.fingers >> f & 1u) {
+      used.push_back(static_cast<int>(f));
+      if (thumb < 0 && hand.fingers()[f].name == "thumb") thumb = static_cast<int>(f);
+    }
+  if (used.size() < 2 || shell.size() == 0) return;
+  if (thumb < 0) thumb = used.front();
+  std::stable_partition(used.begin(), used.end(), [&](int f) { return f == thumb; });
+  const std::size_t nu = used.size();
   Suggestion& s = out.suggestion;
   s = Suggestion{};
-  s.thumb = 0;
-  for (std::size_t f = 0; f < nf; ++f)
-    if (hand.fingers()[f].name == "thumb") s.thumb = static_cast<int>(f);
-  std::vector<std::size_t> order_of_fingers = {static_cast<std::size_t>(s.thumb)};
-  for (std::size_t f = 0; f < nf; ++f)
-    if (static_cast<int>(f) != s.thumb) order_of_fingers.push_back(f);
-  sc.order.resize(nf);
-  std::vector<Eigen::Isometry3d> X_TO(nf);
-  for (std::size_t f = 0; f < nf; ++f) {
+  s.thumb = thumb;
+  std::vector<std::size_t> sequence(nu);
+  for (std::size_t i = 0; i < nu; ++i) sequence[i] = i;
+  sc.order.resize(nu);
+  for (std::size_t i = 0; i < nu; ++i) {
+    const auto f = static_cast<std::size_t>(used[i]);
     const auto& finger = hand.fingers()[f];
     hands::FingertipState st;
     hands::FingertipKinematics(finger, hands::FingerJointValues(finger, hand.q_open()), st);
     if (static_cast<int>(f) == s.thumb) s.thumb_from_O = X_OP * st.p_PC;
-    X_TO[f] = (X_OP * st.X_PT).inverse();
-    auto& order = sc.order[f];
+    const Eigen::Isometry3d X_TO = (X_OP * st.X_PT).inverse();
+    auto& order = sc.order[i];
     order.clear();
     for (std::size_t k = 0; k < shell.size(); ++k)
-      order.push_back({ws.tip_fields[f].Distance(X_TO[f] * shell.p_O[k]), static_cast<int>(k)});
+      order.push_back({ws.tip_fields[f].Distance(X_TO * shell.p_O[k]), static_cast<int>(k)});
     std::sort(order.begin(), order.end());
   }
-  s.points.assign(nf, -1);
-  auto& all_fingers = sc.all_fingers;
-  all_fingers.resize(nf);
-  for (std::size_t f = 0; f < nf; ++f) all_fingers[f] = static_cast<int>(f);
-  const bool found = RelocateUntilForceClosure(s.points, sc.order, order_of_fingers, params.max_tries, s.tries, [&] {
-    return TipsApartAndForceClosure(hand, all_fingers, s.points, pts, gp, sc);
+  std::vector<int> points(nu, -1);
+  const bool found = RelocateUntilForceClosure(points, sc.order, sequence, params.max_tries, s.tries, [&] {
+    return TipsApartAndForceClosure(hand, used, points, pts, gp, sc);
   });
   if (!found) return;
+  s.points.assign(nf, -1);
   s.reachable.assign(nf, 0);
-  for (std::size_t f = 0; f < nf; ++f) {
+  for (std::size_t i = 0; i < nu; ++i) {
+    const auto f = static_cast<std::size_t>(used[i]);
+    s.points[f] = points[i];
     const auto& mask = sc.reach.fingers[f].mask;
-    s.reachable[f] = !mask.empty() && mask[static_cast<std::size_t>(s.points[f])];
+    s.reachable[f] = !mask.empty() && mask[static_cast<std::size_t>(points[i])];
   }
   const auto t = static_cast<std::size_t>(s.thumb);
   s.thumb_to_O = shell.p_O[static_cast<std::size_t>(s.points[t])] -
@@ -251,7 +261,7 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
   ComputeReachableSets(hand, ws, object, index, X_OP, gp.mu, sc.reach);
   for (int f = 0; f < nf; ++f) {
     out.reachable[static_cast<std::size_t>(f)] = static_cast<int>(sc.reach.fingers[static_cast<std::size_t>(f)].points.size());
-    if (out.reachable[static_cast<std::size_t>(f)] > 0) out.fingers.push_back(f);
+    if (out.reachable[static_cast<std::size_t>(f)] > 0 && (params.fingers >> f & 1u)) out.fingers.push_back(f);
   }
   auto t1 = Clock::now();
   out.reach_seconds = Seconds(tc, t1);
@@ -341,7 +351,7 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
   for (std::size_t i = 0; i < n; ++i)
     for (const int p : out.icr.regions[i]) {
       int& o = sc.owner_of[static_cast<std::size_t>(p)];
-      if (o < 0 || dist2(p, i) < dist2(p, static_cast<std::size_t>(o))) o = static_cast<int>(i);
+      if (o < 0 || DistanceKey(dist2(p, i)) < DistanceKey(dist2(p, static_cast<std::size_t>(o)))) o = static_cast<int>(i);
     }
   sc.own.resize(n);
   for (std::size_t i = 0; i < n; ++i) {
@@ -364,8 +374,8 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
     // next candidates are tried (up to 32), and the first that IK brings
     // within ik_tolerance wins, else the one with the smallest error.
     std::sort(own.begin(), own.end(), [&](int a, int b) {
-      const double da = (shell.p_O[static_cast<std::size_t>(a)] - centroid).squaredNorm();
-      const double db = (shell.p_O[static_cast<std::size_t>(b)] - centroid).squaredNorm();
+      const auto da = DistanceKey((shell.p_O[static_cast<std::size_t>(a)] - centroid).squaredNorm());
+      const auto db = DistanceKey((shell.p_O[static_cast<std::size_t>(b)] - centroid).squaredNorm());
       return da < db || (da == db && a < b);
     });
     constexpr std::size_t kGoalCandidates = 32;

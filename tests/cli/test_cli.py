@@ -200,33 +200,41 @@ r = run("icr", "--object", "ycb:006_mustard_bottle", "--decimate", "5000", "--po
 j = json.loads(r.stdout) if r.returncode == 0 else {}
 check("icr vertices", r.returncode == 0 and j["points"]["kind"] == "vertices" and 2400 < j["points"]["count"] < 2600, r.stdout[:300] + r.stderr)
 
-# graspmap plan (issue 4, in progress): a thin cylinder between thumb and fingers.
-plan = ["plan", "--hand", "dlr_hit2_like", "--object", "cylinder:r=0.015,h=0.1", "--resolution", "0.002"]
-r = run(*plan, "--pose", "-0.04 -0.2 0 0.70710678 -0.70710678 0 0", "--json", env=env)
+# graspmap plan: the thesis cylinder between thumb and fingers (its centre 5 cm palmar and
+# 19 cm out from the palm, its axis along the palm's y).
+plan = ["plan", "--hand", "dlr_hit2_like", "--object", "cylinder", "--resolution", "0.002"]
+ready = "-0.05 -0.19 0 0.70710678 -0.70710678 0 0"
+r = run(*plan, "--pose", ready, "--json", env=env)
 j = json.loads(r.stdout) if r.returncode == 0 else {}
-check("plan ok", r.returncode == 0 and j["status"] in ("ok", "no_initial_fc", "one_finger") and set(j["reachable"]) == {"thumb", "index", "middle", "ring", "little"},
+check("plan ok", r.returncode == 0 and j["status"] == "ok" and set(j["reachable"]) == {"thumb", "index", "middle", "ring", "little"},
       r.stdout[:300] + r.stderr)
 if j.get("status") == "ok":
+    check("plan five fingers", sorted(g["finger"] for g in j["goal"]) == ["index", "little", "middle", "ring", "thumb"], str(j["goal"])[:300])
     check("plan goal", len(j["goal"]) == len(j["regions"]) >= 2 and all(len(g["q"]) == 3 for g in j["goal"])
           and j["max_weight_N"]["torque_limited"] > 0 and j["epsilon_min"] == 0.5 * j["epsilon"], str(j)[:300])
-r = run(*plan, "--pose", "-0.04 -0.2 0 0.70710678 -0.70710678 0 0", "--optimal", "--json", env=env)
+r = run(*plan, "--pose", ready, "--fingers", "thumb,index,middle", "--json", env=env)
 j = json.loads(r.stdout) if r.returncode == 0 else {}
-if j.get("status") == "ok":
-    check("plan optimal", j["max_weight_N"]["optimal"] is not None and j["max_weight_N"]["optimal"] > 0 and len(j["optimal"]) == len(j["goal"]), str(j.get("max_weight_N")))
-r = run(*plan, "--pose", "-0.04 -0.2 0 0.70710678 -0.70710678 0 0", "--init", "closest", "--json", env=env)
+check("plan --fingers", r.returncode == 0 and j["status"] == "ok" and sorted(g["finger"] for g in j["goal"]) == ["index", "middle", "thumb"]
+      and j["reachable"]["ring"] > 0, r.stdout[:300] + r.stderr)
+r = run(*plan, "--pose", ready, "--fingers", "thumb,pinky", env=env)
+check("plan bad --fingers", r.returncode == 1 and 'hand dlr_hit2_like has no finger "pinky" (it has thumb, index, middle, ring, little)' in r.stderr, r.stderr)
+r = run(*plan, "--pose", ready, "--optimal", "--json", env=env)
+j = json.loads(r.stdout) if r.returncode == 0 else {"max_weight_N": {"optimal": None}}
+check("plan optimal", j["max_weight_N"]["optimal"] is not None and j["max_weight_N"]["optimal"] > 0 and len(j["optimal"]) == len(j["goal"]), str(j.get("max_weight_N")))
+r = run(*plan, "--pose", ready, "--init", "closest", "--json", env=env)
 j = json.loads(r.stdout) if r.returncode == 0 else {}
 check("plan closest", r.returncode == 0 and j["status"] in ("ok", "no_initial_fc"), r.stdout[:200] + r.stderr)
-r = run(*plan, "--pose", "-0.04 -0.2 0 0.70710678 -0.70710678 0 0", "--init", "nearest", env=env)
+r = run(*plan, "--pose", ready, "--init", "nearest", env=env)
 check("plan bad init", r.returncode == 1 and "--init = nearest; need random (Alg. 10) or closest (Alg. 3)" in r.stderr, r.stderr)
 suggested = 0
-for pose in ("-0.035 -0.19 0 0.70710678 -0.70710678 0 0", "-0.03 -0.18 0 0.70710678 -0.70710678 0 0", "-0.03 -0.2 0 0.70710678 -0.70710678 0 0"):
+for pose in ("-0.04 -0.17 0 0.70710678 -0.70710678 0 0", "-0.05 -0.15 0 0.70710678 -0.70710678 0 0", "-0.04 -0.19 0 0.70710678 -0.70710678 0 0"):
     r = run(*plan, "--pose", pose, "--json", env=env)
     j = json.loads(r.stdout) if r.returncode == 0 else {}
     if j.get("status") in ("no_initial_fc", "one_finger") and j.get("suggestion"):
         sg = j["suggestion"]
         check("plan suggestion", len(sg["points"]) == 5 and sg["thumb"] == "thumb" and len(sg["thumb_arrow"]["to"]) == 3, str(sg)[:200])
         suggested += 1
-check("plan some suggestion", suggested >= 1, "no failing pose got a suggestion")
+check("plan every failing pose has a suggestion", suggested == 3, f"{suggested} of 3")
 r = run(*plan, "--pose", "1 0 0 1 0 0 0", "--json", env=env)
 j = json.loads(r.stdout) if r.returncode == 0 else {}
 check("plan far", r.returncode == 0 and j["status"] == "no_reachable_points" and j["max_weight_N"]["torque_limited"] is None, r.stdout[:200] + r.stderr)

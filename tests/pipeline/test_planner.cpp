@@ -12,11 +12,10 @@
 namespace graspmap::pipeline {
 namespace {
 
-// The bundled dlr_hit2_like's open hand leaves about 4.6 cm between thumb and fingers, so
-// the thesis cylinder (5 cm) collides in every pose where the thumb can reach it; these
-// tests use a thinner one that fits between them.
+// The thesis cylinder (5 cm across, 12.45 cm long), which the open dlr_hit2_like fits
+// around with its tilted thumb.
 const objects::ObjectModel& Cylinder() {
-  static const objects::ObjectModel m = objects::LoadObject(objects::ParseObjectSpec("cylinder:r=0.015,h=0.1"));
+  static const objects::ObjectModel m = objects::LoadObject(objects::ParseObjectSpec("cylinder"));
   return m;
 }
 
@@ -30,14 +29,14 @@ const ReachabilityIndex& Index() {
 }
 
 // A random palm pose (X_OP) with the cylinder between thumb and fingers: its axis along
-// the palm's y (turned by up to +-0.15 rad), its centre 2-5 cm palmar and 17-21 cm out.
+// the palm's y (turned by up to +-0.15 rad), its centre 4-6 cm palmar and 19-21 cm out.
 Eigen::Isometry3d GraspReadyPose(std::mt19937_64& rng) {
   std::uniform_real_distribution<double> u01(0.0, 1.0);
   Eigen::Isometry3d X_PO = Eigen::Isometry3d::Identity();
   X_PO.linear() = (Eigen::AngleAxisd(0.3 * (u01(rng) - 0.5), Eigen::Vector3d::UnitZ()) *
                    Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitX()))
                       .toRotationMatrix();
-  X_PO.translation() = Eigen::Vector3d(0.02 + 0.03 * u01(rng), 0.01 * (u01(rng) - 0.5), 0.17 + 0.04 * u01(rng));
+  X_PO.translation() = Eigen::Vector3d(0.04 + 0.02 * u01(rng), 0.01 * (u01(rng) - 0.5), 0.19 + 0.02 * u01(rng));
   return X_PO.inverse();
 }
 
@@ -96,6 +95,7 @@ TEST(Planner, GoalGraspIsReachableWithinLimitsAndHoldsWeight) {
   PlanResult res;
   std::mt19937_64 rng(3);
   int picks = 0, fc = 0, goals = 0, goals_converged = 0, flagged = 0;
+  std::vector<double> misses;  // IK errors above the tolerance
   for (const auto& X_OP : poses) {
     PlanPose(Hand(), Workspace(), Cylinder(), Index(), X_OP, {}, 1, sc, res);
     ASSERT_EQ(res.status, PlanStatus::kOk);
@@ -117,6 +117,7 @@ TEST(Planner, GoalGraspIsReachableWithinLimitsAndHoldsWeight) {
       EXPECT_NEAR(g.ik_error, (g.tip_center_O - c_O).norm(), 1e-9);
       ++goals;
       goals_converged += g.ik_error <= kIkTolerance;
+      if (g.ik_error > kIkTolerance) misses.push_back(g.ik_error);
     }
     // Fingertips do not collide: tip spheres of the goal are disjoint unless flagged
     // (a region with no free candidate).
@@ -148,6 +149,10 @@ TEST(Planner, GoalGraspIsReachableWithinLimitsAndHoldsWeight) {
   // Reported: contacts often sit at the edge of a finger's reach, where part of a
   // reachable voxel is not reachable (see the IK test for reachable targets).
   std::printf("goal contacts within %.1f mm after IK: %d of %d\n", 1e3 * kIkTolerance, goals_converged, goals);
+  if (!misses.empty()) {
+    std::sort(misses.begin(), misses.end());
+    std::printf("  the others: median %.2f mm, max %.2f mm from c\n", 1e3 * misses[misses.size() / 2], 1e3 * misses.back());
+  }
   RecordProperty("goals_within_ik_tolerance", std::to_string(goals_converged) + "/" + std::to_string(goals));
 }
 
@@ -161,6 +166,50 @@ TEST(Planner, SeededAndDeterministic) {
   EXPECT_EQ(a.initial, b.initial);
   EXPECT_EQ(a.icr.regions, b.icr.regions);
   EXPECT_EQ(a.weight_torque_limited, b.weight_torque_limited);
+}
+
+// Invariance: moving the object and the hand by one rigid transform T changes nothing.
+// The moved object is TransformObject of the same model (same points, moved), the palm
+// pose is T X_OP and gravity is turned with it. The point tests run on coordinates with
+// different rounding, so a point exactly on a voxel face could flip; none does here.
+// Ties (a two-point region's centroid, symmetric Alg. 7 candidates) are broken by index
+// up to rounding (pipeline/src/ties.h), and ray shooting starts in a frame that moves
+// with the grasp, so the weights agree too.
+TEST(Planner, InvariantUnderRigidTransformOfHandAndObject) {
+  const auto poses = OkPoses(6);
+  ASSERT_GE(poses.size(), 4u);
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::AngleAxisd(0.9, Eigen::Vector3d(1, -2, 0.5).normalized()).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(0.31, -0.12, 0.57);
+  const objects::ObjectModel moved = objects::TransformObject(Cylinder(), T);
+  const ReachabilityIndex moved_index = BuildReachabilityIndex(Hand(), Workspace(), moved);
+  PlannerParams params, moved_params;
+  params.optimal = moved_params.optimal = true;
+  moved_params.gravity_O = T.linear() * params.gravity_O;
+  PlannerScratch sc, moved_sc;
+  PlanResult a, b;
+  // Relative. Ray shooting stops at a support gap of 1e-6, and a near tie in its ratio
+  // test can end it on a neighbouring facet with a slightly different t.
+  constexpr double kWeightTolerance = 1e-4;
+  for (const auto& X_OP : poses) {
+    PlanPose(Hand(), Workspace(), Cylinder(), Index(), X_OP, params, 7, sc, a);
+    PlanPose(Hand(), Workspace(), moved, moved_index, T * X_OP, moved_params, 7, moved_sc, b);
+    ASSERT_EQ(a.status, b.status);
+    EXPECT_EQ(a.reachable, b.reachable);
+    EXPECT_EQ(a.initial, b.initial);
+    EXPECT_EQ(a.icr.regions, b.icr.regions);
+    ASSERT_EQ(a.goal.size(), b.goal.size());
+    for (std::size_t i = 0; i < a.goal.size(); ++i) {
+      EXPECT_EQ(sc.own[i], moved_sc.own[i]);  // the goal candidates, in the same order
+      EXPECT_EQ(a.goal[i].point, b.goal[i].point);
+      EXPECT_LT((a.goal[i].q - b.goal[i].q).norm(), 1e-9);
+      EXPECT_LT((T * a.goal[i].tip_center_O - b.goal[i].tip_center_O).norm(), 1e-9);
+    }
+    EXPECT_NEAR(a.weight_torque_limited, b.weight_torque_limited, kWeightTolerance * a.weight_torque_limited);
+    EXPECT_NEAR(a.weight_unit_normal, b.weight_unit_normal, kWeightTolerance * a.weight_unit_normal);
+    EXPECT_EQ(a.optimal_points, b.optimal_points);
+    EXPECT_NEAR(a.weight_optimal, b.weight_optimal, kWeightTolerance * a.weight_optimal);
+  }
 }
 
 // Alg. 3: closest points, then one contact changed at a time. No randomness: the seed

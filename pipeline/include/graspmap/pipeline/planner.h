@@ -37,6 +37,8 @@ enum class InitialGrasp {
              // one contact changed at a time until force closure
 };
 
+constexpr std::uint32_t kAllFingers = 0xFFFFFFFFu;
+
 struct PlannerParams {
   GraspParams grasp;  // the torque reference is set to the object's CM by the planner
   IcrParams icr;
@@ -48,6 +50,9 @@ struct PlannerParams {
   int ik_iterations = 30;
   double ik_damping = 1e-3;    // m, damped least squares
   bool check_collision = true;
+  // Bit f set: finger f may be used (in the grasp and the suggestion). Others are still
+  // reported in `reachable` and still collide. Default: every finger.
+  std::uint32_t fingers = kAllFingers;
   // Alg. 7 over the goal regions (after the overlap split), each point with its own IK
   // configuration and Jacobian; the seed comes from the plan's seed.
   bool optimal = false;
@@ -73,7 +78,7 @@ struct GoalContact {
 // finger the suggested shell point (reachable or not), and the thumb's "arrow" from its
 // tip centre at the open hand to the tip centre that touches its suggested point.
 struct Suggestion {
-  std::vector<int> points;           // per finger of the hand
+  std::vector<int> points;           // per finger of the hand; -1 for fingers not allowed by PlannerParams::fingers
   std::vector<std::uint8_t> reachable;  // per finger: the suggested point is in psi_i
   int thumb = -1;                    // finger index treated as the thumb
   Eigen::Vector3d thumb_from_O = Eigen::Vector3d::Zero();
@@ -117,7 +122,7 @@ struct PlannerScratch {
   std::vector<std::span<const std::uint8_t>> mask_views;
   std::vector<std::vector<std::pair<double, int>>> order;  // Alg. 3: (distance, point) per finger
   std::vector<std::size_t> sequence;  // relocation order of the grasp's fingers
-  std::vector<int> all_fingers;       // 0..n-1, for the suggestion
+  std::vector<int> all_fingers;       // the suggestion's fingers, thumb first
   std::vector<int> owner_of;           // per shell point, the region that keeps it (-1)
   std::vector<std::vector<int>> own;   // per region, its points after the overlap split
   hands::HandData hand_data;

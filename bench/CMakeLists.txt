@@ -10,3 +10,9 @@ graspmap_warnings(measure_voxel_poses)
 add_executable(bench_grasp bench_grasp.cpp)
 target_link_libraries(bench_grasp PRIVATE graspmap::pipeline graspmap::objects benchmark::benchmark)
 graspmap_warnings(bench_grasp)
+
+# Not a Google Benchmark: the planner's step times per N, m and finger count (issue 4,
+# thesis Fig. 3.11/3.12), printed as a table.
+add_executable(measure_planner measure_planner.cpp)
+target_link_libraries(measure_planner PRIVATE graspmap::pipeline graspmap::objects)
+graspmap_warnings(measure_planner)

@@ -350,15 +350,15 @@ void BM_ReachableSets(benchmark::State& state) {
 }
 BENCHMARK(BM_ReachableSets)->Arg(3104)->Arg(4564)->Arg(6606)->Arg(10733)->Arg(18350)->Unit(benchmark::kMicrosecond);
 
-// The single-pose planner (issue 4, in progress) for dlr_hit2_like (1 mm workspaces) on a
-// 3 cm cylinder between thumb and fingers, shells of about N = 3104 and 10733 points, over
+// The single-pose planner (issue 4) for dlr_hit2_like (1 mm workspaces) on the thesis
+// cylinder between thumb and fingers, shells of about N = 3104 and 10733 points, over
 // the poses (fixed seed) that plan to ok. Counters: median milliseconds per step.
 void BM_PlanPose(benchmark::State& state) {
   static const hands::HandModel hand = hands::LoadHand(hands::ResolveHandPath("dlr_hit2_like"));
   static const hands::HandWorkspace ws = hands::LoadOrBuildWorkspace(hand, {}, CacheDir()).workspace;
   objects::ObjectParams op;
-  op.point_spacing = 0.003 * std::sqrt(1619.0 / static_cast<double>(state.range(0))) * std::sqrt(0.0123 / 0.0235);
-  const auto object = objects::LoadObject(objects::ParseObjectSpec("cylinder:r=0.015,h=0.1"), op);
+  op.point_spacing = 0.003 * std::sqrt(1619.0 / static_cast<double>(state.range(0)));
+  const auto object = objects::LoadObject(objects::ParseObjectSpec("cylinder"), op);
   const ReachabilityIndex index = BuildReachabilityIndex(hand, ws, object);
   std::mt19937_64 rng(11);
   std::uniform_real_distribution<double> u01(0.0, 1.0);
@@ -369,7 +369,7 @@ void BM_PlanPose(benchmark::State& state) {
     Eigen::Isometry3d X_PO = Eigen::Isometry3d::Identity();
     X_PO.linear() = (Eigen::AngleAxisd(0.3 * (u01(rng) - 0.5), Eigen::Vector3d::UnitZ()) *
                      Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitX())).toRotationMatrix();
-    X_PO.translation() = Eigen::Vector3d(0.02 + 0.03 * u01(rng), 0.01 * (u01(rng) - 0.5), 0.17 + 0.04 * u01(rng));
+    X_PO.translation() = Eigen::Vector3d(0.04 + 0.02 * u01(rng), 0.01 * (u01(rng) - 0.5), 0.19 + 0.02 * u01(rng));
     PlanPose(hand, ws, object, index, X_PO.inverse(), {}, 1, sc, res);
     if (res.status == PlanStatus::kOk) poses.push_back(X_PO.inverse());
   }

@@ -7,8 +7,10 @@
 
 namespace graspmap::pipeline {
 
-ShellIndex::ShellIndex(const std::vector<Eigen::Vector3d>& pts, double cell_size) : cell_(cell_size) {
+ShellIndex::ShellIndex(const std::vector<Eigen::Vector3d>& pts, const std::vector<Eigen::Vector3d>& normals, double cell_size)
+    : cell_(cell_size) {
   Require(std::isfinite(cell_size) && cell_size > 0.0, "shell index cell size = {}; need > 0", cell_size);
+  Require(normals.size() == pts.size(), "shell index: {} normals for {} points", normals.size(), pts.size());
   if (pts.empty()) return;
   Eigen::AlignedBox3d box;
   for (const auto& p : pts) box.extend(p);
@@ -35,6 +37,12 @@ ShellIndex::ShellIndex(const std::vector<Eigen::Vector3d>& pts, double cell_size
     points_.push_back(keyed[k].second);
   }
   cell_first_.push_back(static_cast<int>(points_.size()));
+  grouped_points_.reserve(points_.size());
+  grouped_normals_.reserve(points_.size());
+  for (const int k : points_) {
+    grouped_points_.push_back(pts[static_cast<std::size_t>(k)]);
+    grouped_normals_.push_back(normals[static_cast<std::size_t>(k)].cast<float>());
+  }
 }
 
 CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double block, double margin) : block_(block) {
@@ -77,18 +85,55 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double block, double 
   }
 }
 
-ReachBits::ReachBits(const hands::FingerWorkspace& fw)
-    : res_(fw.resolution()), min_index_(fw.min_index()), dims_(fw.dims()) {
+namespace {
+// Thesis 3.5.2: angle(n, pad axis) <= min(2 atan(mu), pad half-angle).
+double DirectionalLimit(double mu, double pad_half_angle) { return std::min(2.0 * std::atan(mu), pad_half_angle); }
+}  // namespace
+
+ReachBits::ReachBits(const hands::FingerWorkspace& fw, double mu, double pad_half_angle)
+    : res_(fw.resolution()), mu_(mu), min_index_(fw.min_index()), dims_(fw.dims()) {
   bits_.assign((static_cast<std::size_t>(fw.num_grid_voxels()) + 63) / 64, 0);
+  block_dims_ = (dims_.array() + (kBlock - 1)) / kBlock;
+  const auto blocks = static_cast<std::size_t>(block_dims_.prod());
+  auto block_of = [&](const Eigen::Vector3i& v) {
+    const Eigen::Vector3i b = v / kBlock;
+    return static_cast<std::size_t>((b.x() * block_dims_.y() + b.y()) * block_dims_.z() + b.z());
+  };
+  std::vector<Eigen::Vector3d> sum(blocks, Eigen::Vector3d::Zero());
   for (int cell = 0; cell < fw.num_reachable(); ++cell) {
     const Eigen::Vector3i v = (fw.CellCenter(cell) / res_).array().floor().cast<int>().matrix() - min_index_;
     const std::size_t i = static_cast<std::size_t>((static_cast<std::int64_t>(v.x()) * dims_.y() + v.y()) * dims_.z() + v.z());
     bits_[i >> 6] |= std::uint64_t{1} << (i & 63);
+    for (const auto& pose : fw.Poses(cell))
+      sum[block_of(v)] += Eigen::Vector3f(pose.pad_axis_P[0], pose.pad_axis_P[1], pose.pad_axis_P[2]).cast<double>();
+  }
+  // Half-angle h: the largest angle from the mean axis to a stored axis of the block.
+  std::vector<double> min_cos(blocks, 2.0);
+  std::vector<Eigen::Vector3d> axis(blocks, Eigen::Vector3d::UnitZ());
+  for (std::size_t b = 0; b < blocks; ++b)
+    if (sum[b].norm() > 1e-9) axis[b] = sum[b].normalized();
+  for (int cell = 0; cell < fw.num_reachable(); ++cell) {
+    const Eigen::Vector3i v = (fw.CellCenter(cell) / res_).array().floor().cast<int>().matrix() - min_index_;
+    const std::size_t b = block_of(v);
+    for (const auto& pose : fw.Poses(cell)) {
+      const Eigen::Vector3d a = Eigen::Vector3f(pose.pad_axis_P[0], pose.pad_axis_P[1], pose.pad_axis_P[2]).cast<double>().normalized();
+      min_cos[b] = std::min(min_cos[b], a.dot(axis[b]));
+    }
+  }
+  // 1e-3 rad of slack covers the float rounding of the point test.
+  const double L = DirectionalLimit(mu, pad_half_angle) + 1e-3;
+  cones_.resize(blocks);
+  for (std::size_t b = 0; b < blocks; ++b) {
+    const double h = min_cos[b] > 1.5 ? 0.0 : std::acos(std::clamp(min_cos[b], -1.0, 1.0));
+    const double limit = h + L >= M_PI ? -2.0 : std::cos(h + L);
+    cones_[b] = {static_cast<float>(axis[b].x()), static_cast<float>(axis[b].y()), static_cast<float>(axis[b].z()),
+                 static_cast<float>(limit)};
   }
 }
 
 ReachabilityIndex BuildReachabilityIndex(const hands::HandModel& hand, const hands::HandWorkspace& ws,
-                                         const objects::ObjectModel& object, double cell_size) {
+                                         const objects::ObjectModel& object, double cell_size, double mu) {
+  Require(std::isfinite(mu) && mu >= 0.0, "reachability index mu = {}; need a finite value >= 0", mu);
   Require(ws.fingers.size() == hand.fingers().size(), "workspace has {} fingers but hand {} has {}", ws.fingers.size(),
           hand.name(), hand.fingers().size());
   ReachabilityIndex index;
@@ -103,12 +148,12 @@ ReachabilityIndex BuildReachabilityIndex(const hands::HandModel& hand, const han
       for (std::size_t k = 0; k < shell.size(); ++k) centres[k] = shell.p_O[k] - r * shell.n_O[k];
       grid = static_cast<int>(index.radii.size());
       index.radii.push_back(r);
-      index.centres.emplace_back(centres, cell_size);
+      index.centres.emplace_back(centres, shell.n_O, cell_size);
     }
     index.finger_grid.push_back(grid);
     // Every tip centre of a grid cell lies within its cell radius of the cell centre.
     index.fingers.emplace_back(ws.fingers[f], 0.5 * cell_size, index.centres[static_cast<std::size_t>(grid)].cell_radius());
-    index.voxels.emplace_back(ws.fingers[f]);
+    index.voxels.emplace_back(ws.fingers[f], mu, hand.fingers()[f].pad_half_angle);
   }
   return index;
 }
@@ -147,20 +192,25 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
       box_O.extend(X_OP * c);
     }
     // Directional check (3.5.2): angle(n, pad axis) <= min(2 atan(mu), pad half-angle).
-    const float cos_limit = static_cast<float>(std::cos(std::min(2.0 * std::atan(mu), finger.pad_half_angle)));
+    const float cos_limit = static_cast<float>(std::cos(DirectionalLimit(mu, finger.pad_half_angle)));
     int tested = 0;
     const auto& coarse = index.fingers[static_cast<std::size_t>(f)];
     const auto& bits = index.voxels[static_cast<std::size_t>(f)];
+    const bool use_cones = bits.mu() == mu;
     const ShellIndex& grid = index.centres[static_cast<std::size_t>(index.finger_grid[static_cast<std::size_t>(f)])];
     const auto& cell_points = grid.points();
-    auto test_point = [&](int k) {
+    const auto& grouped_c = grid.grouped_points();
+    const auto& grouped_n = grid.grouped_normals();
+    const Eigen::Matrix3f R_PO_f = R_PO.cast<float>();
+    auto test_point = [&](int e) {
       ++tested;
-      const auto kk = static_cast<std::size_t>(k);
-      const Eigen::Vector3d c_P = X_PO * (shell.p_O[kk] - finger.radius * shell.n_O[kk]);
-      if (!bits.Test(c_P)) return;
+      const Eigen::Vector3d c_P = X_PO * grouped_c[static_cast<std::size_t>(e)];  // c = p - r n
+      Eigen::Vector3i v;
+      if (!bits.Test(c_P, v)) return;
+      const Eigen::Vector3f n_P = R_PO_f * grouped_n[static_cast<std::size_t>(e)];
+      if (use_cones && !bits.DirectionMayPass(v, n_P)) return;
       const int cell = fw.FindCell(c_P);
       if (cell < 0) return;
-      const Eigen::Vector3f n_P = (R_PO * shell.n_O[kk]).cast<float>();
       const auto poses = fw.Poses(cell);
       float best = -2.0f;
       int best_pose = -1;
@@ -172,12 +222,13 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
         }
       }
       if (best_pose < 0) return;
+      const int k = cell_points[static_cast<std::size_t>(e)];
       reach.points.push_back({k, cell, best_pose});
-      reach.mask[kk] = 1;
+      reach.mask[static_cast<std::size_t>(k)] = 1;
     };
     grid.ForEachCellNear(box_O.min(), box_O.max(), [&](const Eigen::Vector3d& centre_O, int first, int last) {
       if (!coarse.MayReach(X_PO * centre_O)) return;
-      for (int e = first; e < last; ++e) test_point(cell_points[static_cast<std::size_t>(e)]);
+      for (int e = first; e < last; ++e) test_point(e);
     });
     out.candidates_tested += tested;
     // Ascending point order, independent of the grid's visiting order.

@@ -4,6 +4,7 @@
 // sphere centre c = p - r n lies in a reachable voxel of the finger's workspace (with
 // the hand pose applied), and the contact direction n is within
 // min(2 atan(mu), pad half-angle) of a pad axis stored at that voxel.
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <vector>
@@ -17,19 +18,29 @@
 
 namespace graspmap::pipeline {
 
+// floor(x) as int for |x| < 2^31, without a libm call (the baseline x86-64 target has no
+// SSE4.1 round instruction, so std::floor is a function call in the hot loops here).
+inline int FloorToInt(double x) {
+  const int i = static_cast<int>(x);
+  return i - (static_cast<double>(i) > x);
+}
+inline Eigen::Vector3i FloorToInt(const Eigen::Vector3d& x) { return {FloorToInt(x.x()), FloorToInt(x.y()), FloorToInt(x.z())}; }
+
 // A uniform grid over points (for reachability: the fingertip centres c = p - r n of a
 // point shell for one tip radius), built once per object, so that a pose only touches
 // the points near each finger's workspace.
 class ShellIndex {
  public:
   ShellIndex() = default;
-  ShellIndex(const std::vector<Eigen::Vector3d>& points, double cell_size);
+  // normals: one per point, stored (as float) beside the points in cell order.
+  ShellIndex(const std::vector<Eigen::Vector3d>& points, const std::vector<Eigen::Vector3d>& normals, double cell_size);
   double cell_size() const { return cell_; }
   // Half the diagonal of a cell: every point of a cell is this close to its centre.
   double cell_radius() const { return 0.5 * std::sqrt(3.0) * cell_; }
   // Calls f(centre, first, last) for every non-empty cell whose centre lies in the box
   // [lo, hi] grown by the cell radius (object frame); the cell's points are
-  // points()[first, last). Only non-empty cells are visited.
+  // points()[first, last), their coordinates grouped_points()[first, last) and normals
+  // grouped_normals()[first, last), contiguous so that a cell streams from memory.
   template <class F>
   void ForEachCellNear(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, F&& f) const {
     const Eigen::Vector3d a = lo.array() - cell_radius(), b = hi.array() + cell_radius();
@@ -40,10 +51,14 @@ class ShellIndex {
     }
   }
   const std::vector<int>& points() const { return points_; }
+  const std::vector<Eigen::Vector3d>& grouped_points() const { return grouped_points_; }
+  const std::vector<Eigen::Vector3f>& grouped_normals() const { return grouped_normals_; }
 
  private:
   double cell_ = 0.0;
   std::vector<int> points_;               // grouped by cell
+  std::vector<Eigen::Vector3d> grouped_points_;  // points[points_[e]]
+  std::vector<Eigen::Vector3f> grouped_normals_;
   std::vector<Eigen::Vector3d> centres_;  // of the non-empty cells
   std::vector<int> cell_first_;           // non-empty cell c holds points_[first[c], first[c+1])
 };
@@ -57,7 +72,7 @@ class CoarseReach {
   CoarseReach() = default;
   CoarseReach(const hands::FingerWorkspace& fw, double block, double margin);
   bool MayReach(const Eigen::Vector3d& p_P) const {
-    const Eigen::Vector3i v = ((p_P - origin_) / block_).array().floor().cast<int>().matrix();
+    const Eigen::Vector3i v = FloorToInt(((p_P - origin_) / block_).eval());
     if ((v.array() < 0).any() || (v.array() >= dims_.array()).any()) return false;
     return set_[static_cast<std::size_t>((v.x() * dims_.y() + v.y()) * dims_.z() + v.z())] != 0;
   }
@@ -72,22 +87,46 @@ class CoarseReach {
 // One bit per voxel of a finger workspace's grid: set for reachable voxels. 32x smaller
 // than the workspace's cell table, so it stays in cache and rejects most points before
 // the table lookup.
+//
+// Also, per block of 4 x 4 x 4 voxels, a cone bounding the pad axes stored in the block,
+// widened by the finger's directional limit L = min(2 atan(mu), pad half-angle): a normal
+// n whose angle to the cone's axis exceeds its half-angle h + L cannot pass the
+// directional check at any voxel of the block (the angle to every stored pad axis is at
+// least angle(n, axis) - h). This rejects, without touching the cell table, most points
+// whose tip centre is reachable but whose normal faces the wrong way.
 class ReachBits {
  public:
   ReachBits() = default;
-  explicit ReachBits(const hands::FingerWorkspace& fw);
-  bool Test(const Eigen::Vector3d& p_P) const {
-    const Eigen::Vector3i v = (p_P / res_).array().floor().cast<int>().matrix() - min_index_;
+  // mu and pad_half_angle give L; points are tested with these values only.
+  ReachBits(const hands::FingerWorkspace& fw, double mu, double pad_half_angle);
+  static constexpr int kBlock = 4;  // voxels per block edge
+  // Local voxel index of p_P in the grid, and whether it is reachable.
+  bool Test(const Eigen::Vector3d& p_P, Eigen::Vector3i& v) const {
+    v = FloorToInt((p_P / res_).eval()) - min_index_;  // as FingerWorkspace::FindCell
     if ((v.array() < 0).any() || (v.array() >= dims_.array()).any()) return false;
     const std::size_t i = static_cast<std::size_t>((static_cast<std::int64_t>(v.x()) * dims_.y() + v.y()) * dims_.z() + v.z());
     return (bits_[i >> 6] >> (i & 63)) & 1u;
   }
+  bool Test(const Eigen::Vector3d& p_P) const {
+    Eigen::Vector3i v;
+    return Test(p_P, v);
+  }
+  // False when no pad axis stored in v's block is within L of n_P (v from Test).
+  bool DirectionMayPass(const Eigen::Vector3i& v, const Eigen::Vector3f& n_P) const {
+    const Eigen::Vector3i b = v / kBlock;
+    const auto& c = cones_[static_cast<std::size_t>((b.x() * block_dims_.y() + b.y()) * block_dims_.z() + b.z())];
+    return n_P.x() * c[0] + n_P.y() * c[1] + n_P.z() * c[2] >= c[3];
+  }
+  double mu() const { return mu_; }
 
  private:
   double res_ = 1.0;
+  double mu_ = 0.0;
   Eigen::Vector3i min_index_ = Eigen::Vector3i::Zero();
   Eigen::Vector3i dims_ = Eigen::Vector3i::Zero();
+  Eigen::Vector3i block_dims_ = Eigen::Vector3i::Zero();
   std::vector<std::uint64_t> bits_;
+  std::vector<std::array<float, 4>> cones_;  // unit axis and cos(h + L) (-2: never rejects)
 };
 
 // Everything reachability needs that depends on the hand and object but not on the
@@ -101,8 +140,11 @@ struct ReachabilityIndex {
   std::vector<CoarseReach> fingers;       // cell level
   std::vector<ReachBits> voxels;          // point level
 };
+// mu: the friction coefficient the directional cones are made for. ComputeReachableSets
+// with another mu gives the same result, without the cone shortcut.
 ReachabilityIndex BuildReachabilityIndex(const hands::HandModel& hand, const hands::HandWorkspace& workspace,
-                                         const objects::ObjectModel& object, double cell_size = 0.0075);
+                                         const objects::ObjectModel& object, double cell_size = 0.0075,
+                                         double mu = 0.5);
 
 // A reachable point: its shell index, the workspace cell of its tip centre, and the
 // stored pose of that cell whose pad axis is best aligned with n (the IK seed).

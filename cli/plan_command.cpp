@@ -93,7 +93,7 @@ void Plan(const PlanFlags& f) {
   wp.resolution = f.resolution;
   const auto dir = f.cache_dir.empty() ? CacheDir() : std::filesystem::path(f.cache_dir);
   const auto ws = hands::LoadOrBuildWorkspace(hand, wp, dir).workspace;
-  const ReachabilityIndex index = BuildReachabilityIndex(hand, ws, obj);
+  const ReachabilityIndex index = BuildReachabilityIndex(hand, ws, obj, 0.0075, f.mu);
 
   PlannerParams params;
   params.grasp.mu = f.mu;

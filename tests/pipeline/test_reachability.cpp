@@ -77,14 +77,14 @@ TEST(Reachability, EveryReachablePointIsReachedByItsStoredPose) {
 }
 
 // The reference: every shell point, every finger, no culling at all.
-std::vector<std::vector<ReachablePoint>> BruteForce(const Eigen::Isometry3d& X_OP) {
+std::vector<std::vector<ReachablePoint>> BruteForce(const Eigen::Isometry3d& X_OP, double mu = kMu) {
   const auto& shell = Cylinder().shell();
   std::vector<std::vector<ReachablePoint>> out(Hand().fingers().size());
   const Eigen::Isometry3d X_PO = X_OP.inverse();
   for (std::size_t f = 0; f < out.size(); ++f) {
     const auto& finger = Hand().fingers()[f];
     const auto& fw = Workspace().fingers[f];
-    const float cos_limit = static_cast<float>(std::cos(std::min(2 * std::atan(kMu), finger.pad_half_angle)));
+    const float cos_limit = static_cast<float>(std::cos(std::min(2 * std::atan(mu), finger.pad_half_angle)));
     for (std::size_t k = 0; k < shell.size(); ++k) {
       const int cell = fw.FindCell(X_PO * (shell.p_O[k] - finger.radius * shell.n_O[k]));
       if (cell < 0) continue;
@@ -105,13 +105,19 @@ std::vector<std::vector<ReachablePoint>> BruteForce(const Eigen::Isometry3d& X_O
   return out;
 }
 
-TEST(Reachability, CullingChangesNothing) {
-  const ReachabilityIndex index = BuildReachabilityIndex(Hand(), Workspace(), Cylinder());
+// Culling (grid cells, coarse workspace, voxel bits, pad-axis cones) against the brute
+// force, point by point: with the index's mu (cones used), with a mu the index was not
+// made for (cones skipped), and with an index made for that mu.
+class CullingChangesNothing : public ::testing::TestWithParam<std::pair<double, double>> {};
+
+TEST_P(CullingChangesNothing, AgainstBruteForce) {
+  const auto [index_mu, mu] = GetParam();
+  const ReachabilityIndex index = BuildReachabilityIndex(Hand(), Workspace(), Cylinder(), 0.0075, index_mu);
   ReachabilityResult res;
   long reachable = 0;
   for (const auto& X_OP : PosesAround(40, 2)) {
-    ComputeReachableSets(Hand(), Workspace(), Cylinder(), index, X_OP, kMu, res);
-    const auto ref = BruteForce(X_OP);
+    ComputeReachableSets(Hand(), Workspace(), Cylinder(), index, X_OP, mu, res);
+    const auto ref = BruteForce(X_OP, mu);
     EXPECT_LT(res.candidates_tested, static_cast<int>(Cylinder().shell().size() * ref.size()));
     for (std::size_t f = 0; f < ref.size(); ++f) {
       ASSERT_EQ(res.fingers[f].points.size(), ref[f].size()) << "finger " << f;
@@ -123,8 +129,11 @@ TEST(Reachability, CullingChangesNothing) {
       reachable += static_cast<long>(ref[f].size());
     }
   }
-  EXPECT_GT(reachable, 500);
+  EXPECT_GT(reachable, 200);  // the poses reach enough points for the comparison to mean something
 }
+
+INSTANTIATE_TEST_SUITE_P(Reachability, CullingChangesNothing,
+                         ::testing::Values(std::pair{kMu, kMu}, std::pair{kMu, 0.3}, std::pair{0.3, 0.3}));
 
 TEST(Reachability, FarPoseReachesNothingAndMasksReset) {
   const ReachabilityIndex index = BuildReachabilityIndex(Hand(), Workspace(), Cylinder());

@@ -28,7 +28,6 @@ std::string_view ForceClosureName(ForceClosure result) {
 constexpr int kProjectionRounds = 40;
 
 struct ForceClosureScratch::Impl {
-  GlpkProblem lp;
   std::vector<double> lambda;
   std::vector<int> index;
   std::vector<double> value;
@@ -88,7 +87,11 @@ ForceClosure TestForceClosure(std::span<const Wrench> w, ForceClosureScratch& sc
 
   // lambda_k = s + mu_k, mu_k >= 0: rows s sum_k w_k + sum_k mu_k w_k = 0 and
   // N s + sum mu_k = 1; 7 rows, N + 1 columns; maximise s.
-  glp_prob* lp = im.lp.Reset(7, n + 1);
+  // GLPK keeps its memory per thread and must free a problem in the thread that made it,
+  // so the problem is thread-local, not in the scratch (oneTBB destroys per-thread
+  // scratch from another thread).
+  thread_local GlpkProblem glpk;
+  glp_prob* lp = glpk.Reset(7, n + 1);
   glp_set_obj_dir(lp, GLP_MAX);
   for (int r = 1; r <= 6; ++r) glp_set_row_bnds(lp, r, GLP_FX, 0.0, 0.0);
   glp_set_row_bnds(lp, 7, GLP_FX, 1.0, 1.0);
@@ -107,7 +110,7 @@ ForceClosure TestForceClosure(std::span<const Wrench> w, ForceClosureScratch& sc
     glp_set_col_bnds(lp, k + 2, GLP_LO, 0.0, 0.0);
     set_col(k + 2, w[static_cast<std::size_t>(k)], 1.0);
   }
-  const double s = im.lp.SolveSimplex();
+  const double s = glpk.SolveSimplex();
   // Infeasible: the origin is outside CH(W). A solver failure (NaN) is reported as not
   // force closure, the conservative answer.
   if (!(s >= 0.0)) return ForceClosure::kNotForceClosure;
@@ -115,10 +118,10 @@ ForceClosure TestForceClosure(std::span<const Wrench> w, ForceClosureScratch& sc
   return s * n > kStrictnessTolerance ? ForceClosure::kForceClosure : ForceClosure::kNotForceClosure;
 }
 
-double L1RayDistance(std::span<const Wrench> w, const Wrench& u, ForceClosureScratch& scratch) {
+double L1RayDistance(std::span<const Wrench> w, const Wrench& u, ForceClosureScratch&) {
   const int n = static_cast<int>(w.size());
   if (n == 0) return 0.0;
-  auto& im = scratch.impl_->lp;
+  thread_local GlpkProblem im;  // see TestForceClosure
   glp_prob* lp = im.Reset(7, n + 1);
   glp_set_obj_dir(lp, GLP_MAX);
   for (int r = 1; r <= 6; ++r) glp_set_row_bnds(lp, r, GLP_FX, 0.0, 0.0);

@@ -1,6 +1,8 @@
 #pragma once
-// A GLPK problem owned by one thread's scratch. GLPK keeps its environment per thread,
-// so terminal output is switched off on construction, in the thread that builds it.
+// A GLPK problem used by one thread. GLPK keeps its environment and memory per thread: a
+// problem must be freed by the thread that created it, so callers hold it thread_local
+// (or on the stack), never in scratch that another thread may destroy. Terminal output
+// is switched off in the thread that builds it.
 #include <cmath>
 #include <limits>
 

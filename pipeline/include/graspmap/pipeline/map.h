@@ -1,0 +1,142 @@
+#pragma once
+// The graspability map (thesis 4.2): hand-pose sampling (Alg. 8, eq. 4.2-4.6), the map
+// computation over every potential pose (Alg. 9 with Alg. 10), and the nearest valid
+// voxel of every voxel (4.3.3).
+#include <array>
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <string_view>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "graspmap/hands/hand_model.h"
+#include "graspmap/hands/workspace.h"
+#include "graspmap/objects/object_model.h"
+#include "graspmap/pipeline/planner.h"
+
+namespace graspmap::pipeline {
+
+// The voxel grid of eq. 4.2-4.6. n is odd on every axis so that the object's CM is the
+// centre of the middle voxel. p_min is the lower corner of voxel 0 (object frame); eq. 4.4
+// as printed gives the centre of voxel 0 relative to the CM, which is p_min + r/2 - CM.
+struct MapGrid {
+  Eigen::Vector3i n = Eigen::Vector3i::Ones();
+  Eigen::Vector3d p_min = Eigen::Vector3d::Zero();
+  double resolution = 0.02;
+  std::int64_t num_voxels() const { return static_cast<std::int64_t>(n.x()) * n.y() * n.z(); }
+  // Eq. 4.5: row-major, v = v0 n1 n2 + v1 n2 + v2.
+  std::int64_t Index(const Eigen::Vector3i& v) const {
+    return (static_cast<std::int64_t>(v.x()) * n.y() + v.y()) * n.z() + v.z();
+  }
+  Eigen::Vector3i Cell(std::int64_t v) const {  // eq. 4.6, the inverse of Index
+    const auto n12 = static_cast<std::int64_t>(n.y()) * n.z();
+    return {static_cast<int>(v / n12), static_cast<int>((v % n12) / n.z()), static_cast<int>(v % n.z())};
+  }
+  Eigen::Vector3d Center(std::int64_t v) const {
+    return p_min + (Cell(v).cast<double>().array() + 0.5).matrix() * resolution;
+  }
+  // The voxel holding p_O, or -1 outside the grid (eq. 4.5).
+  std::int64_t Find(const Eigen::Vector3d& p_O) const;
+};
+
+// Eq. 4.2-4.4: l_map = bbox extent + 2 l_hand, n = ceil(l_map / r) + 1, made odd.
+MapGrid MakeMapGrid(const Eigen::AlignedBox3d& object_bbox_O, const Eigen::Vector3d& com_O, double l_hand,
+                    double resolution);
+
+// Alg. 8 lines 4-7: k_z approach directions on a latitude/longitude grid, (k_z - 2) / 12
+// latitude rings of 12 longitudes plus the two poles, and k_xy rolls about each. The hand's
+// approach axis is turned onto the direction; the hand's x axis then lies along the
+// direction's latitude tangent (e_theta, e_phi, e_r form the frame), rolled by
+// 2 pi k / k_xy. Orientation o = direction * k_xy + roll; R_OP per orientation.
+std::vector<Eigen::Matrix3d> MapOrientations(const Eigen::Vector3d& approach_axis_P, int k_z, int k_xy);
+
+// The largest distance from the palm origin to a fingertip surface point over the
+// finger workspaces (max |c| + r), the thesis's l_hand.
+double HandLength(const hands::HandModel& hand, const hands::HandWorkspace& workspace);
+
+struct MapParams {
+  double resolution = 0.02;  // r (m)
+  int k_z = 122;             // approach directions: 12 * rings + 2
+  int k_xy = 12;             // rolls per direction
+  double l_hand = 0.0;       // 0: HandLength of the hand
+  std::uint64_t seed = 1;    // pose seeds derive from (seed, pose index)
+  PlannerParams planner;     // max_tries, mu, cone edges, alpha, ...
+  // Skip poses that provably reach nothing and touch nothing (far voxels; orientations
+  // whose hand and workspace boxes miss the object). Changes no result (tested).
+  bool cull = true;
+};
+void Validate(const MapParams& params, std::string_view where = "map parameters");
+
+// One valid pose, fixed-size per finger (F = fingers of the hand, Q = its independent
+// joints). Fingers outside the grasp have NaN contacts, region size 0 and their open
+// joint values in q_goal.
+struct MapPose {
+  std::uint32_t voxel = 0;
+  std::uint16_t orientation = 0;
+  float epsilon = 0.0f;
+  float max_weight = 0.0f;           // N along object -z (Alg. 6)
+  std::uint16_t finger_mask = 0;     // bit f: finger f in the grasp
+  std::vector<std::uint16_t> region_size;  // F
+  std::vector<float> q_goal;               // Q
+  std::vector<std::array<float, 3>> contact_p, contact_n;  // F
+};
+
+// Counts per status over all potential poses (Alg. 9): culled poses count as unreachable.
+struct MapStats {
+  std::int64_t potential = 0, collision = 0, unreachable = 0, one_finger = 0, no_fc = 0, valid = 0;
+  bool operator==(const MapStats&) const = default;
+};
+
+struct GraspMap {
+  MapGrid grid;
+  int k_z = 0, k_xy = 0;
+  double l_hand = 0.0;
+  std::vector<Eigen::Quaternionf> orientations;  // R_OP, k_z * k_xy
+  std::vector<MapPose> poses;                    // sorted by (voxel, orientation)
+  std::vector<std::uint16_t> valid_count;        // per voxel
+  std::vector<std::uint32_t> first_pose;         // CSR over voxels, n_c + 1
+  std::vector<std::int32_t> nearest_valid;       // per voxel: itself if valid, else the nearest valid voxel, -1 if none
+  MapStats stats;
+  double compute_seconds = 0.0;
+  int num_fingers = 0, num_joints = 0;
+};
+
+struct MapProgress {
+  std::int64_t done_poses = 0, total_poses = 0, valid = 0;
+  double seconds = 0.0;
+};
+
+struct MapBuildOptions {
+  int threads = 0;  // 0: oneTBB's default
+  // Called from the calling thread about every `progress_interval` seconds, and once at
+  // the end.
+  std::function<void(const MapProgress&)> progress;
+  double progress_interval = 2.0;
+  // Set to true (e.g. from a signal handler) to stop early; the result is then partial.
+  const std::atomic<bool>* cancel = nullptr;
+  // Voxel range [first, last) to compute (default: all); others stay empty. For shards
+  // and resumable chunks.
+  std::int64_t first_voxel = 0, last_voxel = -1;
+};
+
+// Alg. 9 over every potential pose of Alg. 8. Results do not depend on the thread count:
+// each pose's random choices are seeded from (params.seed, pose index).
+GraspMap BuildGraspMap(const hands::HandModel& hand, const hands::HandWorkspace& workspace,
+                       const objects::ObjectModel& object, const MapParams& params, const MapBuildOptions& options = {});
+
+// The seed of pose (voxel, orientation): SplitMix64 of the job seed and the pose index.
+std::uint64_t PoseSeed(std::uint64_t seed, std::uint64_t pose_index);
+
+// Exact nearest valid voxel (Euclidean distance between voxel centres; ties go to the
+// lower index) for every voxel, by a separable exact distance transform (Felzenszwalb and
+// Huttenlocher's lower envelope per axis, carrying the nearest site). -1 when no voxel is
+// valid. valid: per voxel, non-zero when it has a valid pose.
+std::vector<std::int32_t> NearestValidVoxels(const Eigen::Vector3i& n, const std::vector<std::uint16_t>& valid);
+
+// Fills valid_count, first_pose and nearest_valid from poses (sorted).
+void IndexGraspMap(GraspMap& map);
+
+}  // namespace graspmap::pipeline

@@ -1,0 +1,458 @@
+#include "graspmap/pipeline/map.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <limits>
+#include <mutex>
+#include <thread>
+
+#include <fcl/fcl.h>
+#include <oneapi/tbb/blocked_range.h>
+#include <oneapi/tbb/enumerable_thread_specific.h>
+#include <oneapi/tbb/parallel_for.h>
+#include <oneapi/tbb/task_arena.h>
+
+#include "graspmap/core/error.h"
+#include "graspmap/hands/kinematics.h"
+
+namespace graspmap::pipeline {
+
+std::int64_t MapGrid::Find(const Eigen::Vector3d& p_O) const {
+  const Eigen::Vector3d x = (p_O - p_min) / resolution;
+  Eigen::Vector3i v;
+  for (int a = 0; a < 3; ++a) {
+    const double f = std::floor(x(a));
+    if (!(f >= 0.0 && f < n(a))) return -1;
+    v(a) = static_cast<int>(f);
+  }
+  return Index(v);
+}
+
+MapGrid MakeMapGrid(const Eigen::AlignedBox3d& bbox_O, const Eigen::Vector3d& com_O, double l_hand, double r) {
+  Require(std::isfinite(r) && r > 0.0, "resolution = {}; need > 0", r);
+  Require(std::isfinite(l_hand) && l_hand >= 0.0, "l_hand = {}; need >= 0", l_hand);
+  MapGrid g;
+  g.resolution = r;
+  const Eigen::Vector3d l_map = bbox_O.max() - bbox_O.min() + Eigen::Vector3d::Constant(2.0 * l_hand);  // eq. 4.2
+  for (int a = 0; a < 3; ++a) {
+    // Eq. 4.3; the small slack keeps an exact multiple of r (up to rounding) at its value.
+    const double cells = std::ceil(l_map(a) / r - 1e-9);
+    Require(cells < 1e6, "map grid: {} voxels along axis {} at resolution {}; too many", cells, a, r);
+    int n = static_cast<int>(cells) + 1;
+    if (n % 2 == 0) ++n;  // odd: the CM is the middle voxel's centre
+    g.n(a) = n;
+  }
+  // Eq. 4.4 (p_min,m = -(n - 1) / 2 r is the centre of voxel 0 relative to the CM); we
+  // keep the lower corner.
+  g.p_min = com_O - 0.5 * g.n.cast<double>() * r;
+  return g;
+}
+
+std::vector<Eigen::Matrix3d> MapOrientations(const Eigen::Vector3d& approach_axis_P, int k_z, int k_xy) {
+  Require(k_z >= 14 && (k_z - 2) % 12 == 0, "k_z = {}; need 12 * rings + 2 (14, 26, ..., 62, ..., 122)", k_z);
+  Require(k_xy >= 1 && k_xy <= 360, "k_xy = {}; need 1..360", k_xy);
+  Require(k_z * k_xy <= 65535, "k_z * k_xy = {}; need <= 65535 (orientation index is 16 bits)", k_z * k_xy);
+  const int rings = (k_z - 2) / 12;
+  // Frames (e_theta, e_phi, e_r) of the sphere directions, poles first and last.
+  std::vector<Eigen::Matrix3d> frames;
+  auto add = [&](double theta, double phi) {
+    const double st = std::sin(theta), ct = std::cos(theta), sp = std::sin(phi), cp = std::cos(phi);
+    Eigen::Matrix3d F;
+    F.col(0) = Eigen::Vector3d(ct * cp, ct * sp, -st);  // e_theta
+    F.col(1) = Eigen::Vector3d(-sp, cp, 0.0);           // e_phi
+    F.col(2) = Eigen::Vector3d(st * cp, st * sp, ct);   // e_r
+    frames.push_back(F);
+  };
+  add(0.0, 0.0);
+  for (int i = 1; i <= rings; ++i)
+    for (int j = 0; j < 12; ++j) add(M_PI * i / (rings + 1), 2.0 * M_PI * j / 12.0);
+  add(M_PI, 0.0);
+  // R_AP takes the hand's approach axis to z (and is the identity when it is z).
+  const Eigen::Matrix3d R_AP = Eigen::Quaterniond::FromTwoVectors(approach_axis_P.normalized(), Eigen::Vector3d::UnitZ())
+                                   .toRotationMatrix();
+  std::vector<Eigen::Matrix3d> out;
+  out.reserve(static_cast<std::size_t>(k_z * k_xy));
+  for (const auto& F : frames)
+    for (int k = 0; k < k_xy; ++k)
+      out.push_back(F * Eigen::AngleAxisd(2.0 * M_PI * k / k_xy, Eigen::Vector3d::UnitZ()).toRotationMatrix() * R_AP);
+  return out;
+}
+
+double HandLength(const hands::HandModel& hand, const hands::HandWorkspace& ws) {
+  double l = 0.0;
+  for (std::size_t f = 0; f < ws.fingers.size(); ++f) {
+    const auto& fw = ws.fingers[f];
+    double c = 0.0;
+    for (int cell = 0; cell < fw.num_reachable(); ++cell) c = std::max(c, fw.CellCenter(cell).norm());
+    // CellCenter is the voxel's centre: a tip centre in it is within half a diagonal.
+    if (fw.num_reachable() > 0) l = std::max(l, c + 0.5 * std::sqrt(3.0) * fw.resolution() + hand.fingers()[f].radius);
+  }
+  return l;
+}
+
+void Validate(const MapParams& p, std::string_view where) {
+  Require(std::isfinite(p.resolution) && p.resolution >= 1e-4 && p.resolution <= 1.0,
+          "resolution = {} in {}; need 0.0001..1 m", p.resolution, where);
+  Require(p.k_z >= 14 && (p.k_z - 2) % 12 == 0, "k_z = {} in {}; need 12 * rings + 2 (14, 26, ..., 62, ..., 122)", p.k_z,
+          where);
+  Require(p.k_xy >= 1 && p.k_xy <= 360, "k_xy = {} in {}; need 1..360", p.k_xy, where);
+  Require(p.k_z * p.k_xy <= 65535, "k_z * k_xy = {} in {}; need <= 65535", p.k_z * p.k_xy, where);
+  Require(std::isfinite(p.l_hand) && p.l_hand >= 0.0, "l_hand = {} in {}; need >= 0 (0: from the hand)", p.l_hand, where);
+  Validate(p.planner, where);
+}
+
+std::uint64_t PoseSeed(std::uint64_t seed, std::uint64_t pose_index) {
+  std::uint64_t z = seed * 0x9E3779B97F4A7C15ull + pose_index + 0x632BE59BD9B4E019ull;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double BoxDistance(const Eigen::AlignedBox3d& box, const Eigen::Vector3d& p) {
+  return (p - p.cwiseMax(box.min()).cwiseMin(box.max())).norm();
+}
+
+// The hand's collision geometry at its open configuration, with a bounding sphere per
+// shape in the palm frame: a shape whose sphere misses the object's box is not tested.
+// Otherwise the same FCL test as HandCollides.
+struct OpenHandCollider {
+  struct Shape {
+    std::shared_ptr<fcl::CollisionGeometry<double>> geometry;
+    Eigen::Isometry3d X_PG;
+    Eigen::Vector3d center_P;
+    double radius;
+  };
+  std::vector<Shape> shapes;
+  double extent = 0.0;  // max |center_P| + radius
+
+  OpenHandCollider(const hands::HandModel& hand) {
+    hands::HandData data;
+    hands::ForwardKinematics(hand, hand.q_open(), data);
+    for (std::size_t l = 0; l < hand.links().size(); ++l)
+      for (const auto& s : hand.links()[l].collisions) {
+        if (!s.fcl_geometry) continue;
+        s.fcl_geometry->computeLocalAABB();
+        const auto& box = s.fcl_geometry->aabb_local;
+        const Eigen::Isometry3d X_PG = data.X_PL[l] * s.X_LG;
+        const Eigen::Vector3d c_G = 0.5 * (box.min_ + box.max_);
+        const double radius = 0.5 * (box.max_ - box.min_).norm();
+        shapes.push_back({s.fcl_geometry, X_PG, X_PG * c_G, radius});
+        extent = std::max(extent, (X_PG * c_G).norm() + radius);
+      }
+  }
+
+  bool Collides(const objects::ObjectModel& object, const Eigen::Isometry3d& X_OP) const {
+    const auto geometry = object.collision_geometry();
+    if (!geometry) return false;
+    const Eigen::AlignedBox3d& box = object.bbox_O();
+    fcl::CollisionObjectd obj(geometry, fcl::Transform3d::Identity());
+    fcl::CollisionRequestd request;
+    for (const auto& s : shapes) {
+      if (BoxDistance(box, X_OP * s.center_P) > s.radius) continue;
+      const Eigen::Isometry3d X_OG = X_OP * s.X_PG;
+      fcl::CollisionObjectd link(s.geometry, fcl::Transform3d(X_OG.matrix()));
+      fcl::CollisionResultd result;
+      if (fcl::collide(&link, &obj, request, result) > 0) return true;
+    }
+    return false;
+  }
+};
+
+struct VoxelOutput {
+  std::vector<MapPose> poses;
+  MapStats stats;
+};
+
+struct ThreadScratch {
+  PlannerScratch planner;
+  PlanResult result;
+};
+
+}  // namespace
+
+GraspMap BuildGraspMap(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::ObjectModel& object,
+                       const MapParams& params, const MapBuildOptions& options) {
+  Validate(params);
+  const auto t_start = Clock::now();
+  GraspMap map;
+  map.k_z = params.k_z;
+  map.k_xy = params.k_xy;
+  map.l_hand = params.l_hand > 0.0 ? params.l_hand : HandLength(hand, ws);
+  map.grid = MakeMapGrid(object.bbox_O(), object.mass().com_O, map.l_hand, params.resolution);
+  const std::vector<Eigen::Matrix3d> R_OP = MapOrientations(hand.approach_axis_P(), params.k_z, params.k_xy);
+  for (const auto& R : R_OP) map.orientations.push_back(Eigen::Quaterniond(R).cast<float>());
+  const int nf = static_cast<int>(hand.fingers().size());
+  map.num_fingers = nf;
+  map.num_joints = static_cast<int>(hand.q_open().size());
+  Require(nf <= 16, "hand {} has {} fingers; the map's finger mask holds 16", hand.name(), nf);
+  const std::int64_t n_c = map.grid.num_voxels();
+  Require(n_c <= std::numeric_limits<std::int32_t>::max(), "map grid of {} voxels; need < 2^31", n_c);
+  const std::int64_t first = std::clamp<std::int64_t>(options.first_voxel, 0, n_c);
+  const std::int64_t last = options.last_voxel < 0 ? n_c : std::clamp<std::int64_t>(options.last_voxel, first, n_c);
+  const int n_o = static_cast<int>(R_OP.size());
+
+  const ReachabilityIndex index = BuildReachabilityIndex(hand, ws, object, 0.0075, params.planner.grasp.mu);
+  const OpenHandCollider collider(hand);
+  // Culling radii and per-orientation boxes: the workspace grid boxes grown by the tip
+  // radius (reachable points are within r of a tip centre) and the open hand's shapes.
+  double reach = 0.0;
+  std::vector<Eigen::AlignedBox3d> boxes_P;
+  for (std::size_t f = 0; f < ws.fingers.size(); ++f) {
+    const auto& fw = ws.fingers[f];
+    if (fw.num_reachable() == 0) continue;
+    const double r = hand.fingers()[f].radius;
+    Eigen::AlignedBox3d b(fw.min_index().cast<double>() * fw.resolution(),
+                          (fw.min_index() + fw.dims()).cast<double>() * fw.resolution());
+    b.min().array() -= r;
+    b.max().array() += r;
+    boxes_P.push_back(b);
+    for (int corner = 0; corner < 8; ++corner) reach = std::max(reach, b.corner(static_cast<Eigen::AlignedBox3d::CornerType>(corner)).norm());
+  }
+  for (const auto& s : collider.shapes)
+    boxes_P.emplace_back(s.center_P - Eigen::Vector3d::Constant(s.radius), s.center_P + Eigen::Vector3d::Constant(s.radius));
+  const double cull_radius = std::max(reach, collider.extent);
+  std::vector<Eigen::AlignedBox3d> orientation_box(static_cast<std::size_t>(n_o));  // relative to p_v, O axes
+  for (int o = 0; o < n_o; ++o)
+    for (const auto& b : boxes_P)
+      for (int corner = 0; corner < 8; ++corner)
+        orientation_box[static_cast<std::size_t>(o)].extend(R_OP[static_cast<std::size_t>(o)] *
+                                                            b.corner(static_cast<Eigen::AlignedBox3d::CornerType>(corner)));
+
+  PlannerParams pp = params.planner;
+  pp.check_collision = false;  // done here, with the open-hand collider
+  pp.suggest = false;
+  pp.optimal = false;
+  pp.init = InitialGrasp::kRandom;  // Alg. 10
+
+  std::vector<VoxelOutput> out(static_cast<std::size_t>(last - first));
+  oneapi::tbb::enumerable_thread_specific<ThreadScratch> scratch;
+  std::atomic<std::int64_t> done{0}, valid{0};
+  std::atomic<bool> finished{false};
+  const Eigen::VectorXd& q_open = hand.q_open();
+
+  auto work = [&](std::int64_t v) {
+    if (options.cancel && options.cancel->load(std::memory_order_relaxed)) return;
+    VoxelOutput& vo = out[static_cast<std::size_t>(v - first)];
+    vo.stats.potential = n_o;
+    const Eigen::Vector3d p_v = map.grid.Center(v);
+    const Eigen::AlignedBox3d& obj_box = object.bbox_O();
+    if (params.cull && BoxDistance(obj_box, p_v) > cull_radius) {
+      vo.stats.unreachable = n_o;
+      done.fetch_add(n_o, std::memory_order_relaxed);
+      return;
+    }
+    ThreadScratch& sc = scratch.local();
+    for (int o = 0; o < n_o; ++o) {
+      if (params.cull) {
+        Eigen::AlignedBox3d b = orientation_box[static_cast<std::size_t>(o)];
+        b.translate(p_v);
+        if (!b.intersects(obj_box)) {
+          ++vo.stats.unreachable;
+          continue;
+        }
+      }
+      Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
+      X_OP.linear() = R_OP[static_cast<std::size_t>(o)];
+      X_OP.translation() = p_v;
+      if (collider.Collides(object, X_OP)) {  // Alg. 9 line 3
+        ++vo.stats.collision;
+        continue;
+      }
+      const std::uint64_t pose_index = static_cast<std::uint64_t>(v) * static_cast<std::uint64_t>(n_o) + static_cast<std::uint64_t>(o);
+      PlanPose(hand, ws, object, index, X_OP, pp, PoseSeed(params.seed, pose_index), sc.planner, sc.result);
+      const PlanResult& res = sc.result;
+      switch (res.status) {
+        case PlanStatus::kCollision: ++vo.stats.collision; continue;
+        case PlanStatus::kNoReachablePoints: ++vo.stats.unreachable; continue;
+        case PlanStatus::kOneFinger: ++vo.stats.one_finger; continue;
+        case PlanStatus::kNoInitialFc: ++vo.stats.no_fc; continue;
+        case PlanStatus::kOk: break;
+      }
+      ++vo.stats.valid;
+      MapPose mp;
+      mp.voxel = static_cast<std::uint32_t>(v);
+      mp.orientation = static_cast<std::uint16_t>(o);
+      mp.epsilon = static_cast<float>(res.icr.epsilon);
+      mp.max_weight = static_cast<float>(res.weight_torque_limited);
+      mp.region_size.assign(static_cast<std::size_t>(nf), 0);
+      constexpr float kNan = std::numeric_limits<float>::quiet_NaN();
+      mp.contact_p.assign(static_cast<std::size_t>(nf), {kNan, kNan, kNan});
+      mp.contact_n.assign(static_cast<std::size_t>(nf), {kNan, kNan, kNan});
+      mp.q_goal.resize(static_cast<std::size_t>(q_open.size()));
+      for (int j = 0; j < q_open.size(); ++j) mp.q_goal[static_cast<std::size_t>(j)] = static_cast<float>(q_open[j]);
+      for (std::size_t i = 0; i < res.fingers.size(); ++i) {
+        const int f = res.fingers[i];
+        const auto fu = static_cast<std::size_t>(f);
+        mp.finger_mask = static_cast<std::uint16_t>(mp.finger_mask | (1u << f));
+        mp.region_size[fu] = static_cast<std::uint16_t>(std::min<std::size_t>(res.icr.regions[i].size(), 65535));
+        const auto& g = res.goal[i];
+        mp.contact_p[fu] = {static_cast<float>(g.p_O.x()), static_cast<float>(g.p_O.y()), static_cast<float>(g.p_O.z())};
+        mp.contact_n[fu] = {static_cast<float>(g.n_O.x()), static_cast<float>(g.n_O.y()), static_cast<float>(g.n_O.z())};
+        const auto& dofs = hand.fingers()[fu].dofs;
+        for (std::size_t k = 0; k < dofs.size(); ++k)
+          mp.q_goal[static_cast<std::size_t>(dofs[k])] = static_cast<float>(g.q[static_cast<int>(k)]);
+      }
+      vo.poses.push_back(std::move(mp));
+    }
+    done.fetch_add(n_o, std::memory_order_relaxed);
+    valid.fetch_add(vo.stats.valid, std::memory_order_relaxed);
+  };
+
+  const std::int64_t total = (last - first) * n_o;
+  std::mutex m;
+  std::condition_variable cv;
+  std::exception_ptr failure;
+  std::thread runner([&] {
+    try {
+      oneapi::tbb::task_arena arena(options.threads > 0 ? options.threads : oneapi::tbb::task_arena::automatic);
+      arena.execute([&] {
+        oneapi::tbb::parallel_for(oneapi::tbb::blocked_range<std::int64_t>(first, last, 1),
+                                  [&](const oneapi::tbb::blocked_range<std::int64_t>& r) {
+                                    for (std::int64_t v = r.begin(); v != r.end(); ++v) work(v);
+                                  });
+      });
+    } catch (...) {
+      failure = std::current_exception();
+    }
+    {
+      std::lock_guard lock(m);
+      finished = true;
+    }
+    cv.notify_all();
+  });
+  auto report = [&] {
+    if (!options.progress) return;
+    MapProgress p;
+    p.done_poses = done.load();
+    p.total_poses = total;
+    p.valid = valid.load();
+    p.seconds = std::chrono::duration<double>(Clock::now() - t_start).count();
+    options.progress(p);
+  };
+  {
+    std::unique_lock lock(m);
+    while (!finished) {
+      cv.wait_for(lock, std::chrono::duration<double>(std::max(0.05, options.progress_interval)));
+      if (!finished) {
+        lock.unlock();
+        report();
+        lock.lock();
+      }
+    }
+  }
+  runner.join();
+  if (failure) std::rethrow_exception(failure);
+  report();
+
+  for (auto& vo : out) {
+    map.stats.potential += vo.stats.potential;
+    map.stats.collision += vo.stats.collision;
+    map.stats.unreachable += vo.stats.unreachable;
+    map.stats.one_finger += vo.stats.one_finger;
+    map.stats.no_fc += vo.stats.no_fc;
+    map.stats.valid += vo.stats.valid;
+    for (auto& p : vo.poses) map.poses.push_back(std::move(p));
+  }
+  IndexGraspMap(map);
+  map.compute_seconds = std::chrono::duration<double>(Clock::now() - t_start).count();
+  return map;
+}
+
+void IndexGraspMap(GraspMap& map) {
+  const std::int64_t n_c = map.grid.num_voxels();
+  map.valid_count.assign(static_cast<std::size_t>(n_c), 0);
+  map.first_pose.assign(static_cast<std::size_t>(n_c) + 1, 0);
+  for (std::size_t i = 0; i < map.poses.size(); ++i) {
+    const auto v = map.poses[i].voxel;
+    Require(v < n_c, "pose {} has voxel {}; the grid has {}", i, v, n_c);
+    if (i > 0) {
+      const auto& a = map.poses[i - 1];
+      Require(a.voxel < v || (a.voxel == v && a.orientation < map.poses[i].orientation),
+              "poses not sorted by (voxel, orientation) at pose {}", i);
+    }
+    auto& c = map.valid_count[v];
+    c = static_cast<std::uint16_t>(std::min(65535, c + 1));
+    ++map.first_pose[static_cast<std::size_t>(v) + 1];
+  }
+  for (std::int64_t v = 0; v < n_c; ++v) map.first_pose[static_cast<std::size_t>(v) + 1] += map.first_pose[static_cast<std::size_t>(v)];
+  map.nearest_valid = NearestValidVoxels(map.grid.n, map.valid_count);
+}
+
+std::vector<std::int32_t> NearestValidVoxels(const Eigen::Vector3i& n, const std::vector<std::uint16_t>& valid) {
+  const std::int64_t total = static_cast<std::int64_t>(n.x()) * n.y() * n.z();
+  Require(static_cast<std::int64_t>(valid.size()) == total, "nearest valid voxels: {} flags for {} voxels", valid.size(), total);
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  // d: squared distance (voxel units) to the nearest site found so far; site: its index.
+  std::vector<double> d(static_cast<std::size_t>(total), kInf);
+  std::vector<std::int32_t> site(static_cast<std::size_t>(total), -1);
+  for (std::int64_t v = 0; v < total; ++v)
+    if (valid[static_cast<std::size_t>(v)]) {
+      d[static_cast<std::size_t>(v)] = 0.0;
+      site[static_cast<std::size_t>(v)] = static_cast<std::int32_t>(v);
+    }
+  const std::array<std::int64_t, 3> stride = {static_cast<std::int64_t>(n.y()) * n.z(), n.z(), 1};
+  const int max_len = n.maxCoeff();
+  std::vector<double> f(static_cast<std::size_t>(max_len)), z(static_cast<std::size_t>(max_len) + 1);
+  std::vector<int> hull(static_cast<std::size_t>(max_len));
+  std::vector<double> out_d(static_cast<std::size_t>(max_len));
+  std::vector<std::int32_t> fs(static_cast<std::size_t>(max_len)), out_s(static_cast<std::size_t>(max_len));
+  // One 1D pass per axis: d'(i) = min_j (i - j)^2 + d(j), the lower envelope of parabolas
+  // (Felzenszwalb & Huttenlocher 2012), carrying the site of the minimising j.
+  for (int axis = 2; axis >= 0; --axis) {
+    const int len = n(axis);
+    const std::int64_t s = stride[static_cast<std::size_t>(axis)];
+    for (std::int64_t base = 0; base < total; ++base) {
+      // Line starts: index with coordinate 0 along `axis`.
+      const Eigen::Vector3i c((int)(base / stride[0]), (int)((base % stride[0]) / n.z()), (int)(base % n.z()));
+      if (c(axis) != 0) continue;
+      int k = -1;
+      for (int q = 0; q < len; ++q) {
+        const auto idx = static_cast<std::size_t>(base + q * s);
+        f[static_cast<std::size_t>(q)] = d[idx];
+        fs[static_cast<std::size_t>(q)] = site[idx];
+        if (!std::isfinite(d[idx])) continue;
+        const double fq = d[idx] + static_cast<double>(q) * q;
+        while (k >= 0) {
+          const int p = hull[static_cast<std::size_t>(k)];
+          const double sq = (fq - (f[static_cast<std::size_t>(p)] + static_cast<double>(p) * p)) / (2.0 * (q - p));
+          if (sq <= z[static_cast<std::size_t>(k)]) {
+            --k;
+          } else {
+            ++k;
+            hull[static_cast<std::size_t>(k)] = q;
+            z[static_cast<std::size_t>(k)] = sq;
+            break;
+          }
+        }
+        if (k < 0) {
+          k = 0;
+          hull[0] = q;
+          z[0] = -kInf;
+        }
+      }
+      if (k < 0) continue;  // no site on this line: stays infinite
+      z[static_cast<std::size_t>(k) + 1] = kInf;
+      int j = 0;
+      for (int q = 0; q < len; ++q) {
+        while (z[static_cast<std::size_t>(j) + 1] < q) ++j;
+        const int p = hull[static_cast<std::size_t>(j)];
+        out_d[static_cast<std::size_t>(q)] = static_cast<double>(q - p) * (q - p) + f[static_cast<std::size_t>(p)];
+        out_s[static_cast<std::size_t>(q)] = fs[static_cast<std::size_t>(p)];
+      }
+      for (int q = 0; q < len; ++q) {
+        const auto idx = static_cast<std::size_t>(base + q * s);
+        d[idx] = out_d[static_cast<std::size_t>(q)];
+        site[idx] = out_s[static_cast<std::size_t>(q)];
+      }
+    }
+  }
+  return site;
+}
+
+}  // namespace graspmap::pipeline

@@ -31,6 +31,7 @@ void RegisterObjectCommands(CLI::App& app);
 void RegisterQualityCommand(CLI::App& app);
 void RegisterIcrCommand(CLI::App& app);
 void RegisterPlanCommand(CLI::App& app);
+void RegisterBuildCommands(CLI::App& app);
 
 // Prints JSON (indented) to stdout.
 void PrintJson(const nlohmann::json& j);

@@ -47,6 +47,7 @@ int main(int argc, char** argv) {
   graspmap::cli::RegisterQualityCommand(app);
   graspmap::cli::RegisterIcrCommand(app);
   graspmap::cli::RegisterPlanCommand(app);
+  graspmap::cli::RegisterBuildCommands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,6 +1,15 @@
 graspmap_library(core SOURCES src/hash.cpp src/mesh.cpp src/paths.cpp)
 target_link_libraries(graspmap_core
   PUBLIC Eigen3::Eigen fmt::fmt
-  PRIVATE assimp::assimp PkgConfig::XXHASH)
+  PRIVATE assimp::assimp PkgConfig::XXHASH OpenSSL::Crypto)
 target_compile_definitions(graspmap_core PRIVATE
   GRASPMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}" GRASPMAP_VERSION="${PROJECT_VERSION}")
+
+# The git commit, refreshed on every build (map files record it).
+add_custom_target(graspmap_git_commit
+  COMMAND ${CMAKE_COMMAND} -DSRC=${PROJECT_SOURCE_DIR} -DOUT=${CMAKE_CURRENT_BINARY_DIR}/generated/graspmap_git.h
+          -P ${PROJECT_SOURCE_DIR}/cmake/GitCommit.cmake
+  BYPRODUCTS ${CMAKE_CURRENT_BINARY_DIR}/generated/graspmap_git.h
+  COMMENT "" VERBATIM)
+add_dependencies(graspmap_core graspmap_git_commit)
+target_include_directories(graspmap_core PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)

@@ -7,6 +7,7 @@
 #include <fmt/ranges.h>
 
 #include "graspmap/core/error.h"
+#include "graspmap_git.h"  // generated at build time
 
 namespace graspmap {
 namespace {
@@ -55,5 +56,6 @@ std::filesystem::path CacheDir() {
 }
 
 std::string Version() { return GRASPMAP_VERSION; }
+std::string GitCommit() { return GRASPMAP_GIT_COMMIT; }
 
 }  // namespace graspmap

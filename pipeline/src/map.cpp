@@ -176,78 +176,76 @@ struct ThreadScratch {
 
 }  // namespace
 
-GraspMap BuildGraspMap(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::ObjectModel& object,
-                       const MapParams& params, const MapBuildOptions& options) {
-  Validate(params);
-  const auto t_start = Clock::now();
-  GraspMap map;
-  map.k_z = params.k_z;
-  map.k_xy = params.k_xy;
-  map.l_hand = params.l_hand > 0.0 ? params.l_hand : HandLength(hand, ws);
-  map.grid = MakeMapGrid(object.bbox_O(), object.mass().com_O, map.l_hand, params.resolution);
-  const std::vector<Eigen::Matrix3d> R_OP = MapOrientations(hand.approach_axis_P(), params.k_z, params.k_xy);
-  for (const auto& R : R_OP) map.orientations.push_back(Eigen::Quaterniond(R).cast<float>());
-  const int nf = static_cast<int>(hand.fingers().size());
-  map.num_fingers = nf;
-  map.num_joints = static_cast<int>(hand.q_open().size());
-  Require(nf <= 16, "hand {} has {} fingers; the map's finger mask holds 16", hand.name(), nf);
-  const std::int64_t n_c = map.grid.num_voxels();
-  Require(n_c <= std::numeric_limits<std::int32_t>::max(), "map grid of {} voxels; need < 2^31", n_c);
-  const std::int64_t first = std::clamp<std::int64_t>(options.first_voxel, 0, n_c);
-  const std::int64_t last = options.last_voxel < 0 ? n_c : std::clamp<std::int64_t>(options.last_voxel, first, n_c);
-  const int n_o = static_cast<int>(R_OP.size());
+struct MapComputation::Impl {
+  const hands::HandModel& hand;
+  const hands::HandWorkspace& ws;
+  const objects::ObjectModel& object;
+  MapParams params;
+  double l_hand = 0.0;
+  MapGrid grid;
+  std::vector<Eigen::Matrix3d> R_OP;
+  ReachabilityIndex index;
+  OpenHandCollider collider;
+  double cull_radius = 0.0;
+  std::vector<Eigen::AlignedBox3d> orientation_box;  // relative to p_v, O axes
+  PlannerParams planner;
 
-  const ReachabilityIndex index = BuildReachabilityIndex(hand, ws, object, 0.0075, params.planner.grasp.mu);
-  const OpenHandCollider collider(hand);
-  // Culling radii and per-orientation boxes: the workspace grid boxes grown by the tip
-  // radius (reachable points are within r of a tip centre) and the open hand's shapes.
-  double reach = 0.0;
-  std::vector<Eigen::AlignedBox3d> boxes_P;
-  for (std::size_t f = 0; f < ws.fingers.size(); ++f) {
-    const auto& fw = ws.fingers[f];
-    if (fw.num_reachable() == 0) continue;
-    const double r = hand.fingers()[f].radius;
-    Eigen::AlignedBox3d b(fw.min_index().cast<double>() * fw.resolution(),
-                          (fw.min_index() + fw.dims()).cast<double>() * fw.resolution());
-    b.min().array() -= r;
-    b.max().array() += r;
-    boxes_P.push_back(b);
-    for (int corner = 0; corner < 8; ++corner) reach = std::max(reach, b.corner(static_cast<Eigen::AlignedBox3d::CornerType>(corner)).norm());
-  }
-  for (const auto& s : collider.shapes)
-    boxes_P.emplace_back(s.center_P - Eigen::Vector3d::Constant(s.radius), s.center_P + Eigen::Vector3d::Constant(s.radius));
-  const double cull_radius = std::max(reach, collider.extent);
-  std::vector<Eigen::AlignedBox3d> orientation_box(static_cast<std::size_t>(n_o));  // relative to p_v, O axes
-  for (int o = 0; o < n_o; ++o)
-    for (const auto& b : boxes_P)
+  Impl(const hands::HandModel& h, const hands::HandWorkspace& w, const objects::ObjectModel& o, const MapParams& p)
+      : hand(h), ws(w), object(o), params(p), collider(h) {
+    Validate(params);
+    const int nf = static_cast<int>(hand.fingers().size());
+    Require(nf <= 16, "hand {} has {} fingers; the map's finger mask holds 16", hand.name(), nf);
+    Require(ws.fingers.size() == hand.fingers().size(), "workspace has {} fingers but hand {} has {}", ws.fingers.size(),
+            hand.name(), nf);
+    l_hand = params.l_hand > 0.0 ? params.l_hand : HandLength(hand, ws);
+    grid = MakeMapGrid(object.bbox_O(), object.mass().com_O, l_hand, params.resolution);
+    Require(grid.num_voxels() <= std::numeric_limits<std::int32_t>::max(), "map grid of {} voxels; need < 2^31",
+            grid.num_voxels());
+    R_OP = MapOrientations(hand.approach_axis_P(), params.k_z, params.k_xy);
+    index = BuildReachabilityIndex(hand, ws, object, 0.0075, params.planner.grasp.mu);
+    // Culling radii and per-orientation boxes: the workspace grid boxes grown by the tip
+    // radius (reachable points are within r of a tip centre) and the open hand's shapes.
+    double reach = 0.0;
+    std::vector<Eigen::AlignedBox3d> boxes_P;
+    for (std::size_t f = 0; f < ws.fingers.size(); ++f) {
+      const auto& fw = ws.fingers[f];
+      if (fw.num_reachable() == 0) continue;
+      const double r = hand.fingers()[f].radius;
+      Eigen::AlignedBox3d b(fw.min_index().cast<double>() * fw.resolution(),
+                            (fw.min_index() + fw.dims()).cast<double>() * fw.resolution());
+      b.min().array() -= r;
+      b.max().array() += r;
+      boxes_P.push_back(b);
       for (int corner = 0; corner < 8; ++corner)
-        orientation_box[static_cast<std::size_t>(o)].extend(R_OP[static_cast<std::size_t>(o)] *
-                                                            b.corner(static_cast<Eigen::AlignedBox3d::CornerType>(corner)));
+        reach = std::max(reach, b.corner(static_cast<Eigen::AlignedBox3d::CornerType>(corner)).norm());
+    }
+    for (const auto& s : collider.shapes)
+      boxes_P.emplace_back(s.center_P - Eigen::Vector3d::Constant(s.radius), s.center_P + Eigen::Vector3d::Constant(s.radius));
+    cull_radius = std::max(reach, collider.extent);
+    orientation_box.resize(R_OP.size());
+    for (std::size_t o = 0; o < R_OP.size(); ++o)
+      for (const auto& b : boxes_P)
+        for (int corner = 0; corner < 8; ++corner)
+          orientation_box[o].extend(R_OP[o] * b.corner(static_cast<Eigen::AlignedBox3d::CornerType>(corner)));
+    planner = params.planner;
+    planner.check_collision = false;  // done by the open-hand collider
+    planner.suggest = false;
+    planner.optimal = false;
+    planner.init = InitialGrasp::kRandom;  // Alg. 10
+  }
 
-  PlannerParams pp = params.planner;
-  pp.check_collision = false;  // done here, with the open-hand collider
-  pp.suggest = false;
-  pp.optimal = false;
-  pp.init = InitialGrasp::kRandom;  // Alg. 10
-
-  std::vector<VoxelOutput> out(static_cast<std::size_t>(last - first));
-  oneapi::tbb::enumerable_thread_specific<ThreadScratch> scratch;
-  std::atomic<std::int64_t> done{0}, valid{0};
-  std::atomic<bool> finished{false};
-  const Eigen::VectorXd& q_open = hand.q_open();
-
-  auto work = [&](std::int64_t v) {
-    if (options.cancel && options.cancel->load(std::memory_order_relaxed)) return;
-    VoxelOutput& vo = out[static_cast<std::size_t>(v - first)];
+  // Alg. 9 for the poses of voxel v.
+  void Voxel(std::int64_t v, ThreadScratch& sc, VoxelOutput& vo) const {
+    const int n_o = static_cast<int>(R_OP.size());
+    const int nf = static_cast<int>(hand.fingers().size());
     vo.stats.potential = n_o;
-    const Eigen::Vector3d p_v = map.grid.Center(v);
+    const Eigen::Vector3d p_v = grid.Center(v);
     const Eigen::AlignedBox3d& obj_box = object.bbox_O();
     if (params.cull && BoxDistance(obj_box, p_v) > cull_radius) {
       vo.stats.unreachable = n_o;
-      done.fetch_add(n_o, std::memory_order_relaxed);
       return;
     }
-    ThreadScratch& sc = scratch.local();
+    const Eigen::VectorXd& q_open = hand.q_open();
     for (int o = 0; o < n_o; ++o) {
       if (params.cull) {
         Eigen::AlignedBox3d b = orientation_box[static_cast<std::size_t>(o)];
@@ -265,7 +263,7 @@ GraspMap BuildGraspMap(const hands::HandModel& hand, const hands::HandWorkspace&
         continue;
       }
       const std::uint64_t pose_index = static_cast<std::uint64_t>(v) * static_cast<std::uint64_t>(n_o) + static_cast<std::uint64_t>(o);
-      PlanPose(hand, ws, object, index, X_OP, pp, PoseSeed(params.seed, pose_index), sc.planner, sc.result);
+      PlanPose(hand, ws, object, index, X_OP, planner, PoseSeed(params.seed, pose_index), sc.planner, sc.result);
       const PlanResult& res = sc.result;
       switch (res.status) {
         case PlanStatus::kCollision: ++vo.stats.collision; continue;
@@ -300,6 +298,37 @@ GraspMap BuildGraspMap(const hands::HandModel& hand, const hands::HandWorkspace&
       }
       vo.poses.push_back(std::move(mp));
     }
+  }
+};
+
+MapComputation::MapComputation(const hands::HandModel& hand, const hands::HandWorkspace& ws,
+                               const objects::ObjectModel& object, const MapParams& params)
+    : impl_(std::make_unique<Impl>(hand, ws, object, params)) {}
+MapComputation::~MapComputation() = default;
+const MapGrid& MapComputation::grid() const { return impl_->grid; }
+const std::vector<Eigen::Matrix3d>& MapComputation::orientations() const { return impl_->R_OP; }
+double MapComputation::l_hand() const { return impl_->l_hand; }
+const MapParams& MapComputation::params() const { return impl_->params; }
+
+MapChunk MapComputation::Compute(std::int64_t first_voxel, std::int64_t last_voxel, const MapBuildOptions& options) const {
+  const auto t_start = Clock::now();
+  const Impl& im = *impl_;
+  const std::int64_t n_c = im.grid.num_voxels();
+  const std::int64_t first = std::clamp<std::int64_t>(first_voxel, 0, n_c);
+  const std::int64_t last = std::clamp<std::int64_t>(last_voxel, first, n_c);
+  const int n_o = static_cast<int>(im.R_OP.size());
+  std::vector<VoxelOutput> out(static_cast<std::size_t>(last - first));
+  oneapi::tbb::enumerable_thread_specific<ThreadScratch> scratch;
+  std::atomic<std::int64_t> done{0}, valid{0};
+  std::atomic<bool> cancelled{false};
+
+  auto work = [&](std::int64_t v) {
+    if (options.cancel && options.cancel->load(std::memory_order_relaxed)) {
+      cancelled = true;
+      return;
+    }
+    VoxelOutput& vo = out[static_cast<std::size_t>(v - first)];
+    im.Voxel(v, scratch.local(), vo);
     done.fetch_add(n_o, std::memory_order_relaxed);
     valid.fetch_add(vo.stats.valid, std::memory_order_relaxed);
   };
@@ -307,6 +336,7 @@ GraspMap BuildGraspMap(const hands::HandModel& hand, const hands::HandWorkspace&
   const std::int64_t total = (last - first) * n_o;
   std::mutex m;
   std::condition_variable cv;
+  bool finished = false;
   std::exception_ptr failure;
   std::thread runner([&] {
     try {
@@ -350,18 +380,51 @@ GraspMap BuildGraspMap(const hands::HandModel& hand, const hands::HandWorkspace&
   if (failure) std::rethrow_exception(failure);
   report();
 
+  MapChunk chunk;
+  chunk.first_voxel = first;
+  chunk.last_voxel = last;
+  chunk.complete = !cancelled;
   for (auto& vo : out) {
-    map.stats.potential += vo.stats.potential;
-    map.stats.collision += vo.stats.collision;
-    map.stats.unreachable += vo.stats.unreachable;
-    map.stats.one_finger += vo.stats.one_finger;
-    map.stats.no_fc += vo.stats.no_fc;
-    map.stats.valid += vo.stats.valid;
-    for (auto& p : vo.poses) map.poses.push_back(std::move(p));
+    chunk.stats += vo.stats;
+    for (auto& p : vo.poses) chunk.poses.push_back(std::move(p));
   }
+  chunk.seconds = std::chrono::duration<double>(Clock::now() - t_start).count();
+  return chunk;
+}
+
+GraspMap MapComputation::Assemble(std::vector<MapChunk> chunks) const {
+  const Impl& im = *impl_;
+  GraspMap map;
+  map.grid = im.grid;
+  map.k_z = im.params.k_z;
+  map.k_xy = im.params.k_xy;
+  map.l_hand = im.l_hand;
+  for (const auto& R : im.R_OP) map.orientations.push_back(Eigen::Quaterniond(R).cast<float>());
+  map.num_fingers = static_cast<int>(im.hand.fingers().size());
+  map.num_joints = static_cast<int>(im.hand.q_open().size());
+  std::sort(chunks.begin(), chunks.end(), [](const MapChunk& a, const MapChunk& b) { return a.first_voxel < b.first_voxel; });
+  std::int64_t next = 0;
+  for (auto& c : chunks) {
+    Require(c.complete, "map chunk of voxels {}..{} is incomplete", c.first_voxel, c.last_voxel);
+    Require(c.first_voxel == next, "map chunks leave voxels {}..{} uncovered or covered twice", next, c.first_voxel);
+    next = c.last_voxel;
+    map.stats += c.stats;
+    map.compute_seconds += c.seconds;
+    for (auto& p : c.poses) map.poses.push_back(std::move(p));
+  }
+  Require(next == im.grid.num_voxels(), "map chunks end at voxel {}; the grid has {}", next, im.grid.num_voxels());
   IndexGraspMap(map);
-  map.compute_seconds = std::chrono::duration<double>(Clock::now() - t_start).count();
   return map;
+}
+
+GraspMap BuildGraspMap(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::ObjectModel& object,
+                       const MapParams& params, const MapBuildOptions& options) {
+  const MapComputation computation(hand, ws, object, params);
+  MapChunk chunk = computation.Compute(0, computation.grid().num_voxels(), options);
+  Require(chunk.complete, "map computation cancelled");
+  std::vector<MapChunk> chunks;
+  chunks.push_back(std::move(chunk));
+  return computation.Assemble(std::move(chunks));
 }
 
 void IndexGraspMap(GraspMap& map) {

@@ -177,6 +177,30 @@ TEST(GraspMap, CullingAndThreadCountChangeNothing) {
   ExpectSameMap(a, c);
 }
 
+// Chunks (as checkpoints and shards compute them) assemble, in any order, into the map
+// computed in one go; gaps and overlaps are refused.
+TEST(GraspMap, ChunksAssembleIntoTheSameMap) {
+  const auto& hand = testing::DlrHand();
+  const auto& ws = testing::DlrWorkspace();
+  const MapComputation computation(hand, ws, Cylinder(), SmallMap());
+  const std::int64_t n_c = computation.grid().num_voxels();
+  std::vector<MapChunk> whole;
+  whole.push_back(computation.Compute(0, n_c));
+  const GraspMap a = computation.Assemble(std::move(whole));
+  std::vector<MapChunk> parts;
+  parts.push_back(computation.Compute(2 * n_c / 3, n_c));
+  parts.push_back(computation.Compute(0, n_c / 3));
+  parts.push_back(computation.Compute(n_c / 3, 2 * n_c / 3));
+  ExpectSameMap(a, computation.Assemble(parts));
+  parts.pop_back();
+  try {
+    computation.Assemble(parts);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("uncovered or covered twice"), std::string::npos) << e.what();
+  }
+}
+
 // Every stored pose replays: the planner at that pose with its seed gives the same grasp,
 // and the CSR index and nearest-valid table agree with the poses.
 TEST(GraspMap, PosesReplayAndIndexIsConsistent) {

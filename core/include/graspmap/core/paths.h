@@ -15,5 +15,7 @@ std::filesystem::path BundledDataDir(std::string_view kind);
 std::filesystem::path CacheDir();
 
 std::string Version();
+// The git commit graspmap was built from ("+dirty" with local changes), or "unknown".
+std::string GitCommit();
 
 }  // namespace graspmap

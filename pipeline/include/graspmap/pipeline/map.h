@@ -6,6 +6,7 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string_view>
 #include <vector>
 
@@ -88,6 +89,15 @@ struct MapPose {
 struct MapStats {
   std::int64_t potential = 0, collision = 0, unreachable = 0, one_finger = 0, no_fc = 0, valid = 0;
   bool operator==(const MapStats&) const = default;
+  MapStats& operator+=(const MapStats& o) {
+    potential += o.potential;
+    collision += o.collision;
+    unreachable += o.unreachable;
+    one_finger += o.one_finger;
+    no_fc += o.no_fc;
+    valid += o.valid;
+    return *this;
+  }
 };
 
 struct GraspMap {
@@ -115,15 +125,49 @@ struct MapBuildOptions {
   // the end.
   std::function<void(const MapProgress&)> progress;
   double progress_interval = 2.0;
-  // Set to true (e.g. from a signal handler) to stop early; the result is then partial.
+  // Set to true (e.g. from a signal handler) to stop early; the chunk is then incomplete.
   const std::atomic<bool>* cancel = nullptr;
-  // Voxel range [first, last) to compute (default: all); others stay empty. For shards
-  // and resumable chunks.
-  std::int64_t first_voxel = 0, last_voxel = -1;
 };
 
-// Alg. 9 over every potential pose of Alg. 8. Results do not depend on the thread count:
-// each pose's random choices are seeded from (params.seed, pose index).
+// The results of the voxels [first_voxel, last_voxel), poses sorted.
+struct MapChunk {
+  std::int64_t first_voxel = 0, last_voxel = 0;
+  std::vector<MapPose> poses;
+  MapStats stats;
+  double seconds = 0.0;
+  bool complete = false;  // false when cancelled
+};
+
+// Everything a map computation needs that does not depend on the voxel, prepared once
+// (grid, orientations, reachability index, open-hand collider, culling boxes), so that
+// the map can be computed in chunks (checkpoints, shards, MPI ranks). It keeps references
+// to the hand, workspace and object, which must outlive it.
+class MapComputation {
+ public:
+  MapComputation(const hands::HandModel& hand, const hands::HandWorkspace& workspace, const objects::ObjectModel& object,
+                 const MapParams& params);
+  ~MapComputation();
+  MapComputation(const MapComputation&) = delete;
+  MapComputation& operator=(const MapComputation&) = delete;
+
+  const MapGrid& grid() const;
+  const std::vector<Eigen::Matrix3d>& orientations() const;  // R_OP
+  double l_hand() const;
+  const MapParams& params() const;
+  int num_orientations() const { return static_cast<int>(orientations().size()); }
+
+  // Alg. 9 over the voxels [first, last) (clamped to the grid).
+  MapChunk Compute(std::int64_t first, std::int64_t last, const MapBuildOptions& options = {}) const;
+  // The map from chunks that cover the grid once, in any order (throws otherwise).
+  GraspMap Assemble(std::vector<MapChunk> chunks) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Alg. 9 over every potential pose of Alg. 8, in one chunk. Results do not depend on the
+// thread count: each pose's random choices are seeded from (params.seed, pose index).
 GraspMap BuildGraspMap(const hands::HandModel& hand, const hands::HandWorkspace& workspace,
                        const objects::ObjectModel& object, const MapParams& params, const MapBuildOptions& options = {});
 

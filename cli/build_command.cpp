@@ -1,0 +1,203 @@
+// graspmap build: the map job (thesis 4.2); graspmap map info: what a map file holds.
+#include <unistd.h>
+
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+
+#include <fmt/format.h>
+
+#include "commands.h"
+#include "graspmap/core/error.h"
+#include "graspmap/jobs/job.h"
+#include "graspmap/store/map_file.h"
+
+namespace graspmap::cli {
+namespace {
+
+using nlohmann::json;
+
+std::atomic<bool> g_cancel{false};
+
+extern "C" void OnInterrupt(int) {
+  g_cancel.store(true);
+  std::signal(SIGINT, SIG_DFL);  // a second Ctrl-C kills at once
+  std::signal(SIGTERM, SIG_DFL);
+}
+
+struct BuildFlags {
+  std::string job;
+  std::string output;
+  std::string cache_dir;
+  int threads = 0;
+  bool json = false;
+  bool quiet = false;
+};
+
+std::string Duration(double s) {
+  if (!(s >= 0.0) || s > 1e8) return "?";
+  const long t = static_cast<long>(s + 0.5);
+  return t >= 3600 ? fmt::format("{}h{:02d}m", t / 3600, (t / 60) % 60) : fmt::format("{}m{:02d}s", t / 60, t % 60);
+}
+
+// A live bar on a terminal; otherwise a plain line every few seconds.
+class ProgressPrinter {
+ public:
+  explicit ProgressPrinter(bool quiet) : quiet_(quiet), tty_(::isatty(STDERR_FILENO) != 0) {}
+  void operator()(const jobs::RunProgress& p) {
+    if (quiet_) return;
+    const double share = p.total_poses > 0 ? static_cast<double>(p.done_poses) / static_cast<double>(p.total_poses) : 1.0;
+    const double rate = p.seconds > 0.0 ? static_cast<double>(p.done_poses - resumed_poses(p)) / p.seconds : 0.0;
+    const double eta = rate > 0.0 ? static_cast<double>(p.total_poses - p.done_poses) / rate : -1.0;
+    if (tty_) {
+      constexpr int kWidth = 30;
+      const int filled = static_cast<int>(share * kWidth);
+      std::fprintf(stderr, "\r[%s%s] %5.1f%%  %.0f poses/s  %lld valid  chunk %d/%d  ETA %s   ",
+                   std::string(static_cast<std::size_t>(filled), '#').c_str(),
+                   std::string(static_cast<std::size_t>(kWidth - filled), '.').c_str(), 100.0 * share, rate,
+                   static_cast<long long>(p.valid), p.chunks_done, p.chunks_total, Duration(eta).c_str());
+      std::fflush(stderr);
+      dirty_ = true;
+    } else if (p.seconds - last_ >= 5.0 || p.done_poses == p.total_poses) {
+      last_ = p.seconds;
+      std::fprintf(stderr, "graspmap build: %lld of %lld poses (%.1f%%), %.0f poses/s, %lld valid, chunk %d of %d, ETA %s\n",
+                   static_cast<long long>(p.done_poses), static_cast<long long>(p.total_poses), 100.0 * share, rate,
+                   static_cast<long long>(p.valid), p.chunks_done, p.chunks_total, Duration(eta).c_str());
+    }
+  }
+  void Finish() {
+    if (dirty_) std::fprintf(stderr, "\n");
+    dirty_ = false;
+  }
+
+ private:
+  std::int64_t resumed_poses(const jobs::RunProgress& p) {
+    if (first_) {
+      first_ = false;
+      resumed_ = p.done_poses;
+    }
+    return resumed_;
+  }
+  bool quiet_, tty_;
+  bool dirty_ = false, first_ = true;
+  std::int64_t resumed_ = 0;
+  double last_ = -1e9;
+};
+
+json StatsJson(const store::MapStats& s) {
+  return {{"potential", s.potential}, {"collision", s.collision}, {"unreachable", s.unreachable},
+          {"one_finger", s.one_finger}, {"no_fc", s.no_fc}, {"valid", s.valid}};
+}
+
+void Build(const BuildFlags& f) {
+  const jobs::JobSpec job = jobs::ParseJobFile(f.job);
+  jobs::RunOptions ro;
+  ro.threads = f.threads;
+  ro.cache_dir = f.cache_dir;
+  if (!f.output.empty()) ro.output = f.output;
+  ProgressPrinter printer(f.quiet || f.json);
+  ro.progress = [&](const jobs::RunProgress& p) { printer(p); };
+  ro.cancel = &g_cancel;
+  std::signal(SIGINT, OnInterrupt);
+  std::signal(SIGTERM, OnInterrupt);
+  const jobs::RunResult r = jobs::RunJob(job, ro);
+  printer.Finish();
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  if (r.status == jobs::RunStatus::kCancelled) {
+    std::fprintf(stderr,
+                 "graspmap build: stopped; %d of %d chunks are saved in %s. Run the same command again to resume.\n",
+                 r.chunks_done, r.chunks_total, r.checkpoint_dir.c_str());
+    std::exit(130);
+  }
+  const store::MapStats s{r.stats.potential, r.stats.collision, r.stats.unreachable, r.stats.one_finger, r.stats.no_fc,
+                          r.stats.valid};
+  if (f.json) {
+    PrintJson({{"output", r.output.string()},
+               {"stats", StatsJson(s)},
+               {"chunks", r.chunks_total},
+               {"chunks_resumed", r.chunks_resumed},
+               {"seconds", r.seconds},
+               {"compute_seconds", r.compute_seconds},
+               {"compression", r.compression == store::Compression::kBlosc ? "blosc-zstd" : "deflate"}});
+    return;
+  }
+  fmt::print("wrote {}\n", r.output.string());
+  fmt::print("  {} potential poses: {} collision, {} unreachable, {} one finger, {} no force closure, {} valid\n",
+             s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.valid);
+  fmt::print("  {} chunks ({} resumed), {:.1f} s this run, {:.1f} s compute in all ({:.0f} poses/s)\n", r.chunks_total,
+             r.chunks_resumed, r.seconds, r.compute_seconds,
+             r.compute_seconds > 0 ? static_cast<double>(s.potential) / r.compute_seconds : 0.0);
+}
+
+struct InfoFlags {
+  std::string map;
+  bool json = false;
+};
+
+void Info(const InfoFlags& f) {
+  const store::MapData m = store::ReadMap(f.map);
+  const auto& a = m.attrs;
+  int voxels_valid = 0, max_per_voxel = 0;
+  for (const auto c : m.valid_count) {
+    voxels_valid += c > 0;
+    max_per_voxel = std::max<int>(max_per_voxel, c);
+  }
+  const double mean = voxels_valid > 0 ? static_cast<double>(m.num_poses()) / voxels_valid : 0.0;
+  if (f.json) {
+    PrintJson({{"file", f.map},
+               {"schema_version", m.schema_version},
+               {"hand", a.hand_name},
+               {"hand_sha256", a.hand_sha256},
+               {"object", a.object_name},
+               {"object_sha256", a.object_sha256},
+               {"fingers", a.finger_names},
+               {"joints", a.joint_names},
+               {"parameters",
+                {{"mu", a.mu}, {"cone_edges", a.cone_edges}, {"alpha", a.alpha}, {"resolution", a.resolution},
+                 {"k_z", a.k_z}, {"k_xy", a.k_xy}, {"max_tries", a.max_tries}, {"seed", a.seed}, {"l_hand", a.l_hand}}},
+               {"grid", {{"n", m.n}, {"p_min", m.p_min}, {"resolution", m.resolution}, {"voxels", m.num_voxels()}}},
+               {"stats", StatsJson(m.stats)},
+               {"voxels_with_valid_poses", voxels_valid},
+               {"max_valid_per_voxel", max_per_voxel},
+               {"mean_valid_per_voxel", mean},
+               {"provenance",
+                {{"software_version", a.software_version}, {"git_commit", a.git_commit}, {"created_utc", a.created_utc},
+                 {"compute_seconds", a.compute_seconds}}}});
+    return;
+  }
+  fmt::print("map {}: {} on {}\n", f.map, a.hand_name, a.object_name);
+  fmt::print("  grid {} x {} x {} = {} voxels at {} m (l_hand {:.4f} m); {} x {} orientations\n", m.n[0], m.n[1], m.n[2],
+             m.num_voxels(), m.resolution, a.l_hand, a.k_z, a.k_xy);
+  fmt::print("  mu {}, cone edges {}, alpha {}, max_tries {}, seed {}\n", a.mu, a.cone_edges, a.alpha, a.max_tries, a.seed);
+  const auto& s = m.stats;
+  fmt::print("  {} potential poses: {} collision, {} unreachable, {} one finger, {} no force closure, {} valid\n",
+             s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.valid);
+  fmt::print("  {} voxels with valid poses; per voxel max {}, mean {:.2f}\n", voxels_valid, max_per_voxel, mean);
+  fmt::print("  built {} by graspmap {} ({}), {:.1f} s compute\n", a.created_utc, a.software_version, a.git_commit,
+             a.compute_seconds);
+}
+
+}  // namespace
+
+void RegisterBuildCommands(CLI::App& app) {
+  auto f = std::make_shared<BuildFlags>();
+  auto* cmd = app.add_subcommand("build", "Compute a graspability map from a job file (thesis 4.2, Alg. 8-10)");
+  cmd->add_option("job", f->job, "Job file (TOML): hand, object, output, [map], [grasp], ...")->required();
+  cmd->add_option("-o,--output", f->output, "Map file to write (default: the job's output)");
+  cmd->add_option("--threads", f->threads, "Worker threads (0: all cores)")->capture_default_str();
+  cmd->add_option("--cache-dir", f->cache_dir, "Workspace cache directory");
+  cmd->add_flag("--quiet", f->quiet, "No progress output");
+  cmd->add_flag("--json", f->json, "Print the result as JSON");
+  cmd->callback([f] { Build(*f); });
+
+  auto* map = app.add_subcommand("map", "Inspect map files");
+  map->require_subcommand(1);
+  auto fi = std::make_shared<InfoFlags>();
+  auto* info = map->add_subcommand("info", "Identity, parameters and statistics of a map file");
+  info->add_option("map", fi->map, "Map file (.h5)")->required();
+  info->add_flag("--json", fi->json, "Print JSON");
+  info->callback([fi] { Info(*fi); });
+}
+
+}  // namespace graspmap::cli

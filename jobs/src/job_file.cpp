@@ -1,0 +1,179 @@
+// Job files (TOML), parsed only here; everything else sees plain structs.
+#include <cmath>
+#include <fstream>
+#include <sstream>
+#include <limits>
+#include <set>
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+#include <toml++/toml.h>
+
+#include "graspmap/core/error.h"
+#include "graspmap/jobs/job.h"
+
+namespace graspmap::jobs {
+namespace {
+
+class JobReader {
+ public:
+  JobReader(const toml::table& root, std::filesystem::path file) : root_(root), file_(std::move(file)) {}
+  std::string name() const { return file_.empty() ? std::string("job") : file_.filename().string(); }
+  std::string Where(std::string_view table) const {
+    return table.empty() ? name() : fmt::format("{} [{}]", name(), table);
+  }
+
+  static std::string TableName(std::string_view table) {
+    return table.empty() ? std::string("the top level") : fmt::format("[{}]", table);
+  }
+  // Rejects keys the table does not know (a typo would otherwise be silently ignored).
+  void Keys(const toml::table& t, std::string_view table, std::initializer_list<std::string_view> known) const {
+    for (const auto& [key, node] : t) {
+      bool ok = false;
+      for (const auto k : known) ok = ok || key.str() == k;
+      if (!ok) {
+        Fail("{}: unknown key \"{}\" in {}; known: {}", name(), key.str(), TableName(table), fmt::join(known, ", "));
+      }
+    }
+  }
+  const toml::table* Table(std::string_view key) const {
+    const toml::node* n = root_.get(key);
+    if (!n) return nullptr;
+    Require(n->is_table(), "{}: {} must be a table ([{}])", name(), key, key);
+    return n->as_table();
+  }
+  std::string String(const toml::table& t, std::string_view table, std::string_view key, bool required) const {
+    const toml::node* n = t.get(key);
+    if (!n) {
+      Require(!required, "{}: {} is missing in {}", name(), key, TableName(table));
+      return {};
+    }
+    const auto v = n->value<std::string>();
+    Require(v.has_value() && n->is_string(), "{}: {} in {} must be a string", name(), key, Where(table));
+    return *v;
+  }
+  // A number within [lo, hi], or the default when absent.
+  double Number(const toml::table& t, std::string_view table, std::string_view key, double fallback, double lo, double hi) const {
+    const toml::node* n = t.get(key);
+    if (!n) return fallback;
+    Require(n->is_number(), "{} in {} must be a number", key, Where(table));
+    const double v = n->value<double>().value();
+    Require(std::isfinite(v) && v >= lo && v <= hi, "{} = {} in {}; need {}..{}", key, v, Where(table), lo, hi);
+    return v;
+  }
+  std::int64_t Integer(const toml::table& t, std::string_view table, std::string_view key, std::int64_t fallback,
+                       std::int64_t lo, std::int64_t hi) const {
+    const toml::node* n = t.get(key);
+    if (!n) return fallback;
+    Require(n->is_integer(), "{} in {} must be an integer", key, Where(table));
+    const std::int64_t v = n->value<std::int64_t>().value();
+    Require(v >= lo && v <= hi, "{} = {} in {}; need {}..{}", key, v, Where(table), lo, hi);
+    return v;
+  }
+  std::filesystem::path Path(const std::string& value) const {
+    std::filesystem::path p(value);
+    if (p.is_relative() && !file_.empty()) p = file_.parent_path() / p;
+    return p;
+  }
+
+ private:
+  const toml::table& root_;
+  std::filesystem::path file_;
+};
+
+// A hand or object given as a path relative to the job file stays relative to it; a
+// bundled name ("dlr_hit2_like", "cylinder", "ycb:...") is kept as it is.
+std::string MaybeRelative(const JobReader& r, const std::string& value) {
+  if (value.find('/') == std::string::npos && value.find('.') == std::string::npos) return value;
+  if (value.rfind("ycb:", 0) == 0 || value.find(':') != std::string::npos) return value;
+  return r.Path(value).string();
+}
+
+}  // namespace
+
+JobSpec ParseJobText(const std::string& text, const std::filesystem::path& file) {
+  toml::table root;
+  try {
+    root = toml::parse(text, file.string());
+  } catch (const toml::parse_error& e) {
+    Fail("{}:{}:{}: TOML syntax error: {}", file.string(), e.source().begin.line, e.source().begin.column, e.description());
+  }
+  const JobReader r(root, file);
+  r.Keys(root, "", {"hand", "object", "output", "object_params", "workspace", "map", "grasp", "run"});
+  JobSpec job;
+  job.file = file;
+  job.hand = MaybeRelative(r, r.String(root, "", "hand", true));
+  job.object = MaybeRelative(r, r.String(root, "", "object", true));
+  const std::string output = r.String(root, "", "output", false);
+  job.output = output.empty() ? r.Path(file.stem().string() + ".h5") : r.Path(output);
+
+  if (const auto* t = r.Table("object_params")) {
+    r.Keys(*t, "object_params", {"point_spacing", "seed", "mass", "decimate_triangles"});
+    auto& p = job.object_params;
+    p.point_spacing = r.Number(*t, "object_params", "point_spacing", p.point_spacing, 1e-4, 0.1);
+    p.seed = static_cast<std::uint64_t>(r.Integer(*t, "object_params", "seed", static_cast<std::int64_t>(p.seed), 0,
+                                                  std::numeric_limits<std::int64_t>::max()));
+    if (t->get("mass")) p.mass = r.Number(*t, "object_params", "mass", 0.0, 1e-6, 1e6);
+    p.decimate_triangles = static_cast<int>(r.Integer(*t, "object_params", "decimate_triangles", 0, 0, 10'000'000));
+  }
+  if (const auto* t = r.Table("workspace")) {
+    r.Keys(*t, "workspace", {"resolution"});
+    job.workspace.resolution = r.Number(*t, "workspace", "resolution", job.workspace.resolution, 1e-4, 0.05);
+  }
+  auto& m = job.map;
+  if (const auto* t = r.Table("map")) {
+    r.Keys(*t, "map", {"resolution", "k_z", "k_xy", "l_hand", "seed", "cull"});
+    m.resolution = r.Number(*t, "map", "resolution", m.resolution, 1e-4, 1.0);
+    m.k_z = static_cast<int>(r.Integer(*t, "map", "k_z", m.k_z, 14, 65535));
+    m.k_xy = static_cast<int>(r.Integer(*t, "map", "k_xy", m.k_xy, 1, 360));
+    m.l_hand = r.Number(*t, "map", "l_hand", m.l_hand, 0.0, 10.0);
+    m.seed = static_cast<std::uint64_t>(r.Integer(*t, "map", "seed", static_cast<std::int64_t>(m.seed), 0,
+                                                  std::numeric_limits<std::int64_t>::max()));
+    if (const toml::node* n = t->get("cull")) {
+      Require(n->is_boolean(), "cull in {} must be true or false", r.Where("map"));
+      m.cull = n->value<bool>().value();
+    }
+  }
+  auto& g = m.planner;
+  if (const auto* t = r.Table("grasp")) {
+    r.Keys(*t, "grasp", {"mu", "cone_edges", "alpha", "max_tries", "contact_model"});
+    g.grasp.mu = r.Number(*t, "grasp", "mu", g.grasp.mu, 0.0, 10.0);
+    g.grasp.cone_edges = static_cast<int>(r.Integer(*t, "grasp", "cone_edges", g.grasp.cone_edges,
+                                                    std::numeric_limits<int>::min(), std::numeric_limits<int>::max()));
+    g.icr.alpha = r.Number(*t, "grasp", "alpha", g.icr.alpha, 0.0, 1.0);
+    g.max_tries = static_cast<int>(r.Integer(*t, "grasp", "max_tries", g.max_tries, 1, 1'000'000));
+    const std::string cm = r.String(*t, "grasp", "contact_model", false);
+    if (!cm.empty()) g.grasp.contact_model = pipeline::ParseContactModel(cm);
+  }
+  if (const auto* t = r.Table("run")) {
+    r.Keys(*t, "run", {"chunk_voxels", "compression"});
+    job.chunk_voxels = static_cast<int>(r.Integer(*t, "run", "chunk_voxels", 0, 0, 1'000'000));
+    const std::string c = r.String(*t, "run", "compression", false);
+    if (!c.empty()) {
+      Require(c == "auto" || c == "deflate" || c == "blosc", "compression = \"{}\" in {}; need auto, deflate or blosc", c,
+              r.Where("run"));
+      job.compression = c == "deflate" ? store::Compression::kDeflate
+                        : c == "blosc" ? store::Compression::kBlosc
+                                       : store::Compression::kAuto;
+    }
+  }
+  // Ranges of the structs' own validation, reported against the job's tables.
+  pipeline::Validate(g.grasp, r.Where("grasp"));
+  pipeline::Validate(g.icr, r.Where("grasp"));
+  pipeline::Validate(m, r.Where("map"));
+  hands::Validate(job.workspace);
+  objects::Validate(job.object_params);
+  return job;
+}
+
+JobSpec ParseJobFile(const std::filesystem::path& file) {
+  std::error_code ec;
+  Require(std::filesystem::is_regular_file(file, ec), "{}: job file not found", file.string());
+  std::ifstream in(file);
+  Require(static_cast<bool>(in), "{}: cannot read the job file", file.string());
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ParseJobText(ss.str(), file);
+}
+
+}  // namespace graspmap::jobs

@@ -1,0 +1,94 @@
+#pragma once
+// One graspability map per HDF5 file (schema: store/SCHEMA.md). Plain column data, with
+// no dependency on the pipeline, so that the server links this and HDF5 only.
+#include <array>
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace graspmap::store {
+
+constexpr int kSchemaVersion = 1;
+
+struct MapAttributes {
+  // Identity.
+  std::string hand_name, hand_sha256, object_name, object_sha256;
+  std::vector<std::string> finger_names;  // F
+  std::vector<std::string> joint_names;   // Q, the hand's independent joints in q order
+  // Parameters.
+  double mu = 0.0, alpha = 0.0, resolution = 0.0, l_hand = 0.0, object_mass = 0.0;
+  int cone_edges = 0, k_z = 0, k_xy = 0, max_tries = 0;
+  std::uint64_t seed = 0;
+  std::array<double, 3> gravity_O{0.0, 0.0, -1.0};
+  std::array<double, 3> com_O{0.0, 0.0, 0.0};
+  // Provenance.
+  std::string software_version, git_commit, created_utc;
+  double compute_seconds = 0.0;
+};
+
+struct MapStats {
+  std::int64_t potential = 0, collision = 0, unreachable = 0, one_finger = 0, no_fc = 0, valid = 0;
+  bool operator==(const MapStats&) const = default;
+};
+
+struct MapData {
+  int schema_version = kSchemaVersion;
+  MapAttributes attrs;
+  // /grid: n, p_min (lower corner of voxel 0, object frame), resolution.
+  std::array<std::int32_t, 3> n{1, 1, 1};
+  std::array<double, 3> p_min{0.0, 0.0, 0.0};
+  double resolution = 0.0;
+  std::vector<float> orientations;  // [O, 4] qw qx qy qz of R_OP
+  int num_fingers = 0, num_joints = 0;
+  // /poses, P rows sorted by (voxel, orientation).
+  std::vector<std::uint32_t> voxel;
+  std::vector<std::uint16_t> orientation;
+  std::vector<float> epsilon;
+  std::vector<std::uint16_t> region_size;  // [P, F]
+  std::vector<float> q_goal;               // [P, Q]
+  std::vector<float> contact_p, contact_n;  // [P, F, 3]
+  std::vector<float> max_weight;
+  std::vector<std::uint16_t> finger_mask;
+  // /voxels.
+  std::vector<std::uint16_t> valid_count;   // [n0, n1, n2]
+  std::vector<std::uint32_t> first_pose;    // n_c + 1
+  std::vector<std::int32_t> nearest_valid;  // n_c
+  MapStats stats;
+
+  std::int64_t num_voxels() const { return static_cast<std::int64_t>(n[0]) * n[1] * n[2]; }
+  std::size_t num_poses() const { return voxel.size(); }
+  std::size_t num_orientations() const { return orientations.size() / 4; }
+  // Bytes of the pose and voxel arrays (what the file holds, uncompressed).
+  std::size_t data_bytes() const;
+};
+
+enum class Compression {
+  kAuto,     // blosc-zstd when the HDF5 filter plugin is available, else deflate
+  kDeflate,  // shuffle + deflate
+  kBlosc,    // blosc with zstd (fails when the plugin is missing)
+};
+
+struct WriteOptions {
+  Compression compression = Compression::kAuto;
+  int level = 4;                  // deflate 1..9 / blosc-zstd clevel
+  std::size_t chunk_rows = 1 << 16;  // pose rows per chunk
+};
+
+// Checks that the arrays fit together (sizes, sorted poses, CSR); throws Error naming
+// the field and values. WriteMap calls it.
+void CheckConsistent(const MapData& map, const std::string& where);
+
+// Writes to a temporary file beside `path` and renames it over `path`, so that a crash
+// never leaves a partial file under the final name. Chunked, fletcher32-checksummed.
+// Returns the compression used.
+Compression WriteMap(const MapData& map, const std::filesystem::path& path, const WriteOptions& options = {});
+
+// Opens, checks the schema name and version and every dataset's shape, and reads all.
+// Throws Error naming the file, the HDF5 path and the value for anything wrong.
+MapData ReadMap(const std::filesystem::path& path);
+
+// Whether the blosc filter (id 32001) can be used by this HDF5 library.
+bool BloscAvailable();
+
+}  // namespace graspmap::store

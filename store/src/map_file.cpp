@@ -1,0 +1,532 @@
+#include "graspmap/store/map_file.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <string_view>
+
+#include <fmt/format.h>
+#include <hdf5.h>
+
+#include "graspmap/core/error.h"
+
+namespace graspmap::store {
+namespace {
+
+constexpr H5Z_filter_t kBloscFilter = 32001;
+constexpr unsigned kBloscZstd = 5;  // blosc compressor code (hdf5-blosc cd_values[6])
+
+// Owns one HDF5 identifier; closes it with the matching function.
+class Id {
+ public:
+  Id() = default;
+  Id(hid_t id, herr_t (*close)(hid_t)) : id_(id), close_(close) {}
+  ~Id() { reset(); }
+  Id(Id&& o) noexcept : id_(o.id_), close_(o.close_) { o.id_ = H5I_INVALID_HID; }
+  Id& operator=(Id&& o) noexcept {
+    if (this != &o) {
+      reset();
+      id_ = o.id_;
+      close_ = o.close_;
+      o.id_ = H5I_INVALID_HID;
+    }
+    return *this;
+  }
+  Id(const Id&) = delete;
+  Id& operator=(const Id&) = delete;
+  hid_t get() const { return id_; }
+  bool valid() const { return id_ >= 0; }
+  void reset() {
+    if (id_ >= 0 && close_) close_(id_);
+    id_ = H5I_INVALID_HID;
+  }
+  hid_t release() {  // the caller closes it
+    const hid_t id = id_;
+    id_ = H5I_INVALID_HID;
+    return id;
+  }
+
+ private:
+  hid_t id_ = H5I_INVALID_HID;
+  herr_t (*close_)(hid_t) = nullptr;
+};
+
+// HDF5 prints its error stack to stderr by default; we report errors ourselves.
+struct QuietErrors {
+  H5E_auto2_t func = nullptr;
+  void* data = nullptr;
+  QuietErrors() {
+    H5Eget_auto2(H5E_DEFAULT, &func, &data);
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  }
+  ~QuietErrors() { H5Eset_auto2(H5E_DEFAULT, func, data); }
+};
+
+template <class T>
+hid_t NativeType();
+template <> hid_t NativeType<std::uint16_t>() { return H5T_NATIVE_UINT16; }
+template <> hid_t NativeType<std::uint32_t>() { return H5T_NATIVE_UINT32; }
+template <> hid_t NativeType<std::int32_t>() { return H5T_NATIVE_INT32; }
+template <> hid_t NativeType<std::int64_t>() { return H5T_NATIVE_INT64; }
+template <> hid_t NativeType<std::uint64_t>() { return H5T_NATIVE_UINT64; }
+template <> hid_t NativeType<float>() { return H5T_NATIVE_FLOAT; }
+template <> hid_t NativeType<double>() { return H5T_NATIVE_DOUBLE; }
+// File types: little-endian, fixed.
+template <class T>
+hid_t FileType();
+template <> hid_t FileType<std::uint16_t>() { return H5T_STD_U16LE; }
+template <> hid_t FileType<std::uint32_t>() { return H5T_STD_U32LE; }
+template <> hid_t FileType<std::int32_t>() { return H5T_STD_I32LE; }
+template <> hid_t FileType<std::int64_t>() { return H5T_STD_I64LE; }
+template <> hid_t FileType<std::uint64_t>() { return H5T_STD_U64LE; }
+template <> hid_t FileType<float>() { return H5T_IEEE_F32LE; }
+template <> hid_t FileType<double>() { return H5T_IEEE_F64LE; }
+
+class Writer {
+ public:
+  Writer(const std::filesystem::path& path, const WriteOptions& options, Compression compression)
+      : path_(path), options_(options), compression_(compression) {
+    file_ = Id(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
+    Require(file_.valid(), "{}: cannot create the HDF5 file", path.string());
+  }
+  hid_t file() const { return file_.get(); }
+  void Close() {
+    Require(H5Fflush(file_.get(), H5F_SCOPE_GLOBAL) >= 0, "{}: flush failed", path_.string());
+    const hid_t id = file_.release();
+    Require(H5Fclose(id) >= 0, "{}: closing the HDF5 file failed", path_.string());
+  }
+
+  Id Group(hid_t parent, const char* name) {
+    Id g(H5Gcreate2(parent, name, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+    Require(g.valid(), "{}: cannot create group {}", path_.string(), name);
+    return g;
+  }
+
+  // A chunked, filtered dataset of shape dims (first dimension unlimited).
+  template <class T>
+  void Dataset(hid_t parent, const char* name, const std::vector<hsize_t>& dims, const std::vector<T>& data) {
+    hsize_t count = 1;
+    for (const auto d : dims) count *= d;
+    Require(count == data.size(), "{}: dataset {} has {} values for shape of {}", path_.string(), name, data.size(), count);
+    std::vector<hsize_t> maxdims = dims, chunk = dims;
+    maxdims[0] = H5S_UNLIMITED;
+    hsize_t row = 1;
+    for (std::size_t i = 1; i < dims.size(); ++i) row *= dims[i];
+    const hsize_t rows = std::max<hsize_t>(1, std::max<hsize_t>(1, options_.chunk_rows / std::max<hsize_t>(1, row)));
+    chunk[0] = std::max<hsize_t>(1, std::min<hsize_t>(dims[0], rows));
+    for (std::size_t i = 1; i < dims.size(); ++i) chunk[i] = std::max<hsize_t>(1, dims[i]);
+    Id space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), maxdims.data()), H5Sclose);
+    Id dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
+    H5Pset_chunk(dcpl.get(), static_cast<int>(chunk.size()), chunk.data());
+    if (compression_ == Compression::kBlosc) {
+      // Optional: blosc fails on chunks it cannot shrink (under 128 bytes, or noise), and
+      // HDF5 then stores that chunk unfiltered (its filter mask says so) instead of failing.
+      const unsigned cd[7] = {0, 0, 0, 0, static_cast<unsigned>(options_.level), 1, kBloscZstd};
+      Require(H5Pset_filter(dcpl.get(), kBloscFilter, H5Z_FLAG_OPTIONAL, 7, cd) >= 0, "{}: blosc filter rejected",
+              path_.string());
+    } else {
+      H5Pset_shuffle(dcpl.get());
+      H5Pset_deflate(dcpl.get(), static_cast<unsigned>(options_.level));
+    }
+    H5Pset_fletcher32(dcpl.get());
+    Id ds(H5Dcreate2(parent, name, FileType<T>(), space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT), H5Dclose);
+    Require(ds.valid(), "{}: cannot create dataset {}", path_.string(), name);
+    if (count > 0)
+      Require(H5Dwrite(ds.get(), NativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) >= 0,
+              "{}: writing dataset {} failed", path_.string(), name);
+    // Chunks are filtered and written when the dataset closes: check that too.
+    const hid_t id = ds.get();
+    ds.release();
+    Require(H5Dclose(id) >= 0, "{}: writing dataset {} failed (filter error or disk full)", path_.string(), name);
+  }
+
+  template <class T>
+  void Attribute(hid_t parent, const char* name, const std::vector<T>& values) {
+    const hsize_t dims = values.size();
+    Id space(H5Screate_simple(1, &dims, nullptr), H5Sclose);
+    Id a(H5Acreate2(parent, name, FileType<T>(), space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+    Require(a.valid() && H5Awrite(a.get(), NativeType<T>(), values.data()) >= 0, "{}: writing attribute {} failed",
+            path_.string(), name);
+  }
+  template <class T>
+  void Attribute(hid_t parent, const char* name, T value) {
+    Id space(H5Screate(H5S_SCALAR), H5Sclose);
+    Id a(H5Acreate2(parent, name, FileType<T>(), space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+    Require(a.valid() && H5Awrite(a.get(), NativeType<T>(), &value) >= 0, "{}: writing attribute {} failed",
+            path_.string(), name);
+  }
+  void StringAttribute(hid_t parent, const char* name, const std::string& value) {
+    Id type(H5Tcopy(H5T_C_S1), H5Tclose);
+    H5Tset_size(type.get(), std::max<std::size_t>(1, value.size()));
+    H5Tset_cset(type.get(), H5T_CSET_UTF8);
+    Id space(H5Screate(H5S_SCALAR), H5Sclose);
+    Id a(H5Acreate2(parent, name, type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+    std::string padded = value.empty() ? std::string(1, '\0') : value;
+    Require(a.valid() && H5Awrite(a.get(), type.get(), padded.data()) >= 0, "{}: writing attribute {} failed",
+            path_.string(), name);
+  }
+  void StringListAttribute(hid_t parent, const char* name, const std::vector<std::string>& values) {
+    std::string joined;
+    for (std::size_t i = 0; i < values.size(); ++i) joined += (i ? "," : "") + values[i];
+    StringAttribute(parent, name, joined);
+  }
+
+ private:
+  std::filesystem::path path_;
+  WriteOptions options_;
+  Compression compression_;
+  Id file_;
+};
+
+class Reader {
+ public:
+  explicit Reader(const std::filesystem::path& path) : path_(path) {
+    std::error_code ec;
+    Require(std::filesystem::is_regular_file(path, ec), "{}: map file not found", path.string());
+    Require(H5Fis_hdf5(path.c_str()) > 0, "{}: not an HDF5 file", path.string());
+    file_ = Id(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+    Require(file_.valid(), "{}: cannot open the HDF5 file (truncated or damaged?)", path.string());
+  }
+  hid_t file() const { return file_.get(); }
+
+  Id Open(hid_t parent, const std::string& where, const char* name) {
+    Require(H5Lexists(parent, name, H5P_DEFAULT) > 0, "{}: {}/{} is missing", path_.string(), where, name);
+    Id g(H5Oopen(parent, name, H5P_DEFAULT), H5Oclose);
+    Require(g.valid(), "{}: cannot open {}/{}", path_.string(), where, name);
+    return g;
+  }
+
+  template <class T>
+  std::vector<T> Dataset(hid_t parent, const std::string& where, const char* name, const std::vector<hsize_t>& dims) {
+    Require(H5Lexists(parent, name, H5P_DEFAULT) > 0, "{}: {}/{} is missing", path_.string(), where, name);
+    Id ds(H5Dopen2(parent, name, H5P_DEFAULT), H5Dclose);
+    Require(ds.valid(), "{}: cannot open {}/{}", path_.string(), where, name);
+    Id space(H5Dget_space(ds.get()), H5Sclose);
+    const int rank = H5Sget_simple_extent_ndims(space.get());
+    std::vector<hsize_t> got(static_cast<std::size_t>(std::max(rank, 0)));
+    if (rank > 0) H5Sget_simple_extent_dims(space.get(), got.data(), nullptr);
+    auto shape = [](const std::vector<hsize_t>& d) {
+      std::string s;
+      for (std::size_t i = 0; i < d.size(); ++i) s += (i ? " x " : "") + std::to_string(d[i]);
+      return "[" + s + "]";
+    };
+    Require(got == dims, "{}: {}/{} has shape {}; expected {}", path_.string(), where, name, shape(got), shape(dims));
+    hsize_t count = 1;
+    for (const auto d : dims) count *= d;
+    std::vector<T> out(count);
+    if (count > 0)
+      Require(H5Dread(ds.get(), NativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()) >= 0,
+              "{}: reading {}/{} failed (checksum mismatch, damaged data, or a missing filter plugin)", path_.string(),
+              where, name);
+    return out;
+  }
+
+  bool HasAttribute(hid_t parent, const char* name) { return H5Aexists(parent, name) > 0; }
+
+  template <class T>
+  std::vector<T> Attribute(hid_t parent, const std::string& where, const char* name, std::size_t size) {
+    Require(HasAttribute(parent, name), "{}: attribute {} of {} is missing", path_.string(), name, where);
+    Id a(H5Aopen(parent, name, H5P_DEFAULT), H5Aclose);
+    Id space(H5Aget_space(a.get()), H5Sclose);
+    const hssize_t n = H5Sget_simple_extent_npoints(space.get());
+    Require(n == static_cast<hssize_t>(size), "{}: attribute {} of {} has {} values; expected {}", path_.string(), name,
+            where, n, size);
+    std::vector<T> out(size);
+    Require(H5Aread(a.get(), NativeType<T>(), out.data()) >= 0, "{}: reading attribute {} of {} failed", path_.string(),
+            name, where);
+    return out;
+  }
+  template <class T>
+  T Scalar(hid_t parent, const std::string& where, const char* name) {
+    return Attribute<T>(parent, where, name, 1)[0];
+  }
+  std::string String(hid_t parent, const std::string& where, const char* name) {
+    Require(HasAttribute(parent, name), "{}: attribute {} of {} is missing", path_.string(), name, where);
+    Id a(H5Aopen(parent, name, H5P_DEFAULT), H5Aclose);
+    Id type(H5Aget_type(a.get()), H5Tclose);
+    Require(H5Tget_class(type.get()) == H5T_STRING && !H5Tis_variable_str(type.get()),
+            "{}: attribute {} of {} is not a fixed-length string", path_.string(), name, where);
+    const std::size_t size = H5Tget_size(type.get());
+    std::string out(size, '\0');
+    Require(H5Aread(a.get(), type.get(), out.data()) >= 0, "{}: reading attribute {} of {} failed", path_.string(), name,
+            where);
+    out.resize(std::strlen(out.c_str()));
+    return out;
+  }
+  std::vector<std::string> StringList(hid_t parent, const std::string& where, const char* name) {
+    const std::string s = String(parent, where, name);
+    std::vector<std::string> out;
+    std::size_t start = 0;
+    while (!s.empty() && start <= s.size()) {
+      const std::size_t end = std::min(s.find(',', start), s.size());
+      out.push_back(s.substr(start, end - start));
+      start = end + 1;
+    }
+    return out;
+  }
+
+ private:
+  std::filesystem::path path_;
+  Id file_;
+};
+
+}  // namespace
+
+std::size_t MapData::data_bytes() const {
+  return voxel.size() * 4 + orientation.size() * 2 + epsilon.size() * 4 + region_size.size() * 2 + q_goal.size() * 4 +
+         contact_p.size() * 4 + contact_n.size() * 4 + max_weight.size() * 4 + finger_mask.size() * 2 +
+         valid_count.size() * 2 + first_pose.size() * 4 + nearest_valid.size() * 4 + orientations.size() * 4;
+}
+
+bool BloscAvailable() {
+  QuietErrors quiet;
+  return H5Zfilter_avail(kBloscFilter) > 0;
+}
+
+void CheckConsistent(const MapData& m, const std::string& where) {
+  const auto P = m.voxel.size();
+  const auto F = static_cast<std::size_t>(m.num_fingers), Q = static_cast<std::size_t>(m.num_joints);
+  const std::int64_t n_c = m.num_voxels();
+  for (int a = 0; a < 3; ++a) Require(m.n[static_cast<std::size_t>(a)] >= 1, "{}: /grid n[{}] = {}; need >= 1", where, a, m.n[static_cast<std::size_t>(a)]);
+  Require(std::isfinite(m.resolution) && m.resolution > 0.0, "{}: /grid resolution = {}; need > 0", where, m.resolution);
+  Require(m.orientations.size() % 4 == 0 && !m.orientations.empty(), "{}: /orientations has {} values; need O x 4",
+          where, m.orientations.size());
+  Require(F >= 1 && F <= 16, "{}: {} fingers; need 1..16", where, F);
+  Require(m.attrs.finger_names.size() == F, "{}: {} finger names for {} fingers", where, m.attrs.finger_names.size(), F);
+  Require(m.attrs.joint_names.size() == Q, "{}: {} joint names for {} joints", where, m.attrs.joint_names.size(), Q);
+  auto rows = [&](std::size_t got, std::size_t per, const char* name) {
+    Require(got == P * per, "{}: /poses/{} has {} values; need {} ({} poses x {})", where, name, got, P * per, P, per);
+  };
+  rows(m.orientation.size(), 1, "orientation");
+  rows(m.epsilon.size(), 1, "epsilon");
+  rows(m.region_size.size(), F, "region_size");
+  rows(m.q_goal.size(), Q, "q_goal");
+  rows(m.contact_p.size(), F * 3, "contact_p");
+  rows(m.contact_n.size(), F * 3, "contact_n");
+  rows(m.max_weight.size(), 1, "max_weight");
+  rows(m.finger_mask.size(), 1, "finger_mask");
+  const auto nc = static_cast<std::size_t>(n_c);
+  Require(m.valid_count.size() == nc, "{}: /voxels/valid_count has {} values; the grid has {} voxels", where,
+          m.valid_count.size(), nc);
+  Require(m.first_pose.size() == nc + 1, "{}: /voxels/first_pose has {} values; need {}", where, m.first_pose.size(), nc + 1);
+  Require(m.nearest_valid.size() == nc, "{}: /voxels/nearest_valid has {} values; need {}", where, m.nearest_valid.size(), nc);
+  const auto O = m.num_orientations();
+  for (std::size_t i = 0; i < P; ++i) {
+    Require(m.voxel[i] < nc, "{}: /poses/voxel[{}] = {}; the grid has {} voxels", where, i, m.voxel[i], nc);
+    Require(m.orientation[i] < O, "{}: /poses/orientation[{}] = {}; there are {} orientations", where, i, m.orientation[i], O);
+    if (i > 0)
+      Require(m.voxel[i - 1] < m.voxel[i] || (m.voxel[i - 1] == m.voxel[i] && m.orientation[i - 1] < m.orientation[i]),
+              "{}: /poses not sorted by (voxel, orientation) at row {}", where, i);
+  }
+  Require(m.first_pose[0] == 0 && m.first_pose[nc] == P, "{}: /voxels/first_pose runs {}..{}; need 0..{}", where,
+          m.first_pose[0], m.first_pose[nc], P);
+  for (std::size_t v = 0; v < nc; ++v) {
+    const auto b = m.first_pose[v], e = m.first_pose[v + 1];
+    Require(b <= e && m.valid_count[v] == std::min<std::uint32_t>(e - b, 65535),
+            "{}: /voxels/first_pose and valid_count disagree at voxel {}", where, v);
+    for (auto k = b; k < e; ++k) Require(m.voxel[k] == v, "{}: /voxels/first_pose[{}] points at pose {} of voxel {}", where, v, k, m.voxel[k]);
+    const auto nv = m.nearest_valid[v];
+    Require(nv >= -1 && nv < static_cast<std::int64_t>(nc) && (nv < 0 || m.valid_count[static_cast<std::size_t>(nv)] > 0),
+            "{}: /voxels/nearest_valid[{}] = {} is not a valid voxel", where, v, nv);
+  }
+  const MapStats& s = m.stats;
+  Require(s.valid == static_cast<std::int64_t>(P), "{}: /stats valid = {} but /poses has {} rows", where, s.valid, P);
+  Require(s.collision + s.unreachable + s.one_finger + s.no_fc + s.valid == s.potential,
+          "{}: /stats do not add up to potential = {}", where, s.potential);
+}
+
+Compression WriteMap(const MapData& m, const std::filesystem::path& path, const WriteOptions& options) {
+  Require(options.level >= 1 && options.level <= 9, "compression level = {}; need 1..9", options.level);
+  CheckConsistent(m, path.string());
+  QuietErrors quiet;
+  Compression c = options.compression;
+  if (c == Compression::kAuto) c = BloscAvailable() ? Compression::kBlosc : Compression::kDeflate;
+  if (c == Compression::kBlosc)
+    Require(BloscAvailable(), "{}: blosc compression asked for, but the HDF5 blosc filter plugin (id 32001) is not "
+            "available; install hdf5-filter-plugin-blosc-serial or use deflate", path.string());
+  const std::filesystem::path dir = path.has_parent_path() ? path.parent_path() : std::filesystem::path(".");
+  std::error_code ec;
+  Require(std::filesystem::is_directory(dir, ec), "{}: directory {} does not exist", path.string(), dir.string());
+  const std::filesystem::path tmp = dir / fmt::format(".{}.tmp-{}", path.filename().string(), ::getpid());
+  try {
+    Writer w(tmp, options, c);
+    const hid_t root = w.file();
+    const auto& a = m.attrs;
+    w.StringAttribute(root, "schema", "graspmap");
+    w.Attribute<std::int32_t>(root, "schema_version", m.schema_version);
+    w.StringAttribute(root, "hand", a.hand_name);
+    w.StringAttribute(root, "hand_sha256", a.hand_sha256);
+    w.StringAttribute(root, "object", a.object_name);
+    w.StringAttribute(root, "object_sha256", a.object_sha256);
+    w.StringListAttribute(root, "finger_names", a.finger_names);
+    w.StringListAttribute(root, "joint_names", a.joint_names);
+    w.Attribute<double>(root, "mu", a.mu);
+    w.Attribute<std::int32_t>(root, "cone_edges", a.cone_edges);
+    w.Attribute<double>(root, "alpha", a.alpha);
+    w.Attribute<double>(root, "resolution", a.resolution);
+    w.Attribute<std::int32_t>(root, "k_z", a.k_z);
+    w.Attribute<std::int32_t>(root, "k_xy", a.k_xy);
+    w.Attribute<std::int32_t>(root, "max_tries", a.max_tries);
+    w.Attribute<std::uint64_t>(root, "seed", a.seed);
+    w.Attribute<double>(root, "l_hand", a.l_hand);
+    w.Attribute<double>(root, "object_mass", a.object_mass);
+    w.Attribute<double>(root, "gravity_O", std::vector<double>(a.gravity_O.begin(), a.gravity_O.end()));
+    w.Attribute<double>(root, "com_O", std::vector<double>(a.com_O.begin(), a.com_O.end()));
+    w.StringAttribute(root, "software_version", a.software_version);
+    w.StringAttribute(root, "git_commit", a.git_commit);
+    w.StringAttribute(root, "created_utc", a.created_utc);
+    w.Attribute<double>(root, "compute_seconds", a.compute_seconds);
+    {
+      Id grid = w.Group(root, "grid");
+      w.Attribute<std::int32_t>(grid.get(), "n", std::vector<std::int32_t>(m.n.begin(), m.n.end()));
+      w.Attribute<double>(grid.get(), "p_min", std::vector<double>(m.p_min.begin(), m.p_min.end()));
+      w.Attribute<double>(grid.get(), "resolution", m.resolution);
+    }
+    const hsize_t O = m.num_orientations(), P = m.num_poses(), F = static_cast<hsize_t>(m.num_fingers),
+                  Q = static_cast<hsize_t>(m.num_joints);
+    w.Dataset<float>(root, "orientations", {O, 4}, m.orientations);
+    {
+      Id poses = w.Group(root, "poses");
+      const hid_t g = poses.get();
+      w.Dataset(g, "voxel", {P}, m.voxel);
+      w.Dataset(g, "orientation", {P}, m.orientation);
+      w.Dataset(g, "epsilon", {P}, m.epsilon);
+      w.Dataset(g, "region_size", {P, F}, m.region_size);
+      w.Dataset(g, "q_goal", {P, Q}, m.q_goal);
+      w.Dataset(g, "contact_p", {P, F, 3}, m.contact_p);
+      w.Dataset(g, "contact_n", {P, F, 3}, m.contact_n);
+      w.Dataset(g, "max_weight", {P}, m.max_weight);
+      w.Dataset(g, "finger_mask", {P}, m.finger_mask);
+    }
+    {
+      Id voxels = w.Group(root, "voxels");
+      const hid_t g = voxels.get();
+      const auto nc = static_cast<hsize_t>(m.num_voxels());
+      w.Dataset(g, "valid_count", {static_cast<hsize_t>(m.n[0]), static_cast<hsize_t>(m.n[1]), static_cast<hsize_t>(m.n[2])},
+                m.valid_count);
+      w.Dataset(g, "first_pose", {nc + 1}, m.first_pose);
+      w.Dataset(g, "nearest_valid", {nc}, m.nearest_valid);
+    }
+    {
+      Id stats = w.Group(root, "stats");
+      const hid_t g = stats.get();
+      w.Attribute<std::int64_t>(g, "potential", m.stats.potential);
+      w.Attribute<std::int64_t>(g, "collision", m.stats.collision);
+      w.Attribute<std::int64_t>(g, "unreachable", m.stats.unreachable);
+      w.Attribute<std::int64_t>(g, "one_finger", m.stats.one_finger);
+      w.Attribute<std::int64_t>(g, "no_fc", m.stats.no_fc);
+      w.Attribute<std::int64_t>(g, "valid", m.stats.valid);
+    }
+    w.Close();
+    // The data must be on disk before the rename makes it visible under the final name.
+    if (FILE* f = std::fopen(tmp.c_str(), "rb")) {
+      ::fsync(fileno(f));
+      std::fclose(f);
+    }
+    std::filesystem::rename(tmp, path);
+  } catch (...) {
+    std::filesystem::remove(tmp, ec);
+    throw;
+  }
+  return c;
+}
+
+MapData ReadMap(const std::filesystem::path& path) {
+  QuietErrors quiet;
+  Reader r(path);
+  const std::string file = path.string();
+  const hid_t root = r.file();
+  Require(r.HasAttribute(root, "schema"), "{}: not a graspmap map (no schema attribute)", file);
+  const std::string schema = r.String(root, "/", "schema");
+  Require(schema == "graspmap", "{}: schema = \"{}\"; expected \"graspmap\"", file, schema);
+  MapData m;
+  m.schema_version = r.Scalar<std::int32_t>(root, "/", "schema_version");
+  Require(m.schema_version >= 1 && m.schema_version <= kSchemaVersion,
+          "{}: schema_version = {}; this graspmap reads 1..{}", file, m.schema_version, kSchemaVersion);
+  auto& a = m.attrs;
+  a.hand_name = r.String(root, "/", "hand");
+  a.hand_sha256 = r.String(root, "/", "hand_sha256");
+  a.object_name = r.String(root, "/", "object");
+  a.object_sha256 = r.String(root, "/", "object_sha256");
+  a.finger_names = r.StringList(root, "/", "finger_names");
+  a.joint_names = r.StringList(root, "/", "joint_names");
+  a.mu = r.Scalar<double>(root, "/", "mu");
+  a.cone_edges = r.Scalar<std::int32_t>(root, "/", "cone_edges");
+  a.alpha = r.Scalar<double>(root, "/", "alpha");
+  a.resolution = r.Scalar<double>(root, "/", "resolution");
+  a.k_z = r.Scalar<std::int32_t>(root, "/", "k_z");
+  a.k_xy = r.Scalar<std::int32_t>(root, "/", "k_xy");
+  a.max_tries = r.Scalar<std::int32_t>(root, "/", "max_tries");
+  a.seed = r.Scalar<std::uint64_t>(root, "/", "seed");
+  a.l_hand = r.Scalar<double>(root, "/", "l_hand");
+  a.object_mass = r.Scalar<double>(root, "/", "object_mass");
+  const auto g = r.Attribute<double>(root, "/", "gravity_O", 3);
+  std::copy(g.begin(), g.end(), a.gravity_O.begin());
+  const auto com = r.Attribute<double>(root, "/", "com_O", 3);
+  std::copy(com.begin(), com.end(), a.com_O.begin());
+  a.software_version = r.String(root, "/", "software_version");
+  a.git_commit = r.String(root, "/", "git_commit");
+  a.created_utc = r.String(root, "/", "created_utc");
+  a.compute_seconds = r.Scalar<double>(root, "/", "compute_seconds");
+  {
+    Id grid = r.Open(root, "", "grid");
+    const auto n = r.Attribute<std::int32_t>(grid.get(), "/grid", "n", 3);
+    for (int i = 0; i < 3; ++i) {
+      Require(n[static_cast<std::size_t>(i)] >= 1 && n[static_cast<std::size_t>(i)] <= 1'000'000,
+              "{}: /grid n[{}] = {}; need 1..1000000", file, i, n[static_cast<std::size_t>(i)]);
+      m.n[static_cast<std::size_t>(i)] = n[static_cast<std::size_t>(i)];
+    }
+    const auto p = r.Attribute<double>(grid.get(), "/grid", "p_min", 3);
+    std::copy(p.begin(), p.end(), m.p_min.begin());
+    m.resolution = r.Scalar<double>(grid.get(), "/grid", "resolution");
+  }
+  Require(a.k_z >= 1 && a.k_xy >= 1 && static_cast<std::int64_t>(a.k_z) * a.k_xy <= 65535,
+          "{}: k_z = {}, k_xy = {}; need k_z * k_xy in 1..65535", file, a.k_z, a.k_xy);
+  const hsize_t O = static_cast<hsize_t>(a.k_z) * static_cast<hsize_t>(a.k_xy);
+  m.orientations = r.Dataset<float>(root, "", "orientations", {O, 4});
+  m.num_fingers = static_cast<int>(a.finger_names.size());
+  m.num_joints = static_cast<int>(a.joint_names.size());
+  const hsize_t F = static_cast<hsize_t>(m.num_fingers), Q = static_cast<hsize_t>(m.num_joints);
+  {
+    Id stats = r.Open(root, "", "stats");
+    const hid_t s = stats.get();
+    m.stats.potential = r.Scalar<std::int64_t>(s, "/stats", "potential");
+    m.stats.collision = r.Scalar<std::int64_t>(s, "/stats", "collision");
+    m.stats.unreachable = r.Scalar<std::int64_t>(s, "/stats", "unreachable");
+    m.stats.one_finger = r.Scalar<std::int64_t>(s, "/stats", "one_finger");
+    m.stats.no_fc = r.Scalar<std::int64_t>(s, "/stats", "no_fc");
+    m.stats.valid = r.Scalar<std::int64_t>(s, "/stats", "valid");
+  }
+  Require(m.stats.valid >= 0 && m.stats.valid <= (std::int64_t{1} << 32), "{}: /stats valid = {}; out of range", file,
+          m.stats.valid);
+  const auto P = static_cast<hsize_t>(m.stats.valid);
+  {
+    Id poses = r.Open(root, "", "poses");
+    const hid_t p = poses.get();
+    m.voxel = r.Dataset<std::uint32_t>(p, "/poses", "voxel", {P});
+    m.orientation = r.Dataset<std::uint16_t>(p, "/poses", "orientation", {P});
+    m.epsilon = r.Dataset<float>(p, "/poses", "epsilon", {P});
+    m.region_size = r.Dataset<std::uint16_t>(p, "/poses", "region_size", {P, F});
+    m.q_goal = r.Dataset<float>(p, "/poses", "q_goal", {P, Q});
+    m.contact_p = r.Dataset<float>(p, "/poses", "contact_p", {P, F, 3});
+    m.contact_n = r.Dataset<float>(p, "/poses", "contact_n", {P, F, 3});
+    m.max_weight = r.Dataset<float>(p, "/poses", "max_weight", {P});
+    m.finger_mask = r.Dataset<std::uint16_t>(p, "/poses", "finger_mask", {P});
+  }
+  {
+    Id voxels = r.Open(root, "", "voxels");
+    const hid_t v = voxels.get();
+    const auto nc = static_cast<hsize_t>(m.num_voxels());
+    m.valid_count = r.Dataset<std::uint16_t>(
+        v, "/voxels", "valid_count", {static_cast<hsize_t>(m.n[0]), static_cast<hsize_t>(m.n[1]), static_cast<hsize_t>(m.n[2])});
+    m.first_pose = r.Dataset<std::uint32_t>(v, "/voxels", "first_pose", {nc + 1});
+    m.nearest_valid = r.Dataset<std::int32_t>(v, "/voxels", "nearest_valid", {nc});
+  }
+  CheckConsistent(m, file);
+  return m;
+}
+
+}  // namespace graspmap::store

@@ -1,0 +1,230 @@
+// The map file (issue 5): round trip with both compressions, atomic writes that never
+// damage an existing map, and clear errors for broken files.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <fmt/format.h>
+#include <hdf5.h>
+
+#include <cmath>
+#include <fstream>
+#include <random>
+
+#include "graspmap/store/map_file.h"
+#include "test_support.h"
+
+namespace graspmap::store {
+namespace {
+
+using ::testing::HasSubstr;
+
+// A consistent synthetic map: a 5 x 4 x 3 grid, 6 orientations, 3 fingers, 7 joints.
+MapData Synthetic(std::uint64_t seed = 1) {
+  std::mt19937_64 rng(seed);
+  MapData m;
+  m.attrs.hand_name = "hand";
+  m.attrs.object_name = "object";
+  m.attrs.hand_sha256 = std::string(64, 'a');
+  m.attrs.object_sha256 = std::string(64, 'b');
+  m.attrs.finger_names = {"thumb", "index", "middle"};
+  for (int j = 0; j < 7; ++j) m.attrs.joint_names.push_back("j" + std::to_string(j));
+  m.attrs.mu = 0.5;
+  m.attrs.cone_edges = 6;
+  m.attrs.alpha = 0.5;
+  m.attrs.resolution = 0.02;
+  m.attrs.k_z = 6;
+  m.attrs.k_xy = 1;
+  m.attrs.max_tries = 100;
+  m.attrs.seed = 9;
+  m.attrs.software_version = "test";
+  m.n = {5, 4, 3};
+  m.p_min = {-0.05, -0.04, -0.03};
+  m.resolution = 0.02;
+  for (int o = 0; o < 6; ++o)
+    for (const float v : {1.0f, 0.0f, 0.0f, 0.0f}) m.orientations.push_back(v);
+  m.num_fingers = 3;
+  m.num_joints = 7;
+  const auto nc = static_cast<std::uint32_t>(m.num_voxels());
+  m.valid_count.assign(nc, 0);
+  for (std::uint32_t v = 0; v < nc; ++v)
+    for (std::uint16_t o = 0; o < 6; ++o) {
+      if (rng() % 7 != 0) continue;
+      m.voxel.push_back(v);
+      m.orientation.push_back(o);
+      m.epsilon.push_back(static_cast<float>(rng() % 1000) * 1e-5f);
+      m.max_weight.push_back(static_cast<float>(rng() % 1000) * 0.01f);
+      m.finger_mask.push_back(static_cast<std::uint16_t>(1 + rng() % 7));
+      for (int f = 0; f < 3; ++f) m.region_size.push_back(static_cast<std::uint16_t>(rng() % 20));
+      for (int j = 0; j < 7; ++j) m.q_goal.push_back(static_cast<float>(rng() % 100) * 0.01f);
+      for (int k = 0; k < 9; ++k) m.contact_p.push_back(k == 0 ? NAN : static_cast<float>(rng() % 100) * 1e-3f);
+      for (int k = 0; k < 9; ++k) m.contact_n.push_back(static_cast<float>(rng() % 3) - 1.0f);
+      ++m.valid_count[v];
+    }
+  m.first_pose.assign(nc + 1, 0);
+  for (std::uint32_t v = 0; v < nc; ++v) m.first_pose[v + 1] = m.first_pose[v] + m.valid_count[v];
+  for (std::uint32_t v = 0; v < nc; ++v) {
+    std::int32_t best = -1;
+    for (std::uint32_t u = 0; u < nc && best < 0; ++u)
+      if (m.valid_count[u]) best = static_cast<std::int32_t>(u);
+    m.nearest_valid.push_back(m.valid_count[v] ? static_cast<std::int32_t>(v) : best);
+  }
+  m.stats.valid = static_cast<std::int64_t>(m.voxel.size());
+  m.stats.potential = nc * 6;
+  m.stats.unreachable = m.stats.potential - m.stats.valid;
+  return m;
+}
+
+void ExpectSameData(const MapData& a, const MapData& b) {
+  EXPECT_EQ(a.n, b.n);
+  EXPECT_EQ(a.p_min, b.p_min);
+  EXPECT_EQ(a.orientations, b.orientations);
+  EXPECT_EQ(a.voxel, b.voxel);
+  EXPECT_EQ(a.orientation, b.orientation);
+  EXPECT_EQ(a.epsilon, b.epsilon);
+  EXPECT_EQ(a.region_size, b.region_size);
+  EXPECT_EQ(a.q_goal, b.q_goal);
+  ASSERT_EQ(a.contact_p.size(), b.contact_p.size());
+  for (std::size_t i = 0; i < a.contact_p.size(); ++i)  // NaN marks unused fingers
+    EXPECT_TRUE(a.contact_p[i] == b.contact_p[i] || (std::isnan(a.contact_p[i]) && std::isnan(b.contact_p[i])));
+  EXPECT_EQ(a.contact_n, b.contact_n);
+  EXPECT_EQ(a.max_weight, b.max_weight);
+  EXPECT_EQ(a.finger_mask, b.finger_mask);
+  EXPECT_EQ(a.valid_count, b.valid_count);
+  EXPECT_EQ(a.first_pose, b.first_pose);
+  EXPECT_EQ(a.nearest_valid, b.nearest_valid);
+  EXPECT_EQ(a.stats, b.stats);
+  EXPECT_EQ(a.attrs.finger_names, b.attrs.finger_names);
+  EXPECT_EQ(a.attrs.joint_names, b.attrs.joint_names);
+  EXPECT_EQ(a.attrs.hand_sha256, b.attrs.hand_sha256);
+  EXPECT_EQ(a.attrs.mu, b.attrs.mu);
+  EXPECT_EQ(a.attrs.seed, b.attrs.seed);
+}
+
+TEST(MapFile, RoundTripDeflateAndBlosc) {
+  const auto dir = test::FreshDir("store_roundtrip");
+  const MapData m = Synthetic();
+  ASSERT_GT(m.num_poses(), 5u);
+  WriteOptions deflate;
+  deflate.compression = Compression::kDeflate;
+  EXPECT_EQ(WriteMap(m, dir / "d.h5", deflate), Compression::kDeflate);
+  ExpectSameData(m, ReadMap(dir / "d.h5"));
+  if (!BloscAvailable()) GTEST_SKIP() << "HDF5 blosc plugin not installed";
+  WriteOptions blosc;
+  blosc.compression = Compression::kBlosc;
+  blosc.chunk_rows = 16;  // several chunks, some too small for blosc (stored unfiltered)
+  EXPECT_EQ(WriteMap(m, dir / "b.h5", blosc), Compression::kBlosc);
+  ExpectSameData(m, ReadMap(dir / "b.h5"));
+  EXPECT_EQ(WriteMap(m, dir / "a.h5"), Compression::kBlosc);  // auto prefers blosc
+}
+
+TEST(MapFile, EmptyMapRoundTrips) {
+  const auto dir = test::FreshDir("store_empty");
+  MapData m = Synthetic();
+  m.voxel.clear();
+  m.orientation.clear();
+  m.epsilon.clear();
+  m.region_size.clear();
+  m.q_goal.clear();
+  m.contact_p.clear();
+  m.contact_n.clear();
+  m.max_weight.clear();
+  m.finger_mask.clear();
+  std::fill(m.valid_count.begin(), m.valid_count.end(), 0);
+  std::fill(m.first_pose.begin(), m.first_pose.end(), 0);
+  std::fill(m.nearest_valid.begin(), m.nearest_valid.end(), -1);
+  m.stats.valid = 0;
+  m.stats.unreachable = m.stats.potential;
+  WriteMap(m, dir / "e.h5");
+  ExpectSameData(m, ReadMap(dir / "e.h5"));
+}
+
+// A failed write leaves the existing map as it was and no temporary file behind.
+TEST(MapFile, FailedWriteKeepsTheExistingMap) {
+  const auto dir = test::FreshDir("store_atomic");
+  const MapData good = Synthetic(1);
+  WriteMap(good, dir / "m.h5");
+  const std::string before = test::ReadFile(dir / "m.h5");
+  MapData bad = Synthetic(2);
+  bad.epsilon.pop_back();
+  EXPECT_THAT(test::ErrorOf([&] { WriteMap(bad, dir / "m.h5"); }),
+              HasSubstr(fmt::format("/poses/epsilon has {} values; need {}", bad.voxel.size() - 1, bad.voxel.size())));
+  bad = Synthetic(2);
+  bad.voxel[1] = bad.voxel[0];
+  bad.orientation[1] = bad.orientation[0];
+  EXPECT_THAT(test::ErrorOf([&] { WriteMap(bad, dir / "m.h5"); }), HasSubstr("/poses not sorted by (voxel, orientation) at row 1"));
+  EXPECT_EQ(test::ReadFile(dir / "m.h5"), before);
+  int files = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) files += e.is_regular_file();
+  EXPECT_EQ(files, 1);
+  EXPECT_THAT(test::ErrorOf([&] { WriteMap(good, dir / "nodir" / "m.h5"); }), HasSubstr("does not exist"));
+}
+
+TEST(MapFile, BrokenFilesAreNamed) {
+  const auto dir = test::FreshDir("store_broken");
+  const MapData m = Synthetic();
+  WriteMap(m, dir / "m.h5");
+  const std::string bytes = test::ReadFile(dir / "m.h5");
+  // Truncated.
+  test::WriteFile(dir / "cut.h5", bytes.substr(0, bytes.size() / 2));
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "cut.h5"); }), HasSubstr("cut.h5"));
+  // Not HDF5, missing.
+  test::WriteFile(dir / "text.h5", "hello");
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "text.h5"); }), HasSubstr("text.h5: not an HDF5 file"));
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "none.h5"); }), HasSubstr("none.h5: map file not found"));
+  // A damaged chunk: flip bytes inside the largest dataset's data; fletcher32 catches it.
+  {
+    MapData big = Synthetic();
+    WriteOptions o;
+    o.compression = Compression::kDeflate;
+    WriteMap(big, dir / "big.h5", o);
+    // Where the first chunk of /poses/q_goal lies in the file.
+    haddr_t addr = 0;
+    hsize_t size = 0;
+    {
+      const hid_t file = H5Fopen((dir / "big.h5").c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+      const hid_t ds = H5Dopen2(file, "/poses/q_goal", H5P_DEFAULT);
+      hsize_t offset[2];
+      unsigned mask = 0;
+      const hid_t space = H5Dget_space(ds);
+      ASSERT_GE(H5Dget_chunk_info(ds, space, 0, offset, &mask, &addr, &size), 0);
+      H5Sclose(space);
+      H5Dclose(ds);
+      H5Fclose(file);
+    }
+    ASSERT_GT(size, 8u);
+    std::string b = test::ReadFile(dir / "big.h5");
+    b[addr + size / 2] = static_cast<char>(b[addr + size / 2] ^ 0x5a);
+    test::WriteFile(dir / "flip.h5", b);
+    EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "flip.h5"); }),
+                HasSubstr("flip.h5: reading /poses/q_goal failed (checksum mismatch, damaged data, or a missing filter plugin)"));
+  }
+  // Wrong schema and version, missing dataset: edit a copy with HDF5.
+  auto edit = [&](const std::string& name, const std::function<void(hid_t)>& f) {
+    std::filesystem::copy_file(dir / "m.h5", dir / name);
+    const hid_t file = H5Fopen((dir / name).c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(file, 0);
+    f(file);
+    H5Fclose(file);
+  };
+  edit("version.h5", [](hid_t file) {
+    const hid_t a = H5Aopen(file, "schema_version", H5P_DEFAULT);
+    const int v = 99;
+    H5Awrite(a, H5T_NATIVE_INT, &v);
+    H5Aclose(a);
+  });
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "version.h5"); }), HasSubstr("version.h5: schema_version = 99; this graspmap reads 1..1"));
+  edit("nodata.h5", [](hid_t file) { H5Ldelete(file, "/poses/epsilon", H5P_DEFAULT); });
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "nodata.h5"); }), HasSubstr("nodata.h5: /poses/epsilon is missing"));
+  edit("stats.h5", [](hid_t file) {
+    const hid_t g = H5Gopen2(file, "/stats", H5P_DEFAULT);
+    const hid_t a = H5Aopen(g, "valid", H5P_DEFAULT);
+    const long long v = 3;
+    H5Awrite(a, H5T_NATIVE_LLONG, &v);
+    H5Aclose(a);
+    H5Gclose(g);
+  });
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "stats.h5"); }), HasSubstr("stats.h5: /poses/voxel has shape [" + std::to_string(m.num_poses()) + "]; expected [3]"));
+}
+
+}  // namespace
+}  // namespace graspmap::store

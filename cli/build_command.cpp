@@ -178,6 +178,25 @@ void Info(const InfoFlags& f) {
              a.compute_seconds);
 }
 
+struct DiffFlags {
+  std::string a, b;
+  bool json = false;
+};
+
+// Exit 0 when the maps hold the same data, 1 when they differ.
+void Diff(const DiffFlags& f) {
+  const auto d = store::DiffMaps(store::ReadMap(f.a), store::ReadMap(f.b));
+  if (f.json) {
+    PrintJson({{"same", d.empty()}, {"differences", d}});
+  } else if (d.empty()) {
+    fmt::print("{} and {} hold the same map (grid, orientations, poses, voxels, stats, parameters)\n", f.a, f.b);
+  } else {
+    fmt::print("{} and {} differ:\n", f.a, f.b);
+    for (const auto& line : d) fmt::print("  {}\n", line);
+  }
+  if (!d.empty()) std::exit(1);
+}
+
 }  // namespace
 
 void RegisterBuildCommands(CLI::App& app) {
@@ -198,6 +217,12 @@ void RegisterBuildCommands(CLI::App& app) {
   info->add_option("map", fi->map, "Map file (.h5)")->required();
   info->add_flag("--json", fi->json, "Print JSON");
   info->callback([fi] { Info(*fi); });
+  auto fd = std::make_shared<DiffFlags>();
+  auto* diff = map->add_subcommand("diff", "Compare two map files bitwise (data and parameters, not provenance); exit 1 if they differ");
+  diff->add_option("a", fd->a, "First map file")->required();
+  diff->add_option("b", fd->b, "Second map file")->required();
+  diff->add_flag("--json", fd->json, "Print JSON");
+  diff->callback([fd] { Diff(*fd); });
 }
 
 }  // namespace graspmap::cli

@@ -29,3 +29,4 @@ add_test(NAME package_find_package
 set_tests_properties(package_find_package PROPERTIES TIMEOUT 600)
 graspmap_test(pipeline_tests SOURCES pipeline/test_force_closure.cpp pipeline/test_icr.cpp pipeline/test_ray_shooting.cpp pipeline/test_optimal_grasp.cpp pipeline/test_reachability.cpp pipeline/test_planner.cpp pipeline/test_map.cpp LIBS graspmap::pipeline)
 graspmap_test(store_tests SOURCES store/test_store.cpp LIBS graspmap::store HDF5::HDF5 fmt::fmt)
+graspmap_test(jobs_tests SOURCES jobs/test_jobs.cpp LIBS graspmap::jobs)

@@ -281,6 +281,65 @@ std::size_t MapData::data_bytes() const {
          valid_count.size() * 2 + first_pose.size() * 4 + nearest_valid.size() * 4 + orientations.size() * 4;
 }
 
+namespace {
+template <class T>
+void DiffColumn(const char* name, const std::vector<T>& a, const std::vector<T>& b, std::vector<std::string>& out) {
+  if (a.size() != b.size()) {
+    out.push_back(fmt::format("{}: {} vs {} values", name, a.size(), b.size()));
+    return;
+  }
+  // Bitwise, so that NaN (unused fingers) equals NaN.
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (std::memcmp(&a[i], &b[i], sizeof(T)) != 0) {
+      out.push_back(fmt::format("{}: first difference at value {}", name, i));
+      return;
+    }
+}
+template <class T>
+void DiffValue(const char* name, const T& a, const T& b, std::vector<std::string>& out) {
+  if (!(a == b)) out.push_back(fmt::format("{}: {} vs {}", name, a, b));
+}
+}  // namespace
+
+std::vector<std::string> DiffMaps(const MapData& a, const MapData& b) {
+  std::vector<std::string> d;
+  DiffValue("schema_version", a.schema_version, b.schema_version, d);
+  DiffValue("hand", a.attrs.hand_name, b.attrs.hand_name, d);
+  DiffValue("hand_sha256", a.attrs.hand_sha256, b.attrs.hand_sha256, d);
+  DiffValue("object", a.attrs.object_name, b.attrs.object_name, d);
+  DiffValue("object_sha256", a.attrs.object_sha256, b.attrs.object_sha256, d);
+  DiffValue("mu", a.attrs.mu, b.attrs.mu, d);
+  DiffValue("cone_edges", a.attrs.cone_edges, b.attrs.cone_edges, d);
+  DiffValue("alpha", a.attrs.alpha, b.attrs.alpha, d);
+  DiffValue("resolution", a.attrs.resolution, b.attrs.resolution, d);
+  DiffValue("k_z", a.attrs.k_z, b.attrs.k_z, d);
+  DiffValue("k_xy", a.attrs.k_xy, b.attrs.k_xy, d);
+  DiffValue("max_tries", a.attrs.max_tries, b.attrs.max_tries, d);
+  DiffValue("seed", a.attrs.seed, b.attrs.seed, d);
+  DiffValue("l_hand", a.attrs.l_hand, b.attrs.l_hand, d);
+  DiffColumn("/grid n", std::vector<std::int32_t>(a.n.begin(), a.n.end()), std::vector<std::int32_t>(b.n.begin(), b.n.end()), d);
+  DiffColumn("/grid p_min", std::vector<double>(a.p_min.begin(), a.p_min.end()), std::vector<double>(b.p_min.begin(), b.p_min.end()), d);
+  DiffValue("/grid resolution", a.resolution, b.resolution, d);
+  DiffColumn("/orientations", a.orientations, b.orientations, d);
+  DiffColumn("/poses/voxel", a.voxel, b.voxel, d);
+  DiffColumn("/poses/orientation", a.orientation, b.orientation, d);
+  DiffColumn("/poses/epsilon", a.epsilon, b.epsilon, d);
+  DiffColumn("/poses/region_size", a.region_size, b.region_size, d);
+  DiffColumn("/poses/q_goal", a.q_goal, b.q_goal, d);
+  DiffColumn("/poses/contact_p", a.contact_p, b.contact_p, d);
+  DiffColumn("/poses/contact_n", a.contact_n, b.contact_n, d);
+  DiffColumn("/poses/max_weight", a.max_weight, b.max_weight, d);
+  DiffColumn("/poses/finger_mask", a.finger_mask, b.finger_mask, d);
+  DiffColumn("/voxels/valid_count", a.valid_count, b.valid_count, d);
+  DiffColumn("/voxels/first_pose", a.first_pose, b.first_pose, d);
+  DiffColumn("/voxels/nearest_valid", a.nearest_valid, b.nearest_valid, d);
+  const auto stats = [](const MapStats& s) {
+    return std::vector<std::int64_t>{s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.valid};
+  };
+  DiffColumn("/stats", stats(a.stats), stats(b.stats), d);
+  return d;
+}
+
 bool BloscAvailable() {
   QuietErrors quiet;
   return H5Zfilter_avail(kBloscFilter) > 0;

@@ -29,7 +29,7 @@ env = dict(os.environ, GRASPMAP_CACHE_DIR=str(tmp / "cache"))
 
 r = run("--version")
 check("version", r.returncode == 0 and r.stdout.startswith("graspmap 0."), r.stdout + r.stderr)
-for cmd in ([], ["hand"], ["hand", "info"], ["hand", "fk"], ["workspace"], ["object"], ["object", "info"], ["object", "sample"], ["quality"], ["icr"], ["plan"]):
+for cmd in ([], ["hand"], ["hand", "info"], ["hand", "fk"], ["workspace"], ["object"], ["object", "info"], ["object", "sample"], ["quality"], ["icr"], ["plan"], ["build"], ["map"], ["map", "info"], ["map", "diff"]):
     r = run(*cmd, "--help")
     check("help " + " ".join(cmd), r.returncode == 0 and "Usage" in r.stdout or "usage" in r.stdout.lower(), r.stderr)
 
@@ -245,6 +245,83 @@ r = run(*plan, "--pose", "0 0 0 1 0 0", env=env)
 check("plan bad pose", r.returncode == 1 and "6 numbers; need 7 (x y z qw qx qy qz) or 16" in r.stderr, r.stderr)
 r = run(*plan, "--pose", "2 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1", "--json", env=env)
 check("plan 4x4 pose", r.returncode == 1 and "not a rigid transform" in r.stderr, r.stderr)
+
+# graspmap build (issue 5): a small job; a SIGKILLed run resumes to the same map; Ctrl-C
+# stops cleanly with a resumable checkpoint; bad job files are named.
+import signal
+import time
+jobdir = tmp / "jobs"
+jobdir.mkdir()
+(jobdir / "small.toml").write_text("""hand = "dlr_hit2_like"
+object = "cylinder"
+output = "small.h5"
+[workspace]
+resolution = 0.002
+[map]
+resolution = 0.03
+k_z = 26
+k_xy = 6
+[run]
+chunk_voxels = 100
+""")
+build = ["build", str(jobdir / "small.toml"), "--threads", "1"]
+t0 = time.time()
+r = run(*build, "-o", str(jobdir / "whole.h5"), "--json", env=env)
+whole_seconds = time.time() - t0
+j = json.loads(r.stdout) if r.returncode == 0 else {}
+check("build ok", r.returncode == 0 and j["stats"]["valid"] > 0 and j["chunks"] == 76 and j["chunks_resumed"] == 0
+      and sum(j["stats"][k] for k in ("collision", "unreachable", "one_finger", "no_fc", "valid")) == j["stats"]["potential"],
+      r.stdout[:300] + r.stderr[-300:])
+r = run("map", "info", str(jobdir / "whole.h5"), "--json", env=env)
+j = json.loads(r.stdout) if r.returncode == 0 else {}
+check("map info", r.returncode == 0 and j["hand"] == "dlr_hit2_like" and j["grid"]["n"] == [19, 19, 21] and j["parameters"]["k_z"] == 26
+      and len(j["hand_sha256"]) == 64 and j["schema_version"] == 1, r.stdout[:300] + r.stderr)
+
+
+def start_and_stop(sig, min_chunks):
+    """Starts the build and sends sig once min_chunks chunk files exist; returns the process."""
+    proc = subprocess.Popen([EXE, *build], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    ckpt = jobdir / "small.h5.checkpoint"
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if ckpt.exists() and len(list(ckpt.rglob("chunk-*.bin"))) >= min_chunks:
+            proc.send_signal(sig)
+            break
+        time.sleep(0.02)
+    out, err = proc.communicate(timeout=120)
+    return proc, out, err
+
+
+proc, out, err = start_and_stop(signal.SIGKILL, 3)
+check("build killed", proc.returncode == -signal.SIGKILL and not (jobdir / "small.h5").exists(), f"rc {proc.returncode}, {whole_seconds:.1f} s whole")
+r = run(*build, "--json", env=env)
+j = json.loads(r.stdout) if r.returncode == 0 else {}
+check("build resumed after SIGKILL", r.returncode == 0 and j.get("chunks_resumed", 0) >= 3, r.stdout[:300] + r.stderr[-300:])
+r = run("map", "diff", str(jobdir / "small.h5"), str(jobdir / "whole.h5"), env=env)
+check("resumed map is identical", r.returncode == 0 and "hold the same map" in r.stdout, r.stdout + r.stderr)
+check("checkpoints removed", not (jobdir / "small.h5.checkpoint").exists(), "")
+(jobdir / "small.h5").unlink()
+proc, out, err = start_and_stop(signal.SIGINT, 2)
+check("build Ctrl-C", proc.returncode == 130 and "Run the same command again to resume" in err
+      and len(list((jobdir / "small.h5.checkpoint").rglob("chunk-*.bin"))) >= 2, f"rc {proc.returncode}: {err[-300:]}")
+r = run(*build, "--json", env=env)
+j = json.loads(r.stdout) if r.returncode == 0 else {}
+check("build resumed after Ctrl-C", r.returncode == 0 and j.get("chunks_resumed", 0) >= 2, r.stdout[:300] + r.stderr[-300:])
+r = run("map", "diff", str(jobdir / "small.h5"), str(jobdir / "whole.h5"), env=env)
+check("map after Ctrl-C is identical", r.returncode == 0, r.stdout + r.stderr)
+(jobdir / "other.toml").write_text((jobdir / "small.toml").read_text().replace("k_xy = 6", "k_xy = 4").replace("small.h5", "other.h5"))
+r = run("build", str(jobdir / "other.toml"), "--quiet", env=env)
+r = run("map", "diff", str(jobdir / "other.h5"), str(jobdir / "whole.h5"), env=env)
+check("map diff differs", r.returncode == 1 and "k_xy: 4 vs 6" in r.stdout, r.stdout + r.stderr)
+(jobdir / "bad.toml").write_text('hand = "dlr_hit2_like"\nobject = "cylinder"\n[grasp]\ncone_edges = 2\n')
+r = run("build", str(jobdir / "bad.toml"), env=env)
+check("build bad job", r.returncode == 1 and "cone_edges = 2 in bad.toml [grasp]; need 3..64" in r.stderr, r.stderr)
+(jobdir / "typo.toml").write_text('hand = "dlr_hit2_like"\nobject = "cylinder"\n[map]\nkz = 62\n')
+r = run("build", str(jobdir / "typo.toml"), env=env)
+check("build unknown key", r.returncode == 1 and 'typo.toml: unknown key "kz" in [map]' in r.stderr, r.stderr)
+(jobdir / "broken.h5").write_bytes((jobdir / "whole.h5").read_bytes()[:2000])
+r = run("map", "info", str(jobdir / "broken.h5"), env=env)
+check("map info broken file", r.returncode == 1 and "broken.h5" in r.stderr and "internal" not in r.stderr, r.stderr)
 
 for f in failures:
     print("FAIL", f)

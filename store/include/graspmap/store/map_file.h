@@ -88,6 +88,11 @@ Compression WriteMap(const MapData& map, const std::filesystem::path& path, cons
 // Throws Error naming the file, the HDF5 path and the value for anything wrong.
 MapData ReadMap(const std::filesystem::path& path);
 
+// Bitwise differences of the grid, orientations, /poses, /voxels, /stats and the
+// identity and parameter attributes (not provenance: time, build, compute seconds); one
+// line per differing field, empty when the maps are the same.
+std::vector<std::string> DiffMaps(const MapData& a, const MapData& b);
+
 // Whether the blosc filter (id 32001) can be used by this HDF5 library.
 bool BloscAvailable();
 

@@ -197,6 +197,27 @@ void Diff(const DiffFlags& f) {
   if (!d.empty()) std::exit(1);
 }
 
+struct RepackFlags {
+  std::string in, out, compression = "auto";
+  int level = store::WriteOptions{}.level;
+};
+
+void Repack(const RepackFlags& f) {
+  store::WriteOptions o;
+  Require(f.compression == "auto" || f.compression == "deflate" || f.compression == "blosc",
+          "--compression = {}; need auto, deflate or blosc", f.compression);
+  o.compression = f.compression == "deflate" ? store::Compression::kDeflate
+                  : f.compression == "blosc" ? store::Compression::kBlosc
+                                             : store::Compression::kAuto;
+  o.level = f.level;
+  const store::MapData m = store::ReadMap(f.in);
+  const auto c = store::WriteMap(m, f.out, o);
+  fmt::print("wrote {} ({}, {} bytes; {:.1f} bytes per valid pose with {} voxels)\n", f.out,
+             c == store::Compression::kBlosc ? "blosc-zstd" : "deflate", std::filesystem::file_size(f.out),
+             m.num_poses() ? static_cast<double>(std::filesystem::file_size(f.out)) / static_cast<double>(m.num_poses()) : 0.0,
+             m.num_voxels());
+}
+
 }  // namespace
 
 void RegisterBuildCommands(CLI::App& app) {
@@ -223,6 +244,13 @@ void RegisterBuildCommands(CLI::App& app) {
   diff->add_option("b", fd->b, "Second map file")->required();
   diff->add_flag("--json", fd->json, "Print JSON");
   diff->callback([fd] { Diff(*fd); });
+  auto fr = std::make_shared<RepackFlags>();
+  auto* repack = map->add_subcommand("repack", "Rewrite a map file with another compression (e.g. after installing the blosc plugin)");
+  repack->add_option("in", fr->in, "Map file to read")->required();
+  repack->add_option("out", fr->out, "Map file to write (may be the same file)")->required();
+  repack->add_option("--compression", fr->compression, "auto, deflate or blosc")->capture_default_str();
+  repack->add_option("--level", fr->level, "Compression level 1..9")->capture_default_str();
+  repack->callback([fr] { Repack(*fr); });
 }
 
 }  // namespace graspmap::cli

@@ -28,10 +28,11 @@ cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DGRASPMAP_WERROR=ON
 cmake --build build -j "$jobs"
 
 if [ "$mode" = demo ]; then
-  # The default job until the map pipeline exists: the bundled hand's finger workspaces
-  # and the thesis cylinder.
-  ./build/cli/graspmap workspace dlr_hit2_like
-  ./build/cli/graspmap object info cylinder
+  # The default job: the thesis map of the bundled DLR-HIT Hand II-like hand on the
+  # cylinder (Table 4.1, column 4). Rerunning resumes or rebuilds it.
+  mkdir -p build/maps
+  ./build/cli/graspmap build jobs/examples/cylinder_dlr_hit2_like.toml -o build/maps/cylinder_dlr_hit2_like.h5
+  ./build/cli/graspmap map info build/maps/cylinder_dlr_hit2_like.h5
 else
   ctest --test-dir build --output-on-failure -j "$jobs"
 fi

@@ -106,8 +106,13 @@ class Writer {
   }
 
   // A chunked, filtered dataset of shape dims (first dimension unlimited).
+  // shuffle: byte-shuffle before compressing. Off for the contact columns, whose raw
+  // bytes repeat (the same shell points recur across poses), which zstd and deflate find
+  // only unshuffled (measured: contact_p 121 kB unshuffled vs 281 kB shuffled on the
+  // thesis cylinder map).
   template <class T>
-  void Dataset(hid_t parent, const char* name, const std::vector<hsize_t>& dims, const std::vector<T>& data) {
+  void Dataset(hid_t parent, const char* name, const std::vector<hsize_t>& dims, const std::vector<T>& data,
+               bool shuffle = true) {
     hsize_t count = 1;
     for (const auto d : dims) count *= d;
     Require(count == data.size(), "{}: dataset {} has {} values for shape of {}", path_.string(), name, data.size(), count);
@@ -124,11 +129,11 @@ class Writer {
     if (compression_ == Compression::kBlosc) {
       // Optional: blosc fails on chunks it cannot shrink (under 128 bytes, or noise), and
       // HDF5 then stores that chunk unfiltered (its filter mask says so) instead of failing.
-      const unsigned cd[7] = {0, 0, 0, 0, static_cast<unsigned>(options_.level), 1, kBloscZstd};
+      const unsigned cd[7] = {0, 0, 0, 0, static_cast<unsigned>(options_.level), shuffle ? 1u : 0u, kBloscZstd};
       Require(H5Pset_filter(dcpl.get(), kBloscFilter, H5Z_FLAG_OPTIONAL, 7, cd) >= 0, "{}: blosc filter rejected",
               path_.string());
     } else {
-      H5Pset_shuffle(dcpl.get());
+      if (shuffle) H5Pset_shuffle(dcpl.get());
       H5Pset_deflate(dcpl.get(), static_cast<unsigned>(options_.level));
     }
     H5Pset_fletcher32(dcpl.get());
@@ -397,6 +402,8 @@ void CheckConsistent(const MapData& m, const std::string& where) {
           "{}: /stats do not add up to potential = {}", where, s.potential);
 }
 
+float RoundJoint(float q) { return std::isfinite(q) ? std::ldexp(std::nearbyint(std::ldexp(q, 16)), -16) : q; }
+
 Compression WriteMap(const MapData& m, const std::filesystem::path& path, const WriteOptions& options) {
   Require(options.level >= 1 && options.level <= 9, "compression level = {}; need 1..9", options.level);
   CheckConsistent(m, path.string());
@@ -454,9 +461,14 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
       w.Dataset(g, "orientation", {P}, m.orientation);
       w.Dataset(g, "epsilon", {P}, m.epsilon);
       w.Dataset(g, "region_size", {P, F}, m.region_size);
-      w.Dataset(g, "q_goal", {P, Q}, m.q_goal);
-      w.Dataset(g, "contact_p", {P, F, 3}, m.contact_p);
-      w.Dataset(g, "contact_n", {P, F, 3}, m.contact_n);
+      // q_goal to 2^-16 rad (15 urad; at most about 5 um at a 10 cm fingertip, 40x below
+      // the planner's 0.2 mm IK tolerance): the lower mantissa bits are IK noise, and
+      // clearing them takes the thesis cylinder map from 73 to 63 bytes per valid pose.
+      std::vector<float> q = m.q_goal;
+      for (float& v : q) v = RoundJoint(v);
+      w.Dataset(g, "q_goal", {P, Q}, q);
+      w.Dataset(g, "contact_p", {P, F, 3}, m.contact_p, false);
+      w.Dataset(g, "contact_n", {P, F, 3}, m.contact_n, false);
       w.Dataset(g, "max_weight", {P}, m.max_weight);
       w.Dataset(g, "finger_mask", {P}, m.finger_mask);
     }

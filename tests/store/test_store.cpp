@@ -82,7 +82,12 @@ void ExpectSameData(const MapData& a, const MapData& b) {
   EXPECT_EQ(a.orientation, b.orientation);
   EXPECT_EQ(a.epsilon, b.epsilon);
   EXPECT_EQ(a.region_size, b.region_size);
-  EXPECT_EQ(a.q_goal, b.q_goal);
+  // q_goal is stored rounded to 2^-16 rad: within half a step of what was written.
+  ASSERT_EQ(a.q_goal.size(), b.q_goal.size());
+  for (std::size_t i = 0; i < a.q_goal.size(); ++i) {
+    EXPECT_EQ(RoundJoint(a.q_goal[i]), b.q_goal[i]);
+    EXPECT_LE(std::abs(a.q_goal[i] - b.q_goal[i]), std::ldexp(1.0f, -17));
+  }
   ASSERT_EQ(a.contact_p.size(), b.contact_p.size());
   for (std::size_t i = 0; i < a.contact_p.size(); ++i)  // NaN marks unused fingers
     EXPECT_TRUE(a.contact_p[i] == b.contact_p[i] || (std::isnan(a.contact_p[i]) && std::isnan(b.contact_p[i])));

@@ -71,7 +71,7 @@ enum class Compression {
 
 struct WriteOptions {
   Compression compression = Compression::kAuto;
-  int level = 4;                  // deflate 1..9 / blosc-zstd clevel
+  int level = 9;                  // deflate 1..9 / blosc-zstd clevel (maps are small: favour size)
   std::size_t chunk_rows = 1 << 16;  // pose rows per chunk
 };
 
@@ -79,8 +79,12 @@ struct WriteOptions {
 // the field and values. WriteMap calls it.
 void CheckConsistent(const MapData& map, const std::string& where);
 
+// q_goal as stored: rounded to a multiple of 2^-16 rad (see WriteMap).
+float RoundJoint(float q);
+
 // Writes to a temporary file beside `path` and renames it over `path`, so that a crash
-// never leaves a partial file under the final name. Chunked, fletcher32-checksummed.
+// never leaves a partial file under the final name. Chunked, fletcher32-checksummed;
+// q_goal is stored rounded (RoundJoint).
 // Returns the compression used.
 Compression WriteMap(const MapData& map, const std::filesystem::path& path, const WriteOptions& options = {});
 

@@ -27,6 +27,16 @@ extern "C" void OnInterrupt(int) {
 
 struct BuildFlags {
   std::string job;
+  // Without a job file: the job from flags.
+  std::string hand, object;
+  double resolution = pipeline::MapParams{}.resolution;
+  int k_z = pipeline::MapParams{}.k_z, k_xy = pipeline::MapParams{}.k_xy;
+  double mu = pipeline::GraspParams{}.mu, alpha = pipeline::IcrParams{}.alpha;
+  int cone_edges = pipeline::GraspParams{}.cone_edges, max_tries = pipeline::PlannerParams{}.max_tries;
+  std::uint64_t seed = 1;
+  double workspace_resolution = hands::WorkspaceParams{}.resolution;
+  double spacing = objects::ObjectParams{}.point_spacing;
+  int chunk_voxels = 0;
   std::string output;
   std::string cache_dir;
   int threads = 0;
@@ -89,8 +99,33 @@ json StatsJson(const store::MapStats& s) {
           {"one_finger", s.one_finger}, {"no_fc", s.no_fc}, {"valid", s.valid}};
 }
 
+jobs::JobSpec JobFromFlags(const BuildFlags& f) {
+  Require(!f.hand.empty() && !f.object.empty(), "graspmap build: give a job file, or --hand and --object");
+  Require(!f.output.empty(), "graspmap build --hand {} --object {}: give the map file with -o", f.hand, f.object);
+  jobs::JobSpec job;
+  job.hand = f.hand;
+  job.object = f.object;
+  job.output = f.output;
+  job.map.resolution = f.resolution;
+  job.map.k_z = f.k_z;
+  job.map.k_xy = f.k_xy;
+  job.map.seed = f.seed;
+  job.map.planner.grasp.mu = f.mu;
+  job.map.planner.grasp.cone_edges = f.cone_edges;
+  job.map.planner.icr.alpha = f.alpha;
+  job.map.planner.max_tries = f.max_tries;
+  job.workspace.resolution = f.workspace_resolution;
+  job.object_params.point_spacing = f.spacing;
+  job.chunk_voxels = f.chunk_voxels;
+  pipeline::Validate(job.map, "flags");
+  hands::Validate(job.workspace);
+  objects::Validate(job.object_params);
+  return job;
+}
+
 void Build(const BuildFlags& f) {
-  const jobs::JobSpec job = jobs::ParseJobFile(f.job);
+  Require(f.job.empty() || (f.hand.empty() && f.object.empty()), "graspmap build: give a job file or --hand/--object, not both");
+  const jobs::JobSpec job = f.job.empty() ? JobFromFlags(f) : jobs::ParseJobFile(f.job);
   jobs::RunOptions ro;
   ro.threads = f.threads;
   ro.cache_dir = f.cache_dir;
@@ -223,7 +258,20 @@ void Repack(const RepackFlags& f) {
 void RegisterBuildCommands(CLI::App& app) {
   auto f = std::make_shared<BuildFlags>();
   auto* cmd = app.add_subcommand("build", "Compute a graspability map from a job file (thesis 4.2, Alg. 8-10)");
-  cmd->add_option("job", f->job, "Job file (TOML): hand, object, output, [map], [grasp], ...")->required();
+  cmd->add_option("job", f->job, "Job file (TOML): hand, object, output, [map], [grasp], ... (jobs/README.md)");
+  cmd->add_option("--hand", f->hand, "Without a job file: bundled hand name or sidecar path");
+  cmd->add_option("--object", f->object, "Without a job file: object spec (cylinder, ycb:NAME, a mesh, ...)");
+  cmd->add_option("--resolution", f->resolution, "Voxel size r (m)")->capture_default_str();
+  cmd->add_option("--k-z", f->k_z, "Approach directions (12 * rings + 2)")->capture_default_str();
+  cmd->add_option("--k-xy", f->k_xy, "Rolls per direction")->capture_default_str();
+  cmd->add_option("--mu", f->mu, "Friction coefficient")->capture_default_str();
+  cmd->add_option("--cone-edges", f->cone_edges, "Edges of the linearised friction cone")->capture_default_str();
+  cmd->add_option("--alpha", f->alpha, "eps_min = alpha * eps")->capture_default_str();
+  cmd->add_option("--max-tries", f->max_tries, "Random initial grasps per pose (Alg. 10)")->capture_default_str();
+  cmd->add_option("--seed", f->seed, "Job seed")->capture_default_str();
+  cmd->add_option("--workspace-resolution", f->workspace_resolution, "Finger workspace voxel (m)")->capture_default_str();
+  cmd->add_option("--spacing", f->spacing, "Point shell spacing (m)")->capture_default_str();
+  cmd->add_option("--chunk-voxels", f->chunk_voxels, "Voxels per checkpoint chunk (0: about 200,000 poses)")->capture_default_str();
   cmd->add_option("-o,--output", f->output, "Map file to write (default: the job's output)");
   cmd->add_option("--threads", f->threads, "Worker threads (0: all cores)")->capture_default_str();
   cmd->add_option("--cache-dir", f->cache_dir, "Workspace cache directory");

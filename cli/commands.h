@@ -32,6 +32,7 @@ void RegisterQualityCommand(CLI::App& app);
 void RegisterIcrCommand(CLI::App& app);
 void RegisterPlanCommand(CLI::App& app);
 void RegisterBuildCommands(CLI::App& app);
+void RegisterStatsCommands(CLI::App& app);
 
 // Prints JSON (indented) to stdout.
 void PrintJson(const nlohmann::json& j);

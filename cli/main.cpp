@@ -48,6 +48,7 @@ int main(int argc, char** argv) {
   graspmap::cli::RegisterIcrCommand(app);
   graspmap::cli::RegisterPlanCommand(app);
   graspmap::cli::RegisterBuildCommands(app);
+  graspmap::cli::RegisterStatsCommands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -143,6 +143,7 @@ void Plan(const PlanFlags& f) {
            {"epsilon_min", ok ? json(res.icr.epsilon_min) : json()},
            {"regions", regions},
            {"goal", goal},
+           {"goal_is_initial", res.goal_is_initial},
            {"max_weight_N",
             {{"torque_limited", ok ? json(res.weight_torque_limited) : json()},
              {"unit_normal_forces", ok ? json(res.weight_unit_normal) : json()},

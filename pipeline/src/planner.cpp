@@ -361,65 +361,79 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
   }
   for (std::size_t i = 0; i < n; ++i)  // leave owner_of all -1 for the next call
     for (const int p : out.icr.regions[i]) sc.owner_of[static_cast<std::size_t>(p)] = -1;
-  for (std::size_t i = 0; i < n; ++i) {
-    const int f = out.fingers[i];
-    const auto& finger = hand.fingers()[static_cast<std::size_t>(f)];
-    std::vector<int>& own = sc.own[i];
-    if (own.empty()) own.push_back(out.initial[i]);
-    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-    for (const int p : own) centroid += shell.p_O[static_cast<std::size_t>(p)];
-    centroid /= static_cast<double>(own.size());
-    // Candidates by distance to the centroid. A voxel can be reachable in part only, so
-    // the nearest point's tip centre may lie just outside the finger's reach: then the
-    // next candidates are tried (up to 32), and the first that IK brings
-    // within ik_tolerance wins, else the one with the smallest error.
-    std::sort(own.begin(), own.end(), [&](int a, int b) {
-      const auto da = DistanceKey((shell.p_O[static_cast<std::size_t>(a)] - centroid).squaredNorm());
-      const auto db = DistanceKey((shell.p_O[static_cast<std::size_t>(b)] - centroid).squaredNorm());
-      return da < db || (da == db && a < b);
-    });
-    constexpr std::size_t kGoalCandidates = 32;
-    // Fingertip-fingertip collisions: a candidate whose tip sphere would overlap a goal
-    // already placed (earlier fingers) is passed over; only if every candidate collides
-    // is the best one kept, and flagged.
-    auto collides = [&](const Eigen::Vector3d& tip_O) {
-      for (const auto& other : out.goal) {
-        const double rr = finger.radius + hand.fingers()[static_cast<std::size_t>(other.finger)].radius;
-        if ((other.tip_center_O - tip_O).squaredNorm() < rr * rr) return true;
-      }
-      return false;
-    };
-    GoalContact g;
-    g.ik_error = std::numeric_limits<double>::infinity();
-    bool g_collides = true;
-    hands::FingertipState st;
-    for (std::size_t c = 0; c < std::min(kGoalCandidates, own.size()); ++c) {
-      const int point = own[c];
-      const ReachablePoint* rp = FindReachable(sc.reach.fingers[static_cast<std::size_t>(f)], point);
-      const auto& pose = ws.fingers[static_cast<std::size_t>(f)].Poses(rp->cell)[static_cast<std::size_t>(rp->pose)];
-      hands::FingerQ q(static_cast<int>(finger.dofs.size()));
-      for (int k = 0; k < q.size(); ++k) q[k] = pose.q[static_cast<std::size_t>(k)];
-      const Eigen::Vector3d& p_O = shell.p_O[static_cast<std::size_t>(point)];
-      const Eigen::Vector3d& n_O = shell.n_O[static_cast<std::size_t>(point)];
-      const double err = RefineTipCenter(hand, f, X_PO * (p_O - finger.radius * n_O), params, q);
-      hands::FingertipKinematics(finger, q, st);
-      const Eigen::Vector3d tip_O = X_OP * st.p_PC;
-      const bool hit = collides(tip_O);
-      // Prefer: no collision, then the smaller IK error.
-      if ((g_collides && !hit) || (hit == g_collides && err < g.ik_error)) {
-        g.finger = f;
-        g.point = point;
-        g.p_O = p_O;
-        g.n_O = n_O;
-        g.q = q;
-        g.ik_error = err;
-        g.tip_center_O = tip_O;
-        g_collides = hit;
-      }
-      if (!g_collides && g.ik_error <= params.ik_tolerance) break;
+  // The goal is checked for force closure. Alg. 2's inclusion test (IcrParams::kThesis)
+  // does not guarantee it: in a map of dlr_hit2_like on the cylinder, 6 of 60 goals of
+  // points nearest the centroids were not force closure (the strict test had none). Such
+  // a goal is replaced by the initial grasp, which is force closure and reachable.
+  for (int attempt = 0; attempt < 2; ++attempt) {
+    if (attempt == 1) {
+      out.goal_is_initial = true;
+      for (std::size_t i = 0; i < n; ++i) sc.own[i].assign(1, out.initial[i]);
     }
-    g.tip_collision = g_collides;
-    out.goal.push_back(g);
+    out.goal.clear();
+    for (std::size_t i = 0; i < n; ++i) {
+      const int f = out.fingers[i];
+      const auto& finger = hand.fingers()[static_cast<std::size_t>(f)];
+      std::vector<int>& own = sc.own[i];
+      if (own.empty()) own.push_back(out.initial[i]);
+      Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+      for (const int p : own) centroid += shell.p_O[static_cast<std::size_t>(p)];
+      centroid /= static_cast<double>(own.size());
+      // Candidates by distance to the centroid. A voxel can be reachable in part only, so
+      // the nearest point's tip centre may lie just outside the finger's reach: then the
+      // next candidates are tried (up to 32), and the first that IK brings
+      // within ik_tolerance wins, else the one with the smallest error.
+      std::sort(own.begin(), own.end(), [&](int a, int b) {
+        const auto da = DistanceKey((shell.p_O[static_cast<std::size_t>(a)] - centroid).squaredNorm());
+        const auto db = DistanceKey((shell.p_O[static_cast<std::size_t>(b)] - centroid).squaredNorm());
+        return da < db || (da == db && a < b);
+      });
+      constexpr std::size_t kGoalCandidates = 32;
+      // Fingertip-fingertip collisions: a candidate whose tip sphere would overlap a goal
+      // already placed (earlier fingers) is passed over; only if every candidate collides
+      // is the best one kept, and flagged.
+      auto collides = [&](const Eigen::Vector3d& tip_O) {
+        for (const auto& other : out.goal) {
+          const double rr = finger.radius + hand.fingers()[static_cast<std::size_t>(other.finger)].radius;
+          if ((other.tip_center_O - tip_O).squaredNorm() < rr * rr) return true;
+        }
+        return false;
+      };
+      GoalContact g;
+      g.ik_error = std::numeric_limits<double>::infinity();
+      bool g_collides = true;
+      hands::FingertipState st;
+      for (std::size_t c = 0; c < std::min(kGoalCandidates, own.size()); ++c) {
+        const int point = own[c];
+        const ReachablePoint* rp = FindReachable(sc.reach.fingers[static_cast<std::size_t>(f)], point);
+        const auto& pose = ws.fingers[static_cast<std::size_t>(f)].Poses(rp->cell)[static_cast<std::size_t>(rp->pose)];
+        hands::FingerQ q(static_cast<int>(finger.dofs.size()));
+        for (int k = 0; k < q.size(); ++k) q[k] = pose.q[static_cast<std::size_t>(k)];
+        const Eigen::Vector3d& p_O = shell.p_O[static_cast<std::size_t>(point)];
+        const Eigen::Vector3d& n_O = shell.n_O[static_cast<std::size_t>(point)];
+        const double err = RefineTipCenter(hand, f, X_PO * (p_O - finger.radius * n_O), params, q);
+        hands::FingertipKinematics(finger, q, st);
+        const Eigen::Vector3d tip_O = X_OP * st.p_PC;
+        const bool hit = collides(tip_O);
+        // Prefer: no collision, then the smaller IK error.
+        if ((g_collides && !hit) || (hit == g_collides && err < g.ik_error)) {
+          g.finger = f;
+          g.point = point;
+          g.p_O = p_O;
+          g.n_O = n_O;
+          g.q = q;
+          g.ik_error = err;
+          g.tip_center_O = tip_O;
+          g_collides = hit;
+        }
+        if (!g_collides && g.ik_error <= params.ik_tolerance) break;
+      }
+      g.tip_collision = g_collides;
+      out.goal.push_back(g);
+    }
+    sc.goal_points.clear();
+    for (const auto& g : out.goal) sc.goal_points.push_back(g.point);
+    if (TipsApartAndForceClosure(hand, out.fingers, sc.goal_points, pts, gp, sc) || attempt == 1) break;
   }
   auto t4 = Clock::now();
   out.goal_seconds = Seconds(t3, t4);

@@ -6,8 +6,11 @@
 
 #include <atomic>
 
+#include "graspmap/hands/kinematics.h"
 #include "graspmap/jobs/job.h"
+#include "graspmap/pipeline/force_closure.h"
 #include "graspmap/store/map_file.h"
+#include "graspmap/store/map_stats.h"
 #include "test_support.h"
 
 namespace graspmap::jobs {
@@ -162,6 +165,107 @@ TEST(Runner, OneAndTwoThreadsWriteTheSameMap) {
   EXPECT_EQ(m.attrs.joint_names.size(), 15u);
   EXPECT_EQ(m.attrs.k_z, 14);
   EXPECT_GT(m.stats.valid, 0);
+}
+
+// A map read back from its file is correct: every stored goal grasp is force closure (an
+// independent check from the stored contacts, torques about the stored CM); FK of q_goal
+// puts each tip centre within one workspace voxel of p - r n; and rejected poses, re-run
+// with their seed, are rejected again.
+TEST(Runner, StoredMapIsCorrect) {
+  const auto dir = test::FreshDir("job_evidence");
+  RunOptions o;
+  o.cache_dir = dir / "cache";
+  std::filesystem::create_directories(o.cache_dir);
+  const JobSpec job = SmallJob(dir);
+  RunJob(job, o);
+  const store::MapData m = store::ReadMap(job.output);
+  const auto hand = hands::LoadHand(hands::ResolveHandPath(job.hand));
+  const auto ws = hands::LoadOrBuildWorkspace(hand, job.workspace, o.cache_dir).workspace;
+  const auto object = objects::LoadObject(objects::ParseObjectSpec(job.object), job.object_params);
+  const std::size_t F = hand.fingers().size(), Q = static_cast<std::size_t>(hand.num_dofs());
+  const auto& shell = object.shell();
+  ASSERT_EQ(m.num_fingers, static_cast<int>(F));
+  ASSERT_GT(m.num_poses(), 10u);
+  pipeline::GraspParams gp = job.map.planner.grasp;
+  gp.torque_reference_O = Eigen::Vector3d(m.attrs.com_O[0], m.attrs.com_O[1], m.attrs.com_O[2]);
+  pipeline::ForceClosureScratch fc;
+  std::vector<pipeline::Wrench> w;
+  std::vector<int> owner;
+  double worst_tip = 0.0;
+  const double voxel_diagonal = std::sqrt(3.0) * job.workspace.resolution;
+  for (std::size_t i = 0; i < m.num_poses(); ++i) {
+    std::vector<pipeline::Contact> grasp;
+    const auto o_index = m.orientation[i];
+    const Eigen::Quaterniond q(m.orientations[4 * o_index], m.orientations[4 * o_index + 1], m.orientations[4 * o_index + 2],
+                               m.orientations[4 * o_index + 3]);
+    Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
+    X_OP.linear() = q.normalized().toRotationMatrix();
+    const auto cell = Eigen::Vector3i(static_cast<int>(m.voxel[i] / (m.n[1] * m.n[2])), static_cast<int>((m.voxel[i] / m.n[2]) % m.n[1]),
+                                      static_cast<int>(m.voxel[i] % m.n[2]));
+    X_OP.translation() = Eigen::Vector3d(m.p_min[0], m.p_min[1], m.p_min[2]) + (cell.cast<double>().array() + 0.5).matrix() * m.resolution;
+    Eigen::VectorXd q_goal(static_cast<int>(Q));
+    for (std::size_t j = 0; j < Q; ++j) q_goal[static_cast<int>(j)] = m.q_goal[i * Q + j];
+    for (std::size_t f = 0; f < F; ++f) {
+      if (!(m.finger_mask[i] >> f & 1u)) {
+        EXPECT_TRUE(std::isnan(m.contact_p[(i * F + f) * 3]));
+        EXPECT_EQ(m.region_size[i * F + f], 0);
+        continue;
+      }
+      const float* pp = &m.contact_p[(i * F + f) * 3];
+      const float* nn = &m.contact_n[(i * F + f) * 3];
+      const Eigen::Vector3d p(pp[0], pp[1], pp[2]), n = Eigen::Vector3d(nn[0], nn[1], nn[2]).normalized();
+      // The shell point stored (to float precision), with its own tangent: the linearised
+      // cone's edges depend on it.
+      std::size_t k_best = 0;
+      for (std::size_t k = 0; k < shell.size(); ++k)
+        if ((shell.p_O[k] - p).squaredNorm() < (shell.p_O[k_best] - p).squaredNorm()) k_best = k;
+      ASSERT_LT((shell.p_O[k_best] - p).norm(), 1e-6);
+      ASSERT_LT((shell.n_O[k_best] - n).norm(), 1e-6);
+      grasp.push_back(pipeline::MakeContact(shell.p_O[k_best], shell.n_O[k_best], shell.s_O[k_best]));
+      EXPECT_GT(m.region_size[i * F + f], 0);
+      const auto& finger = hand.fingers()[f];
+      hands::FingertipState st;
+      hands::FingertipKinematics(finger, hands::FingerJointValues(finger, q_goal), st);
+      const double tip = ((X_OP * st.p_PC) - (p - finger.radius * n)).norm();
+      worst_tip = std::max(worst_tip, tip);
+      EXPECT_LE(tip, voxel_diagonal) << "pose " << i << " finger " << f;
+    }
+    pipeline::L1WrenchSet(grasp, gp, w, owner);
+    EXPECT_EQ(pipeline::TestForceClosure(w, fc), pipeline::ForceClosure::kForceClosure) << "pose " << i;
+  }
+  std::printf("stored goals: worst tip centre %.3f mm from p - r n\n", 1e3 * worst_tip);
+  // Rejected poses stay rejected: a sample of the potential poses not in the map.
+  const pipeline::MapComputation computation(hand, ws, object, job.map);
+  const auto n_o = static_cast<std::int64_t>(m.num_orientations());
+  int rejected = 0;
+  for (std::int64_t v = 0; v < m.num_voxels() && rejected < 200; v += 7) {
+    if (m.valid_count[static_cast<std::size_t>(v)] > 0) continue;
+    const pipeline::MapChunk c = computation.Compute(v, v + 1);
+    EXPECT_EQ(c.stats.valid, 0) << "voxel " << v;
+    EXPECT_EQ(c.stats.potential, n_o);
+    rejected += static_cast<int>(c.stats.potential - c.stats.unreachable);
+  }
+  EXPECT_GT(rejected, 50);
+  // The file's approach directions are those of the pipeline's orientations.
+  const auto R = pipeline::MapOrientations(hand.approach_axis_P(), job.map.k_z, job.map.k_xy);
+  for (int d = 0; d < job.map.k_z; ++d) {
+    const auto u = store::ApproachDirection(job.map.k_z, d);
+    EXPECT_LT((R[static_cast<std::size_t>(d * job.map.k_xy)] * hand.approach_axis_P() - Eigen::Vector3d(u[0], u[1], u[2])).norm(), 1e-12);
+  }
+}
+
+// Every shipped job file parses, and names a hand and object that exist.
+TEST(JobFile, ShippedJobsParse) {
+  int count = 0;
+  for (const char* sub : {"jobs/maps", "jobs/examples"})
+    for (const auto& e : std::filesystem::directory_iterator(std::filesystem::path(GRASPMAP_SOURCE_DIR) / sub)) {
+      if (e.path().extension() != ".toml") continue;
+      const JobSpec j = ParseJobFile(e.path());
+      EXPECT_NO_THROW(hands::ResolveHandPath(j.hand)) << e.path();
+      EXPECT_NO_THROW(objects::ParseObjectSpec(j.object)) << e.path();
+      ++count;
+    }
+  EXPECT_GE(count, 16);
 }
 
 }  // namespace

@@ -132,6 +132,10 @@ TEST(Planner, GoalGraspIsReachableWithinLimitsAndHoldsWeight) {
     }
     EXPECT_GT(res.weight_torque_limited, 0.0);
     EXPECT_GT(res.weight_unit_normal, 0.0);
+    // The goal grasp itself is force closure (checked, with the initial grasp as fallback).
+    std::vector<int> goal_points;
+    for (const auto& g : res.goal) goal_points.push_back(g.point);
+    EXPECT_TRUE(HullSaysForceClosure(goal_points));
     // Soundness of the rICRs: random picks are force closure.
     std::vector<int> pick(res.fingers.size());
     for (int k = 0; k < 50; ++k) {

@@ -93,6 +93,7 @@ struct PlanResult {
   std::vector<int> initial;    // Alg. 10's force-closure pick, one shell point per grasp finger
   IcrResult icr;               // rICRs, regions indexed like `fingers`
   std::vector<GoalContact> goal;
+  bool goal_is_initial = false;  // the centroid goal was not force closure: the initial grasp is the goal
   double weight_torque_limited = 0.0;  // N along gravity (Alg. 6)
   double weight_unit_normal = 0.0;     // along gravity with normal forces <= 1 (Alg. 5)
   int tries = 0;                        // initial-grasp candidates tested
@@ -125,6 +126,7 @@ struct PlannerScratch {
   std::vector<int> all_fingers;       // the suggestion's fingers, thumb first
   std::vector<int> owner_of;           // per shell point, the region that keeps it (-1)
   std::vector<std::vector<int>> own;   // per region, its points after the overlap split
+  std::vector<int> goal_points;
   hands::HandData hand_data;
   std::vector<std::vector<FingerContact>> candidates;  // Alg. 7 regions
   std::vector<std::span<const FingerContact>> candidate_views;

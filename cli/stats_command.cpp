@@ -1,0 +1,170 @@
+// graspmap stats / compare: thesis Table 4.1 rows and quality distributions of map files,
+// and two hands side by side (thesis 4.2.3).
+#include <algorithm>
+#include <filesystem>
+#include <numeric>
+
+#include <fmt/format.h>
+
+#include "commands.h"
+#include "graspmap/core/error.h"
+#include "graspmap/store/map_stats.h"
+
+namespace graspmap::cli {
+namespace {
+
+using nlohmann::json;
+
+json DistributionJson(const store::Distribution& d) {
+  return {{"count", d.count}, {"min", d.min}, {"max", d.max}, {"mean", d.mean}, {"std", d.std},
+          {"p10", d.p10}, {"p50", d.p50}, {"p90", d.p90}, {"histogram", d.histogram}};
+}
+
+json SummaryJson(const std::string& file, const store::MapData& m, const store::MapSummary& s) {
+  return {{"file", file},
+          {"hand", m.attrs.hand_name},
+          {"object", m.attrs.object_name},
+          {"table_4_1",
+           {{"resolution", s.resolution},
+            {"voxels", s.voxels},
+            {"k_z", s.k_z},
+            {"k_xy", s.k_xy},
+            {"poses_per_voxel", s.poses_per_voxel},
+            {"potential_poses", s.potential},
+            {"valid_fc_poses", s.valid},
+            {"voxels_with_valid_poses", s.voxels_with_valid},
+            {"max_valid_per_voxel", s.max_valid_per_voxel},
+            {"mean_valid_per_voxel", s.mean_valid_per_voxel},
+            {"std_valid_per_voxel", s.std_valid_per_voxel}}},
+          {"rejected",
+           {{"collision", s.stats.collision}, {"unreachable", s.stats.unreachable}, {"one_finger", s.stats.one_finger},
+            {"no_fc", s.stats.no_fc}}},
+          {"epsilon", DistributionJson(s.epsilon)},
+          {"region_size", DistributionJson(s.region_size)},
+          {"max_weight_N", DistributionJson(s.max_weight)},
+          {"fingers_in_grasp", DistributionJson(s.fingers)},
+          {"valid_per_direction", s.valid_per_direction}};
+}
+
+std::string Dist(const store::Distribution& d, const char* format) {
+  if (d.count == 0) return "-";
+  return fmt::format(fmt::runtime(std::string(format) + " (" + format + "), median " + format + ", " + format + ".." + format),
+                     d.mean, d.std, d.p50, d.min, d.max);
+}
+
+struct StatsFlags {
+  std::string map;
+  bool json = false;
+};
+
+void Stats(const StatsFlags& f) {
+  const store::MapData m = store::ReadMap(f.map);
+  const store::MapSummary s = store::Summarize(m);
+  if (f.json) {
+    PrintJson(SummaryJson(f.map, m, s));
+    return;
+  }
+  fmt::print("{}: {} on {}\n", f.map, m.attrs.hand_name, m.attrs.object_name);
+  fmt::print("  resolution r [m]                  {}\n", s.resolution);
+  fmt::print("  number of voxels n_c              {}\n", s.voxels);
+  fmt::print("  k_z x k_xy                        {} x {}\n", s.k_z, s.k_xy);
+  fmt::print("  poses per voxel                   {}\n", s.poses_per_voxel);
+  fmt::print("  total potential poses             {}\n", s.potential);
+  fmt::print("  valid FC poses                    {}\n", s.valid);
+  fmt::print("  voxels with valid poses           {}\n", s.voxels_with_valid);
+  fmt::print("  maximum of valid poses per voxel  {}\n", s.max_valid_per_voxel);
+  fmt::print("  mean (std) valid poses per voxel  {:.2f} ({:.2f})\n", s.mean_valid_per_voxel, s.std_valid_per_voxel);
+  fmt::print("  rejected: {} collision, {} unreachable, {} one finger, {} no force closure\n", s.stats.collision,
+             s.stats.unreachable, s.stats.one_finger, s.stats.no_fc);
+  fmt::print("  epsilon           {}\n", Dist(s.epsilon, "{:.5f}"));
+  fmt::print("  region size       {}\n", Dist(s.region_size, "{:.1f}"));
+  fmt::print("  max weight [N]    {}\n", Dist(s.max_weight, "{:.2f}"));
+  fmt::print("  fingers in grasp  {}\n", Dist(s.fingers, "{:.2f}"));
+}
+
+struct CompareFlags {
+  std::string a, b;
+  bool json = false;
+  int top = 5;
+};
+
+void Compare(const CompareFlags& f) {
+  const store::MapData ma = store::ReadMap(f.a), mb = store::ReadMap(f.b);
+  const store::MapSummary sa = store::Summarize(ma), sb = store::Summarize(mb);
+  if (ma.attrs.object_sha256 != mb.attrs.object_sha256)
+    std::fprintf(stderr, "graspmap compare: warning: %s and %s are maps of different objects (%s, %s)\n", f.a.c_str(),
+                 f.b.c_str(), ma.attrs.object_name.c_str(), mb.attrs.object_name.c_str());
+  const bool same_directions = sa.k_z == sb.k_z && !sa.valid_per_direction.empty();
+  // Directions where each hand has more valid poses (the difference, largest first).
+  std::vector<int> order(same_directions ? static_cast<std::size_t>(sa.k_z) : 0);
+  std::iota(order.begin(), order.end(), 0);
+  auto diff = [&](int d) {
+    return sa.valid_per_direction[static_cast<std::size_t>(d)] - sb.valid_per_direction[static_cast<std::size_t>(d)];
+  };
+  std::stable_sort(order.begin(), order.end(), [&](int x, int y) { return diff(x) > diff(y); });
+  json directions = json::array();
+  for (int d = 0; same_directions && d < sa.k_z; ++d)
+    directions.push_back({{"direction", sa.directions[static_cast<std::size_t>(d)]},
+                          {"valid_a", sa.valid_per_direction[static_cast<std::size_t>(d)]},
+                          {"valid_b", sb.valid_per_direction[static_cast<std::size_t>(d)]}});
+  if (f.json) {
+    PrintJson({{"a", SummaryJson(f.a, ma, sa)},
+               {"b", SummaryJson(f.b, mb, sb)},
+               {"directions", same_directions ? directions : json()}});
+    return;
+  }
+  auto row = [](const char* name, const std::string& x, const std::string& y) {
+    fmt::print("  {:<34} {:>18} {:>18}\n", name, x, y);
+  };
+  // Column labels: the hands, or the files when both maps are of one hand.
+  const bool same_hand = ma.attrs.hand_name == mb.attrs.hand_name;
+  const std::string la = same_hand ? std::filesystem::path(f.a).filename().string() : ma.attrs.hand_name;
+  const std::string lb = same_hand ? std::filesystem::path(f.b).filename().string() : mb.attrs.hand_name;
+  fmt::print("{} vs {} on {}\n", la, lb, ma.attrs.object_name);
+  row("", la, lb);
+  row("resolution r [m], k_z x k_xy", fmt::format("{}, {}x{}", sa.resolution, sa.k_z, sa.k_xy),
+      fmt::format("{}, {}x{}", sb.resolution, sb.k_z, sb.k_xy));
+  row("number of voxels", std::to_string(sa.voxels), std::to_string(sb.voxels));
+  row("total potential poses", std::to_string(sa.potential), std::to_string(sb.potential));
+  row("valid FC poses", std::to_string(sa.valid), std::to_string(sb.valid));
+  row("voxels with valid poses", std::to_string(sa.voxels_with_valid), std::to_string(sb.voxels_with_valid));
+  row("maximum of valid poses per voxel", std::to_string(sa.max_valid_per_voxel), std::to_string(sb.max_valid_per_voxel));
+  row("mean (std) valid poses per voxel", fmt::format("{:.2f} ({:.2f})", sa.mean_valid_per_voxel, sa.std_valid_per_voxel),
+      fmt::format("{:.2f} ({:.2f})", sb.mean_valid_per_voxel, sb.std_valid_per_voxel));
+  row("median epsilon", fmt::format("{:.5f}", sa.epsilon.p50), fmt::format("{:.5f}", sb.epsilon.p50));
+  row("median region size", fmt::format("{:.1f}", sa.region_size.p50), fmt::format("{:.1f}", sb.region_size.p50));
+  row("median max weight [N]", fmt::format("{:.2f}", sa.max_weight.p50), fmt::format("{:.2f}", sb.max_weight.p50));
+  if (!same_directions) {
+    fmt::print("  (approach directions differ: k_z {} vs {}; no per-direction comparison)\n", sa.k_z, sb.k_z);
+    return;
+  }
+  auto print_dir = [&](int d) {
+    const auto& u = sa.directions[static_cast<std::size_t>(d)];
+    fmt::print("    ({:+.2f}, {:+.2f}, {:+.2f}): {} vs {}\n", u[0], u[1], u[2],
+               sa.valid_per_direction[static_cast<std::size_t>(d)], sb.valid_per_direction[static_cast<std::size_t>(d)]);
+  };
+  fmt::print("  approach directions (object frame) where {} has more valid poses:\n", la);
+  for (int k = 0; k < f.top && k < sa.k_z && diff(order[static_cast<std::size_t>(k)]) > 0; ++k) print_dir(order[static_cast<std::size_t>(k)]);
+  fmt::print("  approach directions where {} has more valid poses:\n", lb);
+  for (int k = 0; k < f.top && k < sa.k_z && diff(order[static_cast<std::size_t>(sa.k_z - 1 - k)]) < 0; ++k)
+    print_dir(order[static_cast<std::size_t>(sa.k_z - 1 - k)]);
+}
+
+}  // namespace
+
+void RegisterStatsCommands(CLI::App& app) {
+  auto f = std::make_shared<StatsFlags>();
+  auto* stats = app.add_subcommand("stats", "Thesis Table 4.1 rows and quality distributions of a map file");
+  stats->add_option("map", f->map, "Map file (.h5)")->required();
+  stats->add_flag("--json", f->json, "Print JSON (with histograms and valid poses per approach direction)");
+  stats->callback([f] { Stats(*f); });
+  auto c = std::make_shared<CompareFlags>();
+  auto* compare = app.add_subcommand("compare", "Two maps side by side (two hands on one object, thesis 4.2.3)");
+  compare->add_option("a", c->a, "First map file")->required();
+  compare->add_option("b", c->b, "Second map file")->required();
+  compare->add_option("--top", c->top, "Approach directions to list for each hand")->capture_default_str();
+  compare->add_flag("--json", c->json, "Print JSON");
+  compare->callback([c] { Compare(*c); });
+}
+
+}  // namespace graspmap::cli

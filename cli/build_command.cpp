@@ -154,15 +154,18 @@ void Build(const BuildFlags& f) {
                {"chunks_resumed", r.chunks_resumed},
                {"seconds", r.seconds},
                {"compute_seconds", r.compute_seconds},
+               {"evaluated_poses", r.evaluated},
                {"compression", r.compression == store::Compression::kBlosc ? "blosc-zstd" : "deflate"}});
     return;
   }
   fmt::print("wrote {}\n", r.output.string());
   fmt::print("  {} potential poses: {} collision, {} unreachable, {} one finger, {} no force closure, {} valid\n",
              s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.valid);
-  fmt::print("  {} chunks ({} resumed), {:.1f} s this run, {:.1f} s compute in all ({:.0f} poses/s)\n", r.chunks_total,
-             r.chunks_resumed, r.seconds, r.compute_seconds,
-             r.compute_seconds > 0 ? static_cast<double>(s.potential) / r.compute_seconds : 0.0);
+  const double cs = r.compute_seconds > 0 ? r.compute_seconds : 1.0;
+  fmt::print("  {} chunks ({} resumed), {:.1f} s this run, {:.1f} s compute in all: {:.0f} potential poses/s, "
+             "{:.0f} evaluated (not culled) poses/s\n",
+             r.chunks_total, r.chunks_resumed, r.seconds, r.compute_seconds, static_cast<double>(s.potential) / cs,
+             static_cast<double>(r.evaluated) / cs);
 }
 
 struct InfoFlags {
@@ -198,7 +201,7 @@ void Info(const InfoFlags& f) {
                {"mean_valid_per_voxel", mean},
                {"provenance",
                 {{"software_version", a.software_version}, {"git_commit", a.git_commit}, {"created_utc", a.created_utc},
-                 {"compute_seconds", a.compute_seconds}}}});
+                 {"compute_seconds", a.compute_seconds}, {"evaluated_poses", a.evaluated_poses}}}});
     return;
   }
   fmt::print("map {}: {} on {}\n", f.map, a.hand_name, a.object_name);

@@ -28,11 +28,12 @@ cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DGRASPMAP_WERROR=ON
 cmake --build build -j "$jobs"
 
 if [ "$mode" = demo ]; then
-  # The default job: the thesis map of the bundled DLR-HIT Hand II-like hand on the
-  # cylinder (Table 4.1, column 4). Rerunning resumes or rebuilds it.
+  # The default job: a small map of the bundled DLR-HIT Hand II-like hand on the thesis
+  # cylinder (jobs/examples/default.toml), then its statistics. An interrupted run
+  # resumes when rerun.
   mkdir -p build/maps
-  ./build/cli/graspmap build jobs/examples/cylinder_dlr_hit2_like.toml -o build/maps/cylinder_dlr_hit2_like.h5
-  ./build/cli/graspmap map info build/maps/cylinder_dlr_hit2_like.h5
+  ./build/cli/graspmap build jobs/examples/default.toml -o build/maps/default.h5
+  ./build/cli/graspmap stats build/maps/default.h5
 else
   ctest --test-dir build --output-on-failure -j "$jobs"
 fi

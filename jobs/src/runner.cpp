@@ -23,7 +23,7 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 constexpr std::uint32_t kCheckpointMagic = 0x4b434d47;  // "GMCK"
-constexpr std::uint32_t kCheckpointVersion = 1;
+constexpr std::uint32_t kCheckpointVersion = 2;
 
 // Every input that can change a pose's result, so that checkpoints of another job, other
 // parameters or another build are never mixed in.
@@ -85,6 +85,7 @@ class ChunkFile {
     for (const auto v : {c.stats.potential, c.stats.collision, c.stats.unreachable, c.stats.one_finger, c.stats.no_fc,
                          c.stats.valid})
       put_value(v);
+    put_value(c.evaluated);
     put_value(c.seconds);
     const std::uint64_t P = c.poses.size();
     put_value(P);
@@ -150,6 +151,7 @@ class ChunkFile {
     for (auto* v : {&c.stats.potential, &c.stats.collision, &c.stats.unreachable, &c.stats.one_finger, &c.stats.no_fc,
                     &c.stats.valid})
       get_value(*v);
+    get_value(c.evaluated);
     get_value(c.seconds);
     std::uint64_t P = 0;
     int f = 0, q = 0;
@@ -241,6 +243,7 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
   a.git_commit = GitCommit();
   a.created_utc = UtcNow();
   a.compute_seconds = map.compute_seconds;
+  a.evaluated_poses = map.evaluated;
   d.n = {map.grid.n.x(), map.grid.n.y(), map.grid.n.z()};
   d.p_min = {map.grid.p_min.x(), map.grid.p_min.y(), map.grid.p_min.z()};
   d.resolution = map.grid.resolution;
@@ -364,6 +367,7 @@ RunResult RunJob(const JobSpec& job, const RunOptions& options) {
   const pipeline::GraspMap map = computation.Assemble(std::move(done));
   result.stats = map.stats;
   result.compute_seconds = map.compute_seconds;
+  result.evaluated = map.evaluated;
   const store::MapData data = ToMapData(map, hand, object, job, HandSha256(hand), ObjectSha256(object, job.object));
   store::WriteOptions wo;
   wo.compression = job.compression;

@@ -167,6 +167,7 @@ struct OpenHandCollider {
 struct VoxelOutput {
   std::vector<MapPose> poses;
   MapStats stats;
+  std::int64_t evaluated = 0;  // poses not culled
 };
 
 struct ThreadScratch {
@@ -255,6 +256,7 @@ struct MapComputation::Impl {
           continue;
         }
       }
+      ++vo.evaluated;
       Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
       X_OP.linear() = R_OP[static_cast<std::size_t>(o)];
       X_OP.translation() = p_v;
@@ -386,6 +388,7 @@ MapChunk MapComputation::Compute(std::int64_t first_voxel, std::int64_t last_vox
   chunk.complete = !cancelled;
   for (auto& vo : out) {
     chunk.stats += vo.stats;
+    chunk.evaluated += vo.evaluated;
     for (auto& p : vo.poses) chunk.poses.push_back(std::move(p));
   }
   chunk.seconds = std::chrono::duration<double>(Clock::now() - t_start).count();
@@ -409,6 +412,7 @@ GraspMap MapComputation::Assemble(std::vector<MapChunk> chunks) const {
     Require(c.first_voxel == next, "map chunks leave voxels {}..{} uncovered or covered twice", next, c.first_voxel);
     next = c.last_voxel;
     map.stats += c.stats;
+    map.evaluated += c.evaluated;
     map.compute_seconds += c.seconds;
     for (auto& p : c.poses) map.poses.push_back(std::move(p));
   }

@@ -445,6 +445,7 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
     w.StringAttribute(root, "git_commit", a.git_commit);
     w.StringAttribute(root, "created_utc", a.created_utc);
     w.Attribute<double>(root, "compute_seconds", a.compute_seconds);
+    w.Attribute<std::int64_t>(root, "evaluated_poses", a.evaluated_poses);
     {
       Id grid = w.Group(root, "grid");
       w.Attribute<std::int32_t>(grid.get(), "n", std::vector<std::int32_t>(m.n.begin(), m.n.end()));
@@ -542,6 +543,7 @@ MapData ReadMap(const std::filesystem::path& path) {
   a.git_commit = r.String(root, "/", "git_commit");
   a.created_utc = r.String(root, "/", "created_utc");
   a.compute_seconds = r.Scalar<double>(root, "/", "compute_seconds");
+  a.evaluated_poses = r.Scalar<std::int64_t>(root, "/", "evaluated_poses");
   {
     Id grid = r.Open(root, "", "grid");
     const auto n = r.Attribute<std::int32_t>(grid.get(), "/grid", "n", 3);

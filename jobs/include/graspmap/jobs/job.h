@@ -61,6 +61,7 @@ struct RunResult {
   int chunks_total = 0, chunks_resumed = 0, chunks_done = 0;
   double seconds = 0.0;          // this run
   double compute_seconds = 0.0;  // all chunks, across resumed runs
+  std::int64_t evaluated = 0;    // poses not culled
   store::Compression compression = store::Compression::kDeflate;
 };
 

@@ -110,6 +110,7 @@ struct GraspMap {
   std::vector<std::uint32_t> first_pose;         // CSR over voxels, n_c + 1
   std::vector<std::int32_t> nearest_valid;       // per voxel: itself if valid, else the nearest valid voxel, -1 if none
   MapStats stats;
+  std::int64_t evaluated = 0;  // poses not culled
   double compute_seconds = 0.0;
   int num_fingers = 0, num_joints = 0;
 };
@@ -134,6 +135,7 @@ struct MapChunk {
   std::int64_t first_voxel = 0, last_voxel = 0;
   std::vector<MapPose> poses;
   MapStats stats;
+  std::int64_t evaluated = 0;  // poses not culled (collision-checked at least)
   double seconds = 0.0;
   bool complete = false;  // false when cancelled
 };

@@ -25,6 +25,7 @@ struct MapAttributes {
   // Provenance.
   std::string software_version, git_commit, created_utc;
   double compute_seconds = 0.0;
+  std::int64_t evaluated_poses = 0;  // potential poses not culled
 };
 
 struct MapStats {

@@ -143,7 +143,11 @@ JobSpec ParseJobText(const std::string& text, const std::filesystem::path& file)
     g.icr.alpha = r.Number(*t, "grasp", "alpha", g.icr.alpha, 0.0, 1.0);
     g.max_tries = static_cast<int>(r.Integer(*t, "grasp", "max_tries", g.max_tries, 1, 1'000'000));
     const std::string cm = r.String(*t, "grasp", "contact_model", false);
-    if (!cm.empty()) g.grasp.contact_model = pipeline::ParseContactModel(cm);
+    if (!cm.empty()) {
+      Require(cm == "frictionless" || cm == "point" || cm == "soft", "contact_model = \"{}\" in {}; need frictionless, point or soft",
+              cm, r.Where("grasp"));
+      g.grasp.contact_model = pipeline::ParseContactModel(cm);
+    }
   }
   if (const auto* t = r.Table("run")) {
     r.Keys(*t, "run", {"chunk_voxels", "compression"});

@@ -64,6 +64,8 @@ TEST(JobFile, ErrorsNameTheFileTableKeyAndValue) {
   EXPECT_EQ(error(head + "[grasp]\nmu = \"high\"\n"), "mu in job.toml [grasp] must be a number");
   EXPECT_EQ(error("object = \"cylinder\"\n"), "job.toml: hand is missing in the top level");
   EXPECT_THAT(error(head + "[map\n"), HasSubstr("job.toml:3:"));
+  EXPECT_EQ(error(head + "[grasp]\ncontact_model = \"sticky\"\n"),
+            "contact_model = \"sticky\" in job.toml [grasp]; need frictionless, point or soft");
   EXPECT_EQ(error(head + "[run]\ncompression = \"zip\"\n"), "compression = \"zip\" in job.toml [run]; need auto, deflate or blosc");
   EXPECT_EQ(test::ErrorOf([] { ParseJobFile("/nonexistent/job.toml"); }), "/nonexistent/job.toml: job file not found");
 }

@@ -4,12 +4,14 @@
 #include <atomic>
 #include <csignal>
 #include <cstdio>
+#include <fstream>
 
 #include <fmt/format.h>
 
 #include "commands.h"
 #include "graspmap/core/error.h"
 #include "graspmap/jobs/job.h"
+#include "graspmap/objects/object_model.h"
 #include "graspmap/store/map_file.h"
 
 namespace graspmap::cli {
@@ -235,6 +237,74 @@ void Diff(const DiffFlags& f) {
   if (!d.empty()) std::exit(1);
 }
 
+struct PoseFlags {
+  std::string map;
+  std::int64_t row = 0;
+  std::string contacts_out;
+  bool json = false;
+};
+
+// One stored pose: the hand pose, its quality and its goal grasp; --contacts-json writes
+// the goal contacts as `graspmap quality --contacts` input (contact frames rebuilt with
+// the point shell's tangent rule, torques about the stored CM).
+void Pose(const PoseFlags& f) {
+  const store::MapData m = store::ReadMap(f.map);
+  Require(f.row >= 0 && f.row < static_cast<std::int64_t>(m.num_poses()), "row = {}; {} holds poses 0..{}", f.row, f.map,
+          static_cast<std::int64_t>(m.num_poses()) - 1);
+  const auto i = static_cast<std::size_t>(f.row);
+  const auto F = static_cast<std::size_t>(m.num_fingers), Q = static_cast<std::size_t>(m.num_joints);
+  const auto v = m.voxel[i];
+  const std::array<std::int64_t, 3> cell = {v / (static_cast<std::int64_t>(m.n[1]) * m.n[2]), (v / m.n[2]) % m.n[1], v % m.n[2]};
+  json position = json::array();
+  for (int a = 0; a < 3; ++a)
+    position.push_back(m.p_min[static_cast<std::size_t>(a)] + (static_cast<double>(cell[static_cast<std::size_t>(a)]) + 0.5) * m.resolution);
+  const float* q = &m.orientations[4 * static_cast<std::size_t>(m.orientation[i])];
+  json fingers = json::array(), contacts = json::array();
+  for (std::size_t k = 0; k < F; ++k) {
+    json joints = json::object();
+    if (!(m.finger_mask[i] >> k & 1u)) continue;
+    const float* pp = &m.contact_p[(i * F + k) * 3];
+    const float* nn = &m.contact_n[(i * F + k) * 3];
+    const Eigen::Vector3d p(pp[0], pp[1], pp[2]), n = Eigen::Vector3d(nn[0], nn[1], nn[2]).normalized();
+    const Eigen::Vector3d t = objects::ShellTangent(n);
+    fingers.push_back({{"finger", m.attrs.finger_names[k]}, {"p", {p.x(), p.y(), p.z()}}, {"n", {n.x(), n.y(), n.z()}},
+                       {"region_size", m.region_size[i * F + k]}});
+    contacts.push_back({{"p", {p.x(), p.y(), p.z()}}, {"n", {n.x(), n.y(), n.z()}}, {"s", {t.x(), t.y(), t.z()}}});
+  }
+  json q_goal = json::object();
+  for (std::size_t j = 0; j < Q; ++j) q_goal[m.attrs.joint_names[j]] = m.q_goal[i * Q + j];
+  const auto& g = m.attrs.gravity_O;
+  const json quality = {{"mu", m.attrs.mu},
+                        {"cone_edges", m.attrs.cone_edges},
+                        {"torque_reference", m.attrs.com_O},
+                        {"direction", {g[0], g[1], g[2], 0.0, 0.0, 0.0}},
+                        {"contacts", contacts}};
+  if (!f.contacts_out.empty()) {
+    std::ofstream out(f.contacts_out);
+    Require(static_cast<bool>(out), "{}: cannot write", f.contacts_out);
+    out << quality.dump(2) << "\n";
+  }
+  const json j = {{"row", f.row},
+                  {"voxel", v},
+                  {"orientation", m.orientation[i]},
+                  {"X_OP", {{"p", position}, {"q_wxyz", {q[0], q[1], q[2], q[3]}}}},
+                  {"epsilon", m.epsilon[i]},
+                  {"max_weight_N", m.max_weight[i]},
+                  {"fingers", fingers},
+                  {"q_goal", q_goal}};
+  if (f.json) {
+    PrintJson(j);
+    return;
+  }
+  fmt::print("pose {} of {}: voxel {}, orientation {}; palm at ({:.4f}, {:.4f}, {:.4f}), q = ({:.5f}, {:.5f}, {:.5f}, {:.5f})\n",
+             f.row, f.map, v, m.orientation[i], position[0].get<double>(), position[1].get<double>(),
+             position[2].get<double>(), q[0], q[1], q[2], q[3]);
+  fmt::print("  epsilon {:.5f}, max weight {:.3f} N\n", m.epsilon[i], m.max_weight[i]);
+  for (const auto& x : fingers)
+    fmt::print("  {}: contact ({:.4f}, {:.4f}, {:.4f}), region of {} points\n", x["finger"].get<std::string>(),
+               x["p"][0].get<double>(), x["p"][1].get<double>(), x["p"][2].get<double>(), x["region_size"].get<int>());
+}
+
 struct RepackFlags {
   std::string in, out, compression = "auto";
   int level = store::WriteOptions{}.level;
@@ -302,6 +372,13 @@ void RegisterBuildCommands(CLI::App& app) {
   repack->add_option("--compression", fr->compression, "auto, deflate or blosc")->capture_default_str();
   repack->add_option("--level", fr->level, "Compression level 1..9")->capture_default_str();
   repack->callback([fr] { Repack(*fr); });
+  auto fp = std::make_shared<PoseFlags>();
+  auto* pose = map->add_subcommand("pose", "One stored pose: hand pose, quality, goal contacts and joints");
+  pose->add_option("map", fp->map, "Map file")->required();
+  pose->add_option("row", fp->row, "Pose row (0-based, in (voxel, orientation) order)")->required();
+  pose->add_option("--contacts-json", fp->contacts_out, "Also write the goal contacts as graspmap quality input");
+  pose->add_flag("--json", fp->json, "Print JSON");
+  pose->callback([fp] { Pose(*fp); });
 }
 
 }  // namespace graspmap::cli

@@ -135,9 +135,7 @@ PointShell SamplePointShell(const TriangleMesh& mesh, const ObjectParams& params
     const Eigen::Vector3d n = -normal[static_cast<std::size_t>(cand_face[i])];  // inward
     // s perpendicular to n, built from the coordinate axis least aligned with n; t = n x s
     // so that s x t = n (thesis 3.2).
-    Eigen::Index axis = 0;
-    n.cwiseAbs().minCoeff(&axis);
-    const Eigen::Vector3d s = n.cross(Eigen::Vector3d::Unit(axis)).normalized();
+    const Eigen::Vector3d s = ShellTangent(n);
     shell.p_O.push_back(cand[i]);
     shell.n_O.push_back(n);
     shell.s_O.push_back(s);
@@ -206,9 +204,7 @@ PointShell VertexPoints(const TriangleMesh& mesh) {
     const Eigen::Vector3d& w = sum[v].norm() > 1e-3 * area[v] ? sum[v] : largest[v];
     Require(w.norm() > 0.0, "mesh vertex {} has only degenerate faces; no normal", v);
     const Eigen::Vector3d n = -w.normalized();  // inward
-    Eigen::Index axis = 0;
-    n.cwiseAbs().minCoeff(&axis);
-    const Eigen::Vector3d s = n.cross(Eigen::Vector3d::Unit(axis)).normalized();
+    const Eigen::Vector3d s = ShellTangent(n);
     pts.p_O.push_back(mesh.vertices[v]);
     pts.n_O.push_back(n);
     pts.s_O.push_back(s);
@@ -237,6 +233,12 @@ PointShell VertexPoints(const TriangleMesh& mesh) {
     pts.spacing = lengths[lengths.size() / 2];
   }
   return pts;
+}
+
+Eigen::Vector3d ShellTangent(const Eigen::Vector3d& n) {
+  Eigen::Index axis = 0;
+  n.cwiseAbs().minCoeff(&axis);
+  return n.cross(Eigen::Vector3d::Unit(axis)).normalized();
 }
 
 }  // namespace graspmap::objects

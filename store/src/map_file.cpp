@@ -543,7 +543,8 @@ MapData ReadMap(const std::filesystem::path& path) {
   a.git_commit = r.String(root, "/", "git_commit");
   a.created_utc = r.String(root, "/", "created_utc");
   a.compute_seconds = r.Scalar<double>(root, "/", "compute_seconds");
-  a.evaluated_poses = r.Scalar<std::int64_t>(root, "/", "evaluated_poses");
+  // Provenance only, and added within version 1: optional.
+  a.evaluated_poses = r.HasAttribute(root, "evaluated_poses") ? r.Scalar<std::int64_t>(root, "/", "evaluated_poses") : -1;
   {
     Id grid = r.Open(root, "", "grid");
     const auto n = r.Attribute<std::int32_t>(grid.get(), "/grid", "n", 3);

@@ -29,7 +29,7 @@ env = dict(os.environ, GRASPMAP_CACHE_DIR=str(tmp / "cache"))
 
 r = run("--version")
 check("version", r.returncode == 0 and r.stdout.startswith("graspmap 0."), r.stdout + r.stderr)
-for cmd in ([], ["hand"], ["hand", "info"], ["hand", "fk"], ["workspace"], ["object"], ["object", "info"], ["object", "sample"], ["quality"], ["icr"], ["plan"], ["build"], ["map"], ["map", "info"], ["map", "diff"]):
+for cmd in ([], ["hand"], ["hand", "info"], ["hand", "fk"], ["workspace"], ["object"], ["object", "info"], ["object", "sample"], ["quality"], ["icr"], ["plan"], ["build"], ["map"], ["map", "info"], ["map", "diff"], ["map", "pose"], ["map", "repack"], ["stats"], ["compare"]):
     r = run(*cmd, "--help")
     check("help " + " ".join(cmd), r.returncode == 0 and "Usage" in r.stdout or "usage" in r.stdout.lower(), r.stderr)
 
@@ -278,6 +278,27 @@ check("map info", r.returncode == 0 and j["hand"] == "dlr_hit2_like" and j["grid
       and len(j["hand_sha256"]) == 64 and j["schema_version"] == 1, r.stdout[:300] + r.stderr)
 
 
+# Stored goal contacts re-evaluated with graspmap quality are force closure.
+fc = 0
+valid = json.loads(run("stats", str(jobdir / "whole.h5"), "--json", env=env).stdout)["table_4_1"]["valid_fc_poses"]
+rows = sorted(set(range(0, valid, max(1, valid // 8))))
+for row in rows:
+    cj = jobdir / f"pose{row}.json"
+    r = run("map", "pose", str(jobdir / "whole.h5"), str(row), "--contacts-json", str(cj), "--json", env=env)
+    q = run("quality", "--contacts", str(cj), "--json", env=env)
+    fc += r.returncode == 0 and q.returncode == 0 and json.loads(q.stdout)["force_closure"]
+check("stored goals are force closure (graspmap quality)", fc == len(rows) and len(rows) >= 5, f"{fc} of {len(rows)}")
+r = run("map", "pose", str(jobdir / "whole.h5"), str(valid), env=env)
+check("map pose bad row", r.returncode == 1 and f"row = {valid}; " in r.stderr and f"holds poses 0..{valid - 1}" in r.stderr, r.stderr)
+r = run("stats", str(jobdir / "whole.h5"), "--json", env=env)
+j = json.loads(r.stdout) if r.returncode == 0 else {}
+t = j.get("table_4_1", {})
+check("stats table 4.1", r.returncode == 0 and t["poses_per_voxel"] == 156 and t["voxels"] == 19 * 19 * 21
+      and t["potential_poses"] == t["voxels"] * 156 and 0 < t["voxels_with_valid_poses"] <= t["valid_fc_poses"]
+      and len(j["valid_per_direction"]) == 26 and sum(j["valid_per_direction"]) == t["valid_fc_poses"]
+      and j["epsilon"]["count"] == t["valid_fc_poses"], r.stdout[:300] + r.stderr)
+
+
 def start_and_stop(sig, min_chunks):
     """Starts the build and sends sig once min_chunks chunk files exist; returns the process."""
     proc = subprocess.Popen([EXE, *build], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -313,6 +334,12 @@ check("map after Ctrl-C is identical", r.returncode == 0, r.stdout + r.stderr)
 r = run("build", str(jobdir / "other.toml"), "--quiet", env=env)
 r = run("map", "diff", str(jobdir / "other.h5"), str(jobdir / "whole.h5"), env=env)
 check("map diff differs", r.returncode == 1 and "k_xy: 4 vs 6" in r.stdout, r.stdout + r.stderr)
+r = run("compare", str(jobdir / "whole.h5"), str(jobdir / "other.h5"), "--json", env=env)
+j = json.loads(r.stdout) if r.returncode == 0 else {}
+check("compare", r.returncode == 0 and j["a"]["table_4_1"]["k_xy"] == 6 and j["b"]["table_4_1"]["k_xy"] == 4
+      and len(j["directions"]) == 26, r.stdout[:300] + r.stderr)
+r = run("compare", str(jobdir / "whole.h5"), str(jobdir / "other.h5"), env=env)
+check("compare text", r.returncode == 0 and "approach directions" in r.stdout and "valid FC poses" in r.stdout, r.stdout[:500])
 (jobdir / "bad.toml").write_text('hand = "dlr_hit2_like"\nobject = "cylinder"\n[grasp]\ncone_edges = 2\n')
 r = run("build", str(jobdir / "bad.toml"), env=env)
 check("build bad job", r.returncode == 1 and "cone_edges = 2 in bad.toml [grasp]; need 3..64" in r.stderr, r.stderr)

@@ -160,6 +160,10 @@ ObjectModel LoadObject(const ObjectSource& source, const ObjectParams& params = 
 // and loading it again would not give the same points.
 ObjectModel TransformObject(const ObjectModel& model, const Eigen::Isometry3d& X_NO);
 
+// The point shell's tangent for an inward normal n: n x e_k for the coordinate axis k
+// least aligned with n (so the contact frame of a stored contact can be rebuilt from n).
+Eigen::Vector3d ShellTangent(const Eigen::Vector3d& n_O);
+
 // Building blocks, exposed for tests.
 TriangleMesh MakePrimitiveMesh(const ObjectSource& source);
 MassProperties ComputeMassProperties(const TriangleMesh& closed_outward_mesh, double density);

@@ -25,7 +25,7 @@ struct MapAttributes {
   // Provenance.
   std::string software_version, git_commit, created_utc;
   double compute_seconds = 0.0;
-  std::int64_t evaluated_poses = 0;  // potential poses not culled
+  std::int64_t evaluated_poses = 0;  // potential poses not culled; -1 when the file does not say
 };
 
 struct MapStats {

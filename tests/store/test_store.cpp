@@ -203,6 +203,17 @@ TEST(MapFile, BrokenFilesAreNamed) {
     EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "flip.h5"); }),
                 HasSubstr("flip.h5: reading /poses/q_goal failed (checksum mismatch, damaged data, or a missing filter plugin)"));
   }
+  // A foreign HDF5 file (valid HDF5, not a map), and one whose schema names another format.
+  {
+    const hid_t file = H5Fcreate((dir / "foreign.h5").c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+    const hsize_t n = 4;
+    const hid_t space = H5Screate_simple(1, &n, nullptr);
+    const hid_t ds = H5Dcreate2(file, "data", H5T_NATIVE_INT, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    H5Dclose(ds);
+    H5Sclose(space);
+    H5Fclose(file);
+  }
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "foreign.h5"); }), HasSubstr("foreign.h5: not a graspmap map (no schema attribute)"));
   // Wrong schema and version, missing dataset: edit a copy with HDF5.
   auto edit = [&](const std::string& name, const std::function<void(hid_t)>& f) {
     std::filesystem::copy_file(dir / "m.h5", dir / name);
@@ -218,6 +229,18 @@ TEST(MapFile, BrokenFilesAreNamed) {
     H5Aclose(a);
   });
   EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "version.h5"); }), HasSubstr("version.h5: schema_version = 99; this graspmap reads 1..1"));
+  edit("schema.h5", [](hid_t file) {
+    H5Adelete(file, "schema");
+    const hid_t type = H5Tcopy(H5T_C_S1);
+    H5Tset_size(type, 5);
+    const hid_t space = H5Screate(H5S_SCALAR);
+    const hid_t a = H5Acreate2(file, "schema", type, space, H5P_DEFAULT, H5P_DEFAULT);
+    H5Awrite(a, type, "other");
+    H5Aclose(a);
+    H5Sclose(space);
+    H5Tclose(type);
+  });
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "schema.h5"); }), HasSubstr("schema.h5: schema = \"other\"; expected \"graspmap\""));
   edit("nodata.h5", [](hid_t file) { H5Ldelete(file, "/poses/epsilon", H5P_DEFAULT); });
   EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "nodata.h5"); }), HasSubstr("nodata.h5: /poses/epsilon is missing"));
   edit("stats.h5", [](hid_t file) {

@@ -278,8 +278,6 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
 
 RunResult RunJob(const JobSpec& job, const RunOptions& options) {
   const auto t0 = Clock::now();
-  Require(options.shards >= 1 && options.shard >= 0 && options.shard < options.shards, "shard {}/{}; need 0 <= I < N",
-          options.shard, options.shards);
   RunResult result;
   result.output = options.output.empty() ? job.output : options.output;
   const auto hand = hands::LoadHand(hands::ResolveHandPath(job.hand));
@@ -307,18 +305,17 @@ RunResult RunJob(const JobSpec& job, const RunOptions& options) {
   Require(!ec, "{}: cannot create the checkpoint directory: {}", dir.string(), ec.message());
 
   std::vector<pipeline::MapChunk> done;
-  std::vector<std::int64_t> todo;
+  std::vector<std::int64_t> pending;
   for (std::int64_t c = 0; c < chunks; ++c) {
-    if (c % options.shards != options.shard) continue;
     const auto file = dir / fmt::format("chunk-{:06d}.bin", c);
     if (auto chunk = ChunkFile::Read(file, fingerprint, F, Q);
         chunk && chunk->first_voxel == c * chunk_voxels && chunk->last_voxel == std::min<std::int64_t>(n_c, (c + 1) * chunk_voxels)) {
       done.push_back(std::move(*chunk));
     } else {
-      todo.push_back(c);
+      pending.push_back(c);
     }
   }
-  result.chunks_total = static_cast<int>(done.size() + todo.size());
+  result.chunks_total = static_cast<int>(done.size() + pending.size());
   result.chunks_resumed = static_cast<int>(done.size());
   std::int64_t done_poses = 0, valid = 0;
   for (const auto& c : done) {
@@ -327,7 +324,7 @@ RunResult RunJob(const JobSpec& job, const RunOptions& options) {
   }
   const std::int64_t total_poses = done_poses + [&] {
     std::int64_t t = 0;
-    for (const auto c : todo) t += (std::min<std::int64_t>(n_c, (c + 1) * chunk_voxels) - c * chunk_voxels) * n_o;
+    for (const auto c : pending) t += (std::min<std::int64_t>(n_c, (c + 1) * chunk_voxels) - c * chunk_voxels) * n_o;
     return t;
   }();
   auto progress = [&](std::int64_t extra_done, std::int64_t extra_valid) {
@@ -343,7 +340,7 @@ RunResult RunJob(const JobSpec& job, const RunOptions& options) {
     options.progress(p);
   };
   progress(0, 0);
-  for (const auto c : todo) {
+  for (const auto c : pending) {
     pipeline::MapBuildOptions bo;
     bo.threads = options.threads;
     bo.cancel = options.cancel;
@@ -363,7 +360,6 @@ RunResult RunJob(const JobSpec& job, const RunOptions& options) {
     progress(0, 0);
   }
   result.chunks_done = static_cast<int>(done.size());
-  Require(options.shards == 1, "sharded runs are not supported yet (issue 6)");
   const pipeline::GraspMap map = computation.Assemble(std::move(done));
   result.stats = map.stats;
   result.compute_seconds = map.compute_seconds;

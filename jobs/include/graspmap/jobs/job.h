@@ -47,8 +47,6 @@ struct RunOptions {
   std::function<void(const RunProgress&)> progress;
   double progress_interval = 2.0;
   const std::atomic<bool>* cancel = nullptr;  // set to stop after the running chunk is dropped
-  // Shard I of N (0-based): only chunks with index % N == I (issue 6). N = 1: all.
-  int shard = 0, shards = 1;
 };
 
 enum class RunStatus { kDone, kCancelled };

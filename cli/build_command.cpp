@@ -312,11 +312,9 @@ struct RepackFlags {
 
 void Repack(const RepackFlags& f) {
   store::WriteOptions o;
-  Require(f.compression == "auto" || f.compression == "deflate" || f.compression == "blosc",
-          "--compression = {}; need auto, deflate or blosc", f.compression);
-  o.compression = f.compression == "deflate" ? store::Compression::kDeflate
-                  : f.compression == "blosc" ? store::Compression::kBlosc
-                                             : store::Compression::kAuto;
+  const auto parsed = store::ParseCompression(f.compression);
+  Require(parsed.has_value(), "--compression = {}; need auto, deflate or blosc", f.compression);
+  o.compression = *parsed;
   o.level = f.level;
   const store::MapData m = store::ReadMap(f.in);
   const auto c = store::WriteMap(m, f.out, o);

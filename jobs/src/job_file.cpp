@@ -154,11 +154,9 @@ JobSpec ParseJobText(const std::string& text, const std::filesystem::path& file)
     job.chunk_voxels = static_cast<int>(r.Integer(*t, "run", "chunk_voxels", 0, 0, 1'000'000));
     const std::string c = r.String(*t, "run", "compression", false);
     if (!c.empty()) {
-      Require(c == "auto" || c == "deflate" || c == "blosc", "compression = \"{}\" in {}; need auto, deflate or blosc", c,
-              r.Where("run"));
-      job.compression = c == "deflate" ? store::Compression::kDeflate
-                        : c == "blosc" ? store::Compression::kBlosc
-                                       : store::Compression::kAuto;
+      const auto parsed = store::ParseCompression(c);
+      Require(parsed.has_value(), "compression = \"{}\" in {}; need auto, deflate or blosc", c, r.Where("run"));
+      job.compression = *parsed;
     }
   }
   // Ranges of the structs' own validation, reported against the job's tables.

@@ -345,6 +345,13 @@ std::vector<std::string> DiffMaps(const MapData& a, const MapData& b) {
   return d;
 }
 
+std::optional<Compression> ParseCompression(const std::string& name) {
+  if (name == "auto") return Compression::kAuto;
+  if (name == "deflate") return Compression::kDeflate;
+  if (name == "blosc") return Compression::kBlosc;
+  return std::nullopt;
+}
+
 bool BloscAvailable() {
   QuietErrors quiet;
   return H5Zfilter_avail(kBloscFilter) > 0;

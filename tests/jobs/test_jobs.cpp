@@ -85,6 +85,14 @@ JobSpec SmallJob(const std::filesystem::path& dir) {
   return j;
 }
 
+// Run options with a workspace cache of the test's own.
+RunOptions TestRun(const std::filesystem::path& dir) {
+  RunOptions o;
+  o.cache_dir = dir / "cache";
+  std::filesystem::create_directories(o.cache_dir);
+  return o;
+}
+
 void ExpectSameMaps(const store::MapData& a, const store::MapData& b) {
   EXPECT_EQ(a.stats, b.stats);
   EXPECT_EQ(a.voxel, b.voxel);
@@ -102,9 +110,7 @@ void ExpectSameMaps(const store::MapData& a, const store::MapData& b) {
 
 TEST(Runner, InterruptedJobResumesToTheSameMap) {
   const auto dir = test::FreshDir("job_resume");
-  RunOptions o;
-  o.cache_dir = dir / "cache";
-  std::filesystem::create_directories(o.cache_dir);
+  const RunOptions o = TestRun(dir);
   const JobSpec job = SmallJob(dir);
   // Uninterrupted, into another file.
   RunOptions whole = o;
@@ -148,9 +154,7 @@ TEST(Runner, InterruptedJobResumesToTheSameMap) {
 // The thread count changes nothing in the file.
 TEST(Runner, OneAndTwoThreadsWriteTheSameMap) {
   const auto dir = test::FreshDir("job_threads");
-  RunOptions o;
-  o.cache_dir = dir / "cache";
-  std::filesystem::create_directories(o.cache_dir);
+  const RunOptions o = TestRun(dir);
   const JobSpec job = SmallJob(dir);
   RunOptions one = o, two = o;
   one.threads = 1;
@@ -175,9 +179,7 @@ TEST(Runner, OneAndTwoThreadsWriteTheSameMap) {
 // with their seed, are rejected again.
 TEST(Runner, StoredMapIsCorrect) {
   const auto dir = test::FreshDir("job_evidence");
-  RunOptions o;
-  o.cache_dir = dir / "cache";
-  std::filesystem::create_directories(o.cache_dir);
+  const RunOptions o = TestRun(dir);
   const JobSpec job = SmallJob(dir);
   RunJob(job, o);
   const store::MapData m = store::ReadMap(job.output);

@@ -4,6 +4,7 @@
 #include <array>
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -69,6 +70,9 @@ enum class Compression {
   kDeflate,  // shuffle + deflate
   kBlosc,    // blosc with zstd (fails when the plugin is missing)
 };
+
+// "auto", "deflate" or "blosc"; empty for anything else (callers name the field).
+std::optional<Compression> ParseCompression(const std::string& name);
 
 struct WriteOptions {
   Compression compression = Compression::kAuto;

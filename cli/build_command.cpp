@@ -4,13 +4,16 @@
 #include <atomic>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
+#include <optional>
 
 #include <fmt/format.h>
 
 #include "commands.h"
 #include "graspmap/core/error.h"
 #include "graspmap/jobs/job.h"
+#include "graspmap/jobs/mpi.h"
 #include "graspmap/objects/object_model.h"
 #include "graspmap/store/map_file.h"
 
@@ -44,7 +47,18 @@ struct BuildFlags {
   int threads = 0;
   bool json = false;
   bool quiet = false;
+  bool mpi = false;
+  std::string shard;  // "I/N"
 };
+
+// "--shard 2/8" -> (2, 8).
+std::pair<int, int> ParseShard(const std::string& text) {
+  int i = -1, n = 0;
+  char slash = 0, extra = 0;
+  const bool ok = std::sscanf(text.c_str(), "%d %c %d %c", &i, &slash, &n, &extra) == 3 && slash == '/';
+  Require(ok && n >= 1 && n <= 100000 && i >= 0 && i < n, "--shard = \"{}\"; need I/N with 0 <= I < N, e.g. 0/4", text);
+  return {i, n};
+}
 
 std::string Duration(double s) {
   if (!(s >= 0.0) || s > 1e8) return "?";
@@ -125,42 +139,22 @@ jobs::JobSpec JobFromFlags(const BuildFlags& f) {
   return job;
 }
 
-void Build(const BuildFlags& f) {
-  Require(f.job.empty() || (f.hand.empty() && f.object.empty()), "graspmap build: give a job file or --hand/--object, not both");
-  const jobs::JobSpec job = f.job.empty() ? JobFromFlags(f) : jobs::ParseJobFile(f.job);
-  jobs::RunOptions ro;
-  ro.threads = f.threads;
-  ro.cache_dir = f.cache_dir;
-  if (!f.output.empty()) ro.output = f.output;
-  ProgressPrinter printer(f.quiet || f.json);
-  ro.progress = [&](const jobs::RunProgress& p) { printer(p); };
-  ro.cancel = &g_cancel;
-  std::signal(SIGINT, OnInterrupt);
-  std::signal(SIGTERM, OnInterrupt);
-  const jobs::RunResult r = jobs::RunJob(job, ro);
-  printer.Finish();
-  std::signal(SIGINT, SIG_DFL);
-  std::signal(SIGTERM, SIG_DFL);
-  if (r.status == jobs::RunStatus::kCancelled) {
-    std::fprintf(stderr,
-                 "graspmap build: stopped; %d of %d chunks are saved in %s. Run the same command again to resume.\n",
-                 r.chunks_done, r.chunks_total, r.checkpoint_dir.c_str());
-    std::exit(130);
-  }
+json ResultJson(const jobs::RunResult& r) {
   const store::MapStats s{r.stats.potential, r.stats.collision, r.stats.unreachable, r.stats.one_finger, r.stats.no_fc,
                           r.stats.valid};
-  if (f.json) {
-    PrintJson({{"output", r.output.string()},
-               {"stats", StatsJson(s)},
-               {"chunks", r.chunks_total},
-               {"chunks_resumed", r.chunks_resumed},
-               {"seconds", r.seconds},
-               {"compute_seconds", r.compute_seconds},
-               {"evaluated_poses", r.evaluated},
-               {"compression", r.compression == store::Compression::kBlosc ? "blosc-zstd" : "deflate"}});
-    return;
-  }
-  fmt::print("wrote {}\n", r.output.string());
+  return {{"output", r.output.string()},
+          {"stats", StatsJson(s)},
+          {"chunks", r.chunks_total},
+          {"chunks_resumed", r.chunks_resumed},
+          {"seconds", r.seconds},
+          {"compute_seconds", r.compute_seconds},
+          {"evaluated_poses", r.evaluated},
+          {"compression", r.compression == store::Compression::kBlosc ? "blosc-zstd" : "deflate"}};
+}
+
+void PrintResult(const jobs::RunResult& r, bool shard) {
+  const auto& s = r.stats;
+  fmt::print("wrote {}{}\n", r.output.string(), shard ? " (a shard: join all with graspmap merge)" : "");
   fmt::print("  {} potential poses: {} collision, {} unreachable, {} one finger, {} no force closure, {} valid\n",
              s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.valid);
   const double cs = r.compute_seconds > 0 ? r.compute_seconds : 1.0;
@@ -170,13 +164,128 @@ void Build(const BuildFlags& f) {
              static_cast<double>(r.evaluated) / cs);
 }
 
+void Build(const BuildFlags& f) {
+  Require(f.job.empty() || (f.hand.empty() && f.object.empty()), "graspmap build: give a job file or --hand/--object, not both");
+  const std::vector<jobs::JobSpec> list = f.job.empty() ? std::vector<jobs::JobSpec>{JobFromFlags(f)} : jobs::ParseJobList(f.job);
+  Require(list.size() == 1 || f.output.empty(), "graspmap build {}: -o names one map file, but the file lists {} jobs, "
+          "each with its own output", f.job, list.size());
+  const auto [shard_index, shard_count] = f.shard.empty() ? std::pair<int, int>{0, 1} : ParseShard(f.shard);
+  // Under mpirun without --mpi every rank would build the whole map.
+  for (const char* var : {"OMPI_COMM_WORLD_SIZE", "PMI_SIZE"}) {
+    const char* v = std::getenv(var);
+    Require(f.mpi || v == nullptr || std::atoi(v) <= 1,
+            "graspmap build: running under mpirun with {} ranks ({} = {}) but without --mpi, so that every rank would "
+            "build the whole map; add --mpi", v ? v : "", var, v ? v : "");
+  }
+  // MPI only with --mpi: a plain build never initialises it.
+  std::optional<jobs::MpiSession> mpi;
+  if (f.mpi) mpi.emplace();
+  const bool leader = !mpi || mpi->rank() == 0;
+  if (leader) {  // mpirun stops the ranks with SIGTERM when one dies: rank 0 says so
+    std::signal(SIGINT, OnInterrupt);
+    std::signal(SIGTERM, OnInterrupt);
+  }
+  json results = json::array();
+  for (std::size_t i = 0; i < list.size(); ++i) {
+    const jobs::JobSpec& job = list[i];
+    jobs::RunOptions ro;
+    ro.threads = f.threads;
+    ro.cache_dir = f.cache_dir;
+    ro.shard_index = shard_index;
+    ro.shard_count = shard_count;
+    if (!f.output.empty()) ro.output = f.output;
+    ProgressPrinter printer(f.quiet || f.json || !leader);
+    ro.progress = [&](const jobs::RunProgress& p) { printer(p); };
+    ro.cancel = &g_cancel;
+    if (list.size() > 1 && leader && !f.quiet && !f.json)
+      fmt::print(stderr, "graspmap build: job {} of {} ({} on {})\n", i + 1, list.size(), job.hand, job.object);
+    jobs::RunResult r;
+    try {
+      r = mpi ? jobs::RunJobMpi(job, ro, *mpi) : jobs::RunJob(job, ro);
+    } catch (const std::exception& e) {
+      if (mpi) mpi->Abort(e.what());  // one rank's error stops all, with its message
+      throw;
+    }
+    printer.Finish();
+    if (!leader) continue;
+    if (r.status == jobs::RunStatus::kCancelled) {
+      if (mpi)
+        std::fprintf(stderr,
+                     "graspmap build --mpi: stopped by a signal (mpirun stops every rank when one of them dies, and on "
+                     "Ctrl-C); %d of %d chunks are saved in %s. Run the same command again to resume.\n",
+                     r.chunks_done, r.chunks_total, r.checkpoint_dir.c_str());
+      else
+        std::fprintf(stderr,
+                     "graspmap build: stopped; %d of %d chunks are saved in %s. Run the same command again to resume.\n",
+                     r.chunks_done, r.chunks_total, r.checkpoint_dir.c_str());
+      std::fflush(stderr);
+      std::_Exit(130);  // no MPI_Finalize: the other ranks are gone or going
+    }
+    if (f.json)
+      results.push_back(ResultJson(r));
+    else
+      PrintResult(r, shard_count > 1);
+  }
+  if (leader) {
+    std::signal(SIGINT, SIG_DFL);
+    std::signal(SIGTERM, SIG_DFL);
+  }
+  if (f.json && leader) PrintJson(list.size() == 1 ? results[0] : json{{"jobs", results}});
+}
+
+struct MergeFlags {
+  std::vector<std::string> parts;
+  std::string output, job, compression = "auto";
+  int shards = 0;
+  bool json = false;
+};
+
+// Either the shard files and -o, or a job (list) and the shard count: the default shard
+// files of every job (ShardOutput) into the job's output.
+void Merge(const MergeFlags& f) {
+  const auto parsed = store::ParseCompression(f.compression);
+  Require(parsed.has_value(), "--compression = {}; need auto, deflate or blosc", f.compression);
+  std::vector<std::pair<std::vector<std::filesystem::path>, std::filesystem::path>> merges;
+  if (!f.job.empty()) {
+    Require(f.parts.empty() && f.output.empty(), "graspmap merge --job {}: give the job file or shard files and -o, not both",
+            f.job);
+    Require(f.shards >= 1, "graspmap merge --job {}: --shards = {}; give the shard count N of `build --shard I/N`", f.job,
+            f.shards);
+    for (const auto& job : jobs::ParseJobList(f.job)) {
+      std::vector<std::filesystem::path> parts;
+      for (int i = 0; i < f.shards; ++i) parts.push_back(jobs::ShardOutput(job.output, i, f.shards));
+      merges.emplace_back(std::move(parts), job.output);
+    }
+  } else {
+    Require(!f.parts.empty() && !f.output.empty(), "graspmap merge: give the shard files and -o MAP.h5 (or --job FILE --shards N)");
+    merges.emplace_back(std::vector<std::filesystem::path>(f.parts.begin(), f.parts.end()), f.output);
+  }
+  json out = json::array();
+  for (const auto& [parts, output] : merges) {
+    for (const auto& part : parts) {
+      std::error_code ec;
+      Require(std::filesystem::exists(part, ec), "graspmap merge: {}: shard file not found", part.string());
+    }
+    const jobs::MergeResult r = jobs::MergeShards(parts, output, *parsed);
+    if (f.json) {
+      out.push_back({{"output", r.output.string()}, {"shards", r.shards}, {"stats", StatsJson(r.stats)}});
+    } else {
+      fmt::print("wrote {}: {} shards, {} potential poses, {} valid\n", r.output.string(), r.shards, r.stats.potential,
+                 r.stats.valid);
+    }
+  }
+  if (f.json) PrintJson(out.size() == 1 ? out[0] : json{{"maps", out}});
+}
+
 struct InfoFlags {
   std::string map;
   bool json = false;
 };
 
 void Info(const InfoFlags& f) {
-  const store::MapData m = store::ReadMap(f.map);
+  store::ReadOptions ro;
+  ro.allow_shard = true;  // says so below
+  const store::MapData m = store::ReadMap(f.map, ro);
   const auto& a = m.attrs;
   int voxels_valid = 0, max_per_voxel = 0;
   for (const auto c : m.valid_count) {
@@ -198,6 +307,8 @@ void Info(const InfoFlags& f) {
                  {"k_z", a.k_z}, {"k_xy", a.k_xy}, {"max_tries", a.max_tries}, {"seed", a.seed}, {"l_hand", a.l_hand}}},
                {"grid", {{"n", m.n}, {"p_min", m.p_min}, {"resolution", m.resolution}, {"voxels", m.num_voxels()}}},
                {"stats", StatsJson(m.stats)},
+               {"shard", m.shard ? json{{"index", m.shard->index}, {"count", m.shard->count}, {"chunks", m.shard->chunks.size()}}
+                                 : json(nullptr)},
                {"voxels_with_valid_poses", voxels_valid},
                {"max_valid_per_voxel", max_per_voxel},
                {"mean_valid_per_voxel", mean},
@@ -216,6 +327,9 @@ void Info(const InfoFlags& f) {
   fmt::print("  {} voxels with valid poses; per voxel max {}, mean {:.2f}\n", voxels_valid, max_per_voxel, mean);
   fmt::print("  built {} by graspmap {} ({}), {:.1f} s compute\n", a.created_utc, a.software_version, a.git_commit,
              a.compute_seconds);
+  if (m.shard)
+    fmt::print("  shard {} of {} ({} chunks of {} voxels): the counts above are this shard's; join all with graspmap merge\n",
+               m.shard->index, m.shard->count, m.shard->chunks.size(), m.shard->chunk_voxels);
 }
 
 struct DiffFlags {
@@ -329,7 +443,7 @@ void Repack(const RepackFlags& f) {
 void RegisterBuildCommands(CLI::App& app) {
   auto f = std::make_shared<BuildFlags>();
   auto* cmd = app.add_subcommand("build", "Compute a graspability map from a job file (thesis 4.2, Alg. 8-10)");
-  cmd->add_option("job", f->job, "Job file (TOML): hand, object, output, [map], [grasp], ... (jobs/README.md)");
+  cmd->add_option("job", f->job, "Job file or job list (TOML): hand, object, output, [map], [grasp], ... (jobs/README.md)");
   cmd->add_option("--hand", f->hand, "Without a job file: bundled hand name or sidecar path");
   cmd->add_option("--object", f->object, "Without a job file: object spec (cylinder, ycb:NAME, a mesh, ...)");
   cmd->add_option("--resolution", f->resolution, "Voxel size r (m)")->capture_default_str();
@@ -348,7 +462,19 @@ void RegisterBuildCommands(CLI::App& app) {
   cmd->add_option("--cache-dir", f->cache_dir, "Workspace cache directory");
   cmd->add_flag("--quiet", f->quiet, "No progress output");
   cmd->add_flag("--json", f->json, "Print the result as JSON");
+  cmd->add_flag("--mpi", f->mpi, "Run under mpirun: rank 0 hands out voxel chunks and writes the map (jobs/README.md)");
+  cmd->add_option("--shard", f->shard, "I/N: compute shard I of N and write a shard file for graspmap merge");
   cmd->callback([f] { Build(*f); });
+
+  auto fm = std::make_shared<MergeFlags>();
+  auto* merge = app.add_subcommand("merge", "Join the shard files of `build --shard I/N` into one map (bitwise that of an unsharded build)");
+  merge->add_option("parts", fm->parts, "Shard files (all N, any order)");
+  merge->add_option("-o,--output", fm->output, "Map file to write");
+  merge->add_option("--job", fm->job, "Instead of files: a job file or job list; merges each job's default shard files");
+  merge->add_option("--shards", fm->shards, "With --job: the shard count N");
+  merge->add_option("--compression", fm->compression, "auto, deflate or blosc")->capture_default_str();
+  merge->add_flag("--json", fm->json, "Print JSON");
+  merge->callback([fm] { Merge(*fm); });
 
   auto* map = app.add_subcommand("map", "Inspect map files");
   map->require_subcommand(1);

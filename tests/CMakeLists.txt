@@ -31,3 +31,5 @@ graspmap_test(pipeline_tests SOURCES pipeline/test_force_closure.cpp pipeline/te
 graspmap_test(store_tests SOURCES store/test_store.cpp LIBS graspmap::store HDF5::HDF5 fmt::fmt)
 graspmap_test(jobs_tests SOURCES jobs/test_jobs.cpp LIBS graspmap::jobs)
 target_compile_definitions(jobs_tests PRIVATE GRASPMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_test(NAME cluster_tests COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/jobs/test_cluster.py $<TARGET_FILE:graspmap> ${PROJECT_SOURCE_DIR})
+set_tests_properties(cluster_tests PROPERTIES TIMEOUT 900)

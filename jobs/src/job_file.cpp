@@ -1,4 +1,5 @@
 // Job files (TOML), parsed only here; everything else sees plain structs.
+#include <cctype>
 #include <cmath>
 #include <fstream>
 #include <sstream>
@@ -17,8 +18,13 @@ namespace {
 
 class JobReader {
  public:
-  JobReader(const toml::table& root, std::filesystem::path file) : root_(root), file_(std::move(file)) {}
-  std::string name() const { return file_.empty() ? std::string("job") : file_.filename().string(); }
+  JobReader(const toml::table& root, std::filesystem::path file, std::string label = {})
+      : root_(root), file_(std::move(file)), label_(std::move(label)) {}
+  // The file, and for a job of a list which one ("study.toml [[job]] 2").
+  std::string name() const {
+    const std::string f = file_.empty() ? std::string("job") : file_.filename().string();
+    return label_.empty() ? f : fmt::format("{} {}", f, label_);
+  }
   std::string Where(std::string_view table) const {
     return table.empty() ? name() : fmt::format("{} [{}]", name(), table);
   }
@@ -79,6 +85,7 @@ class JobReader {
  private:
   const toml::table& root_;
   std::filesystem::path file_;
+  std::string label_;
 };
 
 // A hand or object given as a path relative to the job file stays relative to it; a
@@ -89,23 +96,34 @@ std::string MaybeRelative(const JobReader& r, const std::string& value) {
   return r.Path(value).string();
 }
 
-}  // namespace
-
-JobSpec ParseJobText(const std::string& text, const std::filesystem::path& file) {
-  toml::table root;
+toml::table ParseToml(const std::string& text, const std::filesystem::path& file) {
   try {
-    root = toml::parse(text, file.string());
+    return toml::parse(text, file.string());
   } catch (const toml::parse_error& e) {
     Fail("{}:{}:{}: TOML syntax error: {}", file.string(), e.source().begin.line, e.source().begin.column, e.description());
   }
-  const JobReader r(root, file);
+}
+
+// "ycb:006_mustard_bottle" -> "ycb_006_mustard_bottle": a file-name part.
+std::string FileNamePart(const std::string& s) {
+  const std::string base = s.find('/') != std::string::npos ? std::filesystem::path(s).stem().string() : s;
+  std::string out;
+  for (const char c : base) out += std::isalnum(static_cast<unsigned char>(c)) || c == '-' ? c : '_';
+  return out;
+}
+
+// One job from a table with the job file's keys. `default_output`: the output when the
+// table names none.
+JobSpec ParseJobTable(const toml::table& root, const std::filesystem::path& file, const std::string& label,
+                      const std::string& default_output) {
+  const JobReader r(root, file, label);
   r.Keys(root, "", {"hand", "object", "output", "object_params", "workspace", "map", "grasp", "run"});
   JobSpec job;
   job.file = file;
   job.hand = MaybeRelative(r, r.String(root, "", "hand", true));
   job.object = MaybeRelative(r, r.String(root, "", "object", true));
   const std::string output = r.String(root, "", "output", false);
-  job.output = output.empty() ? r.Path(file.stem().string() + ".h5") : r.Path(output);
+  job.output = r.Path(output.empty() ? default_output : output);
 
   if (const auto* t = r.Table("object_params")) {
     r.Keys(*t, "object_params", {"point_spacing", "seed", "mass", "decimate_triangles"});
@@ -168,14 +186,66 @@ JobSpec ParseJobText(const std::string& text, const std::filesystem::path& file)
   return job;
 }
 
-JobSpec ParseJobFile(const std::filesystem::path& file) {
+// `over` merged into a copy of `base`, table by table (a job's [job.map] keys over the
+// list's [map] keys).
+toml::table Merged(const toml::table& base, const toml::table& over) {
+  toml::table out = base;
+  for (const auto& [key, node] : over) {
+    const toml::node* b = out.get(key);
+    if (b && b->is_table() && node.is_table())
+      out.insert_or_assign(key, Merged(*b->as_table(), *node.as_table()));
+    else
+      node.visit([&](const auto& v) { out.insert_or_assign(key, v); });
+  }
+  return out;
+}
+
+std::string ReadText(const std::filesystem::path& file) {
   std::error_code ec;
   Require(std::filesystem::is_regular_file(file, ec), "{}: job file not found", file.string());
   std::ifstream in(file);
   Require(static_cast<bool>(in), "{}: cannot read the job file", file.string());
   std::stringstream ss;
   ss << in.rdbuf();
-  return ParseJobText(ss.str(), file);
+  return ss.str();
 }
+
+}  // namespace
+
+JobSpec ParseJobText(const std::string& text, const std::filesystem::path& file) {
+  const toml::table root = ParseToml(text, file);
+  Require(!root.contains("job"), "{}: a job list ([[job]] tables); run it with graspmap build, which takes lists",
+          file.string());
+  return ParseJobTable(root, file, "", file.stem().string() + ".h5");
+}
+
+JobSpec ParseJobFile(const std::filesystem::path& file) { return ParseJobText(ReadText(file), file); }
+
+std::vector<JobSpec> ParseJobListText(const std::string& text, const std::filesystem::path& file) {
+  const toml::table root = ParseToml(text, file);
+  const toml::node* list = root.get("job");
+  if (!list) return {ParseJobTable(root, file, "", file.stem().string() + ".h5")};
+  const std::string name = file.filename().string();
+  Require(list->is_array_of_tables() && !list->as_array()->empty(),
+          "{}: job must be a list of tables ([[job]] ... [[job]]), one per hand-object pair", name);
+  toml::table defaults = root;
+  defaults.erase("job");
+  std::vector<JobSpec> jobs;
+  const auto& array = *list->as_array();
+  for (std::size_t i = 0; i < array.size(); ++i) {
+    const toml::table job = Merged(defaults, *array[i].as_table());
+    const std::string label = fmt::format("[[job]] {}", i + 1);
+    std::string fallback;
+    if (const auto h = job["hand"].value<std::string>(), o = job["object"].value<std::string>(); h && o)
+      fallback = FileNamePart(*h) + "_" + FileNamePart(*o) + ".h5";
+    jobs.push_back(ParseJobTable(job, file, label, fallback));
+    for (std::size_t k = 0; k + 1 < jobs.size(); ++k)
+      Require(jobs[k].output != jobs.back().output, "{}: [[job]] {} and [[job]] {} both write {}; give each its own output",
+              name, k + 1, i + 1, jobs.back().output.string());
+  }
+  return jobs;
+}
+
+std::vector<JobSpec> ParseJobList(const std::filesystem::path& file) { return ParseJobListText(ReadText(file), file); }
 
 }  // namespace graspmap::jobs

@@ -16,6 +16,7 @@
 #include "graspmap/core/hash.h"
 #include "graspmap/core/paths.h"
 #include "graspmap/jobs/job.h"
+#include "runner_internal.h"
 
 namespace graspmap::jobs {
 namespace {
@@ -68,127 +69,126 @@ std::string Fingerprint(const JobSpec& job, const hands::HandModel& hand, const 
   return h.HexDigest();
 }
 
-// A checkpoint chunk file: header, the chunk's stats and pose columns, and a trailing
-// content hash. Written to a temporary name and renamed.
-class ChunkFile {
- public:
-  static void Write(const std::filesystem::path& path, const std::string& fingerprint, const pipeline::MapChunk& c,
-                    int F, int Q) {
-    std::string buf;
-    auto put = [&](const void* p, std::size_t n) { buf.append(static_cast<const char*>(p), n); };
-    auto put_value = [&](const auto& v) { put(&v, sizeof(v)); };
-    put_value(kCheckpointMagic);
-    put_value(kCheckpointVersion);
-    put(fingerprint.data(), 32);
-    put_value(c.first_voxel);
-    put_value(c.last_voxel);
-    for (const auto v : {c.stats.potential, c.stats.collision, c.stats.unreachable, c.stats.one_finger, c.stats.no_fc,
-                         c.stats.valid})
-      put_value(v);
-    put_value(c.evaluated);
-    put_value(c.seconds);
-    const std::uint64_t P = c.poses.size();
-    put_value(P);
-    put_value(F);
-    put_value(Q);
-    for (const auto& p : c.poses) {
-      put_value(p.voxel);
-      put_value(p.orientation);
-      put_value(p.epsilon);
-      put_value(p.max_weight);
-      put_value(p.finger_mask);
-      put(p.region_size.data(), sizeof(std::uint16_t) * static_cast<std::size_t>(F));
-      put(p.q_goal.data(), sizeof(float) * static_cast<std::size_t>(Q));
-      put(p.contact_p.data(), sizeof(float) * 3 * static_cast<std::size_t>(F));
-      put(p.contact_n.data(), sizeof(float) * 3 * static_cast<std::size_t>(F));
-    }
-    Hasher h;
-    h.Update(buf.data(), buf.size());
-    const std::string digest = h.HexDigest();
-    buf += digest;
-    const std::filesystem::path tmp = path.string() + fmt::format(".tmp-{}", ::getpid());
-    {
-      std::FILE* f = std::fopen(tmp.c_str(), "wb");
-      Require(f != nullptr, "{}: cannot write checkpoint: {}", tmp.string(), std::strerror(errno));
-      const bool ok = std::fwrite(buf.data(), 1, buf.size(), f) == buf.size() && std::fflush(f) == 0 && ::fsync(fileno(f)) == 0;
-      std::fclose(f);
-      Require(ok, "{}: writing checkpoint failed (disk full?)", tmp.string());
-    }
-    std::filesystem::rename(tmp, path);
-  }
+}  // namespace
 
-  // Empty when the file is not a complete checkpoint of this job (truncated, damaged or
-  // foreign); such files are recomputed, never trusted.
-  static std::optional<pipeline::MapChunk> Read(const std::filesystem::path& path, const std::string& fingerprint, int F,
-                                                int Q) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) return std::nullopt;
-    const std::string buf((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    if (buf.size() < 32 + 8) return std::nullopt;
-    Hasher h;
-    h.Update(buf.data(), buf.size() - 32);
-    if (h.HexDigest() != std::string_view(buf).substr(buf.size() - 32)) return std::nullopt;
-    std::size_t at = 0;
-    bool ok = true;
-    auto get = [&](void* p, std::size_t n) {
-      if (at + n > buf.size() - 32) {
-        ok = false;
-        return;
-      }
-      std::memcpy(p, buf.data() + at, n);
-      at += n;
-    };
-    auto get_value = [&](auto& v) { get(&v, sizeof(v)); };
-    std::uint32_t magic = 0, version = 0;
-    get_value(magic);
-    get_value(version);
-    std::string fp(32, '\0');
-    get(fp.data(), 32);
-    if (!ok || magic != kCheckpointMagic || version != kCheckpointVersion || fp != fingerprint) return std::nullopt;
-    pipeline::MapChunk c;
-    get_value(c.first_voxel);
-    get_value(c.last_voxel);
-    for (auto* v : {&c.stats.potential, &c.stats.collision, &c.stats.unreachable, &c.stats.one_finger, &c.stats.no_fc,
-                    &c.stats.valid})
-      get_value(*v);
-    get_value(c.evaluated);
-    get_value(c.seconds);
-    std::uint64_t P = 0;
-    int f = 0, q = 0;
-    get_value(P);
-    get_value(f);
-    get_value(q);
-    if (!ok || f != F || q != Q || P > buf.size()) return std::nullopt;
-    c.poses.resize(P);
-    for (auto& p : c.poses) {
-      get_value(p.voxel);
-      get_value(p.orientation);
-      get_value(p.epsilon);
-      get_value(p.max_weight);
-      get_value(p.finger_mask);
-      p.region_size.resize(static_cast<std::size_t>(F));
-      p.q_goal.resize(static_cast<std::size_t>(Q));
-      p.contact_p.resize(static_cast<std::size_t>(F));
-      p.contact_n.resize(static_cast<std::size_t>(F));
-      get(p.region_size.data(), sizeof(std::uint16_t) * static_cast<std::size_t>(F));
-      get(p.q_goal.data(), sizeof(float) * static_cast<std::size_t>(Q));
-      get(p.contact_p.data(), sizeof(float) * 3 * static_cast<std::size_t>(F));
-      get(p.contact_n.data(), sizeof(float) * 3 * static_cast<std::size_t>(F));
-    }
-    if (!ok || at != buf.size() - 32) return std::nullopt;
-    c.complete = true;
-    return c;
-  }
-};
+namespace detail {
 
-std::string UtcNow() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char s[32];
-  std::strftime(s, sizeof(s), "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return s;
+std::string SerializeChunk(const PreparedJob& pj, const pipeline::MapChunk& c) {
+  const int F = pj.F, Q = pj.Q;
+  std::string buf;
+  auto put = [&](const void* p, std::size_t n) { buf.append(static_cast<const char*>(p), n); };
+  auto put_value = [&](const auto& v) { put(&v, sizeof(v)); };
+  put_value(kCheckpointMagic);
+  put_value(kCheckpointVersion);
+  put(pj.fingerprint.data(), 32);
+  put_value(c.first_voxel);
+  put_value(c.last_voxel);
+  for (const auto v : {c.stats.potential, c.stats.collision, c.stats.unreachable, c.stats.one_finger, c.stats.no_fc,
+                       c.stats.valid})
+    put_value(v);
+  put_value(c.evaluated);
+  put_value(c.seconds);
+  const std::uint64_t P = c.poses.size();
+  put_value(P);
+  put_value(F);
+  put_value(Q);
+  for (const auto& p : c.poses) {
+    put_value(p.voxel);
+    put_value(p.orientation);
+    put_value(p.epsilon);
+    put_value(p.max_weight);
+    put_value(p.finger_mask);
+    put(p.region_size.data(), sizeof(std::uint16_t) * static_cast<std::size_t>(F));
+    put(p.q_goal.data(), sizeof(float) * static_cast<std::size_t>(Q));
+    put(p.contact_p.data(), sizeof(float) * 3 * static_cast<std::size_t>(F));
+    put(p.contact_n.data(), sizeof(float) * 3 * static_cast<std::size_t>(F));
+  }
+  Hasher h;
+  h.Update(buf.data(), buf.size());
+  buf += h.HexDigest();
+  return buf;
 }
+
+std::optional<pipeline::MapChunk> ParseChunk(const PreparedJob& pj, std::string_view buf) {
+  const int F = pj.F, Q = pj.Q;
+  if (buf.size() < 32 + 8) return std::nullopt;
+  Hasher h;
+  h.Update(buf.data(), buf.size() - 32);
+  if (h.HexDigest() != buf.substr(buf.size() - 32)) return std::nullopt;
+  std::size_t at = 0;
+  bool ok = true;
+  auto get = [&](void* p, std::size_t n) {
+    if (at + n > buf.size() - 32) {
+      ok = false;
+      return;
+    }
+    std::memcpy(p, buf.data() + at, n);
+    at += n;
+  };
+  auto get_value = [&](auto& v) { get(&v, sizeof(v)); };
+  std::uint32_t magic = 0, version = 0;
+  get_value(magic);
+  get_value(version);
+  std::string fp(32, '\0');
+  get(fp.data(), 32);
+  if (!ok || magic != kCheckpointMagic || version != kCheckpointVersion || fp != pj.fingerprint.substr(0, 32))
+    return std::nullopt;
+  pipeline::MapChunk c;
+  get_value(c.first_voxel);
+  get_value(c.last_voxel);
+  for (auto* v : {&c.stats.potential, &c.stats.collision, &c.stats.unreachable, &c.stats.one_finger, &c.stats.no_fc,
+                  &c.stats.valid})
+    get_value(*v);
+  get_value(c.evaluated);
+  get_value(c.seconds);
+  std::uint64_t P = 0;
+  int f = 0, q = 0;
+  get_value(P);
+  get_value(f);
+  get_value(q);
+  if (!ok || f != F || q != Q || P > buf.size()) return std::nullopt;
+  c.poses.resize(P);
+  for (auto& p : c.poses) {
+    get_value(p.voxel);
+    get_value(p.orientation);
+    get_value(p.epsilon);
+    get_value(p.max_weight);
+    get_value(p.finger_mask);
+    p.region_size.resize(static_cast<std::size_t>(F));
+    p.q_goal.resize(static_cast<std::size_t>(Q));
+    p.contact_p.resize(static_cast<std::size_t>(F));
+    p.contact_n.resize(static_cast<std::size_t>(F));
+    get(p.region_size.data(), sizeof(std::uint16_t) * static_cast<std::size_t>(F));
+    get(p.q_goal.data(), sizeof(float) * static_cast<std::size_t>(Q));
+    get(p.contact_p.data(), sizeof(float) * 3 * static_cast<std::size_t>(F));
+    get(p.contact_n.data(), sizeof(float) * 3 * static_cast<std::size_t>(F));
+  }
+  if (!ok || at != buf.size() - 32) return std::nullopt;
+  c.complete = true;
+  return c;
+}
+
+std::filesystem::path ChunkPath(const PreparedJob& p, std::int64_t c) {
+  return p.checkpoint_dir / fmt::format("chunk-{:06d}.bin", c);
+}
+
+void SaveChunk(const PreparedJob& p, std::int64_t c, const std::string& buf) {
+  const std::filesystem::path path = ChunkPath(p, c);
+  const std::filesystem::path tmp = path.string() + fmt::format(".tmp-{}", ::getpid());
+  {
+    std::FILE* f = std::fopen(tmp.c_str(), "wb");
+    Require(f != nullptr, "{}: cannot write checkpoint: {}", tmp.string(), std::strerror(errno));
+    const bool ok = std::fwrite(buf.data(), 1, buf.size(), f) == buf.size() && std::fflush(f) == 0 && ::fsync(fileno(f)) == 0;
+    std::fclose(f);
+    Require(ok, "{}: writing checkpoint failed (disk full?)", tmp.string());
+  }
+  std::filesystem::rename(tmp, path);
+}
+
+}  // namespace detail
+
+namespace {
+
 
 }  // namespace
 
@@ -241,7 +241,7 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
   a.com_O = {object.mass().com_O.x(), object.mass().com_O.y(), object.mass().com_O.z()};
   a.software_version = Version();
   a.git_commit = GitCommit();
-  a.created_utc = UtcNow();
+  a.created_utc = detail::UtcNow();
   a.compute_seconds = map.compute_seconds;
   a.evaluated_poses = map.evaluated;
   d.n = {map.grid.n.x(), map.grid.n.y(), map.grid.n.z()};
@@ -276,102 +276,195 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
   return d;
 }
 
-RunResult RunJob(const JobSpec& job, const RunOptions& options) {
-  const auto t0 = Clock::now();
-  RunResult result;
-  result.output = options.output.empty() ? job.output : options.output;
-  const auto hand = hands::LoadHand(hands::ResolveHandPath(job.hand));
+std::filesystem::path ShardOutput(const std::filesystem::path& output, int index, int count) {
+  std::filesystem::path p = output;
+  p.replace_filename(fmt::format("{}.shard-{}-of-{}{}", output.stem().string(), index, count, output.extension().string()));
+  return p;
+}
+
+namespace detail {
+
+std::string UtcNow() {
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char s[32];
+  std::strftime(s, sizeof(s), "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return s;
+}
+
+std::unique_ptr<PreparedJob> Prepare(const JobSpec& job, const RunOptions& options, bool create_dirs) {
+  Require(options.shard_count >= 1 && options.shard_index >= 0 && options.shard_index < options.shard_count,
+          "shard {}/{}: need 0 <= I < N", options.shard_index, options.shard_count);
+  auto hand = hands::LoadHand(hands::ResolveHandPath(job.hand));
   objects::ObjectParams op = job.object_params;
   op.gravity_O = job.map.planner.gravity_O;
-  const auto object = objects::LoadObject(objects::ParseObjectSpec(job.object), op);
+  auto object = objects::LoadObject(objects::ParseObjectSpec(job.object), op);
   const auto cache = options.cache_dir.empty() ? CacheDir() : options.cache_dir;
-  const auto ws = hands::LoadOrBuildWorkspace(hand, job.workspace, cache).workspace;
-  const pipeline::MapComputation computation(hand, ws, object, job.map);
-  const std::int64_t n_c = computation.grid().num_voxels();
-  const int n_o = computation.num_orientations();
-  const int chunk_voxels = job.chunk_voxels > 0 ? job.chunk_voxels : std::max(1, 200000 / n_o);
-  const std::int64_t chunks = (n_c + chunk_voxels - 1) / chunk_voxels;
-  const int F = static_cast<int>(hand.fingers().size()), Q = static_cast<int>(hand.q_open().size());
-  const std::string fingerprint = Fingerprint(job, hand, ws, object, computation, chunk_voxels);
-  result.checkpoint_dir = result.output.string() + ".checkpoint";
-  std::error_code ec;
-  const auto out_dir = result.output.has_parent_path() ? result.output.parent_path() : std::filesystem::path(".");
-  Require(std::filesystem::is_directory(out_dir, ec), "{}: output directory {} does not exist", result.output.string(),
-          out_dir.string());
+  auto ws = hands::LoadOrBuildWorkspace(hand, job.workspace, cache).workspace;
+  auto p = std::make_unique<PreparedJob>(job, std::move(hand), std::move(object), std::move(ws));
+  p->computation = std::make_unique<pipeline::MapComputation>(p->hand, p->workspace, p->object, job.map);
+  p->num_voxels = p->computation->grid().num_voxels();
+  p->num_orientations = p->computation->num_orientations();
+  p->chunk_voxels = job.chunk_voxels > 0 ? job.chunk_voxels : std::max(1, 200000 / p->num_orientations);
+  p->num_chunks = (p->num_voxels + p->chunk_voxels - 1) / p->chunk_voxels;
+  p->F = static_cast<int>(p->hand.fingers().size());
+  p->Q = static_cast<int>(p->hand.q_open().size());
+  p->fingerprint = Fingerprint(job, p->hand, p->workspace, p->object, *p->computation, p->chunk_voxels);
+  const auto base = options.output.empty() ? job.output : options.output;
+  p->output = options.shard_count > 1 && options.output.empty()
+                  ? ShardOutput(job.output, options.shard_index, options.shard_count)
+                  : base;
+  p->checkpoint_root = p->output.string() + ".checkpoint";
   // Checkpoints of this job live in a subdirectory named by its fingerprint; another
   // job writing the same output never sees them.
-  const std::filesystem::path dir = result.checkpoint_dir / fingerprint.substr(0, 16);
-  std::filesystem::create_directories(dir, ec);
-  Require(!ec, "{}: cannot create the checkpoint directory: {}", dir.string(), ec.message());
+  p->checkpoint_dir = p->checkpoint_root / p->fingerprint.substr(0, 16);
+  if (create_dirs) {
+    std::error_code ec;
+    const auto out_dir = p->output.has_parent_path() ? p->output.parent_path() : std::filesystem::path(".");
+    Require(std::filesystem::is_directory(out_dir, ec), "{}: output directory {} does not exist", p->output.string(),
+            out_dir.string());
+    std::filesystem::create_directories(p->checkpoint_dir, ec);
+    Require(!ec, "{}: cannot create the checkpoint directory: {}", p->checkpoint_dir.string(), ec.message());
+  }
+  return p;
+}
 
-  std::vector<pipeline::MapChunk> done;
-  std::vector<std::int64_t> pending;
-  for (std::int64_t c = 0; c < chunks; ++c) {
-    const auto file = dir / fmt::format("chunk-{:06d}.bin", c);
-    if (auto chunk = ChunkFile::Read(file, fingerprint, F, Q);
-        chunk && chunk->first_voxel == c * chunk_voxels && chunk->last_voxel == std::min<std::int64_t>(n_c, (c + 1) * chunk_voxels)) {
-      done.push_back(std::move(*chunk));
-    } else {
-      pending.push_back(c);
+std::vector<std::int64_t> RunChunks(const PreparedJob& p, const RunOptions& options) {
+  std::vector<std::int64_t> chunks;
+  for (std::int64_t c = options.shard_index; c < p.num_chunks; c += options.shard_count) chunks.push_back(c);
+  return chunks;
+}
+
+CheckpointScan ScanCheckpoints(const PreparedJob& p, const std::vector<std::int64_t>& chunks) {
+  CheckpointScan scan;
+  for (const auto c : chunks) {
+    std::optional<pipeline::MapChunk> chunk;
+    if (std::ifstream in(ChunkPath(p, c), std::ios::binary); in) {
+      const std::string buf((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+      chunk = ParseChunk(p, buf);
+    }
+    if (chunk && chunk->first_voxel == p.first_voxel(c) && chunk->last_voxel == p.last_voxel(c))
+      scan.done.push_back(std::move(*chunk));
+    else
+      scan.pending.push_back(c);
+  }
+  return scan;
+}
+
+ProgressTracker::ProgressTracker(const PreparedJob& p, const CheckpointScan& scan, const RunOptions& options)
+    : options_(options), t0_(Clock::now()) {
+  for (const auto& c : scan.done) {
+    done_poses_ += c.stats.potential;
+    valid_ += c.stats.valid;
+  }
+  total_poses_ = done_poses_;
+  for (const auto c : scan.pending) total_poses_ += p.potential(c);
+  chunks_done_ = chunks_resumed_ = static_cast<int>(scan.done.size());
+  chunks_total_ = static_cast<int>(scan.done.size() + scan.pending.size());
+}
+
+void ProgressTracker::ChunkDone(const pipeline::MapChunk& chunk) {
+  done_poses_ += chunk.stats.potential;
+  valid_ += chunk.stats.valid;
+  ++chunks_done_;
+}
+
+void ProgressTracker::Report(std::int64_t extra_done, std::int64_t extra_valid) const {
+  if (!options_.progress) return;
+  RunProgress r;
+  r.done_poses = done_poses_ + extra_done;
+  r.total_poses = total_poses_;
+  r.valid = valid_ + extra_valid;
+  r.chunks_done = chunks_done_;
+  r.chunks_total = chunks_total_;
+  r.chunks_resumed = chunks_resumed_;
+  r.seconds = std::chrono::duration<double>(Clock::now() - t0_).count();
+  options_.progress(r);
+}
+
+RunResult Finish(const PreparedJob& p, std::vector<pipeline::MapChunk> done, const RunOptions& options,
+                 const ProgressTracker& progress, double seconds_so_far) {
+  const auto t0 = Clock::now();
+  RunResult result;
+  result.output = p.output;
+  result.checkpoint_dir = p.checkpoint_root;
+  result.chunks_total = progress.chunks_total();
+  result.chunks_resumed = progress.chunks_resumed();
+  result.chunks_done = static_cast<int>(done.size());
+  std::optional<store::ShardInfo> shard;
+  if (options.shard_count > 1) {
+    // A shard: its chunks, and empty ones for the other shards' voxels, so that the
+    // assembled partial map indexes the whole grid.
+    shard.emplace();
+    shard->index = options.shard_index;
+    shard->count = options.shard_count;
+    shard->job_fingerprint = p.fingerprint;
+    shard->chunk_voxels = p.chunk_voxels;
+    std::sort(done.begin(), done.end(), [](const auto& a, const auto& b) { return a.first_voxel < b.first_voxel; });
+    for (const auto& c : done)
+      shard->chunks.push_back({c.first_voxel, c.last_voxel,
+                               {c.stats.potential, c.stats.collision, c.stats.unreachable, c.stats.one_finger,
+                                c.stats.no_fc, c.stats.valid},
+                               c.evaluated, c.seconds});
+    for (std::int64_t c = 0; c < p.num_chunks; ++c) {
+      if (c % options.shard_count == options.shard_index) continue;
+      pipeline::MapChunk empty;
+      empty.first_voxel = p.first_voxel(c);
+      empty.last_voxel = p.last_voxel(c);
+      empty.complete = true;
+      done.push_back(std::move(empty));
     }
   }
-  result.chunks_total = static_cast<int>(done.size() + pending.size());
-  result.chunks_resumed = static_cast<int>(done.size());
-  std::int64_t done_poses = 0, valid = 0;
-  for (const auto& c : done) {
-    done_poses += c.stats.potential;
-    valid += c.stats.valid;
-  }
-  const std::int64_t total_poses = done_poses + [&] {
-    std::int64_t t = 0;
-    for (const auto c : pending) t += (std::min<std::int64_t>(n_c, (c + 1) * chunk_voxels) - c * chunk_voxels) * n_o;
-    return t;
-  }();
-  auto progress = [&](std::int64_t extra_done, std::int64_t extra_valid) {
-    if (!options.progress) return;
-    RunProgress p;
-    p.done_poses = done_poses + extra_done;
-    p.total_poses = total_poses;
-    p.valid = valid + extra_valid;
-    p.chunks_done = static_cast<int>(done.size());
-    p.chunks_total = result.chunks_total;
-    p.chunks_resumed = result.chunks_resumed;
-    p.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
-    options.progress(p);
-  };
-  progress(0, 0);
-  for (const auto c : pending) {
+  const pipeline::GraspMap map = p.computation->Assemble(std::move(done));
+  result.stats = map.stats;
+  result.compute_seconds = map.compute_seconds;
+  result.evaluated = map.evaluated;
+  store::MapData data = ToMapData(map, p.hand, p.object, p.job, HandSha256(p.hand), ObjectSha256(p.object, p.job.object));
+  data.shard = std::move(shard);
+  store::WriteOptions wo;
+  wo.compression = p.job.compression;
+  result.compression = store::WriteMap(data, p.output, wo);
+  // The map is safely under its final name: the checkpoints have served their purpose.
+  std::error_code ec;
+  std::filesystem::remove_all(p.checkpoint_root, ec);
+  result.seconds = seconds_so_far + std::chrono::duration<double>(Clock::now() - t0).count();
+  return result;
+}
+
+}  // namespace detail
+
+RunResult RunJob(const JobSpec& job, const RunOptions& options) {
+  const auto t0 = Clock::now();
+  const auto p = detail::Prepare(job, options, true);
+  detail::CheckpointScan scan = detail::ScanCheckpoints(*p, detail::RunChunks(*p, options));
+  detail::ProgressTracker progress(*p, scan, options);
+  progress.Report();
+  for (const auto c : scan.pending) {
     pipeline::MapBuildOptions bo;
     bo.threads = options.threads;
     bo.cancel = options.cancel;
     bo.progress_interval = options.progress_interval;
-    bo.progress = [&](const pipeline::MapProgress& mp) { progress(mp.done_poses, mp.valid); };
-    pipeline::MapChunk chunk = computation.Compute(c * chunk_voxels, (c + 1) * chunk_voxels, bo);
+    bo.progress = [&](const pipeline::MapProgress& mp) { progress.Report(mp.done_poses, mp.valid); };
+    pipeline::MapChunk chunk = p->computation->Compute(p->first_voxel(c), p->last_voxel(c), bo);
     if (!chunk.complete) {  // interrupted: the finished chunks stay on disk
+      RunResult result;
       result.status = RunStatus::kCancelled;
-      result.chunks_done = static_cast<int>(done.size());
+      result.output = p->output;
+      result.checkpoint_dir = p->checkpoint_root;
+      result.chunks_total = progress.chunks_total();
+      result.chunks_resumed = progress.chunks_resumed();
+      result.chunks_done = progress.chunks_done();
       result.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
       return result;
     }
-    ChunkFile::Write(dir / fmt::format("chunk-{:06d}.bin", c), fingerprint, chunk, F, Q);
-    done_poses += chunk.stats.potential;
-    valid += chunk.stats.valid;
-    done.push_back(std::move(chunk));
-    progress(0, 0);
+    detail::SaveChunk(*p, c, detail::SerializeChunk(*p, chunk));
+    progress.ChunkDone(chunk);
+    scan.done.push_back(std::move(chunk));
+    progress.Report();
   }
-  result.chunks_done = static_cast<int>(done.size());
-  const pipeline::GraspMap map = computation.Assemble(std::move(done));
-  result.stats = map.stats;
-  result.compute_seconds = map.compute_seconds;
-  result.evaluated = map.evaluated;
-  const store::MapData data = ToMapData(map, hand, object, job, HandSha256(hand), ObjectSha256(object, job.object));
-  store::WriteOptions wo;
-  wo.compression = job.compression;
-  result.compression = store::WriteMap(data, result.output, wo);
-  // The map is safely under its final name: the checkpoints have served their purpose.
-  std::filesystem::remove_all(result.checkpoint_dir, ec);
-  result.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
-  return result;
+  return detail::Finish(*p, std::move(scan.done), options, progress,
+                        std::chrono::duration<double>(Clock::now() - t0).count());
 }
 
 }  // namespace graspmap::jobs

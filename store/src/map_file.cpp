@@ -204,15 +204,22 @@ class Reader {
     return g;
   }
 
-  template <class T>
-  std::vector<T> Dataset(hid_t parent, const std::string& where, const char* name, const std::vector<hsize_t>& dims) {
-    Require(H5Lexists(parent, name, H5P_DEFAULT) > 0, "{}: {}/{} is missing", path_.string(), where, name);
+  // The shape of a dataset (for datasets whose length the file alone says).
+  std::vector<hsize_t> Dims(hid_t parent, const std::string& where, const char* name) {
+    Require(HasLink(parent, name), "{}: {}/{} is missing", path_.string(), where, name);
     Id ds(H5Dopen2(parent, name, H5P_DEFAULT), H5Dclose);
     Require(ds.valid(), "{}: cannot open {}/{}", path_.string(), where, name);
     Id space(H5Dget_space(ds.get()), H5Sclose);
     const int rank = H5Sget_simple_extent_ndims(space.get());
     std::vector<hsize_t> got(static_cast<std::size_t>(std::max(rank, 0)));
     if (rank > 0) H5Sget_simple_extent_dims(space.get(), got.data(), nullptr);
+    return got;
+  }
+
+  template <class T>
+  std::vector<T> Dataset(hid_t parent, const std::string& where, const char* name, const std::vector<hsize_t>& dims) {
+    const std::vector<hsize_t> got = Dims(parent, where, name);
+    Id ds(H5Dopen2(parent, name, H5P_DEFAULT), H5Dclose);
     auto shape = [](const std::vector<hsize_t>& d) {
       std::string s;
       for (std::size_t i = 0; i < d.size(); ++i) s += (i ? " x " : "") + std::to_string(d[i]);
@@ -230,6 +237,8 @@ class Reader {
   }
 
   bool HasAttribute(hid_t parent, const char* name) { return H5Aexists(parent, name) > 0; }
+  bool HasLink(hid_t parent, const char* name) { return H5Lexists(parent, name, H5P_DEFAULT) > 0; }
+
 
   template <class T>
   std::vector<T> Attribute(hid_t parent, const std::string& where, const char* name, std::size_t size) {
@@ -499,6 +508,29 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
       w.Attribute<std::int64_t>(g, "no_fc", m.stats.no_fc);
       w.Attribute<std::int64_t>(g, "valid", m.stats.valid);
     }
+    if (m.shard) {
+      const ShardInfo& sh = *m.shard;
+      Id shard = w.Group(root, "shard");
+      const hid_t g = shard.get();
+      w.Attribute<std::int32_t>(g, "index", sh.index);
+      w.Attribute<std::int32_t>(g, "count", sh.count);
+      w.StringAttribute(g, "job_fingerprint", sh.job_fingerprint);
+      w.Attribute<std::int64_t>(g, "chunk_voxels", sh.chunk_voxels);
+      const hsize_t K = sh.chunks.size();
+      std::vector<std::int64_t> range, stats, evaluated;
+      std::vector<double> seconds;
+      for (const auto& c : sh.chunks) {
+        range.insert(range.end(), {c.first_voxel, c.last_voxel});
+        stats.insert(stats.end(), {c.stats.potential, c.stats.collision, c.stats.unreachable, c.stats.one_finger,
+                                   c.stats.no_fc, c.stats.valid});
+        evaluated.push_back(c.evaluated);
+        seconds.push_back(c.seconds);
+      }
+      w.Dataset(g, "chunk_ranges", {K, 2}, range);
+      w.Dataset(g, "chunk_stats", {K, 6}, stats);
+      w.Dataset(g, "chunk_evaluated", {K}, evaluated);
+      w.Dataset(g, "chunk_seconds", {K}, seconds);
+    }
     w.Close();
     // The data must be on disk before the rename makes it visible under the final name.
     if (FILE* f = std::fopen(tmp.c_str(), "rb")) {
@@ -513,7 +545,7 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
   return c;
 }
 
-MapData ReadMap(const std::filesystem::path& path) {
+MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
   QuietErrors quiet;
   Reader r(path);
   const std::string file = path.string();
@@ -605,6 +637,55 @@ MapData ReadMap(const std::filesystem::path& path) {
         v, "/voxels", "valid_count", {static_cast<hsize_t>(m.n[0]), static_cast<hsize_t>(m.n[1]), static_cast<hsize_t>(m.n[2])});
     m.first_pose = r.Dataset<std::uint32_t>(v, "/voxels", "first_pose", {nc + 1});
     m.nearest_valid = r.Dataset<std::int32_t>(v, "/voxels", "nearest_valid", {nc});
+  }
+  if (r.HasLink(root, "shard")) {
+    Id shard = r.Open(root, "", "shard");
+    const hid_t g = shard.get();
+    ShardInfo sh;
+    sh.index = r.Scalar<std::int32_t>(g, "/shard", "index");
+    sh.count = r.Scalar<std::int32_t>(g, "/shard", "count");
+    Require(sh.count >= 1 && sh.index >= 0 && sh.index < sh.count, "{}: /shard index = {}, count = {}; need 0 <= index < count",
+            file, sh.index, sh.count);
+    Require(options.allow_shard,
+            "{}: this is shard {} of {} of a sharded build, not a whole map; join the shards with "
+            "`graspmap merge PART... -o MAP.h5`", file, sh.index, sh.count);
+    sh.job_fingerprint = r.String(g, "/shard", "job_fingerprint");
+    sh.chunk_voxels = r.Scalar<std::int64_t>(g, "/shard", "chunk_voxels");
+    const std::int64_t nc = m.num_voxels();
+    Require(sh.chunk_voxels >= 1 && sh.chunk_voxels <= nc + 1, "{}: /shard chunk_voxels = {}; the grid has {} voxels", file,
+            sh.chunk_voxels, nc);
+    const hsize_t K = static_cast<hsize_t>((nc + sh.chunk_voxels - 1) / sh.chunk_voxels);
+    const auto dims = r.Dims(g, "/shard", "chunk_seconds");
+    Require(dims.size() == 1 && dims[0] <= K, "{}: /shard/chunk_seconds has {} rows; the grid has {} chunks", file,
+            dims.empty() ? 0 : dims[0], K);
+    const hsize_t k = dims[0];
+    const auto range = r.Dataset<std::int64_t>(g, "/shard", "chunk_ranges", {k, 2});
+    const auto stats = r.Dataset<std::int64_t>(g, "/shard", "chunk_stats", {k, 6});
+    const auto evaluated = r.Dataset<std::int64_t>(g, "/shard", "chunk_evaluated", {k});
+    const auto seconds = r.Dataset<double>(g, "/shard", "chunk_seconds", {k});
+    MapStats sum;
+    for (hsize_t i = 0; i < k; ++i) {
+      ShardChunk c;
+      c.first_voxel = range[2 * i];
+      c.last_voxel = range[2 * i + 1];
+      Require(c.first_voxel >= 0 && c.first_voxel < c.last_voxel && c.last_voxel <= nc &&
+                  (i == 0 || c.first_voxel >= sh.chunks.back().last_voxel),
+              "{}: /shard/chunk_ranges row {} = [{}, {}); need increasing ranges within 0..{}", file, i, c.first_voxel,
+              c.last_voxel, nc);
+      const std::int64_t* s = &stats[6 * i];
+      c.stats = {s[0], s[1], s[2], s[3], s[4], s[5]};
+      c.evaluated = evaluated[i];
+      c.seconds = seconds[i];
+      sum.potential += s[0];
+      sum.collision += s[1];
+      sum.unreachable += s[2];
+      sum.one_finger += s[3];
+      sum.no_fc += s[4];
+      sum.valid += s[5];
+      sh.chunks.push_back(c);
+    }
+    Require(sum == m.stats, "{}: /shard/chunk_stats do not add up to /stats (valid {} vs {})", file, sum.valid, m.stats.valid);
+    m.shard = std::move(sh);
   }
   CheckConsistent(m, file);
   return m;

@@ -6,6 +6,8 @@
 
 #include <atomic>
 
+#include <fmt/format.h>
+
 #include "graspmap/hands/kinematics.h"
 #include "graspmap/jobs/job.h"
 #include "graspmap/pipeline/force_closure.h"
@@ -68,6 +70,65 @@ TEST(JobFile, ErrorsNameTheFileTableKeyAndValue) {
             "contact_model = \"sticky\" in job.toml [grasp]; need frictionless, point or soft");
   EXPECT_EQ(error(head + "[run]\ncompression = \"zip\"\n"), "compression = \"zip\" in job.toml [run]; need auto, deflate or blosc");
   EXPECT_EQ(test::ErrorOf([] { ParseJobFile("/nonexistent/job.toml"); }), "/nonexistent/job.toml: job file not found");
+}
+
+TEST(JobList, DefaultsOverridesAndOutputs) {
+  const auto dir = test::FreshDir("job_list");
+  const auto jobs = ParseJobListText(R"(
+object = "ycb:006_mustard_bottle"
+[map]
+resolution = 0.03
+k_xy = 6
+[grasp]
+mu = 0.4
+
+[[job]]
+hand = "dlr_hit2_like"
+
+[[job]]
+hand = "allegro_hand_right"
+output = "maps/allegro.h5"
+[job.map]
+k_xy = 4
+
+[[job]]
+hand = "barrett_bh282"
+object = "cylinder"
+)", dir / "study.toml");
+  ASSERT_EQ(jobs.size(), 3u);
+  EXPECT_EQ(jobs[0].output, dir / "dlr_hit2_like_ycb_006_mustard_bottle.h5");
+  EXPECT_EQ(jobs[1].output, dir / "maps/allegro.h5");
+  EXPECT_EQ(jobs[2].output, dir / "barrett_bh282_cylinder.h5");
+  EXPECT_EQ(jobs[2].object, "cylinder");
+  for (const auto& j : jobs) {
+    EXPECT_EQ(j.map.resolution, 0.03);   // [map] of the list
+    EXPECT_EQ(j.map.planner.grasp.mu, 0.4);
+  }
+  EXPECT_EQ(jobs[0].map.k_xy, 6);
+  EXPECT_EQ(jobs[1].map.k_xy, 4);  // [job.map] over [map], key by key
+  EXPECT_EQ(jobs[1].map.resolution, 0.03);
+  // A plain job file is a list of one.
+  const auto one = ParseJobListText("hand = \"dlr_hit2_like\"\nobject = \"cylinder\"\n", dir / "one.toml");
+  ASSERT_EQ(one.size(), 1u);
+  EXPECT_EQ(one[0].output, dir / "one.h5");
+}
+
+TEST(JobList, ErrorsNameTheJob) {
+  const std::filesystem::path f = "study.toml";
+  auto error = [&](const std::string& text) { return test::ErrorOf([&] { ParseJobListText(text, f); }); };
+  const std::string head = "object = \"cylinder\"\n";
+  EXPECT_EQ(error(head + "[[job]]\nhand = \"dlr_hit2_like\"\n[[job]]\nhand = \"schunk_sdh\"\n[job.grasp]\ncone_edges = 2\n"),
+            "cone_edges = 2 in study.toml [[job]] 2 [grasp]; need 3..64");
+  EXPECT_EQ(error(head + "[[job]]\nhand = \"dlr_hit2_like\"\n[[job]]\nhand = \"dlr_hit2_like\"\n"),
+            "study.toml: [[job]] 1 and [[job]] 2 both write dlr_hit2_like_cylinder.h5; give each its own output");
+  EXPECT_EQ(error(head + "[[job]]\nobject = \"cylinder\"\n"), "study.toml [[job]] 1: hand is missing in the top level");
+  EXPECT_EQ(error(head + "job = 3\n"),
+            "study.toml: job must be a list of tables ([[job]] ... [[job]]), one per hand-object pair");
+  EXPECT_EQ(error(head + "[[job]]\nhand = \"dlr_hit2_like\"\nk_z = 62\n"),
+            "study.toml [[job]] 1: unknown key \"k_z\" in the top level; known: hand, object, output, object_params, "
+            "workspace, map, grasp, run");
+  EXPECT_EQ(test::ErrorOf([&] { ParseJobText(head + "[[job]]\nhand = \"dlr_hit2_like\"\n", f); }),
+            "study.toml: a job list ([[job]] tables); run it with graspmap build, which takes lists");
 }
 
 JobSpec SmallJob(const std::filesystem::path& dir) {
@@ -258,6 +319,79 @@ TEST(Runner, StoredMapIsCorrect) {
   }
 }
 
+// Three shards merged are bitwise the unsharded map, whatever order the files come in;
+// each shard holds its own chunks only (c % 3 == I) and is refused as a whole map.
+TEST(Shards, MergedShardsEqualTheWholeMap) {
+  const auto dir = test::FreshDir("job_shards");
+  const RunOptions o = TestRun(dir);
+  const JobSpec job = SmallJob(dir);
+  RunOptions whole = o;
+  whole.output = dir / "whole.h5";
+  RunJob(job, whole);
+  std::vector<std::filesystem::path> parts;
+  std::int64_t valid = 0;
+  for (int i = 2; i >= 0; --i) {
+    RunOptions s = o;
+    s.shard_index = i;
+    s.shard_count = 3;
+    const RunResult r = RunJob(job, s);
+    EXPECT_EQ(r.output, dir / fmt::format("map.shard-{}-of-3.h5", i));
+    EXPECT_EQ(r.chunks_total, i == 0 ? 4 : 3);  // 10 chunks
+    valid += r.stats.valid;
+    parts.push_back(r.output);
+    EXPECT_THAT(test::ErrorOf([&] { store::ReadMap(r.output); }),
+                HasSubstr(fmt::format("this is shard {} of 3 of a sharded build, not a whole map", i)));
+    store::ReadOptions ro;
+    ro.allow_shard = true;
+    const auto m = store::ReadMap(r.output, ro);
+    ASSERT_TRUE(m.shard.has_value());
+    EXPECT_EQ(m.shard->index, i);
+    for (const auto& c : m.shard->chunks) EXPECT_EQ(c.first_voxel / job.chunk_voxels % 3, i);
+  }
+  const auto w = store::ReadMap(whole.output);
+  EXPECT_EQ(valid, w.stats.valid);
+  const MergeResult r = MergeShards(parts, dir / "merged.h5");
+  EXPECT_EQ(r.shards, 3);
+  const auto m = store::ReadMap(dir / "merged.h5");
+  const auto diff = store::DiffMaps(w, m);
+  EXPECT_TRUE(diff.empty()) << diff.front();
+  ExpectSameMaps(w, m);
+  EXPECT_FALSE(m.shard.has_value());
+  EXPECT_EQ(m.attrs.evaluated_poses, w.attrs.evaluated_poses);
+}
+
+TEST(Shards, MergeRefusesMissingDuplicateAndForeignShards) {
+  const auto dir = test::FreshDir("job_shards_bad");
+  const RunOptions o = TestRun(dir);
+  JobSpec job = SmallJob(dir);
+  job.chunk_voxels = 2000;  // 2 chunks: quick
+  auto shard = [&](const JobSpec& j, int i, int n, const std::string& name) {
+    RunOptions s = o;
+    s.shard_index = i;
+    s.shard_count = n;
+    s.output = dir / name;
+    RunJob(j, s);
+    return s.output;
+  };
+  const auto a = shard(job, 0, 2, "a.h5"), b = shard(job, 1, 2, "b.h5"), c = shard(job, 1, 3, "c.h5");
+  JobSpec other = job;
+  other.map.seed = 4;
+  const auto d = shard(other, 1, 2, "d.h5");
+  const auto out = dir / "out.h5";
+  auto error = [&](const std::vector<std::filesystem::path>& parts) { return test::ErrorOf([&] { MergeShards(parts, out); }); };
+  EXPECT_EQ(error({a}), "graspmap merge: shard 1 of 2 missing (given: 1 file)");
+  EXPECT_EQ(error({a, b, b}), fmt::format("{} and {} are both shard 1 of 2", b.string(), b.string()));
+  EXPECT_EQ(error({a, c}), fmt::format("{} is shard 1 of 3, but {} is shard 0 of 2: not one sharded build", c.string(), a.string()));
+  EXPECT_EQ(error({a, d}), fmt::format("{}: seed = 4, but {} has seed = 3: the shards are of different jobs", d.string(), a.string()));
+  RunOptions w = o;
+  w.output = dir / "whole.h5";
+  RunJob(job, w);
+  EXPECT_THAT(error({a, w.output}), HasSubstr("whole.h5: a whole map, not a shard"));
+  EXPECT_FALSE(std::filesystem::exists(out));  // nothing written on refusal
+  MergeShards({b, a}, out);
+  ExpectSameMaps(store::ReadMap(w.output), store::ReadMap(out));
+}
+
 // Every shipped job file parses, and names a hand and object that exist.
 TEST(JobFile, ShippedJobsParse) {
   int count = 0;
@@ -270,6 +404,14 @@ TEST(JobFile, ShippedJobsParse) {
       ++count;
     }
   EXPECT_GE(count, 16);
+  int lists = 0;
+  for (const auto& e : std::filesystem::directory_iterator(std::filesystem::path(GRASPMAP_SOURCE_DIR) / "jobs/lists")) {
+    const auto jobs = ParseJobList(e.path());
+    EXPECT_GE(jobs.size(), 2u) << e.path();
+    for (const auto& j : jobs) EXPECT_NO_THROW(hands::ResolveHandPath(j.hand)) << e.path();
+    ++lists;
+  }
+  EXPECT_GE(lists, 1);
 }
 
 }  // namespace

@@ -143,6 +143,41 @@ TEST(MapFile, EmptyMapRoundTrips) {
   ExpectSameData(m, ReadMap(dir / "e.h5"));
 }
 
+// A shard's /shard group round trips; a shard is refused as a whole map, and chunk stats
+// that do not add up to /stats are named.
+TEST(MapFile, ShardRoundTripsAndIsNotAWholeMap) {
+  const auto dir = test::FreshDir("store_shard");
+  MapData m = Synthetic();
+  ShardInfo sh;
+  sh.index = 1;
+  sh.count = 3;
+  sh.job_fingerprint = "0123456789abcdef0123456789abcdef";
+  sh.chunk_voxels = m.num_voxels();
+  sh.chunks.push_back({0, m.num_voxels(), m.stats, 17, 0.5});
+  m.shard = sh;
+  WriteMap(m, dir / "s.h5");
+  EXPECT_EQ(test::ErrorOf([&] { ReadMap(dir / "s.h5"); }),
+            fmt::format("{}: this is shard 1 of 3 of a sharded build, not a whole map; join the shards with "
+                        "`graspmap merge PART... -o MAP.h5`", (dir / "s.h5").string()));
+  ReadOptions ro;
+  ro.allow_shard = true;
+  const MapData r = ReadMap(dir / "s.h5", ro);
+  ExpectSameData(m, r);
+  ASSERT_TRUE(r.shard.has_value());
+  EXPECT_EQ(r.shard->index, 1);
+  EXPECT_EQ(r.shard->count, 3);
+  EXPECT_EQ(r.shard->job_fingerprint, sh.job_fingerprint);
+  ASSERT_EQ(r.shard->chunks.size(), 1u);
+  EXPECT_EQ(r.shard->chunks[0].stats, m.stats);
+  EXPECT_EQ(r.shard->chunks[0].evaluated, 17);
+  EXPECT_FALSE(ReadMap(dir / "s.h5", ro).shard->chunks.empty());
+  m.shard->chunks[0].stats.valid += 1;
+  m.shard->chunks[0].stats.potential += 1;
+  WriteMap(m, dir / "bad.h5");
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "bad.h5", ro); }),
+              HasSubstr("/shard/chunk_stats do not add up to /stats"));
+}
+
 // A failed write leaves the existing map as it was and no temporary file behind.
 TEST(MapFile, FailedWriteKeepsTheExistingMap) {
   const auto dir = test::FreshDir("store_atomic");

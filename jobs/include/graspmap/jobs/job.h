@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "graspmap/hands/workspace.h"
 #include "graspmap/objects/object_model.h"
@@ -34,6 +35,13 @@ JobSpec ParseJobFile(const std::filesystem::path& file);
 // The same from TOML text; `file` is used for messages and relative paths.
 JobSpec ParseJobText(const std::string& text, const std::filesystem::path& file);
 
+// A job file or a job list: a file with [[job]] tables runs many hand-object pairs, one
+// [[job]] each. Its top-level keys and tables are defaults for every job, overridden key
+// by key ([job.map] over [map]). Each job's output defaults to HAND_OBJECT.h5 beside the
+// file; two jobs writing one output are an error. A plain job file gives one job.
+std::vector<JobSpec> ParseJobList(const std::filesystem::path& file);
+std::vector<JobSpec> ParseJobListText(const std::string& text, const std::filesystem::path& file);
+
 struct RunProgress {
   std::int64_t done_poses = 0, total_poses = 0, valid = 0;
   int chunks_done = 0, chunks_total = 0, chunks_resumed = 0;
@@ -47,7 +55,13 @@ struct RunOptions {
   std::function<void(const RunProgress&)> progress;
   double progress_interval = 2.0;
   const std::atomic<bool>* cancel = nullptr;  // set to stop after the running chunk is dropped
+  // Shard I of N (`--shard I/N`): computes chunks c with c % N == I and writes a shard
+  // file for `graspmap merge`. N = 1 is the whole map.
+  int shard_index = 0, shard_count = 1;
 };
+
+// The default file of shard I of N: map.h5 -> map.shard-I-of-N.h5.
+std::filesystem::path ShardOutput(const std::filesystem::path& output, int index, int count);
 
 enum class RunStatus { kDone, kCancelled };
 
@@ -73,6 +87,20 @@ RunResult RunJob(const JobSpec& job, const RunOptions& options = {});
 // The store record of a computed map, with identity, parameters and provenance.
 store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& hand, const objects::ObjectModel& object,
                          const JobSpec& job, const std::string& hand_sha256, const std::string& object_sha256);
+
+struct MergeResult {
+  std::filesystem::path output;
+  store::MapStats stats;
+  int shards = 0;
+  store::Compression compression = store::Compression::kDeflate;
+};
+
+// Joins the shard files of one sharded build into the whole map, written atomically; its
+// /poses and /voxels are bitwise those of an unsharded build. Refuses, naming the files:
+// a file that is not a shard, shards of different jobs (the first differing parameter or
+// hash, else the job fingerprint), different shard counts, a duplicate and a missing shard.
+MergeResult MergeShards(const std::vector<std::filesystem::path>& shards, const std::filesystem::path& output,
+                        store::Compression compression = store::Compression::kAuto);
 
 // SHA-256 of the hand's files (sidecar, URDF, meshes) and of the object's source.
 std::string HandSha256(const hands::HandModel& hand);

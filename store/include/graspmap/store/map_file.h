@@ -34,6 +34,23 @@ struct MapStats {
   bool operator==(const MapStats&) const = default;
 };
 
+// One computed chunk of a sharded build: voxels [first_voxel, last_voxel).
+struct ShardChunk {
+  std::int64_t first_voxel = 0, last_voxel = 0;
+  MapStats stats;
+  std::int64_t evaluated = 0;
+  double seconds = 0.0;
+};
+
+// A shard (`graspmap build --shard I/N`) holds the poses of its chunks only; its /voxels
+// index and /stats cover those poses. `graspmap merge` joins all N into the whole map.
+struct ShardInfo {
+  int index = 0, count = 1;
+  std::string job_fingerprint;  // every input of the job (jobs/ runner); equal in all shards
+  std::int64_t chunk_voxels = 0;
+  std::vector<ShardChunk> chunks;  // sorted by first_voxel
+};
+
 struct MapData {
   int schema_version = kSchemaVersion;
   MapAttributes attrs;
@@ -57,6 +74,7 @@ struct MapData {
   std::vector<std::uint32_t> first_pose;    // n_c + 1
   std::vector<std::int32_t> nearest_valid;  // n_c
   MapStats stats;
+  std::optional<ShardInfo> shard;  // /shard: set in shard files only
 
   std::int64_t num_voxels() const { return static_cast<std::int64_t>(n[0]) * n[1] * n[2]; }
   std::size_t num_poses() const { return voxel.size(); }
@@ -93,9 +111,13 @@ float RoundJoint(float q);
 // Returns the compression used.
 Compression WriteMap(const MapData& map, const std::filesystem::path& path, const WriteOptions& options = {});
 
+struct ReadOptions {
+  bool allow_shard = false;  // a shard is not a whole map: refused unless asked for
+};
+
 // Opens, checks the schema name and version and every dataset's shape, and reads all.
 // Throws Error naming the file, the HDF5 path and the value for anything wrong.
-MapData ReadMap(const std::filesystem::path& path);
+MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options = {});
 
 // Bitwise differences of the grid, orientations, /poses, /voxels, /stats and the
 // identity and parameter attributes (not provenance: time, build, compute seconds); one

@@ -20,7 +20,7 @@ passed = 0
 tmp = pathlib.Path(tempfile.mkdtemp(prefix="graspmap_cluster_"))
 env = dict(os.environ, GRASPMAP_CACHE_DIR=str(tmp / "cache"), OMPI_ALLOW_RUN_AS_ROOT="1",
            OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", OMPI_MCA_rmaps_base_oversubscribe="1")
-MPIRUN = ["mpirun", "--oversubscribe"]
+MPIRUN = ["mpirun", "--allow-run-as-root", "--oversubscribe"]
 
 
 def run(cmd, **kw):

@@ -68,9 +68,16 @@ MergeResult MergeShards(const std::vector<std::filesystem::path>& files, const s
     for (std::size_t k = 0; k < id.size(); ++k)
       Require(id[k].second == id0[k].second, "{}: {} = {}, but {} has {} = {}: the shards are of different jobs", name,
               id[k].first, id[k].second, first, id0[k].first, id0[k].second);
+    const auto& o = shards[i].object;
+    const auto& o0 = shards[0].object;
+    const bool same_object = o.has_value() == o0.has_value() &&
+                             (!o || (o->vertices == o0->vertices && o->triangles == o0->triangles && o->r_c == o0->r_c &&
+                                     o->h_t == o0->h_t && o->h_b == o0->h_b));
     Require(shards[i].orientations == shards[0].orientations && shards[i].attrs.finger_names == shards[0].attrs.finger_names &&
-                shards[i].attrs.joint_names == shards[0].attrs.joint_names,
-            "{}: orientations, fingers or joints differ from {}: the shards are of different jobs", name, first);
+                shards[i].attrs.joint_names == shards[0].attrs.joint_names && same_object &&
+                shards[i].attrs.approach_axis_P == shards[0].attrs.approach_axis_P,
+            "{}: orientations, fingers, joints or the object mesh differ from {}: the shards are of different jobs", name,
+            first);
     const auto [it, inserted] = by_index.emplace(sh.index, i);
     Require(inserted, "{} and {} are both shard {} of {}", files[it->second].string(), name, sh.index, N);
   }
@@ -109,6 +116,7 @@ MergeResult MergeShards(const std::vector<std::filesystem::path>& files, const s
   m.p_min = s0.p_min;
   m.resolution = s0.resolution;
   m.orientations = s0.orientations;
+  m.object = s0.object;
   m.num_fingers = s0.num_fingers;
   m.num_joints = s0.num_joints;
   const auto F = static_cast<std::size_t>(m.num_fingers), Q = static_cast<std::size_t>(m.num_joints);

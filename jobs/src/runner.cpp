@@ -244,6 +244,28 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
   a.created_utc = detail::UtcNow();
   a.compute_seconds = map.compute_seconds;
   a.evaluated_poses = map.evaluated;
+  const Eigen::Vector3d axis = hand.approach_axis_P().normalized();
+  a.approach_axis_P = std::array<double, 3>{axis.x(), axis.y(), axis.z()};
+  // The object for the server (eq. 4.8 for other gravity directions) and viewers: a mesh
+  // of at most kDisplayTriangles, and the inscribed cylinder of the full model.
+  constexpr int kDisplayTriangles = 4000;
+  store::ObjectGeometry og;
+  const TriangleMesh mesh = objects::DisplayMesh(object, kDisplayTriangles);
+  og.decimated_from = mesh.triangles.size() < object.mesh().triangles.size()
+                          ? static_cast<std::int64_t>(object.mesh().triangles.size())
+                          : 0;
+  for (const auto& v : mesh.vertices) og.vertices.insert(og.vertices.end(), {float(v.x()), float(v.y()), float(v.z())});
+  for (const auto& t : mesh.triangles)
+    og.triangles.insert(og.triangles.end(), {std::uint32_t(t[0]), std::uint32_t(t[1]), std::uint32_t(t[2])});
+  const auto& box = object.bbox_O();
+  og.bbox_min = {box.min().x(), box.min().y(), box.min().z()};
+  og.bbox_max = {box.max().x(), box.max().y(), box.max().z()};
+  const auto& cyl = object.inscribed_cylinder();
+  og.cylinder_up = {cyl.up_O.x(), cyl.up_O.y(), cyl.up_O.z()};
+  og.r_c = cyl.r_c;
+  og.h_t = cyl.h_t;
+  og.h_b = cyl.h_b;
+  d.object = std::move(og);
   d.n = {map.grid.n.x(), map.grid.n.y(), map.grid.n.z()};
   d.p_min = {map.grid.p_min.x(), map.grid.p_min.y(), map.grid.p_min.z()};
   d.resolution = map.grid.resolution;

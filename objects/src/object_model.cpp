@@ -8,8 +8,11 @@
 #include <fcl/fcl.h>
 #include <toml++/toml.h>
 
+#include <spdlog/spdlog.h>
+
 #include "cgal_mesh.h"
 #include "graspmap/core/error.h"
+#include "graspmap/core/inscribed_cylinder.h"
 #include "graspmap/core/hash.h"
 #include "graspmap/core/paths.h"
 
@@ -143,42 +146,29 @@ MassProperties ComputeMassProperties(const TriangleMesh& mesh, double density) {
   return m;
 }
 
+TriangleMesh DisplayMesh(const ObjectModel& object, int max_triangles) {
+  const TriangleMesh& mesh = object.mesh();
+  if (max_triangles <= 0 || static_cast<int>(mesh.triangles.size()) <= max_triangles) return mesh;
+  try {
+    TriangleMesh small = DecimateMesh(mesh, max_triangles);
+    if (!small.empty()) return small;
+  } catch (const std::exception& e) {
+    spdlog::info("{}: keeping the full mesh for display: decimation failed: {}", object.name(), e.what());
+  }
+  return mesh;
+}
+
 InscribedCylinder ComputeInscribedCylinder(const TriangleMesh& mesh, const PointShell& shell, const Eigen::Vector3d& com_O,
                                            const Eigen::Vector3d& gravity_O) {
+  // Surface samples (mesh vertices and shell points) are the obstacles.
+  std::vector<Eigen::Vector3d> points(mesh.vertices.begin(), mesh.vertices.end());
+  points.insert(points.end(), shell.p_O.begin(), shell.p_O.end());
+  const CylinderAlongAxis c = graspmap::InscribedCylinder(points, com_O, -gravity_O);
   InscribedCylinder cyl;
-  cyl.up_O = -gravity_O.normalized();
-  // Surface samples (mesh vertices and shell points) are the obstacles; the result is
-  // exact up to the sample spacing.
-  struct Blocker {
-    double rho, h;
-  };
-  std::vector<Blocker> blockers;
-  blockers.reserve(mesh.vertices.size() + shell.size());
-  double top = 0.0, bottom = 0.0;
-  auto add = [&](const Eigen::Vector3d& p) {
-    const Eigen::Vector3d d = p - com_O;
-    const double h = d.dot(cyl.up_O);
-    blockers.push_back({(d - h * cyl.up_O).norm(), h});
-    top = std::max(top, h);
-    bottom = std::max(bottom, -h);
-  };
-  for (const auto& v : mesh.vertices) add(v);
-  for (const auto& p : shell.p_O) add(p);
-  std::sort(blockers.begin(), blockers.end(), [](const Blocker& a, const Blocker& b) { return a.rho < b.rho; });
-  // Radius r admits the height interval bounded by the blockers with rho < r.
-  double z_hi = top, z_lo = bottom, best = -1.0;
-  for (std::size_t k = 0; k < blockers.size(); ++k) {
-    const double r = blockers[k].rho;
-    const double volume = r * r * (z_hi + z_lo);
-    if (r > 0.0 && volume > best) {
-      best = volume;
-      cyl.r_c = r;
-      cyl.h_t = z_hi;
-      cyl.h_b = z_lo;
-    }
-    if (blockers[k].h >= 0) z_hi = std::min(z_hi, blockers[k].h);
-    if (blockers[k].h <= 0) z_lo = std::min(z_lo, -blockers[k].h);
-  }
+  cyl.up_O = c.up;
+  cyl.r_c = c.r_c;
+  cyl.h_t = c.h_t;
+  cyl.h_b = c.h_b;
   return cyl;
 }
 

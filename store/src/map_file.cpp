@@ -347,6 +347,11 @@ std::vector<std::string> DiffMaps(const MapData& a, const MapData& b) {
   DiffColumn("/voxels/valid_count", a.valid_count, b.valid_count, d);
   DiffColumn("/voxels/first_pose", a.first_pose, b.first_pose, d);
   DiffColumn("/voxels/nearest_valid", a.nearest_valid, b.nearest_valid, d);
+  DiffValue("/object", std::string(a.object ? "present" : "absent"), std::string(b.object ? "present" : "absent"), d);
+  if (a.object && b.object) {
+    DiffColumn("/object/vertices", a.object->vertices, b.object->vertices, d);
+    DiffColumn("/object/triangles", a.object->triangles, b.object->triangles, d);
+  }
   const auto stats = [](const MapStats& s) {
     return std::vector<std::int64_t>{s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.valid};
   };
@@ -462,6 +467,8 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
     w.StringAttribute(root, "created_utc", a.created_utc);
     w.Attribute<double>(root, "compute_seconds", a.compute_seconds);
     w.Attribute<std::int64_t>(root, "evaluated_poses", a.evaluated_poses);
+    if (a.approach_axis_P)
+      w.Attribute<double>(root, "approach_axis_P", std::vector<double>(a.approach_axis_P->begin(), a.approach_axis_P->end()));
     {
       Id grid = w.Group(root, "grid");
       w.Attribute<std::int32_t>(grid.get(), "n", std::vector<std::int32_t>(m.n.begin(), m.n.end()));
@@ -507,6 +514,20 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
       w.Attribute<std::int64_t>(g, "one_finger", m.stats.one_finger);
       w.Attribute<std::int64_t>(g, "no_fc", m.stats.no_fc);
       w.Attribute<std::int64_t>(g, "valid", m.stats.valid);
+    }
+    if (m.object) {
+      const ObjectGeometry& o = *m.object;
+      Id object = w.Group(root, "object");
+      const hid_t g = object.get();
+      w.Dataset(g, "vertices", {o.vertices.size() / 3, 3}, o.vertices);
+      w.Dataset(g, "triangles", {o.triangles.size() / 3, 3}, o.triangles);
+      w.Attribute<std::int64_t>(g, "decimated_from", o.decimated_from);
+      w.Attribute<double>(g, "bbox_min", std::vector<double>(o.bbox_min.begin(), o.bbox_min.end()));
+      w.Attribute<double>(g, "bbox_max", std::vector<double>(o.bbox_max.begin(), o.bbox_max.end()));
+      w.Attribute<double>(g, "cylinder_up", std::vector<double>(o.cylinder_up.begin(), o.cylinder_up.end()));
+      w.Attribute<double>(g, "r_c", o.r_c);
+      w.Attribute<double>(g, "h_t", o.h_t);
+      w.Attribute<double>(g, "h_b", o.h_b);
     }
     if (m.shard) {
       const ShardInfo& sh = *m.shard;
@@ -584,6 +605,12 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
   a.compute_seconds = r.Scalar<double>(root, "/", "compute_seconds");
   // Provenance only, and added within version 1: optional.
   a.evaluated_poses = r.HasAttribute(root, "evaluated_poses") ? r.Scalar<std::int64_t>(root, "/", "evaluated_poses") : -1;
+  if (r.HasAttribute(root, "approach_axis_P")) {
+    const auto axis = r.Attribute<double>(root, "/", "approach_axis_P", 3);
+    a.approach_axis_P = std::array<double, 3>{axis[0], axis[1], axis[2]};
+    const double norm = std::sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]);
+    Require(std::abs(norm - 1.0) < 1e-6, "{}: approach_axis_P has length {}; need a unit vector", file, norm);
+  }
   {
     Id grid = r.Open(root, "", "grid");
     const auto n = r.Attribute<std::int32_t>(grid.get(), "/grid", "n", 3);
@@ -637,6 +664,33 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
         v, "/voxels", "valid_count", {static_cast<hsize_t>(m.n[0]), static_cast<hsize_t>(m.n[1]), static_cast<hsize_t>(m.n[2])});
     m.first_pose = r.Dataset<std::uint32_t>(v, "/voxels", "first_pose", {nc + 1});
     m.nearest_valid = r.Dataset<std::int32_t>(v, "/voxels", "nearest_valid", {nc});
+  }
+  if (r.HasLink(root, "object")) {
+    Id object = r.Open(root, "", "object");
+    const hid_t g = object.get();
+    ObjectGeometry o;
+    const auto vd = r.Dims(g, "/object", "vertices"), td = r.Dims(g, "/object", "triangles");
+    Require(vd.size() == 2 && vd[1] == 3 && td.size() == 2 && td[1] == 3, "{}: /object/vertices and /object/triangles "
+            "must be [V, 3] and [T, 3]", file);
+    o.vertices = r.Dataset<float>(g, "/object", "vertices", vd);
+    o.triangles = r.Dataset<std::uint32_t>(g, "/object", "triangles", td);
+    for (std::size_t i = 0; i < o.triangles.size(); ++i)
+      Require(o.triangles[i] < vd[0], "{}: /object/triangles value {} = {}; the mesh has {} vertices", file, i,
+              o.triangles[i], vd[0]);
+    o.decimated_from = r.Scalar<std::int64_t>(g, "/object", "decimated_from");
+    auto vec3 = [&](const char* name, std::array<double, 3>& out) {
+      const auto v = r.Attribute<double>(g, "/object", name, 3);
+      std::copy(v.begin(), v.end(), out.begin());
+    };
+    vec3("bbox_min", o.bbox_min);
+    vec3("bbox_max", o.bbox_max);
+    vec3("cylinder_up", o.cylinder_up);
+    o.r_c = r.Scalar<double>(g, "/object", "r_c");
+    o.h_t = r.Scalar<double>(g, "/object", "h_t");
+    o.h_b = r.Scalar<double>(g, "/object", "h_b");
+    Require(o.r_c >= 0.0 && o.h_t >= 0.0 && o.h_b >= 0.0 && std::isfinite(o.r_c + o.h_t + o.h_b),
+            "{}: /object inscribed cylinder r_c = {}, h_t = {}, h_b = {}; need finite values >= 0", file, o.r_c, o.h_t, o.h_b);
+    m.object = std::move(o);
   }
   if (r.HasLink(root, "shard")) {
     Id shard = r.Open(root, "", "shard");

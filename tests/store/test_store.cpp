@@ -143,6 +143,41 @@ TEST(MapFile, EmptyMapRoundTrips) {
   ExpectSameData(m, ReadMap(dir / "e.h5"));
 }
 
+// /object and approach_axis_P round trip; a triangle naming a missing vertex is named.
+TEST(MapFile, ObjectGeometryRoundTrips) {
+  const auto dir = test::FreshDir("store_object");
+  MapData m = Synthetic();
+  ObjectGeometry o;
+  o.vertices = {0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1};
+  o.triangles = {0, 1, 2, 0, 2, 3};
+  o.decimated_from = 100;
+  o.bbox_min = {0, 0, 0};
+  o.bbox_max = {1, 1, 1};
+  o.cylinder_up = {0, 0, 1};
+  o.r_c = 0.1;
+  o.h_t = 0.2;
+  o.h_b = 0.3;
+  m.object = o;
+  m.attrs.approach_axis_P = std::array<double, 3>{1.0, 0.0, 0.0};
+  WriteMap(m, dir / "o.h5");
+  const MapData r = ReadMap(dir / "o.h5");
+  ASSERT_TRUE(r.object.has_value());
+  EXPECT_EQ(r.object->vertices, o.vertices);
+  EXPECT_EQ(r.object->triangles, o.triangles);
+  EXPECT_EQ(r.object->decimated_from, 100);
+  EXPECT_EQ(r.object->h_b, 0.3);
+  EXPECT_EQ(r.attrs.approach_axis_P, m.attrs.approach_axis_P);
+  EXPECT_FALSE(ReadMap([&] {
+                 WriteMap(Synthetic(), dir / "plain.h5");
+                 return dir / "plain.h5";
+               }())
+                   .object.has_value());
+  m.object->triangles[5] = 9;
+  WriteMap(m, dir / "bad.h5");
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "bad.h5"); }),
+              HasSubstr("/object/triangles value 5 = 9; the mesh has 4 vertices"));
+}
+
 // A shard's /shard group round trips; a shard is refused as a whole map, and chunk stats
 // that do not add up to /stats are named.
 TEST(MapFile, ShardRoundTripsAndIsNotAWholeMap) {

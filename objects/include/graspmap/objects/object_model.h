@@ -172,6 +172,9 @@ PointShell SamplePointShell(const TriangleMesh& mesh, const ObjectParams& params
 // inward normals from the area-weighted adjacent faces, tangents as for the point shell,
 // and the mesh edges as neighbours. spacing is the median edge length.
 PointShell VertexPoints(const TriangleMesh& closed_outward_mesh);
+// The object's mesh with at most max_triangles triangles (edge-collapse decimation), for
+// map files and viewers; the mesh itself when it is small enough or cannot be decimated.
+TriangleMesh DisplayMesh(const ObjectModel& object, int max_triangles);
 InscribedCylinder ComputeInscribedCylinder(const TriangleMesh& mesh, const PointShell& shell,
                                            const Eigen::Vector3d& com_O, const Eigen::Vector3d& gravity_O);
 

@@ -27,6 +27,20 @@ struct MapAttributes {
   std::string software_version, git_commit, created_utc;
   double compute_seconds = 0.0;
   std::int64_t evaluated_poses = 0;  // potential poses not culled; -1 when the file does not say
+  // The hand's approach axis (palm towards fingertips) in its palm frame P: a_hand of
+  // eq. 4.9 is R_OP times it. Unset in files written before it was stored.
+  std::optional<std::array<double, 3>> approach_axis_P;
+};
+
+// /object: the object as the server and viewers need it, without the geometry libraries.
+struct ObjectGeometry {
+  std::vector<float> vertices;            // [V, 3], object frame
+  std::vector<std::uint32_t> triangles;   // [T, 3]
+  std::int64_t decimated_from = 0;        // triangles of the analysed mesh when decimated for display; 0: not
+  std::array<double, 3> bbox_min{0.0, 0.0, 0.0}, bbox_max{0.0, 0.0, 0.0};
+  // Inscribed cylinder along the map's gravity (eq. 4.8), from the full mesh and shell.
+  std::array<double, 3> cylinder_up{0.0, 0.0, 1.0};
+  double r_c = 0.0, h_t = 0.0, h_b = 0.0;
 };
 
 struct MapStats {
@@ -74,6 +88,7 @@ struct MapData {
   std::vector<std::uint32_t> first_pose;    // n_c + 1
   std::vector<std::int32_t> nearest_valid;  // n_c
   MapStats stats;
+  std::optional<ObjectGeometry> object;  // /object: unset in files written before it was stored
   std::optional<ShardInfo> shard;  // /shard: set in shard files only
 
   std::int64_t num_voxels() const { return static_cast<std::int64_t>(n[0]) * n[1] * n[2]; }

@@ -1,0 +1,157 @@
+#pragma once
+// The query engine of the server (thesis 4.3.1, 4.3.3): maps in memory, the online rating
+// of target grasp poses, and the grasps near a pose. No gRPC in here: the service
+// (service.h) is a thin adapter over these functions. Depends on store/ (and core) only.
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "graspmap/store/map_file.h"
+#include "graspmap/store/map_stats.h"
+
+namespace graspmap::server {
+
+// The inscribed cylinder of eq. 4.8: coaxial with the gravity line through the CM, radius
+// r_c, reaching h_t up (against gravity) and h_b down from the CM.
+struct GravityCylinder {
+  Eigen::Vector3d up_O = Eigen::Vector3d::UnitZ();
+  double r_c = 0.0, h_t = 0.0, h_b = 0.0;
+};
+
+// One map as served: the stored data plus what the rating derives from it once.
+class ServedMap {
+ public:
+  // Throws Error naming the file when the map lacks what serving needs (a map written
+  // before the /object group existed: rebuild it).
+  ServedMap(std::string id, std::filesystem::path file, store::MapData data);
+
+  const std::string& id() const { return id_; }
+  const std::filesystem::path& file() const { return file_; }
+  const store::MapData& data() const { return data_; }
+  const store::MapSummary& summary() const { return summary_; }  // Table 4.1 rows, computed once
+  const Eigen::AlignedBox3d& box_O() const { return box_O_; }  // BB_map
+  const Eigen::Vector3d& com_O() const { return com_O_; }
+  const Eigen::Vector3d& approach_axis_P() const { return approach_axis_P_; }
+  double d1() const { return d1_; }  // inscribed-sphere radius of BB_map
+  double d2() const { return d2_; }  // circumscribed radius - d1
+  const Eigen::Quaterniond& R_OP(std::uint32_t orientation) const { return R_OP_[orientation]; }
+  Eigen::Vector3d VoxelCenter(std::int64_t v) const;
+  // The voxel containing p_O, or -1 outside the grid.
+  std::int64_t VoxelAt(const Eigen::Vector3d& p_O) const;
+  // The cylinder for this gravity direction (object frame): the stored one when it is the
+  // map's gravity, else computed from the stored surface points (cached).
+  GravityCylinder Cylinder(const Eigen::Vector3d& up_O) const;
+  std::size_t memory_bytes() const;
+
+ private:
+  std::string id_;
+  std::filesystem::path file_;
+  store::MapData data_;
+  store::MapSummary summary_;
+  Eigen::AlignedBox3d box_O_;
+  Eigen::Vector3d com_O_, approach_axis_P_;
+  double d1_ = 0.0, d2_ = 0.0;
+  std::vector<Eigen::Quaterniond> R_OP_;
+  GravityCylinder stored_cylinder_;
+  mutable std::mutex cache_mutex_;
+  mutable std::vector<GravityCylinder> cache_;
+};
+
+// Rating weights of eq. 4.13 (thesis Fig. 4.9: w4 = w6 = 2, w5 = 1).
+struct RatingWeights {
+  double w4 = 2.0, w5 = 1.0, w6 = 2.0;
+};
+
+struct RateRequest {
+  Eigen::Isometry3d X_WO = Eigen::Isometry3d::Identity();
+  Eigen::Vector3d gravity_W{0.0, 0.0, -1.0};
+  Eigen::Isometry3d X_WE = Eigen::Isometry3d::Identity();
+  Eigen::Vector3d v_user_W = Eigen::Vector3d::Zero();
+  Eigen::Quaterniond R_init_W = Eigen::Quaterniond::Identity();
+  RatingWeights weights;
+  int max_candidates = 0;  // ranked candidates to return besides the target
+  std::optional<std::pair<std::uint32_t, std::uint32_t>> current;  // (voxel, orientation)
+};
+
+enum class RateReason { kTargetFound, kOutsideMovingAway, kOutsideNotMoving, kNoValidPoses };
+const char* ToString(RateReason r);
+
+struct RatingTerms {
+  double f1 = 0.0, f2 = 0.0, f3 = 0.0, theta_align = 0.0, theta_tot = 0.0, theta_roll = 0.0;
+};
+
+struct RatedPose {
+  std::uint32_t row = 0;  // pose row of the map
+  double lambda = 0.0;
+  RatingTerms terms;
+  int rank = 0;  // 1 = best
+};
+
+struct RateResult {
+  RateReason reason = RateReason::kNoValidPoses;
+  RatedPose target;
+  Eigen::Isometry3d X_WT = Eigen::Isometry3d::Identity();
+  std::size_t candidate_count = 0;
+  std::vector<RatedPose> ranked;  // best first, up to max_candidates
+  Eigen::Vector3d p_o_W = Eigen::Vector3d::Zero(), p_out_W = Eigen::Vector3d::Zero();
+  std::optional<RatedPose> current;
+};
+
+// Buffers reused across calls (one per thread or stream): no allocation per call once warm.
+struct RateScratch {
+  std::vector<std::int64_t> voxels;
+  std::vector<RatedPose> candidates;
+};
+
+// Checks a request: finite values, unit quaternions within 1e-3, non-zero gravity,
+// non-negative weights. Throws Error naming the field and value.
+void Validate(const RateRequest& request);
+
+// Thesis 4.3.1: the point of interest p_o (eq. 4.8); the approach line from p_out (where
+// v_user enters BB_map, or the hand position inside it) to p_o, sampled at the map's
+// resolution; for each sample its voxel, or the precomputed nearest valid voxel (4.3.3);
+// every valid pose of those voxels rated with lambda (eq. 4.9-4.14); the best is the
+// target.
+RateResult RateTargetPose(const ServedMap& map, const RateRequest& request, RateScratch& scratch);
+
+// The valid poses of the voxel nearest X_WE's position (or, when it has none, of its
+// nearest valid voxel), rated as RateTargetPose rates candidates, best first.
+struct NearResult {
+  std::int64_t voxel = -1;
+  double distance = 0.0;
+  std::vector<RatedPose> ranked;
+};
+NearResult GraspsNear(const ServedMap& map, const RateRequest& request, RateScratch& scratch);
+
+// The target pose of a map row: X_WO * (voxel centre, R_OP).
+Eigen::Isometry3d PoseOfRow(const ServedMap& map, const Eigen::Isometry3d& X_WO, std::uint32_t row);
+
+// The maps a server holds. Reload rereads every file and swaps the set at once; calls
+// holding the old set (a shared_ptr) finish on it.
+class MapRegistry {
+ public:
+  struct Entry {
+    std::string id;  // empty: HAND/OBJECT from the file
+    std::filesystem::path file;
+  };
+  explicit MapRegistry(std::vector<Entry> entries);
+  using Set = std::vector<std::shared_ptr<const ServedMap>>;
+  std::shared_ptr<const Set> maps() const;
+  // Null when no map has this id.
+  std::shared_ptr<const ServedMap> Find(const std::string& id) const;
+  // Rereads all files; on any error keeps the current set and throws (naming the file).
+  void Reload();
+
+ private:
+  std::vector<Entry> entries_;
+  mutable std::mutex mutex_;
+  std::shared_ptr<const Set> maps_;
+};
+
+}  // namespace graspmap::server

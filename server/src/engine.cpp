@@ -1,0 +1,390 @@
+// The query engine: thesis 4.3.1 (point of interest, approach line, rating lambda) and
+// 4.3.3 (nearest valid voxel, precomputed in the map file).
+#include "graspmap/server/engine.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include <fmt/format.h>
+
+#include "graspmap/core/error.h"
+#include "graspmap/core/inscribed_cylinder.h"
+
+namespace graspmap::server {
+namespace {
+
+constexpr double kTwoPi = 2.0 * M_PI;
+constexpr double kQuatTolerance = 1e-3;     // |q| - 1 accepted in requests
+constexpr double kSameDirection = 1e-9;     // gravity directions treated as equal (1 - cos)
+constexpr double kCylinderSpacing = 0.003;  // m, samples on the stored mesh for other gravity
+constexpr std::size_t kCylinderCache = 8;
+
+Eigen::Vector3d Vec(const std::array<double, 3>& a) { return {a[0], a[1], a[2]}; }
+
+double Angle(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  const double na = a.norm(), nb = b.norm();
+  if (na < 1e-15 || nb < 1e-15) return 0.0;
+  return std::atan2(a.cross(b).norm(), a.dot(b));
+}
+
+// Rotation angle of a unit quaternion, in [0, pi].
+double RotationAngle(const Eigen::Quaterniond& q) { return 2.0 * std::atan2(q.vec().norm(), std::abs(q.w())); }
+
+// The twist of q about the unit axis (swing-twist decomposition), as an angle in [0, pi].
+// Undefined for a half-turn swing (w and the axial part both zero): 0.
+double TwistAngle(const Eigen::Quaterniond& q, const Eigen::Vector3d& axis) {
+  const double axial = q.vec().dot(axis);
+  if (std::abs(axial) < 1e-15 && std::abs(q.w()) < 1e-15) return 0.0;
+  return 2.0 * std::atan2(std::abs(axial), std::abs(q.w()));
+}
+
+void RequireFinite(double v, const char* field) { Require(std::isfinite(v), "{} = {}; need a finite number", field, v); }
+
+void RequireFinite(const Eigen::Vector3d& v, const char* field) {
+  Require(v.allFinite(), "{} = ({}, {}, {}); need finite numbers", field, v.x(), v.y(), v.z());
+}
+
+void RequireUnit(const Eigen::Quaterniond& q, const char* field) {
+  Require(q.coeffs().allFinite(), "{} = ({}, {}, {}, {}); need finite numbers", field, q.w(), q.x(), q.y(), q.z());
+  Require(std::abs(q.norm() - 1.0) <= kQuatTolerance, "{} has norm {}; need a unit quaternion (within {})", field, q.norm(),
+          kQuatTolerance);
+}
+
+// Where the ray p + t v (t >= 0) enters the box; empty when it misses. p is outside.
+std::optional<Eigen::Vector3d> EnterBox(const Eigen::AlignedBox3d& box, const Eigen::Vector3d& p, const Eigen::Vector3d& v) {
+  double t0 = 0.0, t1 = std::numeric_limits<double>::infinity();
+  for (int a = 0; a < 3; ++a) {
+    if (std::abs(v[a]) < 1e-300) {
+      if (p[a] < box.min()[a] || p[a] > box.max()[a]) return std::nullopt;
+      continue;
+    }
+    double ta = (box.min()[a] - p[a]) / v[a], tb = (box.max()[a] - p[a]) / v[a];
+    if (ta > tb) std::swap(ta, tb);
+    t0 = std::max(t0, ta);
+    t1 = std::min(t1, tb);
+    if (t0 > t1) return std::nullopt;
+  }
+  return p + t0 * v;
+}
+
+// Eq. 4.8: the point of interest. "Within the object" is the projection onto the gravity
+// line through the CM falling between the cylinder's faces; then p_o is on the cylinder's
+// side, offset by r_c from the projection towards the hand.
+Eigen::Vector3d PointOfInterest(const GravityCylinder& c, const Eigen::Vector3d& com, const Eigen::Vector3d& p_msr) {
+  const double h = (p_msr - com).dot(c.up_O);
+  if (h > c.h_t) return com + c.h_t * c.up_O;
+  if (h < -c.h_b) return com - c.h_b * c.up_O;
+  const Eigen::Vector3d p_pr = com + h * c.up_O;
+  const Eigen::Vector3d out = p_msr - p_pr;
+  const double n = out.norm();
+  return n > 1e-12 ? Eigen::Vector3d(p_pr + c.r_c * out / n) : p_pr;
+}
+
+// Eq. 4.9: the major axis a for a hand at p_r.
+Eigen::Vector3d MajorAxis(const GravityCylinder& c, const Eigen::Vector3d& com, const Eigen::Vector3d& p_r) {
+  const double h = (p_r - com).dot(c.up_O);
+  const Eigen::Vector3d p_pr = com + h * c.up_O;
+  return (h <= c.h_t && h >= -c.h_b) ? Eigen::Vector3d(p_pr - p_r) : Eigen::Vector3d(com - p_pr);
+}
+
+// The request in the object frame.
+struct Local {
+  Eigen::Vector3d p_msr, v, up;
+  Eigen::Quaterniond R_init;
+};
+
+Local ToObjectFrame(const RateRequest& r) {
+  const Eigen::Isometry3d X_OW = r.X_WO.inverse();
+  Local l;
+  l.p_msr = X_OW * r.X_WE.translation();
+  l.v = X_OW.linear() * r.v_user_W;
+  l.up = -(X_OW.linear() * r.gravity_W).normalized();
+  l.R_init = Eigen::Quaterniond(X_OW.linear()) * r.R_init_W.normalized();
+  return l;
+}
+
+// Rates scratch.candidates (rows) in place: raw criteria, then the normalisations of eq.
+// 4.14 over the candidate set, then lambda (eq. 4.13).
+void Rate(const ServedMap& map, const Local& l, const GravityCylinder& c, const RatingWeights& w,
+          std::vector<RatedPose>& candidates) {
+  const auto& d = map.data();
+  const auto F = static_cast<std::size_t>(d.num_fingers);
+  double max_q = 0.0, max_z = 0.0, max_m = 0.0;
+  for (const auto& rp : candidates) {
+    max_q = std::max(max_q, static_cast<double>(d.epsilon[rp.row]));
+    max_m = std::max(max_m, static_cast<double>(d.max_weight[rp.row]));
+    double z = 0.0;
+    for (std::size_t f = 0; f < F; ++f) z += d.region_size[rp.row * F + f];
+    max_z = std::max(max_z, z);
+  }
+  const Eigen::Quaterniond R_init_inv = l.R_init.conjugate();
+  const Eigen::Vector3d& a_P = map.approach_axis_P();
+  auto normalised = [](double max, double value) { return max > 0.0 ? kTwoPi * (max - value) / max : 0.0; };
+  for (auto& rp : candidates) {
+    const std::uint32_t row = rp.row;
+    const Eigen::Quaterniond& R_OP = map.R_OP(d.orientation[row]);
+    const Eigen::Vector3d p_r = map.VoxelCenter(d.voxel[row]);
+    double z = 0.0;
+    for (std::size_t f = 0; f < F; ++f) z += d.region_size[row * F + f];
+    RatingTerms& t = rp.terms;
+    t.f1 = normalised(max_q, d.epsilon[row]);
+    t.f2 = normalised(max_z, z);
+    t.f3 = normalised(max_m, d.max_weight[row]);
+    t.theta_align = Angle(MajorAxis(c, map.com_O(), p_r), R_OP * a_P);
+    const Eigen::Quaterniond R12 = R_init_inv * R_OP;  // eq. 4.10
+    t.theta_tot = RotationAngle(R12);                   // eq. 4.11, 4.12: the angle beta
+    t.theta_roll = TwistAngle(R12, a_P);                // roll about the hand axis
+    rp.lambda = std::exp(-(t.f1 + t.f2 + t.f3 + w.w4 * std::abs(t.theta_align) + w.w5 * std::abs(t.theta_tot) +
+                           w.w6 * std::abs(t.theta_roll)));
+  }
+}
+
+// Best first; equal ratings by row, so that results are deterministic.
+bool Better(const RatedPose& a, const RatedPose& b) { return a.lambda > b.lambda || (a.lambda == b.lambda && a.row < b.row); }
+
+void AddVoxelPoses(const store::MapData& d, std::int64_t v, std::vector<RatedPose>& out) {
+  for (std::uint32_t row = d.first_pose[static_cast<std::size_t>(v)]; row < d.first_pose[static_cast<std::size_t>(v) + 1];
+       ++row) {
+    RatedPose rp;
+    rp.row = row;
+    out.push_back(rp);
+  }
+}
+
+std::vector<RatedPose> Ranked(std::vector<RatedPose>& candidates, int limit) {
+  const std::size_t k = std::min(candidates.size(), static_cast<std::size_t>(std::max(0, limit)));
+  std::partial_sort(candidates.begin(), candidates.begin() + static_cast<std::ptrdiff_t>(k), candidates.end(), Better);
+  std::vector<RatedPose> out(candidates.begin(), candidates.begin() + static_cast<std::ptrdiff_t>(k));
+  for (std::size_t i = 0; i < out.size(); ++i) out[i].rank = static_cast<int>(i) + 1;
+  return out;
+}
+
+}  // namespace
+
+const char* ToString(RateReason r) {
+  switch (r) {
+    case RateReason::kTargetFound: return "target_found";
+    case RateReason::kOutsideMovingAway: return "outside_moving_away";
+    case RateReason::kOutsideNotMoving: return "outside_not_moving";
+    case RateReason::kNoValidPoses: return "no_valid_poses";
+  }
+  return "?";
+}
+
+ServedMap::ServedMap(std::string id, std::filesystem::path file, store::MapData data)
+    : id_(std::move(id)), file_(std::move(file)), data_(std::move(data)) {
+  Require(data_.object.has_value() && data_.attrs.approach_axis_P.has_value(),
+          "{}: the map has no /object group or approach_axis_P (written by an older graspmap); rebuild it with "
+          "graspmap build to serve it", file_.string());
+  Require(data_.resolution > 0.0, "{}: /grid resolution = {}; need > 0", file_.string(), data_.resolution);
+  summary_ = store::Summarize(data_);
+  const Eigen::Vector3d lo = Vec(data_.p_min);
+  const Eigen::Vector3d size(data_.n[0] * data_.resolution, data_.n[1] * data_.resolution, data_.n[2] * data_.resolution);
+  box_O_ = Eigen::AlignedBox3d(lo, lo + size);
+  com_O_ = Vec(data_.attrs.com_O);
+  approach_axis_P_ = Vec(*data_.attrs.approach_axis_P).normalized();
+  // The zones of 4.3.2 about the map's centre (the CM): the inscribed and the
+  // circumscribed sphere of BB_map.
+  d1_ = 0.5 * size.minCoeff();
+  d2_ = 0.5 * size.norm() - d1_;
+  R_OP_.reserve(data_.num_orientations());
+  for (std::size_t o = 0; o < data_.num_orientations(); ++o) {
+    const float* q = &data_.orientations[4 * o];
+    R_OP_.push_back(Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized());
+  }
+  const auto& og = *data_.object;
+  stored_cylinder_.up_O = Vec(og.cylinder_up).normalized();
+  stored_cylinder_.r_c = og.r_c;
+  stored_cylinder_.h_t = og.h_t;
+  stored_cylinder_.h_b = og.h_b;
+}
+
+Eigen::Vector3d ServedMap::VoxelCenter(std::int64_t v) const {
+  const std::int64_t n1 = data_.n[1], n2 = data_.n[2];
+  const Eigen::Vector3d cell(static_cast<double>(v / (n1 * n2)), static_cast<double>((v / n2) % n1), static_cast<double>(v % n2));
+  return Vec(data_.p_min) + (cell.array() + 0.5).matrix() * data_.resolution;
+}
+
+std::int64_t ServedMap::VoxelAt(const Eigen::Vector3d& p_O) const {
+  std::int64_t idx[3];
+  for (int a = 0; a < 3; ++a) {
+    const double c = std::floor((p_O[a] - data_.p_min[static_cast<std::size_t>(a)]) / data_.resolution);
+    if (!(c >= 0.0 && c < data_.n[static_cast<std::size_t>(a)])) return -1;
+    idx[a] = static_cast<std::int64_t>(c);
+  }
+  return (idx[0] * data_.n[1] + idx[1]) * data_.n[2] + idx[2];
+}
+
+GravityCylinder ServedMap::Cylinder(const Eigen::Vector3d& up_O) const {
+  if (1.0 - up_O.dot(stored_cylinder_.up_O) < kSameDirection) return stored_cylinder_;
+  std::lock_guard lock(cache_mutex_);
+  for (const auto& c : cache_)
+    if (1.0 - up_O.dot(c.up_O) < kSameDirection) return c;
+  // Another gravity direction than the map's (the object placed otherwise): the cylinder
+  // from the stored display mesh, sampled at 3 mm. Approximate where the mesh was
+  // decimated; eq. 4.8 only uses it to tell top, side and bottom approaches apart.
+  const auto& og = *data_.object;
+  TriangleMesh mesh;
+  for (std::size_t i = 0; i + 2 < og.vertices.size(); i += 3)
+    mesh.vertices.emplace_back(og.vertices[i], og.vertices[i + 1], og.vertices[i + 2]);
+  for (std::size_t i = 0; i + 2 < og.triangles.size(); i += 3)
+    mesh.triangles.push_back({static_cast<int>(og.triangles[i]), static_cast<int>(og.triangles[i + 1]),
+                              static_cast<int>(og.triangles[i + 2])});
+  const auto samples = SurfaceSamples(mesh, kCylinderSpacing);
+  const CylinderAlongAxis c = InscribedCylinder(samples, com_O_, up_O);
+  GravityCylinder g;
+  g.up_O = c.up;
+  g.r_c = c.r_c;
+  g.h_t = c.h_t;
+  g.h_b = c.h_b;
+  if (cache_.size() >= kCylinderCache) cache_.erase(cache_.begin());
+  cache_.push_back(g);
+  return g;
+}
+
+std::size_t ServedMap::memory_bytes() const {
+  std::size_t object = data_.object ? (data_.object->vertices.size() + data_.object->triangles.size()) * 4 : 0;
+  return data_.data_bytes() + object + R_OP_.size() * sizeof(Eigen::Quaterniond) + sizeof(*this);
+}
+
+void Validate(const RateRequest& r) {
+  RequireFinite(Eigen::Vector3d(r.X_WO.translation()), "X_WO.p");
+  RequireFinite(Eigen::Vector3d(r.X_WE.translation()), "X_WE.p");
+  Require(r.X_WO.linear().allFinite(), "X_WO.q: need finite numbers");
+  Require(r.X_WE.linear().allFinite(), "X_WE.q: need finite numbers");
+  RequireFinite(r.gravity_W, "gravity_W");
+  Require(r.gravity_W.norm() > 1e-9, "gravity_W = ({}, {}, {}); need a non-zero vector", r.gravity_W.x(), r.gravity_W.y(),
+          r.gravity_W.z());
+  RequireFinite(r.v_user_W, "v_user_W");
+  RequireUnit(r.R_init_W, "R_init_W");
+  for (const auto& [v, name] : {std::pair{r.weights.w4, "w4"}, std::pair{r.weights.w5, "w5"}, std::pair{r.weights.w6, "w6"}}) {
+    RequireFinite(v, name);
+    Require(v >= 0.0, "{} = {}; need >= 0", name, v);
+  }
+  Require(r.max_candidates >= 0, "max_candidates = {}; need >= 0", r.max_candidates);
+}
+
+Eigen::Isometry3d PoseOfRow(const ServedMap& map, const Eigen::Isometry3d& X_WO, std::uint32_t row) {
+  Eigen::Isometry3d X_OT = Eigen::Isometry3d::Identity();
+  X_OT.linear() = map.R_OP(map.data().orientation[row]).toRotationMatrix();
+  X_OT.translation() = map.VoxelCenter(map.data().voxel[row]);
+  return X_WO * X_OT;
+}
+
+RateResult RateTargetPose(const ServedMap& map, const RateRequest& request, RateScratch& scratch) {
+  Validate(request);
+  RateResult result;
+  const auto& d = map.data();
+  const Local l = ToObjectFrame(request);
+  const GravityCylinder c = map.Cylinder(l.up);
+  const Eigen::Vector3d p_o = PointOfInterest(c, map.com_O(), l.p_msr);
+  result.p_o_W = request.X_WO * p_o;
+  if (d.num_poses() == 0) {
+    result.reason = RateReason::kNoValidPoses;
+    return result;
+  }
+  // p_out: the hand inside BB_map, or where v_user enters it.
+  Eigen::Vector3d p_out = l.p_msr;
+  if (!map.box_O().contains(l.p_msr)) {
+    if (l.v.norm() < 1e-12) {
+      result.reason = RateReason::kOutsideNotMoving;
+      return result;
+    }
+    const auto hit = EnterBox(map.box_O(), l.p_msr, l.v);
+    if (!hit) {
+      result.reason = RateReason::kOutsideMovingAway;
+      return result;
+    }
+    p_out = *hit;
+  }
+  result.p_out_W = request.X_WO * p_out;
+  // The line p_out -> p_o sampled at the map's resolution; each sample's voxel, or its
+  // nearest valid voxel (4.3.3). Samples on the box's far faces are pulled inside.
+  scratch.voxels.clear();
+  const double length = (p_o - p_out).norm();
+  const int samples = static_cast<int>(std::ceil(length / d.resolution));
+  const Eigen::Vector3d inset = Eigen::Vector3d::Constant(1e-9 * d.resolution);
+  for (int k = 0; k <= samples; ++k) {
+    const Eigen::Vector3d p = samples > 0 ? Eigen::Vector3d(p_out + (p_o - p_out) * (static_cast<double>(k) / samples)) : p_out;
+    std::int64_t v = map.VoxelAt(p.cwiseMax(map.box_O().min() + inset).cwiseMin(map.box_O().max() - inset));
+    if (v < 0) continue;
+    if (d.valid_count[static_cast<std::size_t>(v)] == 0) v = d.nearest_valid[static_cast<std::size_t>(v)];
+    if (v >= 0 && std::find(scratch.voxels.begin(), scratch.voxels.end(), v) == scratch.voxels.end()) scratch.voxels.push_back(v);
+  }
+  scratch.candidates.clear();
+  for (const auto v : scratch.voxels) AddVoxelPoses(d, v, scratch.candidates);
+  result.candidate_count = scratch.candidates.size();
+  if (scratch.candidates.empty()) {
+    result.reason = RateReason::kNoValidPoses;
+    return result;
+  }
+  Rate(map, l, c, request.weights, scratch.candidates);
+  if (request.current) {
+    // The rank of the client's current target among this step's candidates.
+    const auto [cv, co] = *request.current;
+    for (const auto& rp : scratch.candidates)
+      if (d.voxel[rp.row] == cv && d.orientation[rp.row] == co) {
+        RatedPose cur = rp;
+        cur.rank = 1;
+        for (const auto& other : scratch.candidates) cur.rank += Better(other, rp);
+        result.current = cur;
+        break;
+      }
+  }
+  result.ranked = Ranked(scratch.candidates, std::max(1, request.max_candidates));
+  result.target = result.ranked.front();
+  if (request.max_candidates == 0) result.ranked.clear();
+  result.reason = RateReason::kTargetFound;
+  result.X_WT = PoseOfRow(map, request.X_WO, result.target.row);
+  return result;
+}
+
+NearResult GraspsNear(const ServedMap& map, const RateRequest& request, RateScratch& scratch) {
+  Validate(request);
+  NearResult result;
+  const auto& d = map.data();
+  const Local l = ToObjectFrame(request);
+  const Eigen::Vector3d inset = Eigen::Vector3d::Constant(1e-9 * d.resolution);
+  std::int64_t v = map.VoxelAt(l.p_msr.cwiseMax(map.box_O().min() + inset).cwiseMin(map.box_O().max() - inset));
+  if (v >= 0 && d.valid_count[static_cast<std::size_t>(v)] == 0) v = d.nearest_valid[static_cast<std::size_t>(v)];
+  if (v < 0) return result;
+  result.voxel = v;
+  result.distance = (l.p_msr - map.VoxelCenter(v)).norm();
+  scratch.candidates.clear();
+  AddVoxelPoses(d, v, scratch.candidates);
+  Rate(map, l, map.Cylinder(l.up), request.weights, scratch.candidates);
+  const int limit = request.max_candidates > 0 ? request.max_candidates : static_cast<int>(scratch.candidates.size());
+  result.ranked = Ranked(scratch.candidates, limit);
+  return result;
+}
+
+MapRegistry::MapRegistry(std::vector<Entry> entries) : entries_(std::move(entries)) { Reload(); }
+
+std::shared_ptr<const MapRegistry::Set> MapRegistry::maps() const {
+  std::lock_guard lock(mutex_);
+  return maps_;
+}
+
+std::shared_ptr<const ServedMap> MapRegistry::Find(const std::string& id) const {
+  const auto set = maps();
+  for (const auto& m : *set)
+    if (m->id() == id) return m;
+  return nullptr;
+}
+
+void MapRegistry::Reload() {
+  auto set = std::make_shared<Set>();
+  for (const auto& e : entries_) {
+    store::MapData data = store::ReadMap(e.file);
+    const std::string id = e.id.empty() ? data.attrs.hand_name + "/" + data.attrs.object_name : e.id;
+    for (const auto& m : *set)
+      Require(m->id() != id, "map id \"{}\" is given twice ({} and {}); name them with --map ID=FILE", id, m->file().string(),
+              e.file.string());
+    set->push_back(std::make_shared<const ServedMap>(id, e.file, std::move(data)));
+  }
+  std::lock_guard lock(mutex_);
+  maps_ = std::move(set);
+}
+
+}  // namespace graspmap::server

@@ -1,0 +1,368 @@
+// The gRPC adapter: proto <-> engine structs, validation at the edge, one status mapping.
+#include "graspmap/server/service.h"
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+
+#include <chrono>
+#include <cmath>
+
+#include <fmt/format.h>
+
+#include "graspmap/core/error.h"
+#include "graspmap/store/map_stats.h"
+#include "graspmap/v1/graspmap.grpc.pb.h"
+
+namespace graspmap::server {
+namespace {
+
+namespace pb = graspmap::v1;
+
+// Why a call failed, before it becomes a gRPC status.
+enum class Failure { kInvalidArgument, kNotFound, kFailedPrecondition, kCancelled, kDeadlineExceeded, kInternal };
+
+struct CallError {
+  Failure failure;
+  std::string message;
+};
+
+// The one place failures become statuses.
+grpc::Status ToStatus(const CallError& e) {
+  switch (e.failure) {
+    case Failure::kInvalidArgument: return {grpc::StatusCode::INVALID_ARGUMENT, e.message};
+    case Failure::kNotFound: return {grpc::StatusCode::NOT_FOUND, e.message};
+    case Failure::kFailedPrecondition: return {grpc::StatusCode::FAILED_PRECONDITION, e.message};
+    case Failure::kCancelled: return {grpc::StatusCode::CANCELLED, e.message};
+    case Failure::kDeadlineExceeded: return {grpc::StatusCode::DEADLINE_EXCEEDED, e.message};
+    case Failure::kInternal: return {grpc::StatusCode::INTERNAL, e.message};
+  }
+  return {grpc::StatusCode::UNKNOWN, e.message};
+}
+
+// Runs a handler; graspmap::Error from request conversion or the engine is a bad request
+// (the message names the field), CallError says its own kind.
+template <class F>
+grpc::Status Handle(grpc::ServerContext* context, F&& f) {
+  try {
+    if (context->IsCancelled()) throw CallError{Failure::kCancelled, "cancelled by the client"};
+    if (context->deadline() < std::chrono::system_clock::now())
+      throw CallError{Failure::kDeadlineExceeded, "the deadline passed before the call started"};
+    f();
+    return grpc::Status::OK;
+  } catch (const CallError& e) {
+    return ToStatus(e);
+  } catch (const Error& e) {
+    return ToStatus({Failure::kInvalidArgument, e.what()});
+  } catch (const std::exception& e) {
+    return ToStatus({Failure::kInternal, e.what()});
+  }
+}
+
+void RequireFiniteField(double v, const std::string& field) {
+  Require(std::isfinite(v), "{} = {}; need a finite number", field, v);
+}
+
+Eigen::Vector3d FromProto(const pb::Vec3& v, const std::string& field) {
+  RequireFiniteField(v.x(), field + ".x");
+  RequireFiniteField(v.y(), field + ".y");
+  RequireFiniteField(v.z(), field + ".z");
+  return {v.x(), v.y(), v.z()};
+}
+
+Eigen::Quaterniond FromProto(const pb::Quat& q, const std::string& field) {
+  for (const auto& [v, c] : {std::pair{q.w(), "w"}, std::pair{q.x(), "x"}, std::pair{q.y(), "y"}, std::pair{q.z(), "z"}})
+    RequireFiniteField(v, fmt::format("{}.{}", field, c));
+  const double n = std::sqrt(q.w() * q.w() + q.x() * q.x() + q.y() * q.y() + q.z() * q.z());
+  Require(std::abs(n - 1.0) <= 1e-3, "{} has norm {}; need a unit quaternion (within 0.001)", field, n);
+  return Eigen::Quaterniond(q.w(), q.x(), q.y(), q.z()).normalized();
+}
+
+Eigen::Isometry3d FromProto(const pb::Pose& p, const std::string& field) {
+  Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
+  X.translation() = FromProto(p.p(), field + ".p");
+  X.linear() = FromProto(p.q(), field + ".q").toRotationMatrix();
+  return X;
+}
+
+void ToProto(const Eigen::Vector3d& v, pb::Vec3* out) {
+  out->set_x(v.x());
+  out->set_y(v.y());
+  out->set_z(v.z());
+}
+
+void ToProto(const Eigen::Isometry3d& X, pb::Pose* out) {
+  ToProto(Eigen::Vector3d(X.translation()), out->mutable_p());
+  const Eigen::Quaterniond q(X.linear());
+  out->mutable_q()->set_w(q.w());
+  out->mutable_q()->set_x(q.x());
+  out->mutable_q()->set_y(q.y());
+  out->mutable_q()->set_z(q.z());
+}
+
+std::shared_ptr<const ServedMap> FindMap(const MapRegistry& registry, const std::string& id) {
+  Require(!id.empty(), "map_id is empty; ListMaps gives the ids");
+  auto map = registry.Find(id);
+  if (!map) throw CallError{Failure::kNotFound, fmt::format("map_id \"{}\" is not served; ListMaps gives the ids", id)};
+  return map;
+}
+
+RatingWeights Weights(bool has4, double w4, bool has5, double w5, bool has6, double w6) {
+  RatingWeights w;
+  if (has4) w.w4 = w4;
+  if (has5) w.w5 = w5;
+  if (has6) w.w6 = w6;
+  return w;
+}
+
+RateRequest FromProto(const pb::RateTargetPoseRequest& r) {
+  RateRequest q;
+  q.X_WO = FromProto(r.x_wo(), "X_WO");
+  q.gravity_W = FromProto(r.gravity_w(), "gravity_W");
+  q.X_WE = FromProto(r.x_we(), "X_WE");
+  q.v_user_W = FromProto(r.v_user_w(), "v_user_W");
+  q.R_init_W = FromProto(r.r_init_w(), "R_init_W");
+  q.weights = Weights(r.has_w4(), r.w4(), r.has_w5(), r.w5(), r.has_w6(), r.w6());
+  Require(r.max_candidates() <= 100000, "max_candidates = {}; need 0..100000", r.max_candidates());
+  q.max_candidates = static_cast<int>(r.max_candidates());
+  Require(r.has_current_voxel() == r.has_current_orientation(),
+          "current_voxel and current_orientation must be given together");
+  if (r.has_current_voxel()) q.current = std::pair{r.current_voxel(), r.current_orientation()};
+  return q;
+}
+
+void ToProto(const ServedMap& map, const Eigen::Isometry3d& X_WO, const RatedPose& rp, pb::Candidate* out) {
+  const auto& d = map.data();
+  const std::uint32_t row = rp.row;
+  auto* g = out->mutable_grasp();
+  g->set_voxel(d.voxel[row]);
+  g->set_orientation(d.orientation[row]);
+  ToProto(PoseOfRow(map, Eigen::Isometry3d::Identity(), row), g->mutable_x_ot());
+  g->set_epsilon(d.epsilon[row]);
+  g->set_max_weight_n(d.max_weight[row]);
+  const auto F = static_cast<std::size_t>(d.num_fingers), Q = static_cast<std::size_t>(d.num_joints);
+  std::uint32_t sum = 0;
+  for (std::size_t f = 0; f < F; ++f) {
+    sum += d.region_size[row * F + f];
+    if (!(d.finger_mask[row] >> f & 1u)) continue;
+    auto* c = g->add_contacts();
+    c->set_finger(d.attrs.finger_names[f]);
+    const float* p = &d.contact_p[(row * F + f) * 3];
+    const float* n = &d.contact_n[(row * F + f) * 3];
+    ToProto(Eigen::Vector3d(p[0], p[1], p[2]), c->mutable_p_o());
+    ToProto(Eigen::Vector3d(n[0], n[1], n[2]), c->mutable_n_o());
+    c->set_region_size(d.region_size[row * F + f]);
+  }
+  g->set_region_size_sum(sum);
+  for (std::size_t j = 0; j < Q; ++j) g->add_q_goal(d.q_goal[row * Q + j]);
+  ToProto(PoseOfRow(map, X_WO, row), out->mutable_x_wt());
+  out->set_lambda(rp.lambda);
+  out->set_rank(static_cast<std::uint32_t>(rp.rank));
+  auto* t = out->mutable_terms();
+  t->set_f1(rp.terms.f1);
+  t->set_f2(rp.terms.f2);
+  t->set_f3(rp.terms.f3);
+  t->set_theta_align(rp.terms.theta_align);
+  t->set_theta_tot(rp.terms.theta_tot);
+  t->set_theta_roll(rp.terms.theta_roll);
+}
+
+pb::Reason ToProto(RateReason r) {
+  switch (r) {
+    case RateReason::kTargetFound: return pb::TARGET_FOUND;
+    case RateReason::kOutsideMovingAway: return pb::OUTSIDE_MOVING_AWAY;
+    case RateReason::kOutsideNotMoving: return pb::OUTSIDE_NOT_MOVING;
+    case RateReason::kNoValidPoses: return pb::NO_VALID_POSES;
+  }
+  return pb::REASON_UNSPECIFIED;
+}
+
+void Rate(const MapRegistry& registry, const pb::RateTargetPoseRequest& request, RateScratch& scratch,
+          pb::RateTargetPoseResponse* response) {
+  const auto map = FindMap(registry, request.map_id());
+  const RateRequest q = FromProto(request);
+  const RateResult r = RateTargetPose(*map, q, scratch);
+  response->set_request_id(request.request_id());
+  response->set_reason(ToProto(r.reason));
+  response->set_candidate_count(static_cast<std::uint32_t>(r.candidate_count));
+  ToProto(r.p_o_W, response->mutable_p_o_w());
+  ToProto(r.p_out_W, response->mutable_p_out_w());
+  if (r.reason == RateReason::kTargetFound) {
+    pb::Candidate best;
+    ToProto(*map, q.X_WO, r.target, &best);
+    *response->mutable_x_wt() = best.x_wt();
+    response->set_lambda(best.lambda());
+    response->set_rank(best.rank());
+    *response->mutable_grasp() = best.grasp();
+    *response->mutable_terms() = best.terms();
+    for (const auto& rp : r.ranked) ToProto(*map, q.X_WO, rp, response->add_candidates());
+  }
+  if (r.current) {
+    response->set_current_lambda(r.current->lambda);
+    response->set_current_rank(static_cast<std::uint32_t>(r.current->rank));
+  }
+}
+
+void Summarize(const ServedMap& m, pb::MapSummary* out) {
+  const auto& d = m.data();
+  const store::MapSummary& s = m.summary();
+  out->set_map_id(m.id());
+  out->set_hand(d.attrs.hand_name);
+  out->set_object(d.attrs.object_name);
+  out->set_file(m.file().string());
+  out->set_voxels(d.num_voxels());
+  out->set_k_z(d.attrs.k_z);
+  out->set_k_xy(d.attrs.k_xy);
+  out->set_resolution(d.resolution);
+  out->set_potential_poses(d.stats.potential);
+  out->set_valid_poses(d.stats.valid);
+  out->set_voxels_with_valid_poses(s.voxels_with_valid);
+  out->set_max_valid_per_voxel(s.max_valid_per_voxel);
+  out->set_mean_valid_per_voxel(s.mean_valid_per_voxel);
+  out->set_std_valid_per_voxel(s.std_valid_per_voxel);
+}
+
+class Service final : public pb::GraspMap::Service {
+ public:
+  explicit Service(MapRegistry& registry) : registry_(registry) {}
+
+  grpc::Status ListMaps(grpc::ServerContext* context, const pb::ListMapsRequest*, pb::ListMapsResponse* response) override {
+    return Handle(context, [&] {
+      for (const auto& m : *registry_.maps()) Summarize(*m, response->add_maps());
+    });
+  }
+
+  grpc::Status GetMapInfo(grpc::ServerContext* context, const pb::GetMapInfoRequest* request, pb::MapInfo* info) override {
+    return Handle(context, [&] {
+      const auto m = FindMap(registry_, request->map_id());
+      const auto& d = m->data();
+      Summarize(*m, info->mutable_summary());
+      for (const auto& f : d.attrs.finger_names) info->add_finger_names(f);
+      for (const auto& j : d.attrs.joint_names) info->add_joint_names(j);
+      info->set_mu(d.attrs.mu);
+      info->set_alpha(d.attrs.alpha);
+      info->set_cone_edges(d.attrs.cone_edges);
+      info->set_l_hand(d.attrs.l_hand);
+      info->set_object_mass(d.attrs.object_mass);
+      ToProto(m->com_O(), info->mutable_com_o());
+      ToProto(Eigen::Vector3d(d.attrs.gravity_O[0], d.attrs.gravity_O[1], d.attrs.gravity_O[2]), info->mutable_gravity_o());
+      ToProto(m->box_O().min(), info->mutable_box_min_o());
+      ToProto(m->box_O().max(), info->mutable_box_max_o());
+      info->set_d1(m->d1());
+      info->set_d2(m->d2());
+      info->set_collision(d.stats.collision);
+      info->set_unreachable(d.stats.unreachable);
+      info->set_one_finger(d.stats.one_finger);
+      info->set_no_fc(d.stats.no_fc);
+      info->set_software_version(d.attrs.software_version);
+      info->set_created_utc(d.attrs.created_utc);
+    });
+  }
+
+  grpc::Status RateTargetPose(grpc::ServerContext* context, const pb::RateTargetPoseRequest* request,
+                              pb::RateTargetPoseResponse* response) override {
+    return Handle(context, [&] {
+      thread_local RateScratch scratch;  // gRPC's sync server runs calls on its own pool
+      Rate(registry_, *request, scratch, response);
+    });
+  }
+
+  grpc::Status StreamRate(grpc::ServerContext* context,
+                          grpc::ServerReaderWriter<pb::RateTargetPoseResponse, pb::RateTargetPoseRequest>* stream) override {
+    return Handle(context, [&] {
+      RateScratch scratch;
+      pb::RateTargetPoseRequest request;
+      pb::RateTargetPoseResponse response;
+      while (stream->Read(&request)) {
+        if (context->IsCancelled()) throw CallError{Failure::kCancelled, "cancelled by the client"};
+        response.Clear();
+        // A bad request ends the stream with INVALID_ARGUMENT naming the field and the
+        // request id, so that the client knows which one.
+        try {
+          Rate(registry_, request, scratch, &response);
+        } catch (const Error& e) {
+          throw Error(fmt::format("request_id {}: {}", request.request_id(), e.what()));
+        }
+        if (!stream->Write(response)) break;  // the client went away
+      }
+    });
+  }
+
+  grpc::Status GraspsNear(grpc::ServerContext* context, const pb::GraspsNearRequest* request,
+                          pb::GraspsNearResponse* response) override {
+    return Handle(context, [&] {
+      const auto m = FindMap(registry_, request->map_id());
+      RateRequest q;
+      q.X_WO = FromProto(request->x_wo(), "X_WO");
+      q.gravity_W = FromProto(request->gravity_w(), "gravity_W");
+      q.X_WE = FromProto(request->x_we(), "X_WE");
+      q.R_init_W = FromProto(request->r_init_w(), "R_init_W");
+      q.weights = Weights(request->has_w4(), request->w4(), request->has_w5(), request->w5(), request->has_w6(),
+                          request->w6());
+      Require(request->max_candidates() <= 100000, "max_candidates = {}; need 0..100000", request->max_candidates());
+      q.max_candidates = static_cast<int>(request->max_candidates());
+      thread_local RateScratch scratch;
+      const NearResult r = server::GraspsNear(*m, q, scratch);
+      if (r.voxel < 0) return;
+      response->set_voxel(static_cast<std::uint32_t>(r.voxel));
+      response->set_distance(r.distance);
+      for (const auto& rp : r.ranked) ToProto(*m, q.X_WO, rp, response->add_candidates());
+    });
+  }
+
+  grpc::Status ReloadMaps(grpc::ServerContext* context, const pb::ReloadMapsRequest*, pb::ReloadMapsResponse* response) override {
+    return Handle(context, [&] {
+      try {
+        registry_.Reload();
+      } catch (const Error& e) {
+        throw CallError{Failure::kFailedPrecondition, fmt::format("reload failed, still serving the previous maps: {}", e.what())};
+      }
+      for (const auto& m : *registry_.maps()) Summarize(*m, response->add_maps());
+    });
+  }
+
+  grpc::Status Ping(grpc::ServerContext*, const pb::PingRequest*, pb::PingResponse*) override { return grpc::Status::OK; }
+
+ private:
+  MapRegistry& registry_;
+};
+
+}  // namespace
+
+struct RunningServer::Impl {
+  explicit Impl(MapRegistry& registry) : service(registry) {}
+  Service service;
+  std::unique_ptr<grpc::Server> server;
+};
+
+RunningServer::RunningServer(MapRegistry& registry, const ServeOptions& options) : impl_(std::make_unique<Impl>(registry)) {
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(options.listen, grpc::InsecureServerCredentials(), &port_);
+  builder.RegisterService(&impl_->service);
+  impl_->server = builder.BuildAndStart();
+  Require(impl_->server != nullptr && port_ > 0, "cannot listen on {} (address in use or invalid?)", options.listen);
+  const auto colon = options.listen.rfind(':');
+  address_ = fmt::format("{}:{}", options.listen.substr(0, colon), port_);
+  impl_->server->GetHealthCheckService()->SetServingStatus(true);
+}
+
+RunningServer::~RunningServer() {
+  if (impl_->server) Shutdown(0.0);
+}
+
+void RunningServer::Shutdown(double grace_seconds) {
+  if (!impl_->server) return;
+  impl_->server->GetHealthCheckService()->SetServingStatus(false);
+  impl_->server->Shutdown(std::chrono::system_clock::now() +
+                          std::chrono::microseconds(static_cast<std::int64_t>(grace_seconds * 1e6)));
+  impl_->server->Wait();
+  impl_->server.reset();
+}
+
+void RunningServer::Wait() {
+  if (impl_->server) impl_->server->Wait();
+}
+
+}  // namespace graspmap::server

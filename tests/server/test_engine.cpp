@@ -1,0 +1,268 @@
+// The query engine (issue 7) on a small synthetic map whose lambda values are computed by
+// hand from eq. 4.8-4.14, plus properties: the rating does not depend on where the object
+// stands in the world, and requests are validated with named fields.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "graspmap/server/engine.h"
+#include "test_support.h"
+
+namespace graspmap::server {
+namespace {
+
+using ::testing::HasSubstr;
+
+constexpr double kTol = 1e-9;  // lambda and angles are closed-form here
+
+Eigen::Quaterniond Rx(double a) { return Eigen::Quaterniond(Eigen::AngleAxisd(a, Eigen::Vector3d::UnitX())); }
+Eigen::Quaterniond Rz(double a) { return Eigen::Quaterniond(Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ())); }
+
+// A 3 x 3 x 3 grid of 0.1 m voxels centred on the CM at the origin, gravity -z, an
+// inscribed cylinder r_c = 0.02, h_t = h_b = 0.05. Orientations: 0 = Rx(90) (approach axis
+// -y), 1 = identity (+z), 2 = Rx(90) Rz(90) (approach -y, rolled 90 degrees). Poses:
+//   row 0: voxel 10 (the -y neighbour), orientation 0 - off the approach line below
+//   row 1: voxel 16 (the +y neighbour), orientation 0, eps 0.2, regions 10 + 10, 5 N
+//   row 2: voxel 16, orientation 1, eps 0.1, regions 30 + 0, 10 N
+//   row 3: voxel 16, orientation 2, eps 0.2, regions 10 + 10, 5 N
+store::MapData SyntheticMap() {
+  store::MapData m;
+  m.attrs.hand_name = "test_hand";
+  m.attrs.object_name = "test_object";
+  m.attrs.finger_names = {"a", "b"};
+  m.attrs.joint_names = {"j"};
+  m.attrs.k_z = 14;
+  m.attrs.k_xy = 1;
+  m.attrs.resolution = 0.1;
+  m.attrs.approach_axis_P = std::array<double, 3>{0.0, 0.0, 1.0};
+  m.n = {3, 3, 3};
+  m.p_min = {-0.15, -0.15, -0.15};
+  m.resolution = 0.1;
+  const Eigen::Quaterniond qs[3] = {Rx(M_PI / 2), Eigen::Quaterniond::Identity(), Rx(M_PI / 2) * Rz(M_PI / 2)};
+  for (int o = 0; o < 14; ++o) {
+    const Eigen::Quaterniond q = qs[std::min(o, 2)];
+    m.orientations.insert(m.orientations.end(), {float(q.w()), float(q.x()), float(q.y()), float(q.z())});
+  }
+  m.num_fingers = 2;
+  m.num_joints = 1;
+  struct Row {
+    std::uint32_t voxel;
+    std::uint16_t orientation;
+    float eps, weight;
+    std::uint16_t za, zb;
+  };
+  for (const Row& r : {Row{10, 0, 0.3f, 8.0f, 40, 40}, Row{16, 0, 0.2f, 5.0f, 10, 10}, Row{16, 1, 0.1f, 10.0f, 30, 0},
+                       Row{16, 2, 0.2f, 5.0f, 10, 10}}) {
+    m.voxel.push_back(r.voxel);
+    m.orientation.push_back(r.orientation);
+    m.epsilon.push_back(r.eps);
+    m.max_weight.push_back(r.weight);
+    m.region_size.insert(m.region_size.end(), {r.za, r.zb});
+    m.q_goal.push_back(0.1f);
+    m.contact_p.insert(m.contact_p.end(), 6, 0.0f);
+    m.contact_n.insert(m.contact_n.end(), 6, 0.0f);
+    m.finger_mask.push_back(3);
+  }
+  m.valid_count.assign(27, 0);
+  m.valid_count[10] = 1;
+  m.valid_count[16] = 3;
+  m.first_pose.assign(28, 0);
+  for (std::size_t v = 0; v < 27; ++v) m.first_pose[v + 1] = m.first_pose[v] + m.valid_count[v];
+  // Nearest valid voxel: 10 or 16 by distance (ties to 16), -1 for valid voxels.
+  m.nearest_valid.assign(27, -1);
+  for (int v = 0; v < 27; ++v) {
+    if (m.valid_count[static_cast<std::size_t>(v)]) continue;
+    const int y = (v / 3) % 3;
+    m.nearest_valid[static_cast<std::size_t>(v)] = y == 0 ? 10 : 16;
+  }
+  m.stats = {27 * 14, 0, 27 * 14 - 4, 0, 0, 4};
+  store::ObjectGeometry o;
+  o.vertices = {0, 0, 0, 0.01f, 0, 0, 0, 0.01f, 0};
+  o.triangles = {0, 1, 2};
+  o.cylinder_up = {0, 0, 1};
+  o.r_c = 0.02;
+  o.h_t = 0.05;
+  o.h_b = 0.05;
+  m.object = o;
+  return m;
+}
+
+ServedMap Map() { return ServedMap("test", "synthetic.h5", SyntheticMap()); }
+
+// The hand 0.5 m out along +y, moving towards the object, starting with orientation 0.
+RateRequest Approach() {
+  RateRequest r;
+  r.X_WE.translation() = Eigen::Vector3d(0.0, 0.5, 0.0);
+  r.v_user_W = Eigen::Vector3d(0.0, -0.1, 0.0);
+  r.R_init_W = Rx(M_PI / 2);
+  r.max_candidates = 10;
+  return r;
+}
+
+TEST(Engine, HandComputedLambdasOnTheApproachLine) {
+  const ServedMap map = Map();
+  RateScratch scratch;
+  const RateResult r = RateTargetPose(map, Approach(), scratch);
+  ASSERT_EQ(r.reason, RateReason::kTargetFound);
+  // p_out on the +y face; p_o on the cylinder's side towards the hand (eq. 4.8).
+  EXPECT_LT((r.p_out_W - Eigen::Vector3d(0.0, 0.15, 0.0)).norm(), kTol);
+  EXPECT_LT((r.p_o_W - Eigen::Vector3d(0.0, 0.02, 0.0)).norm(), kTol);
+  // The line crosses voxels 16 and 13 (empty: its nearest valid voxel is 16): rows 1-3.
+  EXPECT_EQ(r.candidate_count, 3u);
+  ASSERT_EQ(r.ranked.size(), 3u);
+  // max eps 0.2, max region sum 30, max weight 10 (eq. 4.14); w4 = w6 = 2, w5 = 1.
+  // Row 1: f2 = 2 pi / 3, f3 = pi; aligned with a = -y, no rotation from R_init.
+  const double l1 = std::exp(-(2 * M_PI / 3 + M_PI));
+  // Row 2: f1 = pi; theta_align = pi / 2, theta_tot = pi / 2 about x, no roll about z.
+  const double l2 = std::exp(-(M_PI + 2 * (M_PI / 2) + M_PI / 2));
+  // Row 3: as row 1, rolled pi / 2 about the hand axis: theta_tot = theta_roll = pi / 2.
+  const double l3 = std::exp(-(2 * M_PI / 3 + M_PI + M_PI / 2 + 2 * (M_PI / 2)));
+  EXPECT_EQ(r.target.row, 1u);
+  EXPECT_EQ(r.target.rank, 1);
+  EXPECT_NEAR(r.target.lambda, l1, kTol);
+  EXPECT_NEAR(r.target.terms.f2, 2 * M_PI / 3, kTol);
+  EXPECT_NEAR(r.target.terms.f3, M_PI, 1e-6);  // float weights
+  EXPECT_EQ(r.ranked[1].row, 2u);  // l2 = e^(-2.5 pi) > l3 = e^(-19 pi / 6)
+  EXPECT_EQ(r.ranked[1].rank, 2);
+  EXPECT_NEAR(r.ranked[1].lambda, l2, 1e-9);
+  EXPECT_NEAR(r.ranked[1].terms.theta_align, M_PI / 2, kTol);
+  EXPECT_NEAR(r.ranked[1].terms.theta_roll, 0.0, kTol);
+  EXPECT_NEAR(r.ranked[1].terms.f1, M_PI, 1e-6);
+  EXPECT_EQ(r.ranked[2].row, 3u);
+  EXPECT_NEAR(r.ranked[2].lambda, l3, 1e-9);
+  EXPECT_NEAR(r.ranked[2].terms.theta_roll, M_PI / 2, kTol);
+  EXPECT_NEAR(r.ranked[2].terms.theta_tot, M_PI / 2, kTol);
+  // The target pose: voxel 16's centre with orientation 0.
+  EXPECT_LT((r.X_WT.translation() - Eigen::Vector3d(0.0, 0.1, 0.0)).norm(), kTol);
+  EXPECT_TRUE(r.X_WT.linear().isApprox(Rx(M_PI / 2).toRotationMatrix(), 1e-6));
+}
+
+TEST(Engine, WeightsAndTheCurrentTargetsRank) {
+  const ServedMap map = Map();
+  RateScratch scratch;
+  RateRequest q = Approach();
+  q.weights = {0.0, 0.0, 0.0};  // functional terms only: row 2 (f = pi) beats row 1 (5 pi / 3)
+  q.current = std::pair<std::uint32_t, std::uint32_t>{16, 0};
+  const RateResult r = RateTargetPose(map, q, scratch);
+  EXPECT_EQ(r.target.row, 2u);
+  EXPECT_NEAR(r.target.lambda, std::exp(-M_PI), 1e-6);
+  ASSERT_TRUE(r.current.has_value());
+  EXPECT_EQ(r.current->row, 1u);
+  EXPECT_EQ(r.current->rank, 2);  // rows 1 and 3 tie (no rotation terms): the lower row ranks first
+  q.max_candidates = 0;
+  EXPECT_TRUE(RateTargetPose(map, q, scratch).ranked.empty());
+}
+
+TEST(Engine, ReasonsOutsideTheMap) {
+  const ServedMap map = Map();
+  RateScratch scratch;
+  RateRequest q = Approach();
+  q.v_user_W = Eigen::Vector3d(0.0, 0.1, 0.0);  // retracting
+  EXPECT_EQ(RateTargetPose(map, q, scratch).reason, RateReason::kOutsideMovingAway);
+  q.v_user_W = Eigen::Vector3d(0.1, 0.0, 0.0);  // passing by, missing the box
+  EXPECT_EQ(RateTargetPose(map, q, scratch).reason, RateReason::kOutsideMovingAway);
+  q.v_user_W.setZero();
+  EXPECT_EQ(RateTargetPose(map, q, scratch).reason, RateReason::kOutsideNotMoving);
+  // Inside the box the hand position is p_out, whatever the velocity.
+  q.X_WE.translation() = Eigen::Vector3d(0.0, 0.12, 0.0);
+  const RateResult in = RateTargetPose(map, q, scratch);
+  EXPECT_EQ(in.reason, RateReason::kTargetFound);
+  EXPECT_LT((in.p_out_W - Eigen::Vector3d(0.0, 0.12, 0.0)).norm(), kTol);
+  // From above: p_o is the cylinder's top (eq. 4.8, second case).
+  q.X_WE.translation() = Eigen::Vector3d(0.0, 0.0, 0.5);
+  q.v_user_W = Eigen::Vector3d(0.0, 0.0, -0.1);
+  const RateResult top = RateTargetPose(map, q, scratch);
+  EXPECT_LT((top.p_o_W - Eigen::Vector3d(0.0, 0.0, 0.05)).norm(), kTol);
+}
+
+// Moving the object in the world, with every request quantity moved alike, changes
+// nothing but the frame of the answer.
+TEST(Engine, InvariantUnderARigidMotionOfTheScene) {
+  const ServedMap map = Map();
+  RateScratch scratch;
+  const RateRequest q = Approach();
+  const RateResult a = RateTargetPose(map, q, scratch);
+  Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
+  X.linear() = Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  X.translation() = Eigen::Vector3d(1.5, -0.3, 0.8);
+  RateRequest m = q;
+  m.X_WO = X * q.X_WO;
+  m.X_WE = X * q.X_WE;
+  m.v_user_W = X.linear() * q.v_user_W;
+  m.gravity_W = X.linear() * q.gravity_W;
+  m.R_init_W = Eigen::Quaterniond(X.linear()) * q.R_init_W;
+  const RateResult b = RateTargetPose(map, m, scratch);
+  ASSERT_EQ(b.reason, RateReason::kTargetFound);
+  ASSERT_EQ(a.ranked.size(), b.ranked.size());
+  for (std::size_t i = 0; i < a.ranked.size(); ++i) {
+    EXPECT_EQ(a.ranked[i].row, b.ranked[i].row);
+    EXPECT_NEAR(a.ranked[i].lambda, b.ranked[i].lambda, 1e-9);
+  }
+  EXPECT_TRUE((X * a.X_WT).isApprox(b.X_WT, 1e-9));
+  EXPECT_LT((X * a.p_o_W - b.p_o_W).norm(), 1e-9);
+}
+
+TEST(Engine, GraspsNearRatesTheNearestValidVoxel) {
+  const ServedMap map = Map();
+  RateScratch scratch;
+  RateRequest q = Approach();
+  q.X_WE.translation() = Eigen::Vector3d(0.01, 0.3, 0.02);  // outside: clamped into voxel 25, nearest valid 16
+  const NearResult r = GraspsNear(map, q, scratch);
+  EXPECT_EQ(r.voxel, 16);
+  EXPECT_NEAR(r.distance, (Eigen::Vector3d(0.01, 0.3, 0.02) - Eigen::Vector3d(0.0, 0.1, 0.0)).norm(), kTol);
+  ASSERT_EQ(r.ranked.size(), 3u);
+  EXPECT_EQ(r.ranked[0].row, 1u);
+}
+
+TEST(Engine, BadRequestsNameTheField) {
+  const ServedMap map = Map();
+  RateScratch scratch;
+  auto error = [&](RateRequest q) { return test::ErrorOf([&] { RateTargetPose(map, q, scratch); }); };
+  RateRequest q = Approach();
+  q.gravity_W.setZero();
+  EXPECT_EQ(error(q), "gravity_W = (0, 0, 0); need a non-zero vector");
+  q = Approach();
+  q.v_user_W.x() = std::nan("");
+  EXPECT_EQ(error(q), "v_user_W = (nan, -0.1, 0); need finite numbers");
+  q = Approach();
+  q.R_init_W.coeffs() *= 1.01;
+  EXPECT_THAT(error(q), HasSubstr("R_init_W has norm 1.01; need a unit quaternion (within 0.001)"));
+  q = Approach();
+  q.weights.w5 = -1.0;
+  EXPECT_EQ(error(q), "w5 = -1; need >= 0");
+  q = Approach();
+  q.X_WE.translation().y() = INFINITY;
+  EXPECT_EQ(error(q), "X_WE.p = (0, inf, 0); need finite numbers");
+}
+
+// A gravity direction other than the map's: the cylinder is recomputed from the stored
+// mesh (here a box of 0.1 x 0.1 x 0.2 m), so top and side are told apart along it.
+TEST(Engine, CylinderForAnotherGravityFromTheStoredMesh) {
+  store::MapData d = SyntheticMap();
+  auto& o = *d.object;
+  o.vertices.clear();
+  o.triangles.clear();
+  for (int i = 0; i < 8; ++i)
+    o.vertices.insert(o.vertices.end(), {i & 1 ? 0.05f : -0.05f, i & 2 ? 0.05f : -0.05f, i & 4 ? 0.1f : -0.1f});
+  for (const auto& t : std::vector<std::array<std::uint32_t, 3>>{{0, 2, 1}, {1, 2, 3}, {4, 5, 6}, {5, 7, 6}, {0, 1, 4}, {1, 5, 4},
+                                                                 {2, 6, 3}, {3, 6, 7}, {0, 4, 2}, {2, 4, 6}, {1, 3, 5}, {3, 7, 5}})
+    o.triangles.insert(o.triangles.end(), t.begin(), t.end());
+  const ServedMap map("box", "box.h5", d);
+  EXPECT_NEAR(map.Cylinder(Eigen::Vector3d::UnitZ()).h_t, 0.05, kTol);  // the stored one
+  const GravityCylinder x = map.Cylinder(Eigen::Vector3d::UnitX());     // lying on its side
+  EXPECT_NEAR(x.h_t, 0.05, 0.003);
+  EXPECT_NEAR(x.h_b, 0.05, 0.003);
+  EXPECT_NEAR(x.r_c, 0.05, 0.004);
+}
+
+TEST(Engine, MapsWithoutObjectAreRefusedByName) {
+  store::MapData d = SyntheticMap();
+  d.object.reset();
+  EXPECT_EQ(test::ErrorOf([&] { ServedMap("x", "old.h5", d); }),
+            "old.h5: the map has no /object group or approach_axis_P (written by an older graspmap); rebuild it with "
+            "graspmap build to serve it");
+}
+
+}  // namespace
+}  // namespace graspmap::server

@@ -41,6 +41,8 @@ find_package(CLI11 CONFIG REQUIRED)
 find_package(Qhull REQUIRED)
 find_package(OpenSSL REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)  # needs protobuf-compiler-grpc installed
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
 

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include <CLI/CLI.hpp>
+#include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
 #include "graspmap/objects/object_model.h"
@@ -33,9 +34,13 @@ void RegisterIcrCommand(CLI::App& app);
 void RegisterPlanCommand(CLI::App& app);
 void RegisterBuildCommands(CLI::App& app);
 void RegisterStatsCommands(CLI::App& app);
+void RegisterServerCommands(CLI::App& app);
 
 // Prints JSON (indented) to stdout.
 void PrintJson(const nlohmann::json& j);
+// "x y z qw qx qy qz" (quaternion normalised), or 16 numbers, a row-major 4x4 matrix;
+// throws Error naming the flag.
+Eigen::Isometry3d ParsePose(const std::string& text, const std::string& flag);
 // Parses "a,b,c" into numbers; throws Error naming the flag and the bad item.
 std::vector<double> ParseNumberList(const std::string& text, const std::string& flag);
 

@@ -53,40 +53,10 @@ std::uint32_t ParseFingerMask(const std::string& text, const hands::HandModel& h
   return mask;
 }
 
-// "x y z qw qx qy qz" (quaternion normalised), or 16 numbers, a row-major 4x4 matrix.
-Eigen::Isometry3d ParsePose(const std::string& text) {
-  std::string commas = text;
-  for (char& c : commas)
-    if (c == ' ' || c == '\t') c = ',';
-  std::string cleaned;
-  for (std::size_t i = 0; i < commas.size(); ++i)
-    if (commas[i] != ',' || (!cleaned.empty() && cleaned.back() != ',')) cleaned += commas[i];
-  while (!cleaned.empty() && cleaned.back() == ',') cleaned.pop_back();
-  const auto v = ParseNumberList(cleaned, "--pose");
-  Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
-  if (v.size() == 7) {
-    Eigen::Quaterniond q(v[3], v[4], v[5], v[6]);
-    Require(q.norm() > 1e-9, "--pose = {}: the quaternion (qw qx qy qz) is zero", text);
-    X.linear() = q.normalized().toRotationMatrix();
-    X.translation() = Eigen::Vector3d(v[0], v[1], v[2]);
-    return X;
-  }
-  Require(v.size() == 16, "--pose = {}: {} numbers; need 7 (x y z qw qx qy qz) or 16 (4x4 row-major)", text, v.size());
-  Eigen::Matrix4d M;
-  for (int r = 0; r < 4; ++r)
-    for (int c = 0; c < 4; ++c) M(r, c) = v[static_cast<std::size_t>(4 * r + c)];
-  const Eigen::Matrix3d R = M.topLeftCorner<3, 3>();
-  Require((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() < 1e-6 && R.determinant() > 0 &&
-              M.row(3).isApprox(Eigen::RowVector4d(0, 0, 0, 1)),
-          "--pose = {}: the 4x4 matrix is not a rigid transform", text);
-  X.matrix() = M;
-  return X;
-}
-
 json Vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
 void Plan(const PlanFlags& f) {
-  const Eigen::Isometry3d X_OP = ParsePose(f.pose);
+  const Eigen::Isometry3d X_OP = ParsePose(f.pose, "--pose");
   const auto hand = hands::LoadHand(hands::ResolveHandPath(f.hand));
   const objects::ObjectModel obj = LoadFromFlags(f.object);
   hands::WorkspaceParams wp;

@@ -1,7 +1,5 @@
 # The query server (thesis 4.3): the proto, the engine (no gRPC), the gRPC service and
 # the fixture client. Links store/ and gRPC only: no CGAL, FCL or pipeline (tested).
-find_package(Protobuf REQUIRED)
-find_package(gRPC CONFIG REQUIRED)
 
 # graspmap.proto -> C++ messages and gRPC stubs, its own target.
 set(GRASPMAP_PROTO ${CMAKE_CURRENT_SOURCE_DIR}/proto/graspmap/v1/graspmap.proto)
@@ -27,7 +25,7 @@ set_target_properties(graspmap_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_include_directories(graspmap_proto PUBLIC $<BUILD_INTERFACE:${GRASPMAP_PROTO_OUT}>)
 target_link_libraries(graspmap_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 
-graspmap_library(server SOURCES src/engine.cpp src/service.cpp)
+graspmap_library(server SOURCES src/engine.cpp src/service.cpp src/fixture.cpp)
 target_link_libraries(graspmap_server
   PUBLIC graspmap::store graspmap::core Eigen3::Eigen
   PRIVATE graspmap_proto gRPC::grpc++ gRPC::grpc++_reflection fmt::fmt)

@@ -7,21 +7,15 @@ import subprocess
 import sys
 import tempfile
 
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "support"))
+from checks import check, finish  # noqa: E402
+
 EXE = sys.argv[1]
-failures = []
-passed = 0
 
 
 def run(*args, env=None):
     return subprocess.run([EXE, *args], capture_output=True, text=True, env=env, timeout=300)
 
-
-def check(name, cond, detail=""):
-    global passed
-    if cond:
-        passed += 1
-    else:
-        failures.append(f"{name}: {detail}")
 
 
 tmp = pathlib.Path(tempfile.mkdtemp(prefix="graspmap_cli_"))
@@ -350,7 +344,4 @@ check("build unknown key", r.returncode == 1 and 'typo.toml: unknown key "kz" in
 r = run("map", "info", str(jobdir / "broken.h5"), env=env)
 check("map info broken file", r.returncode == 1 and "broken.h5" in r.stderr and "internal" not in r.stderr, r.stderr)
 
-for f in failures:
-    print("FAIL", f)
-print(f"{passed} passed, {len(failures)} failed")
-sys.exit(1 if failures else 0)
+finish()

@@ -11,12 +11,13 @@ import signal
 import subprocess
 import sys
 import tempfile
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "support"))
+from checks import check, finish  # noqa: E402
 import time
 
 EXE = sys.argv[1]
 SOURCE = pathlib.Path(sys.argv[2])
-failures = []
-passed = 0
 tmp = pathlib.Path(tempfile.mkdtemp(prefix="graspmap_cluster_"))
 env = dict(os.environ, GRASPMAP_CACHE_DIR=str(tmp / "cache"), OMPI_ALLOW_RUN_AS_ROOT="1",
            OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", OMPI_MCA_rmaps_base_oversubscribe="1")
@@ -26,13 +27,6 @@ MPIRUN = ["mpirun", "--allow-run-as-root", "--oversubscribe"]
 def run(cmd, **kw):
     return subprocess.run(cmd, capture_output=True, text=True, env=kw.pop("env", env), timeout=600, **kw)
 
-
-def check(name, cond, detail=""):
-    global passed
-    if cond:
-        passed += 1
-    else:
-        failures.append(f"{name}: {detail}")
 
 
 def same(a, b):
@@ -167,7 +161,4 @@ check("job list under MPI", r.returncode == 0 and len(j.get("jobs", [])) == 2 an
 r = run([EXE, "build", str(study), "-o", str(tmp / "x.h5")])
 check("job list with -o refused", r.returncode == 1 and "lists 2 jobs" in r.stderr, r.stderr)
 
-for f in failures:
-    print("FAIL", f)
-print(f"{passed} passed, {len(failures)} failed")
-sys.exit(1 if failures else 0)
+finish()

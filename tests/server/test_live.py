@@ -1,0 +1,172 @@
+#!/usr/bin/env python3
+"""The query server, live (issue 7): `graspmap serve` on 127.0.0.1 with an ephemeral
+port, every RPC called through stubs generated with protoc and grpc_python_plugin
+(streaming, health and reflection listing included), bad requests answered with
+INVALID_ARGUMENT naming the field, unknown maps with NOT_FOUND, deadlines honoured, maps
+reloaded by RPC and by SIGHUP (a broken file keeps the old maps served), SIGTERM a
+graceful stop; and the Python client example run against it."""
+import json
+import math
+import os
+import pathlib
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "support"))
+from checks import check, finish  # noqa: E402
+import time
+
+EXE = sys.argv[1]
+SOURCE = pathlib.Path(sys.argv[2])
+sys.path.insert(0, str(SOURCE / "server" / "clients" / "python"))
+import graspmap_client  # noqa: E402
+import grpc  # noqa: E402
+
+tmp = pathlib.Path(tempfile.mkdtemp(prefix="graspmap_live_"))
+env = dict(os.environ, GRASPMAP_CACHE_DIR=str(tmp / "cache"))
+
+
+
+def build(out, seed):
+    return subprocess.run([EXE, "build", "--hand", "dlr_hit2_like", "--object", "cylinder", "--resolution", "0.03", "--k-z",
+                           "26", "--k-xy", "6", "--workspace-resolution", "0.002", "--seed", str(seed), "-o", str(out),
+                           "--quiet"], env=env, capture_output=True, text=True, timeout=300)
+
+
+r = build(tmp / "map.h5", 1)
+check("build map", r.returncode == 0, r.stderr[-300:])
+stubs = graspmap_client.generate_stubs(tmp / "stubs")
+graspmap_client.generate_stubs(tmp / "stubs", SOURCE / "tests" / "server" / "protos", ("health_min.proto", "reflection_min.proto"))
+pb, rpc = graspmap_client.load(stubs)
+import health_min_pb2 as hpb  # noqa: E402
+import health_min_pb2_grpc as hrpc  # noqa: E402
+import reflection_min_pb2 as rpb  # noqa: E402
+import reflection_min_pb2_grpc as rrpc  # noqa: E402
+
+server = subprocess.Popen([EXE, "serve", "--map", str(tmp / "map.h5"), "--map", f"alias={tmp / 'map.h5'}", "--listen",
+                           "127.0.0.1:0"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+line = server.stdout.readline()
+check("serve starts", "listening on 127.0.0.1:" in line, line + (server.stderr.read() if server.poll() is not None else ""))
+address = line.split("listening on ")[1].split(";")[0].strip()
+channel = grpc.insecure_channel(address)
+stub = rpc.GraspMapStub(channel)
+MAP = "dlr_hit2_like/cylinder"
+
+
+def code(fn):
+    try:
+        fn()
+        return grpc.StatusCode.OK, ""
+    except grpc.RpcError as e:
+        return e.code(), e.details()
+
+
+maps = stub.ListMaps(pb.ListMapsRequest(), timeout=5).maps
+check("ListMaps", sorted(m.map_id for m in maps) == ["alias", MAP] and all(m.valid_poses > 0 for m in maps), str(maps))
+info = stub.GetMapInfo(pb.GetMapInfoRequest(map_id=MAP), timeout=5)
+check("GetMapInfo", info.summary.k_z == 26 and len(info.finger_names) == 5 and info.d1 > 0 and info.d2 > 0
+      and info.box_max_O.z > info.box_min_O.z, str(info)[:300])
+
+req = graspmap_client.approach_request(pb, MAP)
+res = stub.RateTargetPose(req, timeout=5)
+check("RateTargetPose", res.reason == pb.TARGET_FOUND and res.candidate_count > 0 and res.rank == 1
+      and 0 < getattr(res, "lambda") <= 1 and len(res.grasp.contacts) >= 2 and len(res.grasp.q_goal) == 15
+      and len(res.candidates) == min(3, res.candidate_count) and res.candidates[0].grasp.voxel == res.grasp.voxel,
+      str(res)[:400])
+q = subprocess.run([EXE, "query", "--server", address, "--map", MAP, "--hand-pose",
+                    f"0 0.4 0 {math.sqrt(0.5)} {-math.sqrt(0.5)} 0 0", "--velocity", "0,-0.1,0", "--json"],
+                   capture_output=True, text=True, timeout=30)
+qj = json.loads(q.stdout) if q.returncode == 0 else {}
+check("graspmap query agrees", qj.get("target", {}).get("voxel") == res.grasp.voxel
+      and abs(qj["target"]["lambda"] - getattr(res, "lambda")) < 1e-12, q.stdout[:300] + q.stderr)
+
+away = graspmap_client.approach_request(pb, MAP)
+away.v_user_W.y = 0.1
+check("retracting keeps the target", stub.RateTargetPose(away, timeout=5).reason == pb.OUTSIDE_MOVING_AWAY, "")
+
+# Streaming: 300 requests, replies in order with their ids.
+def requests(n, bad_at=None):
+    for i in range(n):
+        r = graspmap_client.approach_request(pb, MAP, 0.3 + 0.001 * i)
+        r.request_id = i
+        if i == bad_at:
+            r.X_WE.p.x = float("nan")
+        yield r
+
+
+ids = [r.request_id for r in stub.StreamRate(requests(300), timeout=30)]
+check("StreamRate", ids == list(range(300)), str(ids[:10]))
+c, d = code(lambda: list(stub.StreamRate(requests(20, bad_at=7), timeout=30)))
+check("StreamRate bad request", c == grpc.StatusCode.INVALID_ARGUMENT and "request_id 7: X_WE.p.x = nan" in d, f"{c} {d}")
+
+near = pb.GraspsNearRequest(map_id=MAP, X_WO=req.X_WO, gravity_W=req.gravity_W, X_WE=req.X_WE, R_init_W=req.R_init_W)
+near.X_WE.p.y = 0.06
+gn = stub.GraspsNear(near, timeout=5)
+check("GraspsNear", len(gn.candidates) > 0 and [c.rank for c in gn.candidates] == list(range(1, len(gn.candidates) + 1))
+      and all(c.grasp.voxel == gn.voxel for c in gn.candidates), str(gn)[:300])
+check("Ping", code(lambda: stub.Ping(pb.PingRequest(), timeout=5))[0] == grpc.StatusCode.OK, "")
+
+health = hrpc.HealthStub(channel).Check(hpb.HealthCheckRequest(), timeout=5)
+check("health", health.status == hpb.HealthCheckResponse.SERVING, str(health))
+listing = list(rrpc.ServerReflectionStub(channel).ServerReflectionInfo(iter([rpb.ServerReflectionRequest(list_services="")]),
+                                                                        timeout=5))
+names = [s.name for s in listing[0].list_services_response.service] if listing else []
+check("reflection lists the services", "graspmap.v1.GraspMap" in names and "grpc.health.v1.Health" in names, str(names))
+
+# Bad requests name the field.
+def bad(mutate):
+    r = graspmap_client.approach_request(pb, MAP)
+    mutate(r)
+    return code(lambda: stub.RateTargetPose(r, timeout=5))
+
+
+for name, mutate, expect in [
+        ("NaN", lambda r: setattr(r.X_WE.p, "x", float("nan")), "X_WE.p.x = nan; need a finite number"),
+        ("Inf", lambda r: setattr(r.v_user_W, "z", float("inf")), "v_user_W.z = inf; need a finite number"),
+        ("non-unit quaternion", lambda r: setattr(r.R_init_W, "w", 2.0), "R_init_W has norm"),
+        ("unset object pose", lambda r: r.X_WO.q.Clear(), "X_WO.q has norm 0"),
+        ("zero gravity", lambda r: r.gravity_W.Clear(), "gravity_W = (0, 0, 0); need a non-zero vector"),
+        ("negative weight", lambda r: setattr(r, "w5", -1.0), "w5 = -1; need >= 0"),
+        ("empty map id", lambda r: setattr(r, "map_id", ""), "map_id is empty")]:
+    c, d = bad(mutate)
+    check(f"INVALID_ARGUMENT {name}", c == grpc.StatusCode.INVALID_ARGUMENT and expect in d, f"{c} {d}")
+c, d = bad(lambda r: setattr(r, "map_id", "nope"))
+check("NOT_FOUND", c == grpc.StatusCode.NOT_FOUND and '"nope"' in d, f"{c} {d}")
+c, _ = code(lambda: stub.RateTargetPose(graspmap_client.approach_request(pb, MAP), timeout=1e-6))
+check("deadline", c == grpc.StatusCode.DEADLINE_EXCEEDED, str(c))
+
+# Reloads: by RPC, and by SIGHUP after the file changed; a broken file keeps the old maps.
+created = info.created_utc
+time.sleep(1.1)
+check("rebuild", build(tmp / "map2.h5", 2).returncode == 0, "")
+shutil.copy(tmp / "map2.h5", tmp / "map.h5")
+rl = stub.ReloadMaps(pb.ReloadMapsRequest(), timeout=30)
+check("ReloadMaps", len(rl.maps) == 2 and stub.GetMapInfo(pb.GetMapInfoRequest(map_id=MAP), timeout=5).created_utc != created, "")
+created = stub.GetMapInfo(pb.GetMapInfoRequest(map_id=MAP), timeout=5).created_utc
+(tmp / "map.h5").write_bytes(b"not a map")
+c, d = code(lambda: stub.ReloadMaps(pb.ReloadMapsRequest(), timeout=30))
+check("ReloadMaps broken file", c == grpc.StatusCode.FAILED_PRECONDITION and "still serving the previous maps" in d
+      and "not an HDF5 file" in d, f"{c} {d}")
+check("still serving", stub.RateTargetPose(req, timeout=5).reason == pb.TARGET_FOUND, "")
+time.sleep(1.1)
+check("rebuild 3", build(tmp / "map3.h5", 3).returncode == 0, "")
+shutil.copy(tmp / "map3.h5", tmp / "map.h5")
+server.send_signal(signal.SIGHUP)
+deadline = time.time() + 20
+while time.time() < deadline and stub.GetMapInfo(pb.GetMapInfoRequest(map_id=MAP), timeout=5).created_utc == created:
+    time.sleep(0.05)
+check("SIGHUP reloads", stub.GetMapInfo(pb.GetMapInfoRequest(map_id=MAP), timeout=5).created_utc != created, "")
+
+ex = subprocess.run(["/usr/bin/python3", str(SOURCE / "server" / "clients" / "python" / "graspmap_client.py"), "--server",
+                     address, "--stubs", str(tmp / "example_stubs")], capture_output=True, text=True, timeout=60)
+check("python client example", ex.returncode == 0 and "TARGET_FOUND" in ex.stdout and "alias" in ex.stdout,
+      ex.stdout[-300:] + ex.stderr[-300:])
+
+server.send_signal(signal.SIGTERM)
+out, err = server.communicate(timeout=20)
+check("SIGTERM stops gracefully", server.returncode == 0 and "stopping" in out, f"rc {server.returncode}: {out[-200:]} {err[-200:]}")
+
+finish()

@@ -1,0 +1,215 @@
+// The gRPC service in process (issue 7): the adapter returns what the engine computes,
+// statuses are mapped (INVALID_ARGUMENT naming the field, NOT_FOUND), and 100,000 random
+// or hostile requests leave the server up, answering, and without growing memory.
+#include <gtest/gtest.h>
+#include <grpcpp/grpcpp.h>
+
+#include <fstream>
+#include <random>
+
+#include "graspmap/server/engine.h"
+#include "graspmap/server/service.h"
+#include "graspmap/v1/graspmap.grpc.pb.h"
+#include "synthetic_map.h"
+#include "test_support.h"
+
+namespace graspmap::server {
+namespace {
+
+namespace pb = graspmap::v1;
+
+struct LiveServer {
+  explicit LiveServer(const std::filesystem::path& dir) {
+    store::WriteMap(SyntheticMap(), dir / "synthetic.h5");
+    registry = std::make_unique<MapRegistry>(std::vector<MapRegistry::Entry>{{"test", dir / "synthetic.h5"}});
+    ServeOptions o;
+    o.listen = "127.0.0.1:0";
+    server = std::make_unique<RunningServer>(*registry, o);
+    stub = pb::GraspMap::NewStub(grpc::CreateChannel(server->address(), grpc::InsecureChannelCredentials()));
+  }
+  std::unique_ptr<MapRegistry> registry;
+  std::unique_ptr<RunningServer> server;
+  std::unique_ptr<pb::GraspMap::Stub> stub;
+};
+
+pb::RateTargetPoseRequest Approach() {
+  pb::RateTargetPoseRequest r;
+  r.set_map_id("test");
+  r.mutable_x_wo()->mutable_q()->set_w(1.0);
+  r.mutable_gravity_w()->set_z(-1.0);
+  r.mutable_x_we()->mutable_p()->set_y(0.5);
+  r.mutable_x_we()->mutable_q()->set_w(1.0);
+  r.mutable_v_user_w()->set_y(-0.1);
+  const Eigen::Quaterniond q = Rx(M_PI / 2);
+  r.mutable_r_init_w()->set_w(q.w());
+  r.mutable_r_init_w()->set_x(q.x());
+  r.set_max_candidates(5);
+  return r;
+}
+
+bool Utf8(const std::string& s) {
+  for (std::size_t i = 0; i < s.size();) {
+    const auto c = static_cast<unsigned char>(s[i]);
+    const std::size_t n = c < 0x80 ? 1 : (c >> 5) == 6 ? 2 : (c >> 4) == 14 ? 3 : (c >> 3) == 30 ? 4 : 0;
+    if (n == 0 || i + n > s.size() || (n == 2 && c < 0xC2) || c > 0xF4) return false;
+    const auto c1 = i + 1 < s.size() ? static_cast<unsigned char>(s[i + 1]) : 0;
+    if ((c == 0xE0 && c1 < 0xA0) || (c == 0xED && c1 >= 0xA0) || (c == 0xF0 && c1 < 0x90) || (c == 0xF4 && c1 >= 0x90)) return false;
+    for (std::size_t k = 1; k < n; ++k)
+      if ((static_cast<unsigned char>(s[i + k]) >> 6) != 2) return false;
+    i += n;
+  }
+  return true;
+}
+
+grpc::Status Call(LiveServer& s, const pb::RateTargetPoseRequest& r, pb::RateTargetPoseResponse* out) {
+  grpc::ClientContext c;
+  c.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  return s.stub->RateTargetPose(&c, r, out);
+}
+
+TEST(Service, AnswersWhatTheEngineComputes) {
+  const auto dir = test::FreshDir("service_answers");
+  LiveServer s(dir);
+  pb::RateTargetPoseResponse res;
+  ASSERT_TRUE(Call(s, Approach(), &res).ok());
+  const ServedMap map("test", dir / "synthetic.h5", SyntheticMap());
+  RateRequest q;
+  q.X_WE.translation() = Eigen::Vector3d(0.0, 0.5, 0.0);
+  q.v_user_W = Eigen::Vector3d(0.0, -0.1, 0.0);
+  q.R_init_W = Rx(M_PI / 2);
+  q.max_candidates = 5;
+  RateScratch scratch;
+  const RateResult e = RateTargetPose(map, q, scratch);
+  EXPECT_EQ(res.reason(), pb::TARGET_FOUND);
+  EXPECT_EQ(res.grasp().voxel(), 16u);
+  EXPECT_EQ(res.grasp().orientation(), 0u);
+  EXPECT_DOUBLE_EQ(res.lambda(), e.target.lambda);
+  EXPECT_EQ(res.candidate_count(), e.candidate_count);
+  ASSERT_EQ(res.candidates_size(), 3);
+  for (int i = 0; i < 3; ++i) EXPECT_DOUBLE_EQ(res.candidates(i).lambda(), e.ranked[static_cast<std::size_t>(i)].lambda);
+  EXPECT_NEAR(res.x_wt().p().y(), 0.1, 1e-12);
+}
+
+TEST(Service, StatusesNameTheField) {
+  LiveServer s(test::FreshDir("service_status"));
+  pb::RateTargetPoseResponse res;
+  auto r = Approach();
+  r.mutable_gravity_w()->Clear();
+  grpc::Status st = Call(s, r, &res);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(st.error_message(), "gravity_W = (0, 0, 0); need a non-zero vector");
+  r = Approach();
+  r.mutable_x_wo()->mutable_q()->set_w(0.99);
+  st = Call(s, r, &res);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(st.error_message(), "X_WO.q has norm 0.99; need a unit quaternion (within 0.001)");
+  r = Approach();
+  r.set_map_id("other");
+  st = Call(s, r, &res);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::NOT_FOUND);
+  r = Approach();
+  r.set_current_voxel(3);
+  st = Call(s, r, &res);
+  EXPECT_EQ(st.error_message(), "current_voxel and current_orientation must be given together");
+}
+
+// 100,000 requests: random values (NaN, Inf, huge, zero, random quaternions and ids) and
+// random bytes parsed as requests. Every call gets an answer or a clean status; the
+// server answers Ping afterwards, and its memory does not grow past the warm-up.
+TEST(Service, SurvivesRandomAndHostileRequests) {
+  LiveServer s(test::FreshDir("service_fuzz"));
+  std::mt19937_64 rng(20261213);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const double specials[] = {0.0, -0.0, 1e308, -1e308, 1e-308, std::nan(""), INFINITY, -INFINITY, 1.0, 0.5};
+  auto value = [&]() { return rng() % 4 == 0 ? specials[rng() % 10] : u(rng) * std::pow(10.0, static_cast<double>(rng() % 7) - 3); };
+  auto rss_kb = [] {
+    std::ifstream f("/proc/self/status");
+    std::string line;
+    while (std::getline(f, line))
+      if (line.rfind("VmRSS:", 0) == 0) return std::stol(line.substr(6));
+    return 0L;
+  };
+  constexpr int kRequests = 100000, kWarmup = 20000;
+  long rss_warm = 0;
+  int ok = 0, invalid = 0, not_found = 0, undecodable = 0, other = 0;
+  const std::string valid_bytes = Approach().SerializeAsString();
+  for (int i = 0; i < kRequests; ++i) {
+    pb::RateTargetPoseRequest r = Approach();
+    switch (i % 4) {
+      case 0: {  // random values in random fields
+        r.mutable_x_we()->mutable_p()->set_x(value());
+        r.mutable_x_we()->mutable_p()->set_y(value());
+        r.mutable_v_user_w()->set_x(value());
+        r.mutable_v_user_w()->set_y(value());
+        r.mutable_gravity_w()->set_z(value());
+        r.mutable_r_init_w()->set_w(value());
+        r.mutable_x_wo()->mutable_p()->set_z(value());
+        if (rng() % 2) r.set_w4(value());
+        break;
+      }
+      case 1: {  // a valid request with random unit quaternions and a random candidate limit
+        Eigen::Quaterniond q(u(rng), u(rng), u(rng), u(rng));
+        q.normalize();
+        r.mutable_r_init_w()->set_w(q.w());
+        r.mutable_r_init_w()->set_x(q.x());
+        r.mutable_r_init_w()->set_y(q.y());
+        r.mutable_r_init_w()->set_z(q.z());
+        r.mutable_x_we()->mutable_p()->set_x(0.3 * u(rng));
+        r.mutable_x_we()->mutable_p()->set_z(0.3 * u(rng));
+        r.set_max_candidates(static_cast<std::uint32_t>(rng() % 8 == 0 ? rng() : rng() % 1000));
+        if (rng() % 2) {
+          r.set_current_voxel(static_cast<std::uint32_t>(rng()));
+          r.set_current_orientation(static_cast<std::uint32_t>(rng() % 20));
+        }
+        break;
+      }
+      case 2: {  // random bytes over a valid request
+        std::string bytes = valid_bytes;
+        for (int k = 0; k < 8; ++k) bytes[rng() % bytes.size()] = static_cast<char>(rng());
+        r.Clear();
+        (void)r.ParsePartialFromString(bytes);
+        break;
+      }
+      default: {  // hostile ids and empty messages
+        const std::string ids[] = {"", "test", std::string(1000, 'x'), std::string("\0te\xffst", 6), "../../etc/passwd"};
+        r.set_map_id(ids[rng() % 5]);
+        if (rng() % 3 == 0) r.clear_x_wo();
+        break;
+      }
+    }
+    pb::RateTargetPoseResponse res;
+    const grpc::Status st = Call(s, r, &res);
+    if (st.ok()) {
+      ++ok;
+      if (res.reason() == pb::TARGET_FOUND) {
+        ASSERT_TRUE(std::isfinite(res.lambda()) && res.lambda() > 0.0) << r.DebugString();
+      }
+    } else if (st.error_code() == grpc::StatusCode::INVALID_ARGUMENT) {
+      ++invalid;
+      ASSERT_FALSE(st.error_message().empty());
+    } else if (st.error_code() == grpc::StatusCode::NOT_FOUND) {
+      ++not_found;
+    } else if (st.error_code() == grpc::StatusCode::INTERNAL && !Utf8(r.map_id())) {
+      ++undecodable;  // protobuf refuses a string field that is not UTF-8 before any handler runs
+    } else {
+      ++other;
+      ADD_FAILURE() << "status " << st.error_code() << ": " << st.error_message() << " for " << r.DebugString();
+    }
+    if (i == kWarmup) rss_warm = rss_kb();
+  }
+  grpc::ClientContext c;
+  pb::PingResponse pong;
+  EXPECT_TRUE(s.stub->Ping(&c, pb::PingRequest(), &pong).ok());
+  const long rss_end = rss_kb();
+  RecordProperty("ok", ok);
+  RecordProperty("invalid", invalid);
+  std::printf("fuzz: %d ok, %d INVALID_ARGUMENT, %d NOT_FOUND, %d not UTF-8, %d other; RSS %ld kB after warm-up, %ld kB "
+              "at the end\n", ok, invalid, not_found, undecodable, other, rss_warm, rss_end);
+  EXPECT_GT(ok, kRequests / 4);
+  EXPECT_GT(invalid, kRequests / 10);
+  EXPECT_EQ(other, 0);
+  EXPECT_LT(rss_end - rss_warm, 20 * 1024) << "memory grew by " << rss_end - rss_warm << " kB";
+}
+
+}  // namespace
+}  // namespace graspmap::server

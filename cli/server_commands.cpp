@@ -2,7 +2,10 @@
 #include <pthread.h>
 #include <signal.h>
 
+#include <atomic>
 #include <chrono>
+#include <random>
+#include <thread>
 #include <cstdio>
 
 #include <fmt/format.h>
@@ -11,6 +14,7 @@
 #include "commands.h"
 #include "graspmap/core/error.h"
 #include "graspmap/server/engine.h"
+#include "graspmap/server/fixture_sim.h"
 #include "graspmap/server/service.h"
 #include "graspmap/v1/graspmap.grpc.pb.h"
 
@@ -210,6 +214,267 @@ void Query(const QueryFlags& f) {
   }
 }
 
+struct SimFlags {
+  std::string map, server, map_id;
+  int repetitions = server::StudyParams{}.repetitions;
+  double position_noise = server::OperatorModel{}.position_noise;
+  double direction_noise = server::OperatorModel{}.direction_noise_deg;
+  std::uint64_t seed = 1;
+  bool json = false;
+};
+
+// The row of (voxel, orientation) in the map, to match a server's reply to local data.
+std::uint32_t RowOf(const store::MapData& d, std::uint32_t voxel, std::uint32_t orientation) {
+  Require(voxel < d.num_voxels(), "server answered voxel {}; the local map has {} voxels: not the same map", voxel,
+          d.num_voxels());
+  for (std::uint32_t r = d.first_pose[voxel]; r < d.first_pose[voxel + 1]; ++r)
+    if (d.orientation[r] == orientation) return r;
+  Fail("server answered a pose (voxel {}, orientation {}) the local map does not have: not the same map", voxel, orientation);
+}
+
+// Study 3 with the simulated operator, in process or against a server (--server).
+void FixtureSim(const SimFlags& f) {
+  const server::ServedMap map("local", f.map, store::ReadMap(f.map));
+  server::StudyParams sp;
+  sp.repetitions = f.repetitions;
+  sp.seed = f.seed;
+  Require(f.position_noise >= 0.0 && f.position_noise <= 0.5, "--position-noise = {}; need 0..0.5 m", f.position_noise);
+  Require(f.direction_noise >= 0.0 && f.direction_noise <= 90.0, "--direction-noise = {}; need 0..90 degrees",
+          f.direction_noise);
+  sp.op.position_noise = f.position_noise;
+  sp.op.direction_noise_deg = f.direction_noise;
+  server::Rater rate;
+  server::RateScratch scratch;
+  std::unique_ptr<pb::GraspMap::Stub> stub;
+  if (f.server.empty()) {
+    rate = [&](const server::RateRequest& q) { return server::RateTargetPose(map, q, scratch); };
+  } else {
+    stub = pb::GraspMap::NewStub(grpc::CreateChannel(f.server, grpc::InsecureChannelCredentials()));
+    const std::string id = f.map_id.empty() ? map.data().attrs.hand_name + "/" + map.data().attrs.object_name : f.map_id;
+    rate = [&, id](const server::RateRequest& q) {
+      pb::RateTargetPoseRequest r;
+      r.set_map_id(id);
+      Set(q.X_WO, r.mutable_x_wo());
+      Set(q.gravity_W, r.mutable_gravity_w());
+      Set(q.X_WE, r.mutable_x_we());
+      Set(q.v_user_W, r.mutable_v_user_w());
+      Set(q.R_init_W, r.mutable_r_init_w());
+      if (q.current) {
+        r.set_current_voxel(q.current->first);
+        r.set_current_orientation(q.current->second);
+      }
+      grpc::ClientContext c;
+      c.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+      pb::RateTargetPoseResponse res;
+      const grpc::Status st = stub->RateTargetPose(&c, r, &res);
+      Require(st.ok(), "graspmap fixture-sim {}: {} (gRPC status {})", f.server, st.error_message(),
+              static_cast<int>(st.error_code()));
+      server::RateResult out;
+      out.candidate_count = res.candidate_count();
+      if (res.reason() != pb::TARGET_FOUND) {
+        out.reason = res.reason() == pb::OUTSIDE_MOVING_AWAY  ? server::RateReason::kOutsideMovingAway
+                     : res.reason() == pb::OUTSIDE_NOT_MOVING ? server::RateReason::kOutsideNotMoving
+                                                              : server::RateReason::kNoValidPoses;
+        return out;
+      }
+      out.reason = server::RateReason::kTargetFound;
+      out.target.row = RowOf(map.data(), res.grasp().voxel(), res.grasp().orientation());
+      out.target.lambda = res.lambda();
+      out.X_WT = server::PoseOfRow(map, q.X_WO, out.target.row);
+      if (res.has_current_lambda()) {
+        out.current.emplace();
+        out.current->lambda = res.current_lambda();
+      }
+      return out;
+    };
+  }
+  const server::StudyResult r = server::RunStudy(map, rate, sp);
+  if (f.json) {
+    json trials = json::array(), summary = json::array();
+    for (const auto& t : r.trials)
+      trials.push_back({{"condition", server::ToString(t.condition)}, {"start", server::ToString(t.start)},
+                        {"distorted", t.distorted}, {"success", t.success}, {"outcome", t.outcome}, {"time_s", t.time},
+                        {"path_m", t.path}, {"rate_calls", t.rate_calls}});
+    for (const auto& s : r.summary)
+      summary.push_back({{"condition", server::ToString(s.condition)}, {"distorted", s.distorted}, {"trials", s.trials},
+                         {"successes", s.successes}, {"success_rate", s.trials ? double(s.successes) / s.trials : 0.0},
+                         {"mean_time_s", s.mean_time}, {"mean_path_m", s.mean_path}});
+    PrintJson({{"map", f.map}, {"seed", f.seed}, {"repetitions", f.repetitions},
+               {"aim_O", {r.aim_O.x(), r.aim_O.y(), r.aim_O.z()}}, {"aim_graspable", r.aim_graspable},
+               {"tcp_offset_m", r.tcp_offset}, {"summary", summary}, {"trials", trials}});
+    return;
+  }
+  fmt::print("Study 3 (thesis 5.6.1), simulated operator, {} on {}; {} trials per condition (3 starts x {})\n",
+             map.data().attrs.hand_name, map.data().attrs.object_name, 3 * f.repetitions, f.repetitions);
+  fmt::print("| mapping | condition | success | mean time to trigger [s] | mean path [m] |\n| --- | --- | --- | --- | --- |\n");
+  for (const auto& s : r.summary)
+    fmt::print("| {} | {} | {}/{} | {:.2f} | {:.3f} |\n", s.distorted ? "distorted" : "undistorted", server::ToString(s.condition),
+               s.successes, s.trials, s.mean_time, s.mean_path);
+}
+
+struct BenchFlags {
+  std::string map;
+  int clients = 1;
+  double seconds = 10.0;
+  int stream_hz = 0;
+  bool json = false;
+};
+
+struct Percentiles {
+  double p50 = 0, p90 = 0, p99 = 0, max = 0;
+  std::size_t count = 0;
+};
+
+Percentiles Summarize(std::vector<double> us) {
+  Percentiles p;
+  p.count = us.size();
+  if (us.empty()) return p;
+  std::sort(us.begin(), us.end());
+  auto at = [&](double q) { return us[std::min(us.size() - 1, static_cast<std::size_t>(q * static_cast<double>(us.size())))]; };
+  p.p50 = at(0.50);
+  p.p90 = at(0.90);
+  p.p99 = at(0.99);
+  p.max = us.back();
+  return p;
+}
+
+// Requests from hands around the object, moving towards it (seeded per client).
+pb::RateTargetPoseRequest BenchRequest(const std::string& id, const server::ServedMap& map, std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  pb::RateTargetPoseRequest r;
+  r.set_map_id(id);
+  r.mutable_x_wo()->mutable_q()->set_w(1.0);
+  r.mutable_gravity_w()->set_z(-1.0);
+  Eigen::Vector3d dir(u(rng), u(rng), u(rng));
+  dir.normalize();
+  const Eigen::Vector3d p = map.com_O() + dir * (0.5 + 0.3 * std::abs(u(rng)));
+  Set(p, r.mutable_x_we()->mutable_p());
+  const Eigen::Quaterniond q = Eigen::Quaterniond::FromTwoVectors(map.approach_axis_P(), -dir);
+  Set(q, r.mutable_x_we()->mutable_q());
+  Set(q, r.mutable_r_init_w());
+  Set(Eigen::Vector3d(-0.1 * dir), r.mutable_v_user_w());
+  return r;
+}
+
+// A server in process on loopback, N client threads (each its own channel) for the
+// given time: RateTargetPose, then Ping (the empty RPC) under the same load; or one
+// StreamRate client at a fixed rate (--stream-hz).
+void BenchServer(const BenchFlags& f) {
+  Require(f.clients >= 1 && f.clients <= 256, "--clients = {}; need 1..256", f.clients);
+  Require(f.seconds > 0.0 && f.seconds <= 3600.0, "--seconds = {}; need 0..3600", f.seconds);
+  server::MapRegistry registry({{"", f.map}});
+  const auto map = registry.maps()->front();
+  server::ServeOptions o;
+  o.listen = "127.0.0.1:0";
+  server::RunningServer running(registry, o);
+  auto channel = [&](int i) {
+    grpc::ChannelArguments args;
+    args.SetInt("graspmap.bench.client", i);  // a connection per client
+    return grpc::CreateCustomChannel(running.address(), grpc::InsecureChannelCredentials(), args);
+  };
+  json out = {{"map", f.map}, {"address", running.address()}, {"clients", f.clients}, {"seconds", f.seconds}};
+  auto to_json = [](const Percentiles& p) {
+    return json{{"count", p.count}, {"p50_us", p.p50}, {"p90_us", p.p90}, {"p99_us", p.p99}, {"max_us", p.max}};
+  };
+  using Clock = std::chrono::steady_clock;
+  if (f.stream_hz > 0) {
+    Require(f.stream_hz <= 20000, "--stream-hz = {}; need 1..20000", f.stream_hz);
+    auto stub = pb::GraspMap::NewStub(channel(0));
+    grpc::ClientContext context;
+    auto stream = stub->StreamRate(&context);
+    const auto period = std::chrono::nanoseconds(static_cast<std::int64_t>(1e9 / f.stream_hz));
+    const auto n = static_cast<std::int64_t>(f.seconds * f.stream_hz);
+    std::vector<Clock::time_point> sent(static_cast<std::size_t>(n));
+    std::vector<double> latency;
+    latency.reserve(static_cast<std::size_t>(n));
+    std::int64_t late = 0, out_of_order = 0;
+    std::thread reader([&] {
+      pb::RateTargetPoseResponse res;
+      std::int64_t expect = 0;
+      while (stream->Read(&res)) {
+        const auto now = Clock::now();
+        const auto id = static_cast<std::int64_t>(res.request_id());
+        out_of_order += id != expect;
+        expect = id + 1;
+        const double us = std::chrono::duration<double, std::micro>(now - sent[static_cast<std::size_t>(id)]).count();
+        latency.push_back(us);
+        late += us > 1e6 / f.stream_hz;  // not back before the next request was due
+      }
+    });
+    std::mt19937_64 rng(1);
+    auto next = Clock::now();
+    for (std::int64_t i = 0; i < n; ++i) {
+      pb::RateTargetPoseRequest r = BenchRequest(map->id(), *map, rng);
+      r.set_request_id(static_cast<std::uint64_t>(i));
+      std::this_thread::sleep_until(next);
+      sent[static_cast<std::size_t>(i)] = Clock::now();
+      if (!stream->Write(r)) break;
+      next += period;
+    }
+    stream->WritesDone();
+    reader.join();
+    const grpc::Status st = stream->Finish();
+    const Percentiles p = Summarize(latency);
+    const auto missed = n - static_cast<std::int64_t>(p.count);
+    out["stream"] = {{"hz", f.stream_hz}, {"requests", n}, {"replies", p.count}, {"missed", missed},
+                     {"late", late}, {"out_of_order", out_of_order}, {"latency", to_json(p)}, {"status", st.error_message()}};
+    if (f.json) {
+      PrintJson(out);
+      return;
+    }
+    fmt::print("StreamRate at {} Hz for {} s: {} requests, {} replies, {} missed, {} later than one period, {} out of order\n",
+               f.stream_hz, f.seconds, n, p.count, missed, late, out_of_order);
+    fmt::print("  latency p50 {:.0f} us, p90 {:.0f} us, p99 {:.0f} us, max {:.0f} us\n", p.p50, p.p90, p.p99, p.max);
+    return;
+  }
+  auto phase = [&](bool rate) {
+    std::vector<std::vector<double>> per(static_cast<std::size_t>(f.clients));
+    std::vector<std::thread> threads;
+    std::atomic<int> errors{0};
+    const auto end = Clock::now() + std::chrono::microseconds(static_cast<std::int64_t>(f.seconds * 1e6));
+    for (int c = 0; c < f.clients; ++c)
+      threads.emplace_back([&, c] {
+        auto stub = pb::GraspMap::NewStub(channel(c));
+        std::mt19937_64 rng(static_cast<std::uint64_t>(c) + 1);
+        auto& lat = per[static_cast<std::size_t>(c)];
+        while (Clock::now() < end) {
+          grpc::ClientContext context;
+          grpc::Status st;
+          const pb::RateTargetPoseRequest r = BenchRequest(map->id(), *map, rng);
+          const auto t0 = Clock::now();
+          if (rate) {
+            pb::RateTargetPoseResponse res;
+            st = stub->RateTargetPose(&context, r, &res);
+          } else {
+            pb::PingResponse res;
+            st = stub->Ping(&context, pb::PingRequest(), &res);
+          }
+          lat.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+          errors += !st.ok();
+        }
+      });
+    for (auto& t : threads) t.join();
+    std::vector<double> all;
+    for (auto& v : per) all.insert(all.end(), v.begin(), v.end());
+    Require(errors == 0, "graspmap bench server: {} calls failed", errors.load());
+    return Summarize(all);
+  };
+  const Percentiles rate = phase(true), ping = phase(false);
+  out["rate_target_pose"] = to_json(rate);
+  out["ping"] = to_json(ping);
+  out["p50_ratio"] = ping.p50 > 0 ? rate.p50 / ping.p50 : 0.0;
+  if (f.json) {
+    PrintJson(out);
+    return;
+  }
+  fmt::print("graspmap bench server: {} ({} poses), {} client{}, {} s each\n", map->id(), map->data().num_poses(), f.clients,
+             f.clients > 1 ? "s" : "", f.seconds);
+  fmt::print("| RPC | calls | p50 [us] | p90 [us] | p99 [us] | max [us] |\n| --- | --- | --- | --- | --- | --- |\n");
+  fmt::print("| RateTargetPose | {} | {:.0f} | {:.0f} | {:.0f} | {:.0f} |\n", rate.count, rate.p50, rate.p90, rate.p99, rate.max);
+  fmt::print("| Ping (empty) | {} | {:.0f} | {:.0f} | {:.0f} | {:.0f} |\n", ping.count, ping.p50, ping.p90, ping.p99, ping.max);
+  fmt::print("RateTargetPose p50 / Ping p50 = {:.2f}\n", rate.p50 / std::max(1e-9, ping.p50));
+}
+
 }  // namespace
 
 void RegisterServerCommands(CLI::App& app) {
@@ -236,6 +501,32 @@ void RegisterServerCommands(CLI::App& app) {
   query->add_option("--timeout", fq->timeout, "Deadline in seconds")->capture_default_str();
   query->add_flag("--json", fq->json, "Print JSON");
   query->callback([fq] { Query(*fq); });
+
+  auto fsim = std::make_shared<SimFlags>();
+  auto* sim = app.add_subcommand("fixture-sim", "Thesis Study 3 with a simulated operator: manual vs assisted positioning");
+  sim->add_option("--map", fsim->map, "Map file (geometry and, without --server, the ratings)")->required();
+  sim->add_option("--server", fsim->server, "Rate targets on this server instead of in process");
+  sim->add_option("--map-id", fsim->map_id, "With --server: the map's id there (default HAND/OBJECT)");
+  sim->add_option("--repetitions", fsim->repetitions, "Cycles of the three start positions")->capture_default_str();
+  sim->add_option("--seed", fsim->seed, "Operator noise seed")->capture_default_str();
+  sim->add_option("--position-noise", fsim->position_noise, "Operator's position misjudgement, std per axis (m)")
+      ->capture_default_str();
+  sim->add_option("--direction-noise", fsim->direction_noise, "Operator's command direction error, std (degrees)")
+      ->capture_default_str();
+  sim->add_flag("--json", fsim->json, "Print JSON (summary and every trial)");
+  sim->callback([fsim] { FixtureSim(*fsim); });
+
+  auto fb = std::make_shared<BenchFlags>();
+  CLI::App* bench = app.get_subcommands([](CLI::App* a) { return a->get_name() == "bench"; }).empty()
+                        ? app.add_subcommand("bench", "Benchmarks")
+                        : app.get_subcommand("bench");
+  auto* bs = bench->add_subcommand("server", "Latency of RateTargetPose against an empty RPC, in-process server on loopback");
+  bs->add_option("--map", fb->map, "Map file")->required();
+  bs->add_option("--clients", fb->clients, "Concurrent clients, each with its own connection")->capture_default_str();
+  bs->add_option("--seconds", fb->seconds, "Per phase")->capture_default_str();
+  bs->add_option("--stream-hz", fb->stream_hz, "Instead: one StreamRate client at this rate (e.g. 1000)");
+  bs->add_flag("--json", fb->json, "Print JSON");
+  bs->callback([fb] { BenchServer(*fb); });
 }
 
 }  // namespace graspmap::cli

@@ -25,7 +25,7 @@ set_target_properties(graspmap_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_include_directories(graspmap_proto PUBLIC $<BUILD_INTERFACE:${GRASPMAP_PROTO_OUT}>)
 target_link_libraries(graspmap_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 
-graspmap_library(server SOURCES src/engine.cpp src/service.cpp src/fixture.cpp)
+graspmap_library(server SOURCES src/engine.cpp src/service.cpp src/fixture.cpp src/fixture_sim.cpp)
 target_link_libraries(graspmap_server
   PUBLIC graspmap::store graspmap::core Eigen3::Eigen
   PRIVATE graspmap_proto gRPC::grpc++ gRPC::grpc++_reflection fmt::fmt)

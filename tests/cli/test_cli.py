@@ -23,7 +23,7 @@ env = dict(os.environ, GRASPMAP_CACHE_DIR=str(tmp / "cache"))
 
 r = run("--version")
 check("version", r.returncode == 0 and r.stdout.startswith("graspmap 0."), r.stdout + r.stderr)
-for cmd in ([], ["hand"], ["hand", "info"], ["hand", "fk"], ["workspace"], ["object"], ["object", "info"], ["object", "sample"], ["quality"], ["icr"], ["plan"], ["build"], ["map"], ["map", "info"], ["map", "diff"], ["map", "pose"], ["map", "repack"], ["stats"], ["compare"], ["merge"]):
+for cmd in ([], ["hand"], ["hand", "info"], ["hand", "fk"], ["workspace"], ["object"], ["object", "info"], ["object", "sample"], ["quality"], ["icr"], ["plan"], ["build"], ["map"], ["map", "info"], ["map", "diff"], ["map", "pose"], ["map", "repack"], ["stats"], ["compare"], ["merge"], ["serve"], ["query"], ["fixture-sim"], ["bench", "server"]):
     r = run(*cmd, "--help")
     check("help " + " ".join(cmd), r.returncode == 0 and "Usage" in r.stdout or "usage" in r.stdout.lower(), r.stderr)
 

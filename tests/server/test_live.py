@@ -135,8 +135,15 @@ for name, mutate, expect in [
     check(f"INVALID_ARGUMENT {name}", c == grpc.StatusCode.INVALID_ARGUMENT and expect in d, f"{c} {d}")
 c, d = bad(lambda r: setattr(r, "map_id", "nope"))
 check("NOT_FOUND", c == grpc.StatusCode.NOT_FOUND and '"nope"' in d, f"{c} {d}")
-c, _ = code(lambda: stub.RateTargetPose(graspmap_client.approach_request(pb, MAP), timeout=1e-6))
-check("deadline", c == grpc.StatusCode.DEADLINE_EXCEEDED, str(c))
+def slow_requests():
+    for r in requests(10):
+        yield r
+        time.sleep(0.2)
+
+
+t0 = time.time()
+c, _ = code(lambda: list(stub.StreamRate(slow_requests(), timeout=0.5)))
+check("deadline ends a stream", c == grpc.StatusCode.DEADLINE_EXCEEDED and time.time() - t0 < 1.5, f"{c} {time.time() - t0:.2f} s")
 
 # Reloads: by RPC, and by SIGHUP after the file changed; a broken file keeps the old maps.
 created = info.created_utc
@@ -164,6 +171,21 @@ ex = subprocess.run(["/usr/bin/python3", str(SOURCE / "server" / "clients" / "py
                      address, "--stubs", str(tmp / "example_stubs")], capture_output=True, text=True, timeout=60)
 check("python client example", ex.returncode == 0 and "TARGET_FOUND" in ex.stdout and "alias" in ex.stdout,
       ex.stdout[-300:] + ex.stderr[-300:])
+
+# Study 3 with the simulated operator: in process and through the server give the same
+# trials (the same engine), and a seed fixes every trial.
+sim = [EXE, "fixture-sim", "--map", str(tmp / "map.h5"), "--repetitions", "1", "--json"]
+a = subprocess.run(sim, capture_output=True, text=True, timeout=120)
+b = subprocess.run(sim + ["--server", address], capture_output=True, text=True, timeout=120)
+c = subprocess.run(sim, capture_output=True, text=True, timeout=120)
+ja, jb = (json.loads(x.stdout) if x.returncode == 0 else {} for x in (a, b))
+check("fixture-sim runs", a.returncode == 0 and len(ja.get("trials", [])) == 18 and len(ja["summary"]) == 6
+      and all(t["outcome"] in ("grasped", "timeout", "collision", "no graspable pose") for t in ja["trials"]),
+      a.stdout[-300:] + a.stderr[-300:])
+check("fixture-sim over gRPC = in process", b.returncode == 0 and jb.get("trials") == ja.get("trials"), b.stderr[-300:])
+check("fixture-sim is seeded", c.stdout == a.stdout, "")
+assisted = [t for t in ja.get("trials", []) if t["condition"] != "manual"]
+check("fixture-sim assisted trials ask the server", all(t["rate_calls"] > 0 for t in assisted) and len(assisted) == 12, "")
 
 server.send_signal(signal.SIGTERM)
 out, err = server.communicate(timeout=20)

@@ -1,0 +1,85 @@
+#pragma once
+// A simulated operator in the protocol of thesis Study 3 (5.6.1), to compare manual and
+// assisted hand positioning without people. The operator model is documented in
+// server/README.md and seeded: runs are reproducible.
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "graspmap/server/engine.h"
+#include "graspmap/server/fixture.h"
+
+namespace graspmap::server {
+
+enum class Condition { kManual, kTriggerNear, kTriggerFar };
+enum class StartPosition { kEasy, kMedium, kDifficult };
+const char* ToString(Condition c);
+const char* ToString(StartPosition s);
+
+struct OperatorModel {
+  double speed = 0.15;            // m/s, commanded speed far from the aim
+  double slow_radius = 0.10;      // m: within this of the aim the operator slows down linearly
+  double min_speed_share = 0.2;   // ... to this share of the speed
+  double reaction = 0.25;         // s: the operator sees the scene this late
+  double update_period = 0.1;     // s: a new command this often
+  double position_noise = 0.02;   // m, per axis: misjudged depth and position (a 3D screen)
+  double direction_noise_deg = 10.0;  // std of the command's direction error
+  double aim_tolerance = 0.02;    // m: manual, the operator triggers once he sees the hand this close to his aim
+};
+
+struct StudyParams {
+  int repetitions = 2;          // cycles of the three start positions per condition (thesis: 2)
+  double time_limit = 20.0;     // s
+  // Trigger distances are measured from the hand's grasp centre to the surface: a point
+  // ahead of the palm along the approach axis, at the median over the map's grasps of how
+  // far ahead of the palm their contacts' centroid lies (where the closing fingers meet).
+  double trigger_near = 0.05;   // m from the surface: manual and trigger-when-near
+  double trigger_far = 0.13;    // m: trigger-when-far
+  double distortion = 0.3;      // |sigma_ij|, i != j (eq. 5.1)
+  double collision = 0.005;     // m: palm centre this close to the surface is a collision
+  double grasp_angle_deg = 30.0;  // manual: a valid map pose within one voxel and this angle makes the grasp
+  double rate_period = 0.05;    // s between RateTargetPose calls (the loop itself runs at fixture.dt)
+  double d3 = 0.0;              // interpolation depth; 0: the map's l_hand
+  OperatorModel op;
+  std::uint64_t seed = 1;
+};
+
+struct TrialResult {
+  Condition condition;
+  StartPosition start;
+  bool distorted = false;
+  bool success = false;
+  std::string outcome;  // "grasped", "timeout", "collision", "no graspable pose"
+  double time = 0.0;    // s to the trigger (or the limit)
+  double path = 0.0;    // m travelled by the hand until then
+  int rate_calls = 0;
+};
+
+struct ConditionSummary {
+  Condition condition;
+  bool distorted = false;
+  int trials = 0, successes = 0;
+  double mean_time = 0.0, mean_path = 0.0;  // over successful trials
+};
+
+struct StudyResult {
+  Eigen::Vector3d aim_O = Eigen::Vector3d::Zero();  // the operator's aim (palm position)
+  bool aim_graspable = false;  // a valid pose there has the start orientation (manual can succeed)
+  double tcp_offset = 0.0;     // m, grasp centre ahead of the palm
+  std::vector<TrialResult> trials;
+  std::vector<ConditionSummary> summary;  // (undistorted, distorted) x (manual, near, far)
+};
+
+// Rates a target as the server does (in process, or over gRPC).
+using Rater = std::function<RateResult(const RateRequest&)>;
+
+// Runs 3 conditions x 2 mappings x repetitions x 3 start positions. The object stands at
+// the world origin in its map frame, gravity -z; the operator grasps from +y ("the right
+// side"). `map` gives the geometry (mesh, box, valid poses); `rate` the targets.
+StudyResult RunStudy(const ServedMap& map, const Rater& rate, const StudyParams& params);
+
+// Distance from p to the map's stored mesh (brute force over its triangles).
+double SurfaceDistance(const ServedMap& map, const Eigen::Vector3d& p_O);
+
+}  // namespace graspmap::server

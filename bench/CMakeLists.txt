@@ -16,3 +16,7 @@ graspmap_warnings(bench_grasp)
 add_executable(measure_planner measure_planner.cpp)
 target_link_libraries(measure_planner PRIVATE graspmap::pipeline graspmap::objects)
 graspmap_warnings(measure_planner)
+
+add_executable(measure_server_load measure_server_load.cpp)
+target_link_libraries(measure_server_load PRIVATE graspmap::server)
+graspmap_warnings(measure_server_load)

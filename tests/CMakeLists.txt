@@ -38,3 +38,6 @@ graspmap_test(server_tests SOURCES server/test_engine.cpp server/test_service.cp
 add_test(NAME server_live_tests COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/test_live.py $<TARGET_FILE:graspmap> ${PROJECT_SOURCE_DIR})
 set_tests_properties(server_live_tests PROPERTIES TIMEOUT 600)
 graspmap_test(fixture_tests SOURCES server/test_fixture.cpp LIBS graspmap::server)
+# The server links store, core and gRPC only: no geometry library (issue 7).
+add_test(NAME server_links_no_geometry
+  COMMAND sh -c "ldd $<TARGET_FILE:graspmap_server> | grep -E 'libfcl|libccd|liboctomap|libqhull|libglpk|libtbb|graspmap_(pipeline|objects|hands|jobs)' && exit 1 || exit 0")

@@ -150,7 +150,30 @@ created = info.created_utc
 time.sleep(1.1)
 check("rebuild", build(tmp / "map2.h5", 2).returncode == 0, "")
 shutil.copy(tmp / "map2.h5", tmp / "map.h5")
+# A stream in flight across the reload keeps being answered (it holds the old maps).
+import threading  # noqa: E402
+in_flight = {}
+
+
+def paced(n):
+    for r in requests(n):
+        yield r
+        time.sleep(0.05)
+
+
+def stream_in_flight():
+    try:
+        in_flight["ids"] = [r.request_id for r in stub.StreamRate(paced(30), timeout=30)]
+    except grpc.RpcError as e:
+        in_flight["error"] = f"{e.code()} {e.details()}"
+
+
+worker = threading.Thread(target=stream_in_flight)
+worker.start()
+time.sleep(0.4)
 rl = stub.ReloadMaps(pb.ReloadMapsRequest(), timeout=30)
+worker.join()
+check("a stream in flight survives the reload", in_flight.get("ids") == list(range(30)), str(in_flight)[:200])
 check("ReloadMaps", len(rl.maps) == 2 and stub.GetMapInfo(pb.GetMapInfoRequest(map_id=MAP), timeout=5).created_utc != created, "")
 created = stub.GetMapInfo(pb.GetMapInfoRequest(map_id=MAP), timeout=5).created_utc
 (tmp / "map.h5").write_bytes(b"not a map")

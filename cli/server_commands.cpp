@@ -24,6 +24,20 @@ namespace {
 using nlohmann::json;
 namespace pb = graspmap::v1;
 
+const char* StatusName(grpc::StatusCode c) {
+  switch (c) {
+    case grpc::StatusCode::OK: return "OK";
+    case grpc::StatusCode::CANCELLED: return "CANCELLED";
+    case grpc::StatusCode::INVALID_ARGUMENT: return "INVALID_ARGUMENT";
+    case grpc::StatusCode::DEADLINE_EXCEEDED: return "DEADLINE_EXCEEDED";
+    case grpc::StatusCode::NOT_FOUND: return "NOT_FOUND";
+    case grpc::StatusCode::FAILED_PRECONDITION: return "FAILED_PRECONDITION";
+    case grpc::StatusCode::UNAVAILABLE: return "UNAVAILABLE (is the server running?)";
+    case grpc::StatusCode::INTERNAL: return "INTERNAL";
+    default: return "error";
+  }
+}
+
 struct ServeFlags {
   std::vector<std::string> maps;
   std::string listen = server::ServeOptions{}.listen;
@@ -180,8 +194,7 @@ void Query(const QueryFlags& f) {
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::microseconds(static_cast<std::int64_t>(f.timeout * 1e6)));
   pb::RateTargetPoseResponse response;
   const grpc::Status status = stub->RateTargetPose(&context, request, &response);
-  Require(status.ok(), "graspmap query {}: {} (gRPC status {})", f.server, status.error_message(),
-          static_cast<int>(status.error_code()));
+  Require(status.ok(), "graspmap query {}: {}: {}", f.server, StatusName(status.error_code()), status.error_message());
   json candidates = json::array();
   for (const auto& c : response.candidates()) candidates.push_back(ToJson(c));
   json j = {{"reason", ReasonName(response.reason())},
@@ -267,8 +280,7 @@ void FixtureSim(const SimFlags& f) {
       c.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
       pb::RateTargetPoseResponse res;
       const grpc::Status st = stub->RateTargetPose(&c, r, &res);
-      Require(st.ok(), "graspmap fixture-sim {}: {} (gRPC status {})", f.server, st.error_message(),
-              static_cast<int>(st.error_code()));
+      Require(st.ok(), "graspmap fixture-sim {}: {}: {}", f.server, StatusName(st.error_code()), st.error_message());
       server::RateResult out;
       out.candidate_count = res.candidate_count();
       if (res.reason() != pb::TARGET_FOUND) {

@@ -35,6 +35,7 @@ void RegisterPlanCommand(CLI::App& app);
 void RegisterBuildCommands(CLI::App& app);
 void RegisterStatsCommands(CLI::App& app);
 void RegisterServerCommands(CLI::App& app);
+void RegisterExportCommand(CLI::App& app);
 
 // Prints JSON (indented) to stdout.
 void PrintJson(const nlohmann::json& j);

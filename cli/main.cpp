@@ -79,6 +79,7 @@ int main(int argc, char** argv) {
   graspmap::cli::RegisterBuildCommands(app);
   graspmap::cli::RegisterStatsCommands(app);
   graspmap::cli::RegisterServerCommands(app);
+  graspmap::cli::RegisterExportCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

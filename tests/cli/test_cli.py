@@ -340,6 +340,34 @@ check("build bad job", r.returncode == 1 and "cone_edges = 2 in bad.toml [grasp]
 (jobdir / "typo.toml").write_text('hand = "dlr_hit2_like"\nobject = "cylinder"\n[map]\nkz = 62\n')
 r = run("build", str(jobdir / "typo.toml"), env=env)
 check("build unknown key", r.returncode == 1 and 'typo.toml: unknown key "kz" in [map]' in r.stderr, r.stderr)
+# Export: the XDMF file parses, and every HDF5 dataset it names exists with the shape it
+# says (h5ls); the PLY holds the voxels above the threshold; the CSV one row per pose.
+import xml.etree.ElementTree as ET  # noqa: E402
+exp = jobdir / "export"
+exp.mkdir()
+r = run("export", str(jobdir / "whole.h5"), "--xdmf", str(exp / "map.xmf"), "--ply", str(exp / "map.ply"), "--color", "count",
+        "--min-share", "0.5", "--csv", str(exp / "map.csv"), env=env)
+check("export runs", r.returncode == 0 and (exp / "map.export.h5").exists(), r.stderr)
+items = ET.parse(exp / "map.xmf").getroot().findall(".//DataItem") if r.returncode == 0 else []
+named = 0
+for it in items:
+    file, path = it.text.strip().rsplit(":", 1)
+    ls = subprocess.run(["h5ls", f"{(exp / file).resolve()}/{path.lstrip('/')}"], capture_output=True, text=True)
+    dims = it.get("Dimensions").split()
+    shape = ls.stdout.split("{")[1].split("}")[0].replace("/Inf", "").split(", ") if ls.returncode == 0 and "{" in ls.stdout else []
+    named += ls.returncode == 0 and shape == dims
+check("xdmf names existing datasets", len(items) == 10 and named == len(items), f"{named} of {len(items)} ok")
+info = json.loads(run("map", "info", str(jobdir / "whole.h5"), "--json", env=env).stdout)
+with open(exp / "map.csv") as fcsv:
+    rows = fcsv.read().splitlines()
+check("csv one row per valid pose", len(rows) == 1 + info["stats"]["valid"] and rows[0].startswith("row,voxel,orientation,x,y,z"), rows[0][:80])
+ply = (exp / "map.ply").read_text().splitlines()
+n_ply = int(next(l for l in ply if l.startswith("element vertex")).split()[2])
+m = info["max_valid_per_voxel"]
+check("ply holds the voxels above the threshold", 0 < n_ply <= info["voxels_with_valid_poses"] and
+      all(float(l.split()[-1]) >= 0.5 * m for l in ply[ply.index("end_header") + 1:]) and len(ply) == ply.index("end_header") + 1 + n_ply, str(n_ply))
+r = run("export", str(jobdir / "whole.h5"), "--ply", str(exp / "x.ply"), "--color", "beauty", env=env)
+check("export bad color", r.returncode == 1 and "--color = beauty; need count, icr, epsilon or weight" in r.stderr, r.stderr)
 (jobdir / "broken.h5").write_bytes((jobdir / "whole.h5").read_bytes()[:2000])
 r = run("map", "info", str(jobdir / "broken.h5"), env=env)
 check("map info broken file", r.returncode == 1 and "broken.h5" in r.stderr and "internal" not in r.stderr, r.stderr)

@@ -12,7 +12,9 @@
 #include "graspmap/server/fixture.h"
 #include "test_support.h"
 
-// Counts allocations, to show that the control step makes none.
+// Counts allocations, to show that the control step makes none. (GCC 12 at -O2 takes the
+// malloc/free pair of a replaced operator new/delete for a mismatch once inlined.)
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 static std::atomic<long> g_allocations{0};
 void* operator new(std::size_t n) {
   ++g_allocations;

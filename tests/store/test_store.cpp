@@ -10,6 +10,7 @@
 #include <fstream>
 #include <random>
 
+#include "graspmap/store/export.h"
 #include "graspmap/store/map_file.h"
 #include "test_support.h"
 
@@ -176,6 +177,27 @@ TEST(MapFile, ObjectGeometryRoundTrips) {
   WriteMap(m, dir / "bad.h5");
   EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "bad.h5"); }),
               HasSubstr("/object/triangles value 5 = 9; the mesh has 4 vertices"));
+}
+
+// Per-voxel metrics: counts equal /voxels/valid_count; means over the voxel's poses.
+TEST(Export, VoxelMetricsAreMeansOverTheVoxelsPoses) {
+  const MapData m = Synthetic();
+  const VoxelMetrics v = ComputeVoxelMetrics(m);
+  ASSERT_EQ(v.count.size(), static_cast<std::size_t>(m.num_voxels()));
+  const auto F = static_cast<std::size_t>(m.num_fingers);
+  for (std::size_t x = 0; x < v.count.size(); ++x) {
+    EXPECT_EQ(v.count[x], m.valid_count[x]);
+    double eps = 0.0, icr = 0.0;
+    for (std::uint32_t r = m.first_pose[x]; r < m.first_pose[x + 1]; ++r) {
+      eps += m.epsilon[r];
+      for (std::size_t f = 0; f < F; ++f) icr += m.region_size[r * F + f];
+    }
+    const double n = m.valid_count[x];
+    EXPECT_NEAR(v.epsilon[x], n > 0 ? eps / n : 0.0, 1e-6);
+    EXPECT_NEAR(v.icr[x], n > 0 ? icr / n : 0.0, 1e-4);
+  }
+  const auto c = VoxelCenter(m, 0);
+  EXPECT_DOUBLE_EQ(c[0], m.p_min[0] + 0.5 * m.resolution);
 }
 
 // A shard's /shard group round trips; a shard is refused as a whole map, and chunk stats

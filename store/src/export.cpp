@@ -1,0 +1,74 @@
+#include "graspmap/store/export.h"
+
+#include <hdf5.h>
+#include <unistd.h>
+
+#include <fmt/format.h>
+
+#include "graspmap/core/error.h"
+
+namespace graspmap::store {
+
+VoxelMetrics ComputeVoxelMetrics(const MapData& m) {
+  const auto nc = static_cast<std::size_t>(m.num_voxels());
+  const auto F = static_cast<std::size_t>(m.num_fingers);
+  VoxelMetrics out;
+  out.count.assign(nc, 0.0f);
+  out.icr.assign(nc, 0.0f);
+  out.epsilon.assign(nc, 0.0f);
+  out.weight.assign(nc, 0.0f);
+  for (std::size_t i = 0; i < m.num_poses(); ++i) {
+    const std::size_t v = m.voxel[i];
+    double z = 0.0;
+    for (std::size_t f = 0; f < F; ++f) z += m.region_size[i * F + f];
+    out.count[v] += 1.0f;
+    out.icr[v] += static_cast<float>(z);
+    out.epsilon[v] += m.epsilon[i];
+    out.weight[v] += m.max_weight[i];
+  }
+  for (std::size_t v = 0; v < nc; ++v)
+    if (out.count[v] > 0.0f) {
+      out.icr[v] /= out.count[v];
+      out.epsilon[v] /= out.count[v];
+      out.weight[v] /= out.count[v];
+    }
+  return out;
+}
+
+std::array<double, 3> VoxelCenter(const MapData& m, std::int64_t v) {
+  const std::int64_t n1 = m.n[1], n2 = m.n[2];
+  const std::int64_t c[3] = {v / (n1 * n2), (v / n2) % n1, v % n2};
+  return {m.p_min[0] + (static_cast<double>(c[0]) + 0.5) * m.resolution, m.p_min[1] + (static_cast<double>(c[1]) + 0.5) * m.resolution,
+          m.p_min[2] + (static_cast<double>(c[2]) + 0.5) * m.resolution};
+}
+
+void WriteFloatArrays(const std::filesystem::path& path, const std::vector<FloatArray>& arrays) {
+  const std::filesystem::path dir = path.has_parent_path() ? path.parent_path() : std::filesystem::path(".");
+  const std::filesystem::path tmp = dir / fmt::format(".{}.tmp-{}", path.filename().string(), ::getpid());
+  const hid_t file = H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  Require(file >= 0, "{}: cannot create the HDF5 file", tmp.string());
+  bool ok = true;
+  const hid_t lcpl = H5Pcreate(H5P_LINK_CREATE);
+  H5Pset_create_intermediate_group(lcpl, 1);
+  for (const auto& a : arrays) {
+    std::uint64_t count = 1;
+    std::vector<hsize_t> dims(a.dims.begin(), a.dims.end());
+    for (const auto d : dims) count *= d;
+    Require(count == a.data.size(), "{}: array {} has {} values for its shape", path.string(), a.name, a.data.size());
+    const hid_t space = H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr);
+    const hid_t ds = H5Dcreate2(file, a.name.c_str(), H5T_IEEE_F32LE, space, lcpl, H5P_DEFAULT, H5P_DEFAULT);
+    ok = ok && ds >= 0 && (count == 0 || H5Dwrite(ds, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, a.data.data()) >= 0);
+    if (ds >= 0) ok = H5Dclose(ds) >= 0 && ok;
+    H5Sclose(space);
+  }
+  H5Pclose(lcpl);
+  ok = H5Fclose(file) >= 0 && ok;
+  std::error_code ec;
+  if (!ok) {
+    std::filesystem::remove(tmp, ec);
+    Fail("{}: writing the arrays failed (disk full?)", path.string());
+  }
+  std::filesystem::rename(tmp, path);
+}
+
+}  // namespace graspmap::store

@@ -43,9 +43,22 @@ ShellIndex::ShellIndex(const std::vector<Eigen::Vector3d>& pts, const std::vecto
     grouped_points_.push_back(pts[static_cast<std::size_t>(k)]);
     grouped_normals_.push_back(normals[static_cast<std::size_t>(k)].cast<float>());
   }
+  // Per cell, a cone bounding its points' normals (1e-3 rad of slack for float rounding).
+  cell_cones_.resize(centres_.size());
+  for (std::size_t c = 0; c < centres_.size(); ++c) {
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    for (int e = cell_first_[c]; e < cell_first_[c + 1]; ++e) sum += normals[static_cast<std::size_t>(points_[static_cast<std::size_t>(e)])];
+    const Eigen::Vector3d axis = sum.norm() > 1e-9 ? Eigen::Vector3d(sum.normalized()) : Eigen::Vector3d::UnitZ();
+    double h = 0.0;
+    for (int e = cell_first_[c]; e < cell_first_[c + 1]; ++e)
+      h = std::max(h, std::acos(std::clamp(normals[static_cast<std::size_t>(points_[static_cast<std::size_t>(e)])].normalized().dot(axis), -1.0, 1.0)));
+    h = sum.norm() > 1e-9 ? h + 1e-3 : M_PI;
+    cell_cones_[c] = {static_cast<float>(axis.x()), static_cast<float>(axis.y()), static_cast<float>(axis.z()),
+                      static_cast<float>(h), static_cast<float>(std::cos(h)), static_cast<float>(std::sin(h))};
+  }
 }
 
-CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double block, double margin) : block_(block) {
+CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double block, double margin, double L) : block_(block) {
   if (fw.num_reachable() == 0) return;
   // Blocks cover the workspace grid grown by the margin on every side.
   const Eigen::Vector3d lo = fw.min_index().cast<double>() * fw.resolution() - Eigen::Vector3d::Constant(margin);
@@ -83,6 +96,59 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double block, double 
         }
     set_.swap(next);
   }
+  if (L < 0.0) return;
+  // Direction cones: per block the mean of its voxels' pad axes and the largest angle to
+  // one; then per set block, a cone covering the cones of every block within R along each
+  // axis (the blocks whose voxels a tip centre admitted by the block may lie in).
+  const auto blocks = set_.size();
+  std::vector<Eigen::Vector3d> sum(blocks, Eigen::Vector3d::Zero());
+  auto block_of = [&](int cell) {
+    const Eigen::Vector3i v = ((fw.CellCenter(cell) - origin_) / block_).array().floor().cast<int>().matrix();
+    return static_cast<std::size_t>((v.x() * dims_.y() + v.y()) * dims_.z() + v.z());
+  };
+  auto axis_of = [](const auto& pose) {
+    return Eigen::Vector3f(pose.pad_axis_P[0], pose.pad_axis_P[1], pose.pad_axis_P[2]).cast<double>().normalized();
+  };
+  for (int cell = 0; cell < fw.num_reachable(); ++cell)
+    for (const auto& pose : fw.Poses(cell)) sum[block_of(cell)] += axis_of(pose);
+  std::vector<Eigen::Vector3d> axis(blocks, Eigen::Vector3d::UnitZ());
+  std::vector<double> h(blocks, -1.0);  // -1: no voxel
+  for (std::size_t b = 0; b < blocks; ++b)
+    if (sum[b].norm() > 1e-9) axis[b] = sum[b].normalized();
+  for (int cell = 0; cell < fw.num_reachable(); ++cell) {
+    const std::size_t b = block_of(cell);
+    for (const auto& pose : fw.Poses(cell)) {
+      const double a = sum[b].norm() > 1e-9 ? std::acos(std::clamp(axis_of(pose).dot(axis[b]), -1.0, 1.0)) : M_PI;
+      h[b] = std::max(h[b], a);
+    }
+  }
+  cones_.assign(blocks, NormalCone{});
+  for (int i = 0; i < dims_.x(); ++i)
+    for (int j = 0; j < dims_.y(); ++j)
+      for (int k = 0; k < dims_.z(); ++k) {
+        const std::size_t b = static_cast<std::size_t>((i * dims_.y() + j) * dims_.z() + k);
+        if (!set_[b]) continue;
+        Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+        auto each = [&](auto&& f) {
+          for (int a = std::max(0, i - R); a <= std::min(dims_.x() - 1, i + R); ++a)
+            for (int c = std::max(0, j - R); c <= std::min(dims_.y() - 1, j + R); ++c)
+              for (int d = std::max(0, k - R); d <= std::min(dims_.z() - 1, k + R); ++d) {
+                const std::size_t n = static_cast<std::size_t>((a * dims_.y() + c) * dims_.z() + d);
+                if (h[n] >= 0.0) f(n);
+              }
+        };
+        each([&](std::size_t n) { mean += sum[n]; });
+        double half = M_PI;
+        if (mean.norm() > 1e-9) {
+          mean.normalize();
+          half = 0.0;
+          each([&](std::size_t n) { half = std::max(half, std::acos(std::clamp(mean.dot(axis[n]), -1.0, 1.0)) + h[n]); });
+        }
+        // 1e-3 rad of slack covers the float rounding of the test.
+        const double total = std::min(M_PI, half + L + 1e-3);
+        cones_[b] = {static_cast<float>(mean.x()), static_cast<float>(mean.y()), static_cast<float>(mean.z()),
+                     static_cast<float>(total), static_cast<float>(std::cos(total)), static_cast<float>(std::sin(total))};
+      }
 }
 
 namespace {
@@ -152,7 +218,8 @@ ReachabilityIndex BuildReachabilityIndex(const hands::HandModel& hand, const han
     }
     index.finger_grid.push_back(grid);
     // Every tip centre of a grid cell lies within its cell radius of the cell centre.
-    index.fingers.emplace_back(ws.fingers[f], 0.5 * cell_size, index.centres[static_cast<std::size_t>(grid)].cell_radius());
+    index.fingers.emplace_back(ws.fingers[f], 0.5 * cell_size, index.centres[static_cast<std::size_t>(grid)].cell_radius(),
+                               DirectionalLimit(mu, hand.fingers()[f].pad_half_angle));
     index.voxels.emplace_back(ws.fingers[f], mu, hand.fingers()[f].pad_half_angle);
   }
   return index;
@@ -226,8 +293,14 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
       reach.points.push_back({k, cell, best_pose});
       reach.mask[static_cast<std::size_t>(k)] = 1;
     };
-    grid.ForEachCellNear(box_O.min(), box_O.max(), [&](const Eigen::Vector3d& centre_O, int first, int last) {
-      if (!coarse.MayReach(X_PO * centre_O)) return;
+    grid.ForEachCellNear(box_O.min(), box_O.max(), [&](const Eigen::Vector3d& centre_O, int first, int last, const NormalCone& nc) {
+      // Position and direction at once, for the whole cell: the cones are for the index's
+      // mu only.
+      if (use_cones) {
+        if (!coarse.MayReach(X_PO * centre_O, R_PO_f * Eigen::Vector3f(nc.x, nc.y, nc.z), nc)) return;
+      } else if (!coarse.MayReach(X_PO * centre_O)) {
+        return;
+      }
       for (int e = first; e < last; ++e) test_point(e);
     });
     out.candidates_tested += tested;

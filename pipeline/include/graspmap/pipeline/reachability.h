@@ -26,6 +26,11 @@ inline int FloorToInt(double x) {
 }
 inline Eigen::Vector3i FloorToInt(const Eigen::Vector3d& x) { return {FloorToInt(x.x()), FloorToInt(x.y()), FloorToInt(x.z())}; }
 
+// A cone bounding unit vectors: its unit axis and half-angle h (with cos h, sin h).
+struct NormalCone {
+  float x = 0.0f, y = 0.0f, z = 1.0f, h = 0.0f, cos_h = 1.0f, sin_h = 0.0f;
+};
+
 // A uniform grid over points (for reachability: the fingertip centres c = p - r n of a
 // point shell for one tip radius), built once per object, so that a pose only touches
 // the points near each finger's workspace.
@@ -47,7 +52,7 @@ class ShellIndex {
     for (std::size_t c = 0; c < centres_.size(); ++c) {
       const Eigen::Vector3d& x = centres_[c];
       if ((x.array() < a.array()).any() || (x.array() > b.array()).any()) continue;
-      f(x, cell_first_[c], cell_first_[c + 1]);
+      f(x, cell_first_[c], cell_first_[c + 1], cell_cones_[c]);
     }
   }
   const std::vector<int>& points() const { return points_; }
@@ -61,6 +66,7 @@ class ShellIndex {
   std::vector<Eigen::Vector3f> grouped_normals_;
   std::vector<Eigen::Vector3d> centres_;  // of the non-empty cells
   std::vector<int> cell_first_;           // non-empty cell c holds points_[first[c], first[c+1])
+  std::vector<NormalCone> cell_cones_;    // of the normals of cell c's points
 };
 
 // A finger workspace at coarse resolution, dilated: a block is set when a point of it may
@@ -70,18 +76,36 @@ class ShellIndex {
 class CoarseReach {
  public:
   CoarseReach() = default;
-  CoarseReach(const hands::FingerWorkspace& fw, double block, double margin);
+  // L: the directional limit (3.5.2) the cones are widened by; < 0: no cones.
+  CoarseReach(const hands::FingerWorkspace& fw, double block, double margin, double L = -1.0);
   bool MayReach(const Eigen::Vector3d& p_P) const {
     const Eigen::Vector3i v = FloorToInt(((p_P - origin_) / block_).eval());
     if ((v.array() < 0).any() || (v.array() >= dims_.array()).any()) return false;
     return set_[static_cast<std::size_t>((v.x() * dims_.y() + v.y()) * dims_.z() + v.z())] != 0;
   }
+  // As MayReach, and false also when no pad axis stored near p_P is within L of any normal
+  // of the cone `normals` (axis n_P in P): angle(n_P, block axis) > h_block + L + h_normals.
+  // Per block, the cone bounds the pad axes of the reachable voxels of every block the
+  // dilation reaches, so that it holds for any tip centre that MayReach admits.
+  bool MayReach(const Eigen::Vector3d& p_P, const Eigen::Vector3f& n_P, const NormalCone& normals) const {
+    const Eigen::Vector3i v = FloorToInt(((p_P - origin_) / block_).eval());
+    if ((v.array() < 0).any() || (v.array() >= dims_.array()).any()) return false;
+    const auto b = static_cast<std::size_t>((v.x() * dims_.y() + v.y()) * dims_.z() + v.z());
+    if (set_[b] == 0) return false;
+    if (cones_.empty()) return true;
+    const NormalCone& c = cones_[b];
+    if (c.h + normals.h >= static_cast<float>(M_PI)) return true;
+    const float limit = c.cos_h * normals.cos_h - c.sin_h * normals.sin_h;  // cos(h_block + h_normals)
+    return n_P.x() * c.x + n_P.y() * c.y + n_P.z() * c.z >= limit;
+  }
+  bool has_cones() const { return !cones_.empty(); }
 
  private:
   double block_ = 1.0;
   Eigen::Vector3d origin_ = Eigen::Vector3d::Zero();
   Eigen::Vector3i dims_ = Eigen::Vector3i::Zero();
   std::vector<std::uint8_t> set_;
+  std::vector<NormalCone> cones_;  // per block; h includes L
 };
 
 // One bit per voxel of a finger workspace's grid: set for reachable voxels. 32x smaller

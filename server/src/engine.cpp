@@ -10,6 +10,7 @@
 
 #include "graspmap/core/error.h"
 #include "graspmap/core/inscribed_cylinder.h"
+#include "graspmap/store/export.h"
 
 namespace graspmap::server {
 namespace {
@@ -200,11 +201,7 @@ ServedMap::ServedMap(std::string id, std::filesystem::path file, store::MapData 
   stored_cylinder_.h_b = og.h_b;
 }
 
-Eigen::Vector3d ServedMap::VoxelCenter(std::int64_t v) const {
-  const std::int64_t n1 = data_.n[1], n2 = data_.n[2];
-  const Eigen::Vector3d cell(static_cast<double>(v / (n1 * n2)), static_cast<double>((v / n2) % n1), static_cast<double>(v % n2));
-  return Vec(data_.p_min) + (cell.array() + 0.5).matrix() * data_.resolution;
-}
+Eigen::Vector3d ServedMap::VoxelCenter(std::int64_t v) const { return Vec(store::VoxelCenter(data_, v)); }
 
 std::int64_t ServedMap::VoxelAt(const Eigen::Vector3d& p_O) const {
   std::int64_t idx[3];

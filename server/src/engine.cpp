@@ -221,14 +221,7 @@ GravityCylinder ServedMap::Cylinder(const Eigen::Vector3d& up_O) const {
   // Another gravity direction than the map's (the object placed otherwise): the cylinder
   // from the stored display mesh, sampled at 3 mm. Approximate where the mesh was
   // decimated; eq. 4.8 only uses it to tell top, side and bottom approaches apart.
-  const auto& og = *data_.object;
-  TriangleMesh mesh;
-  for (std::size_t i = 0; i + 2 < og.vertices.size(); i += 3)
-    mesh.vertices.emplace_back(og.vertices[i], og.vertices[i + 1], og.vertices[i + 2]);
-  for (std::size_t i = 0; i + 2 < og.triangles.size(); i += 3)
-    mesh.triangles.push_back({static_cast<int>(og.triangles[i]), static_cast<int>(og.triangles[i + 1]),
-                              static_cast<int>(og.triangles[i + 2])});
-  const auto samples = SurfaceSamples(mesh, kCylinderSpacing);
+  const auto samples = SurfaceSamples(store::ObjectMesh(*data_.object), kCylinderSpacing);
   const CylinderAlongAxis c = InscribedCylinder(samples, com_O_, up_O);
   GravityCylinder g;
   g.up_O = c.up;

@@ -8,6 +8,7 @@
 #include <random>
 
 #include "graspmap/core/error.h"
+#include "graspmap/store/export.h"
 
 namespace graspmap::server {
 namespace {
@@ -54,12 +55,11 @@ struct Geometry {
 
 Geometry Triangles(const ServedMap& map) {
   Geometry g;
-  const auto& o = *map.data().object;
-  auto v = [&](std::uint32_t i) { return Eigen::Vector3d(o.vertices[3 * i], o.vertices[3 * i + 1], o.vertices[3 * i + 2]); };
-  for (std::size_t t = 0; t + 2 < o.triangles.size(); t += 3) {
-    g.a.push_back(v(o.triangles[t]));
-    g.b.push_back(v(o.triangles[t + 1]));
-    g.c.push_back(v(o.triangles[t + 2]));
+  const TriangleMesh mesh = store::ObjectMesh(*map.data().object);
+  for (const auto& t : mesh.triangles) {
+    g.a.push_back(mesh.vertices[static_cast<std::size_t>(t[0])]);
+    g.b.push_back(mesh.vertices[static_cast<std::size_t>(t[1])]);
+    g.c.push_back(mesh.vertices[static_cast<std::size_t>(t[2])]);
   }
   return g;
 }

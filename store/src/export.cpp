@@ -35,6 +35,14 @@ VoxelMetrics ComputeVoxelMetrics(const MapData& m) {
   return out;
 }
 
+TriangleMesh ObjectMesh(const ObjectGeometry& o) {
+  TriangleMesh mesh;
+  for (std::size_t i = 0; i + 2 < o.vertices.size(); i += 3) mesh.vertices.emplace_back(o.vertices[i], o.vertices[i + 1], o.vertices[i + 2]);
+  for (std::size_t i = 0; i + 2 < o.triangles.size(); i += 3)
+    mesh.triangles.push_back({static_cast<int>(o.triangles[i]), static_cast<int>(o.triangles[i + 1]), static_cast<int>(o.triangles[i + 2])});
+  return mesh;
+}
+
 std::array<double, 3> VoxelCenter(const MapData& m, std::int64_t v) {
   const std::int64_t n1 = m.n[1], n2 = m.n[2];
   const std::int64_t c[3] = {v / (n1 * n2), (v / n2) % n1, v % n2};

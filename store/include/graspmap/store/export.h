@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "graspmap/core/mesh.h"
 #include "graspmap/store/map_file.h"
 
 namespace graspmap::store {
@@ -18,6 +19,9 @@ struct VoxelMetrics {
   std::vector<float> count, icr, epsilon, weight;
 };
 VoxelMetrics ComputeVoxelMetrics(const MapData& map);
+
+// The stored object mesh (/object) as a core mesh.
+TriangleMesh ObjectMesh(const ObjectGeometry& object);
 
 // The centre of voxel v and of the voxel of pose row i, in the object frame.
 std::array<double, 3> VoxelCenter(const MapData& map, std::int64_t v);

@@ -57,6 +57,7 @@ add_subdirectory(pipeline)
 add_subdirectory(store)
 add_subdirectory(jobs)
 add_subdirectory(server)
+add_subdirectory(viewer)
 add_subdirectory(cli)
 
 if(GRASPMAP_BUILD_TESTS)

@@ -36,6 +36,7 @@ void RegisterBuildCommands(CLI::App& app);
 void RegisterStatsCommands(CLI::App& app);
 void RegisterServerCommands(CLI::App& app);
 void RegisterExportCommand(CLI::App& app);
+void RegisterViewCommand(CLI::App& app);
 
 // Prints JSON (indented) to stdout.
 void PrintJson(const nlohmann::json& j);

@@ -80,6 +80,7 @@ int main(int argc, char** argv) {
   graspmap::cli::RegisterStatsCommands(app);
   graspmap::cli::RegisterServerCommands(app);
   graspmap::cli::RegisterExportCommand(app);
+  graspmap::cli::RegisterViewCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -9,6 +9,7 @@
 #include "commands.h"
 #include "graspmap/core/error.h"
 #include "graspmap/store/map_stats.h"
+#include "viewer_page.h"
 
 namespace graspmap::cli {
 namespace {
@@ -83,17 +84,44 @@ void Stats(const StatsFlags& f) {
 }
 
 struct CompareFlags {
-  std::string a, b;
+  std::string a, b, html;
   bool json = false;
   int top = 5;
+  PageOptions page;
+  std::size_t max_poses = PayloadOptions{}.max_poses;
 };
+
+// The rows of the side-by-side table (text and HTML).
+std::vector<std::array<std::string, 3>> CompareRows(const store::MapSummary& sa, const store::MapSummary& sb) {
+  auto i = [](std::int64_t v) { return std::to_string(v); };
+  return {{"resolution r [m], k_z x k_xy", fmt::format("{}, {}x{}", sa.resolution, sa.k_z, sa.k_xy),
+           fmt::format("{}, {}x{}", sb.resolution, sb.k_z, sb.k_xy)},
+          {"number of voxels", i(sa.voxels), i(sb.voxels)},
+          {"total potential poses", i(sa.potential), i(sb.potential)},
+          {"valid FC poses", i(sa.valid), i(sb.valid)},
+          {"voxels with valid poses", i(sa.voxels_with_valid), i(sb.voxels_with_valid)},
+          {"maximum of valid poses per voxel", i(sa.max_valid_per_voxel), i(sb.max_valid_per_voxel)},
+          {"mean (std) valid poses per voxel", fmt::format("{:.2f} ({:.2f})", sa.mean_valid_per_voxel, sa.std_valid_per_voxel),
+           fmt::format("{:.2f} ({:.2f})", sb.mean_valid_per_voxel, sb.std_valid_per_voxel)},
+          {"median epsilon", fmt::format("{:.5f}", sa.epsilon.p50), fmt::format("{:.5f}", sb.epsilon.p50)},
+          {"median region size", fmt::format("{:.1f}", sa.region_size.p50), fmt::format("{:.1f}", sb.region_size.p50)},
+          {"median max weight [N]", fmt::format("{:.2f}", sa.max_weight.p50), fmt::format("{:.2f}", sb.max_weight.p50)}};
+}
+
+std::string DirectionText(const std::array<double, 3>& u) { return fmt::format("({:+.2f}, {:+.2f}, {:+.2f})", u[0], u[1], u[2]); }
 
 void Compare(const CompareFlags& f) {
   const store::MapData ma = store::ReadMap(f.a), mb = store::ReadMap(f.b);
+  if (!f.html.empty()) {
+    CheckPageOptions(f.page, ma, f.a);
+    CheckPageOptions(f.page, mb, f.b);
+  }
   const store::MapSummary sa = store::Summarize(ma), sb = store::Summarize(mb);
-  if (ma.attrs.object_sha256 != mb.attrs.object_sha256)
-    std::fprintf(stderr, "graspmap compare: warning: %s and %s are maps of different objects (%s, %s)\n", f.a.c_str(),
-                 f.b.c_str(), ma.attrs.object_name.c_str(), mb.attrs.object_name.c_str());
+  std::vector<std::string> notes;
+  if (ma.attrs.object_sha256 != mb.attrs.object_sha256) {
+    notes.push_back(fmt::format("{} and {} are maps of different objects ({}, {})", f.a, f.b, ma.attrs.object_name, mb.attrs.object_name));
+    std::fprintf(stderr, "graspmap compare: warning: %s\n", notes.back().c_str());
+  }
   const bool same_directions = sa.k_z == sb.k_z && !sa.valid_per_direction.empty();
   // Directions where each hand has more valid poses (the difference, largest first).
   std::vector<int> order(same_directions ? static_cast<std::size_t>(sa.k_z) : 0);
@@ -102,52 +130,70 @@ void Compare(const CompareFlags& f) {
     return sa.valid_per_direction[static_cast<std::size_t>(d)] - sb.valid_per_direction[static_cast<std::size_t>(d)];
   };
   std::stable_sort(order.begin(), order.end(), [&](int x, int y) { return diff(x) > diff(y); });
-  json directions = json::array();
-  for (int d = 0; same_directions && d < sa.k_z; ++d)
-    directions.push_back({{"direction", sa.directions[static_cast<std::size_t>(d)]},
-                          {"valid_a", sa.valid_per_direction[static_cast<std::size_t>(d)]},
-                          {"valid_b", sb.valid_per_direction[static_cast<std::size_t>(d)]}});
-  if (f.json) {
-    PrintJson({{"a", SummaryJson(f.a, ma, sa)},
-               {"b", SummaryJson(f.b, mb, sb)},
-               {"directions", same_directions ? directions : json()}});
-    return;
-  }
-  auto row = [](const char* name, const std::string& x, const std::string& y) {
-    fmt::print("  {:<34} {:>18} {:>18}\n", name, x, y);
-  };
+  // The top directions for each hand, as (direction, valid in A, valid in B).
+  std::vector<int> top_a, top_b;
+  for (int k = 0; k < f.top && k < static_cast<int>(order.size()) && diff(order[static_cast<std::size_t>(k)]) > 0; ++k)
+    top_a.push_back(order[static_cast<std::size_t>(k)]);
+  for (int k = 0; k < f.top && k < static_cast<int>(order.size()) && diff(order[order.size() - 1 - static_cast<std::size_t>(k)]) < 0; ++k)
+    top_b.push_back(order[order.size() - 1 - static_cast<std::size_t>(k)]);
   // Column labels: the hands, or the files when both maps are of one hand.
   const bool same_hand = ma.attrs.hand_name == mb.attrs.hand_name;
   const std::string la = same_hand ? std::filesystem::path(f.a).filename().string() : ma.attrs.hand_name;
   const std::string lb = same_hand ? std::filesystem::path(f.b).filename().string() : mb.attrs.hand_name;
-  fmt::print("{} vs {} on {}\n", la, lb, ma.attrs.object_name);
-  row("", la, lb);
-  row("resolution r [m], k_z x k_xy", fmt::format("{}, {}x{}", sa.resolution, sa.k_z, sa.k_xy),
-      fmt::format("{}, {}x{}", sb.resolution, sb.k_z, sb.k_xy));
-  row("number of voxels", std::to_string(sa.voxels), std::to_string(sb.voxels));
-  row("total potential poses", std::to_string(sa.potential), std::to_string(sb.potential));
-  row("valid FC poses", std::to_string(sa.valid), std::to_string(sb.valid));
-  row("voxels with valid poses", std::to_string(sa.voxels_with_valid), std::to_string(sb.voxels_with_valid));
-  row("maximum of valid poses per voxel", std::to_string(sa.max_valid_per_voxel), std::to_string(sb.max_valid_per_voxel));
-  row("mean (std) valid poses per voxel", fmt::format("{:.2f} ({:.2f})", sa.mean_valid_per_voxel, sa.std_valid_per_voxel),
-      fmt::format("{:.2f} ({:.2f})", sb.mean_valid_per_voxel, sb.std_valid_per_voxel));
-  row("median epsilon", fmt::format("{:.5f}", sa.epsilon.p50), fmt::format("{:.5f}", sb.epsilon.p50));
-  row("median region size", fmt::format("{:.1f}", sa.region_size.p50), fmt::format("{:.1f}", sb.region_size.p50));
-  row("median max weight [N]", fmt::format("{:.2f}", sa.max_weight.p50), fmt::format("{:.2f}", sb.max_weight.p50));
-  if (!same_directions) {
-    fmt::print("  (approach directions differ: k_z {} vs {}; no per-direction comparison)\n", sa.k_z, sb.k_z);
+  const std::vector<std::array<std::string, 3>> rows = CompareRows(sa, sb);
+  auto valid = [&](const store::MapSummary& s, int d) { return std::to_string(s.valid_per_direction[static_cast<std::size_t>(d)]); };
+  if (!f.html.empty()) {
+    PayloadOptions payload;
+    payload.max_poses = f.max_poses;
+    json maps = json::array({MapPayload(f.a, ma, payload, notes), MapPayload(f.b, mb, payload, notes)});
+    // Two groups: the directions where A has more valid poses, then where B has.
+    json directions = json::array();
+    for (const auto& [top, label] : {std::pair{&top_a, &la}, std::pair{&top_b, &lb}}) {
+      json rows_d = json::array();
+      for (int d : *top) rows_d.push_back({DirectionText(sa.directions[static_cast<std::size_t>(d)]), valid(sa, d), valid(sb, d)});
+      directions.push_back({{"title", fmt::format("where {} has more valid poses", *label)}, {"rows", std::move(rows_d)}});
+    }
+    PageOptions page = f.page;
+    page.voxel = page.pose = -1;
+    json data = {{"format", "graspmap-page-1"},
+                 {"mode", "compare"},
+                 {"maps", std::move(maps)},
+                 {"options", PageOptionsJson(page, ma)},
+                 {"compare", {{"title", fmt::format("{} vs {} on {}", la, lb, ma.attrs.object_name)},
+                              {"subtitle", fmt::format("{} and {}", f.a, f.b)},
+                              {"labels", {la, lb}},
+                              {"rows", rows},
+                              {"directions", std::move(directions)},
+                              {"notes", notes}}}};
+    WritePage(f.html, fmt::format("graspmap: {} vs {} on {}", la, lb, ma.attrs.object_name), data);
+  }
+  if (f.json) {
+    json directions = json::array();
+    for (int d = 0; same_directions && d < sa.k_z; ++d)
+      directions.push_back({{"direction", sa.directions[static_cast<std::size_t>(d)]},
+                            {"valid_a", sa.valid_per_direction[static_cast<std::size_t>(d)]},
+                            {"valid_b", sb.valid_per_direction[static_cast<std::size_t>(d)]}});
+    PrintJson({{"a", SummaryJson(f.a, ma, sa)},
+               {"b", SummaryJson(f.b, mb, sb)},
+               {"directions", same_directions ? directions : json()},
+               {"html", f.html.empty() ? json() : json(f.html)}});
     return;
   }
-  auto print_dir = [&](int d) {
-    const auto& u = sa.directions[static_cast<std::size_t>(d)];
-    fmt::print("    ({:+.2f}, {:+.2f}, {:+.2f}): {} vs {}\n", u[0], u[1], u[2],
-               sa.valid_per_direction[static_cast<std::size_t>(d)], sb.valid_per_direction[static_cast<std::size_t>(d)]);
+  fmt::print("{} vs {} on {}\n", la, lb, ma.attrs.object_name);
+  auto row = [](const std::string& name, const std::string& x, const std::string& y) {
+    fmt::print("  {:<34} {:>18} {:>18}\n", name, x, y);
   };
-  fmt::print("  approach directions (object frame) where {} has more valid poses:\n", la);
-  for (int k = 0; k < f.top && k < sa.k_z && diff(order[static_cast<std::size_t>(k)]) > 0; ++k) print_dir(order[static_cast<std::size_t>(k)]);
-  fmt::print("  approach directions where {} has more valid poses:\n", lb);
-  for (int k = 0; k < f.top && k < sa.k_z && diff(order[static_cast<std::size_t>(sa.k_z - 1 - k)]) < 0; ++k)
-    print_dir(order[static_cast<std::size_t>(sa.k_z - 1 - k)]);
+  row("", la, lb);
+  for (const auto& r : rows) row(r[0], r[1], r[2]);
+  if (!same_directions) {
+    fmt::print("  (approach directions differ: k_z {} vs {}; no per-direction comparison)\n", sa.k_z, sb.k_z);
+  } else {
+    fmt::print("  approach directions (object frame) where {} has more valid poses:\n", la);
+    for (int d : top_a) fmt::print("    {}: {} vs {}\n", DirectionText(sa.directions[static_cast<std::size_t>(d)]), valid(sa, d), valid(sb, d));
+    fmt::print("  approach directions where {} has more valid poses:\n", lb);
+    for (int d : top_b) fmt::print("    {}: {} vs {}\n", DirectionText(sa.directions[static_cast<std::size_t>(d)]), valid(sa, d), valid(sb, d));
+  }
+  if (!f.html.empty()) fmt::print("wrote {}\n", f.html);
 }
 
 }  // namespace
@@ -164,6 +210,11 @@ void RegisterStatsCommands(CLI::App& app) {
   compare->add_option("b", c->b, "Second map file")->required();
   compare->add_option("--top", c->top, "Approach directions to list for each hand")->capture_default_str();
   compare->add_flag("--json", c->json, "Print JSON");
+  compare->add_option("--html", c->html, "Also write a self-contained HTML report: tables, histograms, both maps in 3D");
+  compare->add_option("--color", c->page.color, "HTML: colour voxels by count | icr | epsilon | weight")->capture_default_str();
+  compare->add_option("--colormap", c->page.colormap, "HTML: jet | viridis | coolwarm")->capture_default_str();
+  compare->add_option("--min-share", c->page.min_share, "HTML: voxels at or above this share of each map's maximum")->capture_default_str();
+  compare->add_option("--max-poses", c->max_poses, "HTML: refuse maps with more valid poses than this")->capture_default_str();
   compare->callback([c] { Compare(*c); });
 }
 

@@ -41,3 +41,13 @@ graspmap_test(fixture_tests SOURCES server/test_fixture.cpp LIBS graspmap::serve
 # The server links store, core and gRPC only: no geometry library (issue 7).
 add_test(NAME server_links_no_geometry
   COMMAND sh -c "ldd $<TARGET_FILE:graspmap_server> | grep -E 'libfcl|libccd|liboctomap|libqhull|libglpk|libtbb|graspmap_(pipeline|objects|hands|jobs)' && exit 1 || exit 0")
+
+# The viewer in headless Chromium (Debian's chromium, driven by playwright-core from
+# viewer/node_modules). Without the viewer bundle the test fails and says why.
+if(GRASPMAP_HAVE_VIEWER)
+  add_test(NAME viewer_tests COMMAND node ${CMAKE_CURRENT_SOURCE_DIR}/viewer/test_viewer.mjs $<TARGET_FILE:graspmap>
+           ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/viewer_work)
+else()
+  add_test(NAME viewer_tests COMMAND sh -c "echo 'viewer not built: run npm ci --prefix viewer, then re-run cmake' >&2; exit 1")
+endif()
+set_tests_properties(viewer_tests PROPERTIES TIMEOUT 600)

@@ -13,7 +13,11 @@ packages=(build-essential cmake ninja-build pkg-config python3
   libtomlplusplus-dev libcli11-dev libspdlog-dev libfmt-dev nlohmann-json3-dev libnanoflann-dev
   libxxhash-dev libgtest-dev libgmock-dev libbenchmark-dev libqhull-dev libglpk-dev libssl-dev
   libhdf5-dev hdf5-tools hdf5-filter-plugin hdf5-filter-plugin-blosc-serial libopenmpi-dev openmpi-bin
-  libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler python3-grpcio python3-protobuf)
+  libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler python3-grpcio python3-protobuf
+  chromium fonts-dejavu-core)
+# The viewer's three.js and esbuild come from the npm registry (viewer/package-lock.json);
+# Node.js and npm from Debian when the machine has none.
+command -v npm >/dev/null 2>&1 || packages+=(nodejs npm)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -22,6 +26,13 @@ if [ ${#missing[@]} -gt 0 ]; then
   export DEBIAN_FRONTEND=noninteractive
   apt-get update -qq
   apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+# npm ci only when the lock file changed since the last install (the stamp), so reruns
+# need no network.
+if ! cmp -s viewer/package-lock.json viewer/node_modules/.graspmap-lock; then
+  npm ci --prefix viewer --no-audit --no-fund --loglevel=error
+  cp viewer/package-lock.json viewer/node_modules/.graspmap-lock
 fi
 
 jobs=$(nproc)

@@ -46,6 +46,8 @@ if [ "$mode" = demo ]; then
   mkdir -p build/maps
   ./build/cli/graspmap build jobs/examples/default.toml -o build/maps/default.h5
   ./build/cli/graspmap stats build/maps/default.h5
+  # ... and the map as a page that opens offline in any browser (viewer/README.md).
+  ./build/cli/graspmap view build/maps/default.h5 -o build/maps/default.html --min-share 0.3
 else
   ctest --test-dir build --output-on-failure -j "$jobs"
 fi

@@ -137,7 +137,12 @@ function mapPage(data) {
   });
   window.addEventListener('resize', () => view.resize());
   if (o.voxel >= 0) view.selectVoxel(o.voxel);
-  if (o.pose >= 0) view.selectPose(o.pose);
+  if (o.pose >= 0) {
+    // Look between the object and the picked hand, which is then in the middle.
+    view.selectPose(o.pose);
+    const v = view.voxelCenter(view.selectedVoxel);
+    view.setCamera(o.camera || {}, view.center.clone().add(v).multiplyScalar(0.5));
+  }
   document.body.dataset.drawnVoxels = String(view.drawnVoxels);
   detailsPanel(view, details);
   return [view];

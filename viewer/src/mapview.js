@@ -60,8 +60,8 @@ export class MapView {
     const up = new THREE.Vector3(...map.up);
     this.camera = new THREE.PerspectiveCamera(35, width / height, 0.001, 100);
     this.camera.up.copy(up);
-    this.scene.add(new THREE.HemisphereLight(0xffffff, 0x666666, 1.6));
-    const sun = new THREE.DirectionalLight(0xffffff, 1.4);
+    this.scene.add(new THREE.HemisphereLight(0xffffff, 0x707070, 0.9));
+    const sun = new THREE.DirectionalLight(0xffffff, 1.3);
     this.scene.add(sun);
     this.sun = sun;
 
@@ -81,7 +81,7 @@ export class MapView {
 
   // Camera from azimuth and elevation (degrees, about the up axis -gravity) and a
   // distance (m); the default distance frames every valid voxel.
-  setCamera({ azimuth = 35, elevation = 25, distance = null }) {
+  setCamera({ azimuth = 35, elevation = 25, distance = null }, target = this.center) {
     const up = this.camera.up.clone().normalize();
     const ref = Math.abs(up.x) < 0.9 ? new THREE.Vector3(1, 0, 0) : new THREE.Vector3(0, 1, 0);
     const e1 = ref.sub(up.clone().multiplyScalar(ref.dot(up))).normalize();
@@ -89,8 +89,11 @@ export class MapView {
     const az = (azimuth * Math.PI) / 180, el = (elevation * Math.PI) / 180;
     const dir = e1.multiplyScalar(Math.cos(el) * Math.cos(az)).add(e2.multiplyScalar(Math.cos(el) * Math.sin(az)))
       .add(up.clone().multiplyScalar(Math.sin(el)));
-    const d = distance || (1.15 * this.extent) / Math.sin((this.camera.fov * Math.PI) / 360);
-    this.camera.position.copy(this.center).add(dir.multiplyScalar(d));
+    // The sphere fits the narrower of the two fields of view.
+    const half = Math.min(this.camera.fov / 2, (Math.atan(Math.tan((this.camera.fov * Math.PI) / 360) * this.camera.aspect) * 180) / Math.PI);
+    const d = distance || (1.02 * this.extent) / Math.sin((half * Math.PI) / 180);
+    this.controls.target.copy(target);
+    this.camera.position.copy(target).add(dir.multiplyScalar(d));
     this.camera.near = d / 100;
     this.camera.far = d * 10;
     this.camera.updateProjectionMatrix();
@@ -108,20 +111,23 @@ export class MapView {
     const mesh = new THREE.Mesh(g, new THREE.MeshStandardMaterial({ color: 0xb8b8b0, roughness: 0.7, metalness: 0.0, side: THREE.DoubleSide }));
     this.scene.add(mesh);
     this.objectMesh = mesh;
-    // Frame the object and every valid voxel.
-    const box = new THREE.Box3().setFromBufferAttribute(g.getAttribute('position'));
-    const c = this.map.voxels.center;
-    for (let i = 0; i < c.length; i += 3) box.expandByPoint(new THREE.Vector3(c[i], c[i + 1], c[i + 2]));
+    // Frame the object and every valid voxel: the bounding sphere about the CM.
     this.center = new THREE.Vector3(...this.map.com_O);
-    const corners = [box.min, box.max];
-    let r = 0;
-    for (const x of corners) for (const y of corners) for (const z of corners) r = Math.max(r, this.center.distanceTo(new THREE.Vector3(x.x, y.y, z.z)));
-    this.extent = Math.max(r * 0.8, 0.05);
+    let r2 = 0;
+    for (const a of [m.vertices, this.map.voxels.center])
+      for (let i = 0; i < a.length; i += 3) {
+        const dx = a[i] - this.center.x, dy = a[i + 1] - this.center.y, dz = a[i + 2] - this.center.z;
+        r2 = Math.max(r2, dx * dx + dy * dy + dz * dz);
+      }
+    this.extent = Math.max(Math.sqrt(r2) + this.map.resolution * 0.3, 0.05);
   }
 
   buildVoxels() {
     const n = this.map.voxels.index.length;
-    const geom = new THREE.SphereGeometry(this.map.resolution * 0.3, 14, 10);
+    // Coarser spheres for big maps: 10,000 voxels at 14 x 10 segments are 2.8 M triangles
+    // a frame, slow in software WebGL (headless Chromium for --png takes seconds).
+    const [ws, hs] = n > 5000 ? [8, 6] : n > 1500 ? [10, 8] : [14, 10];
+    const geom = new THREE.SphereGeometry(this.map.resolution * 0.3, ws, hs);
     const mat = new THREE.MeshLambertMaterial({ color: 0xffffff });
     this.voxelMesh = new THREE.InstancedMesh(geom, mat, Math.max(1, n));
     this.voxelMesh.count = 0;

@@ -112,28 +112,32 @@ std::vector<std::string> Split(const std::string& s) {
 
 // The hand of the map, when it can be found and fits the map's columns; else a note.
 std::optional<hands::HandModel> FindHand(const store::MapData& m, const std::string& file, const std::string& requested,
-                                         std::vector<std::string>& notes) {
+                                         std::vector<std::string>& notes, std::string& hand_note) {
   const std::string name = requested.empty() ? m.attrs.hand_name : requested;
   std::optional<hands::HandModel> hand;
   try {
     hand = hands::LoadHand(hands::ResolveHandPath(name));
   } catch (const Error& e) {
-    notes.push_back(fmt::format("hand not shown: {}{}", e.what(),
-                                requested.empty() ? "; pass --hand SIDECAR.toml with the hand this map was built with" : ""));
+    hand_note = fmt::format("hand not shown: {}{}", e.what(),
+                            requested.empty() ? "; pass --hand SIDECAR.toml with the hand this map was built with" : "");
+    notes.push_back(hand_note);
     return std::nullopt;
   }
   std::vector<std::string> dofs, fingers;
   for (int j : hand->dof_joints()) dofs.push_back(hand->joints()[static_cast<std::size_t>(j)].name);
   for (const auto& f : hand->fingers()) fingers.push_back(f.name);
   if (dofs != m.attrs.joint_names || fingers != m.attrs.finger_names) {
-    notes.push_back(fmt::format("hand not shown: {} has joints [{}] and fingers [{}], but {} has joints [{}] and fingers [{}]",
-                                hand->name(), fmt::join(dofs, ","), fmt::join(fingers, ","), file,
-                                fmt::join(m.attrs.joint_names, ","), fmt::join(m.attrs.finger_names, ",")));
+    hand_note = fmt::format("hand not shown: {} has joints [{}] and fingers [{}], but {} has joints [{}] and fingers [{}]",
+                            hand->name(), fmt::join(dofs, ","), fmt::join(fingers, ","), file,
+                            fmt::join(m.attrs.joint_names, ","), fmt::join(m.attrs.finger_names, ","));
+    notes.push_back(hand_note);
     return std::nullopt;
   }
-  if (jobs::HandSha256(*hand) != m.attrs.hand_sha256)
-    notes.push_back(fmt::format("hand {} ({}) differs from the files {} was built with (hand_sha256); the hand drawn may not match "
-                                "the stored joints", hand->name(), hand->sidecar_path().string(), file));
+  if (jobs::HandSha256(*hand) != m.attrs.hand_sha256) {
+    hand_note = fmt::format("hand {} ({}) differs from the files {} was built with (hand_sha256); the hand drawn may not match "
+                            "the stored joints", hand->name(), hand->sidecar_path().string(), file);
+    notes.push_back(hand_note);
+  }
   return hand;
 }
 
@@ -360,7 +364,8 @@ json MapPayload(const std::string& file, const store::MapData& m, const PayloadO
              {"contact_p", Typed("f32", m.contact_p)}};
   json hand = nullptr;
   std::optional<hands::HandModel> model;
-  if (options.poses) model = FindHand(m, file, options.hand, notes);
+  std::string hand_note;
+  if (options.poses) model = FindHand(m, file, options.hand, notes, hand_note);
   if (model) hand = HandPayload(*model);
   std::array<double, 3> axis{0.0, 0.0, 1.0};
   if (m.attrs.approach_axis_P) {
@@ -373,9 +378,6 @@ json MapPayload(const std::string& file, const store::MapData& m, const PayloadO
   const auto& g = m.attrs.gravity_O;
   const double gn = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
   const std::array<double, 3> up = gn > 0 ? std::array<double, 3>{-g[0] / gn, -g[1] / gn, -g[2] / gn} : std::array<double, 3>{0, 0, 1};
-  std::string hand_note;
-  for (const auto& n : notes)
-    if (n.rfind("hand", 0) == 0) hand_note = n;
   return {{"file", file},
           {"hand", m.attrs.hand_name},
           {"object", m.attrs.object_name},

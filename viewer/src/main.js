@@ -98,7 +98,7 @@ function detailsPanel(view, box) {
     box.append(el('p', { id: 'pose-info' }, `pose ${r}: epsilon ${map.poses.epsilon[r].toFixed(5)}, rICR sizes ${sizes}, ` +
       `max weight ${map.poses.max_weight[r].toFixed(2)} N; fingers ${used.join(', ')}; contacts in red` +
       (view.hand ? '; hand at q_goal (fingertip spheres as wireframes)' : '')));
-    if (!view.hand) box.append(el('p', { class: 'note' }, map.hand_note || 'hand geometry not embedded'));
+    if (map.hand_note || !view.hand) box.append(el('p', { class: 'note' }, map.hand_note || 'hand geometry not embedded'));
   }
 }
 

@@ -374,6 +374,11 @@ async function main() {
   check('without Chromium, --png says how to install it', r.code === 1 && r.err.includes('apt-get install chromium') && !fs.existsSync(noChromium), r.err);
   r = run(['view', mapA, '--png', noChromium], { GRASPMAP_CHROMIUM: '/nonexistent/chromium' });
   check('GRASPMAP_CHROMIUM is checked', r.code === 1 && r.err.includes('GRASPMAP_CHROMIUM = /nonexistent/chromium is not an executable file'), r.err);
+  const fake = path.join(work, 'fake-chromium.sh');
+  fs.writeFileSync(fake, '#!/bin/sh\necho "fake chromium: cannot open display" >&2\nexit 3\n', { mode: 0o755 });
+  r = run(['view', mapA, '--png', noChromium], { GRASPMAP_CHROMIUM: fake });
+  check('a failing Chromium is reported with its output', r.code === 1 && r.err.includes('failed (exit 3)') &&
+    r.err.includes('fake chromium: cannot open display') && !fs.existsSync(noChromium), r.err);
   check('no temporary files are left beside outputs', fs.readdirSync(work).every((f) => !f.includes('.tmp-')), fs.readdirSync(work).join(' '));
 }
 

@@ -156,45 +156,34 @@ namespace {
 double DirectionalLimit(double mu, double pad_half_angle) { return std::min(2.0 * std::atan(mu), pad_half_angle); }
 }  // namespace
 
-ReachBits::ReachBits(const hands::FingerWorkspace& fw, double mu, double pad_half_angle)
+ReachBits::ReachBits(const hands::FingerWorkspace& fw, double mu)
     : res_(fw.resolution()), mu_(mu), min_index_(fw.min_index()), dims_(fw.dims()) {
-  bits_.assign((static_cast<std::size_t>(fw.num_grid_voxels()) + 63) / 64, 0);
-  block_dims_ = (dims_.array() + (kBlock - 1)) / kBlock;
-  const auto blocks = static_cast<std::size_t>(block_dims_.prod());
-  auto block_of = [&](const Eigen::Vector3i& v) {
-    const Eigen::Vector3i b = v / kBlock;
-    return static_cast<std::size_t>((b.x() * block_dims_.y() + b.y()) * block_dims_.z() + b.z());
-  };
-  std::vector<Eigen::Vector3d> sum(blocks, Eigen::Vector3d::Zero());
+  words_.assign((static_cast<std::size_t>(fw.num_grid_voxels()) + 63) / 64, Word{});
+  // Reachable voxels in grid order: that order is the rank.
+  std::vector<std::pair<std::size_t, int>> voxels;
+  voxels.reserve(static_cast<std::size_t>(fw.num_reachable()));
   for (int cell = 0; cell < fw.num_reachable(); ++cell) {
-    const Eigen::Vector3i v = (fw.CellCenter(cell) / res_).array().floor().cast<int>().matrix() - min_index_;
+    const Eigen::Vector3i v = FloorToInt((fw.CellCenter(cell) / res_).eval()) - min_index_;
     const std::size_t i = static_cast<std::size_t>((static_cast<std::int64_t>(v.x()) * dims_.y() + v.y()) * dims_.z() + v.z());
-    bits_[i >> 6] |= std::uint64_t{1} << (i & 63);
-    for (const auto& pose : fw.Poses(cell))
-      sum[block_of(v)] += Eigen::Vector3f(pose.pad_axis_P[0], pose.pad_axis_P[1], pose.pad_axis_P[2]).cast<double>();
+    words_[i >> 6].bits |= std::uint64_t{1} << (i & 63);
+    voxels.emplace_back(i, cell);
   }
-  // Half-angle h: the largest angle from the mean axis to a stored axis of the block.
-  std::vector<double> min_cos(blocks, 2.0);
-  std::vector<Eigen::Vector3d> axis(blocks, Eigen::Vector3d::UnitZ());
-  for (std::size_t b = 0; b < blocks; ++b)
-    if (sum[b].norm() > 1e-9) axis[b] = sum[b].normalized();
-  for (int cell = 0; cell < fw.num_reachable(); ++cell) {
-    const Eigen::Vector3i v = (fw.CellCenter(cell) / res_).array().floor().cast<int>().matrix() - min_index_;
-    const std::size_t b = block_of(v);
-    for (const auto& pose : fw.Poses(cell)) {
-      const Eigen::Vector3d a = Eigen::Vector3f(pose.pad_axis_P[0], pose.pad_axis_P[1], pose.pad_axis_P[2]).cast<double>().normalized();
-      min_cos[b] = std::min(min_cos[b], a.dot(axis[b]));
-    }
+  std::sort(voxels.begin(), voxels.end());
+  std::uint32_t rank = 0;
+  for (auto& w : words_) {
+    w.rank = rank;
+    rank += static_cast<std::uint32_t>(std::popcount(w.bits));
   }
-  // 1e-3 rad of slack covers the float rounding of the point test.
-  const double L = DirectionalLimit(mu, pad_half_angle) + 1e-3;
-  cones_.resize(blocks);
-  for (std::size_t b = 0; b < blocks; ++b) {
-    const double h = min_cos[b] > 1.5 ? 0.0 : std::acos(std::clamp(min_cos[b], -1.0, 1.0));
-    const double limit = h + L >= M_PI ? -2.0 : std::cos(h + L);
-    cones_[b] = {static_cast<float>(axis[b].x()), static_cast<float>(axis[b].y()), static_cast<float>(axis[b].z()),
-                 static_cast<float>(limit)};
+  entries_.reserve(voxels.size() + 1);
+  cells_.reserve(voxels.size());
+  for (const auto& [i, cell] : voxels) {
+    const auto poses = fw.Poses(cell);
+    entries_.push_back({poses.empty() ? std::array<float, 3>{0.0f, 0.0f, 0.0f} : poses[0].pad_axis_P,
+                        static_cast<std::uint32_t>(more_.size())});
+    for (std::size_t j = 1; j < poses.size(); ++j) more_.push_back(poses[j].pad_axis_P);
+    cells_.push_back(cell);
   }
+  entries_.push_back({{0.0f, 0.0f, 0.0f}, static_cast<std::uint32_t>(more_.size())});
 }
 
 ReachabilityIndex BuildReachabilityIndex(const hands::HandModel& hand, const hands::HandWorkspace& ws,
@@ -220,7 +209,7 @@ ReachabilityIndex BuildReachabilityIndex(const hands::HandModel& hand, const han
     // Every tip centre of a grid cell lies within its cell radius of the cell centre.
     index.fingers.emplace_back(ws.fingers[f], 0.5 * cell_size, index.centres[static_cast<std::size_t>(grid)].cell_radius(),
                                DirectionalLimit(mu, hand.fingers()[f].pad_half_angle));
-    index.voxels.emplace_back(ws.fingers[f], mu, hand.fingers()[f].pad_half_angle);
+    index.voxels.emplace_back(ws.fingers[f], mu);
   }
   return index;
 }
@@ -269,40 +258,78 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
     const auto& grouped_c = grid.grouped_points();
     const auto& grouped_n = grid.grouped_normals();
     const Eigen::Matrix3f R_PO_f = R_PO.cast<float>();
-    auto test_point = [&](int e) {
-      ++tested;
-      const Eigen::Vector3d c_P = X_PO * grouped_c[static_cast<std::size_t>(e)];  // c = p - r n
-      Eigen::Vector3i v;
-      if (!bits.Test(c_P, v)) return;
+    // The directional check of a point whose tip centre is in the voxel of `rank`: the
+    // best stored pad axis within the limit, the first of equals (pose order).
+    auto test_direction = [&](int e, int rank) {
       const Eigen::Vector3f n_P = R_PO_f * grouped_n[static_cast<std::size_t>(e)];
-      if (use_cones && !bits.DirectionMayPass(v, n_P)) return;
-      const int cell = fw.FindCell(c_P);
-      if (cell < 0) return;
-      const auto poses = fw.Poses(cell);
+      auto dot = [&](const std::array<float, 3>& a) { return n_P.x() * a[0] + n_P.y() * a[1] + n_P.z() * a[2]; };
+      const ReachBits::Entry& entry = bits.entry(rank);
       float best = -2.0f;
       int best_pose = -1;
-      for (std::size_t j = 0; j < poses.size(); ++j) {
-        const float d = n_P.x() * poses[j].pad_axis_P[0] + n_P.y() * poses[j].pad_axis_P[1] + n_P.z() * poses[j].pad_axis_P[2];
+      if (const float d = dot(entry.axis); d >= cos_limit) {
+        best = d;
+        best_pose = 0;
+      }
+      const auto more = bits.more_axes(rank);
+      for (std::size_t j = 0; j < more.size(); ++j) {
+        const float d = dot(more[j]);
         if (d >= cos_limit && d > best) {
           best = d;
-          best_pose = static_cast<int>(j);
+          best_pose = static_cast<int>(j) + 1;
         }
       }
       if (best_pose < 0) return;
       const int k = cell_points[static_cast<std::size_t>(e)];
-      reach.points.push_back({k, cell, best_pose});
+      reach.points.push_back({k, bits.cell(rank), best_pose});
       reach.mask[static_cast<std::size_t>(k)] = 1;
     };
-    grid.ForEachCellNear(box_O.min(), box_O.max(), [&](const Eigen::Vector3d& centre_O, int first, int last, const NormalCone& nc) {
-      // Position and direction at once, for the whole cell: the cones are for the index's
-      // mu only.
-      if (use_cones) {
-        if (!coarse.MayReach(X_PO * centre_O, R_PO_f * Eigen::Vector3f(nc.x, nc.y, nc.z), nc)) return;
-      } else if (!coarse.MayReach(X_PO * centre_O)) {
-        return;
+    // A cell's points in batches, in three passes, so that the memory reads of a batch
+    // (bit words, then entries) are in flight together instead of one dependent miss
+    // after another: the planner calls this with a cold cache.
+    constexpr int kBatch = 32;
+    // O to workspace voxel units: X_PO scaled by 1 / resolution.
+    const Eigen::Affine3d X_VO = Eigen::Scaling(1.0 / bits.resolution()) * X_PO;
+    std::array<std::size_t, kBatch> voxel;
+    std::array<int, kBatch> rank;
+    auto test_points = [&](int first, int last) {
+      for (int e0 = first; e0 < last; e0 += kBatch) {
+        const int n = std::min(kBatch, last - e0);
+        for (int k = 0; k < n; ++k) {
+          voxel[static_cast<std::size_t>(k)] = bits.LocateScaled(X_VO * grouped_c[static_cast<std::size_t>(e0 + k)]);  // c = p - r n
+          bits.PrefetchWord(voxel[static_cast<std::size_t>(k)]);
+        }
+        for (int k = 0; k < n; ++k) {
+          rank[static_cast<std::size_t>(k)] = bits.RankAt(voxel[static_cast<std::size_t>(k)]);
+          bits.PrefetchEntry(rank[static_cast<std::size_t>(k)]);
+        }
+        for (int k = 0; k < n; ++k)
+          if (rank[static_cast<std::size_t>(k)] >= 0) test_direction(e0 + k, rank[static_cast<std::size_t>(k)]);
+        tested += n;
       }
-      for (int e = first; e < last; ++e) test_point(e);
+    };
+    // Cells in batches too: their coarse blocks are fetched together, then tested for
+    // position and direction at once (the cones are for the index's mu only).
+    struct Cell {
+      int first, last;
+      const NormalCone* cone;
+      Eigen::Vector3f n_P;
+      std::size_t block;
+    };
+    std::array<Cell, kBatch> cells;
+    int pending = 0;
+    auto flush = [&] {
+      for (int k = 0; k < pending; ++k) coarse.Prefetch(cells[static_cast<std::size_t>(k)].block);
+      for (int k = 0; k < pending; ++k) {
+        const Cell& c = cells[static_cast<std::size_t>(k)];
+        if (use_cones ? coarse.MayReachAt(c.block, c.n_P, *c.cone) : coarse.MayReachAt(c.block)) test_points(c.first, c.last);
+      }
+      pending = 0;
+    };
+    grid.ForEachCellNear(box_O.min(), box_O.max(), [&](const Eigen::Vector3d& centre_O, int first, int last, const NormalCone& nc) {
+      cells[static_cast<std::size_t>(pending++)] = {first, last, &nc, R_PO_f * Eigen::Vector3f(nc.x, nc.y, nc.z), coarse.Locate(X_PO * centre_O)};
+      if (pending == kBatch) flush();
     });
+    flush();
     out.candidates_tested += tested;
     // Ascending point order, independent of the grid's visiting order.
     std::sort(reach.points.begin(), reach.points.end(),

@@ -5,8 +5,10 @@
 // the hand pose applied), and the contact direction n is within
 // min(2 atan(mu), pad half-angle) of a pad axis stored at that voxel.
 #include <array>
+#include <bit>
 #include <cmath>
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include <Eigen/Core>
@@ -78,25 +80,34 @@ class CoarseReach {
   CoarseReach() = default;
   // L: the directional limit (3.5.2) the cones are widened by; < 0: no cones.
   CoarseReach(const hands::FingerWorkspace& fw, double block, double margin, double L = -1.0);
-  bool MayReach(const Eigen::Vector3d& p_P) const {
+  static constexpr std::size_t kOutside = ~std::size_t{0};
+  // The block holding p_P, or kOutside.
+  std::size_t Locate(const Eigen::Vector3d& p_P) const {
     const Eigen::Vector3i v = FloorToInt(((p_P - origin_) / block_).eval());
-    if ((v.array() < 0).any() || (v.array() >= dims_.array()).any()) return false;
-    return set_[static_cast<std::size_t>((v.x() * dims_.y() + v.y()) * dims_.z() + v.z())] != 0;
+    if ((v.array() < 0).any() || (v.array() >= dims_.array()).any()) return kOutside;
+    return static_cast<std::size_t>((v.x() * dims_.y() + v.y()) * dims_.z() + v.z());
   }
-  // As MayReach, and false also when no pad axis stored near p_P is within L of any normal
-  // of the cone `normals` (axis n_P in P): angle(n_P, block axis) > h_block + L + h_normals.
-  // Per block, the cone bounds the pad axes of the reachable voxels of every block the
-  // dilation reaches, so that it holds for any tip centre that MayReach admits.
-  bool MayReach(const Eigen::Vector3d& p_P, const Eigen::Vector3f& n_P, const NormalCone& normals) const {
-    const Eigen::Vector3i v = FloorToInt(((p_P - origin_) / block_).eval());
-    if ((v.array() < 0).any() || (v.array() >= dims_.array()).any()) return false;
-    const auto b = static_cast<std::size_t>((v.x() * dims_.y() + v.y()) * dims_.z() + v.z());
-    if (set_[b] == 0) return false;
+  void Prefetch(std::size_t b) const {
+    if (b == kOutside) return;
+    __builtin_prefetch(&set_[b]);
+    if (!cones_.empty()) __builtin_prefetch(&cones_[b]);
+  }
+  bool MayReachAt(std::size_t b) const { return b != kOutside && set_[b] != 0; }
+  // As MayReachAt, and false also when no pad axis stored near the block is within L of
+  // any normal of the cone `normals` (axis n_P in P): angle(n_P, block axis) > h_block +
+  // L + h_normals. Per block, the cone bounds the pad axes of the reachable voxels of
+  // every block the dilation reaches, so that it holds for any tip centre MayReach admits.
+  bool MayReachAt(std::size_t b, const Eigen::Vector3f& n_P, const NormalCone& normals) const {
+    if (!MayReachAt(b)) return false;
     if (cones_.empty()) return true;
     const NormalCone& c = cones_[b];
     if (c.h + normals.h >= static_cast<float>(M_PI)) return true;
     const float limit = c.cos_h * normals.cos_h - c.sin_h * normals.sin_h;  // cos(h_block + h_normals)
     return n_P.x() * c.x + n_P.y() * c.y + n_P.z() * c.z >= limit;
+  }
+  bool MayReach(const Eigen::Vector3d& p_P) const { return MayReachAt(Locate(p_P)); }
+  bool MayReach(const Eigen::Vector3d& p_P, const Eigen::Vector3f& n_P, const NormalCone& normals) const {
+    return MayReachAt(Locate(p_P), n_P, normals);
   }
   bool has_cones() const { return !cones_.empty(); }
 
@@ -108,49 +119,77 @@ class CoarseReach {
   std::vector<NormalCone> cones_;  // per block; h includes L
 };
 
-// One bit per voxel of a finger workspace's grid: set for reachable voxels. 32x smaller
-// than the workspace's cell table, so it stays in cache and rejects most points before
-// the table lookup.
-//
-// Also, per block of 4 x 4 x 4 voxels, a cone bounding the pad axes stored in the block,
-// widened by the finger's directional limit L = min(2 atan(mu), pad half-angle): a normal
-// n whose angle to the cone's axis exceeds its half-angle h + L cannot pass the
-// directional check at any voxel of the block (the angle to every stored pad axis is at
-// least angle(n, axis) - h). This rejects, without touching the cell table, most points
-// whose tip centre is reachable but whose normal faces the wrong way.
+// The point-level lookup of a finger workspace: one bit per voxel of its grid, set for
+// reachable voxels, with the count of set bits before each 64-bit word beside it, so
+// that one cache line gives both "reachable?" and the voxel's rank among the reachable
+// voxels (grid order). Per rank, the pad axis of the voxel's first stored pose is kept
+// in a 16-byte entry (almost every voxel holds one pose), so that the directional check
+// of a point costs one more line, instead of the workspace's dense cell table (4 bytes
+// per grid voxel), its pose offsets and its 44-byte poses: three dependent cache misses
+// per point in the planner's cold-cache sequence. The few further poses of a voxel are
+// in an overflow array; the workspace cell is looked up only for a point that passes.
 class ReachBits {
  public:
   ReachBits() = default;
-  // mu and pad_half_angle give L; points are tested with these values only.
-  ReachBits(const hands::FingerWorkspace& fw, double mu, double pad_half_angle);
-  static constexpr int kBlock = 4;  // voxels per block edge
-  // Local voxel index of p_P in the grid, and whether it is reachable.
-  bool Test(const Eigen::Vector3d& p_P, Eigen::Vector3i& v) const {
-    v = FloorToInt((p_P / res_).eval()) - min_index_;  // as FingerWorkspace::FindCell
-    if ((v.array() < 0).any() || (v.array() >= dims_.array()).any()) return false;
-    const std::size_t i = static_cast<std::size_t>((static_cast<std::int64_t>(v.x()) * dims_.y() + v.y()) * dims_.z() + v.z());
-    return (bits_[i >> 6] >> (i & 63)) & 1u;
+  // mu: the friction coefficient of the index (ComputeReachableSets uses its cell-level
+  // cones only at this mu).
+  ReachBits(const hands::FingerWorkspace& fw, double mu);
+  static constexpr std::size_t kOutside = ~std::size_t{0};
+  // Grid-linear index of the voxel holding p_P (the voxel rule of
+  // FingerWorkspace::FindCell), or kOutside.
+  std::size_t Locate(const Eigen::Vector3d& p_P) const { return LocateScaled((p_P / res_).eval()); }
+  // The same for x = p_P / resolution, which batched callers get from one affine map
+  // (no division per point; it may differ from Locate in the last bit of a coordinate
+  // exactly on a voxel face, which no real point is).
+  std::size_t LocateScaled(const Eigen::Vector3d& x) const {
+    const Eigen::Vector3i v = FloorToInt(x) - min_index_;
+    if ((v.array() < 0).any() || (v.array() >= dims_.array()).any()) return kOutside;
+    return static_cast<std::size_t>((static_cast<std::int64_t>(v.x()) * dims_.y() + v.y()) * dims_.z() + v.z());
   }
-  bool Test(const Eigen::Vector3d& p_P) const {
-    Eigen::Vector3i v;
-    return Test(p_P, v);
+  double resolution() const { return res_; }
+  // Rank of voxel i among the reachable voxels, or -1 (also for kOutside).
+  int RankAt(std::size_t i) const {
+    if (i == kOutside) return -1;
+    const Word& w = words_[i >> 6];
+    const std::uint64_t bit = std::uint64_t{1} << (i & 63);
+    if (!(w.bits & bit)) return -1;
+    return static_cast<int>(w.rank) + std::popcount(w.bits & (bit - 1));
   }
-  // False when no pad axis stored in v's block is within L of n_P (v from Test).
-  bool DirectionMayPass(const Eigen::Vector3i& v, const Eigen::Vector3f& n_P) const {
-    const Eigen::Vector3i b = v / kBlock;
-    const auto& c = cones_[static_cast<std::size_t>((b.x() * block_dims_.y() + b.y()) * block_dims_.z() + b.z())];
-    return n_P.x() * c[0] + n_P.y() * c[1] + n_P.z() * c[2] >= c[3];
+  int Find(const Eigen::Vector3d& p_P) const { return RankAt(Locate(p_P)); }
+  // Batched callers fetch ahead: the word of voxel i, the entry of a rank.
+  void PrefetchWord(std::size_t i) const {
+    if (i != kOutside) __builtin_prefetch(&words_[i >> 6]);
   }
+  void PrefetchEntry(int rank) const {
+    if (rank >= 0) __builtin_prefetch(&entries_[static_cast<std::size_t>(rank)]);
+  }
+  struct Entry {
+    std::array<float, 3> axis;  // pad axis of the voxel's first pose (pose 0)
+    std::uint32_t more;         // its poses 1.. are more_axes()[more, next entry's more)
+  };
+  const Entry& entry(int rank) const { return entries_[static_cast<std::size_t>(rank)]; }
+  // Pad axes of poses 1, 2, ... of the voxel of `rank`.
+  std::span<const std::array<float, 3>> more_axes(int rank) const {
+    const auto r = static_cast<std::size_t>(rank);
+    return {more_.data() + entries_[r].more, more_.data() + entries_[r + 1].more};
+  }
+  // The workspace cell of the voxel of `rank`.
+  int cell(int rank) const { return cells_[static_cast<std::size_t>(rank)]; }
   double mu() const { return mu_; }
 
  private:
+  struct Word {
+    std::uint64_t bits = 0;
+    std::uint32_t rank = 0;  // set bits in the words before this one
+  };
   double res_ = 1.0;
   double mu_ = 0.0;
   Eigen::Vector3i min_index_ = Eigen::Vector3i::Zero();
   Eigen::Vector3i dims_ = Eigen::Vector3i::Zero();
-  Eigen::Vector3i block_dims_ = Eigen::Vector3i::Zero();
-  std::vector<std::uint64_t> bits_;
-  std::vector<std::array<float, 4>> cones_;  // unit axis and cos(h + L) (-2: never rejects)
+  std::vector<Word> words_;
+  std::vector<Entry> entries_;  // per rank, plus an end sentinel
+  std::vector<std::array<float, 3>> more_;
+  std::vector<std::int32_t> cells_;  // per rank
 };
 
 // Everything reachability needs that depends on the hand and object but not on the

@@ -260,8 +260,7 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
     const Eigen::Matrix3f R_PO_f = R_PO.cast<float>();
     // The directional check of a point whose tip centre is in the voxel of `rank`: the
     // best stored pad axis within the limit, the first of equals (pose order).
-    auto test_direction = [&](int e, int rank) {
-      const Eigen::Vector3f n_P = R_PO_f * grouped_n[static_cast<std::size_t>(e)];
+    auto test_direction = [&](int e, int rank, const Eigen::Vector3f& n_P) {
       auto dot = [&](const std::array<float, 3>& a) { return n_P.x() * a[0] + n_P.y() * a[1] + n_P.z() * a[2]; };
       const ReachBits::Entry& entry = bits.entry(rank);
       float best = -2.0f;
@@ -291,19 +290,28 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
     const Eigen::Affine3d X_VO = Eigen::Scaling(1.0 / bits.resolution()) * X_PO;
     std::array<std::size_t, kBatch> voxel;
     std::array<int, kBatch> rank;
-    auto test_points = [&](int first, int last) {
+    std::array<Eigen::Vector3f, kBatch> normal;
+    // block_cone: the coarse block's cone of pad axes (nullptr: none), which rejects a
+    // point by its own normal before any of its memory is read.
+    auto test_points = [&](int first, int last, const NormalCone* block_cone) {
       for (int e0 = first; e0 < last; e0 += kBatch) {
         const int n = std::min(kBatch, last - e0);
         for (int k = 0; k < n; ++k) {
-          voxel[static_cast<std::size_t>(k)] = bits.LocateScaled(X_VO * grouped_c[static_cast<std::size_t>(e0 + k)]);  // c = p - r n
-          bits.PrefetchWord(voxel[static_cast<std::size_t>(k)]);
+          const auto u = static_cast<std::size_t>(k);
+          normal[u] = R_PO_f * grouped_n[static_cast<std::size_t>(e0 + k)];
+          if (block_cone && normal[u].x() * block_cone->x + normal[u].y() * block_cone->y + normal[u].z() * block_cone->z < block_cone->cos_h) {
+            voxel[u] = ReachBits::kOutside;
+            continue;
+          }
+          voxel[u] = bits.LocateScaled(X_VO * grouped_c[static_cast<std::size_t>(e0 + k)]);  // c = p - r n
+          bits.PrefetchWord(voxel[u]);
         }
         for (int k = 0; k < n; ++k) {
           rank[static_cast<std::size_t>(k)] = bits.RankAt(voxel[static_cast<std::size_t>(k)]);
           bits.PrefetchEntry(rank[static_cast<std::size_t>(k)]);
         }
         for (int k = 0; k < n; ++k)
-          if (rank[static_cast<std::size_t>(k)] >= 0) test_direction(e0 + k, rank[static_cast<std::size_t>(k)]);
+          if (rank[static_cast<std::size_t>(k)] >= 0) test_direction(e0 + k, rank[static_cast<std::size_t>(k)], normal[static_cast<std::size_t>(k)]);
         tested += n;
       }
     };
@@ -321,7 +329,8 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
       for (int k = 0; k < pending; ++k) coarse.Prefetch(cells[static_cast<std::size_t>(k)].block);
       for (int k = 0; k < pending; ++k) {
         const Cell& c = cells[static_cast<std::size_t>(k)];
-        if (use_cones ? coarse.MayReachAt(c.block, c.n_P, *c.cone) : coarse.MayReachAt(c.block)) test_points(c.first, c.last);
+        if (use_cones ? coarse.MayReachAt(c.block, c.n_P, *c.cone) : coarse.MayReachAt(c.block))
+          test_points(c.first, c.last, use_cones ? coarse.ConeAt(c.block) : nullptr);
       }
       pending = 0;
     };

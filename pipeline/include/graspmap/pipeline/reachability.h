@@ -105,6 +105,10 @@ class CoarseReach {
     const float limit = c.cos_h * normals.cos_h - c.sin_h * normals.sin_h;  // cos(h_block + h_normals)
     return n_P.x() * c.x + n_P.y() * c.y + n_P.z() * c.z >= limit;
   }
+  // Block b's cone of pad axes (widened by L), or nullptr without cones. It bounds the
+  // pad axes at every tip centre MayReachAt(b) admits, so a single normal farther from
+  // its axis than h cannot pass at any of them.
+  const NormalCone* ConeAt(std::size_t b) const { return cones_.empty() || b == kOutside ? nullptr : &cones_[b]; }
   bool MayReach(const Eigen::Vector3d& p_P) const { return MayReachAt(Locate(p_P)); }
   bool MayReach(const Eigen::Vector3d& p_P, const Eigen::Vector3f& n_P, const NormalCone& normals) const {
     return MayReachAt(Locate(p_P), n_P, normals);

@@ -318,6 +318,8 @@ void CheckPageOptions(const PageOptions& page, const store::MapData& m, const st
   Require(std::find(kMaps.begin(), kMaps.end(), page.colormap) != kMaps.end(), "--colormap = {}; need jet, viridis or coolwarm",
           page.colormap);
   Require(std::isfinite(page.min_share) && page.min_share >= 0.0 && page.min_share <= 1.0, "--min-share = {}; need 0..1", page.min_share);
+  Require(page.pose >= -1, "--pose = {}; need a pose row, 0..{}", page.pose, static_cast<std::int64_t>(m.num_poses()) - 1);
+  Require(page.voxel >= -1, "--voxel = {}; need a voxel index, 0..{}", page.voxel, m.num_voxels() - 1);
   if (page.pose >= 0)
     Require(static_cast<std::size_t>(page.pose) < m.num_poses(), "--pose = {}; {} has {} valid poses (rows 0..{})", page.pose, file,
             m.num_poses(), static_cast<std::int64_t>(m.num_poses()) - 1);

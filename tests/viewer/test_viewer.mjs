@@ -353,6 +353,7 @@ async function main() {
     [['view', mapA, '-o', page1, '--min-share', '1.5'], '--min-share = 1.5; need 0..1'],
     [['view', mapA, '-o', page1, '--pose', '999999'], `--pose = 999999; ${mapA} has ${rowsA.length} valid poses`],
     [['view', mapA, '-o', page1, '--voxel', '0'], '--voxel = 0: that voxel of'],
+    [['view', mapA, '-o', page1, '--pose', '-3'], '--pose = -3; need a pose row, 0..'],
     [['view', mapA, '-o', page1, '--camera', '10'], '--camera = 10; need AZIMUTH,ELEVATION[,DISTANCE]'],
     [['view', mapA, '-o', page1, '--camera', '10,95'], 'elevation 95 deg; need -90..90'],
     [['view', mapA, '--png', png, '--size', '10x10'], '--size = 10x10; need WIDTHxHEIGHT'],

@@ -65,13 +65,13 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double block, double 
   const Eigen::Vector3d hi = (fw.min_index() + fw.dims()).cast<double>() * fw.resolution() + Eigen::Vector3d::Constant(margin);
   origin_ = lo;
   dims_ = ((hi - lo) / block_).array().ceil().cast<int>().matrix();
-  set_.assign(static_cast<std::size_t>(dims_.prod()), 0);
+  std::vector<std::uint8_t> set(static_cast<std::size_t>(dims_.prod()), 0);
   // Mark each reachable voxel's block, then dilate by R = ceil(margin / block) blocks
   // along each axis (separable, with prefix sums): a block within margin of a reachable
   // voxel in every coordinate is set, which is conservative for the Euclidean margin.
   for (int cell = 0; cell < fw.num_reachable(); ++cell) {
     const Eigen::Vector3i v = ((fw.CellCenter(cell) - origin_) / block_).array().floor().cast<int>().matrix();
-    set_[static_cast<std::size_t>((v.x() * dims_.y() + v.y()) * dims_.z() + v.z())] = 1;
+    set[static_cast<std::size_t>((v.x() * dims_.y() + v.y()) * dims_.z() + v.z())] = 1;
   }
   // A voxel's points lie within res/2 of its centre (per coordinate), so a point within
   // margin of the voxel is within margin + res/2 of the centre's block: R blocks.
@@ -80,7 +80,7 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double block, double 
   for (int axis = 0; axis < 3; ++axis) {
     const int len = dims_(axis);
     const int stride = axis == 0 ? dims_.y() * dims_.z() : axis == 1 ? dims_.z() : 1;
-    std::vector<std::uint8_t> next(set_.size(), 0);
+    std::vector<std::uint8_t> next(set.size(), 0);
     prefix.assign(static_cast<std::size_t>(len) + 1, 0);
     for (int i = 0; i < dims_.x(); ++i)
       for (int j = 0; j < dims_.y(); ++j)
@@ -88,19 +88,21 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double block, double 
           const Eigen::Vector3i at(i, j, k);
           if (at(axis) != 0) continue;  // one line per (other two coordinates)
           const int base = (i * dims_.y() + j) * dims_.z() + k;
-          for (int t = 0; t < len; ++t) prefix[static_cast<std::size_t>(t) + 1] = prefix[static_cast<std::size_t>(t)] + set_[static_cast<std::size_t>(base + t * stride)];
+          for (int t = 0; t < len; ++t) prefix[static_cast<std::size_t>(t) + 1] = prefix[static_cast<std::size_t>(t)] + set[static_cast<std::size_t>(base + t * stride)];
           for (int t = 0; t < len; ++t) {
             const int lo_t = std::max(0, t - R), hi_t = std::min(len, t + R + 1);
             next[static_cast<std::size_t>(base + t * stride)] = prefix[static_cast<std::size_t>(hi_t)] > prefix[static_cast<std::size_t>(lo_t)];
           }
         }
-    set_.swap(next);
+    set.swap(next);
   }
+  set_.assign((set.size() + 63) / 64, 0);
+  for (std::size_t b = 0; b < set.size(); ++b) set_[b >> 6] |= std::uint64_t{set[b]} << (b & 63);
   if (L < 0.0) return;
   // Direction cones: per block the mean of its voxels' pad axes and the largest angle to
   // one; then per set block, a cone covering the cones of every block within R along each
   // axis (the blocks whose voxels a tip centre admitted by the block may lie in).
-  const auto blocks = set_.size();
+  const auto blocks = set.size();
   std::vector<Eigen::Vector3d> sum(blocks, Eigen::Vector3d::Zero());
   auto block_of = [&](int cell) {
     const Eigen::Vector3i v = ((fw.CellCenter(cell) - origin_) / block_).array().floor().cast<int>().matrix();
@@ -122,12 +124,12 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double block, double 
       h[b] = std::max(h[b], a);
     }
   }
-  cones_.assign(blocks, NormalCone{});
+  cones_.assign(blocks, 0u);
   for (int i = 0; i < dims_.x(); ++i)
     for (int j = 0; j < dims_.y(); ++j)
       for (int k = 0; k < dims_.z(); ++k) {
         const std::size_t b = static_cast<std::size_t>((i * dims_.y() + j) * dims_.z() + k);
-        if (!set_[b]) continue;
+        if (!set[b]) continue;
         Eigen::Vector3d mean = Eigen::Vector3d::Zero();
         auto each = [&](auto&& f) {
           for (int a = std::max(0, i - R); a <= std::min(dims_.x() - 1, i + R); ++a)
@@ -146,8 +148,7 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double block, double 
         }
         // 1e-3 rad of slack covers the float rounding of the test.
         const double total = std::min(M_PI, half + L + 1e-3);
-        cones_[b] = {static_cast<float>(mean.x()), static_cast<float>(mean.y()), static_cast<float>(mean.z()),
-                     static_cast<float>(total), static_cast<float>(std::cos(total)), static_cast<float>(std::sin(total))};
+        cones_[b] = total >= M_PI ? 0u : PackedCone::Pack(mean, total);
       }
 }
 
@@ -156,15 +157,41 @@ namespace {
 double DirectionalLimit(double mu, double pad_half_angle) { return std::min(2.0 * std::atan(mu), pad_half_angle); }
 }  // namespace
 
-ReachBits::ReachBits(const hands::FingerWorkspace& fw, double mu)
+std::uint32_t PackedCone::Pack(const Eigen::Vector3d& axis, double half_angle) {
+  if (!(half_angle < M_PI) || !(axis.norm() > 1e-9)) return 0;
+  const Eigen::Vector3d a = axis.normalized();
+  const double l1 = std::abs(a.x()) + std::abs(a.y()) + std::abs(a.z());
+  double u = a.x() / l1, v = a.y() / l1;
+  if (a.z() < 0.0) {
+    const double fu = (1.0 - std::abs(v)) * (u >= 0.0 ? 1.0 : -1.0), fv = (1.0 - std::abs(u)) * (v >= 0.0 ? 1.0 : -1.0);
+    u = fu;
+    v = fv;
+  }
+  auto quantize = [](double x) { return static_cast<std::uint32_t>(std::clamp(std::lround((x + 1.0) * 0.5 * 2047.0), 0L, 2047L)); };
+  const std::uint32_t packed = quantize(u) << 21 | quantize(v) << 10;
+  // Widen by the angle between the axis and its decoded value.
+  const Eigen::Vector3d decoded = Axis(packed).cast<double>().normalized();
+  const double total = half_angle + std::acos(std::clamp(decoded.dot(a), -1.0, 1.0));
+  const double q = std::ceil(total / kAngleStep);  // half-angle q * kAngleStep >= total
+  return q >= 1023.0 ? 0u : packed | (1023u - static_cast<std::uint32_t>(q));
+}
+
+const std::array<float, 1024> PackedCone::kCos = [] {
+  std::array<float, 1024> t{};
+  t[0] = -1.0f;
+  for (std::uint32_t s = 1; s < 1024; ++s) t[s] = static_cast<float>(std::cos((1023.0 - s) * kAngleStep) - 1e-5);
+  return t;
+}();
+
+ReachBits::ReachBits(const hands::FingerWorkspace& fw, double mu, double L)
     : res_(fw.resolution()), mu_(mu), min_index_(fw.min_index()), dims_(fw.dims()) {
-  words_.assign((static_cast<std::size_t>(fw.num_grid_voxels()) + 63) / 64, Word{});
-  // Reachable voxels in grid order: that order is the rank.
+  bricks_ = (dims_.array() + 3) / 4;
+  words_.assign(static_cast<std::size_t>(bricks_.cast<std::int64_t>().prod()), Word{});
+  // Reachable voxels in key order: that order is the rank.
   std::vector<std::pair<std::size_t, int>> voxels;
   voxels.reserve(static_cast<std::size_t>(fw.num_reachable()));
   for (int cell = 0; cell < fw.num_reachable(); ++cell) {
-    const Eigen::Vector3i v = FloorToInt((fw.CellCenter(cell) / res_).eval()) - min_index_;
-    const std::size_t i = static_cast<std::size_t>((static_cast<std::int64_t>(v.x()) * dims_.y() + v.y()) * dims_.z() + v.z());
+    const std::size_t i = KeyOf(FloorToInt((fw.CellCenter(cell) / res_).eval()) - min_index_);
     words_[i >> 6].bits |= std::uint64_t{1} << (i & 63);
     voxels.emplace_back(i, cell);
   }
@@ -184,6 +211,29 @@ ReachBits::ReachBits(const hands::FingerWorkspace& fw, double mu)
     cells_.push_back(cell);
   }
   entries_.push_back({{0.0f, 0.0f, 0.0f}, static_cast<std::uint32_t>(more_.size())});
+  if (L < 0.0) return;
+  // Brick cones: the mean of the brick's pad axes and the largest angle to one, widened
+  // by the axis's quantization error, L and 1e-3 rad for float rounding (as the coarse
+  // cones), so that a normal within L of any pad axis of the brick passes.
+  auto axis_of = [](const std::array<float, 3>& a) { return Eigen::Vector3f(a[0], a[1], a[2]).cast<double>().normalized(); };
+  for (std::size_t first = 0; first < voxels.size();) {
+    const std::size_t w = voxels[first].first >> 6;
+    std::size_t last = first;
+    while (last < voxels.size() && voxels[last].first >> 6 == w) ++last;
+    const std::size_t begin = first;
+    first = last;
+    auto each_axis = [&](auto&& f) {
+      for (std::size_t k = begin; k < last; ++k)
+        for (const auto& pose : fw.Poses(voxels[k].second)) f(axis_of(pose.pad_axis_P));
+    };
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    each_axis([&](const Eigen::Vector3d& a) { sum += a; });
+    if (sum.norm() < 1e-9) continue;  // no cone
+    const Eigen::Vector3d axis = sum.normalized();
+    double h = 0.0;
+    each_axis([&](const Eigen::Vector3d& a) { h = std::max(h, std::acos(std::clamp(a.dot(axis), -1.0, 1.0))); });
+    words_[w].cone = PackedCone::Pack(axis, h + L + 1e-3);
+  }
 }
 
 ReachabilityIndex BuildReachabilityIndex(const hands::HandModel& hand, const hands::HandWorkspace& ws,
@@ -209,7 +259,7 @@ ReachabilityIndex BuildReachabilityIndex(const hands::HandModel& hand, const han
     // Every tip centre of a grid cell lies within its cell radius of the cell centre.
     index.fingers.emplace_back(ws.fingers[f], 0.5 * cell_size, index.centres[static_cast<std::size_t>(grid)].cell_radius(),
                                DirectionalLimit(mu, hand.fingers()[f].pad_half_angle));
-    index.voxels.emplace_back(ws.fingers[f], mu);
+    index.voxels.emplace_back(ws.fingers[f], mu, DirectionalLimit(mu, hand.fingers()[f].pad_half_angle));
   }
   return index;
 }
@@ -282,63 +332,65 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
       reach.points.push_back({k, bits.cell(rank), best_pose});
       reach.mask[static_cast<std::size_t>(k)] = 1;
     };
-    // A cell's points in batches, in three passes, so that the memory reads of a batch
-    // (bit words, then entries) are in flight together instead of one dependent miss
-    // after another: the planner calls this with a cold cache.
-    constexpr int kBatch = 32;
-    // O to workspace voxel units: X_PO scaled by 1 / resolution.
-    const Eigen::Affine3d X_VO = Eigen::Scaling(1.0 / bits.resolution()) * X_PO;
-    std::array<std::size_t, kBatch> voxel;
-    std::array<int, kBatch> rank;
-    std::array<Eigen::Vector3f, kBatch> normal;
-    // block_cone: the coarse block's cone of pad axes (nullptr: none), which rejects a
-    // point by its own normal before any of its memory is read.
-    auto test_points = [&](int first, int last, const NormalCone* block_cone) {
-      for (int e0 = first; e0 < last; e0 += kBatch) {
-        const int n = std::min(kBatch, last - e0);
-        for (int k = 0; k < n; ++k) {
-          const auto u = static_cast<std::size_t>(k);
-          normal[u] = R_PO_f * grouped_n[static_cast<std::size_t>(e0 + k)];
-          if (block_cone && normal[u].x() * block_cone->x + normal[u].y() * block_cone->y + normal[u].z() * block_cone->z < block_cone->cos_h) {
-            voxel[u] = ReachBits::kOutside;
-            continue;
-          }
-          voxel[u] = bits.LocateScaled(X_VO * grouped_c[static_cast<std::size_t>(e0 + k)]);  // c = p - r n
-          bits.PrefetchWord(voxel[u]);
-        }
-        for (int k = 0; k < n; ++k) {
-          rank[static_cast<std::size_t>(k)] = bits.RankAt(voxel[static_cast<std::size_t>(k)]);
-          bits.PrefetchEntry(rank[static_cast<std::size_t>(k)]);
-        }
-        for (int k = 0; k < n; ++k)
-          if (rank[static_cast<std::size_t>(k)] >= 0) test_direction(e0 + k, rank[static_cast<std::size_t>(k)], normal[static_cast<std::size_t>(k)]);
-        tested += n;
-      }
-    };
-    // Cells in batches too: their coarse blocks are fetched together, then tested for
-    // position and direction at once (the cones are for the index's mu only).
-    struct Cell {
-      int first, last;
-      const NormalCone* cone;
-      Eigen::Vector3f n_P;
-      std::size_t block;
-    };
-    std::array<Cell, kBatch> cells;
-    int pending = 0;
-    auto flush = [&] {
-      for (int k = 0; k < pending; ++k) coarse.Prefetch(cells[static_cast<std::size_t>(k)].block);
-      for (int k = 0; k < pending; ++k) {
-        const Cell& c = cells[static_cast<std::size_t>(k)];
-        if (use_cones ? coarse.MayReachAt(c.block, c.n_P, *c.cone) : coarse.MayReachAt(c.block))
-          test_points(c.first, c.last, use_cones ? coarse.ConeAt(c.block) : nullptr);
-      }
-      pending = 0;
-    };
+    // The test runs in waves over all of the finger's candidates, each wave fetching what
+    // the next one reads: the planner calls this with a cold cache, and with one memory
+    // round trip (about 0.3 us here) per stage and cell the misses would be serialised.
+    // 1. Cells near the box: their coarse blocks (bit and cone) are fetched.
+    auto& sc = out.scratch;
+    sc.cells.clear();
+    const Eigen::Affine3d X_BO = coarse.block_from_P() * X_PO;  // O to coarse block units
     grid.ForEachCellNear(box_O.min(), box_O.max(), [&](const Eigen::Vector3d& centre_O, int first, int last, const NormalCone& nc) {
-      cells[static_cast<std::size_t>(pending++)] = {first, last, &nc, R_PO_f * Eigen::Vector3f(nc.x, nc.y, nc.z), coarse.Locate(X_PO * centre_O)};
-      if (pending == kBatch) flush();
+      const std::size_t block = coarse.LocateScaled(X_BO * centre_O);
+      coarse.Prefetch(block);
+      sc.cells.push_back({first, last, block, &nc});
     });
-    flush();
+    // 2. Cells whose block may reach them, by position and direction (the cones are for
+    // the index's mu only); their points' normals and tip centres are fetched.
+    std::size_t kept = 0;
+    for (const auto& c : sc.cells) {
+      const bool pass = use_cones ? coarse.MayReachAt(c.block, R_PO_f * Eigen::Vector3f(c.cone->x, c.cone->y, c.cone->z), *c.cone)
+                                  : coarse.MayReachAt(c.block);
+      if (!pass) continue;
+      sc.cells[kept++] = c;
+      for (const char *a = reinterpret_cast<const char*>(grouped_n.data() + c.first),
+                      *b = reinterpret_cast<const char*>(grouped_n.data() + c.last); a < b; a += 64)
+        __builtin_prefetch(a);
+      for (const char *a = reinterpret_cast<const char*>(grouped_c.data() + c.first),
+                      *b = reinterpret_cast<const char*>(grouped_c.data() + c.last); a < b; a += 64)
+        __builtin_prefetch(a);
+    }
+    sc.cells.resize(kept);
+    // 3. Their points: culled by their own normal against the block's cone (in cache),
+    // then located in the voxel grid (c = p - r n, in voxel units by one affine map);
+    // the bit words are fetched.
+    const Eigen::Affine3d X_VO = Eigen::Scaling(1.0 / bits.resolution()) * X_PO;
+    sc.points.clear();
+    for (const auto& c : sc.cells) {
+      const std::uint32_t block_cone = use_cones ? coarse.ConeAt(c.block) : 0u;
+      const Eigen::Vector3f cone_axis = PackedCone::Axis(block_cone).normalized();
+      const float cone_cos = PackedCone::CosHalfAngle(block_cone);
+      tested += c.last - c.first;
+      for (int e = c.first; e < c.last; ++e) {
+        const Eigen::Vector3f n_P = R_PO_f * grouped_n[static_cast<std::size_t>(e)];
+        if (n_P.dot(cone_axis) < cone_cos) continue;
+        const std::size_t key = bits.LocateScaled(X_VO * grouped_c[static_cast<std::size_t>(e)]);
+        if (key == ReachBits::kOutside) continue;
+        bits.PrefetchWord(key);
+        sc.points.push_back({n_P, e, key});
+      }
+    }
+    // 4. Points on a reachable voxel whose brick cone admits the normal; their entries
+    // are fetched.
+    kept = 0;
+    for (const auto& pt : sc.points) {
+      const int rank = bits.RankAt(pt.key);
+      if (rank < 0 || (use_cones && !bits.MayPassDirection(pt.key, pt.n_P))) continue;
+      bits.PrefetchEntry(rank);
+      sc.points[kept++] = {pt.n_P, pt.e, static_cast<std::size_t>(rank)};
+    }
+    // 5. The exact directional check.
+    for (std::size_t k = 0; k < kept; ++k)
+      test_direction(sc.points[k].e, static_cast<int>(sc.points[k].key), sc.points[k].n_P);
     out.candidates_tested += tested;
     // Ascending point order, independent of the grid's visiting order.
     std::sort(reach.points.begin(), reach.points.end(),

@@ -149,5 +149,37 @@ TEST(Reachability, FarPoseReachesNothingAndMasksReset) {
   EXPECT_EQ(res.candidates_tested, 0);
 }
 
+// The packed cone (32 bits) holds every unit vector of the exact cone it packs, with a
+// quantization loss of at most kPackedLoss: vectors just inside the half-angle pass,
+// vectors kPackedLoss beyond it fail. Random axes over the whole sphere (the octahedral
+// fold of the lower half included) and half-angles from 0 to 3 rad; fixed seed.
+TEST(PackedCone, HoldsItsConeAndLittleMore) {
+  constexpr double kPackedLoss = 0.0075;  // rad: a pi / 1023 step and twice the 11-bit axis error
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> g;
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  int outside_checked = 0;
+  for (int trial = 0; trial < 20000; ++trial) {
+    const Eigen::Vector3d axis = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+    const double h = 3.0 * u01(rng);
+    const std::uint32_t c = PackedCone::Pack(axis, h);
+    ASSERT_NE(c & 0x3ffu, 0u) << "h = " << h;  // below pi - loss it is a real cone
+    // A vector at angle a from the axis, in a random direction around it.
+    const Eigen::Vector3d side = axis.cross(Eigen::Vector3d(g(rng), g(rng), g(rng))).normalized();
+    auto at = [&](double a) { return Eigen::Vector3f((std::cos(a) * axis + std::sin(a) * side).cast<float>()); };
+    EXPECT_TRUE(PackedCone::Holds(c, at(h * u01(rng)))) << "h = " << h;
+    EXPECT_TRUE(PackedCone::Holds(c, at(h))) << "h = " << h;
+    if (h + kPackedLoss < M_PI) {
+      EXPECT_FALSE(PackedCone::Holds(c, at(h + kPackedLoss))) << "h = " << h;
+      ++outside_checked;
+    }
+  }
+  EXPECT_GT(outside_checked, 19000);
+  // Half-angle pi or more, or no axis: the whole sphere.
+  EXPECT_EQ(PackedCone::Pack(Eigen::Vector3d::UnitZ(), M_PI), 0u);
+  EXPECT_EQ(PackedCone::Pack(Eigen::Vector3d::Zero(), 0.1), 0u);
+  EXPECT_TRUE(PackedCone::Holds(0u, Eigen::Vector3f(0.0f, 0.0f, -1.0f)));
+}
+
 }  // namespace
 }  // namespace graspmap::pipeline

@@ -124,7 +124,7 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double block, double 
       h[b] = std::max(h[b], a);
     }
   }
-  cones_.assign(blocks, 0u);
+  cones_.assign(blocks, kUnset);
   for (int i = 0; i < dims_.x(); ++i)
     for (int j = 0; j < dims_.y(); ++j)
       for (int k = 0; k < dims_.z(); ++k) {
@@ -149,6 +149,7 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double block, double 
         // 1e-3 rad of slack covers the float rounding of the test.
         const double total = std::min(M_PI, half + L + 1e-3);
         cones_[b] = total >= M_PI ? 0u : PackedCone::Pack(mean, total);
+        Require(cones_[b] != kUnset, "coarse workspace: block cone {} packs to the unset code", total);
       }
 }
 

@@ -126,10 +126,14 @@ class CoarseReach {
     return static_cast<std::size_t>((v.x() * dims_.y() + v.y()) * dims_.z() + v.z());
   }
   Eigen::Affine3d block_from_P() const { return Eigen::Scaling(1.0 / block_) * Eigen::Translation3d(-origin_); }
+  // With cones, a block's cone word also says whether it is set (kUnset), so that a
+  // cell's test reads one line.
   void Prefetch(std::size_t b) const {
     if (b == kOutside) return;
-    __builtin_prefetch(&set_[b >> 6]);
-    if (!cones_.empty()) __builtin_prefetch(&cones_[b]);
+    if (cones_.empty())
+      __builtin_prefetch(&set_[b >> 6]);
+    else
+      __builtin_prefetch(&cones_[b]);
   }
   bool MayReachAt(std::size_t b) const { return b != kOutside && (set_[b >> 6] >> (b & 63) & 1u); }
   // As MayReachAt, and false also when no pad axis stored near the block is within L of
@@ -137,9 +141,10 @@ class CoarseReach {
   // L + h_normals. Per block, the cone bounds the pad axes of the reachable voxels of
   // every block the dilation reaches, so that it holds for any tip centre MayReach admits.
   bool MayReachAt(std::size_t b, const Eigen::Vector3f& n_P, const NormalCone& normals) const {
-    if (!MayReachAt(b)) return false;
-    if (cones_.empty()) return true;
+    if (cones_.empty()) return MayReachAt(b);
+    if (b == kOutside) return false;
     const std::uint32_t c = cones_[b];
+    if (c == kUnset) return false;
     const float cos_b = PackedCone::CosHalfAngle(c);
     if (cos_b <= -normals.cos_h) return true;  // h_block + h_normals >= pi
     const float sin_b = std::sqrt(std::max(0.0f, 1.0f - cos_b * cos_b));
@@ -162,7 +167,10 @@ class CoarseReach {
   Eigen::Vector3d origin_ = Eigen::Vector3d::Zero();
   Eigen::Vector3i dims_ = Eigen::Vector3i::Zero();
   std::vector<std::uint64_t> set_;   // bit per block
-  std::vector<std::uint32_t> cones_;  // PackedCone per block; h includes L
+  // PackedCone per block (h includes L), kUnset for unset blocks: a cone of half-angle 0
+  // about -z, which Pack never gives for the half-angles here (>= 1e-3 rad).
+  static constexpr std::uint32_t kUnset = 0xffffffffu;
+  std::vector<std::uint32_t> cones_;
 };
 
 // The point-level lookup of a finger workspace. One 16-byte word per 4x4x4 brick of its

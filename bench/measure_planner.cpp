@@ -25,38 +25,14 @@
 #include "graspmap/hands/workspace.h"
 #include "graspmap/objects/object_model.h"
 #include "graspmap/pipeline/planner.h"
+#include "grasp_ready.h"
 
 using namespace graspmap;
 using namespace graspmap::pipeline;
 
-namespace {
-
-std::vector<std::string> Split(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream in(s);
-  std::string item;
-  while (std::getline(in, item, ',')) out.push_back(item);
-  return out;
-}
-
-double MedianMs(std::vector<double> v) {
-  if (v.empty()) return NAN;
-  std::sort(v.begin(), v.end());
-  return 1e3 * v[v.size() / 2];
-}
-
-Eigen::Isometry3d GraspReadyPose(const objects::ObjectModel& object, std::mt19937_64& rng) {
-  std::uniform_real_distribution<double> u01(0.0, 1.0);
-  std::normal_distribution<double> g;
-  const Eigen::Quaterniond q(g(rng), g(rng), g(rng), g(rng));
-  Eigen::Isometry3d X_PO = Eigen::Isometry3d::Identity();
-  X_PO.linear() = q.normalized().toRotationMatrix();
-  const Eigen::Vector3d cm_P(0.045 + 0.01 * u01(rng), 0.01 * (u01(rng) - 0.5), 0.18 + 0.02 * u01(rng));
-  X_PO.translation() = cm_P - X_PO.linear() * object.mass().com_O;
-  return X_PO.inverse();
-}
-
-}  // namespace
+using graspmap::bench::GraspReadyPose;
+using graspmap::bench::MedianMs;
+using graspmap::bench::Split;
 
 int main(int argc, char** argv) {
   std::string hand_name = "dlr_hit2_like", object_list = "cylinder,ycb:005_tomato_soup_can",
@@ -80,12 +56,8 @@ int main(int argc, char** argv) {
   std::printf("| object | N | fingers | m | poses | reach ms | init+rICR+goal ms | Alg. 6 ms | total ms |\n");
   std::printf("| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
   for (const auto& spec : Split(object_list)) {
-    const auto source = objects::ParseObjectSpec(spec);
-    const double n_at_3mm = static_cast<double>(objects::LoadObject(source).shell().size());
     for (const auto& n_text : Split(n_list)) {
-      objects::ObjectParams op;
-      op.point_spacing = 0.003 * std::sqrt(n_at_3mm / std::atof(n_text.c_str()));
-      const auto object = objects::LoadObject(source, op);
+      const auto object = graspmap::bench::ObjectWithAbout(spec, std::atof(n_text.c_str()));
       const ReachabilityIndex index = BuildReachabilityIndex(hand, ws, object);
       PlannerScratch sc;
       PlanResult res;

@@ -75,8 +75,8 @@ class ShellIndex {
 // square |u| + |v| <= 1, the lower half folded onto the corners) in 11 + 11 bits, and
 // its half-angle rounded up to a multiple of pi / 1023 in 10 bits. Pack widens the
 // half-angle by the axis's quantization error, so the packed cone holds every vector the
-// exact one does, and less than 0.0075 rad more (tested). 0 is the whole sphere. Small enough
-// that a finger's per-block cones stay in cache while the planner runs.
+// exact one does, and less than 0.0075 rad more (tested). 0 is the whole sphere. Small
+// enough that a finger's per-block cones take 64 KB.
 struct PackedCone {
   static std::uint32_t Pack(const Eigen::Vector3d& axis, double half_angle);
   // The (not unit) axis.
@@ -235,7 +235,6 @@ class ReachBits {
   // The workspace cell of the voxel of `rank`.
   int cell(int rank) const { return cells_[static_cast<std::size_t>(rank)]; }
   double mu() const { return mu_; }
-
 
  private:
   struct Word {

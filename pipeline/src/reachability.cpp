@@ -147,8 +147,8 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double block, double 
           each([&](std::size_t n) { half = std::max(half, std::acos(std::clamp(mean.dot(axis[n]), -1.0, 1.0)) + h[n]); });
         }
         // 1e-3 rad of slack covers the float rounding of the test.
-        const double total = std::min(M_PI, half + L + 1e-3);
-        cones_[b] = total >= M_PI ? 0u : PackedCone::Pack(mean, total);
+        const double total = half + L + 1e-3;
+        cones_[b] = PackedCone::Pack(mean, total);  // 0 (whole sphere) from pi on
         Require(cones_[b] != kUnset, "coarse workspace: block cone {} packs to the unset code", total);
       }
 }
@@ -156,6 +156,13 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double block, double 
 namespace {
 // Thesis 3.5.2: angle(n, pad axis) <= min(2 atan(mu), pad half-angle).
 double DirectionalLimit(double mu, double pad_half_angle) { return std::min(2.0 * std::atan(mu), pad_half_angle); }
+
+// Every cache line of [first, last).
+template <class T>
+void PrefetchLines(const T* first, const T* last) {
+  for (const char *a = reinterpret_cast<const char*>(first), *b = reinterpret_cast<const char*>(last); a < b; a += 64)
+    __builtin_prefetch(a);
+}
 }  // namespace
 
 std::uint32_t PackedCone::Pack(const Eigen::Vector3d& axis, double half_angle) {
@@ -179,7 +186,7 @@ std::uint32_t PackedCone::Pack(const Eigen::Vector3d& axis, double half_angle) {
 
 const std::array<float, 1024> PackedCone::kCos = [] {
   std::array<float, 1024> t{};
-  t[0] = -1.0f;
+  t[0] = -2.0f;  // below any float dot product of unit vectors
   for (std::uint32_t s = 1; s < 1024; ++s) t[s] = static_cast<float>(std::cos((1023.0 - s) * kAngleStep) - 1e-5);
   return t;
 }();
@@ -353,12 +360,8 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
                                   : coarse.MayReachAt(c.block);
       if (!pass) continue;
       sc.cells[kept++] = c;
-      for (const char *a = reinterpret_cast<const char*>(grouped_n.data() + c.first),
-                      *b = reinterpret_cast<const char*>(grouped_n.data() + c.last); a < b; a += 64)
-        __builtin_prefetch(a);
-      for (const char *a = reinterpret_cast<const char*>(grouped_c.data() + c.first),
-                      *b = reinterpret_cast<const char*>(grouped_c.data() + c.last); a < b; a += 64)
-        __builtin_prefetch(a);
+      PrefetchLines(grouped_n.data() + c.first, grouped_n.data() + c.last);
+      PrefetchLines(grouped_c.data() + c.first, grouped_c.data() + c.last);
     }
     sc.cells.resize(kept);
     // 3. Their points: culled by their own normal against the block's cone (in cache),

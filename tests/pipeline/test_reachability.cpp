@@ -179,6 +179,9 @@ TEST(PackedCone, HoldsItsConeAndLittleMore) {
   EXPECT_EQ(PackedCone::Pack(Eigen::Vector3d::UnitZ(), M_PI), 0u);
   EXPECT_EQ(PackedCone::Pack(Eigen::Vector3d::Zero(), 0.1), 0u);
   EXPECT_TRUE(PackedCone::Holds(0u, Eigen::Vector3f(0.0f, 0.0f, -1.0f)));
+  // The whole sphere's bound lies below the dot product of a slightly long float normal
+  // and the decoded axis opposite it.
+  EXPECT_LT(PackedCone::CosHalfAngle(0u), Eigen::Vector3f(0.0f, 0.0f, 1.0000002f).dot(PackedCone::Axis(0u).normalized()));
 }
 
 }  // namespace

@@ -89,7 +89,8 @@ struct PackedCone {
     v += v >= 0.0f ? -t : t;
     return {u, v, z};
   }
-  // A lower bound of the cosine of the half-angle; -1 for the whole sphere.
+  // A lower bound of the cosine of the half-angle; -2 for the whole sphere, so that no
+  // float dot product of (nearly) unit vectors falls below it.
   static float CosHalfAngle(std::uint32_t c) { return kCos[c & 0x3ffu]; }
   // Whether unit n may lie in the cone.
   static bool Holds(std::uint32_t c, const Eigen::Vector3f& n) {
@@ -99,7 +100,7 @@ struct PackedCone {
   }
   static constexpr float kOctStep = 2.0f / 2047.0f;
   static constexpr double kAngleStep = M_PI / 1023.0;
-  // Per code s: -1 for s = 0, else cos((1023 - s) * kAngleStep) less 1e-5 for the float
+  // Per code s: -2 for s = 0, else cos((1023 - s) * kAngleStep) less 1e-5 for the float
   // rounding of the test.
   static const std::array<float, 1024> kCos;
 };

@@ -21,5 +21,5 @@ g++ -std=c++20 -O3 -DNDEBUG -DFMT_SHARED -I"$work" -I"$root/pipeline/include" -I
   -I"$root/bench" -I"$root/hands/include" -I"$root/objects/include" -I"$b/core/generated" -isystem /usr/include/eigen3 \
   "$root/tools/ab_reachability/ab.cpp" "$work/reach_old.cpp" "$work/reach_new.cpp" -o "$work/ab" \
   -Wl,-rpath,"$b/pipeline:$b/objects:$b/hands:$b/core" "$b/pipeline/libgraspmap_pipeline.so" \
-  "$b/objects/libgraspmap_objects.so" "$b/hands/libgraspmap_hands.so" "$b/core/libgraspmap_core.so" -lfmt
+  "$b/objects/libgraspmap_objects.so" "$b/hands/libgraspmap_hands.so" "$b/core/libgraspmap_core.so" -lfmt -ltbb
 "$work/ab" "$@"

@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+
+#include <oneapi/tbb/parallel_for.h>
 
 #include "graspmap/core/error.h"
 
@@ -25,18 +28,27 @@ ShellIndex::ShellIndex(const std::vector<Eigen::Vector3d>& pts, const std::vecto
   std::stable_sort(keyed.begin(), keyed.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
   points_.reserve(pts.size());
   for (std::size_t k = 0; k < keyed.size(); ++k) {
-    if (k == 0 || keyed[k].first != keyed[k - 1].first) {
-      std::int64_t c = keyed[k].first;
-      const int z = static_cast<int>(c % dims.z());
-      c /= dims.z();
-      const int y = static_cast<int>(c % dims.y());
-      const int x = static_cast<int>(c / dims.y());
-      centres_.push_back(origin + (Eigen::Vector3d(x, y, z).array() + 0.5).matrix() * cell_);
-      cell_first_.push_back(static_cast<int>(points_.size()));
-    }
+    if (k == 0 || keyed[k].first != keyed[k - 1].first) cell_first_.push_back(static_cast<int>(points_.size()));
     points_.push_back(keyed[k].second);
   }
   cell_first_.push_back(static_cast<int>(points_.size()));
+  // A cell's centre is the middle of its points' box, which keeps its radius small.
+  const std::size_t cells = cell_first_.size() - 1;
+  quads_.assign((cells + 3) / 4, CellQuad{});
+  for (std::size_t c = 0; c < cells; ++c) {
+    Eigen::AlignedBox3d cell_box;
+    for (int e = cell_first_[c]; e < cell_first_[c + 1]; ++e) cell_box.extend(pts[static_cast<std::size_t>(points_[static_cast<std::size_t>(e)])]);
+    const Eigen::Vector3f centre = cell_box.center().cast<float>();
+    double r = 0.0;
+    for (int e = cell_first_[c]; e < cell_first_[c + 1]; ++e)
+      r = std::max(r, (pts[static_cast<std::size_t>(points_[static_cast<std::size_t>(e)])] - centre.cast<double>()).norm());
+    auto& q = quads_[c / 4];
+    q.x[c % 4] = centre.x();
+    q.y[c % 4] = centre.y();
+    q.z[c % 4] = centre.z();
+    q.r[c % 4] = std::nextafter(static_cast<float>(r), std::numeric_limits<float>::infinity());
+    max_radius_ = std::max(max_radius_, static_cast<double>(q.r[c % 4]));
+  }
   grouped_points_.reserve(points_.size());
   grouped_normals_.reserve(points_.size());
   for (const int k : points_) {
@@ -44,8 +56,8 @@ ShellIndex::ShellIndex(const std::vector<Eigen::Vector3d>& pts, const std::vecto
     grouped_normals_.push_back(normals[static_cast<std::size_t>(k)].cast<float>());
   }
   // Per cell, a cone bounding its points' normals (1e-3 rad of slack for float rounding).
-  cell_cones_.resize(centres_.size());
-  for (std::size_t c = 0; c < centres_.size(); ++c) {
+  cell_cones_.resize(cells);
+  for (std::size_t c = 0; c < cells; ++c) {
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
     for (int e = cell_first_[c]; e < cell_first_[c + 1]; ++e) sum += normals[static_cast<std::size_t>(points_[static_cast<std::size_t>(e)])];
     const Eigen::Vector3d axis = sum.norm() > 1e-9 ? Eigen::Vector3d(sum.normalized()) : Eigen::Vector3d::UnitZ();
@@ -58,99 +70,198 @@ ShellIndex::ShellIndex(const std::vector<Eigen::Vector3d>& pts, const std::vecto
   }
 }
 
-CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double block, double margin, double L) : block_(block) {
+namespace {
+// One pass of the separable squared Euclidean distance transform (Felzenszwalb and
+// Huttenlocher, "Distance transforms of sampled functions", 2012): out[j] = min over s
+// of (q0 + j * step - s)^2 + f[s], f infinite where no site is. v, z: scratch. Float
+// holds the squared distances exactly (integers below 2^24).
+void DistanceTransform1d(std::span<const float> f, int q0, int step, std::span<float> out, std::vector<int>& v,
+                         std::vector<double>& z) {
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  v.clear();
+  z.clear();
+  for (int s = 0; s < static_cast<int>(f.size()); ++s) {
+    if (f[static_cast<std::size_t>(s)] == kInf) continue;
+    // Intersection of parabola s with the envelope's last one; drop those it hides.
+    while (!v.empty()) {
+      const int t = v.back();
+      const double x = ((double(f[static_cast<std::size_t>(s)]) + double(s) * s) - (double(f[static_cast<std::size_t>(t)]) + double(t) * t)) / (2.0 * (s - t));
+      if (x > z.back()) {
+        z.push_back(x);
+        break;
+      }
+      v.pop_back();
+      z.pop_back();
+    }
+    if (v.empty()) z.assign(1, -std::numeric_limits<double>::infinity());
+    v.push_back(s);
+  }
+  std::size_t k = 0;
+  for (std::size_t j = 0; j < out.size(); ++j) {
+    if (v.empty()) {
+      out[j] = kInf;
+      continue;
+    }
+    const double q = q0 + static_cast<double>(j) * step;
+    while (k + 1 < v.size() && z[k + 1] < q) ++k;
+    const double d = q - v[k];
+    out[j] = static_cast<float>(d * d + f[static_cast<std::size_t>(v[k])]);
+  }
+}
+}  // namespace
+
+CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double margin, double L) {
+  Require(std::isfinite(margin) && margin >= 0.0, "coarse workspace margin = {}; need a finite value >= 0", margin);
+  const double res = fw.resolution();
+  block_ = 3.0 * res;
+  slack_ = static_cast<float>(0.5 * std::sqrt(3.0) * res + 1e-6);
+  // The largest allowance a query gives, which the distance units must exceed at 250.
+  const double reach = 0.5 * std::sqrt(3.0) * block_ + margin + slack_;
+  units_per_metre_ = static_cast<float>(250.0 / reach);
+  units_per_block_ = static_cast<float>(block_ * units_per_metre_);
+  // Grow the voxel grid by G voxels, G res >= margin + slack: a point outside is further
+  // than that from every reachable voxel centre. Block i spans voxels [lo + 3i, lo + 3i + 3).
+  const int G = static_cast<int>(std::ceil((margin + slack_) / res)) + 1;
+  const Eigen::Vector3i n = fw.dims();
+  const Eigen::Vector3i lo = fw.min_index() - Eigen::Vector3i::Constant(G);
+  // Blocks cover the grown grid, ceil((n + 2 G) / 3), rounded up to whole bricks.
+  dims_ = ((n.array() + 2 * G + 2) / 3 + 3) / 4 * 4;
+  origin_ = lo.cast<double>() * res;
+  const auto blocks = static_cast<std::size_t>(dims_.cast<std::int64_t>().prod());
+  distance_.assign(blocks, 255);
+  cones_.assign(blocks, 0u);
   if (fw.num_reachable() == 0) return;
-  // Blocks cover the workspace grid grown by the margin on every side.
-  const Eigen::Vector3d lo = fw.min_index().cast<double>() * fw.resolution() - Eigen::Vector3d::Constant(margin);
-  const Eigen::Vector3d hi = (fw.min_index() + fw.dims()).cast<double>() * fw.resolution() + Eigen::Vector3d::Constant(margin);
-  origin_ = lo;
-  dims_ = ((hi - lo) / block_).array().ceil().cast<int>().matrix();
-  std::vector<std::uint8_t> set(static_cast<std::size_t>(dims_.prod()), 0);
-  // Mark each reachable voxel's block, then dilate by R = ceil(margin / block) blocks
-  // along each axis (separable, with prefix sums): a block within margin of a reachable
-  // voxel in every coordinate is set, which is conservative for the Euclidean margin.
+  // Built in linear block order, (i dims.y + j) dims.z + k, and stored in brick order.
+  auto linear = [&](int i, int j, int k) { return static_cast<std::size_t>((i * dims_.y() + j) * dims_.z() + k); };
+  std::vector<std::uint8_t> distance(blocks);
+  // Squared distances (voxel units) from every block centre, voxel lo + 3i + 1, to the
+  // nearest reachable voxel centre: one pass per axis, z first, sampled at the block
+  // centres on the axes already done.
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  const auto nx = static_cast<std::size_t>(n.x()), ny = static_cast<std::size_t>(n.y()), nz = static_cast<std::size_t>(n.z());
+  const auto bx = static_cast<std::size_t>(dims_.x()), by = static_cast<std::size_t>(dims_.y()), bz = static_cast<std::size_t>(dims_.z());
+  std::vector<float> f0(nx * ny * nz, kInf);
+  auto voxel_of = [&](int cell) -> Eigen::Vector3i { return FloorToInt((fw.CellCenter(cell) / res).eval()) - fw.min_index(); };
   for (int cell = 0; cell < fw.num_reachable(); ++cell) {
-    const Eigen::Vector3i v = ((fw.CellCenter(cell) - origin_) / block_).array().floor().cast<int>().matrix();
-    set[static_cast<std::size_t>((v.x() * dims_.y() + v.y()) * dims_.z() + v.z())] = 1;
+    const Eigen::Vector3i v = voxel_of(cell);
+    f0[(static_cast<std::size_t>(v.x()) * ny + static_cast<std::size_t>(v.y())) * nz + static_cast<std::size_t>(v.z())] = 0.0f;
   }
-  // A voxel's points lie within res/2 of its centre (per coordinate), so a point within
-  // margin of the voxel is within margin + res/2 of the centre's block: R blocks.
-  const int R = static_cast<int>(std::ceil((margin + 0.5 * fw.resolution()) / block_));
-  std::vector<int> prefix;
-  for (int axis = 0; axis < 3; ++axis) {
-    const int len = dims_(axis);
-    const int stride = axis == 0 ? dims_.y() * dims_.z() : axis == 1 ? dims_.z() : 1;
-    std::vector<std::uint8_t> next(set.size(), 0);
-    prefix.assign(static_cast<std::size_t>(len) + 1, 0);
-    for (int i = 0; i < dims_.x(); ++i)
-      for (int j = 0; j < dims_.y(); ++j)
-        for (int k = 0; k < dims_.z(); ++k) {
-          const Eigen::Vector3i at(i, j, k);
-          if (at(axis) != 0) continue;  // one line per (other two coordinates)
-          const int base = (i * dims_.y() + j) * dims_.z() + k;
-          for (int t = 0; t < len; ++t) prefix[static_cast<std::size_t>(t) + 1] = prefix[static_cast<std::size_t>(t)] + set[static_cast<std::size_t>(base + t * stride)];
-          for (int t = 0; t < len; ++t) {
-            const int lo_t = std::max(0, t - R), hi_t = std::min(len, t + R + 1);
-            next[static_cast<std::size_t>(base + t * stride)] = prefix[static_cast<std::size_t>(hi_t)] > prefix[static_cast<std::size_t>(lo_t)];
-          }
-        }
-    set.swap(next);
-  }
-  set_.assign((set.size() + 63) / 64, 0);
-  for (std::size_t b = 0; b < set.size(); ++b) set_[b >> 6] |= std::uint64_t{set[b]} << (b & 63);
-  if (L < 0.0) return;
-  // Direction cones: per block the mean of its voxels' pad axes and the largest angle to
-  // one; then per set block, a cone covering the cones of every block within R along each
-  // axis (the blocks whose voxels a tip centre admitted by the block may lie in).
-  const auto blocks = set.size();
-  std::vector<Eigen::Vector3d> sum(blocks, Eigen::Vector3d::Zero());
-  auto block_of = [&](int cell) {
-    const Eigen::Vector3i v = ((fw.CellCenter(cell) - origin_) / block_).array().floor().cast<int>().matrix();
-    return static_cast<std::size_t>((v.x() * dims_.y() + v.y()) * dims_.z() + v.z());
+  const int q0 = 1 - G;  // block 0's centre voxel, in workspace voxel coordinates
+  std::vector<int> v;
+  std::vector<double> z;
+  std::vector<float> line, out, g1(nx * ny * bz), g2(nx * by * bz), g3(blocks);
+  // One line: n values from `in` every in_stride, m block centres to `to` every to_stride.
+  auto transform = [&](const float* in, std::size_t in_stride, std::size_t n, float* to, std::size_t to_stride, std::size_t m) {
+    line.resize(n);
+    out.resize(m);
+    for (std::size_t t = 0; t < n; ++t) line[t] = in[t * in_stride];
+    DistanceTransform1d(line, q0, 3, out, v, z);
+    for (std::size_t t = 0; t < m; ++t) to[t * to_stride] = out[t];
   };
+  for (std::size_t i = 0; i < nx * ny; ++i) transform(f0.data() + i * nz, 1, nz, g1.data() + i * bz, 1, bz);
+  for (std::size_t i = 0; i < nx; ++i)
+    for (std::size_t k = 0; k < bz; ++k) transform(g1.data() + i * ny * bz + k, bz, ny, g2.data() + i * by * bz + k, bz, by);
+  for (std::size_t j = 0; j < by; ++j)
+    for (std::size_t k = 0; k < bz; ++k)
+      transform(g2.data() + j * bz + k, by * bz, nx, g3.data() + j * bz + k, by * bz, bx);
+  for (std::size_t b = 0; b < blocks; ++b) {
+    // Rounded down, and one unit less for the rounding of the root.
+    const double units = std::sqrt(g3[b]) * res * units_per_metre_;
+    distance[b] = static_cast<std::uint8_t>(std::clamp(std::floor(units) - 1.0, 0.0, 255.0));
+  }
+  // Cones: per block the mean of its voxels' pad axes and the largest angle to one; then
+  // per block a test may read, a cone covering the blocks with a voxel centre within
+  // T = margin + slack + |x - c_b| (at most half the block diagonal) of its centre: the
+  // voxels a point of an admitted cell may lie in.
+  std::vector<Eigen::Vector3d> sum(blocks, Eigen::Vector3d::Zero());
+  std::vector<std::size_t> cell_block(static_cast<std::size_t>(fw.num_reachable()));
+  for (int cell = 0; cell < fw.num_reachable(); ++cell) {
+    const Eigen::Vector3i b = (voxel_of(cell) + Eigen::Vector3i::Constant(G)) / 3;
+    cell_block[static_cast<std::size_t>(cell)] = linear(b.x(), b.y(), b.z());
+  }
   auto axis_of = [](const auto& pose) {
     return Eigen::Vector3f(pose.pad_axis_P[0], pose.pad_axis_P[1], pose.pad_axis_P[2]).cast<double>().normalized();
   };
   for (int cell = 0; cell < fw.num_reachable(); ++cell)
-    for (const auto& pose : fw.Poses(cell)) sum[block_of(cell)] += axis_of(pose);
+    for (const auto& pose : fw.Poses(cell)) sum[cell_block[static_cast<std::size_t>(cell)]] += axis_of(pose);
   std::vector<Eigen::Vector3d> axis(blocks, Eigen::Vector3d::UnitZ());
   std::vector<double> h(blocks, -1.0);  // -1: no voxel
   for (std::size_t b = 0; b < blocks; ++b)
     if (sum[b].norm() > 1e-9) axis[b] = sum[b].normalized();
+  std::vector<double> least(blocks, 2.0);
   for (int cell = 0; cell < fw.num_reachable(); ++cell) {
-    const std::size_t b = block_of(cell);
-    for (const auto& pose : fw.Poses(cell)) {
-      const double a = sum[b].norm() > 1e-9 ? std::acos(std::clamp(axis_of(pose).dot(axis[b]), -1.0, 1.0)) : M_PI;
-      h[b] = std::max(h[b], a);
-    }
+    const std::size_t b = cell_block[static_cast<std::size_t>(cell)];
+    for (const auto& pose : fw.Poses(cell)) least[b] = std::min(least[b], axis_of(pose).dot(axis[b]));
   }
-  cones_.assign(blocks, kUnset);
+  for (std::size_t b = 0; b < blocks; ++b)
+    if (least[b] <= 1.5) h[b] = sum[b].norm() > 1e-9 ? std::acos(std::clamp(least[b], -1.0, 1.0)) : M_PI;
+  // Block offsets with a voxel centre within T (voxel units): per axis, the nearest voxel
+  // centre of a block d away is 3|d| - 1 voxels from the centre voxel.
+  const double T = (0.5 * std::sqrt(3.0) * block_ + margin + slack_) / res;
+  const int R = static_cast<int>(std::ceil((T + 1.0) / 3.0));
+  std::vector<Eigen::Vector3i> offsets;
+  for (int a = -R; a <= R; ++a)
+    for (int c = -R; c <= R; ++c)
+      for (int d = -R; d <= R; ++d) {
+        auto gap = [](int t) { return std::max(0, 3 * std::abs(t) - 1); };
+        if (double(gap(a)) * gap(a) + double(gap(c)) * gap(c) + double(gap(d)) * gap(d) <= T * T) offsets.emplace_back(a, c, d);
+      }
+  const double read_limit = 0.5 * std::sqrt(3.0) * units_per_block_ + (margin + slack_) * units_per_metre_;
+  std::vector<std::uint8_t> readable(blocks, 0);  // a query may admit the block
   for (int i = 0; i < dims_.x(); ++i)
     for (int j = 0; j < dims_.y(); ++j)
       for (int k = 0; k < dims_.z(); ++k) {
-        const std::size_t b = static_cast<std::size_t>((i * dims_.y() + j) * dims_.z() + k);
-        if (!set[b]) continue;
-        Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-        auto each = [&](auto&& f) {
-          for (int a = std::max(0, i - R); a <= std::min(dims_.x() - 1, i + R); ++a)
-            for (int c = std::max(0, j - R); c <= std::min(dims_.y() - 1, j + R); ++c)
-              for (int d = std::max(0, k - R); d <= std::min(dims_.z() - 1, k + R); ++d) {
-                const std::size_t n = static_cast<std::size_t>((a * dims_.y() + c) * dims_.z() + d);
-                if (h[n] >= 0.0) f(n);
-              }
-        };
-        each([&](std::size_t n) { mean += sum[n]; });
-        double half = M_PI;
-        if (mean.norm() > 1e-9) {
-          mean.normalize();
-          half = 0.0;
-          each([&](std::size_t n) { half = std::max(half, std::acos(std::clamp(mean.dot(axis[n]), -1.0, 1.0)) + h[n]); });
-        }
-        // 1e-3 rad of slack covers the float rounding of the test.
-        const double total = half + L + 1e-3;
-        cones_[b] = PackedCone::Pack(mean, total);  // 0 (whole sphere) from pi on
-        Require(cones_[b] != kUnset, "coarse workspace: block cone {} packs to the unset code", total);
+        const std::size_t b = linear(i, j, k);
+        distance_[IndexOf(i, j, k)] = distance[b];
+        readable[b] = distance[b] <= read_limit;
       }
+  // Per readable block b, over the non-empty blocks m near it: the mean of their pad
+  // axes, and the bound max angle(mean, axis_m) + max h_m of the union of their cones
+  // (looser than max (angle + h_m) by less than the spread of h_m, and one acos per b).
+  std::vector<Eigen::Vector3i> filled;
+  for (int i = 0; i < dims_.x(); ++i)
+    for (int j = 0; j < dims_.y(); ++j)
+      for (int k = 0; k < dims_.z(); ++k)
+        if (h[linear(i, j, k)] >= 0.0) filled.emplace_back(i, j, k);
+  auto each_pair = [&](auto&& f) {  // f(b, m) for readable b and non-empty m within T
+    for (const auto& at : filled)
+      for (const auto& o : offsets) {
+        const Eigen::Vector3i t = at - o;
+        if ((t.array() < 0).any() || (t.array() >= dims_.array()).any()) continue;
+        const std::size_t b = linear(t.x(), t.y(), t.z());
+        if (readable[b]) f(b, linear(at.x(), at.y(), at.z()));
+      }
+  };
+  std::vector<Eigen::Vector3d> mean(blocks, Eigen::Vector3d::Zero());
+  each_pair([&](std::size_t b, std::size_t m) { mean[b] += sum[m]; });
+  for (auto& a : mean)
+    if (a.norm() > 1e-9) a.normalize();
+  std::vector<double> min_dot(blocks, 1.0), max_h(blocks, 0.0);
+  each_pair([&](std::size_t b, std::size_t m) {
+    min_dot[b] = std::min(min_dot[b], mean[b].dot(axis[m]));
+    max_h[b] = std::max(max_h[b], h[m]);
+  });
+  for (int i = 0; i < dims_.x(); ++i)
+    for (int j = 0; j < dims_.y(); ++j)
+      for (int k = 0; k < dims_.z(); ++k) {
+        const std::size_t b = linear(i, j, k);
+        if (!readable[b] || !(mean[b].norm() > 0.5)) continue;  // the whole sphere (0)
+        const double half = std::acos(std::clamp(min_dot[b], -1.0, 1.0)) + max_h[b];
+        // 1e-3 rad of slack covers the float rounding of the test.
+        cones_[IndexOf(i, j, k)] = PackedCone::Pack(mean[b], half + L + 1e-3);  // 0 (whole sphere) from pi on
+      }
+}
+
+Eigen::Vector3d CoarseReach::BlockCentre(std::size_t b) const {
+  const Eigen::Vector3i bricks = dims_ / 4;
+  const int in = static_cast<int>(b % 64);
+  const std::size_t brick = b / 64;
+  const int k = static_cast<int>(brick % static_cast<std::size_t>(bricks.z()));
+  const std::size_t rest = brick / static_cast<std::size_t>(bricks.z());
+  const int j = static_cast<int>(rest % static_cast<std::size_t>(bricks.y()));
+  const int i = static_cast<int>(rest / static_cast<std::size_t>(bricks.y()));
+  const Eigen::Vector3i v = 4 * Eigen::Vector3i(i, j, k) + Eigen::Vector3i(in / 16, in / 4 % 4, in % 4);
+  return origin_ + (v.cast<double>().array() + 0.5).matrix() * block_;
 }
 
 namespace {
@@ -264,11 +375,16 @@ ReachabilityIndex BuildReachabilityIndex(const hands::HandModel& hand, const han
       index.centres.emplace_back(centres, shell.n_O, cell_size);
     }
     index.finger_grid.push_back(grid);
-    // Every tip centre of a grid cell lies within its cell radius of the cell centre.
-    index.fingers.emplace_back(ws.fingers[f], 0.5 * cell_size, index.centres[static_cast<std::size_t>(grid)].cell_radius(),
-                               DirectionalLimit(mu, hand.fingers()[f].pad_half_angle));
-    index.voxels.emplace_back(ws.fingers[f], mu, DirectionalLimit(mu, hand.fingers()[f].pad_half_angle));
   }
+  // The per-finger tables are independent (and deterministic): one task per finger.
+  index.fingers.resize(ws.fingers.size());
+  index.voxels.resize(ws.fingers.size());
+  tbb::parallel_for(std::size_t{0}, ws.fingers.size(), [&](std::size_t f) {
+    const double L = DirectionalLimit(mu, hand.fingers()[f].pad_half_angle);
+    // Every tip centre of a grid cell lies within the grid's largest radius of the cell centre.
+    index.fingers[f] = CoarseReach(ws.fingers[f], index.centres[static_cast<std::size_t>(index.finger_grid[f])].max_radius(), L);
+    index.voxels[f] = ReachBits(ws.fingers[f], mu, L);
+  });
   return index;
 }
 
@@ -295,16 +411,6 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
     }
     reach.points.clear();
     if (fw.num_reachable() == 0) continue;
-    // Bounding-volume cull: the workspace grid box in P, moved into O; the grid holds the
-    // tip centres c = p - r n, which is what the box bounds.
-    const Eigen::Vector3d lo_P = fw.min_index().cast<double>() * fw.resolution();
-    const Eigen::Vector3d hi_P = (fw.min_index() + fw.dims()).cast<double>() * fw.resolution();
-    Eigen::AlignedBox3d box_O;
-    for (int corner = 0; corner < 8; ++corner) {
-      const Eigen::Vector3d c((corner & 1) ? hi_P.x() : lo_P.x(), (corner & 2) ? hi_P.y() : lo_P.y(),
-                              (corner & 4) ? hi_P.z() : lo_P.z());
-      box_O.extend(X_OP * c);
-    }
     // Directional check (3.5.2): angle(n, pad axis) <= min(2 atan(mu), pad half-angle).
     const float cos_limit = static_cast<float>(std::cos(DirectionalLimit(mu, finger.pad_half_angle)));
     int tested = 0;
@@ -343,38 +449,51 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
     // The test runs in waves over all of the finger's candidates, each wave fetching what
     // the next one reads: the planner calls this with a cold cache, and with one memory
     // round trip (about 0.3 us here) per stage and cell the misses would be serialised.
-    // 1. Cells near the box: their coarse blocks (bit and cone) are fetched.
+    // 1. Cells in the grown workspace grid: their blocks' distance bounds are fetched.
     auto& sc = out.scratch;
     sc.cells.clear();
-    const Eigen::Affine3d X_BO = coarse.block_from_P() * X_PO;  // O to coarse block units
-    grid.ForEachCellNear(box_O.min(), box_O.max(), [&](const Eigen::Vector3d& centre_O, int first, int last, const NormalCone& nc) {
-      const std::size_t block = coarse.LocateScaled(X_BO * centre_O);
-      coarse.Prefetch(block);
-      sc.cells.push_back({first, last, block, &nc});
-    });
-    // 2. Cells whose block may reach them, by position and direction (the cones are for
-    // the index's mu only); their points' normals and tip centres are fetched.
+    const Eigen::Matrix<float, 3, 4> M_BO = (coarse.block_from_P() * X_PO).matrix().topRows<3>().cast<float>();
+    const auto& quads = grid.cell_quads();
+    for (std::size_t i = 0; i < quads.size(); ++i) {
+      const auto& q = quads[i];
+      coarse.Locate4(M_BO, q.x.data(), q.y.data(), q.z.data(), q.r.data(), [&](int lane, const CoarseReach::Query& query) {
+        const int cell = static_cast<int>(4 * i) + lane;
+        if (cell >= grid.num_cells()) return;  // the last record's spare lanes
+        coarse.Prefetch(query.block);
+        sc.cells.push_back({cell, query});
+      });
+    }
+    // 2. Cells that may hold a reachable point by distance; their blocks' cones are fetched.
     std::size_t kept = 0;
     for (const auto& c : sc.cells) {
-      const bool pass = use_cones ? coarse.MayReachAt(c.block, R_PO_f * Eigen::Vector3f(c.cone->x, c.cone->y, c.cone->z), *c.cone)
-                                  : coarse.MayReachAt(c.block);
-      if (!pass) continue;
+      if (!coarse.MayReachAt(c.query)) continue;
       sc.cells[kept++] = c;
-      PrefetchLines(grouped_n.data() + c.first, grouped_n.data() + c.last);
-      PrefetchLines(grouped_c.data() + c.first, grouped_c.data() + c.last);
+      coarse.PrefetchCone(c.query.block);
     }
     sc.cells.resize(kept);
-    // 3. Their points: culled by their own normal against the block's cone (in cache),
+    // 3. Cells whose block cone admits their normals (the cones are for the index's mu
+    // only); their points' normals and tip centres are fetched.
+    kept = 0;
+    for (const auto& c : sc.cells) {
+      const NormalCone& nc = grid.cell_cone(c.cell);
+      if (use_cones && !coarse.MayPassDirection(c.query.block, R_PO_f * Eigen::Vector3f(nc.x, nc.y, nc.z), nc)) continue;
+      sc.cells[kept++] = c;
+      PrefetchLines(grouped_n.data() + grid.cell_first(c.cell), grouped_n.data() + grid.cell_last(c.cell));
+      PrefetchLines(grouped_c.data() + grid.cell_first(c.cell), grouped_c.data() + grid.cell_last(c.cell));
+    }
+    sc.cells.resize(kept);
+    // 4. Their points: culled by their own normal against the block's cone (in cache),
     // then located in the voxel grid (c = p - r n, in voxel units by one affine map);
     // the bit words are fetched.
     const Eigen::Affine3d X_VO = Eigen::Scaling(1.0 / bits.resolution()) * X_PO;
     sc.points.clear();
     for (const auto& c : sc.cells) {
-      const std::uint32_t block_cone = use_cones ? coarse.ConeAt(c.block) : 0u;
+      const std::uint32_t block_cone = use_cones ? coarse.ConeAt(c.query.block) : 0u;
       const Eigen::Vector3f cone_axis = PackedCone::Axis(block_cone).normalized();
       const float cone_cos = PackedCone::CosHalfAngle(block_cone);
-      tested += c.last - c.first;
-      for (int e = c.first; e < c.last; ++e) {
+      const int first = grid.cell_first(c.cell), last = grid.cell_last(c.cell);
+      tested += last - first;
+      for (int e = first; e < last; ++e) {
         const Eigen::Vector3f n_P = R_PO_f * grouped_n[static_cast<std::size_t>(e)];
         if (n_P.dot(cone_axis) < cone_cos) continue;
         const std::size_t key = bits.LocateScaled(X_VO * grouped_c[static_cast<std::size_t>(e)]);
@@ -383,7 +502,7 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
         sc.points.push_back({n_P, e, key});
       }
     }
-    // 4. Points on a reachable voxel whose brick cone admits the normal; their entries
+    // 5. Points on a reachable voxel whose brick cone admits the normal; their entries
     // are fetched.
     kept = 0;
     for (const auto& pt : sc.points) {
@@ -392,7 +511,7 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
       bits.PrefetchEntry(rank);
       sc.points[kept++] = {pt.n_P, pt.e, static_cast<std::size_t>(rank)};
     }
-    // 5. The exact directional check.
+    // 6. The exact directional check.
     for (std::size_t k = 0; k < kept; ++k)
       test_direction(sc.points[k].e, static_cast<int>(sc.points[k].key), sc.points[k].n_P);
     out.candidates_tested += tested;

@@ -2,6 +2,7 @@
 // bounding-volume cull changes nothing, and far poses reach nothing.
 #include <gtest/gtest.h>
 
+#include <limits>
 #include <random>
 
 #include "graspmap/hands/kinematics.h"
@@ -147,6 +148,91 @@ TEST(Reachability, FarPoseReachesNothingAndMasksReset) {
     EXPECT_EQ(std::count(f.mask.begin(), f.mask.end(), 1), 0);
   }
   EXPECT_EQ(res.candidates_tested, 0);
+}
+
+// The shell grid's cells: every point lies within its cell's radius of the cell centre
+// (both in float, as the cell test uses them), and no radius exceeds max_radius() or half
+// the cell diagonal.
+TEST(ShellIndex, CellsHoldTheirPointsWithinTheirRadius) {
+  constexpr double kCell = 0.0075;
+  const auto& shell = Cylinder().shell();
+  const ShellIndex grid(shell.p_O, shell.n_O, kCell);
+  ASSERT_GT(grid.num_cells(), 10);
+  ASSERT_EQ(grid.cell_quads().size(), static_cast<std::size_t>(grid.num_cells() + 3) / 4);
+  std::size_t points = 0;
+  for (int c = 0; c < grid.num_cells(); ++c) {
+    const auto& q = grid.cell_quads()[static_cast<std::size_t>(c / 4)];
+    const auto l = static_cast<std::size_t>(c % 4);
+    const Eigen::Vector3d centre = Eigen::Vector3f(q.x[l], q.y[l], q.z[l]).cast<double>();
+    EXPECT_LE(q.r[l], grid.max_radius());
+    EXPECT_LE(q.r[l], 0.5 * std::sqrt(3.0) * kCell + 1e-9);
+    for (int e = grid.cell_first(c); e < grid.cell_last(c); ++e) {
+      EXPECT_LE((grid.grouped_points()[static_cast<std::size_t>(e)] - centre).norm(), q.r[l]) << "cell " << c;
+      ++points;
+    }
+  }
+  EXPECT_EQ(points, shell.size());
+}
+
+// The cell test's distance bounds (an exact Euclidean distance transform at the block
+// centres) against brute force over the reachable voxel centres: never above the true
+// distance, and less than two steps below it. A cell of radius r whose centre is within
+// r + res sqrt(3) / 2 of a reachable voxel centre always passes; one further than that
+// plus the block diagonal and two steps never does. Random centres in the workspace grid
+// grown by 15 mm, random radii up to the margin; fixed seed.
+TEST(CoarseReach, DistanceBoundsAreTightAndTheCellTestSound) {
+  constexpr double kMargin = 0.0065, kL = 0.9;
+  const auto& fw = Workspace().fingers[1];
+  const CoarseReach coarse(fw, kMargin, kL);
+  std::vector<Eigen::Vector3d> centres(static_cast<std::size_t>(fw.num_reachable()));
+  for (int c = 0; c < fw.num_reachable(); ++c) centres[static_cast<std::size_t>(c)] = fw.CellCenter(c);
+  auto nearest = [&](const Eigen::Vector3d& y) {
+    double d = std::numeric_limits<double>::infinity();
+    for (const auto& c : centres) d = std::min(d, (y - c).norm());
+    return d;
+  };
+  const double res = fw.resolution(), step = coarse.distance_step();
+  const double slack = 0.5 * std::sqrt(3.0) * res + 1e-6;
+  const Eigen::Vector3d lo = fw.min_index().cast<double>() * res - Eigen::Vector3d::Constant(0.015);
+  const Eigen::Vector3d hi = (fw.min_index() + fw.dims()).cast<double>() * res + Eigen::Vector3d::Constant(0.015);
+  const Eigen::Matrix<float, 3, 4> M = coarse.block_from_P().matrix().topRows<3>().cast<float>();
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  int passed = 0, rejected = 0, outside = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    const Eigen::Vector3d x = lo + (hi - lo).cwiseProduct(Eigen::Vector3d(u01(rng), u01(rng), u01(rng)));
+    const float r = static_cast<float>(kMargin * u01(rng));
+    const std::array<float, 4> px{float(x.x()), float(x.x()), float(x.x()), float(x.x())};
+    const std::array<float, 4> py{float(x.y()), float(x.y()), float(x.y()), float(x.y())};
+    const std::array<float, 4> pz{float(x.z()), float(x.z()), float(x.z()), float(x.z())};
+    const std::array<float, 4> pr{r, r, r, r};
+    CoarseReach::Query query;
+    coarse.Locate4(M, px.data(), py.data(), pz.data(), pr.data(), [&](int lane, const CoarseReach::Query& q) {
+      if (lane == 0) query = q;
+    });
+    const double d = nearest(x);
+    if (query.block == CoarseReach::kOutside) {
+      EXPECT_GT(d, kMargin + slack) << "x = " << x.transpose();
+      ++outside;
+      continue;
+    }
+    const double d_block = nearest(coarse.BlockCentre(query.block));
+    EXPECT_LE(coarse.DistanceBound(query.block), d_block + 1e-12);
+    if (d_block < 254 * step) {
+      EXPECT_GE(coarse.DistanceBound(query.block), d_block - 2 * step);
+    }
+    const bool pass = coarse.MayReachAt(query);
+    if (d <= r + slack) {
+      EXPECT_TRUE(pass) << "x = " << x.transpose() << ", r = " << r << ", d = " << d;
+    } else if (d > r + slack + std::sqrt(3.0) * 3 * res + 2 * step) {
+      EXPECT_FALSE(pass) << "x = " << x.transpose() << ", d = " << d;
+    }
+    (pass ? passed : rejected) += 1;
+  }
+  // Every branch was exercised.
+  EXPECT_GT(passed, 20);
+  EXPECT_GT(rejected, 20);
+  EXPECT_GT(outside, 5);
 }
 
 // The packed cone (32 bits) holds every unit vector of the exact cone it packs, with a

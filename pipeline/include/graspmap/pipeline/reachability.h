@@ -8,6 +8,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <span>
 #include <vector>
 
@@ -42,21 +43,22 @@ class ShellIndex {
   // normals: one per point, stored (as float) beside the points in cell order.
   ShellIndex(const std::vector<Eigen::Vector3d>& points, const std::vector<Eigen::Vector3d>& normals, double cell_size);
   double cell_size() const { return cell_; }
-  // Half the diagonal of a cell: every point of a cell is this close to its centre.
-  double cell_radius() const { return 0.5 * std::sqrt(3.0) * cell_; }
-  // Calls f(centre, first, last) for every non-empty cell whose centre lies in the box
-  // [lo, hi] grown by the cell radius (object frame); the cell's points are
-  // points()[first, last), their coordinates grouped_points()[first, last) and normals
+  // The largest radius of a cell's points about its centre (at most half the diagonal).
+  double max_radius() const { return max_radius_; }
+  // The non-empty cells c, four to a record (cell c is lane c % 4 of record c / 4; the
+  // last record's spare lanes are zero). A cell's centre is the middle of its points'
+  // bounding box in float, and they lie within radius r of it (rounded up); they are
+  // points()[first, last), with coordinates grouped_points()[first, last) and normals
   // grouped_normals()[first, last), contiguous so that a cell streams from memory.
-  template <class F>
-  void ForEachCellNear(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, F&& f) const {
-    const Eigen::Vector3d a = lo.array() - cell_radius(), b = hi.array() + cell_radius();
-    for (std::size_t c = 0; c < centres_.size(); ++c) {
-      const Eigen::Vector3d& x = centres_[c];
-      if ((x.array() < a.array()).any() || (x.array() > b.array()).any()) continue;
-      f(x, cell_first_[c], cell_first_[c + 1], cell_cones_[c]);
-    }
-  }
+  struct CellQuad {
+    alignas(16) std::array<float, 4> x, y, z, r;
+  };
+  int num_cells() const { return static_cast<int>(cell_cones_.size()); }
+  const std::vector<CellQuad>& cell_quads() const { return quads_; }
+  int cell_first(int c) const { return cell_first_[static_cast<std::size_t>(c)]; }
+  int cell_last(int c) const { return cell_first_[static_cast<std::size_t>(c) + 1]; }
+  // A cone bounding the normals of cell c's points.
+  const NormalCone& cell_cone(int c) const { return cell_cones_[static_cast<std::size_t>(c)]; }
   const std::vector<int>& points() const { return points_; }
   const std::vector<Eigen::Vector3d>& grouped_points() const { return grouped_points_; }
   const std::vector<Eigen::Vector3f>& grouped_normals() const { return grouped_normals_; }
@@ -66,7 +68,8 @@ class ShellIndex {
   std::vector<int> points_;               // grouped by cell
   std::vector<Eigen::Vector3d> grouped_points_;  // points[points_[e]]
   std::vector<Eigen::Vector3f> grouped_normals_;
-  std::vector<Eigen::Vector3d> centres_;  // of the non-empty cells
+  double max_radius_ = 0.0;
+  std::vector<CellQuad> quads_;
   std::vector<int> cell_first_;           // non-empty cell c holds points_[first[c], first[c+1])
   std::vector<NormalCone> cell_cones_;    // of the normals of cell c's points
 };
@@ -105,47 +108,83 @@ struct PackedCone {
   static const std::array<float, 1024> kCos;
 };
 
-// A finger workspace at coarse resolution, dilated: a block is set when a point of it may
-// lie within `margin` of a reachable voxel. With the centre grid's
-// cell radius as margin, a cell whose centre falls in an unset block cannot hold a
-// reachable point. One bit per block, and per block a packed cone (2 KB and 64 KB for a
-// 15 cm workspace), so that the cell test mostly hits cache.
+// A finger workspace at block level, for the cell test: blocks of 3x3x3 voxels aligned
+// with the voxel lattice (so that a block's centre is a voxel centre), over the voxel
+// grid grown by `margin`. Per block, a lower bound of the distance d from its centre c_b
+// to the nearest reachable voxel centre (an exact Euclidean distance transform, rounded
+// down in steps of 1/250 of the largest distance a test compares with), and a packed cone
+// bounding the pad axes of the reachable voxels near the block, widened by the
+// directional limit L.
+// A grid cell whose points lie within r of its centre x can hold a reachable point only
+// if a reachable voxel centre lies within r + res sqrt(3) / 2 of x; d is 1-Lipschitz, so
+// d(x) >= d(c_b) - |x - c_b| rejects a cell from one byte (a line holds 64 blocks).
 class CoarseReach {
  public:
   CoarseReach() = default;
-  // L: the directional limit (3.5.2) the cones are widened by; < 0: no cones.
-  CoarseReach(const hands::FingerWorkspace& fw, double block, double margin, double L = -1.0);
+  // margin: the largest cell radius r the tests use; L: the directional limit (3.5.2).
+  CoarseReach(const hands::FingerWorkspace& fw, double margin, double L);
   static constexpr std::size_t kOutside = ~std::size_t{0};
-  // The block holding p_P, or kOutside.
-  std::size_t Locate(const Eigen::Vector3d& p_P) const { return LocateScaled(((p_P - origin_) / block_).eval()); }
-  // The same for x = (p_P - origin) / block, which batched callers get from one affine
-  // map, block_from_P() (it may differ from Locate in the last bit exactly on a block
-  // face; the dilation's slack covers that).
-  std::size_t LocateScaled(const Eigen::Vector3d& x) const {
-    const Eigen::Vector3i v = FloorToInt(x);
-    if ((v.array() < 0).any() || (v.array() >= dims_.array()).any()) return kOutside;
-    return static_cast<std::size_t>((v.x() * dims_.y() + v.y()) * dims_.z() + v.z());
-  }
+  // Block units: x = block_from_P() * p_P.
   Eigen::Affine3d block_from_P() const { return Eigen::Scaling(1.0 / block_) * Eigen::Translation3d(-origin_); }
-  // With cones, a block's cone word also says whether it is set (kUnset), so that a
-  // cell's test reads one line.
-  void Prefetch(std::size_t b) const {
-    if (b == kOutside) return;
-    if (cones_.empty())
-      __builtin_prefetch(&set_[b >> 6]);
-    else
-      __builtin_prefetch(&cones_[b]);
+  // A cell located in the grid: its centre's block, and in the units of the stored
+  // bounds r + res sqrt(3) / 2 (with 1e-6 m for rounding) and |x - c_b|^2.
+  struct Query {
+    std::size_t block = kOutside;
+    float radius = 0.0f;
+    float offset2 = 0.0f;
+  };
+  // Calls f(lane, query) for each of the four cells with centres p and radii r (lanes of
+  // a ShellIndex::CellQuad) whose centre x = M [p; 1] lies in the grid. M is
+  // block_from_P() X_PO in float; its rounding, below 1e-7 m for coordinates within a
+  // metre, is inside the 1e-6 m of slack.
+  template <class F>
+  void Locate4(const Eigen::Matrix<float, 3, 4>& M, const float* px, const float* py, const float* pz, const float* r,
+               F&& f) const {
+    using F4 = float __attribute__((vector_size(16)));
+    using I4 = std::int32_t __attribute__((vector_size(16)));
+    F4 p[3], x[3];
+    std::memcpy(&p[0], px, sizeof(F4));
+    std::memcpy(&p[1], py, sizeof(F4));
+    std::memcpy(&p[2], pz, sizeof(F4));
+    I4 inside = {-1, -1, -1, -1};
+    for (int i = 0; i < 3; ++i) {
+      x[i] = M(i, 0) * p[0] + M(i, 1) * p[1] + M(i, 2) * p[2] + M(i, 3);
+      inside &= (x[i] >= 0.0f) & (x[i] < static_cast<float>(dims_(i)));
+    }
+    if (!(inside[0] | inside[1] | inside[2] | inside[3])) return;
+    // Inside, x >= 0, so truncation is floor; outside lanes convert 0.
+    I4 v[3];
+    F4 offset2 = {};
+    for (int i = 0; i < 3; ++i) {
+      v[i] = __builtin_convertvector(inside ? x[i] : F4{}, I4);
+      const F4 o = (x[i] - __builtin_convertvector(v[i], F4) - 0.5f) * units_per_block_;
+      offset2 += o * o;
+    }
+    // Brick order (IndexOf).
+    const I4 brick = ((v[0] >> 2) * (dims_.y() >> 2) + (v[1] >> 2)) * (dims_.z() >> 2) + (v[2] >> 2);
+    const I4 block = (brick << 6) + ((v[0] & 3) << 4) + ((v[1] & 3) << 2) + (v[2] & 3);
+    F4 radius;
+    std::memcpy(&radius, r, sizeof(F4));
+    radius = (radius + slack_) * units_per_metre_;
+    for (int l = 0; l < 4; ++l)
+      if (inside[l]) f(l, Query{static_cast<std::size_t>(block[l]), radius[l], offset2[l]});
   }
-  bool MayReachAt(std::size_t b) const { return b != kOutside && (set_[b >> 6] >> (b & 63) & 1u); }
-  // As MayReachAt, and false also when no pad axis stored near the block is within L of
-  // any normal of the cone `normals` (axis n_P in P): angle(n_P, block axis) > h_block +
-  // L + h_normals. Per block, the cone bounds the pad axes of the reachable voxels of
-  // every block the dilation reaches, so that it holds for any tip centre MayReach admits.
-  bool MayReachAt(std::size_t b, const Eigen::Vector3f& n_P, const NormalCone& normals) const {
-    if (cones_.empty()) return MayReachAt(b);
-    if (b == kOutside) return false;
+  void Prefetch(std::size_t b) const {
+    if (b != kOutside) __builtin_prefetch(&distance_[b]);
+  }
+  // Whether a cell Locate4 found may hold a reachable point, by distance: the bound of
+  // d(c_b) <= |x - c_b| + radius, without a root. (Outside the grown grid, where Locate4
+  // finds none, every point is more than the margin from a reachable voxel centre.)
+  bool MayReachAt(const Query& q) const {
+    const float excess = static_cast<float>(distance_[q.block]) - q.radius;
+    return excess <= 0.0f || excess * excess <= q.offset2;
+  }
+  void PrefetchCone(std::size_t b) const { __builtin_prefetch(&cones_[b]); }
+  // For a block MayReachAt admitted: false when no pad axis stored near the block is
+  // within L of any normal of the cone `normals` (axis n_P in P): angle(n_P, block axis)
+  // > h_block + h_normals (h_block includes L).
+  bool MayPassDirection(std::size_t b, const Eigen::Vector3f& n_P, const NormalCone& normals) const {
     const std::uint32_t c = cones_[b];
-    if (c == kUnset) return false;
     const float cos_b = PackedCone::CosHalfAngle(c);
     if (cos_b <= -normals.cos_h) return true;  // h_block + h_normals >= pi
     const float sin_b = std::sqrt(std::max(0.0f, 1.0f - cos_b * cos_b));
@@ -153,25 +192,28 @@ class CoarseReach {
     const Eigen::Vector3f a = PackedCone::Axis(c);
     return n_P.dot(a) >= limit * a.norm();
   }
-  // Block b's packed cone of pad axes (widened by L; 0: none), for the blocks MayReachAt
-  // admits. It bounds the pad axes at every tip centre MayReachAt(b) admits, so a single
-  // normal outside it cannot pass at any of them.
-  std::uint32_t ConeAt(std::size_t b) const { return cones_.empty() || b == kOutside ? 0u : cones_[b]; }
-  bool MayReach(const Eigen::Vector3d& p_P) const { return MayReachAt(Locate(p_P)); }
-  bool MayReach(const Eigen::Vector3d& p_P, const Eigen::Vector3f& n_P, const NormalCone& normals) const {
-    return MayReachAt(Locate(p_P), n_P, normals);
-  }
-  bool has_cones() const { return !cones_.empty(); }
+  // Block b's packed cone (0: the whole sphere), for the blocks MayReachAt admits. It
+  // bounds the pad axes of every reachable voxel a point of an admitted cell may lie in,
+  // so a single normal outside it cannot pass at any of them.
+  std::uint32_t ConeAt(std::size_t b) const { return cones_[b]; }
+  // The stored bound of block b, and its step, in metres (for tests).
+  double DistanceBound(std::size_t b) const { return distance_[b] / static_cast<double>(units_per_metre_); }
+  double distance_step() const { return 1.0 / static_cast<double>(units_per_metre_); }
+  Eigen::Vector3d BlockCentre(std::size_t b) const;  // palm frame
 
  private:
-  double block_ = 1.0;
-  Eigen::Vector3d origin_ = Eigen::Vector3d::Zero();
+  // Blocks are stored in 4x4x4 bricks, 64 distance bytes to a cache line, so that the
+  // cells of a surface patch share few lines; dims_ is a multiple of 4.
+  std::size_t IndexOf(int i, int j, int k) const {
+    const auto brick = static_cast<std::size_t>(((i >> 2) * (dims_.y() >> 2) + (j >> 2)) * (dims_.z() >> 2) + (k >> 2));
+    return brick * 64 + static_cast<std::size_t>((i & 3) * 16 + (j & 3) * 4 + (k & 3));
+  }
+  double block_ = 1.0;                                   // edge (m): 3 voxels
+  Eigen::Vector3d origin_ = Eigen::Vector3d::Zero();     // corner of block 0 (P)
   Eigen::Vector3i dims_ = Eigen::Vector3i::Zero();
-  std::vector<std::uint64_t> set_;   // bit per block
-  // PackedCone per block (h includes L), kUnset for unset blocks: a cone of half-angle 0
-  // about -z, which Pack never gives for the half-angles here (>= 1e-3 rad).
-  static constexpr std::uint32_t kUnset = 0xffffffffu;
-  std::vector<std::uint32_t> cones_;
+  float units_per_metre_ = 1.0f, units_per_block_ = 1.0f, slack_ = 0.0f;
+  std::vector<std::uint8_t> distance_;  // per block, the bound in units (255: that or more)
+  std::vector<std::uint32_t> cones_;    // per block, PackedCone (h includes L)
 };
 
 // The point-level lookup of a finger workspace. One 16-byte word per 4x4x4 brick of its
@@ -293,9 +335,8 @@ struct FingerReach {
 // ComputeReachableSets's working buffers, kept with its result so that calls reuse them.
 struct ReachabilityScratch {
   struct Cell {
-    int first, last;         // its points in the shell grid
-    std::size_t block;       // coarse block of its centre
-    const NormalCone* cone;  // of its normals
+    int cell;                  // in the shell grid
+    CoarseReach::Query query;  // coarse block of its centre, and the distance test's terms
   };
   struct Point {
     Eigen::Vector3f n_P;

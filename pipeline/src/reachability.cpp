@@ -26,44 +26,65 @@ ShellIndex::ShellIndex(const std::vector<Eigen::Vector3d>& pts, const std::vecto
     keyed[k] = {(static_cast<std::int64_t>(v.x()) * dims.y() + v.y()) * dims.z() + v.z(), static_cast<int>(k)};
   }
   std::stable_sort(keyed.begin(), keyed.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-  points_.reserve(pts.size());
+  constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+  auto pad = [&] {
+    while (slot_point_.size() % 4 != 0) slot_point_.push_back(-1);
+  };
   for (std::size_t k = 0; k < keyed.size(); ++k) {
-    if (k == 0 || keyed[k].first != keyed[k - 1].first) cell_first_.push_back(static_cast<int>(points_.size()));
-    points_.push_back(keyed[k].second);
+    if (k == 0 || keyed[k].first != keyed[k - 1].first) {
+      pad();
+      cell_first_.push_back(static_cast<int>(slot_point_.size()));
+      cell_count_.push_back(0);
+    }
+    slot_point_.push_back(keyed[k].second);
+    ++cell_count_.back();
   }
-  cell_first_.push_back(static_cast<int>(points_.size()));
-  // A cell's centre is the middle of its points' box, which keeps its radius small.
+  pad();
+  cell_first_.push_back(static_cast<int>(slot_point_.size()));
+  slot_coordinates_.assign(slot_point_.size(), Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN()));
+  point_quads_.assign(slot_point_.size() / 4, PointQuad{{kNaN, kNaN, kNaN, kNaN}, {kNaN, kNaN, kNaN, kNaN}, {kNaN, kNaN, kNaN, kNaN},
+                                                        {kNaN, kNaN, kNaN, kNaN}, {kNaN, kNaN, kNaN, kNaN}, {kNaN, kNaN, kNaN, kNaN}});
+  for (std::size_t e = 0; e < slot_point_.size(); ++e) {
+    if (slot_point_[e] < 0) continue;
+    const auto k = static_cast<std::size_t>(slot_point_[e]);
+    slot_coordinates_[e] = pts[k];
+    max_abs_ = max_abs_.cwiseMax(pts[k].cwiseAbs());
+    auto& q = point_quads_[e / 4];
+    const std::size_t l = e % 4;
+    q.x[l] = static_cast<float>(pts[k].x());
+    q.y[l] = static_cast<float>(pts[k].y());
+    q.z[l] = static_cast<float>(pts[k].z());
+    q.nx[l] = static_cast<float>(normals[k].x());
+    q.ny[l] = static_cast<float>(normals[k].y());
+    q.nz[l] = static_cast<float>(normals[k].z());
+  }
+  // Per cell: its centre (the middle of its points' box, which keeps the radius small)
+  // and radius, and a cone bounding its normals (1e-3 rad of slack for float rounding).
   const std::size_t cells = cell_first_.size() - 1;
-  quads_.assign((cells + 3) / 4, CellQuad{});
+  const CellQuad spare{{kNaN, kNaN, kNaN, kNaN}, {kNaN, kNaN, kNaN, kNaN}, {kNaN, kNaN, kNaN, kNaN}, {0.0f, 0.0f, 0.0f, 0.0f}};
+  quads_.assign((cells + 3) / 4, spare);
+  cell_cones_.resize(cells);
   for (std::size_t c = 0; c < cells; ++c) {
+    auto each = [&](auto&& f) {
+      for (int e = cell_first_[c]; e < cell_first_[c + 1]; ++e)
+        if (slot_point_[static_cast<std::size_t>(e)] >= 0) f(static_cast<std::size_t>(slot_point_[static_cast<std::size_t>(e)]));
+    };
     Eigen::AlignedBox3d cell_box;
-    for (int e = cell_first_[c]; e < cell_first_[c + 1]; ++e) cell_box.extend(pts[static_cast<std::size_t>(points_[static_cast<std::size_t>(e)])]);
+    each([&](std::size_t k) { cell_box.extend(pts[k]); });
     const Eigen::Vector3f centre = cell_box.center().cast<float>();
     double r = 0.0;
-    for (int e = cell_first_[c]; e < cell_first_[c + 1]; ++e)
-      r = std::max(r, (pts[static_cast<std::size_t>(points_[static_cast<std::size_t>(e)])] - centre.cast<double>()).norm());
+    each([&](std::size_t k) { r = std::max(r, (pts[k] - centre.cast<double>()).norm()); });
     auto& q = quads_[c / 4];
     q.x[c % 4] = centre.x();
     q.y[c % 4] = centre.y();
     q.z[c % 4] = centre.z();
     q.r[c % 4] = std::nextafter(static_cast<float>(r), std::numeric_limits<float>::infinity());
     max_radius_ = std::max(max_radius_, static_cast<double>(q.r[c % 4]));
-  }
-  grouped_points_.reserve(points_.size());
-  grouped_normals_.reserve(points_.size());
-  for (const int k : points_) {
-    grouped_points_.push_back(pts[static_cast<std::size_t>(k)]);
-    grouped_normals_.push_back(normals[static_cast<std::size_t>(k)].cast<float>());
-  }
-  // Per cell, a cone bounding its points' normals (1e-3 rad of slack for float rounding).
-  cell_cones_.resize(cells);
-  for (std::size_t c = 0; c < cells; ++c) {
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-    for (int e = cell_first_[c]; e < cell_first_[c + 1]; ++e) sum += normals[static_cast<std::size_t>(points_[static_cast<std::size_t>(e)])];
+    each([&](std::size_t k) { sum += normals[k]; });
     const Eigen::Vector3d axis = sum.norm() > 1e-9 ? Eigen::Vector3d(sum.normalized()) : Eigen::Vector3d::UnitZ();
     double h = 0.0;
-    for (int e = cell_first_[c]; e < cell_first_[c + 1]; ++e)
-      h = std::max(h, std::acos(std::clamp(normals[static_cast<std::size_t>(points_[static_cast<std::size_t>(e)])].normalized().dot(axis), -1.0, 1.0)));
+    each([&](std::size_t k) { h = std::max(h, std::acos(std::clamp(normals[k].normalized().dot(axis), -1.0, 1.0))); });
     h = sum.norm() > 1e-9 ? h + 1e-3 : M_PI;
     cell_cones_[c] = {static_cast<float>(axis.x()), static_cast<float>(axis.y()), static_cast<float>(axis.z()),
                       static_cast<float>(h), static_cast<float>(std::cos(h)), static_cast<float>(std::sin(h))};
@@ -418,9 +439,7 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
     const auto& bits = index.voxels[static_cast<std::size_t>(f)];
     const bool use_cones = bits.mu() == mu;
     const ShellIndex& grid = index.centres[static_cast<std::size_t>(index.finger_grid[static_cast<std::size_t>(f)])];
-    const auto& cell_points = grid.points();
-    const auto& grouped_c = grid.grouped_points();
-    const auto& grouped_n = grid.grouped_normals();
+    const auto& point_quads = grid.point_quads();
     const Eigen::Matrix3f R_PO_f = R_PO.cast<float>();
     // The directional check of a point whose tip centre is in the voxel of `rank`: the
     // best stored pad axis within the limit, the first of equals (pose order).
@@ -442,7 +461,7 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
         }
       }
       if (best_pose < 0) return;
-      const int k = cell_points[static_cast<std::size_t>(e)];
+      const int k = grid.slot_point(e);
       reach.points.push_back({k, bits.cell(rank), best_pose});
       reach.mask[static_cast<std::size_t>(k)] = 1;
     };
@@ -478,28 +497,43 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
       const NormalCone& nc = grid.cell_cone(c.cell);
       if (use_cones && !coarse.MayPassDirection(c.query.block, R_PO_f * Eigen::Vector3f(nc.x, nc.y, nc.z), nc)) continue;
       sc.cells[kept++] = c;
-      PrefetchLines(grouped_n.data() + grid.cell_first(c.cell), grouped_n.data() + grid.cell_last(c.cell));
-      PrefetchLines(grouped_c.data() + grid.cell_first(c.cell), grouped_c.data() + grid.cell_last(c.cell));
+      PrefetchLines(point_quads.data() + grid.cell_first(c.cell) / 4, point_quads.data() + grid.cell_last(c.cell) / 4);
     }
     sc.cells.resize(kept);
-    // 4. Their points: culled by their own normal against the block's cone (in cache),
-    // then located in the voxel grid (c = p - r n, in voxel units by one affine map);
+    // 4. Their points, four at a time: culled by their own normal against the block's
+    // cone (in cache), then located in the voxel grid (c = p - r n, in voxel units by one
+    // affine map; in float, and in double only within the float error of a voxel face);
     // the bit words are fetched.
     const Eigen::Affine3d X_VO = Eigen::Scaling(1.0 / bits.resolution()) * X_PO;
+    const Eigen::Matrix<float, 3, 4> M_VO =
+        (Eigen::Translation3d(-bits.min_index().cast<double>()) * X_VO).matrix().topRows<3>().cast<float>();
+    // The float error of M [c; 1] is below 7 units of rounding (2^-24) of the sum of its
+    // terms' magnitudes; 2^-18 of that bounds it with room.
+    const Eigen::Vector3f eps =
+        ((M_VO.leftCols<3>().cwiseAbs().cast<double>() * grid.max_abs() + M_VO.col(3).cwiseAbs().cast<double>()) * std::ldexp(1.0, -18))
+            .cast<float>();
     sc.points.clear();
     for (const auto& c : sc.cells) {
       const std::uint32_t block_cone = use_cones ? coarse.ConeAt(c.query.block) : 0u;
       const Eigen::Vector3f cone_axis = PackedCone::Axis(block_cone).normalized();
       const float cone_cos = PackedCone::CosHalfAngle(block_cone);
       const int first = grid.cell_first(c.cell), last = grid.cell_last(c.cell);
-      tested += last - first;
-      for (int e = first; e < last; ++e) {
-        const Eigen::Vector3f n_P = R_PO_f * grouped_n[static_cast<std::size_t>(e)];
-        if (n_P.dot(cone_axis) < cone_cos) continue;
-        const std::size_t key = bits.LocateScaled(X_VO * grouped_c[static_cast<std::size_t>(e)]);
-        if (key == ReachBits::kOutside) continue;
-        bits.PrefetchWord(key);
-        sc.points.push_back({n_P, e, key});
+      tested += grid.cell_count(c.cell);
+      for (int e0 = first; e0 < last; e0 += 4) {
+        const auto& q = point_quads[static_cast<std::size_t>(e0 / 4)];
+        const Float4 n[3] = {LoadFloat4(q.nx.data()), LoadFloat4(q.ny.data()), LoadFloat4(q.nz.data())};
+        Float4 n_P[3];
+        for (int i = 0; i < 3; ++i) n_P[i] = R_PO_f(i, 0) * n[0] + R_PO_f(i, 1) * n[1] + R_PO_f(i, 2) * n[2];
+        const Int4 facing = n_P[0] * cone_axis.x() + n_P[1] * cone_axis.y() + n_P[2] * cone_axis.z() >= cone_cos;
+        if (!(facing[0] | facing[1] | facing[2] | facing[3])) continue;  // (spare slots: NaN, never facing)
+        auto push = [&](int lane, std::size_t key) {
+          bits.PrefetchWord(key);
+          sc.points.push_back({Eigen::Vector3f(n_P[0][lane], n_P[1][lane], n_P[2][lane]), e0 + lane, key});
+        };
+        bits.Locate4(M_VO, eps, q.x.data(), q.y.data(), q.z.data(), facing, push, [&](int lane) {
+          const std::size_t key = bits.LocateScaled(X_VO * grid.slot_coordinates(e0 + lane));
+          if (key != ReachBits::kOutside) push(lane, key);
+        });
       }
     }
     // 5. Points on a reachable voxel whose brick cone admits the normal; their entries

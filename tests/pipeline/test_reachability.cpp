@@ -152,26 +152,108 @@ TEST(Reachability, FarPoseReachesNothingAndMasksReset) {
 
 // The shell grid's cells: every point lies within its cell's radius of the cell centre
 // (both in float, as the cell test uses them), and no radius exceeds max_radius() or half
-// the cell diagonal.
+// the cell diagonal. Every point has one slot, in float beside its double coordinates;
+// spare slots pad each cell to whole records and are NaN.
 TEST(ShellIndex, CellsHoldTheirPointsWithinTheirRadius) {
   constexpr double kCell = 0.0075;
   const auto& shell = Cylinder().shell();
   const ShellIndex grid(shell.p_O, shell.n_O, kCell);
   ASSERT_GT(grid.num_cells(), 10);
   ASSERT_EQ(grid.cell_quads().size(), static_cast<std::size_t>(grid.num_cells() + 3) / 4);
-  std::size_t points = 0;
+  std::vector<int> seen(shell.size(), 0);
   for (int c = 0; c < grid.num_cells(); ++c) {
     const auto& q = grid.cell_quads()[static_cast<std::size_t>(c / 4)];
     const auto l = static_cast<std::size_t>(c % 4);
     const Eigen::Vector3d centre = Eigen::Vector3f(q.x[l], q.y[l], q.z[l]).cast<double>();
     EXPECT_LE(q.r[l], grid.max_radius());
     EXPECT_LE(q.r[l], 0.5 * std::sqrt(3.0) * kCell + 1e-9);
+    ASSERT_EQ(grid.cell_first(c) % 4, 0);
+    ASSERT_EQ(grid.cell_last(c) % 4, 0);
+    int count = 0;
     for (int e = grid.cell_first(c); e < grid.cell_last(c); ++e) {
-      EXPECT_LE((grid.grouped_points()[static_cast<std::size_t>(e)] - centre).norm(), q.r[l]) << "cell " << c;
-      ++points;
+      const auto& pq = grid.point_quads()[static_cast<std::size_t>(e / 4)];
+      const auto lane = static_cast<std::size_t>(e % 4);
+      const int k = grid.slot_point(e);
+      if (k < 0) {
+        EXPECT_TRUE(std::isnan(pq.x[lane]) && std::isnan(pq.nx[lane])) << "slot " << e;
+        continue;
+      }
+      ++count;
+      ++seen[static_cast<std::size_t>(k)];
+      EXPECT_EQ(grid.slot_coordinates(e), shell.p_O[static_cast<std::size_t>(k)]);
+      EXPECT_EQ(pq.x[lane], static_cast<float>(shell.p_O[static_cast<std::size_t>(k)].x()));
+      EXPECT_EQ(pq.nz[lane], static_cast<float>(shell.n_O[static_cast<std::size_t>(k)].z()));
+      EXPECT_LE((grid.slot_coordinates(e) - centre).norm(), q.r[l]) << "cell " << c;
+    }
+    EXPECT_EQ(count, grid.cell_count(c));
+    EXPECT_GT(count, grid.cell_last(c) - grid.cell_first(c) - 4);
+  }
+  EXPECT_EQ(std::count(seen.begin(), seen.end(), 1), static_cast<long>(shell.size()));
+}
+
+// The four-point float locate against the double one (LocateScaled): every lane it
+// decides has LocateScaled's key (or is outside when that is), and it leaves to the double
+// path the lanes within its error bound of a voxel face, which it must for points put
+// within 1e-5 voxel of one, and few others. Random poses and points; fixed seed.
+TEST(ReachBits, FloatLocateAgreesWithDoubleOrDefers) {
+  const auto& fw = Workspace().fingers[1];
+  const ReachBits bits(fw, kMu, 0.9);
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> g;
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  const double res = fw.resolution();
+  const Eigen::Vector3d lo = fw.min_index().cast<double>() * res, hi = (fw.min_index() + fw.dims()).cast<double>() * res;
+  long decided = 0, deferred = 0, at_face = 0;
+  for (int pose = 0; pose < 50; ++pose) {
+    Eigen::Isometry3d X_PO = Eigen::Isometry3d::Identity();
+    X_PO.linear() = Eigen::Quaterniond(g(rng), g(rng), g(rng), g(rng)).normalized().toRotationMatrix();
+    X_PO.translation() = Eigen::Vector3d(g(rng), g(rng), g(rng)) * 0.1;
+    const Eigen::Affine3d X_VO = Eigen::Scaling(1.0 / res) * X_PO;
+    const Eigen::Matrix<float, 3, 4> M = (Eigen::Translation3d(-bits.min_index().cast<double>()) * X_VO).matrix().topRows<3>().cast<float>();
+    // Points in the grid box (grown by 5 mm), a quarter of them moved onto a voxel face.
+    std::vector<Eigen::Vector3d> c_O(400);
+    for (std::size_t k = 0; k < c_O.size(); ++k) {
+      Eigen::Vector3d x_P = lo - Eigen::Vector3d::Constant(0.005) +
+                            (hi - lo + Eigen::Vector3d::Constant(0.01)).cwiseProduct(Eigen::Vector3d(u01(rng), u01(rng), u01(rng)));
+      if (k % 4 == 0) x_P.x() = (std::round(x_P.x() / res) + 1e-5 * (u01(rng) - 0.5)) * res;
+      c_O[k] = X_PO.inverse() * x_P;
+    }
+    Eigen::Vector3d max_abs = Eigen::Vector3d::Zero();
+    for (const auto& c : c_O) max_abs = max_abs.cwiseMax(c.cwiseAbs());
+    const Eigen::Vector3f eps =
+        ((M.leftCols<3>().cwiseAbs().cast<double>() * max_abs + M.col(3).cwiseAbs().cast<double>()) * std::ldexp(1.0, -18)).cast<float>();
+    for (std::size_t k0 = 0; k0 < c_O.size(); k0 += 4) {
+      std::array<float, 4> x{}, y{}, z{};
+      for (std::size_t l = 0; l < 4; ++l) {
+        x[l] = static_cast<float>(c_O[k0 + l].x());
+        y[l] = static_cast<float>(c_O[k0 + l].y());
+        z[l] = static_cast<float>(c_O[k0 + l].z());
+      }
+      std::array<int, 4> got{0, 0, 0, 0};  // 1 decided, 2 deferred
+      std::array<std::size_t, 4> key{};
+      bits.Locate4(M, eps, x.data(), y.data(), z.data(), Int4{-1, -1, -1, -1},
+                   [&](int l, std::size_t k) { got[static_cast<std::size_t>(l)] = 1, key[static_cast<std::size_t>(l)] = k; },
+                   [&](int l) { got[static_cast<std::size_t>(l)] = 2; });
+      for (std::size_t l = 0; l < 4; ++l) {
+        const std::size_t ref = bits.LocateScaled(X_VO * c_O[k0 + l]);
+        if (got[l] == 1) {
+          EXPECT_EQ(key[l], ref) << "pose " << pose << ", point " << k0 + l;
+          ++decided;
+        } else if (got[l] == 2) {
+          ++deferred;
+        } else {
+          EXPECT_EQ(ref, ReachBits::kOutside) << "pose " << pose << ", point " << k0 + l;
+        }
+        if ((k0 + l) % 4 == 0 && ref != ReachBits::kOutside) {
+          EXPECT_EQ(got[l], 2) << "a point on a face, pose " << pose;
+          ++at_face;
+        }
+      }
     }
   }
-  EXPECT_EQ(points, shell.size());
+  EXPECT_GT(decided, 5000);
+  EXPECT_GT(at_face, 1000);
+  EXPECT_LT(deferred, at_face + decided / 100);  // besides the face points, under 1 %
 }
 
 // The cell test's distance bounds (an exact Euclidean distance transform at the block

@@ -29,6 +29,15 @@ inline int FloorToInt(double x) {
 }
 inline Eigen::Vector3i FloorToInt(const Eigen::Vector3d& x) { return {FloorToInt(x.x()), FloorToInt(x.y()), FloorToInt(x.z())}; }
 
+// Four lanes for the batched tests (GCC/Clang vector extensions: SSE2 on x86-64).
+using Float4 = float __attribute__((vector_size(16)));
+using Int4 = std::int32_t __attribute__((vector_size(16)));
+inline Float4 LoadFloat4(const float* p) {
+  Float4 v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+
 // A cone bounding unit vectors: its unit axis and half-angle h (with cos h, sin h).
 struct NormalCone {
   float x = 0.0f, y = 0.0f, z = 1.0f, h = 0.0f, cos_h = 1.0f, sin_h = 0.0f;
@@ -45,32 +54,43 @@ class ShellIndex {
   double cell_size() const { return cell_; }
   // The largest radius of a cell's points about its centre (at most half the diagonal).
   double max_radius() const { return max_radius_; }
-  // The non-empty cells c, four to a record (cell c is lane c % 4 of record c / 4; the
-  // last record's spare lanes are zero). A cell's centre is the middle of its points'
-  // bounding box in float, and they lie within radius r of it (rounded up); they are
-  // points()[first, last), with coordinates grouped_points()[first, last) and normals
-  // grouped_normals()[first, last), contiguous so that a cell streams from memory.
+  // The largest |coordinate| of any point, per axis (for float error bounds).
+  const Eigen::Vector3d& max_abs() const { return max_abs_; }
+  // The non-empty cells c, four to a record (cell c is lane c % 4 of record c / 4; spare
+  // lanes are NaN, which no test admits). A cell's centre is the middle of its points'
+  // bounding box in float, and they lie within radius r of it (rounded up).
   struct CellQuad {
     alignas(16) std::array<float, 4> x, y, z, r;
   };
+  // Points are kept in slots, cell by cell, each cell padded to whole records of four
+  // (spare slots: point -1, NaN coordinates): per slot the point, its coordinates in
+  // double, and per record the coordinates and normals in float, so that a cell streams
+  // from memory and four points are tested at once.
+  struct PointQuad {
+    alignas(16) std::array<float, 4> x, y, z, nx, ny, nz;
+  };
   int num_cells() const { return static_cast<int>(cell_cones_.size()); }
   const std::vector<CellQuad>& cell_quads() const { return quads_; }
+  // Cell c's slots [cell_first(c), cell_last(c)), multiples of 4.
   int cell_first(int c) const { return cell_first_[static_cast<std::size_t>(c)]; }
   int cell_last(int c) const { return cell_first_[static_cast<std::size_t>(c) + 1]; }
   // A cone bounding the normals of cell c's points.
   const NormalCone& cell_cone(int c) const { return cell_cones_[static_cast<std::size_t>(c)]; }
-  const std::vector<int>& points() const { return points_; }
-  const std::vector<Eigen::Vector3d>& grouped_points() const { return grouped_points_; }
-  const std::vector<Eigen::Vector3f>& grouped_normals() const { return grouped_normals_; }
+  int cell_count(int c) const { return cell_count_[static_cast<std::size_t>(c)]; }  // its points
+  int slot_point(int e) const { return slot_point_[static_cast<std::size_t>(e)]; }
+  const Eigen::Vector3d& slot_coordinates(int e) const { return slot_coordinates_[static_cast<std::size_t>(e)]; }
+  const std::vector<PointQuad>& point_quads() const { return point_quads_; }  // slots 4q .. 4q + 3
 
  private:
   double cell_ = 0.0;
-  std::vector<int> points_;               // grouped by cell
-  std::vector<Eigen::Vector3d> grouped_points_;  // points[points_[e]]
-  std::vector<Eigen::Vector3f> grouped_normals_;
   double max_radius_ = 0.0;
+  Eigen::Vector3d max_abs_ = Eigen::Vector3d::Zero();
+  std::vector<int> slot_point_;
+  std::vector<Eigen::Vector3d> slot_coordinates_;
+  std::vector<PointQuad> point_quads_;
   std::vector<CellQuad> quads_;
-  std::vector<int> cell_first_;           // non-empty cell c holds points_[first[c], first[c+1])
+  std::vector<int> cell_first_;           // non-empty cell c holds slots [first[c], first[c+1])
+  std::vector<int> cell_count_;
   std::vector<NormalCone> cell_cones_;    // of the normals of cell c's points
 };
 
@@ -140,12 +160,10 @@ class CoarseReach {
   template <class F>
   void Locate4(const Eigen::Matrix<float, 3, 4>& M, const float* px, const float* py, const float* pz, const float* r,
                F&& f) const {
-    using F4 = float __attribute__((vector_size(16)));
-    using I4 = std::int32_t __attribute__((vector_size(16)));
-    F4 p[3], x[3];
-    std::memcpy(&p[0], px, sizeof(F4));
-    std::memcpy(&p[1], py, sizeof(F4));
-    std::memcpy(&p[2], pz, sizeof(F4));
+    using F4 = Float4;
+    using I4 = Int4;
+    const F4 p[3] = {LoadFloat4(px), LoadFloat4(py), LoadFloat4(pz)};
+    F4 x[3];
     I4 inside = {-1, -1, -1, -1};
     for (int i = 0; i < 3; ++i) {
       x[i] = M(i, 0) * p[0] + M(i, 1) * p[1] + M(i, 2) * p[2] + M(i, 3);
@@ -163,9 +181,7 @@ class CoarseReach {
     // Brick order (IndexOf).
     const I4 brick = ((v[0] >> 2) * (dims_.y() >> 2) + (v[1] >> 2)) * (dims_.z() >> 2) + (v[2] >> 2);
     const I4 block = (brick << 6) + ((v[0] & 3) << 4) + ((v[1] & 3) << 2) + (v[2] & 3);
-    F4 radius;
-    std::memcpy(&radius, r, sizeof(F4));
-    radius = (radius + slack_) * units_per_metre_;
+    const F4 radius = (LoadFloat4(r) + slack_) * units_per_metre_;
     for (int l = 0; l < 4; ++l)
       if (inside[l]) f(l, Query{static_cast<std::size_t>(block[l]), radius[l], offset2[l]});
   }
@@ -245,6 +261,35 @@ class ReachBits {
     if ((v.array() < 0).any() || (v.array() >= dims_.array()).any()) return kOutside;
     return KeyOf(v);
   }
+  // LocateScaled for four points at once, in float: x = M [c; 1] with M = X_VO less
+  // min_index (voxel units, float) for the tip centres c of a ShellIndex::PointQuad,
+  // lanes `test` only. A lane whose coordinates all lie more than eps (a bound of the
+  // float error, per axis) from every voxel face gets f(lane, key) when it is in the
+  // grid; one within eps of a face gets near(lane), for the caller to locate in double,
+  // so that the result is LocateScaled's exactly.
+  template <class F, class G>
+  void Locate4(const Eigen::Matrix<float, 3, 4>& M, const Eigen::Vector3f& eps, const float* cx, const float* cy,
+               const float* cz, Int4 test, F&& f, G&& near) const {
+    const Float4 c[3] = {LoadFloat4(cx), LoadFloat4(cy), LoadFloat4(cz)};
+    Int4 out = {0, 0, 0, 0}, close = {0, 0, 0, 0}, v[3];
+    for (int i = 0; i < 3; ++i) {
+      const Float4 x = M(i, 0) * c[0] + M(i, 1) * c[1] + M(i, 2) * c[2] + M(i, 3);
+      out |= (x <= -eps(i)) | (x >= static_cast<float>(dims_(i)) + eps(i));
+      // Converted only where small (and not NaN): x in (-eps, dims + eps).
+      v[i] = __builtin_convertvector((out | ~test) ? Float4{} : x, Int4);
+      const Float4 frac = x - __builtin_convertvector(v[i], Float4);
+      close |= (frac < eps(i)) | (frac > 1.0f - eps(i));
+    }
+    const Int4 decided = test & ~out & ~close, undecided = test & ~out & close;
+    // In decided lanes x > eps, so truncation is floor, and v < dims. Brick order (KeyOf).
+    const Int4 brick = ((v[0] >> 2) * bricks_.y() + (v[1] >> 2)) * bricks_.z() + (v[2] >> 2);
+    const Int4 key = (brick << 6) + ((v[0] & 3) << 4) + ((v[1] & 3) << 2) + (v[2] & 3);
+    for (int l = 0; l < 4; ++l) {
+      if (decided[l]) f(l, static_cast<std::size_t>(key[l]));
+      else if (undecided[l]) near(l);
+    }
+  }
+  const Eigen::Vector3i& min_index() const { return min_index_; }
   double resolution() const { return res_; }
   // Rank of the voxel of key i among the reachable voxels, or -1 (also for kOutside).
   int RankAt(std::size_t i) const {

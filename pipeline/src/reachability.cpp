@@ -135,7 +135,7 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double margin, double
   Require(std::isfinite(margin) && margin >= 0.0, "coarse workspace margin = {}; need a finite value >= 0", margin);
   const double res = fw.resolution();
   block_ = 3.0 * res;
-  slack_ = static_cast<float>(0.5 * std::sqrt(3.0) * res + 1e-6);
+  slack_ = static_cast<float>(0.5 * std::sqrt(3.0) * res + kFloatBudget);
   // The largest allowance a query gives, which the distance units must exceed at 250.
   const double reach = 0.5 * std::sqrt(3.0) * block_ + margin + slack_;
   units_per_metre_ = static_cast<float>(250.0 / reach);
@@ -472,6 +472,15 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
     auto& sc = out.scratch;
     sc.cells.clear();
     const Eigen::Matrix<float, 3, 4> M_BO = (coarse.block_from_P() * X_PO).matrix().topRows<3>().cast<float>();
+    // The float cell test holds while its rounding stays within the index's budget
+    // (coordinates within about 10 m). Beyond that only its in-grid test is kept, which
+    // has a voxel of room (a cell that may hold a reachable point lies a voxel inside the
+    // grown grid), and the cones go with the distance test.
+    const double cell_error = FloatAffineError(M_BO, grid.max_abs()).norm() * coarse.block();
+    Require(cell_error < fw.resolution(), "reachability: object coordinates up to {} m are too large for the float cell test",
+            grid.max_abs().maxCoeff());
+    const bool exact_cells = cell_error <= CoarseReach::kFloatBudget;
+    const bool cones = use_cones && exact_cells;
     const auto& quads = grid.cell_quads();
     for (std::size_t i = 0; i < quads.size(); ++i) {
       const auto& q = quads[i];
@@ -485,7 +494,7 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
     // 2. Cells that may hold a reachable point by distance; their blocks' cones are fetched.
     std::size_t kept = 0;
     for (const auto& c : sc.cells) {
-      if (!coarse.MayReachAt(c.query)) continue;
+      if (exact_cells && !coarse.MayReachAt(c.query)) continue;
       sc.cells[kept++] = c;
       coarse.PrefetchCone(c.query.block);
     }
@@ -495,7 +504,7 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
     kept = 0;
     for (const auto& c : sc.cells) {
       const NormalCone& nc = grid.cell_cone(c.cell);
-      if (use_cones && !coarse.MayPassDirection(c.query.block, R_PO_f * Eigen::Vector3f(nc.x, nc.y, nc.z), nc)) continue;
+      if (cones && !coarse.MayPassDirection(c.query.block, R_PO_f * Eigen::Vector3f(nc.x, nc.y, nc.z), nc)) continue;
       sc.cells[kept++] = c;
       PrefetchLines(point_quads.data() + grid.cell_first(c.cell) / 4, point_quads.data() + grid.cell_last(c.cell) / 4);
     }
@@ -507,14 +516,10 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
     const Eigen::Affine3d X_VO = Eigen::Scaling(1.0 / bits.resolution()) * X_PO;
     const Eigen::Matrix<float, 3, 4> M_VO =
         (Eigen::Translation3d(-bits.min_index().cast<double>()) * X_VO).matrix().topRows<3>().cast<float>();
-    // The float error of M [c; 1] is below 7 units of rounding (2^-24) of the sum of its
-    // terms' magnitudes; 2^-18 of that bounds it with room.
-    const Eigen::Vector3f eps =
-        ((M_VO.leftCols<3>().cwiseAbs().cast<double>() * grid.max_abs() + M_VO.col(3).cwiseAbs().cast<double>()) * std::ldexp(1.0, -18))
-            .cast<float>();
+    const Eigen::Vector3f eps = FloatAffineError(M_VO, grid.max_abs());
     sc.points.clear();
     for (const auto& c : sc.cells) {
-      const std::uint32_t block_cone = use_cones ? coarse.ConeAt(c.query.block) : 0u;
+      const std::uint32_t block_cone = cones ? coarse.ConeAt(c.query.block) : 0u;
       const Eigen::Vector3f cone_axis = PackedCone::Axis(block_cone).normalized();
       const float cone_cos = PackedCone::CosHalfAngle(block_cone);
       const int first = grid.cell_first(c.cell), last = grid.cell_last(c.cell);

@@ -136,6 +136,34 @@ TEST_P(CullingChangesNothing, AgainstBruteForce) {
 INSTANTIATE_TEST_SUITE_P(Reachability, CullingChangesNothing,
                          ::testing::Values(std::pair{kMu, kMu}, std::pair{kMu, 0.3}, std::pair{0.3, 0.3}));
 
+// Far from the origin (25 m), the float cell test's rounding exceeds its budget, so the
+// pose skips the distance and cone tests; the sets are still those of the object and
+// palm moved back (rigid transform of both), point for point.
+TEST(Reachability, FarFromTheOriginGivesTheSameSets) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::AngleAxisd(0.7, Eigen::Vector3d(2, 1, -1).normalized()).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(25.0, -12.0, 8.0);
+  const objects::ObjectModel moved = objects::TransformObject(Cylinder(), T);
+  const ReachabilityIndex index = BuildReachabilityIndex(Hand(), Workspace(), Cylinder());
+  const ReachabilityIndex moved_index = BuildReachabilityIndex(Hand(), Workspace(), moved);
+  ReachabilityResult a, b;
+  long reachable = 0;
+  for (const auto& X_OP : PosesAround(20, 4)) {
+    ComputeReachableSets(Hand(), Workspace(), Cylinder(), index, X_OP, kMu, a);
+    ComputeReachableSets(Hand(), Workspace(), moved, moved_index, T * X_OP, kMu, b);
+    for (std::size_t f = 0; f < a.fingers.size(); ++f) {
+      ASSERT_EQ(a.fingers[f].points.size(), b.fingers[f].points.size()) << "finger " << f;
+      for (std::size_t k = 0; k < a.fingers[f].points.size(); ++k) {
+        EXPECT_EQ(a.fingers[f].points[k].point, b.fingers[f].points[k].point);
+        EXPECT_EQ(a.fingers[f].points[k].cell, b.fingers[f].points[k].cell);
+        EXPECT_EQ(a.fingers[f].points[k].pose, b.fingers[f].points[k].pose);
+      }
+      reachable += static_cast<long>(a.fingers[f].points.size());
+    }
+  }
+  EXPECT_GT(reachable, 100);
+}
+
 TEST(Reachability, FarPoseReachesNothingAndMasksReset) {
   const ReachabilityIndex index = BuildReachabilityIndex(Hand(), Workspace(), Cylinder());
   ReachabilityResult res;
@@ -220,8 +248,7 @@ TEST(ReachBits, FloatLocateAgreesWithDoubleOrDefers) {
     }
     Eigen::Vector3d max_abs = Eigen::Vector3d::Zero();
     for (const auto& c : c_O) max_abs = max_abs.cwiseMax(c.cwiseAbs());
-    const Eigen::Vector3f eps =
-        ((M.leftCols<3>().cwiseAbs().cast<double>() * max_abs + M.col(3).cwiseAbs().cast<double>()) * std::ldexp(1.0, -18)).cast<float>();
+    const Eigen::Vector3f eps = FloatAffineError(M, max_abs);
     for (std::size_t k0 = 0; k0 < c_O.size(); k0 += 4) {
       std::array<float, 4> x{}, y{}, z{};
       for (std::size_t l = 0; l < 4; ++l) {
@@ -274,7 +301,7 @@ TEST(CoarseReach, DistanceBoundsAreTightAndTheCellTestSound) {
     return d;
   };
   const double res = fw.resolution(), step = coarse.distance_step();
-  const double slack = 0.5 * std::sqrt(3.0) * res + 1e-6;
+  const double slack = 0.5 * std::sqrt(3.0) * res + CoarseReach::kFloatBudget;
   const Eigen::Vector3d lo = fw.min_index().cast<double>() * res - Eigen::Vector3d::Constant(0.015);
   const Eigen::Vector3d hi = (fw.min_index() + fw.dims()).cast<double>() * res + Eigen::Vector3d::Constant(0.015);
   const Eigen::Matrix<float, 3, 4> M = coarse.block_from_P().matrix().topRows<3>().cast<float>();

@@ -38,6 +38,14 @@ inline Float4 LoadFloat4(const float* p) {
   return v;
 }
 
+// A bound of the float rounding error of M [c; 1], per row, for |c| <= max_abs per axis:
+// at most 7 units of rounding (2^-24) of the sum of the terms' magnitudes, and 2^-18 of
+// that sum leaves room.
+inline Eigen::Vector3f FloatAffineError(const Eigen::Matrix<float, 3, 4>& M, const Eigen::Vector3d& max_abs) {
+  return ((M.leftCols<3>().cwiseAbs().cast<double>() * max_abs + M.col(3).cwiseAbs().cast<double>()) * std::ldexp(1.0, -18))
+      .cast<float>();
+}
+
 // A cone bounding unit vectors: its unit axis and half-angle h (with cos h, sin h).
 struct NormalCone {
   float x = 0.0f, y = 0.0f, z = 1.0f, h = 0.0f, cos_h = 1.0f, sin_h = 0.0f;
@@ -146,8 +154,11 @@ class CoarseReach {
   static constexpr std::size_t kOutside = ~std::size_t{0};
   // Block units: x = block_from_P() * p_P.
   Eigen::Affine3d block_from_P() const { return Eigen::Scaling(1.0 / block_) * Eigen::Translation3d(-origin_); }
+  // Rounding the cell test allows for (m): coordinates within about 10 m.
+  static constexpr double kFloatBudget = 1e-5;
+  double block() const { return block_; }  // edge (m)
   // A cell located in the grid: its centre's block, and in the units of the stored
-  // bounds r + res sqrt(3) / 2 (with 1e-6 m for rounding) and |x - c_b|^2.
+  // bounds r + res sqrt(3) / 2 + kFloatBudget and |x - c_b|^2.
   struct Query {
     std::size_t block = kOutside;
     float radius = 0.0f;
@@ -155,8 +166,8 @@ class CoarseReach {
   };
   // Calls f(lane, query) for each of the four cells with centres p and radii r (lanes of
   // a ShellIndex::CellQuad) whose centre x = M [p; 1] lies in the grid. M is
-  // block_from_P() X_PO in float; its rounding, below 1e-7 m for coordinates within a
-  // metre, is inside the 1e-6 m of slack.
+  // block_from_P() X_PO in float; the tests hold while the length of x's rounding error
+  // (FloatAffineError) stays within kFloatBudget, which the slack includes.
   template <class F>
   void Locate4(const Eigen::Matrix<float, 3, 4>& M, const float* px, const float* py, const float* pz, const float* r,
                F&& f) const {
@@ -385,7 +396,7 @@ struct ReachabilityScratch {
   };
   struct Point {
     Eigen::Vector3f n_P;
-    int e;            // index in the shell grid's order
+    int e;            // its slot in the shell grid
     std::size_t key;  // voxel key, then rank
   };
   std::vector<Cell> cells;
@@ -394,7 +405,7 @@ struct ReachabilityScratch {
 
 struct ReachabilityResult {
   std::vector<FingerReach> fingers;  // indexed like HandModel::fingers()
-  int candidates_tested = 0;         // points that survived the bounding-volume cull
+  int candidates_tested = 0;         // points in cells that passed the cell tests (bounding volumes)
   ReachabilityScratch scratch;
 };
 

@@ -485,10 +485,8 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
     for (std::size_t i = 0; i < quads.size(); ++i) {
       const auto& q = quads[i];
       coarse.Locate4(M_BO, q.x.data(), q.y.data(), q.z.data(), q.r.data(), [&](int lane, const CoarseReach::Query& query) {
-        const int cell = static_cast<int>(4 * i) + lane;
-        if (cell >= grid.num_cells()) return;  // the last record's spare lanes
-        coarse.Prefetch(query.block);
-        sc.cells.push_back({cell, query});
+        coarse.Prefetch(query.block);  // (the last record's spare lanes are NaN and never located)
+        sc.cells.push_back({static_cast<int>(4 * i) + lane, query});
       });
     }
     // 2. Cells that may hold a reachable point by distance; their blocks' cones are fetched.

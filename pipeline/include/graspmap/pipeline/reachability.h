@@ -38,6 +38,14 @@ inline Float4 LoadFloat4(const float* p) {
   return v;
 }
 
+// The key of cell (i, j, k) >= 0 of a grid stored in 4x4x4 bricks of 64 (bricks_y and
+// bricks_z bricks along y and z): brick * 64 + its place in the brick. For int, or for
+// Int4 lanes.
+template <class I>
+I BrickKey(const I& i, const I& j, const I& k, int bricks_y, int bricks_z) {
+  return ((((i >> 2) * bricks_y + (j >> 2)) * bricks_z + (k >> 2)) << 6) + ((i & 3) << 4) + ((j & 3) << 2) + (k & 3);
+}
+
 // A bound of the float rounding error of M [c; 1], per row, for |c| <= max_abs per axis:
 // at most 7 units of rounding (2^-24) of the sum of the terms' magnitudes, and 2^-18 of
 // that sum leaves room.
@@ -189,9 +197,7 @@ class CoarseReach {
       const F4 o = (x[i] - __builtin_convertvector(v[i], F4) - 0.5f) * units_per_block_;
       offset2 += o * o;
     }
-    // Brick order (IndexOf).
-    const I4 brick = ((v[0] >> 2) * (dims_.y() >> 2) + (v[1] >> 2)) * (dims_.z() >> 2) + (v[2] >> 2);
-    const I4 block = (brick << 6) + ((v[0] & 3) << 4) + ((v[1] & 3) << 2) + (v[2] & 3);
+    const I4 block = BrickKey(v[0], v[1], v[2], dims_.y() / 4, dims_.z() / 4);
     const F4 radius = (LoadFloat4(r) + slack_) * units_per_metre_;
     for (int l = 0; l < 4; ++l)
       if (inside[l]) f(l, Query{static_cast<std::size_t>(block[l]), radius[l], offset2[l]});
@@ -231,10 +237,7 @@ class CoarseReach {
  private:
   // Blocks are stored in 4x4x4 bricks, 64 distance bytes to a cache line, so that the
   // cells of a surface patch share few lines; dims_ is a multiple of 4.
-  std::size_t IndexOf(int i, int j, int k) const {
-    const auto brick = static_cast<std::size_t>(((i >> 2) * (dims_.y() >> 2) + (j >> 2)) * (dims_.z() >> 2) + (k >> 2));
-    return brick * 64 + static_cast<std::size_t>((i & 3) * 16 + (j & 3) * 4 + (k & 3));
-  }
+  std::size_t IndexOf(int i, int j, int k) const { return static_cast<std::size_t>(BrickKey(i, j, k, dims_.y() / 4, dims_.z() / 4)); }
   double block_ = 1.0;                                   // edge (m): 3 voxels
   Eigen::Vector3d origin_ = Eigen::Vector3d::Zero();     // corner of block 0 (P)
   Eigen::Vector3i dims_ = Eigen::Vector3i::Zero();
@@ -292,9 +295,8 @@ class ReachBits {
       close |= (frac < eps(i)) | (frac > 1.0f - eps(i));
     }
     const Int4 decided = test & ~out & ~close, undecided = test & ~out & close;
-    // In decided lanes x > eps, so truncation is floor, and v < dims. Brick order (KeyOf).
-    const Int4 brick = ((v[0] >> 2) * bricks_.y() + (v[1] >> 2)) * bricks_.z() + (v[2] >> 2);
-    const Int4 key = (brick << 6) + ((v[0] & 3) << 4) + ((v[1] & 3) << 2) + (v[2] & 3);
+    // In decided lanes x > eps, so truncation is floor, and v < dims.
+    const Int4 key = BrickKey(v[0], v[1], v[2], bricks_.y(), bricks_.z());
     for (int l = 0; l < 4; ++l) {
       if (decided[l]) f(l, static_cast<std::size_t>(key[l]));
       else if (undecided[l]) near(l);
@@ -341,10 +343,8 @@ class ReachBits {
     std::uint32_t rank = 0;  // set bits in the words before this one
     std::uint32_t cone = 0;  // PackedCone of the brick's pad axes, widened by L
   };
-  std::size_t KeyOf(const Eigen::Vector3i& v) const {
-    const Eigen::Vector3i b = v.array() / 4;  // v >= 0
-    const std::size_t brick = static_cast<std::size_t>((static_cast<std::int64_t>(b.x()) * bricks_.y() + b.y()) * bricks_.z() + b.z());
-    return brick * 64 + static_cast<std::size_t>(((v.x() & 3) * 4 + (v.y() & 3)) * 4 + (v.z() & 3));
+  std::size_t KeyOf(const Eigen::Vector3i& v) const {  // v >= 0
+    return static_cast<std::size_t>(BrickKey(v.x(), v.y(), v.z(), bricks_.y(), bricks_.z()));
   }
   double res_ = 1.0;
   double mu_ = 0.0;

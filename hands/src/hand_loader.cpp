@@ -513,6 +513,9 @@ class HandLoader {
       step.offset = joint.offset;
       step.lower = joint.lower;
       step.upper = joint.upper;
+      step.rotation_identity = joint.X_PJ.linear() == Eigen::Matrix3d::Identity();
+      for (int k = 0; k < 3; ++k)
+        if (joint.axis_J == Eigen::Vector3d::Unit(k)) step.unit_axis = k;
       if (joint.dof >= 0) {
         step.local_dof = static_cast<int>(std::find(finger.dofs.begin(), finger.dofs.end(), joint.dof) - finger.dofs.begin());
       }

@@ -17,6 +17,31 @@ inline Eigen::Isometry3d JointMotion(JointType type, const Eigen::Vector3d& axis
   return M;
 }
 
+// R = R * AngleAxis(value, e_k).toRotationMatrix(), with the same non-zero terms in the
+// same order (Eigen's matrix has c on the diagonal, (1 - c) + c on the axis, +-s off it),
+// so the result is bitwise that product's (up to the sign of zeros).
+inline void RotateAboutUnitAxis(Eigen::Matrix3d& R, int k, double value) {
+  const double s = std::sin(value), c = std::cos(value), d = (1.0 - c) + c;
+  const Eigen::Vector3d r0 = R.col(0), r1 = R.col(1), r2 = R.col(2);
+  switch (k) {
+    case 0:  // [[d, 0, 0], [0, c, -s], [0, s, c]]
+      R.col(0) = r0 * d;
+      R.col(1) = r1 * c + r2 * s;
+      R.col(2) = r1 * (0.0 - s) + r2 * c;
+      break;
+    case 1:  // [[c, 0, s], [0, d, 0], [-s, 0, c]]
+      R.col(0) = r0 * c + r2 * (0.0 - s);
+      R.col(1) = r1 * d;
+      R.col(2) = r0 * s + r2 * c;
+      break;
+    default:  // [[c, -s, 0], [s, c, 0], [0, 0, d]]
+      R.col(0) = r0 * c + r1 * s;
+      R.col(1) = r0 * (0.0 - s) + r1 * c;
+      R.col(2) = r2 * d;
+      break;
+  }
+}
+
 }  // namespace
 
 void ForwardKinematics(const HandModel& model, const Eigen::VectorXd& q, HandData& data) {
@@ -40,15 +65,26 @@ void ForwardKinematics(const HandModel& model, const Eigen::VectorXd& q, HandDat
 
 void FingertipKinematics(const Finger& finger, const FingerQ& q_finger, FingertipState& state, FingerJacobian* J) {
   // Joint origins and axes in P, for the Jacobian columns (fixed capacity: no allocation).
+  // The arithmetic is that of composing Eigen isometries step by step, X = X X_PJ M(q),
+  // with the products that cannot change a bit left out (tested bitwise against that
+  // composition): the identity start, the identity motion of fixed joints and the zero
+  // translation of revolute motions.
   constexpr int kMaxChain = 32;
   std::array<Eigen::Vector3d, kMaxChain> origin;
   std::array<Eigen::Vector3d, kMaxChain> axis;
-  Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
   bool within = true;
   const int n = static_cast<int>(finger.chain.size());
   for (int i = 0; i < n; ++i) {
     const ChainStep& step = finger.chain[static_cast<std::size_t>(i)];
-    X = X * step.X_PJ;
+    if (i == 0) {
+      R = step.X_PJ.linear();
+      t = step.X_PJ.translation();
+    } else {
+      t = R * step.X_PJ.translation() + t;
+      if (!step.rotation_identity) R = (R * step.X_PJ.linear()).eval();
+    }
     double value = 0.0;
     if (step.local_dof >= 0) {
       value = step.coeff * q_finger[step.local_dof] + step.offset;
@@ -56,15 +92,27 @@ void FingertipKinematics(const Finger& finger, const FingerQ& q_finger, Fingerti
         within = within && value >= step.lower - 1e-12 && value <= step.upper + 1e-12;
       }
     }
-    if (i < kMaxChain) {
-      origin[static_cast<std::size_t>(i)] = X.translation();
-      axis[static_cast<std::size_t>(i)] = X.linear() * step.axis_J;
+    if (J != nullptr && i < kMaxChain) {
+      origin[static_cast<std::size_t>(i)] = t;
+      axis[static_cast<std::size_t>(i)] = R * step.axis_J;
     }
-    X = X * JointMotion(step.type, step.axis_J, value);
+    switch (step.type) {
+      case JointType::kRevolute:
+      case JointType::kContinuous:
+        if (step.unit_axis >= 0) {
+          RotateAboutUnitAxis(R, step.unit_axis, value);
+        } else {
+          R = (R * Eigen::AngleAxisd(value, step.axis_J).toRotationMatrix()).eval();
+        }
+        break;
+      case JointType::kPrismatic: t = R * (value * step.axis_J) + t; break;
+      case JointType::kFixed: break;
+    }
   }
-  state.X_PT = X;
-  state.p_PC = X * finger.p_LC;
-  state.pad_axis_P = X.linear() * finger.pad_axis_L;
+  state.X_PT.linear() = R;
+  state.X_PT.translation() = t;
+  state.p_PC = state.X_PT * finger.p_LC;
+  state.pad_axis_P = R * finger.pad_axis_L;
   state.mimic_within_limits = within;
   if (J != nullptr) {
     J->setZero(3, static_cast<Eigen::Index>(finger.dofs.size()));

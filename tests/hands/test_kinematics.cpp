@@ -114,3 +114,53 @@ TEST(Kinematics, OpenDlrHandPointsAlongApproachAxis) {
 
 }  // namespace
 }  // namespace graspmap::hands
+
+namespace graspmap::hands {
+namespace {
+
+// The fingertip kinematics as first written: Eigen isometries composed step by step.
+// FingertipKinematics leaves out products that cannot change a bit; workspaces (and the
+// maps built on them) depend on those bits, so the two must agree exactly.
+void ComposedFingertipKinematics(const Finger& finger, const FingerQ& q_finger, FingertipState& state) {
+  Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
+  for (const ChainStep& step : finger.chain) {
+    X = X * step.X_PJ;
+    const double value = step.local_dof >= 0 ? step.coeff * q_finger[step.local_dof] + step.offset : 0.0;
+    Eigen::Isometry3d M = Eigen::Isometry3d::Identity();
+    switch (step.type) {
+      case JointType::kRevolute:
+      case JointType::kContinuous: M.linear() = Eigen::AngleAxisd(value, step.axis_J).toRotationMatrix(); break;
+      case JointType::kPrismatic: M.translation() = value * step.axis_J; break;
+      case JointType::kFixed: break;
+    }
+    X = X * M;
+  }
+  state.X_PT = X;
+  state.p_PC = X * finger.p_LC;
+  state.pad_axis_P = X.linear() * finger.pad_axis_L;
+}
+
+// Equal as numbers (+0 and -0 alike): what the workspace's floors and float casts see.
+bool SameBits(const Eigen::Vector3d& a, const Eigen::Vector3d& b) { return a.x() == b.x() && a.y() == b.y() && a.z() == b.z(); }
+
+TEST(Kinematics, FingertipKinematicsEqualsComposedIsometriesBitwise) {
+  std::mt19937_64 rng(11);
+  for (const char* name : {"dlr_hit2_like", "dlr2_like", "allegro_hand_right", "barrett_bh282", "schunk_sdh"}) {
+    const HandModel m = LoadHand(ResolveHandPath(name), HandLoadOptions{{}, false});
+    for (const Finger& f : m.fingers()) {
+      int differ = 0;
+      for (int n = 0; n < 20000; ++n) {
+        const FingerQ q = FingerJointValues(f, RandomQ(m, rng));
+        FingertipState fast, composed;
+        FingerJacobian J;
+        FingertipKinematics(f, q, fast, n % 2 ? &J : nullptr);
+        ComposedFingertipKinematics(f, q, composed);
+        differ += !SameBits(fast.p_PC, composed.p_PC) || !SameBits(fast.pad_axis_P, composed.pad_axis_P);
+      }
+      EXPECT_EQ(differ, 0) << name << " " << f.name;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace graspmap::hands

@@ -74,6 +74,10 @@ struct ChainStep {
   double offset = 0.0;
   double lower = 0.0;  // the joint's own limits, checked for mimic joints
   double upper = 0.0;
+  // For fast kinematics: X_PJ's rotation is exactly the identity; axis_J is exactly the
+  // unit axis e_k (k = 0, 1, 2), or -1.
+  bool rotation_identity = false;
+  int unit_axis = -1;
 };
 
 struct Finger {

@@ -89,10 +89,9 @@ int main(int argc, char** argv) {
         if (cell < 0) continue;
         ++pos;
         const Eigen::Vector3f n_P = (R_PO * shell.n_O[k]).cast<float>();
-        const auto vp = ws.fingers[f].Poses(cell);
         bool ok_any = false;
-        for (std::size_t j = 0; j < vp.size(); ++j) {
-          const Eigen::Vector3f a(vp[j].pad_axis_P[0], vp[j].pad_axis_P[1], vp[j].pad_axis_P[2]);
+        for (int j = 0; j < ws.fingers[f].NumPoses(cell); ++j) {
+          const Eigen::Vector3f a = ws.fingers[f].ExactPoseAxis(finger, cell, j);
           if (n_P.dot(a) >= cos_lim) {
             if (j == 0) ++first[f];
             ok_any = true;

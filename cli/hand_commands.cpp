@@ -158,6 +158,7 @@ void Workspace(const WorkspaceFlags& flags) {
   const auto cached = hands::LoadOrBuildWorkspace(model, flags.params, dir, flags.rebuild);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   const auto& ws = cached.workspace;
+  for (const auto& warning : hands::ConvergenceWarnings(model, ws)) fmt::print(stderr, "graspmap: warning: {}\n", warning);
   const char* outcome = cached.outcome == hands::CacheOutcome::kHit            ? "hit"
                         : cached.outcome == hands::CacheOutcome::kRebuiltStale ? "rebuilt (stale)"
                                                                                 : "built";
@@ -165,7 +166,7 @@ void Workspace(const WorkspaceFlags& flags) {
   for (std::size_t i = 0; i < ws.fingers.size(); ++i) {
     const auto& f = ws.fingers[i];
     std::size_t multi = 0;
-    for (int c = 0; c < f.num_reachable(); ++c) multi += f.Poses(c).size() > 1 ? 1 : 0;
+    for (int c = 0; c < f.num_reachable(); ++c) multi += f.NumPoses(c) > 1 ? 1 : 0;
     fingers.push_back({{"name", model.fingers()[i].name},
                        {"reachable_voxels", f.num_reachable()},
                        {"grid_voxels", f.num_grid_voxels()},
@@ -174,7 +175,10 @@ void Workspace(const WorkspaceFlags& flags) {
                        {"voxels_with_several_poses", multi},
                        {"samples", f.samples},
                        {"rounds", f.rounds},
+                       {"refine_rounds", f.refine_rounds},
+                       {"refine_samples", f.refine_samples},
                        {"last_round_growth", f.last_round_growth},
+                       {"converged", f.converged},
                        {"bytes", f.bytes() + ws.tip_fields[i].bytes()}});
   }
   nlohmann::json j{{"hand", model.name()}, {"resolution", ws.params.resolution}, {"cache", outcome},
@@ -221,6 +225,10 @@ void RegisterHandCommands(CLI::App& app) {
   ws->add_option("--resolution", flags->params.resolution, "Voxel edge in m")->capture_default_str();
   ws->add_option("--max-poses", flags->params.max_poses_per_voxel, "Distinct pad axes kept per voxel")->capture_default_str();
   ws->add_option("--samples", flags->params.fixed_samples, "Exact joint-space samples per finger (default: adaptive until converged)");
+  ws->add_option("--max-samples", flags->params.max_samples, "Cap of the adaptive R-sequence samples per finger (<= 2^31)")
+      ->capture_default_str();
+  ws->add_option("--refine-rounds", flags->params.max_refine_rounds, "Cap of the boundary refinement rounds after the sample cap")
+      ->capture_default_str();
   ws->add_option("--cache-dir", flags->cache_dir, "Cache directory (default: $GRASPMAP_CACHE_DIR or ~/.cache/graspmap)");
   ws->add_flag("--rebuild", flags->rebuild, "Ignore and overwrite the cached workspace");
   ws->add_flag("--json", flags->json, "Print JSON");

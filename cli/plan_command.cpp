@@ -1,5 +1,6 @@
 // graspmap plan: the single-pose planner (thesis 3.5-3.6) for one hand pose.
 #include <bit>
+#include <chrono>
 #include <cmath>
 
 #include <Eigen/Geometry>
@@ -57,13 +58,26 @@ json Vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
 void Plan(const PlanFlags& f) {
   const Eigen::Isometry3d X_OP = ParsePose(f.pose, "--pose");
+  // Wall time of each loading step, reported with the planner's own steps.
+  using Clock = std::chrono::steady_clock;
+  auto since = [](Clock::time_point t) { return 1e3 * std::chrono::duration<double>(Clock::now() - t).count(); };
+  auto t = Clock::now();
   const auto hand = hands::LoadHand(hands::ResolveHandPath(f.hand));
+  const double hand_ms = since(t);
+  t = Clock::now();
   const objects::ObjectModel obj = LoadFromFlags(f.object);
+  const double object_ms = since(t);
   hands::WorkspaceParams wp;
   wp.resolution = f.resolution;
   const auto dir = f.cache_dir.empty() ? CacheDir() : std::filesystem::path(f.cache_dir);
-  const auto ws = hands::LoadOrBuildWorkspace(hand, wp, dir).workspace;
+  t = Clock::now();
+  const auto cached = hands::LoadOrBuildWorkspace(hand, wp, dir);
+  const auto& ws = cached.workspace;
+  const double workspace_ms = since(t);
+  for (const auto& warning : hands::ConvergenceWarnings(hand, ws)) fmt::print(stderr, "graspmap: warning: {}\n", warning);
+  t = Clock::now();
   const ReachabilityIndex index = BuildReachabilityIndex(hand, ws, obj, 0.0075, f.mu);
+  const double index_ms = since(t);
 
   PlannerParams params;
   params.grasp.mu = f.mu;
@@ -127,7 +141,13 @@ void Plan(const PlanFlags& f) {
              {"initial_grasp", 1e3 * res.init_seconds},
              {"ricr", 1e3 * res.icr_seconds},
              {"goal", 1e3 * res.goal_seconds},
-             {"weight", 1e3 * res.weight_seconds}}}};
+             {"weight", 1e3 * res.weight_seconds}}},
+           {"load_ms",
+            {{"hand", hand_ms},
+             {"object", object_ms},
+             {"workspace", workspace_ms},
+             {"workspace_cache", cached.outcome == hands::CacheOutcome::kHit ? "hit" : "built"},
+             {"reachability_index", index_ms}}}};
   if (res.has_suggestion) {
     const auto& sg = res.suggestion;
     json points = json::array();

@@ -19,9 +19,13 @@ void Validate(const WorkspaceParams& p) {
           "workspace resolution = {}; need 0.0001..0.05 m", p.resolution);
   Require(std::isfinite(p.convergence_tolerance) && p.convergence_tolerance > 0 && p.convergence_tolerance < 1,
           "workspace convergence_tolerance = {}; need 0 < tol < 1", p.convergence_tolerance);
-  Require(p.initial_samples >= 1024 && p.initial_samples <= p.max_samples,
-          "workspace initial_samples = {}; need 1024..max_samples ({})", p.initial_samples, p.max_samples);
-  Require(p.max_samples <= (std::uint64_t{1} << 34), "workspace max_samples = {}; need <= 2^34", p.max_samples);
+  Require(p.initial_samples >= 1024, "workspace initial_samples = {}; need >= 1024", p.initial_samples);
+  Require(p.max_samples >= 1024, "workspace max_samples = {}; need >= 1024", p.max_samples);
+  // Sample indices are stored in 31 bits (PackedPose::source).
+  Require(p.max_samples <= (std::uint64_t{1} << 31), "workspace max_samples = {}; need <= 2^31", p.max_samples);
+  Require(p.fixed_samples <= (std::uint64_t{1} << 31), "workspace fixed_samples = {}; need <= 2^31", p.fixed_samples);
+  Require(p.max_refine_rounds >= 0 && p.max_refine_rounds <= 100000, "workspace max_refine_rounds = {}; need 0..100000",
+          p.max_refine_rounds);
   Require(p.max_poses_per_voxel >= 1 && p.max_poses_per_voxel <= 16,
           "workspace max_poses_per_voxel = {}; need 1..16", p.max_poses_per_voxel);
   Require(std::isfinite(p.pose_merge_angle_deg) && p.pose_merge_angle_deg > 0 && p.pose_merge_angle_deg <= 180,
@@ -33,18 +37,34 @@ void Validate(const WorkspaceParams& p) {
 }
 
 std::size_t FingerWorkspace::bytes() const {
-  return cell_of_voxel_.size() * sizeof(std::int32_t) + cell_voxel_.size() * sizeof(std::int32_t) +
-         pose_begin_.size() * sizeof(std::uint32_t) + poses_.size() * sizeof(VoxelPose);
+  return words_.size() * sizeof(Word) + pose_begin_.size() * sizeof(std::uint32_t) + poses_.size() * sizeof(PackedPose) +
+         refined_q_.size() * sizeof(float);
 }
 
-Eigen::Vector3d FingerWorkspace::CellCenter(int cell) const {
-  std::int64_t v = cell_voxel_[static_cast<std::size_t>(cell)];
-  const int k = static_cast<int>(v % dims_.z());
-  v /= dims_.z();
-  const int j = static_cast<int>(v % dims_.y());
-  const int i = static_cast<int>(v / dims_.y());
-  return ((Eigen::Vector3i(i, j, k) + min_index_).cast<double>().array() + 0.5).matrix() * resolution_;
+Eigen::Vector3i FingerWorkspace::CellVoxel(int cell) const {
+  Require(cell >= 0 && cell < num_reachable(), "workspace cell {} out of range (0..{})", cell, num_reachable() - 1);
+  // The last brick whose rank is <= cell holds it; then the (cell - rank)-th set bit.
+  const auto it = std::upper_bound(words_.begin(), words_.end(), static_cast<std::uint32_t>(cell),
+                                   [](std::uint32_t c, const Word& w) { return c < w.rank; });
+  // (An empty brick shares its rank with the next one, so the last such brick is not empty.)
+  const std::size_t b = static_cast<std::size_t>(it - words_.begin()) - 1;
+  std::uint64_t bits = words_[b].bits;
+  for (std::uint32_t skip = static_cast<std::uint32_t>(cell) - words_[b].rank; skip > 0; --skip) bits &= bits - 1;
+  return VoxelOfKey((b << 6) + static_cast<std::size_t>(std::countr_zero(bits)));
 }
+
+std::uint32_t EncodeUnitVector(const Eigen::Vector3f& v) {
+  const double l1 = std::abs(double(v.x())) + std::abs(double(v.y())) + std::abs(double(v.z()));
+  double u = l1 > 0 ? v.x() / l1 : 0.0, w = l1 > 0 ? v.y() / l1 : 0.0;
+  if (v.z() < 0) {  // fold the lower half onto the corners
+    const double fu = (1.0 - std::abs(w)) * (u >= 0 ? 1.0 : -1.0), fw = (1.0 - std::abs(u)) * (w >= 0 ? 1.0 : -1.0);
+    u = fu;
+    w = fw;
+  }
+  auto quantise = [](double x) { return static_cast<std::uint32_t>(std::lround((std::clamp(x, -1.0, 1.0) + 1.0) * 32767.5)); };
+  return (quantise(u) << 16) | quantise(w);
+}
+
 
 std::size_t HandWorkspace::bytes() const {
   std::size_t total = 0;
@@ -101,6 +121,9 @@ struct SampleRecord {
   std::array<float, 3> axis{};
 };
 
+// A kept pose while building: its source (an R-sequence index, or kRefinedSource | an
+// index into the refined configurations), distance and pad axis.
+constexpr std::uint64_t kRefinedSource = std::uint64_t{1} << 63;
 struct Slot {
   std::uint64_t sample = 0;
   float d2 = 0.0f;
@@ -116,13 +139,39 @@ struct Slab {
   std::vector<Slot> slots;  // max_slots per cell
 };
 
-FingerQ SampleQ(const Finger& finger, const RSequence& seq, const FingerQ& lower, const FingerQ& range, std::uint64_t n) {
-  FingerQ q(static_cast<Eigen::Index>(finger.dofs.size()));
-  for (Eigen::Index d = 0; d < q.size(); ++d) q[d] = lower[d] + range[d] * seq(n, static_cast<int>(d));
+FingerQ SampleQ(int dofs, const std::array<double, kMaxFingerDofs>& alpha, const std::array<double, kMaxFingerDofs>& lower,
+                const std::array<double, kMaxFingerDofs>& range, std::uint64_t n) {
+  FingerQ q(dofs);
+  for (int d = 0; d < dofs; ++d) {
+    const double x = 0.5 + static_cast<double>(n) * alpha[static_cast<std::size_t>(d)];
+    q[d] = lower[static_cast<std::size_t>(d)] + range[static_cast<std::size_t>(d)] * (x - std::floor(x));
+  }
   return q;
 }
 
 }  // namespace
+
+FingerQ FingerWorkspace::PoseQ(int cell, int j) const {
+  const PackedPose& pose = Pose(cell, j);
+  FingerQ q(dofs_);
+  if (pose.source & PackedPose::kRefined) {
+    const float* v = refined_q_.data() + static_cast<std::size_t>(pose.source & ~PackedPose::kRefined) * static_cast<std::size_t>(dofs_);
+    for (int d = 0; d < dofs_; ++d) q[d] = v[d];
+  } else {
+    const FingerQ x = SampleQ(dofs_, alpha_, lower_, range_, pose.source);
+    for (int d = 0; d < dofs_; ++d) q[d] = static_cast<float>(x[d]);  // stored as float before
+  }
+  return q;
+}
+
+Eigen::Vector3f FingerWorkspace::ExactPoseAxis(const Finger& finger, int cell, int j) const {
+  const PackedPose& pose = Pose(cell, j);
+  // The sampler's own input: the double sample, or the refined configuration (float).
+  const FingerQ q = (pose.source & PackedPose::kRefined) ? PoseQ(cell, j) : SampleQ(dofs_, alpha_, lower_, range_, pose.source);
+  FingertipState state;
+  FingertipKinematics(finger, q, state);
+  return state.pad_axis_P.cast<float>();
+}
 
 class WorkspaceBuilder {
  public:
@@ -130,15 +179,23 @@ class WorkspaceBuilder {
   static constexpr std::uint64_t kChunk = 1u << 13;
   static constexpr int kSlabs = 64;
   static constexpr std::int64_t kMaxGridCells = std::int64_t{1} << 28;
+  // Damped least-squares steps per refinement target, and their damping (m).
+  static constexpr int kRefineSteps = 2;
+  static constexpr double kRefineDamping = 1e-3;
 
   static FingerWorkspace BuildFinger(const HandModel& model, const Finger& finger, const WorkspaceParams& params) {
     const int k = static_cast<int>(finger.dofs.size());
-    const RSequence seq(k);
-    FingerQ lower(k), range(k);
+    FingerWorkspace ws;
+    ws.resolution_ = params.resolution;
+    ws.dofs_ = k;
+    {
+      const RSequence seq(k);
+      ws.alpha_ = seq.alpha;
+    }
     for (int d = 0; d < k; ++d) {
       const Joint& joint = model.joints()[static_cast<std::size_t>(model.dof_joints()[static_cast<std::size_t>(finger.dofs[static_cast<std::size_t>(d)])])];
-      lower[d] = joint.lower;
-      range[d] = joint.upper - joint.lower;
+      ws.lower_[static_cast<std::size_t>(d)] = joint.lower;
+      ws.range_[static_cast<std::size_t>(d)] = joint.upper - joint.lower;
     }
     const double res = params.resolution;
     const int max_slots = params.max_poses_per_voxel;
@@ -166,38 +223,33 @@ class WorkspaceBuilder {
             finger.name, g_cells, res, kMaxGridCells);
     std::vector<std::int32_t> grid(static_cast<std::size_t>(g_cells), -1);  // slab-local cell index
     const int slab_width = std::max(1, (g_dims.x() + kSlabs - 1) / kSlabs);
+    const std::int64_t yz = static_cast<std::int64_t>(g_dims.y()) * g_dims.z();
     std::vector<Slab> slabs(kSlabs);
+    std::vector<float> refined;  // k values per refined configuration, while building
+
+    // One sample's record: its voxel in the build grid, distance to the voxel centre, axis.
+    auto record = [&](const FingerQ& q, FingertipState& state, SampleRecord& rec) {
+      FingertipKinematics(finger, q, state);
+      const Eigen::Vector3d g = state.p_PC / res;
+      const Eigen::Vector3i v = g.array().floor().cast<int>();
+      const Eigen::Vector3i local = v - g_lo;
+      if (!state.mimic_within_limits || (local.array() < 0).any() || (local.array() >= g_dims.array()).any()) {
+        rec.voxel = -1;
+        return;
+      }
+      rec.voxel = static_cast<std::int32_t>((static_cast<std::int64_t>(local.x()) * g_dims.y() + local.y()) * g_dims.z() + local.z());
+      rec.d2 = static_cast<float>((g - v.cast<double>() - Eigen::Vector3d::Constant(0.5)).squaredNorm());
+      const Eigen::Vector3f a = state.pad_axis_P.cast<float>();
+      rec.axis = {a.x(), a.y(), a.z()};
+    };
 
     std::vector<SampleRecord> records;
     std::vector<std::uint32_t> bucket_begin(kSlabs + 1);
     std::vector<std::uint32_t> order;
-
-    auto run = [&](std::uint64_t begin, std::uint64_t end) {
-      records.resize(end - begin);
-      const std::uint64_t chunks = (end - begin + kChunk - 1) / kChunk;
-      tbb::parallel_for(tbb::blocked_range<std::uint64_t>(0, chunks), [&](const tbb::blocked_range<std::uint64_t>& r) {
-        FingertipState state;
-        for (std::uint64_t c = r.begin(); c != r.end(); ++c) {
-          const std::uint64_t lo = begin + c * kChunk, hi = std::min(end, lo + kChunk);
-          for (std::uint64_t n = lo; n < hi; ++n) {
-            FingertipKinematics(finger, SampleQ(finger, seq, lower, range, n), state);
-            SampleRecord& rec = records[n - begin];
-            const Eigen::Vector3d g = state.p_PC / res;
-            const Eigen::Vector3i v = g.array().floor().cast<int>();
-            const Eigen::Vector3i local = v - g_lo;
-            if (!state.mimic_within_limits || (local.array() < 0).any() || (local.array() >= g_dims.array()).any()) {
-              rec.voxel = -1;
-              continue;
-            }
-            rec.voxel = static_cast<std::int32_t>((static_cast<std::int64_t>(local.x()) * g_dims.y() + local.y()) * g_dims.z() + local.z());
-            rec.d2 = static_cast<float>((g - v.cast<double>() - Eigen::Vector3d::Constant(0.5)).squaredNorm());
-            const Eigen::Vector3f a = state.pad_axis_P.cast<float>();
-            rec.axis = {a.x(), a.y(), a.z()};
-          }
-        }
-      });
+    // Merges records (sample source_of(i) for record i) into the slabs: per voxel, one
+    // slot per cluster of pad axes, each keeping its sample nearest the voxel centre.
+    auto merge = [&](auto&& source_of) {
       // Stable bucketing of the batch by slab.
-      const std::int64_t yz = static_cast<std::int64_t>(g_dims.y()) * g_dims.z();
       auto slab_of = [&](const SampleRecord& rec) { return static_cast<int>(rec.voxel / yz) / slab_width; };
       std::fill(bucket_begin.begin(), bucket_begin.end(), 0u);
       for (const auto& rec : records) {
@@ -223,7 +275,7 @@ class WorkspaceBuilder {
           }
           Slot* slots = slab.slots.data() + static_cast<std::size_t>(cell) * static_cast<std::size_t>(max_slots);
           std::uint8_t& count = slab.count[static_cast<std::size_t>(cell)];
-          const std::uint64_t n = begin + i;
+          const std::uint64_t n = source_of(i);
           int match = -1;
           for (int s = 0; s < count; ++s) {
             const auto& a = slots[s].axis;
@@ -240,21 +292,41 @@ class WorkspaceBuilder {
         }
       });
     };
+    // R-sequence samples [begin, end).
+    auto run = [&](std::uint64_t begin, std::uint64_t end) {
+      records.resize(end - begin);
+      const std::uint64_t chunks = (end - begin + kChunk - 1) / kChunk;
+      tbb::parallel_for(tbb::blocked_range<std::uint64_t>(0, chunks), [&](const tbb::blocked_range<std::uint64_t>& r) {
+        FingertipState state;
+        for (std::uint64_t c = r.begin(); c != r.end(); ++c) {
+          const std::uint64_t lo = begin + c * kChunk, hi = std::min(end, lo + kChunk);
+          for (std::uint64_t n = lo; n < hi; ++n) record(SampleQ(k, ws.alpha_, ws.lower_, ws.range_, n), state, records[n - begin]);
+        }
+      });
+      merge([&](std::uint32_t i) { return begin + i; });
+    };
     auto num_cells = [&] {
       std::size_t total = 0;
       for (const auto& slab : slabs) total += slab.voxel.size();
       return total;
     };
+    auto slot_q = [&](const Slot& slot) {
+      if (slot.sample & kRefinedSource) {
+        FingerQ q(k);
+        const float* v = refined.data() + static_cast<std::size_t>(slot.sample & ~kRefinedSource) * static_cast<std::size_t>(k);
+        for (int d = 0; d < k; ++d) q[d] = v[d];
+        return q;
+      }
+      return SampleQ(k, ws.alpha_, ws.lower_, ws.range_, slot.sample);
+    };
 
-    FingerWorkspace ws;
-    ws.resolution_ = res;
     if (params.fixed_samples > 0) {
       for (std::uint64_t b = 0; b < params.fixed_samples; b += kBatch) run(b, std::min(params.fixed_samples, b + kBatch));
       ws.samples = params.fixed_samples;
       ws.rounds = 1;
     } else {
       std::uint64_t done = 0;
-      std::uint64_t target = params.initial_samples;
+      std::uint64_t target = std::min(params.initial_samples, params.max_samples);
       std::size_t before = 0;
       while (true) {
         for (std::uint64_t b = done; b < target; b += kBatch) run(b, std::min(target, b + kBatch));
@@ -263,24 +335,105 @@ class WorkspaceBuilder {
         ws.last_round_growth = now == 0 ? 1.0 : static_cast<double>(now - before) / static_cast<double>(now);
         done = target;
         // Round 1 only seeds the comparison.
-        if ((ws.rounds > 1 && ws.last_round_growth < params.convergence_tolerance) || target >= params.max_samples) break;
+        ws.converged = ws.rounds > 1 && ws.last_round_growth < params.convergence_tolerance;
+        if (ws.converged || target >= params.max_samples) break;
         before = now;
         target = std::min(params.max_samples, target * 2);
       }
       ws.samples = done;
+      // Boundary refinement (the cap came first): uniform joint samples reach voxels near
+      // the workspace boundary, where the tip's joint-space preimage is thin, slowly. Each
+      // round takes every reached voxel with an unreached face neighbour in the grid and
+      // steps each of its poses toward that neighbour's centre (damped least squares, in
+      // the joint limits); the configurations are merged like samples. Rounds stop by the
+      // same rule.
+      const std::array<Eigen::Vector3i, 6> faces = {Eigen::Vector3i(1, 0, 0), Eigen::Vector3i(-1, 0, 0), Eigen::Vector3i(0, 1, 0),
+                                                    Eigen::Vector3i(0, -1, 0), Eigen::Vector3i(0, 0, 1), Eigen::Vector3i(0, 0, -1)};
+      auto unpack = [&](std::int64_t v) {
+        return Eigen::Vector3i(static_cast<int>(v / yz), static_cast<int>((v % yz) / g_dims.z()), static_cast<int>(v % g_dims.z()));
+      };
+      auto empty_faces = [&](std::int32_t voxel) {
+        const Eigen::Vector3i v = unpack(voxel);
+        int mask = 0;
+        for (int f = 0; f < 6; ++f) {
+          const Eigen::Vector3i nb = v + faces[static_cast<std::size_t>(f)];
+          if ((nb.array() < 0).any() || (nb.array() >= g_dims.array()).any()) continue;
+          if (grid[static_cast<std::size_t>((static_cast<std::int64_t>(nb.x()) * g_dims.y() + nb.y()) * g_dims.z() + nb.z())] < 0) mask |= 1 << f;
+        }
+        return mask;
+      };
+      while (!ws.converged && ws.refine_rounds < params.max_refine_rounds) {
+        // Cells in build-voxel order, with their open faces and offsets of their tasks.
+        std::vector<std::pair<std::int32_t, std::pair<int, std::int32_t>>> cells = SortedCells(slabs);
+        std::vector<int> open(cells.size());
+        tbb::parallel_for(std::size_t{0}, cells.size(), [&](std::size_t c) { open[c] = empty_faces(cells[c].first); });
+        std::vector<std::uint64_t> task_begin(cells.size() + 1, 0);
+        for (std::size_t c = 0; c < cells.size(); ++c) {
+          const Slab& slab = slabs[static_cast<std::size_t>(cells[c].second.first)];
+          task_begin[c + 1] = task_begin[c] + static_cast<std::uint64_t>(std::popcount(static_cast<unsigned>(open[c]))) *
+                                                  slab.count[static_cast<std::size_t>(cells[c].second.second)];
+        }
+        const std::uint64_t tasks = task_begin.back();
+        if (tasks == 0) {
+          ws.converged = true;
+          break;
+        }
+        Require(refined.size() / static_cast<std::size_t>(k) + tasks < PackedPose::kRefined,
+                "finger {}: workspace refinement needs more than 2^31 configurations", finger.name);
+        const std::size_t base = refined.size() / static_cast<std::size_t>(k);
+        refined.resize(refined.size() + tasks * static_cast<std::uint64_t>(k));
+        records.resize(tasks);
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
+          FingertipState state;
+          FingerJacobian J;
+          for (std::size_t c = r.begin(); c != r.end(); ++c) {
+            const Slab& slab = slabs[static_cast<std::size_t>(cells[c].second.first)];
+            const auto local = static_cast<std::size_t>(cells[c].second.second);
+            const Slot* slots = slab.slots.data() + local * static_cast<std::size_t>(max_slots);
+            const Eigen::Vector3i v = unpack(cells[c].first);
+            std::uint64_t t = task_begin[c];
+            for (int s = 0; s < slab.count[local]; ++s) {
+              for (int f = 0; f < 6; ++f) {
+                if (!(open[c] & (1 << f))) continue;
+                const Eigen::Vector3d target = ((v + faces[static_cast<std::size_t>(f)] + g_lo).cast<double>().array() + 0.5).matrix() * res;
+                FingerQ q = slot_q(slots[s]);
+                for (int step = 0; step < kRefineSteps; ++step) {
+                  FingertipKinematics(finger, q, state, &J);
+                  const Eigen::Matrix3d A = J * J.transpose() + kRefineDamping * kRefineDamping * Eigen::Matrix3d::Identity();
+                  const FingerQ dq = J.transpose() * A.ldlt().solve(target - state.p_PC);
+                  for (int d = 0; d < k; ++d) {
+                    const auto du = static_cast<std::size_t>(d);
+                    q[d] = std::clamp(q[d] + dq[d], ws.lower_[du], ws.lower_[du] + ws.range_[du]);
+                  }
+                }
+                // Stored as float: the record is made from the float values.
+                float* out = refined.data() + (base + t) * static_cast<std::size_t>(k);
+                for (int d = 0; d < k; ++d) {
+                  out[d] = static_cast<float>(q[d]);
+                  q[d] = out[d];
+                }
+                record(q, state, records[t]);
+                ++t;
+              }
+            }
+          }
+        });
+        const std::size_t was = num_cells();
+        merge([&](std::uint32_t i) { return kRefinedSource | (base + i); });
+        ws.refine_samples += tasks;
+        ++ws.rounds;
+        ++ws.refine_rounds;
+        const std::size_t now = num_cells();
+        ws.last_round_growth = static_cast<double>(now - was) / static_cast<double>(now);
+        ws.converged = ws.last_round_growth < params.convergence_tolerance;
+        CompactRefined(slabs, max_slots, k, refined);
+      }
     }
     records = {};
 
-    // Compact grid over the reachable voxels' bounds, cells in grid order (canonical).
-    std::vector<std::pair<std::int32_t, std::pair<int, std::int32_t>>> cells;  // build voxel -> (slab, local)
-    cells.reserve(num_cells());
-    for (int b = 0; b < kSlabs; ++b) {
-      const Slab& slab = slabs[static_cast<std::size_t>(b)];
-      for (std::size_t c = 0; c < slab.voxel.size(); ++c) cells.push_back({slab.voxel[c], {b, static_cast<std::int32_t>(c)}});
-    }
-    std::sort(cells.begin(), cells.end());
+    // The compact grid over the reachable voxels' bounds; cells in brick order.
+    std::vector<std::pair<std::int32_t, std::pair<int, std::int32_t>>> cells = SortedCells(slabs);
     auto unpack = [&](std::int32_t v) {
-      const std::int64_t yz = static_cast<std::int64_t>(g_dims.y()) * g_dims.z();
       return Eigen::Vector3i(static_cast<int>(v / yz), static_cast<int>((v % yz) / g_dims.z()), static_cast<int>(v % g_dims.z()));
     };
     Eigen::Vector3i lo = Eigen::Vector3i::Constant(INT32_MAX), hi = Eigen::Vector3i::Constant(INT32_MIN);
@@ -295,15 +448,22 @@ class WorkspaceBuilder {
     }
     ws.min_index_ = lo + g_lo;
     ws.dims_ = hi - lo + Eigen::Vector3i::Ones();
-    ws.cell_of_voxel_.assign(static_cast<std::size_t>(ws.dims_.cast<std::int64_t>().prod()), -1);
+    ws.bricks_ = (ws.dims_.array() + 3) / 4;
+    ws.words_.assign(static_cast<std::size_t>(ws.bricks_.cast<std::int64_t>().prod()), FingerWorkspace::Word{});
+    std::vector<std::pair<std::size_t, std::size_t>> keyed(cells.size());  // brick key, index into cells
+    for (std::size_t c = 0; c < cells.size(); ++c) keyed[c] = {ws.BrickKey(unpack(cells[c].first) - lo), c};
+    std::sort(keyed.begin(), keyed.end());
+    for (const auto& [key, c] : keyed) ws.words_[key >> 6].bits |= std::uint64_t{1} << (key & 63);
+    std::uint32_t rank = 0;
+    for (auto& w : ws.words_) {
+      w.rank = rank;
+      rank += static_cast<std::uint32_t>(std::popcount(w.bits));
+    }
     ws.pose_begin_.reserve(cells.size() + 1);
     ws.pose_begin_.push_back(0);
     std::vector<Slot> sorted(static_cast<std::size_t>(max_slots));
-    for (const auto& [build_voxel, where] : cells) {
-      const Eigen::Vector3i v = unpack(build_voxel) - lo;
-      const std::int64_t linear = (static_cast<std::int64_t>(v.x()) * ws.dims_.y() + v.y()) * ws.dims_.z() + v.z();
-      ws.cell_of_voxel_[static_cast<std::size_t>(linear)] = static_cast<std::int32_t>(ws.cell_voxel_.size());
-      ws.cell_voxel_.push_back(static_cast<std::int32_t>(linear));
+    for (const auto& [key, c] : keyed) {
+      const auto& where = cells[c].second;
       const Slab& slab = slabs[static_cast<std::size_t>(where.first)];
       const int count = slab.count[static_cast<std::size_t>(where.second)];
       const Slot* slots = slab.slots.data() + static_cast<std::size_t>(where.second) * static_cast<std::size_t>(max_slots);
@@ -311,15 +471,62 @@ class WorkspaceBuilder {
       std::sort(sorted.begin(), sorted.begin() + count,
                 [](const Slot& a, const Slot& b) { return a.d2 < b.d2 || (a.d2 == b.d2 && a.sample < b.sample); });
       for (int s = 0; s < count; ++s) {
-        VoxelPose pose;
-        const FingerQ q = SampleQ(finger, seq, lower, range, sorted[static_cast<std::size_t>(s)].sample);
-        for (int d = 0; d < k; ++d) pose.q[static_cast<std::size_t>(d)] = static_cast<float>(q[d]);
-        pose.pad_axis_P = sorted[static_cast<std::size_t>(s)].axis;
+        const Slot& slot = sorted[static_cast<std::size_t>(s)];
+        PackedPose pose;
+        pose.axis = EncodeUnitVector(Eigen::Vector3f(slot.axis[0], slot.axis[1], slot.axis[2]));
+        if (slot.sample & kRefinedSource) {
+          pose.source = PackedPose::kRefined | static_cast<std::uint32_t>(ws.refined_q_.size() / static_cast<std::size_t>(k));
+          const float* v = refined.data() + static_cast<std::size_t>(slot.sample & ~kRefinedSource) * static_cast<std::size_t>(k);
+          ws.refined_q_.insert(ws.refined_q_.end(), v, v + k);
+        } else {
+          pose.source = static_cast<std::uint32_t>(slot.sample);
+        }
         ws.poses_.push_back(pose);
       }
       ws.pose_begin_.push_back(static_cast<std::uint32_t>(ws.poses_.size()));
     }
+    if (cells.empty()) ws.pose_begin_.clear();
     return ws;
+  }
+
+  // Every cell of the slabs as (build voxel, (slab, local index)), by build voxel.
+  static std::vector<std::pair<std::int32_t, std::pair<int, std::int32_t>>> SortedCells(const std::vector<Slab>& slabs) {
+    std::vector<std::pair<std::int32_t, std::pair<int, std::int32_t>>> cells;
+    std::size_t total = 0;
+    for (const auto& slab : slabs) total += slab.voxel.size();
+    cells.reserve(total);
+    for (int b = 0; b < static_cast<int>(slabs.size()); ++b) {
+      const Slab& slab = slabs[static_cast<std::size_t>(b)];
+      for (std::size_t c = 0; c < slab.voxel.size(); ++c) cells.push_back({slab.voxel[c], {b, static_cast<std::int32_t>(c)}});
+    }
+    std::sort(cells.begin(), cells.end());
+    return cells;
+  }
+
+  // Keeps only the refined configurations that slots still hold, renumbered in their old
+  // order (so that ties between equal distances still break the same way).
+  static void CompactRefined(std::vector<Slab>& slabs, int max_slots, int k, std::vector<float>& refined) {
+    std::vector<std::uint64_t> used;
+    for (const auto& slab : slabs)
+      for (std::size_t c = 0; c < slab.voxel.size(); ++c)
+        for (int s = 0; s < slab.count[c]; ++s) {
+          const Slot& slot = slab.slots[c * static_cast<std::size_t>(max_slots) + static_cast<std::size_t>(s)];
+          if (slot.sample & kRefinedSource) used.push_back(slot.sample & ~kRefinedSource);
+        }
+    std::sort(used.begin(), used.end());
+    used.erase(std::unique(used.begin(), used.end()), used.end());
+    std::vector<float> kept(used.size() * static_cast<std::size_t>(k));
+    for (std::size_t i = 0; i < used.size(); ++i)
+      std::copy_n(refined.data() + used[i] * static_cast<std::size_t>(k), k, kept.data() + i * static_cast<std::size_t>(k));
+    refined = std::move(kept);
+    for (auto& slab : slabs)
+      for (std::size_t c = 0; c < slab.voxel.size(); ++c)
+        for (int s = 0; s < slab.count[c]; ++s) {
+          Slot& slot = slab.slots[c * static_cast<std::size_t>(max_slots) + static_cast<std::size_t>(s)];
+          if (!(slot.sample & kRefinedSource)) continue;
+          const auto it = std::lower_bound(used.begin(), used.end(), slot.sample & ~kRefinedSource);
+          slot.sample = kRefinedSource | static_cast<std::uint64_t>(it - used.begin());
+        }
   }
 
   static TipDistanceField BuildTipField(const HandModel& model, const Finger& finger, const WorkspaceParams& params) {
@@ -382,6 +589,21 @@ TipDistanceField BuildTipDistanceField(const HandModel& model, int finger, const
   Require(finger >= 0 && finger < static_cast<int>(model.fingers().size()), "finger index {} out of range (hand {} has {})", finger,
           model.name(), model.fingers().size());
   return WorkspaceBuilder::BuildTipField(model, model.fingers()[static_cast<std::size_t>(finger)], params);
+}
+
+std::vector<std::string> ConvergenceWarnings(const HandModel& model, const HandWorkspace& ws) {
+  std::vector<std::string> out;
+  if (ws.params.fixed_samples > 0) return out;
+  for (std::size_t f = 0; f < ws.fingers.size() && f < model.fingers().size(); ++f) {
+    const FingerWorkspace& fw = ws.fingers[f];
+    if (fw.converged) continue;
+    out.push_back(fmt::format(
+        "workspace of {}, finger {}: not converged; the last round added {:.2f} % new voxels (the rule is < {:.2f} %) after "
+        "{} samples and {} refinement rounds; raise --max-samples or --refine-rounds",
+        model.name(), model.fingers()[f].name, 100.0 * fw.last_round_growth, 100.0 * ws.params.convergence_tolerance, fw.samples,
+        fw.refine_rounds));
+  }
+  return out;
 }
 
 HandWorkspace BuildWorkspace(const HandModel& model, const WorkspaceParams& params) {

@@ -5,7 +5,11 @@
 #include <sstream>
 #include <type_traits>
 
+#include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
+
+#include <cerrno>
 
 #include <fmt/format.h>
 
@@ -17,7 +21,8 @@ namespace graspmap::hands {
 namespace {
 
 constexpr char kMagic[8] = {'G', 'M', 'W', 'S', 'P', 'A', 'C', 'E'};
-constexpr std::uint32_t kFormatVersion = 1;
+// 2: compact finger workspaces (brick bits, packed poses, refined configurations).
+constexpr std::uint32_t kFormatVersion = 2;
 constexpr std::size_t kDigestChars = 32;
 
 class Writer {
@@ -48,7 +53,7 @@ class Writer {
 
 class Reader {
  public:
-  Reader(const std::string& data, std::string file) : data_(data), file_(std::move(file)) {}
+  Reader(std::string_view data, std::string file) : data_(data), file_(std::move(file)) {}
   template <typename T>
   T Pod(const char* what) {
     T v;
@@ -66,7 +71,7 @@ class Reader {
   std::string String(const char* what) {
     const auto n = Pod<std::uint64_t>(what);
     Need(n, what);
-    std::string s = data_.substr(pos_, n);
+    std::string s(data_.substr(pos_, n));
     pos_ += n;
     return s;
   }
@@ -75,7 +80,7 @@ class Reader {
     const auto n = Pod<std::uint64_t>(what);
     if (n > (data_.size() - pos_) / sizeof(T)) Corrupt(fmt::format("{} claims {} entries, more than the file holds", what, n));
     std::vector<T> v(n);
-    std::memcpy(v.data(), data_.data() + pos_, n * sizeof(T));
+    if (n > 0) std::memcpy(v.data(), data_.data() + pos_, n * sizeof(T));
     pos_ += n * sizeof(T);
     return v;
   }
@@ -88,7 +93,7 @@ class Reader {
   void Need(std::size_t n, const char* what) const {
     if (n > data_.size() - pos_) Corrupt(fmt::format("truncated while reading {}", what));
   }
-  const std::string& data_;
+  std::string_view data_;
   std::string file_;
   std::size_t pos_ = 0;
 };
@@ -101,6 +106,7 @@ void WriteParams(Writer& w, const WorkspaceParams& p) {
   w.Pod(p.fixed_samples);
   w.Pod(p.max_poses_per_voxel);
   w.Pod(p.pose_merge_angle_deg);
+  w.Pod(p.max_refine_rounds);
   w.Pod(p.distance_field_resolution);
   w.Pod(p.distance_field_margin);
 }
@@ -114,6 +120,7 @@ WorkspaceParams ReadParams(Reader& r) {
   p.fixed_samples = r.Pod<std::uint64_t>("params");
   p.max_poses_per_voxel = r.Pod<int>("params");
   p.pose_merge_angle_deg = r.Pod<double>("params");
+  p.max_refine_rounds = r.Pod<int>("params");
   p.distance_field_resolution = r.Pod<double>("params");
   p.distance_field_margin = r.Pod<double>("params");
   return p;
@@ -129,7 +136,9 @@ std::string ParamsKey(const WorkspaceParams& params) {
 
 class WorkspaceIo {
  public:
-  static std::string Serialize(const HandWorkspace& ws) {
+  // The file's bytes; *content_begin: where the content the digest covers starts (after
+  // the build time, which differs between identical builds).
+  static std::string Serialize(const HandWorkspace& ws, std::size_t* content_begin) {
     Writer w;
     w.data().append(kMagic, sizeof(kMagic));
     w.Pod(kFormatVersion);
@@ -137,17 +146,26 @@ class WorkspaceIo {
     w.String(ws.hand_hash);
     WriteParams(w, ws.params);
     w.Pod(ws.build_seconds);
+    *content_begin = w.data().size();
     w.Pod<std::uint32_t>(static_cast<std::uint32_t>(ws.fingers.size()));
     for (const auto& f : ws.fingers) {
       w.Pod(f.resolution_);
       w.Pod(f.min_index_);
       w.Pod(f.dims_);
+      w.Pod(f.dofs_);
+      w.Pod(f.lower_);
+      w.Pod(f.range_);
+      w.Pod(f.alpha_);
       w.Pod(f.samples);
       w.Pod(f.rounds);
+      w.Pod(f.refine_rounds);
+      w.Pod(f.refine_samples);
       w.Pod(f.last_round_growth);
-      w.Vector(f.cell_voxel_);
+      w.Pod<std::uint8_t>(f.converged ? 1 : 0);
+      w.Vector(f.words_);
       w.Vector(f.pose_begin_);
       w.Vector(f.poses_);
+      w.Vector(f.refined_q_);
     }
     for (const auto& d : ws.tip_fields) {
       w.Pod(d.origin_T_);
@@ -163,15 +181,23 @@ class WorkspaceIo {
     return std::move(w.data());
   }
 
-  static HandWorkspace Deserialize(const std::string& data, const std::string& file) {
+  static std::string ContentDigest(std::string_view data, std::size_t content_begin) {
+    Hasher h;
+    h.Update(data.data() + content_begin, data.size() - content_begin - kDigestChars);
+    return h.HexDigest();
+  }
+
+  static HandWorkspace Deserialize(std::string_view data, const std::string& file) {
     Reader r(data, file);
     if (data.size() < sizeof(kMagic) + kDigestChars || std::memcmp(data.data(), kMagic, sizeof(kMagic)) != 0) {
       r.Corrupt("not a graspmap workspace file (bad magic)");
     }
-    Hasher h;
-    h.Update(data.data(), data.size() - kDigestChars);
-    if (h.HexDigest() != data.substr(data.size() - kDigestChars)) r.Corrupt("checksum mismatch (truncated or modified)");
-    const std::string body = data.substr(sizeof(kMagic), data.size() - sizeof(kMagic) - kDigestChars);
+    {
+      Hasher h;
+      h.Update(data.data(), data.size() - kDigestChars);
+      if (h.HexDigest() != data.substr(data.size() - kDigestChars)) r.Corrupt("checksum mismatch (truncated or modified)");
+    }
+    const std::string_view body = data.substr(sizeof(kMagic), data.size() - sizeof(kMagic) - kDigestChars);
     Reader b(body, file);
     const auto version = b.Pod<std::uint32_t>("format version");
     if (version != kFormatVersion) b.Corrupt(fmt::format("format version {} (this graspmap reads {})", version, kFormatVersion));
@@ -180,6 +206,7 @@ class WorkspaceIo {
     ws.hand_hash = b.String("hand hash");
     ws.params = ReadParams(b);
     ws.build_seconds = b.Pod<double>("build time");
+    const std::size_t content_begin = data.size() - kDigestChars - b.remaining();
     const auto nf = b.Pod<std::uint32_t>("finger count");
     if (nf > 64) b.Corrupt(fmt::format("finger count {}", nf));
     for (std::uint32_t i = 0; i < nf; ++i) {
@@ -187,23 +214,22 @@ class WorkspaceIo {
       f.resolution_ = b.Pod<double>("finger grid");
       f.min_index_ = b.Vec3<Eigen::Vector3i>("finger grid");
       f.dims_ = b.Vec3<Eigen::Vector3i>("finger grid");
+      f.dofs_ = b.Pod<int>("finger dofs");
+      f.lower_ = b.Pod<std::array<double, kMaxFingerDofs>>("finger joint box");
+      f.range_ = b.Pod<std::array<double, kMaxFingerDofs>>("finger joint box");
+      f.alpha_ = b.Pod<std::array<double, kMaxFingerDofs>>("finger sequence");
       f.samples = b.Pod<std::uint64_t>("finger stats");
       f.rounds = b.Pod<int>("finger stats");
+      f.refine_rounds = b.Pod<int>("finger stats");
+      f.refine_samples = b.Pod<std::uint64_t>("finger stats");
       f.last_round_growth = b.Pod<double>("finger stats");
-      f.cell_voxel_ = b.Vector<std::int32_t>("cells");
+      f.converged = b.Pod<std::uint8_t>("finger stats") != 0;
+      f.words_ = b.Vector<FingerWorkspace::Word>("voxel bricks");
       f.pose_begin_ = b.Vector<std::uint32_t>("pose offsets");
-      f.poses_ = b.Vector<VoxelPose>("poses");
-      const std::int64_t grid = f.dims_.cast<std::int64_t>().prod();
-      if ((f.dims_.array() < 0).any() || grid > (std::int64_t{1} << 32) || f.pose_begin_.size() != f.cell_voxel_.size() + 1 ||
-          f.pose_begin_.back() != f.poses_.size()) {
-        b.Corrupt(fmt::format("finger {} grid is inconsistent", i));
-      }
-      f.cell_of_voxel_.assign(static_cast<std::size_t>(grid), -1);
-      for (std::size_t c = 0; c < f.cell_voxel_.size(); ++c) {
-        const auto v = f.cell_voxel_[c];
-        if (v < 0 || v >= grid) b.Corrupt(fmt::format("finger {} cell {} outside the grid", i, c));
-        f.cell_of_voxel_[static_cast<std::size_t>(v)] = static_cast<std::int32_t>(c);
-      }
+      f.poses_ = b.Vector<PackedPose>("poses");
+      f.refined_q_ = b.Vector<float>("refined configurations");
+      f.bricks_ = (f.dims_.array().max(0) + 3) / 4;
+      Check(f, i, b);
       ws.fingers.push_back(std::move(f));
     }
     for (std::uint32_t i = 0; i < nf; ++i) {
@@ -220,12 +246,40 @@ class WorkspaceIo {
       ws.tip_fields.push_back(std::move(d));
     }
     if (b.remaining() != 0) b.Corrupt("trailing bytes");
+    ws.digest = ContentDigest(data, content_begin);
     return ws;
+  }
+
+  // Structure checks (a file with a valid checksum may still be written by a buggy or
+  // hostile program): every index a lookup follows stays inside its array.
+  static void Check(const FingerWorkspace& f, std::uint32_t i, Reader& b) {
+    auto bad = [&](std::string_view what) { b.Corrupt(fmt::format("finger {} {}", i, what)); };
+    if (!(f.resolution_ > 0.0) || (f.dims_.array() < 0).any() || f.dims_.cast<std::int64_t>().prod() > (std::int64_t{1} << 34))
+      bad("grid is inconsistent");
+    if (f.dofs_ < 1 || f.dofs_ > kMaxFingerDofs) bad(fmt::format("has {} joints", f.dofs_));
+    const Eigen::Vector3i bricks = (f.dims_.array() + 3) / 4;
+    if (static_cast<std::int64_t>(f.words_.size()) != bricks.cast<std::int64_t>().prod()) bad("voxel bricks do not match the grid");
+    std::uint64_t rank = 0;
+    for (const auto& w : f.words_) {
+      if (w.rank != rank) bad("voxel ranks are inconsistent");
+      rank += static_cast<std::uint64_t>(std::popcount(w.bits));
+    }
+    if (f.pose_begin_.size() != (rank == 0 ? 0 : rank + 1) || (rank > 0 && (f.pose_begin_.front() != 0 || f.pose_begin_.back() != f.poses_.size())))
+      bad("pose offsets do not match the voxels");
+    for (std::size_t c = 1; c < f.pose_begin_.size(); ++c)
+      if (f.pose_begin_[c] <= f.pose_begin_[c - 1]) bad("pose offsets are not increasing");
+    if (f.refined_q_.size() % static_cast<std::size_t>(f.dofs_) != 0) bad("refined configurations are truncated");
+    const std::size_t refined = f.refined_q_.size() / static_cast<std::size_t>(f.dofs_);
+    for (const auto& p : f.poses_) {
+      if ((p.source & PackedPose::kRefined) ? (p.source & ~PackedPose::kRefined) >= refined : p.source >= f.samples)
+        bad("pose source out of range");
+    }
   }
 };
 
-void SaveWorkspace(const HandWorkspace& workspace, const std::filesystem::path& file) {
-  const std::string data = WorkspaceIo::Serialize(workspace);
+std::string SaveWorkspace(const HandWorkspace& workspace, const std::filesystem::path& file) {
+  std::size_t content_begin = 0;
+  const std::string data = WorkspaceIo::Serialize(workspace, &content_begin);
   std::error_code dir_ec;
   std::filesystem::create_directories(file.parent_path(), dir_ec);
   if (dir_ec) Fail("{}: cannot create cache directory: {}", file.parent_path().string(), dir_ec.message());
@@ -243,15 +297,38 @@ void SaveWorkspace(const HandWorkspace& workspace, const std::filesystem::path& 
     std::filesystem::remove(tmp, ec);
     Fail("{}: cannot move workspace cache into place", file.string());
   }
+  return WorkspaceIo::ContentDigest(data, content_begin);
+}
+
+std::string WorkspaceDigest(const HandWorkspace& workspace) {
+  std::size_t content_begin = 0;
+  const std::string data = WorkspaceIo::Serialize(workspace, &content_begin);
+  return WorkspaceIo::ContentDigest(data, content_begin);
 }
 
 HandWorkspace LoadWorkspace(const std::filesystem::path& file) {
-  std::ifstream in(file, std::ios::binary);
-  if (!in) Fail("{}: unreadable workspace cache: cannot open; delete it or rerun with --rebuild", file.string());
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  if (in.bad()) Fail("{}: unreadable workspace cache: read error; delete it or rerun with --rebuild", file.string());
-  return WorkspaceIo::Deserialize(buffer.str(), file.string());
+  // One read of the whole file (it is checksummed whole), no stream copies.
+  auto fail = [&](std::string_view why) {
+    Fail("{}: unreadable workspace cache: {}; delete it or rerun with --rebuild", file.string(), why);
+  };
+  const int fd = ::open(file.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) fail("cannot open");
+  struct ::stat st {};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    ::close(fd);
+    fail("not a regular file");
+  }
+  std::string data(static_cast<std::size_t>(st.st_size), '\0');
+  std::size_t done = 0;
+  while (done < data.size()) {
+    const ssize_t n = ::read(fd, data.data() + done, data.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) break;
+    done += static_cast<std::size_t>(n);
+  }
+  ::close(fd);
+  if (done != data.size()) fail("read error");
+  return WorkspaceIo::Deserialize(data, file.string());
 }
 
 std::filesystem::path WorkspaceCachePath(const HandModel& model, const WorkspaceParams& params,
@@ -271,8 +348,10 @@ CachedWorkspace LoadOrBuildWorkspace(const HandModel& model, const WorkspacePara
   const bool exists = std::filesystem::exists(result.file, ec);
   if (exists && !force_rebuild) {
     HandWorkspace cached = LoadWorkspace(result.file);
-    if (cached.hand_hash == model.content_hash() && ParamsKey(cached.params) == ParamsKey(params) &&
-        cached.fingers.size() == model.fingers().size()) {
+    bool same_fingers = cached.fingers.size() == model.fingers().size();
+    for (std::size_t f = 0; same_fingers && f < cached.fingers.size(); ++f)
+      same_fingers = cached.fingers[f].dofs() == static_cast<int>(model.fingers()[f].dofs.size());
+    if (cached.hand_hash == model.content_hash() && ParamsKey(cached.params) == ParamsKey(params) && same_fingers) {
       result.workspace = std::move(cached);
       result.outcome = CacheOutcome::kHit;
       return result;
@@ -282,7 +361,7 @@ CachedWorkspace LoadOrBuildWorkspace(const HandModel& model, const WorkspacePara
     result.outcome = exists ? CacheOutcome::kRebuiltStale : CacheOutcome::kBuiltMissing;
   }
   result.workspace = BuildWorkspace(model, params);
-  SaveWorkspace(result.workspace, result.file);
+  result.workspace.digest = SaveWorkspace(result.workspace, result.file);
   return result;
 }
 

@@ -135,8 +135,12 @@ JobSpec ParseJobTable(const toml::table& root, const std::filesystem::path& file
     p.decimate_triangles = static_cast<int>(r.Integer(*t, "object_params", "decimate_triangles", 0, 0, 10'000'000));
   }
   if (const auto* t = r.Table("workspace")) {
-    r.Keys(*t, "workspace", {"resolution"});
-    job.workspace.resolution = r.Number(*t, "workspace", "resolution", job.workspace.resolution, 1e-4, 0.05);
+    r.Keys(*t, "workspace", {"resolution", "max_samples", "max_refine_rounds"});
+    auto& w = job.workspace;
+    w.resolution = r.Number(*t, "workspace", "resolution", w.resolution, 1e-4, 0.05);
+    w.max_samples = static_cast<std::uint64_t>(
+        r.Integer(*t, "workspace", "max_samples", static_cast<std::int64_t>(w.max_samples), 1 << 16, std::int64_t{1} << 31));
+    w.max_refine_rounds = static_cast<int>(r.Integer(*t, "workspace", "max_refine_rounds", w.max_refine_rounds, 0, 100000));
   }
   auto& m = job.map;
   if (const auto* t = r.Table("map")) {

@@ -37,6 +37,7 @@ std::string Fingerprint(const JobSpec& job, const hands::HandModel& hand, const 
   h.UpdateValue(ws.params.max_poses_per_voxel);
   h.UpdateValue(ws.params.pose_merge_angle_deg);
   h.UpdateValue(ws.params.fixed_samples);
+  h.Update(ws.digest);  // the workspace's content (sampling, refinement and storage rules)
   h.Update(object.content_hash());
   const auto& m = job.map;
   h.UpdateValue(m.resolution);
@@ -324,6 +325,7 @@ std::unique_ptr<PreparedJob> Prepare(const JobSpec& job, const RunOptions& optio
   auto object = objects::LoadObject(objects::ParseObjectSpec(job.object), op);
   const auto cache = options.cache_dir.empty() ? CacheDir() : options.cache_dir;
   auto ws = hands::LoadOrBuildWorkspace(hand, job.workspace, cache).workspace;
+  for (const auto& warning : hands::ConvergenceWarnings(hand, ws)) std::fprintf(stderr, "graspmap: warning: %s\n", warning.c_str());
   auto p = std::make_unique<PreparedJob>(job, std::move(hand), std::move(object), std::move(ws));
   p->computation = std::make_unique<pipeline::MapComputation>(p->hand, p->workspace, p->object, job.map);
   p->num_voxels = p->computation->grid().num_voxels();

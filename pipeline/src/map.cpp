@@ -85,7 +85,9 @@ double HandLength(const hands::HandModel& hand, const hands::HandWorkspace& ws) 
   for (std::size_t f = 0; f < ws.fingers.size(); ++f) {
     const auto& fw = ws.fingers[f];
     double c = 0.0;
-    for (int cell = 0; cell < fw.num_reachable(); ++cell) c = std::max(c, fw.CellCenter(cell).norm());
+    fw.ForEachCell([&](int, const Eigen::Vector3i& v) {
+      c = std::max(c, (((v + fw.min_index()).cast<double>().array() + 0.5).matrix() * fw.resolution()).norm());
+    });
     // CellCenter is the voxel's centre: a tip centre in it is within half a diagonal.
     if (fw.num_reachable() > 0) l = std::max(l, c + 0.5 * std::sqrt(3.0) * fw.resolution() + hand.fingers()[f].radius);
   }

@@ -406,9 +406,7 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
       for (std::size_t c = 0; c < std::min(kGoalCandidates, own.size()); ++c) {
         const int point = own[c];
         const ReachablePoint* rp = FindReachable(sc.reach.fingers[static_cast<std::size_t>(f)], point);
-        const auto& pose = ws.fingers[static_cast<std::size_t>(f)].Poses(rp->cell)[static_cast<std::size_t>(rp->pose)];
-        hands::FingerQ q(static_cast<int>(finger.dofs.size()));
-        for (int k = 0; k < q.size(); ++k) q[k] = pose.q[static_cast<std::size_t>(k)];
+        hands::FingerQ q = ws.fingers[static_cast<std::size_t>(f)].PoseQ(rp->cell, rp->pose);
         const Eigen::Vector3d& p_O = shell.p_O[static_cast<std::size_t>(point)];
         const Eigen::Vector3d& n_O = shell.n_O[static_cast<std::size_t>(point)];
         const double err = RefineTipCenter(hand, f, X_PO * (p_O - finger.radius * n_O), params, q);
@@ -471,9 +469,7 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
       cand.clear();
       for (const int point : sc.own[i]) {
         const ReachablePoint* rp = FindReachable(sc.reach.fingers[static_cast<std::size_t>(f)], point);
-        const auto& pose = ws.fingers[static_cast<std::size_t>(f)].Poses(rp->cell)[static_cast<std::size_t>(rp->pose)];
-        hands::FingerQ q(static_cast<int>(finger.dofs.size()));
-        for (int k = 0; k < q.size(); ++k) q[k] = pose.q[static_cast<std::size_t>(k)];
+        hands::FingerQ q = ws.fingers[static_cast<std::size_t>(f)].PoseQ(rp->cell, rp->pose);
         const Eigen::Vector3d& p_O = shell.p_O[static_cast<std::size_t>(point)];
         RefineTipCenter(hand, f, X_PO * (p_O - finger.radius * shell.n_O[static_cast<std::size_t>(point)]), params, q);
         FingerContact fc;

@@ -162,9 +162,11 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double margin, double
   const auto nx = static_cast<std::size_t>(n.x()), ny = static_cast<std::size_t>(n.y()), nz = static_cast<std::size_t>(n.z());
   const auto bx = static_cast<std::size_t>(dims_.x()), by = static_cast<std::size_t>(dims_.y()), bz = static_cast<std::size_t>(dims_.z());
   std::vector<float> f0(nx * ny * nz, kInf);
-  auto voxel_of = [&](int cell) -> Eigen::Vector3i { return FloorToInt((fw.CellCenter(cell) / res).eval()) - fw.min_index(); };
+  std::vector<Eigen::Vector3i> voxel(static_cast<std::size_t>(fw.num_reachable()));
+  fw.ForEachCell([&](int cell, const Eigen::Vector3i& v) { voxel[static_cast<std::size_t>(cell)] = v; });
+  auto voxel_of = [&](int cell) -> const Eigen::Vector3i& { return voxel[static_cast<std::size_t>(cell)]; };
   for (int cell = 0; cell < fw.num_reachable(); ++cell) {
-    const Eigen::Vector3i v = voxel_of(cell);
+    const Eigen::Vector3i& v = voxel_of(cell);
     f0[(static_cast<std::size_t>(v.x()) * ny + static_cast<std::size_t>(v.y())) * nz + static_cast<std::size_t>(v.z())] = 0.0f;
   }
   const int q0 = 1 - G;  // block 0's centre voxel, in workspace voxel coordinates
@@ -200,11 +202,11 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double margin, double
     const Eigen::Vector3i b = (voxel_of(cell) + Eigen::Vector3i::Constant(G)) / 3;
     cell_block[static_cast<std::size_t>(cell)] = linear(b.x(), b.y(), b.z());
   }
-  auto axis_of = [](const auto& pose) {
-    return Eigen::Vector3f(pose.pad_axis_P[0], pose.pad_axis_P[1], pose.pad_axis_P[2]).cast<double>().normalized();
-  };
+  // The stored axes as decoded (unit to float rounding, 1e-7; kFloatAxisAngle below
+  // covers the angle that costs).
+  auto axis_of = [&](int cell, int j) -> Eigen::Vector3d { return fw.PoseAxis(cell, j).cast<double>(); };
   for (int cell = 0; cell < fw.num_reachable(); ++cell)
-    for (const auto& pose : fw.Poses(cell)) sum[cell_block[static_cast<std::size_t>(cell)]] += axis_of(pose);
+    for (int j = 0; j < fw.NumPoses(cell); ++j) sum[cell_block[static_cast<std::size_t>(cell)]] += axis_of(cell, j);
   std::vector<Eigen::Vector3d> axis(blocks, Eigen::Vector3d::UnitZ());
   std::vector<double> h(blocks, -1.0);  // -1: no voxel
   for (std::size_t b = 0; b < blocks; ++b)
@@ -212,10 +214,12 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double margin, double
   std::vector<double> least(blocks, 2.0);
   for (int cell = 0; cell < fw.num_reachable(); ++cell) {
     const std::size_t b = cell_block[static_cast<std::size_t>(cell)];
-    for (const auto& pose : fw.Poses(cell)) least[b] = std::min(least[b], axis_of(pose).dot(axis[b]));
+    for (int j = 0; j < fw.NumPoses(cell); ++j) least[b] = std::min(least[b], axis_of(cell, j).dot(axis[b]));
   }
+  // An axis of length 1 + 1e-7 shrinks an angle by at most sqrt(2e-7) < 5e-4 rad.
+  constexpr double kFloatAxisAngle = 5e-4;
   for (std::size_t b = 0; b < blocks; ++b)
-    if (least[b] <= 1.5) h[b] = sum[b].norm() > 1e-9 ? std::acos(std::clamp(least[b], -1.0, 1.0)) : M_PI;
+    if (least[b] <= 1.5) h[b] = sum[b].norm() > 1e-9 ? std::acos(std::clamp(least[b], -1.0, 1.0)) + kFloatAxisAngle : M_PI;
   // Block offsets with a voxel centre within T (voxel units): per axis, the nearest voxel
   // centre of a block d away is 3|d| - 1 voxels from the centre voxel.
   const double T = (0.5 * std::sqrt(3.0) * block_ + margin + slack_) / res;
@@ -268,8 +272,9 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double margin, double
         const std::size_t b = linear(i, j, k);
         if (!readable[b] || !(mean[b].norm() > 0.5)) continue;  // the whole sphere (0)
         const double half = std::acos(std::clamp(min_dot[b], -1.0, 1.0)) + max_h[b];
-        // 1e-3 rad of slack covers the float rounding of the test.
-        cones_[IndexOf(i, j, k)] = PackedCone::Pack(mean[b], half + L + 1e-3);  // 0 (whole sphere) from pi on
+        // 1e-3 rad of slack covers the float rounding of the test; kPadAxisAngle the
+        // stored axes' rounding.
+        cones_[IndexOf(i, j, k)] = PackedCone::Pack(mean[b], half + L + 1e-3 + kPadAxisAngle);  // 0 (whole sphere) from pi on
       }
 }
 
@@ -330,32 +335,47 @@ ReachBits::ReachBits(const hands::FingerWorkspace& fw, double mu, double L)
   // Reachable voxels in key order: that order is the rank.
   std::vector<std::pair<std::size_t, int>> voxels;
   voxels.reserve(static_cast<std::size_t>(fw.num_reachable()));
-  for (int cell = 0; cell < fw.num_reachable(); ++cell) {
-    const std::size_t i = KeyOf(FloorToInt((fw.CellCenter(cell) / res_).eval()) - min_index_);
+  fw.ForEachCell([&](int cell, const Eigen::Vector3i& v) {
+    const std::size_t i = KeyOf(v);
     words_[i >> 6].bits |= std::uint64_t{1} << (i & 63);
     voxels.emplace_back(i, cell);
-  }
-  std::sort(voxels.begin(), voxels.end());
+  });
+  // (The workspace's cells are in this brick order already.)
+  if (!std::is_sorted(voxels.begin(), voxels.end())) std::sort(voxels.begin(), voxels.end());
   std::uint32_t rank = 0;
   for (auto& w : words_) {
     w.rank = rank;
     rank += static_cast<std::uint32_t>(std::popcount(w.bits));
   }
+  auto stored = [&](int cell, int j) {
+    const Eigen::Vector3f a = fw.PoseAxis(cell, j);
+    return std::array<float, 3>{a.x(), a.y(), a.z()};
+  };
   entries_.reserve(voxels.size() + 1);
   cells_.reserve(voxels.size());
   for (const auto& [i, cell] : voxels) {
-    const auto poses = fw.Poses(cell);
-    entries_.push_back({poses.empty() ? std::array<float, 3>{0.0f, 0.0f, 0.0f} : poses[0].pad_axis_P,
-                        static_cast<std::uint32_t>(more_.size())});
-    for (std::size_t j = 1; j < poses.size(); ++j) more_.push_back(poses[j].pad_axis_P);
+    const int poses = fw.NumPoses(cell);
+    entries_.push_back({poses == 0 ? std::array<float, 3>{0.0f, 0.0f, 0.0f} : stored(cell, 0), static_cast<std::uint32_t>(more_.size())});
+    for (int j = 1; j < poses; ++j) more_.push_back(stored(cell, j));
     cells_.push_back(cell);
   }
   entries_.push_back({{0.0f, 0.0f, 0.0f}, static_cast<std::uint32_t>(more_.size())});
   if (L < 0.0) return;
   // Brick cones: the mean of the brick's pad axes and the largest angle to one, widened
-  // by the axis's quantization error, L and 1e-3 rad for float rounding (as the coarse
-  // cones), so that a normal within L of any pad axis of the brick passes.
-  auto axis_of = [](const std::array<float, 3>& a) { return Eigen::Vector3f(a[0], a[1], a[2]).cast<double>().normalized(); };
+  // by the axis's quantization error, L, 1e-3 rad for float rounding (as the coarse
+  // cones) and the stored axes' rounding, so that a normal within L of any exact pad axis
+  // of the brick passes.
+  // The stored axes (entries, in rank order), normalised in double once.
+  std::vector<Eigen::Vector3d> unit_axis;
+  std::vector<std::uint32_t> first_axis(voxels.size() + 1, 0);
+  unit_axis.reserve(fw.num_poses());
+  auto unit = [](const std::array<float, 3>& a) { return Eigen::Vector3f(a[0], a[1], a[2]).cast<double>().normalized(); };
+  for (std::size_t r = 0; r < voxels.size(); ++r) {
+    first_axis[r] = static_cast<std::uint32_t>(unit_axis.size());
+    if (fw.NumPoses(voxels[r].second) > 0) unit_axis.push_back(unit(entries_[r].axis));
+    for (const auto& a : more_axes(static_cast<int>(r))) unit_axis.push_back(unit(a));
+  }
+  first_axis.back() = static_cast<std::uint32_t>(unit_axis.size());
   for (std::size_t first = 0; first < voxels.size();) {
     const std::size_t w = voxels[first].first >> 6;
     std::size_t last = first;
@@ -363,16 +383,16 @@ ReachBits::ReachBits(const hands::FingerWorkspace& fw, double mu, double L)
     const std::size_t begin = first;
     first = last;
     auto each_axis = [&](auto&& f) {
-      for (std::size_t k = begin; k < last; ++k)
-        for (const auto& pose : fw.Poses(voxels[k].second)) f(axis_of(pose.pad_axis_P));
+      for (std::uint32_t a = first_axis[begin]; a < first_axis[last]; ++a) f(unit_axis[a]);
     };
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
     each_axis([&](const Eigen::Vector3d& a) { sum += a; });
     if (sum.norm() < 1e-9) continue;  // no cone
     const Eigen::Vector3d axis = sum.normalized();
-    double h = 0.0;
-    each_axis([&](const Eigen::Vector3d& a) { h = std::max(h, std::acos(std::clamp(a.dot(axis), -1.0, 1.0))); });
-    words_[w].cone = PackedCone::Pack(axis, h + L + 1e-3);
+    double least = 1.0;  // acos is decreasing: the largest angle is that of the least dot
+    each_axis([&](const Eigen::Vector3d& a) { least = std::min(least, a.dot(axis)); });
+    const double h = std::acos(std::clamp(least, -1.0, 1.0));
+    words_[w].cone = PackedCone::Pack(axis, h + L + 1e-3 + kPadAxisAngle);
   }
 }
 
@@ -419,6 +439,7 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
           index.fingers.size(), hand.name(), nf);
   out.fingers.resize(static_cast<std::size_t>(nf));
   out.candidates_tested = 0;
+  out.exact_direction_tests = 0;
   const Eigen::Isometry3d X_PO = X_OP.inverse();
   const Eigen::Matrix3d R_PO = X_PO.linear();
   for (int f = 0; f < nf; ++f) {
@@ -442,27 +463,49 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
     const auto& point_quads = grid.point_quads();
     const Eigen::Matrix3f R_PO_f = R_PO.cast<float>();
     // The directional check of a point whose tip centre is in the voxel of `rank`: the
-    // best stored pad axis within the limit, the first of equals (pose order).
+    // best stored pad axis within the limit, the first of equals (pose order). Decided on
+    // the stored (rounded) axes unless a dot product lies within their error of the limit
+    // or of another pose's; then on the exact axes, which forward kinematics of the
+    // pose's joint values gives (rarely needed), so that the result is the exact axes'.
+    constexpr float kDotSlack = hands::kPadAxisError * 1.01f + 1e-6f;
     auto test_direction = [&](int e, int rank, const Eigen::Vector3f& n_P) {
       auto dot = [&](const std::array<float, 3>& a) { return n_P.x() * a[0] + n_P.y() * a[1] + n_P.z() * a[2]; };
       const ReachBits::Entry& entry = bits.entry(rank);
-      float best = -2.0f;
-      int best_pose = -1;
-      if (const float d = dot(entry.axis); d >= cos_limit) {
-        best = d;
-        best_pose = 0;
-      }
       const auto more = bits.more_axes(rank);
-      for (std::size_t j = 0; j < more.size(); ++j) {
-        const float d = dot(more[j]);
-        if (d >= cos_limit && d > best) {
+      float best = -2.0f, second = -2.0f;
+      int best_pose = -1;
+      bool unsure = false;
+      auto consider = [&](float d, int pose) {
+        if (std::abs(d - cos_limit) <= kDotSlack) unsure = true;
+        if (d < cos_limit) return;
+        if (d > best) {
+          second = best;
           best = d;
-          best_pose = static_cast<int>(j) + 1;
+          best_pose = pose;
+        } else {
+          second = std::max(second, d);
         }
+      };
+      consider(dot(entry.axis), 0);
+      for (std::size_t j = 0; j < more.size(); ++j) consider(dot(more[j]), static_cast<int>(j) + 1);
+      if (best_pose >= 0 && second >= cos_limit && best - second <= 2.0f * kDotSlack) unsure = true;
+      const int cell = bits.cell(rank);
+      if (unsure) {
+        best = -2.0f;
+        best_pose = -1;
+        for (int j = 0; j < fw.NumPoses(cell); ++j) {
+          const Eigen::Vector3f a = fw.ExactPoseAxis(finger, cell, j);
+          const float d = n_P.x() * a.x() + n_P.y() * a.y() + n_P.z() * a.z();
+          if (d >= cos_limit && d > best) {
+            best = d;
+            best_pose = j;
+          }
+        }
+        ++out.exact_direction_tests;
       }
       if (best_pose < 0) return;
       const int k = grid.slot_point(e);
-      reach.points.push_back({k, bits.cell(rank), best_pose});
+      reach.points.push_back({k, cell, best_pose});
       reach.mask[static_cast<std::size_t>(k)] = 1;
     };
     // The test runs in waves over all of the finger's candidates, each wave fetching what

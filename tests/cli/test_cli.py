@@ -55,6 +55,16 @@ check("workspace cache hit", j2["cache"] == "hit" and j2["fingers"][0]["reachabl
 pathlib.Path(j2["cache_file"]).write_bytes(b"garbage")
 r = run("workspace", "barrett_bh282", "--resolution", "0.004", env=env)
 check("workspace unreadable cache", r.returncode == 1 and j2["cache_file"] in r.stderr and "unreadable workspace cache" in r.stderr, r.stderr)
+r = run("workspace", "barrett_bh282", "--resolution", "0.004", "--max-samples", "4096", "--refine-rounds", "0", "--json", env=env)
+jc = json.loads(r.stdout) if r.returncode == 0 else {}
+check("workspace cap without convergence warns on stderr",
+      r.returncode == 0 and not jc["fingers"][0]["converged"] and "finger f1: not converged; the last round added" in r.stderr
+      and "raise --max-samples" in r.stderr, r.stderr[:400])
+r = run("workspace", "barrett_bh282", "--resolution", "0.004", "--max-samples", "4096", "--json", env=env)
+jc = json.loads(r.stdout) if r.returncode == 0 else {}
+check("workspace refinement converges after the cap",
+      r.returncode == 0 and all(f["converged"] for f in jc["fingers"]) and jc["fingers"][0]["refine_rounds"] > 0
+      and "not converged" not in r.stderr, r.stderr[:400])
 r = run("workspace", "barrett_bh282", "--resolution", "0", env=env)
 check("workspace bad resolution", r.returncode == 1 and "workspace resolution = 0" in r.stderr, r.stderr)
 

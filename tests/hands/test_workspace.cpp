@@ -3,10 +3,12 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <random>
 
 #include <tbb/global_control.h>
 
+#include "graspmap/core/hash.h"
 #include "graspmap/hands/hand_model.h"
 #include "graspmap/hands/kinematics.h"
 #include "graspmap/hands/workspace.h"
@@ -61,17 +63,20 @@ TEST(Workspace, StoredPosesReproduceTheirVoxelAndPadAxis) {
     const FingerWorkspace ws = BuildFingerWorkspace(m, fi, p);
     std::size_t several = 0;
     for (int c = 0; c < ws.num_reachable(); c += 7) {
-      const auto poses = ws.Poses(c);
-      ASSERT_GE(poses.size(), 1u);
-      ASSERT_LE(static_cast<int>(poses.size()), p.max_poses_per_voxel);
-      several += poses.size() > 1;
-      for (const auto& pose : poses) {
-        FingerQ q(static_cast<Eigen::Index>(f.dofs.size()));
-        for (Eigen::Index d = 0; d < q.size(); ++d) q[d] = pose.q[static_cast<std::size_t>(d)];
+      const int poses = ws.NumPoses(c);
+      ASSERT_GE(poses, 1);
+      ASSERT_LE(poses, p.max_poses_per_voxel);
+      several += poses > 1;
+      for (int j = 0; j < poses; ++j) {
+        const FingerQ q = ws.PoseQ(c, j);
         FingertipState s;
         FingertipKinematics(f, q, s);
         EXPECT_LE((s.p_PC - ws.CellCenter(c)).cwiseAbs().maxCoeff(), p.resolution / 2 + kVoxelSlack);
-        EXPECT_NEAR((s.pad_axis_P - Eigen::Vector3d(pose.pad_axis_P[0], pose.pad_axis_P[1], pose.pad_axis_P[2])).norm(), 0.0, 1e-5);
+        // The exact axis is the float joint values' to float rounding of q; the stored one
+        // is within kPadAxisError of it.
+        const Eigen::Vector3f exact = ws.ExactPoseAxis(f, c, j);
+        EXPECT_NEAR((s.pad_axis_P - exact.cast<double>()).norm(), 0.0, 1e-5);
+        EXPECT_LE((ws.PoseAxis(c, j) - exact).norm(), kPadAxisError);
       }
     }
     // The Allegro finger is redundant (4 joints for 3-D positions): many voxels keep
@@ -184,6 +189,131 @@ TEST(WorkspaceCache, UnreadableCacheIsAClearError) {
   // --rebuild recovers.
   EXPECT_EQ(LoadOrBuildWorkspace(m, p, dir / "cache", true).outcome, CacheOutcome::kRebuiltStale);
   EXPECT_EQ(LoadOrBuildWorkspace(m, p, dir / "cache").outcome, CacheOutcome::kHit);
+}
+
+TEST(UnitVectorCodec, DecodesWithinTheStatedError) {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<float> g;
+  float worst = 0.0f;
+  auto check = [&](const Eigen::Vector3f& v) {
+    const Eigen::Vector3f u = v.normalized();
+    const Eigen::Vector3f d = DecodeUnitVector(EncodeUnitVector(u));
+    EXPECT_NEAR(d.norm(), 1.0f, 1e-6f);
+    worst = std::max(worst, (d - u).norm());
+  };
+  for (int n = 0; n < 1'000'000; ++n) check(Eigen::Vector3f(g(rng), g(rng), g(rng)));
+  // The axes, the fold at z = 0 and the corners of the octahedral square.
+  for (int a = 0; a < 3; ++a)
+    for (float sgn : {1.0f, -1.0f}) check(sgn * Eigen::Vector3f::Unit(a));
+  for (float x : {1.0f, -1.0f})
+    for (float y : {1.0f, -1.0f})
+      for (float z : {1e-7f, 0.0f, -1e-7f, -1.0f}) check(Eigen::Vector3f(x, y, z));
+  EXPECT_LT(worst, 0.8f * kPadAxisError) << worst;
+}
+
+TEST(Workspace, RefinementConvergesWhereTheSampleCapStopsTheSequence) {
+  // An Allegro finger at 4 mm with a cap of 8192 samples: the R-sequence alone reaches
+  // under half of the workspace; boundary refinement then grows it until a round adds
+  // under 0.5 %. Every voxel it adds is reached by its stored configuration, and it holds
+  // nearly all voxels of 256x as many uniform samples.
+  const HandModel m = LoadHand(ResolveHandPath("allegro_hand_right"));
+  for (int fi : {0, 3}) {
+    const Finger& f = m.fingers()[static_cast<std::size_t>(fi)];
+    WorkspaceParams p;
+    p.resolution = 0.004;
+    p.initial_samples = 1u << 12;
+    p.max_samples = 1u << 13;
+    WorkspaceParams unrefined = p;
+    unrefined.max_refine_rounds = 0;
+    const FingerWorkspace raw = BuildFingerWorkspace(m, fi, unrefined);
+    EXPECT_FALSE(raw.converged);
+    const FingerWorkspace ws = BuildFingerWorkspace(m, fi, p);
+    EXPECT_TRUE(ws.converged) << f.name;
+    EXPECT_GT(ws.refine_rounds, 0);
+    EXPECT_LT(ws.last_round_growth, p.convergence_tolerance);
+    EXPECT_GT(ws.num_reachable(), 2 * raw.num_reachable());
+    int refined = 0;
+    for (int c = 0; c < ws.num_reachable(); ++c)
+      for (int j = 0; j < ws.NumPoses(c); ++j) {
+        refined += (ws.Pose(c, j).source & PackedPose::kRefined) != 0;
+        FingertipState s;
+        FingertipKinematics(f, ws.PoseQ(c, j), s);
+        EXPECT_TRUE(s.mimic_within_limits);
+        ASSERT_LE((s.p_PC - ws.CellCenter(c)).cwiseAbs().maxCoeff(), p.resolution / 2 + kVoxelSlack) << f.name << " cell " << c;
+        EXPECT_LE((ws.PoseAxis(c, j) - ws.ExactPoseAxis(f, c, j)).norm(), kPadAxisError);
+      }
+    EXPECT_GT(refined, 0);
+    WorkspaceParams dense = p;
+    dense.fixed_samples = 1u << 21;
+    const FingerWorkspace reference = BuildFingerWorkspace(m, fi, dense);
+    int missing = 0;
+    for (int c = 0; c < reference.num_reachable(); ++c) missing += ws.FindCell(reference.CellCenter(c)) < 0;
+    EXPECT_LT(missing, reference.num_reachable() / 25) << f.name << ": " << missing << " of " << reference.num_reachable();
+  }
+  // A finger the sequence covers in time is not refined (its workspace stays the same).
+  const HandModel dlr = LoadHand(ResolveHandPath("dlr_hit2_like"));
+  WorkspaceParams p;
+  p.resolution = 0.004;
+  const FingerWorkspace ws = BuildFingerWorkspace(dlr, 1, p);
+  EXPECT_TRUE(ws.converged);
+  EXPECT_EQ(ws.refine_rounds, 0);
+}
+
+TEST(WorkspaceCache, RoundTripKeepsEveryCellAndPose) {
+  const auto dir = test::FreshDir("ws_roundtrip");
+  const HandModel m = LoadHand(ResolveHandPath("allegro_hand_right"));
+  WorkspaceParams p;
+  p.resolution = 0.005;
+  p.initial_samples = 1u << 13;
+  p.max_samples = 1u << 14;  // so that refined configurations are stored too
+  const HandWorkspace built = BuildWorkspace(m, p);
+  const std::string digest = SaveWorkspace(built, dir / "w.gmws");
+  const HandWorkspace loaded = LoadWorkspace(dir / "w.gmws");
+  EXPECT_EQ(loaded.digest, digest);
+  EXPECT_EQ(WorkspaceDigest(built), digest);
+  ASSERT_EQ(loaded.fingers.size(), built.fingers.size());
+  for (std::size_t f = 0; f < built.fingers.size(); ++f) {
+    const auto &a = built.fingers[f], &b = loaded.fingers[f];
+    ASSERT_EQ(a.num_reachable(), b.num_reachable());
+    ASSERT_EQ(a.num_poses(), b.num_poses());
+    EXPECT_EQ(a.refine_rounds, b.refine_rounds);
+    for (int c = 0; c < a.num_reachable(); c += 3) {
+      ASSERT_EQ(a.CellVoxel(c), b.CellVoxel(c));
+      EXPECT_EQ(b.CellOfVoxel(b.CellVoxel(c)), c);
+      for (int j = 0; j < a.NumPoses(c); ++j) {
+        EXPECT_EQ(a.PoseQ(c, j), b.PoseQ(c, j));
+        EXPECT_EQ(a.Pose(c, j).axis, b.Pose(c, j).axis);
+      }
+    }
+  }
+}
+
+TEST(WorkspaceCache, DamagedOrInconsistentFileIsRefusedNamingIt) {
+  const auto dir = test::FreshDir("ws_damaged");
+  const HandModel m = LoadHand(test::WritePlanarHand(dir));
+  WorkspaceParams p;
+  p.resolution = 0.01;
+  const auto built = LoadOrBuildWorkspace(m, p, dir / "cache");
+  const std::string bytes = test::ReadFile(built.file);
+  // One flipped bit anywhere in the body.
+  std::string flipped = bytes;
+  flipped[flipped.size() / 2] = static_cast<char>(flipped[flipped.size() / 2] ^ 0x10);
+  test::WriteFile(built.file, flipped);
+  EXPECT_THAT(test::ErrorOf([&] { LoadOrBuildWorkspace(m, p, dir / "cache"); }),
+              HasSubstr(built.file.string() + ": unreadable workspace cache: checksum mismatch"));
+  // A valid checksum over inconsistent content (a pose whose sample index lies beyond the
+  // samples taken): refused by the structure checks, never followed.
+  const PackedPose first = built.workspace.fingers[0].Pose(0, 0);
+  std::string crafted = bytes.substr(0, bytes.size() - 32);
+  const std::size_t at = crafted.find(std::string(reinterpret_cast<const char*>(&first), sizeof first));
+  ASSERT_NE(at, std::string::npos);
+  const std::uint32_t beyond = 0x7ffffff0u;
+  std::memcpy(crafted.data() + at, &beyond, sizeof beyond);
+  Hasher h;
+  h.Update(crafted);
+  test::WriteFile(built.file, crafted + h.HexDigest());
+  EXPECT_THAT(test::ErrorOf([&] { LoadOrBuildWorkspace(m, p, dir / "cache"); }),
+              HasSubstr(built.file.string() + ": unreadable workspace cache: finger 0 pose source out of range"));
 }
 
 TEST(WorkspaceParams, ValidationNamesFieldAndValue) {

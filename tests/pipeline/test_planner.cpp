@@ -325,9 +325,7 @@ TEST(Planner, TipCenterIkReachesReachableTargets) {
       const int cell = fw.FindCell(st.p_PC);
       if (cell < 0) continue;  // a configuration the sampled workspace missed
       ++seeded;
-      const auto& pose = fw.Poses(cell)[0];
-      hands::FingerQ seed(q.size());
-      for (int j = 0; j < q.size(); ++j) seed[j] = pose.q[static_cast<std::size_t>(j)];
+      hands::FingerQ seed = fw.PoseQ(cell, 0);
       hands::FingertipKinematics(finger, seed, st);
       hands::FingertipState target;
       hands::FingertipKinematics(finger, q, target);

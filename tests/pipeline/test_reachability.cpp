@@ -58,9 +58,7 @@ TEST(Reachability, EveryReachablePointIsReachedByItsStoredPose) {
         EXPECT_GT(rp.point, previous);  // ascending
         previous = rp.point;
         EXPECT_EQ(res.fingers[f].mask[static_cast<std::size_t>(rp.point)], 1);
-        const auto& pose = fw.Poses(rp.cell)[static_cast<std::size_t>(rp.pose)];
-        hands::FingerQ q(static_cast<int>(finger.dofs.size()));
-        for (int j = 0; j < q.size(); ++j) q[j] = pose.q[static_cast<std::size_t>(j)];
+        const hands::FingerQ q = fw.PoseQ(rp.cell, rp.pose);
         hands::FingertipState st;
         hands::FingertipKinematics(finger, q, st);
         const auto pp = static_cast<std::size_t>(rp.point);
@@ -78,13 +76,15 @@ TEST(Reachability, EveryReachablePointIsReachedByItsStoredPose) {
 }
 
 // The reference: every shell point, every finger, no culling at all.
-std::vector<std::vector<ReachablePoint>> BruteForce(const Eigen::Isometry3d& X_OP, double mu = kMu) {
+std::vector<std::vector<ReachablePoint>> BruteForce(const Eigen::Isometry3d& X_OP, double mu = kMu,
+                                                    const hands::HandModel& hand = Hand(),
+                                                    const hands::HandWorkspace& ws = Workspace()) {
   const auto& shell = Cylinder().shell();
-  std::vector<std::vector<ReachablePoint>> out(Hand().fingers().size());
+  std::vector<std::vector<ReachablePoint>> out(hand.fingers().size());
   const Eigen::Isometry3d X_PO = X_OP.inverse();
   for (std::size_t f = 0; f < out.size(); ++f) {
-    const auto& finger = Hand().fingers()[f];
-    const auto& fw = Workspace().fingers[f];
+    const auto& finger = hand.fingers()[f];
+    const auto& fw = ws.fingers[f];
     const float cos_limit = static_cast<float>(std::cos(std::min(2 * std::atan(mu), finger.pad_half_angle)));
     for (std::size_t k = 0; k < shell.size(); ++k) {
       const int cell = fw.FindCell(X_PO * (shell.p_O[k] - finger.radius * shell.n_O[k]));
@@ -92,9 +92,10 @@ std::vector<std::vector<ReachablePoint>> BruteForce(const Eigen::Isometry3d& X_O
       const Eigen::Vector3f n_P = (X_PO.linear() * shell.n_O[k]).cast<float>();
       int best = -1;
       float best_dot = -2.0f;
-      const auto poses = fw.Poses(cell);
-      for (std::size_t j = 0; j < poses.size(); ++j) {
-        const float d = n_P.dot(Eigen::Vector3f(poses[j].pad_axis_P[0], poses[j].pad_axis_P[1], poses[j].pad_axis_P[2]));
+      // The exact pad axes (forward kinematics of each pose), not the stored rounded ones.
+      for (int j = 0; j < fw.NumPoses(cell); ++j) {
+        const Eigen::Vector3f a = fw.ExactPoseAxis(finger, cell, j);
+        const float d = n_P.x() * a.x() + n_P.y() * a.y() + n_P.z() * a.z();
         if (d >= cos_limit && d > best_dot) {
           best_dot = d;
           best = static_cast<int>(j);
@@ -131,6 +132,39 @@ TEST_P(CullingChangesNothing, AgainstBruteForce) {
     }
   }
   EXPECT_GT(reachable, 200);  // the poses reach enough points for the comparison to mean something
+}
+
+// The stored pad axes are rounded (8-byte poses); the directional check decides on them
+// and falls back to the exact axes near the limit or a tie. On a redundant hand, whose
+// voxels keep several poses, the sets are the exact axes' brute force, point for point,
+// and the fallback is rare.
+TEST(Reachability, RoundedAxesGiveTheExactAxesSets) {
+  const hands::HandModel hand = hands::LoadHand(hands::ResolveHandPath("allegro_hand_right"));
+  hands::WorkspaceParams p;
+  p.resolution = 0.003;
+  p.fixed_samples = 1u << 20;
+  const hands::HandWorkspace ws = hands::BuildWorkspace(hand, p);
+  const ReachabilityIndex index = BuildReachabilityIndex(hand, ws, Cylinder(), 0.0075, kMu);
+  ReachabilityResult res;
+  long reachable = 0, exact = 0, several = 0;
+  for (const auto& X_OP : PosesAround(200, 3)) {
+    ComputeReachableSets(hand, ws, Cylinder(), index, X_OP, kMu, res);
+    const auto ref = BruteForce(X_OP, kMu, hand, ws);
+    for (std::size_t f = 0; f < ref.size(); ++f) {
+      ASSERT_EQ(res.fingers[f].points.size(), ref[f].size()) << "finger " << f;
+      for (std::size_t k = 0; k < ref[f].size(); ++k) {
+        EXPECT_EQ(res.fingers[f].points[k].point, ref[f][k].point);
+        EXPECT_EQ(res.fingers[f].points[k].pose, ref[f][k].pose);
+        several += ws.fingers[f].NumPoses(ref[f][k].cell) > 1;
+      }
+      reachable += static_cast<long>(ref[f].size());
+    }
+    exact += res.exact_direction_tests;
+  }
+  EXPECT_GT(reachable, 2000);
+  EXPECT_GT(several, reachable / 4);  // most points have a choice of poses
+  EXPECT_GT(exact, 0);                // the fallback ran ...
+  EXPECT_LT(exact, reachable / 50) << exact << " of " << reachable;  // ... rarely
 }
 
 INSTANTIATE_TEST_SUITE_P(Reachability, CullingChangesNothing,

@@ -54,6 +54,10 @@ inline Eigen::Vector3f FloatAffineError(const Eigen::Matrix<float, 3, 4>& M, con
       .cast<float>();
 }
 
+// The angle the workspace's stored pad axes may lie from the exact ones (the cones
+// widen by it).
+inline constexpr double kPadAxisAngle = 2.0 * hands::kPadAxisError;
+
 // A cone bounding unit vectors: its unit axis and half-angle h (with cos h, sin h).
 struct NormalCone {
   float x = 0.0f, y = 0.0f, z = 1.0f, h = 0.0f, cos_h = 1.0f, sin_h = 0.0f;
@@ -406,6 +410,7 @@ struct ReachabilityScratch {
 struct ReachabilityResult {
   std::vector<FingerReach> fingers;  // indexed like HandModel::fingers()
   int candidates_tested = 0;         // points in cells that passed the cell tests (bounding volumes)
+  int exact_direction_tests = 0;     // directional checks decided on exact (recomputed) pad axes
   ReachabilityScratch scratch;
 };
 

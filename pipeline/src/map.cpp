@@ -149,18 +149,31 @@ struct OpenHandCollider {
       }
   }
 
-  bool Collides(const objects::ObjectModel& object, const Eigen::Isometry3d& X_OP) const {
+  // FCL collision objects of one thread: constructing one recomputes its geometry's local
+  // AABB (every vertex of a mesh), so they are made once and only moved per pose.
+  struct Scratch {
+    std::unique_ptr<fcl::CollisionObjectd> object;
+    std::vector<std::unique_ptr<fcl::CollisionObjectd>> links;
+  };
+
+  bool Collides(const objects::ObjectModel& object, const Eigen::Isometry3d& X_OP, Scratch& sc) const {
     const auto geometry = object.collision_geometry();
     if (!geometry) return false;
     const Eigen::AlignedBox3d& box = object.bbox_O();
-    fcl::CollisionObjectd obj(geometry, fcl::Transform3d::Identity());
+    if (!sc.object) {
+      sc.object = std::make_unique<fcl::CollisionObjectd>(geometry, fcl::Transform3d::Identity());
+      for (const auto& s : shapes) sc.links.push_back(std::make_unique<fcl::CollisionObjectd>(s.geometry, fcl::Transform3d::Identity()));
+    }
     fcl::CollisionRequestd request;
-    for (const auto& s : shapes) {
+    for (std::size_t i = 0; i < shapes.size(); ++i) {
+      const auto& s = shapes[i];
       if (BoxDistance(box, X_OP * s.center_P) > s.radius) continue;
       const Eigen::Isometry3d X_OG = X_OP * s.X_PG;
-      fcl::CollisionObjectd link(s.geometry, fcl::Transform3d(X_OG.matrix()));
+      fcl::CollisionObjectd& link = *sc.links[i];
+      link.setTransform(fcl::Transform3d(X_OG.matrix()));
+      link.computeAABB();
       fcl::CollisionResultd result;
-      if (fcl::collide(&link, &obj, request, result) > 0) return true;
+      if (fcl::collide(&link, sc.object.get(), request, result) > 0) return true;
     }
     return false;
   }
@@ -173,6 +186,7 @@ struct VoxelOutput {
 };
 
 struct ThreadScratch {
+  OpenHandCollider::Scratch collider;
   PlannerScratch planner;
   PlanResult result;
 };
@@ -262,7 +276,7 @@ struct MapComputation::Impl {
       Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
       X_OP.linear() = R_OP[static_cast<std::size_t>(o)];
       X_OP.translation() = p_v;
-      if (collider.Collides(object, X_OP)) {  // Alg. 9 line 3
+      if (collider.Collides(object, X_OP, sc.collider)) {  // Alg. 9 line 3
         ++vo.stats.collision;
         continue;
       }

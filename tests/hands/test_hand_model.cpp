@@ -65,12 +65,33 @@ TEST(LoadHand, BundledHands) {
     int fingers;
   };
   for (const Expect& e : {Expect{"dlr_hit2_like", 15, 5}, Expect{"dlr2_like", 12, 4}, Expect{"allegro_hand_right", 16, 4},
-                          Expect{"barrett_bh282", 4, 3}, Expect{"schunk_sdh", 7, 3}}) {
+                          Expect{"barrett_bh282", 4, 3}, Expect{"schunk_sdh", 7, 3}, Expect{"shadow_hand_right", 24, 5}}) {
     SCOPED_TRACE(e.name);
     const HandModel m = LoadHand(ResolveHandPath(e.name));
     EXPECT_EQ(m.num_dofs(), e.dofs);
     EXPECT_EQ(static_cast<int>(m.fingers().size()), e.fingers);
     for (int d : m.dof_joints()) EXPECT_GT(m.joints()[static_cast<std::size_t>(d)].effort, 0.0);
+  }
+}
+
+TEST(LoadHand, ShadowHandLeavesTheWristOutAndFitsItsTipsToTheDistalMeshes) {
+  const HandModel m = LoadHand(ResolveHandPath("shadow_hand_right"));
+  const int wrj1 = m.joints()[static_cast<std::size_t>(m.FindJoint("WRJ1"))].dof;
+  const int wrj2 = m.joints()[static_cast<std::size_t>(m.FindJoint("WRJ2"))].dof;
+  constexpr double kFitTolerance = 1e-3;  // m: sphere against the mesh's tip and sides
+  for (const Finger& f : m.fingers()) {
+    SCOPED_TRACE(f.name);
+    EXPECT_EQ(f.dofs.size(), f.name == "thumb" || f.name == "little" ? 5u : 4u);
+    for (int d : f.dofs) EXPECT_TRUE(d != wrj1 && d != wrj2);
+    const Link& tip = m.links()[static_cast<std::size_t>(f.tip_link)];
+    ASSERT_EQ(tip.collisions.size(), 1u);
+    ASSERT_TRUE(tip.collisions[0].mesh);
+    Eigen::AlignedBox3d box;
+    for (const auto& v : tip.collisions[0].mesh->vertices) box.extend(tip.collisions[0].X_LG * v);
+    // The sphere ends where the mesh does, and stays within its sides.
+    EXPECT_NEAR(f.p_LC.z() + f.radius, box.max().z(), kFitTolerance);
+    EXPECT_LE(f.radius, 0.5 * (box.max() - box.min()).head<2>().minCoeff() + kFitTolerance);
+    EXPECT_GE(f.radius, 0.5 * (box.max() - box.min()).head<2>().minCoeff() - 2 * kFitTolerance);
   }
 }
 

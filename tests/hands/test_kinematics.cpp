@@ -145,7 +145,7 @@ bool SameBits(const Eigen::Vector3d& a, const Eigen::Vector3d& b) { return a.x()
 
 TEST(Kinematics, FingertipKinematicsEqualsComposedIsometriesBitwise) {
   std::mt19937_64 rng(11);
-  for (const char* name : {"dlr_hit2_like", "dlr2_like", "allegro_hand_right", "barrett_bh282", "schunk_sdh"}) {
+  for (const char* name : {"dlr_hit2_like", "dlr2_like", "allegro_hand_right", "barrett_bh282", "schunk_sdh", "shadow_hand_right"}) {
     const HandModel m = LoadHand(ResolveHandPath(name), HandLoadOptions{{}, false});
     for (const Finger& f : m.fingers()) {
       int differ = 0;

@@ -28,7 +28,10 @@ struct WorkspaceParams {
   // sample cap comes first, boundary refinement rounds follow under the same rule.
   double convergence_tolerance = 0.005;
   std::uint64_t initial_samples = 1u << 16;
-  std::uint64_t max_samples = 1u << 26;  // R-sequence samples per finger
+  // R-sequence samples per finger. 2^24 is where dlr_hit2_like converges; beyond it
+  // refinement is cheaper than doubling (Allegro: 26 s against 55 s for 2^26, and 0.3 %
+  // fewer valid poses on a soup-can map; hands/README.md).
+  std::uint64_t max_samples = 1u << 24;
   std::uint64_t fixed_samples = 0;       // > 0: exactly this many samples, no rounds
   int max_poses_per_voxel = 4;           // distinct pad axes kept per voxel
   double pose_merge_angle_deg = 15.0;    // pad axes closer than this share one pose

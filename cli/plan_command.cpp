@@ -76,7 +76,8 @@ void Plan(const PlanFlags& f) {
   const double workspace_ms = since(t);
   for (const auto& warning : hands::ConvergenceWarnings(hand, ws)) fmt::print(stderr, "graspmap: warning: {}\n", warning);
   t = Clock::now();
-  const ReachabilityIndex index = BuildReachabilityIndex(hand, ws, obj, 0.0075, f.mu);
+  // One pose: the direct test of every shell point costs far less than the culling tables.
+  const ReachabilityIndex index = DirectReachabilityIndex(hand);
   const double index_ms = since(t);
 
   PlannerParams params;

@@ -26,8 +26,8 @@ void Validate(const WorkspaceParams& p) {
   Require(p.fixed_samples <= (std::uint64_t{1} << 31), "workspace fixed_samples = {}; need <= 2^31", p.fixed_samples);
   Require(p.max_refine_rounds >= 0 && p.max_refine_rounds <= 100000, "workspace max_refine_rounds = {}; need 0..100000",
           p.max_refine_rounds);
-  Require(p.max_poses_per_voxel >= 1 && p.max_poses_per_voxel <= 16,
-          "workspace max_poses_per_voxel = {}; need 1..16", p.max_poses_per_voxel);
+  Require(p.max_poses_per_voxel >= 1 && p.max_poses_per_voxel <= kMaxPosesPerVoxel,
+          "workspace max_poses_per_voxel = {}; need 1..{}", p.max_poses_per_voxel, kMaxPosesPerVoxel);
   Require(std::isfinite(p.pose_merge_angle_deg) && p.pose_merge_angle_deg > 0 && p.pose_merge_angle_deg <= 180,
           "workspace pose_merge_angle_deg = {}; need 0..180", p.pose_merge_angle_deg);
   Require(std::isfinite(p.distance_field_resolution) && p.distance_field_resolution >= 2e-4 && p.distance_field_resolution <= 0.02,

@@ -267,7 +267,8 @@ class WorkspaceIo {
     if (f.pose_begin_.size() != (rank == 0 ? 0 : rank + 1) || (rank > 0 && (f.pose_begin_.front() != 0 || f.pose_begin_.back() != f.poses_.size())))
       bad("pose offsets do not match the voxels");
     for (std::size_t c = 1; c < f.pose_begin_.size(); ++c)
-      if (f.pose_begin_[c] <= f.pose_begin_[c - 1]) bad("pose offsets are not increasing");
+      if (f.pose_begin_[c] <= f.pose_begin_[c - 1] || f.pose_begin_[c] - f.pose_begin_[c - 1] > kMaxPosesPerVoxel)
+        bad("pose offsets are not increasing by 1..16");
     if (f.refined_q_.size() % static_cast<std::size_t>(f.dofs_) != 0) bad("refined configurations are truncated");
     const std::size_t refined = f.refined_q_.size() / static_cast<std::size_t>(f.dofs_);
     for (const auto& p : f.poses_) {

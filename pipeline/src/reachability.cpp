@@ -429,12 +429,65 @@ ReachabilityIndex BuildReachabilityIndex(const hands::HandModel& hand, const han
   return index;
 }
 
+namespace {
+
+// The directional check (3.5.2) of a point with normal n_P (palm frame) whose tip centre
+// lies in workspace cell `cell`, whose count stored (rounded) pad axes are axis(j): the
+// pose of the best axis within the limit, the first of equals (pose order), or -1.
+// Decided on the stored axes unless a dot product lies within their error of the limit or
+// of another pose's; then on the exact axes, which forward kinematics of the pose's joint
+// values gives (rarely needed), so that the result is the exact axes'.
+template <class Axis>
+int BestPose(const hands::Finger& finger, const hands::FingerWorkspace& fw, int cell, int count, Axis&& axis,
+             const Eigen::Vector3f& n_P, float cos_limit, int& exact_tests) {
+  constexpr float kDotSlack = hands::kPadAxisError * 1.01f + 1e-6f;
+  auto dot = [&](const std::array<float, 3>& a) { return n_P.x() * a[0] + n_P.y() * a[1] + n_P.z() * a[2]; };
+  float best = -2.0f, second = -2.0f;
+  int best_pose = -1;
+  bool unsure = false;
+  for (int j = 0; j < count; ++j) {
+    const float d = dot(axis(j));
+    if (std::abs(d - cos_limit) <= kDotSlack) unsure = true;
+    if (d < cos_limit) continue;
+    if (d > best) {
+      second = best;
+      best = d;
+      best_pose = j;
+    } else {
+      second = std::max(second, d);
+    }
+  }
+  if (best_pose >= 0 && second >= cos_limit && best - second <= 2.0f * kDotSlack) unsure = true;
+  if (!unsure) return best_pose;
+  ++exact_tests;
+  best = -2.0f;
+  best_pose = -1;
+  for (int j = 0; j < fw.NumPoses(cell); ++j) {
+    const Eigen::Vector3f a = fw.ExactPoseAxis(finger, cell, j);
+    const float d = n_P.x() * a.x() + n_P.y() * a.y() + n_P.z() * a.z();
+    if (d >= cos_limit && d > best) {
+      best = d;
+      best_pose = j;
+    }
+  }
+  return best_pose;
+}
+
+}  // namespace
+
+ReachabilityIndex DirectReachabilityIndex(const hands::HandModel& hand) {
+  ReachabilityIndex index;
+  index.direct = true;
+  index.finger_grid.assign(hand.fingers().size(), -1);
+  return index;
+}
+
 void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::ObjectModel& object,
                           const ReachabilityIndex& index, const Eigen::Isometry3d& X_OP, double mu,
                           ReachabilityResult& out) {
   const auto& shell = object.shell();
   const int nf = static_cast<int>(hand.fingers().size());
-  Require(static_cast<int>(ws.fingers.size()) == nf && static_cast<int>(index.fingers.size()) == nf,
+  Require(static_cast<int>(ws.fingers.size()) == nf && (index.direct || static_cast<int>(index.fingers.size()) == nf),
           "workspace has {} fingers and the reachability index {}, but hand {} has {}", ws.fingers.size(),
           index.fingers.size(), hand.name(), nf);
   out.fingers.resize(static_cast<std::size_t>(nf));
@@ -455,54 +508,47 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
     if (fw.num_reachable() == 0) continue;
     // Directional check (3.5.2): angle(n, pad axis) <= min(2 atan(mu), pad half-angle).
     const float cos_limit = static_cast<float>(std::cos(DirectionalLimit(mu, finger.pad_half_angle)));
+    const Eigen::Matrix3f R_PO_f = R_PO.cast<float>();
+    if (index.direct) {
+      // Every shell point, with the indexed path's arithmetic: the tip centre located by
+      // X_VO (LocateScaled's rule), the normal turned in float.
+      const Eigen::Affine3d X_VO = Eigen::Scaling(1.0 / fw.resolution()) * X_PO;
+      const double r = finger.radius;
+      for (std::size_t k = 0; k < shell.size(); ++k) {
+        const Eigen::Vector3d c_O = shell.p_O[k] - r * shell.n_O[k];
+        const int cell = fw.CellOfVoxel(FloorToInt((X_VO * c_O).eval()) - fw.min_index());
+        if (cell < 0) continue;
+        const Eigen::Vector3f n = shell.n_O[k].cast<float>();
+        Eigen::Vector3f n_P;
+        for (int i = 0; i < 3; ++i) n_P[i] = R_PO_f(i, 0) * n[0] + R_PO_f(i, 1) * n[1] + R_PO_f(i, 2) * n[2];
+        std::array<float, 3> stored[hands::kMaxPosesPerVoxel];
+        const int count = std::min(fw.NumPoses(cell), hands::kMaxPosesPerVoxel);
+        for (int j = 0; j < count; ++j) {
+          const Eigen::Vector3f a = fw.PoseAxis(cell, j);
+          stored[j] = {a.x(), a.y(), a.z()};
+        }
+        const int best_pose = BestPose(finger, fw, cell, count, [&](int j) -> const std::array<float, 3>& { return stored[j]; }, n_P,
+                                       cos_limit, out.exact_direction_tests);
+        if (best_pose < 0) continue;
+        reach.points.push_back({static_cast<int>(k), cell, best_pose});
+        reach.mask[k] = 1;
+      }
+      out.candidates_tested += static_cast<int>(shell.size());
+      continue;
+    }
     int tested = 0;
     const auto& coarse = index.fingers[static_cast<std::size_t>(f)];
     const auto& bits = index.voxels[static_cast<std::size_t>(f)];
     const bool use_cones = bits.mu() == mu;
     const ShellIndex& grid = index.centres[static_cast<std::size_t>(index.finger_grid[static_cast<std::size_t>(f)])];
     const auto& point_quads = grid.point_quads();
-    const Eigen::Matrix3f R_PO_f = R_PO.cast<float>();
-    // The directional check of a point whose tip centre is in the voxel of `rank`: the
-    // best stored pad axis within the limit, the first of equals (pose order). Decided on
-    // the stored (rounded) axes unless a dot product lies within their error of the limit
-    // or of another pose's; then on the exact axes, which forward kinematics of the
-    // pose's joint values gives (rarely needed), so that the result is the exact axes'.
-    constexpr float kDotSlack = hands::kPadAxisError * 1.01f + 1e-6f;
     auto test_direction = [&](int e, int rank, const Eigen::Vector3f& n_P) {
-      auto dot = [&](const std::array<float, 3>& a) { return n_P.x() * a[0] + n_P.y() * a[1] + n_P.z() * a[2]; };
       const ReachBits::Entry& entry = bits.entry(rank);
       const auto more = bits.more_axes(rank);
-      float best = -2.0f, second = -2.0f;
-      int best_pose = -1;
-      bool unsure = false;
-      auto consider = [&](float d, int pose) {
-        if (std::abs(d - cos_limit) <= kDotSlack) unsure = true;
-        if (d < cos_limit) return;
-        if (d > best) {
-          second = best;
-          best = d;
-          best_pose = pose;
-        } else {
-          second = std::max(second, d);
-        }
-      };
-      consider(dot(entry.axis), 0);
-      for (std::size_t j = 0; j < more.size(); ++j) consider(dot(more[j]), static_cast<int>(j) + 1);
-      if (best_pose >= 0 && second >= cos_limit && best - second <= 2.0f * kDotSlack) unsure = true;
       const int cell = bits.cell(rank);
-      if (unsure) {
-        best = -2.0f;
-        best_pose = -1;
-        for (int j = 0; j < fw.NumPoses(cell); ++j) {
-          const Eigen::Vector3f a = fw.ExactPoseAxis(finger, cell, j);
-          const float d = n_P.x() * a.x() + n_P.y() * a.y() + n_P.z() * a.z();
-          if (d >= cos_limit && d > best) {
-            best = d;
-            best_pose = j;
-          }
-        }
-        ++out.exact_direction_tests;
-      }
+      const int best_pose = BestPose(finger, fw, cell, static_cast<int>(more.size()) + 1,
+                                     [&](int j) -> const std::array<float, 3>& { return j == 0 ? entry.axis : more[static_cast<std::size_t>(j) - 1]; },
+                                     n_P, cos_limit, out.exact_direction_tests);
       if (best_pose < 0) return;
       const int k = grid.slot_point(e);
       reach.points.push_back({k, cell, best_pose});

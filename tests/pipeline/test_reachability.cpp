@@ -115,19 +115,26 @@ class CullingChangesNothing : public ::testing::TestWithParam<std::pair<double, 
 TEST_P(CullingChangesNothing, AgainstBruteForce) {
   const auto [index_mu, mu] = GetParam();
   const ReachabilityIndex index = BuildReachabilityIndex(Hand(), Workspace(), Cylinder(), 0.0075, index_mu);
-  ReachabilityResult res;
+  const ReachabilityIndex direct = DirectReachabilityIndex(Hand());
+  ReachabilityResult res, res_direct;
   long reachable = 0;
   for (const auto& X_OP : PosesAround(40, 2)) {
     ComputeReachableSets(Hand(), Workspace(), Cylinder(), index, X_OP, mu, res);
+    ComputeReachableSets(Hand(), Workspace(), Cylinder(), direct, X_OP, mu, res_direct);
     const auto ref = BruteForce(X_OP, mu);
     EXPECT_LT(res.candidates_tested, static_cast<int>(Cylinder().shell().size() * ref.size()));
     for (std::size_t f = 0; f < ref.size(); ++f) {
       ASSERT_EQ(res.fingers[f].points.size(), ref[f].size()) << "finger " << f;
+      ASSERT_EQ(res_direct.fingers[f].points.size(), ref[f].size()) << "finger " << f << " (direct)";
       for (std::size_t k = 0; k < ref[f].size(); ++k) {
         EXPECT_EQ(res.fingers[f].points[k].point, ref[f][k].point);
         EXPECT_EQ(res.fingers[f].points[k].cell, ref[f][k].cell);
         EXPECT_EQ(res.fingers[f].points[k].pose, ref[f][k].pose);
+        EXPECT_EQ(res_direct.fingers[f].points[k].point, ref[f][k].point);
+        EXPECT_EQ(res_direct.fingers[f].points[k].cell, ref[f][k].cell);
+        EXPECT_EQ(res_direct.fingers[f].points[k].pose, ref[f][k].pose);
       }
+      EXPECT_EQ(res_direct.fingers[f].mask, res.fingers[f].mask);
       reachable += static_cast<long>(ref[f].size());
     }
   }
@@ -145,16 +152,21 @@ TEST(Reachability, RoundedAxesGiveTheExactAxesSets) {
   p.fixed_samples = 1u << 20;
   const hands::HandWorkspace ws = hands::BuildWorkspace(hand, p);
   const ReachabilityIndex index = BuildReachabilityIndex(hand, ws, Cylinder(), 0.0075, kMu);
-  ReachabilityResult res;
+  const ReachabilityIndex direct = DirectReachabilityIndex(hand);
+  ReachabilityResult res, res_direct;
   long reachable = 0, exact = 0, several = 0;
   for (const auto& X_OP : PosesAround(200, 3)) {
     ComputeReachableSets(hand, ws, Cylinder(), index, X_OP, kMu, res);
+    ComputeReachableSets(hand, ws, Cylinder(), direct, X_OP, kMu, res_direct);
     const auto ref = BruteForce(X_OP, kMu, hand, ws);
     for (std::size_t f = 0; f < ref.size(); ++f) {
       ASSERT_EQ(res.fingers[f].points.size(), ref[f].size()) << "finger " << f;
+      ASSERT_EQ(res_direct.fingers[f].points.size(), ref[f].size()) << "finger " << f << " (direct)";
       for (std::size_t k = 0; k < ref[f].size(); ++k) {
         EXPECT_EQ(res.fingers[f].points[k].point, ref[f][k].point);
         EXPECT_EQ(res.fingers[f].points[k].pose, ref[f][k].pose);
+        EXPECT_EQ(res_direct.fingers[f].points[k].point, ref[f][k].point);
+        EXPECT_EQ(res_direct.fingers[f].points[k].pose, ref[f][k].pose);
         several += ws.fingers[f].NumPoses(ref[f][k].cell) > 1;
       }
       reachable += static_cast<long>(ref[f].size());

@@ -21,6 +21,9 @@
 
 namespace graspmap::hands {
 
+// The most poses a voxel may keep (WorkspaceParams::max_poses_per_voxel).
+inline constexpr int kMaxPosesPerVoxel = 16;
+
 struct WorkspaceParams {
   double resolution = 0.001;  // voxel edge (m)
   // Joint space is sampled with the low-discrepancy R-sequence in rounds that double the

@@ -371,12 +371,19 @@ struct ReachabilityIndex {
   std::vector<int> finger_grid;     // per finger, index into centres
   std::vector<CoarseReach> fingers;       // cell level
   std::vector<ReachBits> voxels;          // point level
+  bool direct = false;                    // no tables: every shell point is tested (DirectReachabilityIndex)
 };
 // mu: the friction coefficient the directional cones are made for. ComputeReachableSets
 // with another mu gives the same result, without the cone shortcut.
 ReachabilityIndex BuildReachabilityIndex(const hands::HandModel& hand, const hands::HandWorkspace& workspace,
                                          const objects::ObjectModel& object, double cell_size = 0.0075,
                                          double mu = 0.5);
+
+// An index without tables, for one or a few poses (graspmap plan): each call tests every
+// shell point against the workspace directly (about a millisecond per finger for 18k
+// points) with the same results, where building the tables would take a second for a
+// 16-DoF hand at 1 mm.
+ReachabilityIndex DirectReachabilityIndex(const hands::HandModel& hand);
 
 // A reachable point: its shell index, the workspace cell of its tip centre, and the
 // stored pose of that cell whose pad axis is best aligned with n (the IK seed).

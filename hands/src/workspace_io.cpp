@@ -21,8 +21,9 @@ namespace graspmap::hands {
 namespace {
 
 constexpr char kMagic[8] = {'G', 'M', 'W', 'S', 'P', 'A', 'C', 'E'};
-// 2: compact finger workspaces (brick bits, packed poses, refined configurations).
-constexpr std::uint32_t kFormatVersion = 2;
+// 3: compact finger workspaces (brick bits, packed poses, refined configurations), the
+// checksum over the header and the content digest.
+constexpr std::uint32_t kFormatVersion = 3;
 constexpr std::size_t kDigestChars = 32;
 
 class Writer {
@@ -175,10 +176,19 @@ class WorkspaceIo {
       w.Pod(d.sphere_radius_);
       w.Vector(d.values_);
     }
-    Hasher h;
-    h.Update(w.data());
-    w.data().append(h.HexDigest());
+    w.data().append(FileDigest(w.data(), *content_begin));
     return std::move(w.data());
+  }
+
+  // The file's closing checksum: XXH3-128 of the header bytes and the content digest, so
+  // that a load hashes the content once and still covers every byte.
+  static std::string FileDigest(std::string_view data_without_digest, std::size_t content_begin) {
+    Hasher c;
+    c.Update(data_without_digest.data() + content_begin, data_without_digest.size() - content_begin);
+    Hasher h;
+    h.Update(data_without_digest.data(), content_begin);
+    h.Update(c.HexDigest());
+    return h.HexDigest();
   }
 
   static std::string ContentDigest(std::string_view data, std::size_t content_begin) {
@@ -192,11 +202,6 @@ class WorkspaceIo {
     if (data.size() < sizeof(kMagic) + kDigestChars || std::memcmp(data.data(), kMagic, sizeof(kMagic)) != 0) {
       r.Corrupt("not a graspmap workspace file (bad magic)");
     }
-    {
-      Hasher h;
-      h.Update(data.data(), data.size() - kDigestChars);
-      if (h.HexDigest() != data.substr(data.size() - kDigestChars)) r.Corrupt("checksum mismatch (truncated or modified)");
-    }
     const std::string_view body = data.substr(sizeof(kMagic), data.size() - sizeof(kMagic) - kDigestChars);
     Reader b(body, file);
     const auto version = b.Pod<std::uint32_t>("format version");
@@ -207,6 +212,14 @@ class WorkspaceIo {
     ws.params = ReadParams(b);
     ws.build_seconds = b.Pod<double>("build time");
     const std::size_t content_begin = data.size() - kDigestChars - b.remaining();
+    // The header was read with bounds checks only; nothing else is read before the checksum.
+    const std::string digest = ContentDigest(data, content_begin);
+    {
+      Hasher h;
+      h.Update(data.data(), content_begin);
+      h.Update(digest);
+      if (h.HexDigest() != data.substr(data.size() - kDigestChars)) b.Corrupt("checksum mismatch (truncated or modified)");
+    }
     const auto nf = b.Pod<std::uint32_t>("finger count");
     if (nf > 64) b.Corrupt(fmt::format("finger count {}", nf));
     for (std::uint32_t i = 0; i < nf; ++i) {
@@ -246,7 +259,7 @@ class WorkspaceIo {
       ws.tip_fields.push_back(std::move(d));
     }
     if (b.remaining() != 0) b.Corrupt("trailing bytes");
-    ws.digest = ContentDigest(data, content_begin);
+    ws.digest = digest;
     return ws;
   }
 

@@ -3,12 +3,10 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include <cstring>
 #include <random>
 
 #include <tbb/global_control.h>
 
-#include "graspmap/core/hash.h"
 #include "graspmap/hands/hand_model.h"
 #include "graspmap/hands/kinematics.h"
 #include "graspmap/hands/workspace.h"
@@ -301,17 +299,11 @@ TEST(WorkspaceCache, DamagedOrInconsistentFileIsRefusedNamingIt) {
   test::WriteFile(built.file, flipped);
   EXPECT_THAT(test::ErrorOf([&] { LoadOrBuildWorkspace(m, p, dir / "cache"); }),
               HasSubstr(built.file.string() + ": unreadable workspace cache: checksum mismatch"));
-  // A valid checksum over inconsistent content (a pose whose sample index lies beyond the
-  // samples taken): refused by the structure checks, never followed.
-  const PackedPose first = built.workspace.fingers[0].Pose(0, 0);
-  std::string crafted = bytes.substr(0, bytes.size() - 32);
-  const std::size_t at = crafted.find(std::string(reinterpret_cast<const char*>(&first), sizeof first));
-  ASSERT_NE(at, std::string::npos);
-  const std::uint32_t beyond = 0x7ffffff0u;
-  std::memcpy(crafted.data() + at, &beyond, sizeof beyond);
-  Hasher h;
-  h.Update(crafted);
-  test::WriteFile(built.file, crafted + h.HexDigest());
+  // A valid checksum over inconsistent content (poses whose sample indices lie beyond the
+  // samples the file records): refused by the structure checks, never followed.
+  HandWorkspace crafted = built.workspace;
+  crafted.fingers[0].samples = 1;
+  SaveWorkspace(crafted, built.file);
   EXPECT_THAT(test::ErrorOf([&] { LoadOrBuildWorkspace(m, p, dir / "cache"); }),
               HasSubstr(built.file.string() + ": unreadable workspace cache: finger 0 pose source out of range"));
 }

@@ -224,6 +224,10 @@ class WorkspaceBuilder {
     std::vector<std::int32_t> grid(static_cast<std::size_t>(g_cells), -1);  // slab-local cell index
     const int slab_width = std::max(1, (g_dims.x() + kSlabs - 1) / kSlabs);
     const std::int64_t yz = static_cast<std::int64_t>(g_dims.y()) * g_dims.z();
+    // Build-grid voxel (i, j, k) of a linear index.
+    auto unpack = [&](std::int64_t v) {
+      return Eigen::Vector3i(static_cast<int>(v / yz), static_cast<int>((v % yz) / g_dims.z()), static_cast<int>(v % g_dims.z()));
+    };
     std::vector<Slab> slabs(kSlabs);
     std::vector<float> refined;  // k values per refined configuration, while building
 
@@ -349,9 +353,6 @@ class WorkspaceBuilder {
       // same rule.
       const std::array<Eigen::Vector3i, 6> faces = {Eigen::Vector3i(1, 0, 0), Eigen::Vector3i(-1, 0, 0), Eigen::Vector3i(0, 1, 0),
                                                     Eigen::Vector3i(0, -1, 0), Eigen::Vector3i(0, 0, 1), Eigen::Vector3i(0, 0, -1)};
-      auto unpack = [&](std::int64_t v) {
-        return Eigen::Vector3i(static_cast<int>(v / yz), static_cast<int>((v % yz) / g_dims.z()), static_cast<int>(v % g_dims.z()));
-      };
       auto empty_faces = [&](std::int32_t voxel) {
         const Eigen::Vector3i v = unpack(voxel);
         int mask = 0;
@@ -433,9 +434,6 @@ class WorkspaceBuilder {
 
     // The compact grid over the reachable voxels' bounds; cells in brick order.
     std::vector<std::pair<std::int32_t, std::pair<int, std::int32_t>>> cells = SortedCells(slabs);
-    auto unpack = [&](std::int32_t v) {
-      return Eigen::Vector3i(static_cast<int>(v / yz), static_cast<int>((v % yz) / g_dims.z()), static_cast<int>(v % g_dims.z()));
-    };
     Eigen::Vector3i lo = Eigen::Vector3i::Constant(INT32_MAX), hi = Eigen::Vector3i::Constant(INT32_MIN);
     for (const auto& c : cells) {
       const Eigen::Vector3i v = unpack(c.first);

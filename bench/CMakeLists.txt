@@ -20,3 +20,9 @@ graspmap_warnings(measure_planner)
 add_executable(measure_server_load measure_server_load.cpp)
 target_link_libraries(measure_server_load PRIVATE graspmap::server)
 graspmap_warnings(measure_server_load)
+
+# Not a Google Benchmark: an independent check that stored goal configurations keep every
+# link out of the object (issue 19), by surface sampling and brute-force depths.
+add_executable(measure_goal_penetration measure_goal_penetration.cpp)
+target_link_libraries(measure_goal_penetration PRIVATE graspmap::hands graspmap::objects graspmap::store)
+graspmap_warnings(measure_goal_penetration)

@@ -112,7 +112,7 @@ class ProgressPrinter {
 
 json StatsJson(const store::MapStats& s) {
   return {{"potential", s.potential}, {"collision", s.collision}, {"unreachable", s.unreachable},
-          {"one_finger", s.one_finger}, {"no_fc", s.no_fc}, {"valid", s.valid}};
+          {"one_finger", s.one_finger}, {"no_fc", s.no_fc}, {"goal_collision", s.goal_collision}, {"valid", s.valid}};
 }
 
 jobs::JobSpec JobFromFlags(const BuildFlags& f) {
@@ -141,7 +141,7 @@ jobs::JobSpec JobFromFlags(const BuildFlags& f) {
 
 json ResultJson(const jobs::RunResult& r) {
   const store::MapStats s{r.stats.potential, r.stats.collision, r.stats.unreachable, r.stats.one_finger, r.stats.no_fc,
-                          r.stats.valid};
+                          r.stats.valid, r.stats.goal_collision};
   return {{"output", r.output.string()},
           {"stats", StatsJson(s)},
           {"chunks", r.chunks_total},
@@ -155,8 +155,9 @@ json ResultJson(const jobs::RunResult& r) {
 void PrintResult(const jobs::RunResult& r, bool shard) {
   const auto& s = r.stats;
   fmt::print("wrote {}{}\n", r.output.string(), shard ? " (a shard: join all with graspmap merge)" : "");
-  fmt::print("  {} potential poses: {} collision, {} unreachable, {} one finger, {} no force closure, {} valid\n",
-             s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.valid);
+  fmt::print("  {} potential poses: {} collision, {} unreachable, {} one finger, {} no force closure, {} goal collision, "
+             "{} valid\n",
+             s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.goal_collision, s.valid);
   const double cs = r.compute_seconds > 0 ? r.compute_seconds : 1.0;
   fmt::print("  {} chunks ({} resumed), {:.1f} s this run, {:.1f} s compute in all: {:.0f} potential poses/s, "
              "{:.0f} evaluated (not culled) poses/s\n",
@@ -322,8 +323,9 @@ void Info(const InfoFlags& f) {
              m.num_voxels(), m.resolution, a.l_hand, a.k_z, a.k_xy);
   fmt::print("  mu {}, cone edges {}, alpha {}, max_tries {}, seed {}\n", a.mu, a.cone_edges, a.alpha, a.max_tries, a.seed);
   const auto& s = m.stats;
-  fmt::print("  {} potential poses: {} collision, {} unreachable, {} one finger, {} no force closure, {} valid\n",
-             s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.valid);
+  fmt::print("  {} potential poses: {} collision, {} unreachable, {} one finger, {} no force closure, {} goal collision, "
+             "{} valid\n",
+             s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.goal_collision, s.valid);
   fmt::print("  {} voxels with valid poses; per voxel max {}, mean {:.2f}\n", voxels_valid, max_per_voxel, mean);
   fmt::print("  built {} by graspmap {} ({}), {:.1f} s compute\n", a.created_utc, a.software_version, a.git_commit,
              a.compute_seconds);

@@ -129,6 +129,8 @@ void Plan(const PlanFlags& f) {
            {"regions", regions},
            {"goal", goal},
            {"goal_is_initial", res.goal_is_initial},
+           {"goal_link_rejections", res.goal_rejections},
+           {"goal_failure", res.status == PlanStatus::kGoalCollision ? json(std::string(FingerCollisionName(res.goal_failure))) : json()},
            {"max_weight_N",
             {{"torque_limited", ok ? json(res.weight_torque_limited) : json()},
              {"unit_normal_forces", ok ? json(res.weight_unit_normal) : json()},
@@ -181,6 +183,9 @@ void Plan(const PlanFlags& f) {
     return;
   }
   fmt::print("{} on {}: {}\n", hand.name(), obj.name(), PlanStatusName(res.status));
+  if (res.status == PlanStatus::kGoalCollision)
+    fmt::print("  no goal with clear links (last reason: {}; {} candidates passed over)\n", FingerCollisionName(res.goal_failure),
+               res.goal_rejections);
   for (std::size_t i = 0; i < hand.fingers().size(); ++i)
     fmt::print("  {}: {} reachable points\n", hand.fingers()[i].name, res.reachable[i]);
   if (res.has_suggestion) {

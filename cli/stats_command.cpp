@@ -39,7 +39,7 @@ json SummaryJson(const std::string& file, const store::MapData& m, const store::
             {"std_valid_per_voxel", s.std_valid_per_voxel}}},
           {"rejected",
            {{"collision", s.stats.collision}, {"unreachable", s.stats.unreachable}, {"one_finger", s.stats.one_finger},
-            {"no_fc", s.stats.no_fc}}},
+            {"no_fc", s.stats.no_fc}, {"goal_collision", s.stats.goal_collision}}},
           {"epsilon", DistributionJson(s.epsilon)},
           {"region_size", DistributionJson(s.region_size)},
           {"max_weight_N", DistributionJson(s.max_weight)},
@@ -75,8 +75,8 @@ void Stats(const StatsFlags& f) {
   fmt::print("  voxels with valid poses           {}\n", s.voxels_with_valid);
   fmt::print("  maximum of valid poses per voxel  {}\n", s.max_valid_per_voxel);
   fmt::print("  mean (std) valid poses per voxel  {:.2f} ({:.2f})\n", s.mean_valid_per_voxel, s.std_valid_per_voxel);
-  fmt::print("  rejected: {} collision, {} unreachable, {} one finger, {} no force closure\n", s.stats.collision,
-             s.stats.unreachable, s.stats.one_finger, s.stats.no_fc);
+  fmt::print("  rejected: {} collision, {} unreachable, {} one finger, {} no force closure, {} goal collision\n",
+             s.stats.collision, s.stats.unreachable, s.stats.one_finger, s.stats.no_fc, s.stats.goal_collision);
   fmt::print("  epsilon           {}\n", Dist(s.epsilon, "{:.5f}"));
   fmt::print("  region size       {}\n", Dist(s.region_size, "{:.1f}"));
   fmt::print("  max weight [N]    {}\n", Dist(s.max_weight, "{:.2f}"));

@@ -24,7 +24,7 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 constexpr std::uint32_t kCheckpointMagic = 0x4b434d47;  // "GMCK"
-constexpr std::uint32_t kCheckpointVersion = 2;
+constexpr std::uint32_t kCheckpointVersion = 3;  // 3: goal_collision count
 
 // Every input that can change a pose's result, so that checkpoints of another job, other
 // parameters or another build are never mixed in.
@@ -59,6 +59,10 @@ std::string Fingerprint(const JobSpec& job, const hands::HandModel& hand, const 
   h.UpdateValue(p.ray.max_iterations);
   h.UpdateValue(p.ray.max_normal_force);
   h.UpdateValue(p.max_tries);
+  h.UpdateValue(p.check_goal_collision);
+  h.UpdateValue(p.goal_collision.tolerance);
+  h.UpdateValue(p.goal_collision.closing_step);
+  h.UpdateValue(p.goal_collision.trim_size);
   h.Update(p.gravity_O.data(), sizeof(double) * 3);
   h.UpdateValue(p.ik_tolerance);
   h.UpdateValue(p.ik_iterations);
@@ -85,7 +89,7 @@ std::string SerializeChunk(const PreparedJob& pj, const pipeline::MapChunk& c) {
   put_value(c.first_voxel);
   put_value(c.last_voxel);
   for (const auto v : {c.stats.potential, c.stats.collision, c.stats.unreachable, c.stats.one_finger, c.stats.no_fc,
-                       c.stats.valid})
+                       c.stats.valid, c.stats.goal_collision})
     put_value(v);
   put_value(c.evaluated);
   put_value(c.seconds);
@@ -138,7 +142,7 @@ std::optional<pipeline::MapChunk> ParseChunk(const PreparedJob& pj, std::string_
   get_value(c.first_voxel);
   get_value(c.last_voxel);
   for (auto* v : {&c.stats.potential, &c.stats.collision, &c.stats.unreachable, &c.stats.one_finger, &c.stats.no_fc,
-                  &c.stats.valid})
+                  &c.stats.valid, &c.stats.goal_collision})
     get_value(*v);
   get_value(c.evaluated);
   get_value(c.seconds);
@@ -229,6 +233,7 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
   const auto& p = job.map.planner;
   a.mu = p.grasp.mu;
   a.alpha = p.icr.alpha;
+  a.contact_tolerance = p.check_goal_collision ? p.goal_collision.tolerance : -1.0;
   a.cone_edges = p.grasp.cone_edges;
   a.resolution = job.map.resolution;
   a.k_z = map.k_z;
@@ -295,7 +300,7 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
   d.first_pose = map.first_pose;
   d.nearest_valid = map.nearest_valid;
   const auto& s = map.stats;
-  d.stats = {s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.valid};
+  d.stats = {s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.valid, s.goal_collision};
   return d;
 }
 
@@ -429,7 +434,7 @@ RunResult Finish(const PreparedJob& p, std::vector<pipeline::MapChunk> done, con
     for (const auto& c : done)
       shard->chunks.push_back({c.first_voxel, c.last_voxel,
                                {c.stats.potential, c.stats.collision, c.stats.unreachable, c.stats.one_finger,
-                                c.stats.no_fc, c.stats.valid},
+                                c.stats.no_fc, c.stats.valid, c.stats.goal_collision},
                                c.evaluated, c.seconds});
     for (std::int64_t c = 0; c < p.num_chunks; ++c) {
       if (c % options.shard_count == options.shard_index) continue;

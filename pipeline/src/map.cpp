@@ -288,6 +288,7 @@ struct MapComputation::Impl {
         case PlanStatus::kNoReachablePoints: ++vo.stats.unreachable; continue;
         case PlanStatus::kOneFinger: ++vo.stats.one_finger; continue;
         case PlanStatus::kNoInitialFc: ++vo.stats.no_fc; continue;
+        case PlanStatus::kGoalCollision: ++vo.stats.goal_collision; continue;
         case PlanStatus::kOk: break;
       }
       ++vo.stats.valid;
@@ -336,7 +337,14 @@ MapChunk MapComputation::Compute(std::int64_t first_voxel, std::int64_t last_vox
   const std::int64_t last = std::clamp<std::int64_t>(last_voxel, first, n_c);
   const int n_o = static_cast<int>(im.R_OP.size());
   std::vector<VoxelOutput> out(static_cast<std::size_t>(last - first));
-  oneapi::tbb::enumerable_thread_specific<ThreadScratch> scratch;
+  // One finger collider for all threads (its cut-out tip meshes are built once).
+  std::shared_ptr<const FingerCollider> finger_collider;
+  if (im.planner.check_goal_collision) finger_collider = std::make_shared<const FingerCollider>(im.hand, im.planner.goal_collision);
+  oneapi::tbb::enumerable_thread_specific<ThreadScratch> scratch([&] {
+    ThreadScratch s;
+    s.planner.finger_collider = finger_collider;
+    return s;
+  });
   std::atomic<std::int64_t> done{0}, valid{0};
   std::atomic<bool> cancelled{false};
 

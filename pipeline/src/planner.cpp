@@ -21,6 +21,7 @@ std::string_view PlanStatusName(PlanStatus status) {
     case PlanStatus::kNoReachablePoints: return "no_reachable_points";
     case PlanStatus::kOneFinger: return "one_finger";
     case PlanStatus::kNoInitialFc: return "no_initial_fc";
+    case PlanStatus::kGoalCollision: return "goal_collision";
   }
   return "?";
 }
@@ -35,6 +36,17 @@ void Validate(const PlannerParams& p, std::string_view where) {
   Require(std::isfinite(p.ik_tolerance) && p.ik_tolerance > 0.0, "ik_tolerance = {} in {}; need > 0", p.ik_tolerance, where);
   Require(p.ik_iterations >= 0, "ik_iterations = {} in {}; need >= 0", p.ik_iterations, where);
   Require(std::isfinite(p.ik_damping) && p.ik_damping >= 0.0, "ik_damping = {} in {}; need >= 0", p.ik_damping, where);
+  Validate(p.goal_collision, where);
+}
+
+const FingerCollider& EnsureFingerCollider(const hands::HandModel& hand, const FingerColliderParams& params,
+                                           PlannerScratch& sc) {
+  const FingerCollider* c = sc.finger_collider.get();
+  if (!c || c->hand_hash() != hand.content_hash() || c->num_fingers() != static_cast<int>(hand.fingers().size()) ||
+      c->params().tolerance != params.tolerance || c->params().closing_step != params.closing_step ||
+      c->params().trim_size != params.trim_size)
+    sc.finger_collider = std::make_shared<const FingerCollider>(hand, params);
+  return *sc.finger_collider;
 }
 
 bool HandCollides(const hands::HandModel& hand, const Eigen::VectorXd& q, const objects::ObjectModel& object,
@@ -278,23 +290,72 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
 
   sc.contacts.resize(n);
   out.initial.assign(n, -1);
+  const Eigen::Isometry3d X_PO = X_OP.inverse();
+
+  // Per grasp finger and reachable point (index into its reachable set), computed once
+  // per pose: the stored configuration refined by IK onto the point, and with link
+  // checks, whether the finger's closing motion to it is clear of the object.
+  const FingerCollider* links = params.check_goal_collision ? &EnsureFingerCollider(hand, params.goal_collision, sc) : nullptr;
+  sc.point_goals.resize(n);
+  for (std::size_t i = 0; i < n; ++i)
+    sc.point_goals[i].assign(sc.reach.fingers[static_cast<std::size_t>(out.fingers[i])].points.size(), PointGoal{});
+  auto point_goal = [&](std::size_t i, std::size_t k) -> const PointGoal& {
+    PointGoal& pg = sc.point_goals[i][k];
+    if (pg.state != PointGoal::kUnknown) return pg;
+    const int f = out.fingers[i];
+    const auto& finger = hand.fingers()[static_cast<std::size_t>(f)];
+    const ReachablePoint& rp = sc.reach.fingers[static_cast<std::size_t>(f)].points[k];
+    pg.q = ws.fingers[static_cast<std::size_t>(f)].PoseQ(rp.cell, rp.pose);
+    const auto point = static_cast<std::size_t>(rp.point);
+    pg.ik_error = RefineTipCenter(hand, f, X_PO * (shell.p_O[point] - finger.radius * shell.n_O[point]), params, pg.q);
+    hands::FingertipState st;
+    hands::FingertipKinematics(finger, pg.q, st);
+    pg.tip_center_O = X_OP * st.p_PC;
+    pg.collision = links ? CheckClosingMotion(*links, hand, object, X_OP, f, pg.q, sc.finger_scratch) : FingerCollision::kClear;
+    pg.state = pg.collision == FingerCollision::kClear ? PointGoal::kClear : PointGoal::kCollides;
+    return pg;
+  };
+  auto reach_index = [&](std::size_t i, int point) {
+    const auto& reach = sc.reach.fingers[static_cast<std::size_t>(out.fingers[i])];
+    return static_cast<std::size_t>(FindReachable(reach, point) - reach.points.data());
+  };
+  // Finger fingers[i] at goal a against finger fingers[j] at goal b.
+  auto fingers_touch = [&](std::size_t i, const hands::FingerQ& a, std::size_t j, const hands::FingerQ& b) {
+    return links && FingersTouch(*links, hand, out.fingers[i], a, out.fingers[j], b, sc.finger_scratch);
+  };
   auto is_force_closure = [&]() { return TipsApartAndForceClosure(hand, out.fingers, out.initial, pts, gp, sc); };
+  // A pick whose own configurations are clear: each finger's closing motion clear of the
+  // object, no two fingers touching. Its initial grasp is then always a sound goal.
+  auto pick_is_clear = [&]() {
+    for (std::size_t i = 0; i < n; ++i)
+      if (point_goal(i, reach_index(i, out.initial[i])).state != PointGoal::kClear) return false;
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::size_t j = 0; j < i; ++j)
+        if (fingers_touch(i, point_goal(i, reach_index(i, out.initial[i])).q, j, point_goal(j, reach_index(j, out.initial[j])).q))
+          return false;
+    return true;
+  };
   bool found = false;
-  if (params.init == InitialGrasp::kRandom) {
-    // Alg. 10: random picks, one reachable point per finger, until one is force closure;
-    // at most min(max_tries, prod |psi_i|) picks.
-    double combos = 1.0;
-    for (const int f : out.fingers) combos *= out.reachable[static_cast<std::size_t>(f)];
-    const int cap = static_cast<int>(std::min<double>(params.max_tries, combos));
-    std::mt19937_64 rng(seed);
-    for (int t = 0; t < cap && !found; ++t) {
+  // Alg. 10: random picks, one reachable point per finger, until one is force closure;
+  // at most min(max_tries, prod |psi_i|) picks. With link checks the picks go on (same
+  // stream, same cap) while a pick leads to no clear goal (below).
+  double combos = 1.0;
+  for (const int f : out.fingers) combos *= out.reachable[static_cast<std::size_t>(f)];
+  const int cap = static_cast<int>(std::min<double>(params.max_tries, combos));
+  std::mt19937_64 rng(seed);
+  auto next_random_pick = [&](bool clear) {
+    while (out.tries < cap) {
       for (std::size_t i = 0; i < n; ++i) {
         const auto& reach = sc.reach.fingers[static_cast<std::size_t>(out.fingers[i])];
         out.initial[i] = reach.points[rng() % reach.points.size()].point;
       }
       ++out.tries;
-      found = is_force_closure();
+      if (is_force_closure() && (!clear || pick_is_clear())) return true;
     }
+    return false;
+  };
+  if (params.init == InitialGrasp::kRandom) {
+    found = next_random_pick(false);
   } else {
     // Alg. 3: per finger, its reachable points by distance from the open hand's tip link
     // (the workspace's distance field, 3.5.2); the closest ones form C_init. While it is
@@ -316,7 +377,22 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
     }
     sc.sequence.resize(n);
     for (std::size_t i = 0; i < n; ++i) sc.sequence[i] = i;
-    found = RelocateUntilForceClosure(out.initial, sc.order, sc.sequence, params.max_tries, out.tries, is_force_closure);
+    // With link checks the relocation also asks the pick's own configurations to be clear
+    // (so its initial grasp is a sound goal): the closest clear force-closure grasp.
+    bool pick_collided = false;
+    found = RelocateUntilForceClosure(out.initial, sc.order, sc.sequence, params.max_tries, out.tries, [&] {
+      if (!is_force_closure()) return false;
+      if (!links || pick_is_clear()) return true;
+      pick_collided = true;
+      return false;
+    });
+    if (!found && pick_collided) {
+      out.status = PlanStatus::kGoalCollision;
+      out.initial.clear();
+      out.init_seconds = Seconds(t1, Clock::now());
+      if (params.suggest) Suggest(hand, ws, object, X_OP, gp, params, sc, out);
+      return;
+    }
   }
   auto t2 = Clock::now();
   out.init_seconds = Seconds(t1, t2);
@@ -327,12 +403,18 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
     return;
   }
 
+  // From the rICRs to the goal, once per initial pick: a pick whose centroid goals and
+  // initial grasp both have a finger without a clear configuration gives way to the
+  // next force-closure pick whose initial grasp is clear (kRandom; with kClosest the
+  // pose fails).
+  auto t3 = t2;
+  for (;;) {
   // Alg. 4: ICRs restricted to the reachable sets.
   sc.mask_views.clear();
   for (const int f : out.fingers) sc.mask_views.emplace_back(sc.reach.fingers[static_cast<std::size_t>(f)].mask);
   ComputeIcr(pts, out.initial, gp, params.icr, sc.icr, out.icr, sc.mask_views);
-  auto t3 = Clock::now();
-  out.icr_seconds = Seconds(t2, t3);
+  t3 = Clock::now();
+  out.icr_seconds += Seconds(t2, t3);
   if (out.icr.status != IcrStatus::kOk) {  // cannot happen for a force-closure pick; kept exact
     out.status = PlanStatus::kNoInitialFc;
     return;
@@ -342,7 +424,6 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
   // whose initial contact is nearest (our choice; the thesis only asks for disjoint
   // sets). Then, per region, the point nearest the region's centroid, its stored
   // configuration, refined by damped least squares onto c = p - r n.
-  const Eigen::Isometry3d X_PO = X_OP.inverse();
   out.goal.clear();
   if (sc.owner_of.size() != shell.size()) sc.owner_of.assign(shell.size(), -1);
   auto dist2 = [&](int p, std::size_t i) {
@@ -364,14 +445,17 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
   // The goal is checked for force closure. Alg. 2's inclusion test (IcrParams::kThesis)
   // does not guarantee it: in a map of dlr_hit2_like on the cylinder, 6 of 60 goals of
   // points nearest the centroids were not force closure (the strict test had none). Such
-  // a goal is replaced by the initial grasp, which is force closure and reachable.
-  for (int attempt = 0; attempt < 2; ++attempt) {
+  // a goal is replaced by the initial grasp, which is force closure and reachable. So is
+  // a goal with a finger that has no clear candidate near its centroid.
+  bool goal_found = false;
+  for (int attempt = 0; attempt < 2 && !goal_found; ++attempt) {
     if (attempt == 1) {
       out.goal_is_initial = true;
       for (std::size_t i = 0; i < n; ++i) sc.own[i].assign(1, out.initial[i]);
     }
     out.goal.clear();
-    for (std::size_t i = 0; i < n; ++i) {
+    bool every_finger = true;
+    for (std::size_t i = 0; i < n && every_finger; ++i) {
       const int f = out.fingers[i];
       const auto& finger = hand.fingers()[static_cast<std::size_t>(f)];
       std::vector<int>& own = sc.own[i];
@@ -391,7 +475,9 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
       constexpr std::size_t kGoalCandidates = 32;
       // Fingertip-fingertip collisions: a candidate whose tip sphere would overlap a goal
       // already placed (earlier fingers) is passed over; only if every candidate collides
-      // is the best one kept, and flagged.
+      // is the best one kept, and flagged. A candidate whose links collide (with the
+      // object on the way or at the goal, or with an earlier finger at its goal) is never
+      // kept; it is checked only when it would win.
       auto collides = [&](const Eigen::Vector3d& tip_O) {
         for (const auto& other : out.goal) {
           const double rr = finger.radius + hand.fingers()[static_cast<std::size_t>(other.finger)].radius;
@@ -399,42 +485,67 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
         }
         return false;
       };
+      auto links_collide = [&](const PointGoal& pg) {
+        if (!links) return false;
+        if (pg.state != PointGoal::kClear) {
+          ++out.goal_rejections;
+          return true;
+        }
+        for (std::size_t j = 0; j < out.goal.size(); ++j)
+          if (fingers_touch(i, pg.q, j, out.goal[j].q)) {
+            ++out.goal_rejections;
+            return true;
+          }
+        return false;
+      };
       GoalContact g;
       g.ik_error = std::numeric_limits<double>::infinity();
-      bool g_collides = true;
-      hands::FingertipState st;
+      bool g_collides = true, have = false;
       for (std::size_t c = 0; c < std::min(kGoalCandidates, own.size()); ++c) {
         const int point = own[c];
-        const ReachablePoint* rp = FindReachable(sc.reach.fingers[static_cast<std::size_t>(f)], point);
-        hands::FingerQ q = ws.fingers[static_cast<std::size_t>(f)].PoseQ(rp->cell, rp->pose);
-        const Eigen::Vector3d& p_O = shell.p_O[static_cast<std::size_t>(point)];
-        const Eigen::Vector3d& n_O = shell.n_O[static_cast<std::size_t>(point)];
-        const double err = RefineTipCenter(hand, f, X_PO * (p_O - finger.radius * n_O), params, q);
-        hands::FingertipKinematics(finger, q, st);
-        const Eigen::Vector3d tip_O = X_OP * st.p_PC;
-        const bool hit = collides(tip_O);
+        const PointGoal& pg = point_goal(i, reach_index(i, point));
+        const bool hit = collides(pg.tip_center_O);
         // Prefer: no collision, then the smaller IK error.
-        if ((g_collides && !hit) || (hit == g_collides && err < g.ik_error)) {
-          g.finger = f;
-          g.point = point;
-          g.p_O = p_O;
-          g.n_O = n_O;
-          g.q = q;
-          g.ik_error = err;
-          g.tip_center_O = tip_O;
-          g_collides = hit;
+        if (!((g_collides && !hit) || (hit == g_collides && pg.ik_error < g.ik_error))) continue;
+        if (links_collide(pg)) {
+          out.goal_failure = pg.state != PointGoal::kClear ? pg.collision : FingerCollision::kTouchesFinger;
+          continue;
         }
+        g.finger = f;
+        g.point = point;
+        g.p_O = shell.p_O[static_cast<std::size_t>(point)];
+        g.n_O = shell.n_O[static_cast<std::size_t>(point)];
+        g.q = pg.q;
+        g.ik_error = pg.ik_error;
+        g.tip_center_O = pg.tip_center_O;
+        g_collides = hit;
+        have = true;
         if (!g_collides && g.ik_error <= params.ik_tolerance) break;
       }
       g.tip_collision = g_collides;
-      out.goal.push_back(g);
+      every_finger = have;
+      if (have) out.goal.push_back(g);
     }
+    if (!every_finger) continue;  // the initial grasp next, or the next pick
     sc.goal_points.clear();
     for (const auto& g : out.goal) sc.goal_points.push_back(g.point);
-    if (TipsApartAndForceClosure(hand, out.fingers, sc.goal_points, pts, gp, sc) || attempt == 1) break;
+    goal_found = attempt == 1 || TipsApartAndForceClosure(hand, out.fingers, sc.goal_points, pts, gp, sc);
   }
-  auto t4 = Clock::now();
-  out.goal_seconds = Seconds(t3, t4);
+  t2 = Clock::now();
+  out.goal_seconds += Seconds(t3, t2);
+  if (goal_found) break;
+  out.goal.clear();
+  out.goal_is_initial = false;
+  // The next pick must be clear itself, so that at most two rICRs are computed per pose.
+  if (params.init != InitialGrasp::kRandom || !next_random_pick(true)) {
+    out.status = PlanStatus::kGoalCollision;
+    return;
+  }
+  const auto t_pick = Clock::now();
+  out.init_seconds += Seconds(t2, t_pick);
+  t2 = t_pick;
+  }
+  const auto t4 = Clock::now();
 
   // Alg. 6 at the goal: contact Jacobians in O and the joint torque limits; gravity.
   const Wrench d = GravityDirection(params.gravity_O);

@@ -325,6 +325,7 @@ std::vector<std::string> DiffMaps(const MapData& a, const MapData& b) {
   DiffValue("mu", a.attrs.mu, b.attrs.mu, d);
   DiffValue("cone_edges", a.attrs.cone_edges, b.attrs.cone_edges, d);
   DiffValue("alpha", a.attrs.alpha, b.attrs.alpha, d);
+  DiffValue("contact_tolerance", a.attrs.contact_tolerance, b.attrs.contact_tolerance, d);
   DiffValue("resolution", a.attrs.resolution, b.attrs.resolution, d);
   DiffValue("k_z", a.attrs.k_z, b.attrs.k_z, d);
   DiffValue("k_xy", a.attrs.k_xy, b.attrs.k_xy, d);
@@ -353,7 +354,7 @@ std::vector<std::string> DiffMaps(const MapData& a, const MapData& b) {
     DiffColumn("/object/triangles", a.object->triangles, b.object->triangles, d);
   }
   const auto stats = [](const MapStats& s) {
-    return std::vector<std::int64_t>{s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.valid};
+    return std::vector<std::int64_t>{s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.valid, s.goal_collision};
   };
   DiffColumn("/stats", stats(a.stats), stats(b.stats), d);
   return d;
@@ -419,7 +420,7 @@ void CheckConsistent(const MapData& m, const std::string& where) {
   }
   const MapStats& s = m.stats;
   Require(s.valid == static_cast<std::int64_t>(P), "{}: /stats valid = {} but /poses has {} rows", where, s.valid, P);
-  Require(s.collision + s.unreachable + s.one_finger + s.no_fc + s.valid == s.potential,
+  Require(s.goal_collision >= 0 && s.collision + s.unreachable + s.one_finger + s.no_fc + s.goal_collision + s.valid == s.potential,
           "{}: /stats do not add up to potential = {}", where, s.potential);
 }
 
@@ -443,7 +444,7 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
     const hid_t root = w.file();
     const auto& a = m.attrs;
     w.StringAttribute(root, "schema", "graspmap");
-    w.Attribute<std::int32_t>(root, "schema_version", m.schema_version);
+    w.Attribute<std::int32_t>(root, "schema_version", kSchemaVersion);  // the layout this writer writes
     w.StringAttribute(root, "hand", a.hand_name);
     w.StringAttribute(root, "hand_sha256", a.hand_sha256);
     w.StringAttribute(root, "object", a.object_name);
@@ -453,6 +454,7 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
     w.Attribute<double>(root, "mu", a.mu);
     w.Attribute<std::int32_t>(root, "cone_edges", a.cone_edges);
     w.Attribute<double>(root, "alpha", a.alpha);
+    w.Attribute<double>(root, "contact_tolerance", a.contact_tolerance);
     w.Attribute<double>(root, "resolution", a.resolution);
     w.Attribute<std::int32_t>(root, "k_z", a.k_z);
     w.Attribute<std::int32_t>(root, "k_xy", a.k_xy);
@@ -514,6 +516,7 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
       w.Attribute<std::int64_t>(g, "one_finger", m.stats.one_finger);
       w.Attribute<std::int64_t>(g, "no_fc", m.stats.no_fc);
       w.Attribute<std::int64_t>(g, "valid", m.stats.valid);
+      w.Attribute<std::int64_t>(g, "goal_collision", m.stats.goal_collision);
     }
     if (m.object) {
       const ObjectGeometry& o = *m.object;
@@ -543,12 +546,12 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
       for (const auto& c : sh.chunks) {
         range.insert(range.end(), {c.first_voxel, c.last_voxel});
         stats.insert(stats.end(), {c.stats.potential, c.stats.collision, c.stats.unreachable, c.stats.one_finger,
-                                   c.stats.no_fc, c.stats.valid});
+                                   c.stats.no_fc, c.stats.valid, c.stats.goal_collision});
         evaluated.push_back(c.evaluated);
         seconds.push_back(c.seconds);
       }
       w.Dataset(g, "chunk_ranges", {K, 2}, range);
-      w.Dataset(g, "chunk_stats", {K, 6}, stats);
+      w.Dataset(g, "chunk_stats", {K, 7}, stats);
       w.Dataset(g, "chunk_evaluated", {K}, evaluated);
       w.Dataset(g, "chunk_seconds", {K}, seconds);
     }
@@ -588,6 +591,7 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
   a.mu = r.Scalar<double>(root, "/", "mu");
   a.cone_edges = r.Scalar<std::int32_t>(root, "/", "cone_edges");
   a.alpha = r.Scalar<double>(root, "/", "alpha");
+  if (m.schema_version >= 2) a.contact_tolerance = r.Scalar<double>(root, "/", "contact_tolerance");
   a.resolution = r.Scalar<double>(root, "/", "resolution");
   a.k_z = r.Scalar<std::int32_t>(root, "/", "k_z");
   a.k_xy = r.Scalar<std::int32_t>(root, "/", "k_xy");
@@ -639,6 +643,7 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
     m.stats.one_finger = r.Scalar<std::int64_t>(s, "/stats", "one_finger");
     m.stats.no_fc = r.Scalar<std::int64_t>(s, "/stats", "no_fc");
     m.stats.valid = r.Scalar<std::int64_t>(s, "/stats", "valid");
+    if (m.schema_version >= 2) m.stats.goal_collision = r.Scalar<std::int64_t>(s, "/stats", "goal_collision");
   }
   Require(m.stats.valid >= 0 && m.stats.valid <= (std::int64_t{1} << 32), "{}: /stats valid = {}; out of range", file,
           m.stats.valid);
@@ -714,7 +719,8 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
             dims.empty() ? 0 : dims[0], K);
     const hsize_t k = dims[0];
     const auto range = r.Dataset<std::int64_t>(g, "/shard", "chunk_ranges", {k, 2});
-    const auto stats = r.Dataset<std::int64_t>(g, "/shard", "chunk_stats", {k, 6});
+    const hsize_t ns = m.schema_version >= 2 ? 7 : 6;  // schema 2 adds goal_collision
+    const auto stats = r.Dataset<std::int64_t>(g, "/shard", "chunk_stats", {k, ns});
     const auto evaluated = r.Dataset<std::int64_t>(g, "/shard", "chunk_evaluated", {k});
     const auto seconds = r.Dataset<double>(g, "/shard", "chunk_seconds", {k});
     MapStats sum;
@@ -726,8 +732,8 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
                   (i == 0 || c.first_voxel >= sh.chunks.back().last_voxel),
               "{}: /shard/chunk_ranges row {} = [{}, {}); need increasing ranges within 0..{}", file, i, c.first_voxel,
               c.last_voxel, nc);
-      const std::int64_t* s = &stats[6 * i];
-      c.stats = {s[0], s[1], s[2], s[3], s[4], s[5]};
+      const std::int64_t* s = &stats[ns * i];
+      c.stats = {s[0], s[1], s[2], s[3], s[4], s[5], ns > 6 ? s[6] : 0};
       c.evaluated = evaluated[i];
       c.seconds = seconds[i];
       sum.potential += s[0];
@@ -736,6 +742,7 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
       sum.one_finger += s[3];
       sum.no_fc += s[4];
       sum.valid += s[5];
+      sum.goal_collision += c.stats.goal_collision;
       sh.chunks.push_back(c);
     }
     Require(sum == m.stats, "{}: /shard/chunk_stats do not add up to /stats (valid {} vs {})", file, sum.valid, m.stats.valid);

@@ -227,7 +227,7 @@ j = json.loads(r.stdout) if r.returncode == 0 else {"max_weight_N": {"optimal": 
 check("plan optimal", j["max_weight_N"]["optimal"] is not None and j["max_weight_N"]["optimal"] > 0 and len(j["optimal"]) == len(j["goal"]), str(j.get("max_weight_N")))
 r = run(*plan, "--pose", ready, "--init", "closest", "--json", env=env)
 j = json.loads(r.stdout) if r.returncode == 0 else {}
-check("plan closest", r.returncode == 0 and j["status"] in ("ok", "no_initial_fc"), r.stdout[:200] + r.stderr)
+check("plan closest", r.returncode == 0 and j["status"] in ("ok", "no_initial_fc", "goal_collision"), r.stdout[:200] + r.stderr)
 r = run(*plan, "--pose", ready, "--init", "nearest", env=env)
 check("plan bad init", r.returncode == 1 and "--init = nearest; need random (Alg. 10) or closest (Alg. 3)" in r.stderr, r.stderr)
 suggested = 0
@@ -274,12 +274,12 @@ r = run(*build, "-o", str(jobdir / "whole.h5"), "--json", env=env)
 whole_seconds = time.time() - t0
 j = json.loads(r.stdout) if r.returncode == 0 else {}
 check("build ok", r.returncode == 0 and j["stats"]["valid"] > 0 and j["chunks"] == 76 and j["chunks_resumed"] == 0
-      and sum(j["stats"][k] for k in ("collision", "unreachable", "one_finger", "no_fc", "valid")) == j["stats"]["potential"],
+      and sum(j["stats"][k] for k in ("collision", "unreachable", "one_finger", "no_fc", "goal_collision", "valid")) == j["stats"]["potential"],
       r.stdout[:300] + r.stderr[-300:])
 r = run("map", "info", str(jobdir / "whole.h5"), "--json", env=env)
 j = json.loads(r.stdout) if r.returncode == 0 else {}
 check("map info", r.returncode == 0 and j["hand"] == "dlr_hit2_like" and j["grid"]["n"] == [19, 19, 21] and j["parameters"]["k_z"] == 26
-      and len(j["hand_sha256"]) == 64 and j["schema_version"] == 1, r.stdout[:300] + r.stderr)
+      and len(j["hand_sha256"]) == 64 and j["schema_version"] == 2, r.stdout[:300] + r.stderr)
 
 
 # Stored goal contacts re-evaluated with graspmap quality are force closure.

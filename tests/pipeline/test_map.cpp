@@ -169,7 +169,7 @@ TEST(GraspMap, CullingAndThreadCountChangeNothing) {
               static_cast<long long>(s.potential), static_cast<long long>(s.collision), static_cast<long long>(s.unreachable),
               static_cast<long long>(s.one_finger), static_cast<long long>(s.no_fc), static_cast<long long>(s.valid));
   EXPECT_EQ(s.potential, a.grid.num_voxels() * 14 * 4);
-  EXPECT_EQ(s.collision + s.unreachable + s.one_finger + s.no_fc + s.valid, s.potential);
+  EXPECT_EQ(s.collision + s.unreachable + s.one_finger + s.no_fc + s.goal_collision + s.valid, s.potential);
   EXPECT_EQ(s.valid, static_cast<long long>(a.poses.size()));
   EXPECT_GT(s.valid, 0);
   EXPECT_GT(s.collision, 0);

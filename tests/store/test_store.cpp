@@ -320,7 +320,7 @@ TEST(MapFile, BrokenFilesAreNamed) {
     H5Awrite(a, H5T_NATIVE_INT, &v);
     H5Aclose(a);
   });
-  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "version.h5"); }), HasSubstr("version.h5: schema_version = 99; this graspmap reads 1..1"));
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "version.h5"); }), HasSubstr("version.h5: schema_version = 99; this graspmap reads 1..2"));
   edit("schema.h5", [](hid_t file) {
     H5Adelete(file, "schema");
     const hid_t type = H5Tcopy(H5T_C_S1);

@@ -87,9 +87,11 @@ struct MapPose {
 
 // Counts per status over all potential poses (Alg. 9): culled poses count as unreachable.
 struct MapStats {
-  std::int64_t potential = 0, collision = 0, unreachable = 0, one_finger = 0, no_fc = 0, valid = 0;
+  // goal_collision: the planner found no goal whose links are clear (finger_collision.h).
+  std::int64_t potential = 0, collision = 0, unreachable = 0, one_finger = 0, no_fc = 0, valid = 0, goal_collision = 0;
   bool operator==(const MapStats&) const = default;
   MapStats& operator+=(const MapStats& o) {
+    goal_collision += o.goal_collision;
     potential += o.potential;
     collision += o.collision;
     unreachable += o.unreachable;

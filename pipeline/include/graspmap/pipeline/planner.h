@@ -4,6 +4,7 @@
 // ICRs, the goal grasp with its joint configuration, and the weight the goal grasp can
 // hold within the finger torque limits.
 #include <cstdint>
+#include <memory>
 #include <string_view>
 #include <vector>
 
@@ -14,6 +15,7 @@
 #include "graspmap/hands/kinematics.h"
 #include "graspmap/hands/workspace.h"
 #include "graspmap/objects/object_model.h"
+#include "graspmap/pipeline/finger_collision.h"
 #include "graspmap/pipeline/force_closure.h"
 #include "graspmap/pipeline/icr.h"
 #include "graspmap/pipeline/optimal_grasp.h"
@@ -28,6 +30,7 @@ enum class PlanStatus {
   kNoReachablePoints,   // no finger reaches the object
   kOneFinger,           // only one finger reaches it
   kNoInitialFc,         // no force-closure grasp among the random picks (Alg. 10)
+  kGoalCollision,       // every goal candidate of some finger collides (finger_collision.h)
 };
 std::string_view PlanStatusName(PlanStatus status);  // "ok", "collision", ...
 
@@ -50,6 +53,10 @@ struct PlannerParams {
   int ik_iterations = 30;
   double ik_damping = 1e-3;    // m, damped least squares
   bool check_collision = true;
+  // Goal configurations and closing motions checked link by link (finger_collision.h);
+  // a candidate that fails gives way to the next one.
+  bool check_goal_collision = true;
+  FingerColliderParams goal_collision;
   // Bit f set: finger f may be used (in the grasp and the suggestion). Others are still
   // reported in `reachable` and still collide. Default: every finger.
   std::uint32_t fingers = kAllFingers;
@@ -97,6 +104,8 @@ struct PlanResult {
   double weight_torque_limited = 0.0;  // N along gravity (Alg. 6)
   double weight_unit_normal = 0.0;     // along gravity with normal forces <= 1 (Alg. 5)
   int tries = 0;                        // initial-grasp candidates tested
+  int goal_rejections = 0;              // goal candidates passed over for a link collision
+  FingerCollision goal_failure = FingerCollision::kClear;  // with kGoalCollision: the last reason
   // With PlannerParams::optimal: Alg. 7's contacts (shell points, per grasp finger) and
   // the weight they hold (N); brute-force checked in the tests.
   bool has_suggestion = false;
@@ -106,6 +115,16 @@ struct PlanResult {
   double weight_optimal = 0.0;
   // Wall time per step (s).
   double collision_seconds = 0.0, reach_seconds = 0.0, init_seconds = 0.0, icr_seconds = 0.0, goal_seconds = 0.0, weight_seconds = 0.0;
+};
+
+// One finger on one reachable point of the pose being planned (computed on demand).
+struct PointGoal {
+  enum State : std::uint8_t { kUnknown, kClear, kCollides };
+  State state = kUnknown;
+  FingerCollision collision = FingerCollision::kClear;
+  hands::FingerQ q;  // the stored configuration refined by IK onto the point
+  double ik_error = 0.0;
+  Eigen::Vector3d tip_center_O = Eigen::Vector3d::Zero();
 };
 
 // Per-thread buffers.
@@ -127,12 +146,21 @@ struct PlannerScratch {
   std::vector<int> owner_of;           // per shell point, the region that keeps it (-1)
   std::vector<std::vector<int>> own;   // per region, its points after the overlap split
   std::vector<int> goal_points;
+  std::vector<std::vector<PointGoal>> point_goals;  // per grasp finger, per reachable point
   hands::HandData hand_data;
   std::vector<std::vector<FingerContact>> candidates;  // Alg. 7 regions
   std::vector<std::span<const FingerContact>> candidate_views;
   OptimalGraspScratch optimal;
   OptimalGraspResult optimal_result;
+  // Built from the hand on first use (or set by the caller to share one across threads);
+  // rebuilt when another hand or other goal_collision parameters are passed.
+  std::shared_ptr<const FingerCollider> finger_collider;
+  FingerColliderScratch finger_scratch;
 };
+
+// The scratch's finger collider for this hand and these parameters, built if needed.
+const FingerCollider& EnsureFingerCollider(const hands::HandModel& hand, const FingerColliderParams& params,
+                                           PlannerScratch& scratch);
 
 // X_OP: the palm frame in the object frame. seed: every random choice derives from it
 // (the map pipeline passes a hash of the job seed and the pose index).

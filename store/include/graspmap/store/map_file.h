@@ -2,6 +2,7 @@
 // One graspability map per HDF5 file (schema: store/SCHEMA.md). Plain column data, with
 // no dependency on the pipeline, so that the server links this and HDF5 only.
 #include <array>
+#include <limits>
 #include <cstdint>
 #include <filesystem>
 #include <optional>
@@ -10,7 +11,7 @@
 
 namespace graspmap::store {
 
-constexpr int kSchemaVersion = 1;
+constexpr int kSchemaVersion = 2;  // 2: /stats goal_collision, chunk_stats [K, 7]
 
 struct MapAttributes {
   // Identity.
@@ -19,6 +20,9 @@ struct MapAttributes {
   std::vector<std::string> joint_names;   // Q, the hand's independent joints in q order
   // Parameters.
   double mu = 0.0, alpha = 0.0, resolution = 0.0, l_hand = 0.0, object_mass = 0.0;
+  // Goal link checks (finger_collision.h): the contact tolerance (m), -1 when they were
+  // off; NaN in maps of schema 1 (written before the checks existed).
+  double contact_tolerance = std::numeric_limits<double>::quiet_NaN();
   int cone_edges = 0, k_z = 0, k_xy = 0, max_tries = 0;
   std::uint64_t seed = 0;
   std::array<double, 3> gravity_O{0.0, 0.0, -1.0};
@@ -44,7 +48,8 @@ struct ObjectGeometry {
 };
 
 struct MapStats {
-  std::int64_t potential = 0, collision = 0, unreachable = 0, one_finger = 0, no_fc = 0, valid = 0;
+  // goal_collision: absent (0) in maps written before schema 8.
+  std::int64_t potential = 0, collision = 0, unreachable = 0, one_finger = 0, no_fc = 0, valid = 0, goal_collision = 0;
   bool operator==(const MapStats&) const = default;
 };
 

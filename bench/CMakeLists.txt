@@ -26,3 +26,9 @@ graspmap_warnings(measure_server_load)
 add_executable(measure_goal_penetration measure_goal_penetration.cpp)
 target_link_libraries(measure_goal_penetration PRIVATE graspmap::hands graspmap::objects graspmap::store)
 graspmap_warnings(measure_goal_penetration)
+
+# Not a Google Benchmark: the soundness of each ICR inclusion test (issue 19), random picks
+# checked by LP and by a fresh hull, over hands x objects.
+add_executable(measure_icr_soundness measure_icr_soundness.cpp)
+target_link_libraries(measure_icr_soundness PRIVATE graspmap::pipeline graspmap::objects graspmap::hands)
+graspmap_warnings(measure_icr_soundness)

@@ -272,11 +272,13 @@ void BM_IcrGrowth(benchmark::State& state) {
   gp.mu = static_cast<double>(state.range(1)) / 10.0;
   gp.cone_edges = static_cast<int>(state.range(2));
   gp.torque_reference_O = m.object.mass().com_O;
+  IcrParams ip;
+  ip.inclusion = state.range(3) == 0 ? InclusionTest::kThesis : InclusionTest::kSearchZone;
   IcrScratch sc;
   IcrResult res;
   std::vector<double> hull, setup;
   for (auto _ : state) {
-    ComputeIcr(pts, init, gp, {}, sc, res);
+    ComputeIcr(pts, init, gp, ip, sc, res);
     if (res.status != IcrStatus::kOk) {
       state.SkipWithError("prototype not force closure");
       break;
@@ -305,10 +307,14 @@ void BM_IcrGrowth(benchmark::State& state) {
   for (const auto& r : res.regions) region += r.size();
   state.counters["region_points"] = static_cast<double>(region);
   state.counters["tested"] = res.tested_points;
+  state.counters["planes_last"] = static_cast<double>(sc.planes.size());
+  state.counters["zones_last"] = static_cast<double>(sc.zone_begin.empty() ? 0 : sc.zone_begin.size() - 1);
+  state.counters["zone_entries_last"] = static_cast<double>(sc.zone_planes.size());
+  state.counters["facets"] = static_cast<double>(res.facets);
 }
 BENCHMARK(BM_IcrGrowth)
-    ->ArgsProduct({{4, 5}, {2, 5, 8}, {5, 7, 9}})
-    ->ArgNames({"fingers", "mu10", "edges"})
+    ->ArgsProduct({{4, 5}, {2, 5, 8}, {5, 7, 9}, {0, 1}})
+    ->ArgNames({"fingers", "mu10", "edges", "zone"})  // zone 0: thesis test, 1: search-zone test
     ->Iterations(300)  // each iteration also builds the hull (ms), which manual time leaves out
     ->UseManualTime()
     ->Unit(benchmark::kMicrosecond);

@@ -37,6 +37,7 @@ struct BuildFlags {
   double resolution = pipeline::MapParams{}.resolution;
   int k_z = pipeline::MapParams{}.k_z, k_xy = pipeline::MapParams{}.k_xy;
   double mu = pipeline::GraspParams{}.mu, alpha = pipeline::IcrParams{}.alpha;
+  std::string inclusion{pipeline::InclusionTestName(pipeline::IcrParams{}.inclusion)};
   int cone_edges = pipeline::GraspParams{}.cone_edges, max_tries = pipeline::PlannerParams{}.max_tries;
   std::uint64_t seed = 1;
   double workspace_resolution = hands::WorkspaceParams{}.resolution;
@@ -129,6 +130,7 @@ jobs::JobSpec JobFromFlags(const BuildFlags& f) {
   job.map.planner.grasp.mu = f.mu;
   job.map.planner.grasp.cone_edges = f.cone_edges;
   job.map.planner.icr.alpha = f.alpha;
+  job.map.planner.icr.inclusion = pipeline::ParseInclusionTest(f.inclusion, "flags (--inclusion)");
   job.map.planner.max_tries = f.max_tries;
   job.workspace.resolution = f.workspace_resolution;
   job.object_params.point_spacing = f.spacing;
@@ -304,7 +306,8 @@ void Info(const InfoFlags& f) {
                {"fingers", a.finger_names},
                {"joints", a.joint_names},
                {"parameters",
-                {{"mu", a.mu}, {"cone_edges", a.cone_edges}, {"alpha", a.alpha}, {"resolution", a.resolution},
+                {{"mu", a.mu}, {"cone_edges", a.cone_edges}, {"alpha", a.alpha}, {"inclusion", a.inclusion},
+                 {"contact_tolerance", a.contact_tolerance}, {"resolution", a.resolution},
                  {"k_z", a.k_z}, {"k_xy", a.k_xy}, {"max_tries", a.max_tries}, {"seed", a.seed}, {"l_hand", a.l_hand}}},
                {"grid", {{"n", m.n}, {"p_min", m.p_min}, {"resolution", m.resolution}, {"voxels", m.num_voxels()}}},
                {"stats", StatsJson(m.stats)},
@@ -321,7 +324,8 @@ void Info(const InfoFlags& f) {
   fmt::print("map {}: {} on {}\n", f.map, a.hand_name, a.object_name);
   fmt::print("  grid {} x {} x {} = {} voxels at {} m (l_hand {:.4f} m); {} x {} orientations\n", m.n[0], m.n[1], m.n[2],
              m.num_voxels(), m.resolution, a.l_hand, a.k_z, a.k_xy);
-  fmt::print("  mu {}, cone edges {}, alpha {}, max_tries {}, seed {}\n", a.mu, a.cone_edges, a.alpha, a.max_tries, a.seed);
+  fmt::print("  mu {}, cone edges {}, alpha {}, inclusion {}, max_tries {}, seed {}\n", a.mu, a.cone_edges, a.alpha,
+             a.inclusion, a.max_tries, a.seed);
   const auto& s = m.stats;
   fmt::print("  {} potential poses: {} collision, {} unreachable, {} one finger, {} no force closure, {} goal collision, "
              "{} valid\n",
@@ -454,6 +458,7 @@ void RegisterBuildCommands(CLI::App& app) {
   cmd->add_option("--mu", f->mu, "Friction coefficient")->capture_default_str();
   cmd->add_option("--cone-edges", f->cone_edges, "Edges of the linearised friction cone")->capture_default_str();
   cmd->add_option("--alpha", f->alpha, "eps_min = alpha * eps")->capture_default_str();
+  cmd->add_option("--inclusion", f->inclusion, "ICR inclusion test: search-zone, thesis or strict")->capture_default_str();
   cmd->add_option("--max-tries", f->max_tries, "Random initial grasps per pose (Alg. 10)")->capture_default_str();
   cmd->add_option("--seed", f->seed, "Job seed")->capture_default_str();
   cmd->add_option("--workspace-resolution", f->workspace_resolution, "Finger workspace voxel (m)")->capture_default_str();

@@ -24,7 +24,7 @@ struct IcrFlags {
   std::string torque_reference = "com";
   std::string torque_scale = "1";
   std::string growth = "bfs";
-  std::string inclusion = "thesis";
+  std::string inclusion{InclusionTestName(IcrParams{}.inclusion)};
   int repeat = 1;
 };
 
@@ -46,7 +46,6 @@ void RunIcr(const IcrFlags& f) {
   Require(f.object.points == "shell" || f.object.points == "vertices", "--points = {}; need shell or vertices",
           f.object.points);
   Require(f.growth == "bfs" || f.growth == "all", "--growth = {}; need bfs or all", f.growth);
-  Require(f.inclusion == "thesis" || f.inclusion == "strict", "--inclusion = {}; need thesis or strict", f.inclusion);
   Require(f.repeat >= 1 && f.repeat <= 100000, "--repeat = {}; need 1..100000", f.repeat);
   const auto values = ParseNumberList(f.contacts, "--contacts");
   Require(values.size() >= 2 && values.size() <= static_cast<std::size_t>(kMaxContacts),
@@ -57,9 +56,30 @@ void RunIcr(const IcrFlags& f) {
   const objects::PointShell vertices = use_vertices ? objects::VertexPoints(obj.mesh()) : objects::PointShell{};
   const objects::PointShell& set = use_vertices ? vertices : obj.shell();
   const ContactPoints pts = PointsOf(set);
+  // Vertex ids are the mesh file's own (its k-th vertex record) unless the mesh was
+  // decimated or is a primitive: then they follow the loaded mesh's vertex order.
+  const bool file_order = use_vertices && f.object.decimate == 0 && !obj.source_path().empty();
+  const std::vector<int> file_to_point = file_order ? objects::FileVertexPoints(obj, vertices) : std::vector<int>{};
+  std::vector<int> point_to_file;  // the smallest file id of each point
+  if (file_order) {
+    point_to_file.assign(pts.size(), -1);
+    for (std::size_t k = file_to_point.size(); k-- > 0;)
+      if (file_to_point[k] >= 0) point_to_file[static_cast<std::size_t>(file_to_point[k])] = static_cast<int>(k);
+  }
+  auto id_of = [&](int point) { return file_order ? point_to_file[static_cast<std::size_t>(point)] : point; };
   std::vector<int> initial;
   for (std::size_t i = 0; i < values.size(); ++i) {
     const double v = values[i];
+    if (file_order) {
+      Require(v == std::floor(v) && v >= 0 && v < static_cast<double>(file_to_point.size()),
+              "--contacts item {} = {} is out of range 0..{} for the {} vertices of {}", i, v,
+              file_to_point.size() - 1, file_to_point.size(), obj.source_path().string());
+      const int p = file_to_point[static_cast<std::size_t>(v)];
+      Require(p >= 0, "--contacts item {} = {}: vertex {} of {} is on no face of the loaded mesh", i, v, v,
+              obj.source_path().string());
+      initial.push_back(p);
+      continue;
+    }
     Require(v == std::floor(v) && v >= 0 && v < static_cast<double>(pts.size()),
             "--contacts item {} = {} is out of range 0..{} for the {} {} points of {}", i, v, pts.size() - 1,
             pts.size(), f.object.points, obj.name());
@@ -92,7 +112,7 @@ void RunIcr(const IcrFlags& f) {
   IcrParams ip;
   ip.alpha = f.alpha;
   ip.growth = f.growth == "all" ? RegionGrowth::kAll : RegionGrowth::kBreadthFirst;
-  ip.inclusion = f.inclusion == "strict" ? InclusionTest::kStrict : InclusionTest::kThesis;
+  ip.inclusion = ParseInclusionTest(f.inclusion, "flags (--inclusion)");
   Validate(ip, "flags (--alpha)");
 
   IcrScratch scratch;
@@ -116,12 +136,16 @@ void RunIcr(const IcrFlags& f) {
     json points = json::array();
     for (const int k : res.regions[i]) {
       const auto kk = static_cast<std::size_t>(k);
-      points.push_back({{"index", k}, {"p", Vec(set.p_O[kk])}, {"n", Vec(set.n_O[kk])}, {"s", Vec(set.s_O[kk])}});
+      points.push_back({{"index", id_of(k)}, {"p", Vec(set.p_O[kk])}, {"n", Vec(set.n_O[kk])}, {"s", Vec(set.s_O[kk])}});
     }
-    regions.push_back({{"finger", i}, {"initial", initial[i]}, {"size", res.regions[i].size()}, {"points", points}});
+    regions.push_back({{"finger", i}, {"initial", id_of(initial[i])}, {"size", res.regions[i].size()}, {"points", points}});
   }
   json out{{"object", obj.name()},
-           {"points", {{"kind", f.object.points}, {"count", pts.size()}, {"spacing", set.spacing}}},
+           {"points",
+            {{"kind", f.object.points},
+             {"count", pts.size()},
+             {"spacing", set.spacing},
+             {"ids", !use_vertices ? "shell" : file_order ? "file vertex order" : "loaded mesh vertex order"}}},
            {"params",
             {{"mu", gp.mu},
              {"cone_edges", gp.cone_edges},
@@ -150,7 +174,7 @@ void RunIcr(const IcrFlags& f) {
   fmt::print("ICRs on {} ({} {} points): epsilon {:.6g}, epsilon_min {:.6g}, {} hull facets\n", obj.name(), pts.size(),
              f.object.points, res.epsilon, res.epsilon_min, res.facets);
   for (std::size_t i = 0; i < res.regions.size(); ++i)
-    fmt::print("  finger {}: {} points around point {}\n", i, res.regions[i].size(), initial[i]);
+    fmt::print("  finger {}: {} points around point {}\n", i, res.regions[i].size(), id_of(initial[i]));
   const Quantiles h = QuantilesOf(hull_s), s = QuantilesOf(setup_s), g = QuantilesOf(growth_s);
   fmt::print("  time (median of {}): hull {:.1f} us, setup {:.1f} us, growth {:.1f} us\n", f.repeat, h.median * 1e6,
              s.median * 1e6, g.median * 1e6);
@@ -164,7 +188,8 @@ void RegisterIcrCommand(CLI::App& app) {
   AddObjectOptions(cmd, f->object, false);
   cmd->add_option("--contacts", f->contacts, "Prototype grasp: point indices i,j,k[,l,...]")->required();
   cmd->add_option("--points", f->object.points,
-                  "Candidate points: shell (the point shell) or vertices (the mesh's vertices and edges)")
+                  "Candidate points: shell (the point shell) or vertices (the mesh's vertices and edges; ids are the mesh "
+                  "file's vertex order, or the loaded mesh's after --decimate)")
       ->capture_default_str();
   cmd->add_option("--mu", f->mu, "Friction coefficient")->capture_default_str();
   cmd->add_option("--cone-edges", f->cone_edges, "Edges of the linearised friction cone")->capture_default_str();
@@ -176,7 +201,7 @@ void RegisterIcrCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--growth", f->growth, "bfs (breadth-first over neighbours) or all (every point)")
       ->capture_default_str();
-  cmd->add_option("--inclusion", f->inclusion, "thesis (Alg. 2) or strict (one wrench beyond all planes)")
+  cmd->add_option("--inclusion", f->inclusion, "search-zone (Roa and Suarez 2009), thesis (Alg. 2) or strict (one wrench beyond all planes)")
       ->capture_default_str();
   cmd->add_option("--repeat", f->repeat, "Run N times; timings are median, p10, p90")->capture_default_str();
   cmd->add_flag("--json", f->object.json, "Print JSON");

@@ -24,6 +24,7 @@ struct PlanFlags {
   double mu = GraspParams{}.mu;
   int cone_edges = GraspParams{}.cone_edges;
   double alpha = IcrParams{}.alpha;
+  std::string inclusion{InclusionTestName(IcrParams{}.inclusion)};
   std::uint64_t plan_seed = 1;
   double resolution = hands::WorkspaceParams{}.resolution;
   std::string cache_dir;
@@ -84,6 +85,7 @@ void Plan(const PlanFlags& f) {
   params.grasp.mu = f.mu;
   params.grasp.cone_edges = f.cone_edges;
   params.icr.alpha = f.alpha;
+  params.icr.inclusion = ParseInclusionTest(f.inclusion, "flags (--inclusion)");
   params.gravity_O = obj.params().gravity_O;
   params.optimal = f.optimal;
   params.fingers = ParseFingerMask(f.fingers, hand);
@@ -217,6 +219,7 @@ void RegisterPlanCommand(CLI::App& app) {
   cmd->add_option("--mu", f->mu, "Friction coefficient")->capture_default_str();
   cmd->add_option("--cone-edges", f->cone_edges, "Edges of the linearised friction cone")->capture_default_str();
   cmd->add_option("--alpha", f->alpha, "eps_min = alpha * eps")->capture_default_str();
+  cmd->add_option("--inclusion", f->inclusion, "ICR inclusion test: search-zone, thesis or strict")->capture_default_str();
   cmd->add_option("--plan-seed", f->plan_seed, "Seed of the random initial grasp (Alg. 10)")->capture_default_str();
   cmd->add_option("--resolution", f->resolution, "Workspace voxel size (m)")->capture_default_str();
   cmd->add_option("--cache-dir", f->cache_dir, "Workspace cache directory");

@@ -391,6 +391,7 @@ json MapPayload(const std::string& file, const store::MapData& m, const PayloadO
           {"k_xy", m.attrs.k_xy},
           {"mu", m.attrs.mu},
           {"alpha", m.attrs.alpha},
+          {"inclusion", m.attrs.inclusion},
           {"com_O", m.attrs.com_O},
           {"up", up},
           {"approach_axis_P", axis},

@@ -158,7 +158,7 @@ JobSpec ParseJobTable(const toml::table& root, const std::filesystem::path& file
   }
   auto& g = m.planner;
   if (const auto* t = r.Table("grasp")) {
-    r.Keys(*t, "grasp", {"mu", "cone_edges", "alpha", "max_tries", "contact_model", "goal_collision", "contact_tolerance"});
+    r.Keys(*t, "grasp", {"mu", "cone_edges", "alpha", "inclusion", "max_tries", "contact_model", "goal_collision", "contact_tolerance"});
     g.grasp.mu = r.Number(*t, "grasp", "mu", g.grasp.mu, 0.0, 10.0);
     g.grasp.cone_edges = static_cast<int>(r.Integer(*t, "grasp", "cone_edges", g.grasp.cone_edges,
                                                     std::numeric_limits<int>::min(), std::numeric_limits<int>::max()));
@@ -169,6 +169,8 @@ JobSpec ParseJobTable(const toml::table& root, const std::filesystem::path& file
       g.check_goal_collision = n->value<bool>().value();
     }
     g.goal_collision.tolerance = r.Number(*t, "grasp", "contact_tolerance", g.goal_collision.tolerance, 0.0, 0.01);
+    const std::string inc = r.String(*t, "grasp", "inclusion", false);
+    if (!inc.empty()) g.icr.inclusion = pipeline::ParseInclusionTest(inc, r.Where("grasp"));
     const std::string cm = r.String(*t, "grasp", "contact_model", false);
     if (!cm.empty()) {
       Require(cm == "frictionless" || cm == "point" || cm == "soft", "contact_model = \"{}\" in {}; need frictionless, point or soft",

@@ -24,6 +24,7 @@ std::vector<std::pair<std::string, std::string>> Identity(const store::MapData& 
           {"mu", fmt::format("{}", a.mu)},
           {"cone_edges", fmt::format("{}", a.cone_edges)},
           {"alpha", fmt::format("{}", a.alpha)},
+          {"inclusion", a.inclusion},
           {"resolution", fmt::format("{}", a.resolution)},
           {"k_z", fmt::format("{}", a.k_z)},
           {"k_xy", fmt::format("{}", a.k_xy)},

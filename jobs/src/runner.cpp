@@ -234,6 +234,7 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
   a.mu = p.grasp.mu;
   a.alpha = p.icr.alpha;
   a.contact_tolerance = p.check_goal_collision ? p.goal_collision.tolerance : -1.0;
+  a.inclusion = std::string(pipeline::InclusionTestName(p.icr.inclusion));
   a.cone_edges = p.grasp.cone_edges;
   a.resolution = job.map.resolution;
   a.k_z = map.k_z;

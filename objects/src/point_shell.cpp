@@ -241,4 +241,21 @@ Eigen::Vector3d ShellTangent(const Eigen::Vector3d& n) {
   return n.cross(Eigen::Vector3d::Unit(axis)).normalized();
 }
 
+std::vector<int> FileVertexPoints(const ObjectModel& object, const PointShell& vertex_points) {
+  Require(!object.source_path().empty(), "object {} is a primitive: its vertices have no file order", object.name());
+  const std::vector<Eigen::Vector3d> file = ReadFileVertices(object.source_path());
+  const double tol = kFileVertexTolerance * object.bbox_O().diagonal().norm();
+  Cloud cloud{&vertex_points.p_O};
+  KdTree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(16));
+  tree.buildIndex();
+  std::vector<int> out(file.size(), -1);
+  for (std::size_t k = 0; k < file.size(); ++k) {
+    unsigned nearest = 0;
+    double d2 = 0.0;
+    if (vertex_points.p_O.empty() || tree.knnSearch(file[k].data(), 1, &nearest, &d2) == 0) continue;
+    if (d2 <= tol * tol) out[k] = static_cast<int>(nearest);
+  }
+  return out;
+}
+
 }  // namespace graspmap::objects

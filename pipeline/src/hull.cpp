@@ -63,6 +63,8 @@ void ComputeHull(std::span<const Wrench> w, std::span<const int> owner, HullScra
   out.epsilon = 0.0;
   out.facets.clear();
   out.vertices = 0;
+  out.facet_vertex_begin.clear();
+  out.facet_vertices.clear();
   if (w.size() < 7) return;
   auto& im = scratch.impl();
   if (!im.Run(w)) return;  // flat initial simplex (rank < 6) and friends
@@ -71,17 +73,20 @@ void ComputeHull(std::span<const Wrench> w, std::span<const int> owner, HullScra
   facetT* facet;
   vertexT *vertex, **vertexp;
   FORALLfacets {
+    out.facet_vertex_begin.push_back(static_cast<int>(out.facet_vertices.size()));
     HullFacet f;
     for (int r = 0; r < 6; ++r) f.normal(r) = facet->normal[r];
     f.offset = -facet->offset;  // Qhull: normal . x + offset = 0
     FOREACHvertex_(facet->vertices) {
       const int id = qh_pointid(qh, vertex->point);
+      out.facet_vertices.push_back(id);
       if (!owner.empty() && id >= 0 && id < static_cast<int>(owner.size()))
         f.contacts |= std::uint64_t{1} << owner[static_cast<std::size_t>(id)];
     }
     min_offset = std::min(min_offset, f.offset);
     out.facets.push_back(f);
   }
+  out.facet_vertex_begin.push_back(static_cast<int>(out.facet_vertices.size()));
   out.vertices = qh->num_vertices;
   im.Free();
   if (min_offset > kHullEpsilonTolerance) {

@@ -1,8 +1,12 @@
 #include "graspmap/pipeline/icr.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <limits>
+
+#include <fmt/format.h>
 
 #include <Eigen/Geometry>
 
@@ -12,15 +16,28 @@
 namespace graspmap::pipeline {
 
 std::string_view InclusionTestName(InclusionTest test) {
-  return test == InclusionTest::kThesis ? "thesis" : "strict";
+  switch (test) {
+    case InclusionTest::kThesis: return "thesis";
+    case InclusionTest::kStrict: return "strict";
+    case InclusionTest::kSearchZone: return "search-zone";
+  }
+  return "?";
+}
+InclusionTest ParseInclusionTest(std::string_view name, std::string_view where) {
+  for (const InclusionTest t : {InclusionTest::kThesis, InclusionTest::kSearchZone, InclusionTest::kStrict})
+    if (name == InclusionTestName(t)) return t;
+  throw Error(fmt::format("inclusion = {} in {}; need thesis, search-zone or strict", name, where));
 }
 std::string_view RegionGrowthName(RegionGrowth growth) {
   return growth == RegionGrowth::kBreadthFirst ? "bfs" : "all";
 }
 
 void Validate(const IcrParams& p, std::string_view where) {
-  Require(std::isfinite(p.alpha) && p.alpha > 0.0 && p.alpha <= 1.0, "alpha = {} in {}; need 0 < alpha <= 1",
+  Require(std::isfinite(p.alpha) && p.alpha >= 0.0 && p.alpha <= 1.0, "alpha = {} in {}; need 0 <= alpha <= 1",
           p.alpha, where);
+  Require(p.inclusion == InclusionTest::kThesis || p.inclusion == InclusionTest::kStrict ||
+              p.inclusion == InclusionTest::kSearchZone,
+          "inclusion = {} in {}; need thesis, search-zone or strict", static_cast<int>(p.inclusion), where);
 }
 
 ContactPoints PointsOf(const objects::PointShell& shell) {
@@ -204,10 +221,286 @@ bool StrictTest(const Contact& c, std::span<const Plane> planes, double eps_min,
   return false;
 }
 
+
+using WrenchMask = IcrScratch::WrenchMask;
+
+// The primitive wrenches of a point beyond one shifted plane (a . w_j >= eps_min), as a
+// mask: bit j for edge j, bit m + j for edge j with the negative torsion moment (soft
+// finger). Bounds first: x -+ mu |(y, z)| brackets every edge's value.
+inline WrenchMask PlaneMask(const PlaneProjection& v, double eps_min, const GraspParams& gp) {
+  WrenchMask out;
+  if (gp.contact_model == ContactModel::kFrictionless) {
+    out.lo = v.x >= eps_min ? 1u : 0u;
+    return out;
+  }
+  const int m = gp.cone_edges;
+  const bool soft = gp.contact_model == ContactModel::kSoftFinger;
+  const double reach = gp.mu * std::sqrt(v.y * v.y + v.z * v.z);
+  const double torsion = soft ? gp.torsion_coefficient * std::abs(v.q) : 0.0;
+  if (v.x + reach + torsion < eps_min) return out;  // no wrench gets there
+  const EdgeTable& edges = Edges(m);
+  auto set = [&](int bit) {
+    if (bit < 64) out.lo |= std::uint64_t{1} << bit;
+    else out.hi |= std::uint64_t{1} << (bit - 64);
+  };
+  const bool all_plain = v.x - reach - torsion >= eps_min;
+  for (int j = 0; j < m; ++j) {
+    const double e = all_plain ? 0.0
+                               : v.x + gp.mu * (edges.c[static_cast<std::size_t>(j)] * v.y +
+                                                edges.s[static_cast<std::size_t>(j)] * v.z);
+    if (!soft) {
+      if (all_plain || e >= eps_min) set(j);
+    } else {
+      const double t = gp.torsion_coefficient * v.q;
+      if (all_plain || e + t >= eps_min) set(j);
+      if (all_plain || e - t >= eps_min) set(m + j);
+    }
+  }
+  return out;
+}
+
+// Search-zone test (Roa and Suarez 2009): every zone has one primitive wrench of the
+// point beyond all its planes. Plane masks are computed once per point (planes are
+// shared by zones); the zone that rejected the previous point is tried first.
+bool SearchZoneTestCached(const Contact& c, std::span<const Plane> planes, std::span<const int> zone_begin,
+                          std::span<const int> zone_planes, double eps_min, const GraspParams& gp,
+                          std::vector<WrenchMask>& mask, std::vector<std::uint32_t>& stamp_of,
+                          std::uint32_t& stamp, int& first_zone) {
+  const int zones = static_cast<int>(zone_begin.size()) - 1;
+  if (zones <= 0) return true;  // no vertex of g_i on the hull: nothing to keep
+  if (mask.size() < planes.size()) {
+    mask.resize(planes.size());
+    stamp_of.assign(planes.size(), 0);
+    stamp = 0;
+  }
+  if (++stamp == 0) {
+    std::fill(stamp_of.begin(), stamp_of.end(), 0u);
+    stamp = 1;
+  }
+  const Eigen::Vector3d r = (c.p_O - gp.torque_reference_O) / gp.torque_scale;
+  const double inv_rho = 1.0 / gp.torque_scale;
+  if (first_zone >= zones) first_zone = 0;
+  for (int step = 0; step < zones; ++step) {
+    const int z = first_zone + step < zones ? first_zone + step : first_zone + step - zones;
+    WrenchMask acc{~std::uint64_t{0}, ~std::uint64_t{0}};
+    for (int e = zone_begin[static_cast<std::size_t>(z)]; e < zone_begin[static_cast<std::size_t>(z) + 1]; ++e) {
+      const auto k = static_cast<std::size_t>(zone_planes[static_cast<std::size_t>(e)]);
+      if (stamp_of[k] != stamp) {
+        mask[k] = PlaneMask(Project(planes[k], c, r, inv_rho), eps_min, gp);
+        stamp_of[k] = stamp;
+      }
+      acc.lo &= mask[k].lo;
+      acc.hi &= mask[k].hi;
+      if ((acc.lo | acc.hi) == 0) {
+        first_zone = z;
+        return false;
+      }
+    }
+  }
+  return true;
+}
+
+// The hull's facets at each vertex, as CSR over the wrenches (counting sort; once per
+// hull): vertex_facets[vertex_facet_begin[v] .. vertex_facet_begin[v + 1]).
+void BuildVertexFacets(const WrenchHull& hull, int num_wrenches, IcrScratch& sc) {
+  auto& begin = sc.vertex_facet_begin;
+  begin.assign(static_cast<std::size_t>(num_wrenches) + 1, 0);
+  for (const int v : hull.facet_vertices)
+    if (v >= 0 && v < num_wrenches) ++begin[static_cast<std::size_t>(v) + 1];
+  for (int v = 0; v < num_wrenches; ++v) begin[static_cast<std::size_t>(v) + 1] += begin[static_cast<std::size_t>(v)];
+  sc.vertex_facets.resize(static_cast<std::size_t>(begin.back()));
+  sc.zone_count.assign(begin.begin(), begin.end() - 1);  // write positions
+  for (std::size_t f = 0; f + 1 < hull.facet_vertex_begin.size(); ++f)
+    for (int e = hull.facet_vertex_begin[f]; e < hull.facet_vertex_begin[f + 1]; ++e) {
+      const int v = hull.facet_vertices[static_cast<std::size_t>(e)];
+      if (v >= 0 && v < num_wrenches) sc.vertex_facets[static_cast<std::size_t>(sc.zone_count[static_cast<std::size_t>(v)]++)] = static_cast<int>(f);
+    }
+}
+
+// Zones of finger i: one per primitive wrench of g_i (wrenches [i k, (i + 1) k)) that is
+// a hull vertex, holding the planes of the facets at that vertex as indices into K_i
+// (local_of_facet maps a hull facet to its K_i index); then the float columns of the
+// screen below.
+void BuildZones(int finger, int wrenches_per_contact, IcrScratch& sc) {
+  sc.zone_begin.clear();
+  sc.zone_planes.clear();
+  for (int v = finger * wrenches_per_contact; v < (finger + 1) * wrenches_per_contact; ++v) {
+    const int b = sc.vertex_facet_begin[static_cast<std::size_t>(v)], e = sc.vertex_facet_begin[static_cast<std::size_t>(v) + 1];
+    if (b == e) continue;
+    sc.zone_begin.push_back(static_cast<int>(sc.zone_planes.size()));
+    for (int k = b; k < e; ++k)
+      sc.zone_planes.push_back(sc.local_of_facet[static_cast<std::size_t>(sc.vertex_facets[static_cast<std::size_t>(k)])]);
+  }
+  sc.zone_begin.push_back(static_cast<int>(sc.zone_planes.size()));
+
+  const int zones = static_cast<int>(sc.zone_begin.size()) - 1;
+  sc.zone_column_begin.assign(1, 0);
+  for (int z = 0; z < zones; ++z) {
+    const int size = sc.zone_begin[static_cast<std::size_t>(z) + 1] - sc.zone_begin[static_cast<std::size_t>(z)];
+    sc.zone_column_begin.push_back(sc.zone_column_begin.back() + (size + 7) / 8 * 8);
+  }
+  for (int r = 0; r < 6; ++r) {
+    auto& col = sc.zone_columns[static_cast<std::size_t>(r)];
+    col.resize(static_cast<std::size_t>(sc.zone_column_begin.back()));
+    for (int z = 0; z < zones; ++z) {
+      const int b = sc.zone_begin[static_cast<std::size_t>(z)], e = sc.zone_begin[static_cast<std::size_t>(z) + 1];
+      for (int k = sc.zone_column_begin[static_cast<std::size_t>(z)], j = b; k < sc.zone_column_begin[static_cast<std::size_t>(z) + 1]; ++k) {
+        const Plane& pl = sc.planes[static_cast<std::size_t>(sc.zone_planes[static_cast<std::size_t>(std::min(j, e - 1))])];
+        col[static_cast<std::size_t>(k)] = static_cast<float>(r < 3 ? pl.a_f(r) : pl.a_t(r - 3));
+        ++j;
+      }
+    }
+  }
+  sc.zone_values.resize(4 * static_cast<std::size_t>(std::max(8, sc.zone_column_begin.back())));
+}
+
+// 8 floats, GCC's vector extension; used only inside ZoneBest (its clones pick the ISA),
+// so no V8 crosses a function boundary.
+using V8 = float __attribute__((vector_size(32)));
+#define GRASPMAP_LOAD8(dst, p) std::memcpy(&(dst), (p), sizeof(V8))
+
+// The float screen of one zone (count entries, a multiple of 8): max over the point's
+// primitive wrenches of their smallest a . w over the zone's planes, stopping early once
+// it reaches `enough`. Edge j's wrench has a . w = x + cj y + sj z (+- gamma q), with
+// cj, sj = mu cos, mu sin of its angle. Cloned for AVX2 where the CPU has it.
+__attribute__((target_clones("avx2", "default"))) float ZoneBest(
+    const float* __restrict a0, const float* __restrict a1, const float* __restrict a2, const float* __restrict a3,
+    const float* __restrict a4, const float* __restrict a5, int count, const float* wn, const float* ws,
+    const float* wt, const float* n, const float* cj, const float* sj, int edges, float gamma, bool soft,
+    float enough, float* __restrict values) {
+  float* X = values;
+  float* Y = values + count;
+  float* Z = values + 2 * count;
+  float* Q = values + 3 * count;
+  for (int k = 0; k < count; k += 8) {
+    V8 b0, b1, b2, b3, b4, b5;
+    GRASPMAP_LOAD8(b0, a0 + k);
+    GRASPMAP_LOAD8(b1, a1 + k);
+    GRASPMAP_LOAD8(b2, a2 + k);
+    GRASPMAP_LOAD8(b3, a3 + k);
+    GRASPMAP_LOAD8(b4, a4 + k);
+    GRASPMAP_LOAD8(b5, a5 + k);
+    const V8 x = b0 * wn[0] + b1 * wn[1] + b2 * wn[2] + b3 * wn[3] + b4 * wn[4] + b5 * wn[5];
+    const V8 y = b0 * ws[0] + b1 * ws[1] + b2 * ws[2] + b3 * ws[3] + b4 * ws[4] + b5 * ws[5];
+    const V8 z = b0 * wt[0] + b1 * wt[1] + b2 * wt[2] + b3 * wt[3] + b4 * wt[4] + b5 * wt[5];
+    std::memcpy(X + k, &x, sizeof x);
+    std::memcpy(Y + k, &y, sizeof y);
+    std::memcpy(Z + k, &z, sizeof z);
+    if (soft) {
+      const V8 q = (b3 * n[0] + b4 * n[1] + b5 * n[2]) * gamma;
+      std::memcpy(Q + k, &q, sizeof q);
+    }
+  }
+  float best = -std::numeric_limits<float>::infinity();
+  const float big = std::numeric_limits<float>::infinity();
+  for (int j = 0; j < edges; ++j) {
+    const float c = cj[j], s = sj[j];
+    V8 lo = {big, big, big, big, big, big, big, big}, lo_minus = lo;
+    for (int k = 0; k < count; k += 8) {
+      V8 vx, vy, vz;
+      GRASPMAP_LOAD8(vx, X + k);
+      GRASPMAP_LOAD8(vy, Y + k);
+      GRASPMAP_LOAD8(vz, Z + k);
+      const V8 v = vx + c * vy + s * vz;
+      if (soft) {
+        V8 q;
+        GRASPMAP_LOAD8(q, Q + k);
+        const V8 plus = v + q, minus = v - q;
+        lo = plus < lo ? plus : lo;
+        lo_minus = minus < lo_minus ? minus : lo_minus;
+      } else {
+        lo = v < lo ? v : lo;
+      }
+    }
+    float m = lo[0], m_minus = lo_minus[0];
+    for (int l = 1; l < 8; ++l) {
+      m = std::min(m, lo[l]);
+      m_minus = std::min(m_minus, lo_minus[l]);
+    }
+    best = std::max(best, soft ? std::max(m, m_minus) : m);
+    if (best >= enough) return best;
+  }
+  return best;
+}
+#undef GRASPMAP_LOAD8
+
+// One zone in double (the screen's band): some primitive wrench beyond all its planes.
+bool ZonePassesExactly(const Contact& c, std::span<const Plane> planes, std::span<const int> zone_begin,
+                       std::span<const int> zone_planes, int z, double eps_min, const GraspParams& gp) {
+  const Eigen::Vector3d r = (c.p_O - gp.torque_reference_O) / gp.torque_scale;
+  const double inv_rho = 1.0 / gp.torque_scale;
+  WrenchMask acc{~std::uint64_t{0}, ~std::uint64_t{0}};
+  for (int e = zone_begin[static_cast<std::size_t>(z)]; e < zone_begin[static_cast<std::size_t>(z) + 1]; ++e) {
+    const WrenchMask m = PlaneMask(
+        Project(planes[static_cast<std::size_t>(zone_planes[static_cast<std::size_t>(e)])], c, r, inv_rho), eps_min, gp);
+    acc.lo &= m.lo;
+    acc.hi &= m.hi;
+    if ((acc.lo | acc.hi) == 0) return false;
+  }
+  return true;
+}
+
+// The search-zone test for the growth loop: each zone through the float screen, the zone
+// that rejected the previous point first; a zone in the screen's band is decided in
+// double, so the decisions are those of SearchZoneTestCached (a test checks this).
+bool SearchZoneTestBlocked(const Contact& c, const IcrScratch& sc, std::span<float> values, double eps_min,
+                           const GraspParams& gp, int& first_zone) {
+  const int zones = static_cast<int>(sc.zone_begin.size()) - 1;
+  if (zones <= 0) return true;
+  if (first_zone >= zones) first_zone = 0;
+  const Eigen::Vector3d r = (c.p_O - gp.torque_reference_O) / gp.torque_scale;
+  const double inv_rho = 1.0 / gp.torque_scale;
+  const Eigen::Vector3d rn = r.cross(c.n_O), rs = r.cross(c.s_O), rt = r.cross(c.t_O);
+  const float wn[6] = {float(c.n_O.x()), float(c.n_O.y()), float(c.n_O.z()), float(rn.x()), float(rn.y()), float(rn.z())};
+  const float ws[6] = {float(c.s_O.x()), float(c.s_O.y()), float(c.s_O.z()), float(rs.x()), float(rs.y()), float(rs.z())};
+  const float wt[6] = {float(c.t_O.x()), float(c.t_O.y()), float(c.t_O.z()), float(rt.x()), float(rt.y()), float(rt.z())};
+  const float nf[3] = {float(c.n_O.x()), float(c.n_O.y()), float(c.n_O.z())};
+  const bool frictionless = gp.contact_model == ContactModel::kFrictionless;
+  const bool soft = gp.contact_model == ContactModel::kSoftFinger;
+  const double mu = frictionless ? 0.0 : gp.mu;
+  const double gamma = soft ? gp.torsion_coefficient * inv_rho : 0.0;
+  const int edges = frictionless ? 1 : gp.cone_edges;
+  float cj[kMaxConeEdges], sj[kMaxConeEdges];
+  const EdgeTable& table = Edges(gp.cone_edges);
+  for (int j = 0; j < edges; ++j) {
+    cj[j] = static_cast<float>(mu * table.c[static_cast<std::size_t>(j)]);
+    sj[j] = static_cast<float>(mu * table.s[static_cast<std::size_t>(j)]);
+  }
+  // Rounding bound as in ThesisTestBlocked, with |cj|, |sj| <= mu each.
+  const double w_max = std::max({std::sqrt(1.0 + rn.squaredNorm()), std::sqrt(1.0 + rs.squaredNorm()),
+                                 std::sqrt(1.0 + rt.squaredNorm())});
+  const double slack = 1e-5 * w_max * (1.0 + 2.0 * mu + gamma);
+  const float hi = static_cast<float>(eps_min + slack), lo = static_cast<float>(eps_min - slack);
+  for (int step = 0; step < zones; ++step) {
+    const int z = first_zone + step < zones ? first_zone + step : first_zone + step - zones;
+    const int b = sc.zone_column_begin[static_cast<std::size_t>(z)];
+    const int count = sc.zone_column_begin[static_cast<std::size_t>(z) + 1] - b;
+    const auto col = [&](int r_) { return sc.zone_columns[static_cast<std::size_t>(r_)].data() + b; };
+    const float best = ZoneBest(col(0), col(1), col(2), col(3), col(4), col(5), count, wn, ws, wt, nf, cj, sj, edges,
+                                static_cast<float>(gamma), soft, hi, values.data());
+    if (best >= hi) continue;
+    if (best < lo || !ZonePassesExactly(c, sc.planes, sc.zone_begin, sc.zone_planes, z, eps_min, gp)) {
+      first_zone = z;
+      return false;
+    }
+  }
+  return true;
+}
 }  // namespace
+
+bool PassesSearchZoneTest(const Contact& contact, std::span<const Plane> planes, std::span<const int> zone_begin,
+                          std::span<const int> zone_planes, double epsilon_min, const GraspParams& grasp) {
+  std::vector<WrenchMask> mask;
+  std::vector<std::uint32_t> stamp_of;
+  std::uint32_t stamp = 0;
+  int first_zone = 0;
+  return SearchZoneTestCached(contact, planes, zone_begin, zone_planes, epsilon_min, grasp, mask, stamp_of, stamp,
+                              first_zone);
+}
 
 bool PassesInclusionTest(const Contact& contact, std::span<const Plane> planes, double epsilon_min,
                          const GraspParams& grasp, InclusionTest test) {
+  Require(test != InclusionTest::kSearchZone, "PassesInclusionTest: the search-zone test needs zones");
   return test == InclusionTest::kThesis ? ThesisTest(contact, planes, epsilon_min, grasp, nullptr)
                                         : StrictTest(contact, planes, epsilon_min, grasp);
 }
@@ -253,25 +546,36 @@ void ComputeIcr(const ContactPoints& pts, std::span<const int> initial, const Gr
   out.status = IcrStatus::kOk;
   out.epsilon = sc.hull.epsilon;
   out.epsilon_min = params.alpha * sc.hull.epsilon;
+  const double threshold = std::max(out.epsilon_min, kInclusionFloor);  // alpha = 0: strictly beyond
   if (sc.mark.size() != static_cast<std::size_t>(num_points)) {
     sc.mark.assign(static_cast<std::size_t>(num_points), 0);
     sc.stamp = 0;
   }
 
+  if (params.inclusion == InclusionTest::kSearchZone) {
+    const auto tv = Clock::now();
+    BuildVertexFacets(sc.hull, n * k, sc);
+    out.setup_seconds += Seconds(tv, Clock::now());
+  }
   for (int i = 0; i < n; ++i) {
     // Alg. 1 lines 4-5: K_i, then shifted to be tangent to the eps_min ball (the offset
     // becomes eps_min; the normal is unchanged).
     const auto ts = Clock::now();
     sc.planes.clear();
     const std::uint64_t bit = std::uint64_t{1} << i;
-    for (const auto& f : sc.hull.facets)
+    sc.local_of_facet.resize(sc.hull.facets.size());
+    for (std::size_t fi = 0; fi < sc.hull.facets.size(); ++fi) {
+      const auto& f = sc.hull.facets[fi];
+      sc.local_of_facet[fi] = (f.contacts & bit) ? static_cast<int>(sc.planes.size()) : -1;
       if (f.contacts & bit) sc.planes.push_back(Plane{f.normal.head<3>(), f.normal.tail<3>()});
-    for (int r = 0; r < 6; ++r) {
+    }
+    for (int r = 0; r < 6 && params.inclusion == InclusionTest::kThesis; ++r) {
       auto& col = sc.plane_columns[static_cast<std::size_t>(r)];
       col.resize(sc.planes.size());
       for (std::size_t k = 0; k < sc.planes.size(); ++k)
         col[k] = static_cast<float>(r < 3 ? sc.planes[k].a_f(r) : sc.planes[k].a_t(r - 3));
     }
+    if (params.inclusion == InclusionTest::kSearchZone) BuildZones(i, k, sc);
     const auto tg = Clock::now();
     out.setup_seconds += Seconds(ts, tg);
 
@@ -287,9 +591,15 @@ void ComputeIcr(const ContactPoints& pts, std::span<const int> initial, const Gr
     const double cos2_half_step = std::cos(M_PI / gp.cone_edges) * std::cos(M_PI / gp.cone_edges);
     auto test = [&](int p) {
       ++out.tested_points;
-      return params.inclusion == InclusionTest::kThesis
-                 ? ThesisTestBlocked(pts.contact(p), sc.planes, sc.plane_columns, out.epsilon_min, gp, cos2_half_step, first_plane)
-                 : StrictTest(pts.contact(p), sc.planes, out.epsilon_min, gp);
+      switch (params.inclusion) {
+        case InclusionTest::kThesis:
+          return ThesisTestBlocked(pts.contact(p), sc.planes, sc.plane_columns, threshold, gp, cos2_half_step,
+                                   first_plane);
+        case InclusionTest::kSearchZone:
+          return SearchZoneTestBlocked(pts.contact(p), sc, sc.zone_values, threshold, gp, first_plane);
+        case InclusionTest::kStrict: break;
+      }
+      return StrictTest(pts.contact(p), sc.planes, threshold, gp);
     };
     // g_i belongs to ICR_i by construction (its wrenches span the planes of K_i).
     region.push_back(g);

@@ -442,8 +442,8 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
   }
   for (std::size_t i = 0; i < n; ++i)  // leave owner_of all -1 for the next call
     for (const int p : out.icr.regions[i]) sc.owner_of[static_cast<std::size_t>(p)] = -1;
-  // The goal is checked for force closure. Alg. 2's inclusion test (IcrParams::kThesis)
-  // does not guarantee it: in a map of dlr_hit2_like on the cylinder, 6 of 60 goals of
+  // The goal is checked for force closure. The search-zone test (the default) guarantees
+  // it up to Qhull's roundoff; Alg. 2's test (InclusionTest::kThesis) does not: in a map of dlr_hit2_like on the cylinder, 6 of 60 goals of
   // points nearest the centroids were not force closure (the strict test had none). Such
   // a goal is replaced by the initial grasp, which is force closure and reachable. So is
   // a goal with a finger that has no clear candidate near its centroid.

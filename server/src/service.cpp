@@ -255,6 +255,7 @@ class Service final : public pb::GraspMap::Service {
       info->set_one_finger(d.stats.one_finger);
       info->set_no_fc(d.stats.no_fc);
       info->set_goal_collision(d.stats.goal_collision);
+      info->set_inclusion(d.attrs.inclusion);
       info->set_software_version(d.attrs.software_version);
       info->set_created_utc(d.attrs.created_utc);
     });

@@ -326,6 +326,7 @@ std::vector<std::string> DiffMaps(const MapData& a, const MapData& b) {
   DiffValue("cone_edges", a.attrs.cone_edges, b.attrs.cone_edges, d);
   DiffValue("alpha", a.attrs.alpha, b.attrs.alpha, d);
   DiffValue("contact_tolerance", a.attrs.contact_tolerance, b.attrs.contact_tolerance, d);
+  DiffValue("inclusion", a.attrs.inclusion, b.attrs.inclusion, d);
   DiffValue("resolution", a.attrs.resolution, b.attrs.resolution, d);
   DiffValue("k_z", a.attrs.k_z, b.attrs.k_z, d);
   DiffValue("k_xy", a.attrs.k_xy, b.attrs.k_xy, d);
@@ -455,6 +456,7 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
     w.Attribute<std::int32_t>(root, "cone_edges", a.cone_edges);
     w.Attribute<double>(root, "alpha", a.alpha);
     w.Attribute<double>(root, "contact_tolerance", a.contact_tolerance);
+    w.StringAttribute(root, "inclusion", a.inclusion);
     w.Attribute<double>(root, "resolution", a.resolution);
     w.Attribute<std::int32_t>(root, "k_z", a.k_z);
     w.Attribute<std::int32_t>(root, "k_xy", a.k_xy);
@@ -592,6 +594,11 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
   a.cone_edges = r.Scalar<std::int32_t>(root, "/", "cone_edges");
   a.alpha = r.Scalar<double>(root, "/", "alpha");
   if (m.schema_version >= 2) a.contact_tolerance = r.Scalar<double>(root, "/", "contact_tolerance");
+  if (m.schema_version >= 3) {
+    a.inclusion = r.String(root, "/", "inclusion");
+    Require(a.inclusion == "thesis" || a.inclusion == "search-zone" || a.inclusion == "strict",
+            "{}: inclusion = \"{}\" at /; need thesis, search-zone or strict", file, a.inclusion);
+  }
   a.resolution = r.Scalar<double>(root, "/", "resolution");
   a.k_z = r.Scalar<std::int32_t>(root, "/", "k_z");
   a.k_xy = r.Scalar<std::int32_t>(root, "/", "k_xy");

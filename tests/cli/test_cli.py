@@ -173,8 +173,38 @@ import math
 proto = [nearest([0.025, 0, 0.02]), nearest([0.025 * math.cos(2.1), 0.025 * math.sin(2.1), -0.02]),
          nearest([0.025 * math.cos(4.2), 0.025 * math.sin(4.2), 0.0]), nearest([0.005, 0, 0.06225])]
 contacts = ",".join(map(str, proto))
-r = run("icr", "--object", "cylinder", "--contacts", contacts, "--mu", "0.5", "--cone-edges", "7", "--repeat", "5", "--json")
+r = run("icr", "--object", "cylinder", "--contacts", contacts, "--mu", "0.5", "--cone-edges", "7", "--repeat", "5",
+        "--inclusion", "thesis", "--json")
 j = json.loads(r.stdout) if r.returncode == 0 else {}
+# The default test (search-zone) keeps a subset of the thesis test's regions.
+rz = run("icr", "--object", "cylinder", "--contacts", contacts, "--mu", "0.5", "--cone-edges", "7", "--json")
+jz = json.loads(rz.stdout) if rz.returncode == 0 else {}
+check("icr search-zone default", rz.returncode == 0 and jz["params"]["inclusion"] == "search-zone" and j and all(
+    set(p["index"] for p in a["points"]) <= set(p["index"] for p in b["points"]) for a, b in zip(jz["regions"], j["regions"]))
+      and sum(reg["size"] for reg in jz["regions"]) > len(proto), rz.stdout[:300] + rz.stderr)
+# --points vertices takes the mesh file's vertex ids: a cube whose 8 corners are written
+# twice (faces use the second copies), so the loaded mesh's order differs from the file's.
+corners = [(x, y, z) for z in (0, 0.06) for y in (0, 0.06) for x in (0, 0.06)]
+order = [5, 2, 7, 0, 3, 6, 1, 4]
+obj_lines = [f"v {corners[c][0]} {corners[c][1]} {corners[c][2]}" for c in order] * 2
+rec = {c: 8 + k for k, c in enumerate(order)}  # corner -> second-copy record (0-based)
+faces = [(0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5)]
+for a, b, c, d in faces:
+    obj_lines += [f"f {rec[a] + 1} {rec[b] + 1} {rec[c] + 1}", f"f {rec[a] + 1} {rec[c] + 1} {rec[d] + 1}"]
+cube_obj = tmp / "dup_cube.obj"
+cube_obj.write_text("\n".join(obj_lines) + "\n")
+ids = [order.index(0), 8 + order.index(3), order.index(5), order.index(6)]  # corners 0, 3, 5, 6 (a tetrahedron)
+rv = run("icr", "--object", str(cube_obj), "--points", "vertices", "--contacts", ",".join(map(str, ids)), "--mu", "0.8",
+         "--json")
+jv = json.loads(rv.stdout) if rv.returncode == 0 else {}
+want = [min(ids[0] % 8, ids[0]), ids[1] % 8, ids[2], ids[3]]  # a point reports its first file id
+check("icr vertices in file order", rv.returncode == 0 and jv["points"]["ids"] == "file vertex order"
+      and [reg["initial"] for reg in jv["regions"]] == want
+      and all(abs(a - b) < 1e-6 for reg, i in zip(jv["regions"], ids) for a, b in zip(reg["points"][0]["p"], corners[order[i % 8]])),
+      rv.stdout[:400] + rv.stderr)
+rv = run("icr", "--object", str(cube_obj), "--points", "vertices", "--contacts", "0,1,2,16")
+check("icr vertices out of range", rv.returncode == 1 and "--contacts item 3 = 16 is out of range 0..15 for the 16 vertices of" in rv.stderr,
+      rv.stderr)
 check("icr runs", r.returncode == 0 and j["force_closure"] and j["epsilon"] > 0 and abs(j["epsilon_min"] - 0.5 * j["epsilon"]) < 1e-15,
       r.stdout[:300] + r.stderr)
 check("icr regions", r.returncode == 0 and [reg["points"][0]["index"] for reg in j["regions"]] == proto
@@ -189,7 +219,8 @@ rq = run("quality", "--contacts", str(qf), "--json")
 jq = json.loads(rq.stdout) if rq.returncode == 0 else {}
 check("icr epsilon equals quality epsilon", rq.returncode == 0 and j and abs(jq["epsilon"] - j["epsilon"]) < 1e-9 * j["epsilon"],
       rq.stdout[:200] + rq.stderr)
-r2 = run("icr", "--object", "cylinder", "--contacts", contacts, "--mu", "0.5", "--cone-edges", "7", "--growth", "all", "--json")
+r2 = run("icr", "--object", "cylinder", "--contacts", contacts, "--mu", "0.5", "--cone-edges", "7", "--growth", "all",
+         "--inclusion", "thesis", "--json")
 j2 = json.loads(r2.stdout) if r2.returncode == 0 else {}
 check("icr growth all contains bfs", r2.returncode == 0 and all(
     set(p["index"] for p in a["points"]) <= set(p["index"] for p in b["points"]) for a, b in zip(j["regions"], j2["regions"])), r2.stderr)
@@ -198,7 +229,7 @@ check("icr not force closure", r.returncode == 1 and "is not force closure" in r
 r = run("icr", "--object", "cylinder", "--contacts", f"{proto[0]},99999,{proto[2]}")
 check("icr out of range", r.returncode == 1 and f"--contacts item 1 = 99999 is out of range 0..{len(cyl) - 1} for the {len(cyl)} shell points" in r.stderr, r.stderr)
 r = run("icr", "--object", "cylinder", "--contacts", contacts, "--inclusion", "loose")
-check("icr bad inclusion", r.returncode == 1 and "--inclusion = loose; need thesis or strict" in r.stderr, r.stderr)
+check("icr bad inclusion", r.returncode == 1 and "inclusion = loose in flags (--inclusion); need thesis, search-zone or strict" in r.stderr, r.stderr)
 r = run("icr", "--object", "ycb:006_mustard_bottle", "--decimate", "5000", "--points", "vertices", "--contacts", "1878,328,1353,560",
         "--mu", "0.5", "--cone-edges", "7", "--json")
 j = json.loads(r.stdout) if r.returncode == 0 else {}
@@ -279,7 +310,7 @@ check("build ok", r.returncode == 0 and j["stats"]["valid"] > 0 and j["chunks"] 
 r = run("map", "info", str(jobdir / "whole.h5"), "--json", env=env)
 j = json.loads(r.stdout) if r.returncode == 0 else {}
 check("map info", r.returncode == 0 and j["hand"] == "dlr_hit2_like" and j["grid"]["n"] == [19, 19, 21] and j["parameters"]["k_z"] == 26
-      and len(j["hand_sha256"]) == 64 and j["schema_version"] == 2, r.stdout[:300] + r.stderr)
+      and len(j["hand_sha256"]) == 64 and j["schema_version"] == 3, r.stdout[:300] + r.stderr)
 
 
 # Stored goal contacts re-evaluated with graspmap quality are force closure.

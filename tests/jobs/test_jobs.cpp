@@ -33,6 +33,8 @@ k_xy = 6
 [grasp]
 mu = 0.4
 cone_edges = 8
+inclusion = "thesis"
+alpha = 0.0
 [run]
 chunk_voxels = 100
 compression = "deflate"
@@ -45,6 +47,8 @@ compression = "deflate"
   EXPECT_EQ(j.map.k_xy, 6);
   EXPECT_EQ(j.map.planner.grasp.mu, 0.4);
   EXPECT_EQ(j.map.planner.grasp.cone_edges, 8);
+  EXPECT_EQ(j.map.planner.icr.inclusion, pipeline::InclusionTest::kThesis);
+  EXPECT_EQ(j.map.planner.icr.alpha, 0.0);  // force closure only is allowed
   EXPECT_EQ(j.chunk_voxels, 100);
   EXPECT_EQ(j.compression, store::Compression::kDeflate);
   const JobSpec d = ParseJobText("hand = \"allegro_hand_right\"\nobject = \"ycb:006_mustard_bottle\"\n", dir / "m.toml");
@@ -52,6 +56,7 @@ compression = "deflate"
   EXPECT_EQ(d.output, dir / "m.h5");
   EXPECT_EQ(d.map.k_z, 122);
   EXPECT_EQ(d.map.k_xy, 12);
+  EXPECT_EQ(d.map.planner.icr.inclusion, pipeline::InclusionTest::kSearchZone);
 }
 
 TEST(JobFile, ErrorsNameTheFileTableKeyAndValue) {
@@ -68,6 +73,9 @@ TEST(JobFile, ErrorsNameTheFileTableKeyAndValue) {
   EXPECT_THAT(error(head + "[map\n"), HasSubstr("job.toml:3:"));
   EXPECT_EQ(error(head + "[grasp]\ncontact_model = \"sticky\"\n"),
             "contact_model = \"sticky\" in job.toml [grasp]; need frictionless, point or soft");
+  EXPECT_EQ(error(head + "[grasp]\ninclusion = \"loose\"\n"),
+            "inclusion = loose in job.toml [grasp]; need thesis, search-zone or strict");
+  EXPECT_EQ(error(head + "[grasp]\nalpha = -0.5\n"), "alpha = -0.5 in job.toml [grasp]; need 0..1");
   EXPECT_EQ(error(head + "[run]\ncompression = \"zip\"\n"), "compression = \"zip\" in job.toml [run]; need auto, deflate or blosc");
   EXPECT_EQ(test::ErrorOf([] { ParseJobFile("/nonexistent/job.toml"); }), "/nonexistent/job.toml: job file not found");
 }

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <numbers>
 
 #include <fcl/fcl.h>
@@ -333,6 +334,106 @@ TEST(MeshRepair, FormatsAgree) {
     EXPECT_NEAR(obj.mass().volume, 1e-3, 1e-9) << f;  // assimp reads single precision
     EXPECT_EQ(obj.report().triangles, 12) << f;
   }
+}
+
+// `--points vertices` ids (issue 19): vertex k is the file's k-th vertex record. An OBJ
+// cube with every corner written three times (one copy per face group, in a scrambled
+// order) and one vertex on no face: the copies map to one point, the loose vertex to -1.
+TEST(FileVertexOrder, ObjWithDuplicatedVerticesKeepsTheFileIds) {
+  const auto dir = test::FreshDir("obj_vertex_order");
+  const double h = 0.1;
+  auto corner = [&](int i) {
+    return Eigen::Vector3d((i == 1 || i == 2 || i == 5 || i == 6) ? h : 0, (i == 2 || i == 3 || i == 6 || i == 7) ? h : 0,
+                           i >= 4 ? h : 0);
+  };
+  // File record r holds corner order[r % 8]; faces use copy (face / 4) of each corner.
+  const int order[8] = {6, 0, 3, 5, 1, 7, 2, 4};
+  int record_of[3][8];
+  std::string obj;
+  std::vector<Eigen::Vector3d> written;
+  for (int copy = 0; copy < 3; ++copy)
+    for (int k = 0; k < 8; ++k) {
+      const Eigen::Vector3d v = corner(order[k]);
+      obj += fmt::format("v {} {} {}\n", v.x(), v.y(), v.z());
+      record_of[copy][order[k]] = static_cast<int>(written.size());
+      written.push_back(v);
+    }
+  obj += "v 0.05 0.05 0.5\n";  // on no face
+  written.emplace_back(0.05, 0.05, 0.5);
+  for (int f = 0; f < 12; ++f) {
+    int a, b, c;
+    std::sscanf(kFaces[f], "%d %d %d", &a, &b, &c);
+    const int copy = f / 4;
+    obj += fmt::format("f {} {} {}\n", record_of[copy][a - 1] + 1, record_of[copy][b - 1] + 1, record_of[copy][c - 1] + 1);
+  }
+  test::WriteFile(dir / "dup.obj", obj);
+  const std::vector<Eigen::Vector3d> file = ReadFileVertices(dir / "dup.obj");
+  ASSERT_EQ(file.size(), written.size());
+  for (std::size_t k = 0; k < file.size(); ++k) EXPECT_EQ(file[k], written[k]) << k;
+
+  const auto object = LoadObject(Spec((dir / "dup.obj").string()));
+  const PointShell pts = VertexPoints(object.mesh());
+  ASSERT_EQ(pts.size(), 8u);  // the loaded mesh joins the copies
+  const std::vector<int> map = FileVertexPoints(object, pts);
+  ASSERT_EQ(map.size(), written.size());
+  int kept_index = 0;
+  for (std::size_t k = 0; k + 1 < map.size(); ++k) {
+    ASSERT_GE(map[k], 0) << k;
+    EXPECT_LT((pts.p_O[static_cast<std::size_t>(map[k])] - written[k]).norm(), 1e-7) << k;
+    kept_index += map[k] == static_cast<int>(k);
+  }
+  EXPECT_LT(kept_index, 8);  // the loaded order is not the file's (what the ids must undo)
+  for (int copy = 1; copy < 3; ++copy)
+    for (int c = 0; c < 8; ++c) EXPECT_EQ(map[static_cast<std::size_t>(record_of[copy][c])], map[static_cast<std::size_t>(record_of[0][c])]);
+  EXPECT_EQ(map.back(), -1);
+
+  // The same cube as binary PLY with an extra per-vertex property, and as OFF.
+  std::string ply = "ply\nformat binary_little_endian 1.0\nelement vertex 8\nproperty float x\nproperty uchar red\n"
+                    "property float y\nproperty float z\nelement face 12\nproperty list uchar int vertex_indices\nend_header\n";
+  std::string off = "OFF\n8 12 0\n";
+  for (int k = 0; k < 8; ++k) {
+    const Eigen::Vector3f v = corner(order[k]).cast<float>();
+    const unsigned char red = 7;
+    ply.append(reinterpret_cast<const char*>(&v.x()), 4);
+    ply.append(reinterpret_cast<const char*>(&red), 1);
+    ply.append(reinterpret_cast<const char*>(&v.y()), 4);
+    ply.append(reinterpret_cast<const char*>(&v.z()), 4);
+    off += fmt::format("{} {} {}\n", v.x(), v.y(), v.z());
+  }
+  int local[8];
+  for (int k = 0; k < 8; ++k) local[order[k]] = k;
+  for (int f = 0; f < 12; ++f) {
+    int a, b, c;
+    std::sscanf(kFaces[f], "%d %d %d", &a, &b, &c);
+    const unsigned char three = 3;
+    const std::int32_t ids[3] = {local[a - 1], local[b - 1], local[c - 1]};
+    ply.append(reinterpret_cast<const char*>(&three), 1);
+    ply.append(reinterpret_cast<const char*>(ids), 12);
+    off += fmt::format("3 {} {} {}\n", ids[0], ids[1], ids[2]);
+  }
+  test::WriteFile(dir / "cube.ply", ply);
+  test::WriteFile(dir / "cube.off", off);
+  for (const char* name : {"cube.ply", "cube.off"}) {
+    const auto v = ReadFileVertices(dir / name);
+    ASSERT_EQ(v.size(), 8u) << name;
+    for (int k = 0; k < 8; ++k) EXPECT_LT((v[static_cast<std::size_t>(k)] - corner(order[k])).norm(), 1e-7) << name << " " << k;
+    const auto o = LoadObject(Spec((dir / name).string()));
+    const auto m = FileVertexPoints(o, VertexPoints(o.mesh()));
+    EXPECT_EQ(std::count(m.begin(), m.end(), -1), 0) << name;
+  }
+
+  // Refusals name the file and the value.
+  test::WriteFile(dir / "bad.obj", "v 0 0\n");
+  EXPECT_THAT(test::ErrorOf([&] { ReadFileVertices(dir / "bad.obj"); }),
+              HasSubstr("bad.obj:1: vertex line \"v 0 0\" needs x y z"));
+  test::WriteFile(dir / "huge.off", "OFF\n4000000000 1 0\n0 0 0\n");
+  EXPECT_THAT(test::ErrorOf([&] { ReadFileVertices(dir / "huge.off"); }),
+              HasSubstr("huge.off: header claims 4000000000 vertices but the file has only"));
+  test::WriteFile(dir / "c.stl", "solid c\nendsolid c\n");
+  EXPECT_THAT(test::ErrorOf([&] { ReadFileVertices(dir / "c.stl"); }),
+              HasSubstr("c.stl: vertex ids in file order are read from OBJ, OFF and PLY files only, not .stl files"));
+  EXPECT_THAT(test::ErrorOf([&] { FileVertexPoints(LoadObject(Spec("cylinder")), {}); }),
+              HasSubstr("object cylinder is a primitive: its vertices have no file order"));
 }
 
 TEST(MeshErrors, OpenEmptyAndMissing) {

@@ -32,6 +32,7 @@ MapData Synthetic(std::uint64_t seed = 1) {
   m.attrs.mu = 0.5;
   m.attrs.cone_edges = 6;
   m.attrs.alpha = 0.5;
+  m.attrs.inclusion = "search-zone";
   m.attrs.resolution = 0.02;
   m.attrs.k_z = 6;
   m.attrs.k_xy = 1;
@@ -103,6 +104,7 @@ void ExpectSameData(const MapData& a, const MapData& b) {
   EXPECT_EQ(a.attrs.joint_names, b.attrs.joint_names);
   EXPECT_EQ(a.attrs.hand_sha256, b.attrs.hand_sha256);
   EXPECT_EQ(a.attrs.mu, b.attrs.mu);
+  EXPECT_EQ(a.attrs.inclusion, b.attrs.inclusion);
   EXPECT_EQ(a.attrs.seed, b.attrs.seed);
 }
 
@@ -320,19 +322,24 @@ TEST(MapFile, BrokenFilesAreNamed) {
     H5Awrite(a, H5T_NATIVE_INT, &v);
     H5Aclose(a);
   });
-  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "version.h5"); }), HasSubstr("version.h5: schema_version = 99; this graspmap reads 1..2"));
-  edit("schema.h5", [](hid_t file) {
-    H5Adelete(file, "schema");
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "version.h5"); }), HasSubstr("version.h5: schema_version = 99; this graspmap reads 1..3"));
+  // A root string attribute replaced by `value`.
+  auto set_string = [](hid_t file, const char* name, const std::string& value) {
+    H5Adelete(file, name);
     const hid_t type = H5Tcopy(H5T_C_S1);
-    H5Tset_size(type, 5);
+    H5Tset_size(type, value.size());
     const hid_t space = H5Screate(H5S_SCALAR);
-    const hid_t a = H5Acreate2(file, "schema", type, space, H5P_DEFAULT, H5P_DEFAULT);
-    H5Awrite(a, type, "other");
+    const hid_t a = H5Acreate2(file, name, type, space, H5P_DEFAULT, H5P_DEFAULT);
+    H5Awrite(a, type, value.c_str());
     H5Aclose(a);
     H5Sclose(space);
     H5Tclose(type);
-  });
+  };
+  edit("schema.h5", [&](hid_t file) { set_string(file, "schema", "other"); });
   EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "schema.h5"); }), HasSubstr("schema.h5: schema = \"other\"; expected \"graspmap\""));
+  edit("inclusion.h5", [&](hid_t file) { set_string(file, "inclusion", "loose"); });
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "inclusion.h5"); }),
+              HasSubstr("inclusion.h5: inclusion = \"loose\" at /; need thesis, search-zone or strict"));
   edit("nodata.h5", [](hid_t file) { H5Ldelete(file, "/poses/epsilon", H5P_DEFAULT); });
   EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "nodata.h5"); }), HasSubstr("nodata.h5: /poses/epsilon is missing"));
   edit("stats.h5", [](hid_t file) {

@@ -28,6 +28,12 @@ struct MeshLoadOptions {
 // missing, unreadable or holds no triangles.
 TriangleMesh LoadMeshFile(const std::filesystem::path& path, const MeshLoadOptions& options = {});
 
+// The vertex records of an OBJ, OFF or PLY file in the file's order (vertex k is the
+// file's k-th vertex, used by a face or not, duplicates kept), unscaled. The loaded mesh
+// renumbers vertices; this keeps the user's ids. Throws Error naming the file, the
+// record and the value for other formats and malformed records.
+std::vector<Eigen::Vector3d> ReadFileVertices(const std::filesystem::path& path);
+
 // Axis-aligned bounds of the vertices; {+inf, -inf} for an empty mesh.
 Eigen::AlignedBox3d Bounds(const TriangleMesh& mesh);
 

@@ -172,6 +172,13 @@ PointShell SamplePointShell(const TriangleMesh& mesh, const ObjectParams& params
 // inward normals from the area-weighted adjacent faces, tangents as for the point shell,
 // and the mesh edges as neighbours. spacing is the median edge length.
 PointShell VertexPoints(const TriangleMesh& closed_outward_mesh);
+// For each vertex record of the object's mesh file, in the file's order
+// (ReadFileVertices), the index of the VertexPoints point at its position (within
+// kFileVertexTolerance of the bounding-box diagonal), or -1 when no point of the loaded
+// mesh is there (a vertex on no face, or removed by repair). Duplicated file vertices
+// map to the same point. Throws Error for primitives and for unsupported formats.
+inline constexpr double kFileVertexTolerance = 1e-6;
+std::vector<int> FileVertexPoints(const ObjectModel& object, const PointShell& vertex_points);
 // The object's mesh with at most max_triangles triangles (edge-collapse decimation), for
 // map files and viewers; the mesh itself when it is small enough or cannot be decimated.
 TriangleMesh DisplayMesh(const ObjectModel& object, int max_triangles);

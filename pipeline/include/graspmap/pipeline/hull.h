@@ -32,6 +32,11 @@ struct WrenchHull {
   double epsilon = 0.0;  // min facet offset when kOk, else 0
   std::vector<HullFacet> facets;
   int vertices = 0;
+  // Facet k's vertices are input wrenches facet_vertices[facet_vertex_begin[k] ..
+  // facet_vertex_begin[k + 1]) (indices into the input span); filled when kOk or
+  // kOriginOutside. The search-zone inclusion test groups facets by vertex.
+  std::vector<int> facet_vertex_begin;
+  std::vector<int> facet_vertices;
 };
 
 class HullScratch {

@@ -11,7 +11,7 @@
 
 namespace graspmap::store {
 
-constexpr int kSchemaVersion = 2;  // 2: /stats goal_collision, chunk_stats [K, 7]
+constexpr int kSchemaVersion = 3;  // 2: /stats goal_collision, chunk_stats [K, 7]; 3: root inclusion
 
 struct MapAttributes {
   // Identity.
@@ -23,6 +23,9 @@ struct MapAttributes {
   // Goal link checks (finger_collision.h): the contact tolerance (m), -1 when they were
   // off; NaN in maps of schema 1 (written before the checks existed).
   double contact_tolerance = std::numeric_limits<double>::quiet_NaN();
+  // The ICR inclusion test (pipeline InclusionTestName): "thesis" for maps of schema 1-2,
+  // which predate the choice.
+  std::string inclusion = "thesis";
   int cone_edges = 0, k_z = 0, k_xy = 0, max_tries = 0;
   std::uint64_t seed = 0;
   std::array<double, 3> gravity_O{0.0, 0.0, -1.0};

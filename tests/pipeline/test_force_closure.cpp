@@ -1,6 +1,9 @@
 // Primitive wrenches, the force-closure LP, the hull and epsilon (issue 3, items 1-3).
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <limits>
+
 #include "graspmap/pipeline/force_closure.h"
 #include "graspmap/pipeline/hull.h"
 #include "grasp_cases.h"
@@ -213,6 +216,83 @@ TEST(ForceClosure, LpAgreesWithHullOn10000RandomGrasps) {
   EXPECT_GT(fc_count, 2000);
   EXPECT_LT(fc_count, 8000);
   RecordProperty("force_closure_share", fc_count / 100.0);
+}
+
+// The fast hull (Qhull Q0, pieces regrouped) against Qhull's merged defaults (issue 19):
+// the same status, epsilon, facets (matched by normal), vertex sets and contacts, on
+// random grasps and on degenerate ones (contacts sharing a face of a box, whose cone
+// edges are coplanar with one another's).
+TEST(Hull, FastRegroupedHullEqualsTheMergedDefaults) {
+  constexpr double kNormalMatch = 1e-7;  // regrouped and merged normals agree to ~1e-9
+  std::mt19937_64 rng(20261217);
+  HullScratch hs;
+  WrenchHull fast, merged;
+  std::vector<Wrench> w;
+  std::vector<int> owner;
+  constexpr double kSupportTolerance = 1e-9;
+  int compared = 0, force_closure = 0, coplanar_cases = 0, extra = 0;
+  auto vertices = [](const WrenchHull& h, std::size_t f) {
+    std::vector<int> v(h.facet_vertices.begin() + h.facet_vertex_begin[f], h.facet_vertices.begin() + h.facet_vertex_begin[f + 1]);
+    std::sort(v.begin(), v.end());
+    return v;
+  };
+  for (int k = 0; k < 1000; ++k) {
+    GraspParams p;
+    p.mu = std::vector<double>{0.2, 0.5, 0.8}[static_cast<std::size_t>(k % 3)];
+    p.cone_edges = 4 + k % 6;
+    p.contact_model = k % 10 == 9 ? ContactModel::kSoftFinger : ContactModel::kPointWithFriction;
+    const int n = 2 + k % 4;
+    std::vector<Contact> contacts = RandomGrasp(rng, n, 0.6);
+    if (k % 4 == 3) {  // two contacts on one face of a 6 cm cube, the others on opposite faces
+      std::uniform_real_distribution<double> u(-0.025, 0.025);
+      contacts.clear();
+      contacts.push_back(MakeContact({0.03, u(rng), u(rng)}, {-1, 0, 0}));
+      contacts.push_back(MakeContact({0.03, u(rng), u(rng)}, {-1, 0, 0}));
+      contacts.push_back(MakeContact({-0.03, u(rng), u(rng)}, {1, 0, 0}));
+      if (n > 3) contacts.push_back(MakeContact({u(rng), 0.03, u(rng)}, {0, -1, 0}));
+      if (n > 4) contacts.push_back(MakeContact({u(rng), -0.03, u(rng)}, {0, 1, 0}));
+      ++coplanar_cases;
+    }
+    L1WrenchSet(contacts, p, w, owner);
+    ComputeHull(w, owner, hs, fast, HullMethod::kFast);
+    ComputeHull(w, owner, hs, merged, HullMethod::kMerged);
+    ASSERT_EQ(fast.status, merged.status) << "case " << k;
+    if (merged.status == HullStatus::kDegenerate) continue;
+    ++compared;
+    force_closure += merged.status == HullStatus::kOk;
+    EXPECT_NEAR(fast.epsilon, merged.epsilon, kTight * std::max(1.0, merged.epsilon)) << "case " << k;
+    // Every merged facet is a regrouped fast facet: same normal, vertices and contacts.
+    std::vector<char> matched(fast.facets.size(), 0);
+    for (std::size_t f = 0; f < merged.facets.size(); ++f) {
+      std::size_t best = 0;
+      double d = std::numeric_limits<double>::infinity();
+      for (std::size_t g = 0; g < fast.facets.size(); ++g) {
+        const double dg = (fast.facets[g].normal - merged.facets[f].normal).norm();
+        if (dg < d) d = dg, best = g;
+      }
+      ASSERT_LT(d, kNormalMatch) << "case " << k << " facet " << f;
+      matched[best] = 1;
+      EXPECT_NEAR(fast.facets[best].offset, merged.facets[f].offset, kNormalMatch);
+      EXPECT_EQ(fast.facets[best].contacts, merged.facets[f].contacts) << "case " << k << " facet " << f;
+      EXPECT_EQ(vertices(fast, best), vertices(merged, f)) << "case " << k << " facet " << f;
+    }
+    // Extra fast facets occur where the input is degenerate: a plane through a lower-
+    // dimensional face (its vertices span fewer than 5 dimensions), which Qhull's merging
+    // folds away. Each must still support the hull, so that its constraint is implied by
+    // the true facets at those vertices (pipeline/README.md, "Hull").
+    for (std::size_t g = 0; g < fast.facets.size(); ++g) {
+      if (matched[g]) continue;
+      ++extra;
+      double beyond = -std::numeric_limits<double>::infinity();
+      for (const Wrench& x : w) beyond = std::max(beyond, fast.facets[g].normal.dot(x) - fast.facets[g].offset);
+      EXPECT_LT(beyond, kSupportTolerance) << "case " << k << " extra facet " << g;
+    }
+  }
+  EXPECT_GT(compared, 700);
+  EXPECT_GT(force_closure, 150);
+  EXPECT_GT(coplanar_cases, 200);
+  EXPECT_LT(extra, compared / 20);  // rare: degenerate inputs only
+  std::printf("%d hulls compared, %d extra fast facets\n", compared, extra);
 }
 
 // Cross-check: epsilon from the hull against the LP ray-shooting distance. Along the

@@ -1,7 +1,8 @@
 #pragma once
 // Convex hull of a wrench set (thesis 3.2-3.3, Alg. 1 line 2): its supporting
 // hyperplanes, each with the contacts whose wrenches span it, and the epsilon metric,
-// the radius of the largest origin-centred ball inside the hull. Uses Qhull (qhull_r).
+// the radius of the largest origin-centred ball inside the hull. Uses Qhull (qhull_r),
+// unmerged (Q0) with its pieces regrouped per hyperplane; see HullMethod.
 #include <cstdint>
 #include <memory>
 #include <span>
@@ -52,12 +53,21 @@ class HullScratch {
   std::unique_ptr<Impl> impl_;
 };
 
-// owner[k] is the contact of wrench k (0..63), or empty: all bits 0.
-void ComputeHull(std::span<const Wrench> wrenches, std::span<const int> owner, HullScratch& scratch,
-                 WrenchHull& out);
+enum class HullMethod {
+  // Qhull 'Q0' (no merging), its simplicial pieces regrouped into one facet per
+  // hyperplane; falls back to kMerged on a precision error. About half kMerged's time.
+  kFast,
+  // Qhull's 6-D defaults ('C-0 Qx', merged facets): the reference kFast is tested against.
+  kMerged,
+};
 
-// A plain Qhull call on the same points with the same options, for benchmarks that
-// compare our overhead against Qhull's own time. Returns the facet count (0 on failure).
+// owner[k] is the contact of wrench k (0..63), or empty: all bits 0. Both methods give
+// the same facets (normals to ~1e-9), vertex sets, contacts and epsilon.
+void ComputeHull(std::span<const Wrench> wrenches, std::span<const int> owner, HullScratch& scratch,
+                 WrenchHull& out, HullMethod method = HullMethod::kFast);
+
+// A plain Qhull call on the same points with Qhull's default options, for benchmarks that
+// compare our hull's time against Qhull's own. Returns the facet count (0 on failure).
 int RawQhullFacetCount(std::span<const Wrench> wrenches, HullScratch& scratch);
 
 }  // namespace graspmap::pipeline

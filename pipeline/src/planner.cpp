@@ -297,11 +297,18 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
   // checks, whether the finger's closing motion to it is clear of the object.
   const FingerCollider* links = params.check_goal_collision ? &EnsureFingerCollider(hand, params.goal_collision, sc) : nullptr;
   sc.point_goals.resize(n);
-  for (std::size_t i = 0; i < n; ++i)
-    sc.point_goals[i].assign(sc.reach.fingers[static_cast<std::size_t>(out.fingers[i])].points.size(), PointGoal{});
+  if (++sc.pose_stamp == 0) {  // wrapped: forget every entry once
+    for (auto& v : sc.point_goals) v.clear();
+    sc.pose_stamp = 1;
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::size_t points = sc.reach.fingers[static_cast<std::size_t>(out.fingers[i])].points.size();
+    if (sc.point_goals[i].size() < points) sc.point_goals[i].resize(points);
+  }
   auto point_goal = [&](std::size_t i, std::size_t k) -> const PointGoal& {
     PointGoal& pg = sc.point_goals[i][k];
-    if (pg.state != PointGoal::kUnknown) return pg;
+    if (pg.pose_stamp == sc.pose_stamp) return pg;
+    pg.pose_stamp = sc.pose_stamp;
     const int f = out.fingers[i];
     const auto& finger = hand.fingers()[static_cast<std::size_t>(f)];
     const ReachablePoint& rp = sc.reach.fingers[static_cast<std::size_t>(f)].points[k];

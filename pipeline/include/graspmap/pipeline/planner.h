@@ -121,6 +121,7 @@ struct PlanResult {
 struct PointGoal {
   enum State : std::uint8_t { kUnknown, kClear, kCollides };
   State state = kUnknown;
+  std::uint32_t pose_stamp = 0;  // the fields hold this pose's values when == PlannerScratch::pose_stamp
   FingerCollision collision = FingerCollision::kClear;
   hands::FingerQ q;  // the stored configuration refined by IK onto the point
   double ik_error = 0.0;
@@ -147,6 +148,7 @@ struct PlannerScratch {
   std::vector<std::vector<int>> own;   // per region, its points after the overlap split
   std::vector<int> goal_points;
   std::vector<std::vector<PointGoal>> point_goals;  // per grasp finger, per reachable point
+  std::uint32_t pose_stamp = 0;                     // bumped per pose: no clearing of point_goals
   hands::HandData hand_data;
   std::vector<std::vector<FingerContact>> candidates;  // Alg. 7 regions
   std::vector<std::span<const FingerContact>> candidate_views;

@@ -1,6 +1,7 @@
 #include "graspmap/pipeline/force_closure.h"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 #include <vector>
 
@@ -38,6 +39,46 @@ ForceClosureScratch::~ForceClosureScratch() = default;
 ForceClosureScratch::ForceClosureScratch(ForceClosureScratch&&) noexcept = default;
 ForceClosureScratch& ForceClosureScratch::operator=(ForceClosureScratch&&) noexcept = default;
 
+namespace {
+
+// Gilbert's min-norm-point iteration (Frank-Wolfe on CH(W)) from the centroid, looking
+// for a separating direction: v with w_k . v > 0 for every k proves the origin outside
+// CH(W), so not force closure (the same certificate as the sum test above, for more
+// directions). Random picks that are not force closure (most of Alg. 10's) mostly have
+// one within a few iterations, where the projection rounds and the LP below cost 10-50
+// us. A margin relative to |w_k| |v| keeps rounding from making a certificate; it stops
+// when v nearly vanishes (the origin is then likely inside) or after kGilbertRounds.
+constexpr int kGilbertRounds = 32;
+constexpr double kSeparationMargin = 1e-12;
+bool SeparatedByMinNormPoint(std::span<const Wrench> w, Wrench v) {
+  double scale2 = 0.0;
+  for (const auto& x : w) scale2 = std::max(scale2, x.squaredNorm());
+  for (int round = 0; round < kGilbertRounds; ++round) {
+    const double vv = v.squaredNorm();
+    if (!(vv > 1e-12 * scale2)) return false;
+    const double v_norm = std::sqrt(vv);
+    std::size_t best = 0;
+    double lowest = std::numeric_limits<double>::infinity();
+    bool all_beyond = true;
+    for (std::size_t k = 0; k < w.size(); ++k) {
+      const double d = w[k].dot(v);
+      all_beyond = all_beyond && d > kSeparationMargin * std::sqrt(w[k].squaredNorm()) * v_norm;
+      if (d < lowest) lowest = d, best = k;
+    }
+    if (all_beyond) return true;
+    // Step towards the support point: v + t (w* - v), t minimising |v|.
+    const Wrench step = w[best] - v;
+    const double ss = step.squaredNorm();
+    if (!(ss > 0.0)) return false;
+    const double t = std::clamp((vv - lowest) / ss, 0.0, 1.0);
+    if (t <= 0.0) return false;  // v is the min-norm point and still not a certificate
+    v += t * step;
+  }
+  return false;
+}
+
+}  // namespace
+
 ForceClosure TestForceClosure(std::span<const Wrench> w, ForceClosureScratch& scratch, double* strictness) {
   if (strictness) *strictness = 0.0;
   const int n = static_cast<int>(w.size());
@@ -64,6 +105,7 @@ ForceClosure TestForceClosure(std::span<const Wrench> w, ForceClosureScratch& sc
   bool separated = sum.squaredNorm() > 0.0;
   for (const auto& x : w) separated = separated && x.dot(sum) > 0.0;
   if (separated) return ForceClosure::kNotForceClosure;
+  if (SeparatedByMinNormPoint(w, sum / n)) return ForceClosure::kNotForceClosure;
   auto& im = *scratch.impl_;
   if (!strictness) {
     const auto ldlt = M.selfadjointView<Eigen::Lower>().ldlt();

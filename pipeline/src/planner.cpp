@@ -90,7 +90,6 @@ ContactJacobian TipPointJacobian(const hands::Finger& finger, const hands::Finge
 double RefineTipCenter(const hands::HandModel& hand, int f, const Eigen::Vector3d& c_P, const PlannerParams& params,
                        hands::FingerQ& q) {
   const auto& finger = hand.fingers()[static_cast<std::size_t>(f)];
-  const Eigen::VectorXd lo = hand.q_lower(), hi = hand.q_upper();
   hands::FingertipState st;
   hands::FingerJacobian J;
   const double lambda2 = params.ik_damping * params.ik_damping;
@@ -99,6 +98,8 @@ double RefineTipCenter(const hands::HandModel& hand, int f, const Eigen::Vector3
     return (c_P - st.p_PC).norm();
   };
   double err = error_at(q);
+  if (!(err > params.ik_tolerance)) return err;  // the stored configuration is close enough
+  const Eigen::VectorXd lo = hand.q_lower(), hi = hand.q_upper();
   hands::FingerQ trial = q;
   for (int it = 0; it < params.ik_iterations && err > params.ik_tolerance; ++it) {
     hands::FingertipKinematics(finger, q, st, &J);

@@ -90,7 +90,7 @@ struct Checker {
   }
 };
 
-std::vector<std::string> Split(const std::string& s) { return graspmap::bench::Split(s); }
+using graspmap::bench::Split;
 
 // A random pose of a map at r = 2 cm with 26 x 6 orientations (Alg. 8): a random voxel
 // centre and orientation. Returns X_OP.

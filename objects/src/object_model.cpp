@@ -172,8 +172,6 @@ InscribedCylinder ComputeInscribedCylinder(const TriangleMesh& mesh, const Point
   return cyl;
 }
 
-namespace {
-
 std::shared_ptr<fcl::CollisionGeometry<double>> MakeBvh(const TriangleMesh& mesh) {
   auto bvh = std::make_shared<fcl::BVHModel<fcl::OBBRSSd>>();
   std::vector<fcl::Triangle> tris;
@@ -185,6 +183,8 @@ std::shared_ptr<fcl::CollisionGeometry<double>> MakeBvh(const TriangleMesh& mesh
   bvh->computeLocalAABB();
   return bvh;
 }
+
+namespace {
 
 struct Sidecar {
   std::filesystem::path mesh;

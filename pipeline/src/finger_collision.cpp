@@ -30,18 +30,6 @@ std::string_view FingerCollisionName(FingerCollision r) {
 
 namespace {
 
-std::shared_ptr<fcl::CollisionGeometry<double>> MeshGeometry(const TriangleMesh& mesh) {
-  auto bvh = std::make_shared<fcl::BVHModel<fcl::OBBRSSd>>();
-  std::vector<fcl::Triangle> triangles;
-  triangles.reserve(mesh.triangles.size());
-  for (const auto& t : mesh.triangles) triangles.emplace_back(t[0], t[1], t[2]);
-  bvh->beginModel();
-  bvh->addSubModel(mesh.vertices, triangles);
-  bvh->endModel();
-  bvh->computeLocalAABB();
-  return bvh;
-}
-
 // Bounding sphere (AABB centre and half diagonal) of a geometry, in its own frame.
 void BoundingSphere(fcl::CollisionGeometry<double>& g, Eigen::Vector3d& center, double& radius) {
   g.computeLocalAABB();
@@ -201,7 +189,7 @@ FingerCollider::FingerCollider(const hands::HandModel& hand, const FingerCollide
         TriangleMesh cut = CutOutBall(CircumscribedMesh(shape, 0.25 * params.trim_size), c_G, R, params.trim_size);
         if (cut.triangles.empty()) continue;
         trimmed_triangles_ += cut.triangles.size();
-        fs.tip.push_back(add(l, MeshGeometry(cut), shape.X_LG));
+        fs.tip.push_back(add(l, objects::MakeBvh(cut), shape.X_LG));
       }
     }
   }

@@ -117,6 +117,28 @@ bool ThesisTest(const Contact& c, std::span<const Plane> planes, double eps_min,
   return true;
 }
 
+// The float screens' view of a point: the wrenches of its n, s and t directions,
+// [d; r x d] (a . w = a_f . d + a_t . (r x d)), its normal for the soft finger's moment,
+// and the largest of their norms, which scales the screens' rounding bounds.
+struct FloatRows {
+  float n[6], s[6], t[6], normal[3];
+  double max_norm;
+  FloatRows(const Contact& c, const Eigen::Vector3d& r) {
+    const Eigen::Vector3d* d[3] = {&c.n_O, &c.s_O, &c.t_O};
+    float* out[3] = {n, s, t};
+    max_norm = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Vector3d m = r.cross(*d[k]);
+      for (int i = 0; i < 3; ++i) {
+        out[k][i] = static_cast<float>((*d[k])(i));
+        out[k][3 + i] = static_cast<float>(m(i));
+      }
+      max_norm = std::max(max_norm, std::sqrt(1.0 + m.squaredNorm()));
+    }
+    for (int i = 0; i < 3; ++i) normal[i] = n[i];
+  }
+};
+
 // For planes [0, count): flags (and counts) the planes not certain to pass Alg. 2, i.e.
 // where the cone's inscribed circle (radius mu cos(pi/m)) may not reach eps_min. This
 // screen runs in float, 8 lanes with AVX2, and is made conservative by `slack`, an upper
@@ -156,21 +178,15 @@ bool ThesisTestBlocked(const Contact& c, std::span<const Plane> planes, const st
   if (first_plane >= n) first_plane = 0;
   if (!PlaneHasWrenchBeyond(Project(planes[static_cast<std::size_t>(first_plane)], c, r, inv_rho), eps_min, gp, c2))
     return false;
-  // Wrenches of n, s and t at this point: a . w = a_f . f + a_t . (r x f).
-  const Eigen::Vector3d rn = r.cross(c.n_O), rs = r.cross(c.s_O), rt = r.cross(c.t_O);
-  const float wn[6] = {float(c.n_O.x()), float(c.n_O.y()), float(c.n_O.z()), float(rn.x()), float(rn.y()), float(rn.z())};
-  const float ws[6] = {float(c.s_O.x()), float(c.s_O.y()), float(c.s_O.z()), float(rs.x()), float(rs.y()), float(rs.z())};
-  const float wt[6] = {float(c.t_O.x()), float(c.t_O.y()), float(c.t_O.z()), float(rt.x()), float(rt.y()), float(rt.z())};
-  const float nf[3] = {float(c.n_O.x()), float(c.n_O.y()), float(c.n_O.z())};
+  const FloatRows w(c, r);
+  const float *wn = w.n, *ws = w.s, *wt = w.t, *nf = w.normal;
   const bool soft = gp.contact_model == ContactModel::kSoftFinger;
   const double mu = gp.contact_model == ContactModel::kFrictionless ? 0.0 : gp.mu;
   const double gamma = soft ? gp.torsion_coefficient * inv_rho : 0.0;
   // Rounding bound: each float dot product of a unit normal with w is off by less than
   // 1e-6 |w| (6 terms, 2^-24 each, inputs rounded too); slack covers x, mu |(y, z)| and
   // gamma |q| with a 10x margin.
-  const double w_max = std::max({std::sqrt(1.0 + rn.squaredNorm()), std::sqrt(1.0 + rs.squaredNorm()),
-                                 std::sqrt(1.0 + rt.squaredNorm())});
-  const double slack = 1e-5 * w_max * (1.0 + 1.5 * mu + gamma);
+  const double slack = 1e-5 * w.max_norm * (1.0 + 1.5 * mu + gamma);
   const float* a0 = cols[0].data();
   const float* a1 = cols[1].data();
   const float* a2 = cols[2].data();
@@ -222,7 +238,9 @@ bool StrictTest(const Contact& c, std::span<const Plane> planes, double eps_min,
 }
 
 
-using WrenchMask = IcrScratch::WrenchMask;
+struct WrenchMask {
+  std::uint64_t lo = 0, hi = 0;  // bit j: primitive wrench j is beyond the plane
+};
 
 // The primitive wrenches of a point beyond one shifted plane (a . w_j >= eps_min), as a
 // mask: bit j for edge j, bit m + j for edge j with the negative torsion moment (soft
@@ -257,47 +275,6 @@ inline WrenchMask PlaneMask(const PlaneProjection& v, double eps_min, const Gras
     }
   }
   return out;
-}
-
-// Search-zone test (Roa and Suarez 2009): every zone has one primitive wrench of the
-// point beyond all its planes. Plane masks are computed once per point (planes are
-// shared by zones); the zone that rejected the previous point is tried first.
-bool SearchZoneTestCached(const Contact& c, std::span<const Plane> planes, std::span<const int> zone_begin,
-                          std::span<const int> zone_planes, double eps_min, const GraspParams& gp,
-                          std::vector<WrenchMask>& mask, std::vector<std::uint32_t>& stamp_of,
-                          std::uint32_t& stamp, int& first_zone) {
-  const int zones = static_cast<int>(zone_begin.size()) - 1;
-  if (zones <= 0) return true;  // no vertex of g_i on the hull: nothing to keep
-  if (mask.size() < planes.size()) {
-    mask.resize(planes.size());
-    stamp_of.assign(planes.size(), 0);
-    stamp = 0;
-  }
-  if (++stamp == 0) {
-    std::fill(stamp_of.begin(), stamp_of.end(), 0u);
-    stamp = 1;
-  }
-  const Eigen::Vector3d r = (c.p_O - gp.torque_reference_O) / gp.torque_scale;
-  const double inv_rho = 1.0 / gp.torque_scale;
-  if (first_zone >= zones) first_zone = 0;
-  for (int step = 0; step < zones; ++step) {
-    const int z = first_zone + step < zones ? first_zone + step : first_zone + step - zones;
-    WrenchMask acc{~std::uint64_t{0}, ~std::uint64_t{0}};
-    for (int e = zone_begin[static_cast<std::size_t>(z)]; e < zone_begin[static_cast<std::size_t>(z) + 1]; ++e) {
-      const auto k = static_cast<std::size_t>(zone_planes[static_cast<std::size_t>(e)]);
-      if (stamp_of[k] != stamp) {
-        mask[k] = PlaneMask(Project(planes[k], c, r, inv_rho), eps_min, gp);
-        stamp_of[k] = stamp;
-      }
-      acc.lo &= mask[k].lo;
-      acc.hi &= mask[k].hi;
-      if ((acc.lo | acc.hi) == 0) {
-        first_zone = z;
-        return false;
-      }
-    }
-  }
-  return true;
 }
 
 // The hull's facets at each vertex, as CSR over the wrenches (counting sort; once per
@@ -442,7 +419,8 @@ bool ZonePassesExactly(const Contact& c, std::span<const Plane> planes, std::spa
 
 // The search-zone test for the growth loop: each zone through the float screen, the zone
 // that rejected the previous point first; a zone in the screen's band is decided in
-// double, so the decisions are those of SearchZoneTestCached (a test checks this).
+// double, so the decisions are those of ZonePassesExactly on every zone (a test checks
+// this against a plain statement of the condition).
 bool SearchZoneTestBlocked(const Contact& c, const IcrScratch& sc, std::span<float> values, double eps_min,
                            const GraspParams& gp, int& first_zone) {
   const int zones = static_cast<int>(sc.zone_begin.size()) - 1;
@@ -450,11 +428,8 @@ bool SearchZoneTestBlocked(const Contact& c, const IcrScratch& sc, std::span<flo
   if (first_zone >= zones) first_zone = 0;
   const Eigen::Vector3d r = (c.p_O - gp.torque_reference_O) / gp.torque_scale;
   const double inv_rho = 1.0 / gp.torque_scale;
-  const Eigen::Vector3d rn = r.cross(c.n_O), rs = r.cross(c.s_O), rt = r.cross(c.t_O);
-  const float wn[6] = {float(c.n_O.x()), float(c.n_O.y()), float(c.n_O.z()), float(rn.x()), float(rn.y()), float(rn.z())};
-  const float ws[6] = {float(c.s_O.x()), float(c.s_O.y()), float(c.s_O.z()), float(rs.x()), float(rs.y()), float(rs.z())};
-  const float wt[6] = {float(c.t_O.x()), float(c.t_O.y()), float(c.t_O.z()), float(rt.x()), float(rt.y()), float(rt.z())};
-  const float nf[3] = {float(c.n_O.x()), float(c.n_O.y()), float(c.n_O.z())};
+  const FloatRows w(c, r);
+  const float *wn = w.n, *ws = w.s, *wt = w.t, *nf = w.normal;
   const bool frictionless = gp.contact_model == ContactModel::kFrictionless;
   const bool soft = gp.contact_model == ContactModel::kSoftFinger;
   const double mu = frictionless ? 0.0 : gp.mu;
@@ -467,9 +442,7 @@ bool SearchZoneTestBlocked(const Contact& c, const IcrScratch& sc, std::span<flo
     sj[j] = static_cast<float>(mu * table.s[static_cast<std::size_t>(j)]);
   }
   // Rounding bound as in ThesisTestBlocked, with |cj|, |sj| <= mu each.
-  const double w_max = std::max({std::sqrt(1.0 + rn.squaredNorm()), std::sqrt(1.0 + rs.squaredNorm()),
-                                 std::sqrt(1.0 + rt.squaredNorm())});
-  const double slack = 1e-5 * w_max * (1.0 + 2.0 * mu + gamma);
+  const double slack = 1e-5 * w.max_norm * (1.0 + 2.0 * mu + gamma);
   const float hi = static_cast<float>(eps_min + slack), lo = static_cast<float>(eps_min - slack);
   for (int step = 0; step < zones; ++step) {
     const int z = first_zone + step < zones ? first_zone + step : first_zone + step - zones;
@@ -490,12 +463,9 @@ bool SearchZoneTestBlocked(const Contact& c, const IcrScratch& sc, std::span<flo
 
 bool PassesSearchZoneTest(const Contact& contact, std::span<const Plane> planes, std::span<const int> zone_begin,
                           std::span<const int> zone_planes, double epsilon_min, const GraspParams& grasp) {
-  std::vector<WrenchMask> mask;
-  std::vector<std::uint32_t> stamp_of;
-  std::uint32_t stamp = 0;
-  int first_zone = 0;
-  return SearchZoneTestCached(contact, planes, zone_begin, zone_planes, epsilon_min, grasp, mask, stamp_of, stamp,
-                              first_zone);
+  for (int z = 0; z + 1 < static_cast<int>(zone_begin.size()); ++z)
+    if (!ZonePassesExactly(contact, planes, zone_begin, zone_planes, z, epsilon_min, grasp)) return false;
+  return true;
 }
 
 bool PassesInclusionTest(const Contact& contact, std::span<const Plane> planes, double epsilon_min,

@@ -172,6 +172,9 @@ PointShell SamplePointShell(const TriangleMesh& mesh, const ObjectParams& params
 // inward normals from the area-weighted adjacent faces, tangents as for the point shell,
 // and the mesh edges as neighbours. spacing is the median edge length.
 PointShell VertexPoints(const TriangleMesh& closed_outward_mesh);
+// The mesh as an FCL bounding-volume hierarchy (OBBRSS), as the object's collision
+// geometry is built; shared with the finger collider's cut-out tip meshes.
+std::shared_ptr<fcl::CollisionGeometry<double>> MakeBvh(const TriangleMesh& mesh);
 // For each vertex record of the object's mesh file, in the file's order
 // (ReadFileVertices), the index of the VertexPoints point at its position (within
 // kFileVertexTolerance of the bounding-box diagonal), or -1 when no point of the loaded

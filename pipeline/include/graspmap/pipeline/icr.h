@@ -116,9 +116,6 @@ struct IcrScratch {
   std::array<std::vector<float>, 6> zone_columns;
   std::vector<int> zone_column_begin;
   std::vector<float> zone_values;  // per point: x, y, z, q of one zone's entries
-  struct WrenchMask {
-    std::uint64_t lo = 0, hi = 0;  // bit j: primitive wrench j is beyond the plane
-  };
   std::vector<std::uint32_t> mark;
   std::uint32_t stamp = 0;
   std::vector<int> queue;

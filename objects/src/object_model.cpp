@@ -172,8 +172,10 @@ InscribedCylinder ComputeInscribedCylinder(const TriangleMesh& mesh, const Point
   return cyl;
 }
 
-std::shared_ptr<fcl::CollisionGeometry<double>> MakeBvh(const TriangleMesh& mesh) {
-  auto bvh = std::make_shared<fcl::BVHModel<fcl::OBBRSSd>>();
+namespace {
+template <class BV>
+std::shared_ptr<fcl::CollisionGeometry<double>> MakeHierarchy(const TriangleMesh& mesh) {
+  auto bvh = std::make_shared<fcl::BVHModel<BV>>();
   std::vector<fcl::Triangle> tris;
   tris.reserve(mesh.triangles.size());
   for (const auto& t : mesh.triangles) tris.emplace_back(t[0], t[1], t[2]);
@@ -182,6 +184,15 @@ std::shared_ptr<fcl::CollisionGeometry<double>> MakeBvh(const TriangleMesh& mesh
   bvh->endModel();
   bvh->computeLocalAABB();
   return bvh;
+}
+}  // namespace
+
+std::shared_ptr<fcl::CollisionGeometry<double>> MakeBvh(const TriangleMesh& mesh) { return MakeHierarchy<fcl::OBBRSSd>(mesh); }
+std::shared_ptr<fcl::CollisionGeometry<double>> MakeObbBvh(const TriangleMesh& mesh) { return MakeHierarchy<fcl::OBBd>(mesh); }
+
+const std::shared_ptr<fcl::CollisionGeometry<double>>& ObjectModel::collision_geometry_for(
+    const fcl::CollisionGeometry<double>& other) const {
+  return other.getObjectType() == fcl::OT_BVH ? bvh_ : obb_bvh_;
 }
 
 namespace {
@@ -297,6 +308,7 @@ ObjectModel LoadObject(const ObjectSource& source, const ObjectParams& params) {
   model.cylinder_ = ComputeInscribedCylinder(model.mesh_, model.shell_, model.mass_.com_O, params.gravity_O);
 
   model.bvh_ = MakeBvh(model.mesh_);
+  model.obb_bvh_ = MakeObbBvh(model.mesh_);
   model.inside_ = std::make_unique<InsideTester>(model.mesh_);
 
   hasher.UpdateValue(model.mass_.mass);
@@ -340,6 +352,7 @@ ObjectModel TransformObject(const ObjectModel& model, const Eigen::Isometry3d& X
   out.cylinder_ = model.cylinder_;
   out.cylinder_.up_O = R * model.cylinder_.up_O;
   out.bvh_ = MakeBvh(out.mesh_);
+  out.obb_bvh_ = MakeObbBvh(out.mesh_);
   out.inside_ = std::make_unique<InsideTester>(out.mesh_);
   Hasher hasher;
   hasher.Update(model.content_hash_.data(), model.content_hash_.size());

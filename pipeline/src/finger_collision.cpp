@@ -240,11 +240,15 @@ void Prepare(const FingerCollider& collider, const hands::HandModel& hand, const
     }
     sc.collider = &collider;
   }
-  if (object && sc.object_geometry != object->collision_geometry().get()) {
-    sc.object = object->collision_geometry()
-                    ? std::make_unique<fcl::CollisionObjectd>(object->collision_geometry(), fcl::Transform3d::Identity())
-                    : nullptr;
-    sc.object_geometry = object->collision_geometry().get();
+  if (object && (sc.object_geometry != object->collision_geometry().get() || sc.against.size() != sc.shapes.size())) {
+    const auto& geometry = object->collision_geometry();
+    const auto& obb = object->obb_collision_geometry();
+    sc.object = geometry ? std::make_unique<fcl::CollisionObjectd>(geometry, fcl::Transform3d::Identity()) : nullptr;
+    sc.object_obb = obb ? std::make_unique<fcl::CollisionObjectd>(obb, fcl::Transform3d::Identity()) : nullptr;
+    sc.against.clear();
+    for (const auto& s : collider.shapes())
+      sc.against.push_back(object->collision_geometry_for(*s.geometry) == geometry ? sc.object.get() : sc.object_obb.get());
+    sc.object_geometry = geometry.get();
   }
   if (sc.q.size() != hand.num_dofs()) sc.q = hand.q_open();
 }
@@ -266,7 +270,7 @@ FingerCollision TestAgainstObject(const FingerCollider& collider, const hands::H
     if (box.exteriorDistance(X_OL * s.center_L) > s.radius) return false;
     fcl::CollisionObjectd& o = *sc.shapes[static_cast<std::size_t>(i)];
     Place(o, X_OL * s.X_LG);
-    return Collide(o, *sc.object);
+    return Collide(o, *sc.against[static_cast<std::size_t>(i)]);
   };
   const auto& fs = collider.finger(f);
   for (const int i : fs.body)
@@ -278,7 +282,7 @@ FingerCollision TestAgainstObject(const FingerCollider& collider, const hands::H
       Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
       X.translation() = c_O;
       Place(*sphere, X);
-      if (Collide(*sphere, *sc.object)) return FingerCollision::kTipInObject;
+      if (Collide(*sphere, *sc.object_obb)) return FingerCollision::kTipInObject;
     }
   }
   for (const int i : fs.tip)

@@ -83,17 +83,31 @@ ForceClosure TestForceClosure(std::span<const Wrench> w, ForceClosureScratch& sc
   if (strictness) *strictness = 0.0;
   const int n = static_cast<int>(w.size());
   if (n < 7) return ForceClosure::kRankDeficient;  // 6-D positive spanning needs >= 7 vectors
-  // Rank: eigenvalues of the 6 x 6 scatter matrix.
+  // Rank: eigenvalues of the 6 x 6 scatter matrix, lower triangle (the sums of
+  // rankUpdate, unrolled: M(r, c) += x_c x_r in wrench order).
   Eigen::Matrix<double, 6, 6> M = Eigen::Matrix<double, 6, 6>::Zero();
   Wrench sum = Wrench::Zero();
   for (const auto& x : w) {
-    M.selfadjointView<Eigen::Lower>().rankUpdate(x);
+    for (int c = 0; c < 6; ++c)
+      for (int r = c; r < 6; ++r) M(r, c) += x(c) * x(r);
     sum += x;
   }
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eig(M.selfadjointView<Eigen::Lower>(),
-                                                                      Eigen::EigenvaluesOnly);
-  const auto ev = eig.eigenvalues();
-  if (!(ev(5) > 0.0) || ev(0) <= kRankTolerance * ev(5)) return ForceClosure::kRankDeficient;
+  // The decomposition decides only near the tolerance: ev(5) <= trace M and ev(0) >=
+  // 1 / |M^-1|_F, so a ratio of those bounds kRankScreen times above the tolerance passes
+  // without it (most grasps; the bounds' rounding is far inside that factor).
+  constexpr double kRankScreen = 1e3;
+  bool full_rank = false;
+  const Eigen::LLT<Eigen::Matrix<double, 6, 6>, Eigen::Lower> llt(M);
+  if (llt.info() == Eigen::Success) {
+    const double inverse_norm = llt.solve(Eigen::Matrix<double, 6, 6>::Identity()).norm();
+    full_rank = std::isfinite(inverse_norm) && 1.0 > kRankScreen * kRankTolerance * M.trace() * inverse_norm;
+  }
+  if (!full_rank) {
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eig(M.selfadjointView<Eigen::Lower>(),
+                                                                        Eigen::EigenvaluesOnly);
+    const auto ev = eig.eigenvalues();
+    if (!(ev(5) > 0.0) || ev(0) <= kRankTolerance * ev(5)) return ForceClosure::kRankDeficient;
+  }
 
   // Exact shortcuts before the LP (each is a certificate, not a guess):
   // - every w_k on the positive side of sum_k w_k: a separating plane, not force closure;

@@ -152,8 +152,9 @@ struct OpenHandCollider {
   // FCL collision objects of one thread: constructing one recomputes its geometry's local
   // AABB (every vertex of a mesh), so they are made once and only moved per pose.
   struct Scratch {
-    std::unique_ptr<fcl::CollisionObjectd> object;
+    std::unique_ptr<fcl::CollisionObjectd> object, object_obb;  // as collision_geometry_for gives
     std::vector<std::unique_ptr<fcl::CollisionObjectd>> links;
+    std::vector<fcl::CollisionObjectd*> against;  // per shape, object or object_obb
   };
 
   bool Collides(const objects::ObjectModel& object, const Eigen::Isometry3d& X_OP, Scratch& sc) const {
@@ -162,7 +163,12 @@ struct OpenHandCollider {
     const Eigen::AlignedBox3d& box = object.bbox_O();
     if (!sc.object) {
       sc.object = std::make_unique<fcl::CollisionObjectd>(geometry, fcl::Transform3d::Identity());
-      for (const auto& s : shapes) sc.links.push_back(std::make_unique<fcl::CollisionObjectd>(s.geometry, fcl::Transform3d::Identity()));
+      sc.object_obb = std::make_unique<fcl::CollisionObjectd>(object.obb_collision_geometry(),
+                                                              fcl::Transform3d::Identity());
+      for (const auto& s : shapes) {
+        sc.links.push_back(std::make_unique<fcl::CollisionObjectd>(s.geometry, fcl::Transform3d::Identity()));
+        sc.against.push_back(object.collision_geometry_for(*s.geometry) == geometry ? sc.object.get() : sc.object_obb.get());
+      }
     }
     fcl::CollisionRequestd request;
     for (std::size_t i = 0; i < shapes.size(); ++i) {
@@ -173,7 +179,7 @@ struct OpenHandCollider {
       link.setTransform(fcl::Transform3d(X_OG.matrix()));
       link.computeAABB();
       fcl::CollisionResultd result;
-      if (fcl::collide(&link, sc.object.get(), request, result) > 0) return true;
+      if (fcl::collide(&link, sc.against[i], request, result) > 0) return true;
     }
     return false;
   }
@@ -206,6 +212,8 @@ struct MapComputation::Impl {
   double cull_radius = 0.0;
   std::vector<Eigen::AlignedBox3d> orientation_box;  // relative to p_v, O axes
   PlannerParams planner;
+  // One finger collider for all chunks and threads: its cut-out tip meshes are built once.
+  std::shared_ptr<const FingerCollider> finger_collider;
 
   Impl(const hands::HandModel& h, const hands::HandWorkspace& w, const objects::ObjectModel& o, const MapParams& p)
       : hand(h), ws(w), object(o), params(p), collider(h) {
@@ -249,6 +257,7 @@ struct MapComputation::Impl {
     planner.suggest = false;
     planner.optimal = false;
     planner.init = InitialGrasp::kRandom;  // Alg. 10
+    if (planner.check_goal_collision) finger_collider = std::make_shared<const FingerCollider>(hand, planner.goal_collision);
   }
 
   // Alg. 9 for the poses of voxel v.
@@ -337,12 +346,9 @@ MapChunk MapComputation::Compute(std::int64_t first_voxel, std::int64_t last_vox
   const std::int64_t last = std::clamp<std::int64_t>(last_voxel, first, n_c);
   const int n_o = static_cast<int>(im.R_OP.size());
   std::vector<VoxelOutput> out(static_cast<std::size_t>(last - first));
-  // One finger collider for all threads (its cut-out tip meshes are built once).
-  std::shared_ptr<const FingerCollider> finger_collider;
-  if (im.planner.check_goal_collision) finger_collider = std::make_shared<const FingerCollider>(im.hand, im.planner.goal_collision);
   oneapi::tbb::enumerable_thread_specific<ThreadScratch> scratch([&] {
     ThreadScratch s;
-    s.planner.finger_collider = finger_collider;
+    s.planner.finger_collider = im.finger_collider;
     return s;
   });
   std::atomic<std::int64_t> done{0}, valid{0};

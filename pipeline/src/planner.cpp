@@ -55,6 +55,7 @@ bool HandCollides(const hands::HandModel& hand, const Eigen::VectorXd& q, const 
   const auto geometry = object.collision_geometry();
   if (!geometry) return false;
   fcl::CollisionObjectd obj(geometry, fcl::Transform3d::Identity());
+  fcl::CollisionObjectd obj_obb(object.obb_collision_geometry(), fcl::Transform3d::Identity());
   fcl::CollisionRequestd request;
   for (std::size_t l = 0; l < hand.links().size(); ++l) {
     for (const auto& shape : hand.links()[l].collisions) {
@@ -62,7 +63,8 @@ bool HandCollides(const hands::HandModel& hand, const Eigen::VectorXd& q, const 
       const Eigen::Isometry3d X_OG = X_OP * data.X_PL[l] * shape.X_LG;
       fcl::CollisionObjectd link(shape.fcl_geometry, fcl::Transform3d(X_OG.matrix()));
       fcl::CollisionResultd result;
-      if (fcl::collide(&link, &obj, request, result) > 0) return true;
+      fcl::CollisionObjectd& against = object.collision_geometry_for(*shape.fcl_geometry) == geometry ? obj : obj_obb;
+      if (fcl::collide(&link, &against, request, result) > 0) return true;
     }
   }
   return false;
@@ -147,6 +149,11 @@ namespace {
 bool TipsApartAndForceClosure(const hands::HandModel& hand, std::span<const int> fingers, std::span<const int> points,
                               const ContactPoints& pts, const GraspParams& gp, PlannerScratch& sc) {
   const std::size_t n = points.size();
+  // Two contacts without torsion never hold: every wrench [f; (p - c) x f / rho] has no
+  // moment about the line through them, so W has rank <= 5 and TestForceClosure answers
+  // kRankDeficient (after the wrenches and an eigen decomposition). Half of Alg. 10's
+  // picks are such pairs on a mesh hand.
+  if (n == 2 && gp.contact_model != ContactModel::kSoftFinger) return false;
   sc.contacts.resize(n);
   for (std::size_t i = 0; i < n; ++i) {
     sc.contacts[i] = pts.contact(points[i]);

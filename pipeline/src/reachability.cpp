@@ -89,6 +89,15 @@ ShellIndex::ShellIndex(const std::vector<Eigen::Vector3d>& pts, const std::vecto
     cell_cones_[c] = {static_cast<float>(axis.x()), static_cast<float>(axis.y()), static_cast<float>(axis.z()),
                       static_cast<float>(h), static_cast<float>(std::cos(h)), static_cast<float>(std::sin(h))};
   }
+  for (std::size_t first = 0; first < quads_.size(); first += kQuadsPerGroup) {
+    const std::size_t last = std::min(quads_.size(), first + kQuadsPerGroup);
+    Eigen::AlignedBox3d box;
+    for (std::size_t c = 4 * first; c < std::min(cells, 4 * last); ++c) {
+      const auto& q = quads_[c / 4];
+      box.extend(Eigen::Vector3d(q.x[c % 4], q.y[c % 4], q.z[c % 4]));
+    }
+    groups_.push_back({box.center(), 0.5 * box.sizes(), static_cast<int>(first), static_cast<int>(last)});
+  }
 }
 
 namespace {
@@ -571,12 +580,24 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
     const bool exact_cells = cell_error <= CoarseReach::kFloatBudget;
     const bool cones = use_cones && exact_cells;
     const auto& quads = grid.cell_quads();
-    for (std::size_t i = 0; i < quads.size(); ++i) {
-      const auto& q = quads[i];
-      coarse.Locate4(M_BO, q.x.data(), q.y.data(), q.z.data(), q.r.data(), [&](int lane, const CoarseReach::Query& query) {
-        coarse.Prefetch(query.block);  // (the last record's spare lanes are NaN and never located)
-        sc.cells.push_back({static_cast<int>(4 * i) + lane, query});
-      });
+    // A run of records is skipped when the box of its cell centres lies outside the grid
+    // along an axis, with a margin of the float test's rounding (Locate4 then locates
+    // none of them).
+    const Eigen::Matrix3d A_BO = M_BO.leftCols<3>().cast<double>();
+    const Eigen::Vector3d t_BO = M_BO.col(3).cast<double>();
+    const Eigen::Array3d grid_end = coarse.dims().cast<double>().array();
+    const double group_margin = 4.0 * static_cast<double>(FloatAffineError(M_BO, grid.max_abs()).norm()) + 1e-3;
+    for (const auto& g : grid.quad_groups()) {
+      const Eigen::Array3d x = (A_BO * g.centre + t_BO).array();
+      const Eigen::Array3d e = (A_BO.cwiseAbs() * g.half).array() + group_margin;
+      if (((x + e) < 0.0).any() || ((x - e) >= grid_end).any()) continue;
+      for (int i = g.first; i < g.last; ++i) {
+        const auto& q = quads[static_cast<std::size_t>(i)];
+        coarse.Locate4(M_BO, q.x.data(), q.y.data(), q.z.data(), q.r.data(), [&](int lane, const CoarseReach::Query& query) {
+          coarse.Prefetch(query.block);  // (the last record's spare lanes are NaN and never located)
+          sc.cells.push_back({4 * i + lane, query});
+        });
+      }
     }
     // 2. Cells that may hold a reachable point by distance; their blocks' cones are fetched.
     std::size_t kept = 0;

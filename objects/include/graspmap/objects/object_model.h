@@ -127,6 +127,13 @@ class ObjectModel {
   const ObjectParams& params() const { return params_; }
   double surface_area() const { return area_; }
   std::shared_ptr<fcl::CollisionGeometry<double>> collision_geometry() const { return bvh_; }
+  // The geometry to collide `other` with: collision_geometry() for a mesh (FCL collides
+  // two hierarchies of one bounding-volume type), and for an FCL primitive the same mesh
+  // in an OBB hierarchy. FCL bounds a primitive in the tree's volume type on every call,
+  // an OBB in closed form and an OBBRSS by an eigen decomposition of its bound vertices
+  // (10 % of a map build). The answer is the same: the volumes only prune triangle tests.
+  const std::shared_ptr<fcl::CollisionGeometry<double>>& collision_geometry_for(const fcl::CollisionGeometry<double>& other) const;
+  const std::shared_ptr<fcl::CollisionGeometry<double>>& obb_collision_geometry() const { return obb_bvh_; }
   // Strictly inside the closed mesh (exact predicates; points on the surface are outside).
   bool IsInside(const Eigen::Vector3d& p_O) const;
 
@@ -145,6 +152,7 @@ class ObjectModel {
   ObjectParams params_;
   double area_ = 0.0;
   std::shared_ptr<fcl::CollisionGeometry<double>> bvh_;
+  std::shared_ptr<fcl::CollisionGeometry<double>> obb_bvh_;  // the mesh as BVHModel<OBB>
   std::unique_ptr<InsideTester> inside_;
 };
 
@@ -175,6 +183,8 @@ PointShell VertexPoints(const TriangleMesh& closed_outward_mesh);
 // The mesh as an FCL bounding-volume hierarchy (OBBRSS), as the object's collision
 // geometry is built; shared with the finger collider's cut-out tip meshes.
 std::shared_ptr<fcl::CollisionGeometry<double>> MakeBvh(const TriangleMesh& mesh);
+// The mesh as an OBB hierarchy (ObjectModel::collision_geometry_for).
+std::shared_ptr<fcl::CollisionGeometry<double>> MakeObbBvh(const TriangleMesh& mesh);
 // For each vertex record of the object's mesh file, in the file's order
 // (ReadFileVertices), the index of the VertexPoints point at its position (within
 // kFileVertexTolerance of the bounding-box diagonal), or -1 when no point of the loaded

@@ -97,7 +97,9 @@ struct FingerColliderScratch {
   const void* object_geometry = nullptr;
   std::vector<std::unique_ptr<fcl::CollisionObject<double>>> shapes;
   std::vector<std::unique_ptr<fcl::CollisionObject<double>>> spheres;  // per finger, radius shrunk_radius
-  std::unique_ptr<fcl::CollisionObject<double>> object;
+  std::unique_ptr<fcl::CollisionObject<double>> object;      // for meshes
+  std::unique_ptr<fcl::CollisionObject<double>> object_obb;  // for primitives (collision_geometry_for)
+  std::vector<fcl::CollisionObject<double>*> against;       // per shape, object or object_obb
   Eigen::VectorXd q;
   hands::HandData data;
 };

@@ -100,6 +100,15 @@ class ShellIndex {
   int slot_point(int e) const { return slot_point_[static_cast<std::size_t>(e)]; }
   const Eigen::Vector3d& slot_coordinates(int e) const { return slot_coordinates_[static_cast<std::size_t>(e)]; }
   const std::vector<PointQuad>& point_quads() const { return point_quads_; }  // slots 4q .. 4q + 3
+  // Runs of kQuadsPerGroup consecutive cell records with the box of their cell centres
+  // (centre and half-extents, in double): a finger's grid test skips a run whose box
+  // lies outside the grid, which is most of the object for most fingers of a pose.
+  static constexpr int kQuadsPerGroup = 4;
+  struct QuadGroup {
+    Eigen::Vector3d centre = Eigen::Vector3d::Zero(), half = Eigen::Vector3d::Zero();
+    int first = 0, last = 0;  // records [first, last)
+  };
+  const std::vector<QuadGroup>& quad_groups() const { return groups_; }
 
  private:
   double cell_ = 0.0;
@@ -109,6 +118,7 @@ class ShellIndex {
   std::vector<Eigen::Vector3d> slot_coordinates_;
   std::vector<PointQuad> point_quads_;
   std::vector<CellQuad> quads_;
+  std::vector<QuadGroup> groups_;
   std::vector<int> cell_first_;           // non-empty cell c holds slots [first[c], first[c+1])
   std::vector<int> cell_count_;
   std::vector<NormalCone> cell_cones_;    // of the normals of cell c's points
@@ -169,6 +179,7 @@ class CoarseReach {
   // Rounding the cell test allows for (m): coordinates within about 10 m.
   static constexpr double kFloatBudget = 1e-5;
   double block() const { return block_; }  // edge (m)
+  const Eigen::Vector3i& dims() const { return dims_; }  // in blocks
   // A cell located in the grid: its centre's block, and in the units of the stored
   // bounds r + res sqrt(3) / 2 + kFloatBudget and |x - c_b|^2.
   struct Query {

@@ -49,8 +49,7 @@ namespace {
 // us. A margin relative to |w_k| |v| keeps rounding from making a certificate; it stops
 // when v nearly vanishes (the origin is then likely inside) or after kGilbertRounds.
 constexpr int kGilbertRounds = 32;
-constexpr double kSeparationMargin = 1e-12;
-bool SeparatedByMinNormPoint(std::span<const Wrench> w, Wrench v) {
+bool SeparatedByMinNormPoint(std::span<const Wrench> w, Wrench& v) {
   double scale2 = 0.0;
   for (const auto& x : w) scale2 = std::max(scale2, x.squaredNorm());
   for (int round = 0; round < kGilbertRounds; ++round) {
@@ -79,8 +78,18 @@ bool SeparatedByMinNormPoint(std::span<const Wrench> w, Wrench v) {
 
 }  // namespace
 
-ForceClosure TestForceClosure(std::span<const Wrench> w, ForceClosureScratch& scratch, double* strictness) {
+bool Separates(std::span<const Wrench> w, const Wrench& v) {
+  const double v_norm = v.norm();
+  if (!(v_norm > 0.0)) return false;
+  for (const auto& x : w)
+    if (!(x.dot(v) > kSeparationMargin * x.norm() * v_norm)) return false;
+  return true;
+}
+
+ForceClosure TestForceClosure(std::span<const Wrench> w, ForceClosureScratch& scratch, double* strictness,
+                              Wrench* separation) {
   if (strictness) *strictness = 0.0;
+  if (separation) separation->setZero();
   const int n = static_cast<int>(w.size());
   if (n < 7) return ForceClosure::kRankDeficient;  // 6-D positive spanning needs >= 7 vectors
   // Rank: eigenvalues of the 6 x 6 scatter matrix, lower triangle (the sums of
@@ -118,8 +127,15 @@ ForceClosure TestForceClosure(std::span<const Wrench> w, ForceClosureScratch& sc
   // The LP runs when neither decides, or when the caller asks for the strictness.
   bool separated = sum.squaredNorm() > 0.0;
   for (const auto& x : w) separated = separated && x.dot(sum) > 0.0;
-  if (separated) return ForceClosure::kNotForceClosure;
-  if (SeparatedByMinNormPoint(w, sum / n)) return ForceClosure::kNotForceClosure;
+  if (separated) {
+    if (separation) *separation = sum;
+    return ForceClosure::kNotForceClosure;
+  }
+  Wrench v = sum / n;
+  if (SeparatedByMinNormPoint(w, v)) {
+    if (separation) *separation = v;
+    return ForceClosure::kNotForceClosure;
+  }
   auto& im = *scratch.impl_;
   if (!strictness) {
     const auto ldlt = M.selfadjointView<Eigen::Lower>().ldlt();

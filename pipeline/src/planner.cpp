@@ -165,7 +165,22 @@ bool TipsApartAndForceClosure(const hands::HandModel& hand, std::span<const int>
     }
   }
   L1WrenchSet(sc.contacts, gp, sc.wrenches, sc.owner);
-  return TestForceClosure(sc.wrenches, sc.fc) == ForceClosure::kForceClosure;
+  return TestForceClosure(sc.wrenches, sc.fc, nullptr, &sc.separation) == ForceClosure::kForceClosure;
+}
+
+// Whether sc.separation separates the wrenches of every reachable point of the grasp
+// fingers from the origin: then no pick of one point per finger is force closure.
+bool SeparatesEveryPick(std::span<const int> fingers, const ReachabilityResult& reach, const ContactPoints& pts,
+                        const GraspParams& gp, PlannerScratch& sc) {
+  if (sc.separation.isZero()) return false;
+  const auto k = static_cast<std::size_t>(PrimitiveWrenchCount(gp));
+  sc.union_wrenches.clear();
+  for (const int f : fingers)
+    for (const auto& rp : reach.fingers[static_cast<std::size_t>(f)].points) {
+      sc.union_wrenches.resize(sc.union_wrenches.size() + k);
+      PrimitiveWrenches(pts.contact(rp.point), gp, std::span<Wrench>(sc.union_wrenches).last(k));
+    }
+  return Separates(sc.union_wrenches, sc.separation);
 }
 
 // Closest first (Alg. 3 lines 6-10, and 5.2.2): points[i] = order[i][0]; while the grasp
@@ -358,6 +373,12 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
   for (const int f : out.fingers) combos *= out.reachable[static_cast<std::size_t>(f)];
   const int cap = static_cast<int>(std::min<double>(params.max_tries, combos));
   std::mt19937_64 rng(seed);
+  // Once per pose, after kUnionCheckAfter failed picks: when the direction that separated
+  // the last one separates every reachable point's wrenches, every later pick fails too,
+  // so the picks stop as if all were tried (the same result; most poses without a
+  // force-closure pick end here instead of after max_tries tests).
+  constexpr int kUnionCheckAfter = 8;
+  bool union_checked = false;
   auto next_random_pick = [&](bool clear) {
     while (out.tries < cap) {
       for (std::size_t i = 0; i < n; ++i) {
@@ -365,7 +386,16 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
         out.initial[i] = reach.points[rng() % reach.points.size()].point;
       }
       ++out.tries;
-      if (is_force_closure() && (!clear || pick_is_clear())) return true;
+      sc.separation.setZero();
+      if (is_force_closure()) {
+        if (!clear || pick_is_clear()) return true;
+      } else if (!union_checked && out.tries >= kUnionCheckAfter && !sc.separation.isZero()) {
+        union_checked = true;
+        if (SeparatesEveryPick(out.fingers, sc.reach, pts, gp, sc)) {
+          out.tries = cap;
+          return false;
+        }
+      }
     }
     return false;
   };

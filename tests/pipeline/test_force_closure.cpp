@@ -218,6 +218,49 @@ TEST(ForceClosure, LpAgreesWithHullOn10000RandomGrasps) {
   RecordProperty("force_closure_share", fc_count / 100.0);
 }
 
+// The separating direction TestForceClosure reports (the planner stops Alg. 10's picks
+// when it separates every reachable point's wrenches): whenever one is given, it
+// separates the set, the LP finds the set not force closure, and every subset of the set
+// is not force closure either; it is zero for force-closure sets.
+TEST(ForceClosure, SeparationCertificateHoldsForTheSetAndEverySubset) {
+  std::mt19937_64 rng(20261217);
+  ForceClosureScratch fc;
+  std::vector<Wrench> w, sub;
+  std::vector<int> owner;
+  int certified = 0, force_closure = 0;
+  for (int k = 0; k < 3000; ++k) {
+    GraspParams p;
+    p.mu = std::vector<double>{0.2, 0.5, 0.8}[static_cast<std::size_t>(k % 3)];
+    p.cone_edges = 4 + k % 5;
+    L1WrenchSet(RandomGrasp(rng, 3 + k % 4, 0.6), p, w, owner);
+    Wrench v = Wrench::Constant(1.0);
+    const ForceClosure r = TestForceClosure(w, fc, nullptr, &v);
+    if (r == ForceClosure::kForceClosure) {
+      ++force_closure;
+      EXPECT_TRUE(v.isZero()) << "grasp " << k;
+      continue;
+    }
+    if (v.isZero()) continue;
+    ++certified;
+    ASSERT_TRUE(Separates(w, v)) << "grasp " << k;
+    double strictness = 1.0;
+    EXPECT_EQ(TestForceClosure(w, fc, &strictness), ForceClosure::kNotForceClosure) << "grasp " << k;
+    // A random half of the wrenches, padded to 7: still separated, never force closure.
+    sub.clear();
+    for (const auto& x : w)
+      if (rng() % 2 == 0 || sub.size() + (w.size() - static_cast<std::size_t>(&x - w.data())) <= 7) sub.push_back(x);
+    EXPECT_TRUE(Separates(sub, v)) << "grasp " << k;
+    EXPECT_NE(TestForceClosure(sub, fc), ForceClosure::kForceClosure) << "grasp " << k;
+  }
+  EXPECT_GT(certified, 300);
+  EXPECT_GT(force_closure, 300);
+  // Not a certificate: a direction with one wrench on its plane, and the zero vector.
+  const std::vector<Wrench> pair = {Wrench::Unit(0), Wrench::Unit(0) + Wrench::Unit(1)};
+  EXPECT_TRUE(Separates(pair, Wrench::Unit(0)));
+  EXPECT_FALSE(Separates(pair, Wrench::Unit(1)));
+  EXPECT_FALSE(Separates(pair, Wrench::Zero()));
+}
+
 // The fast hull (Qhull Q0, pieces regrouped) against Qhull's merged defaults (issue 19):
 // the same status, epsilon, facets (matched by normal), vertex sets and contacts, on
 // random grasps and on degenerate ones (contacts sharing a face of a box, whose cone

@@ -32,14 +32,22 @@ class ForceClosureScratch {
   struct Impl;
 
  private:
-  friend ForceClosure TestForceClosure(std::span<const Wrench>, ForceClosureScratch&, double*);
+  friend ForceClosure TestForceClosure(std::span<const Wrench>, ForceClosureScratch&, double*, Wrench*);
   friend double L1RayDistance(std::span<const Wrench>, const Wrench&, ForceClosureScratch&);
   std::unique_ptr<Impl> impl_;
 };
 
 // strictness (optional out): N s*, in [0, 1]; 1 means the uniform combination sums to 0.
+// separation (optional out): when the answer is not force closure by a separating
+// direction v (Separates(wrenches, v)), that v; zero otherwise.
 ForceClosure TestForceClosure(std::span<const Wrench> wrenches, ForceClosureScratch& scratch,
-                              double* strictness = nullptr);
+                              double* strictness = nullptr, Wrench* separation = nullptr);
+
+// Whether v certifies the origin outside CH(W): w_k . v > kSeparationMargin |w_k| |v| for
+// every k (the margin keeps rounding from making a certificate). It then holds for every
+// subset of W too, so no grasp drawn from those wrenches is force closure.
+inline constexpr double kSeparationMargin = 1e-12;
+bool Separates(std::span<const Wrench> wrenches, const Wrench& v);
 
 // Ray shooting on CH(W) by LP (ref. [232]): the largest t with t u in CH(W), u a unit
 // 6-D direction; 0 when the origin is outside, NaN if the solver fails. Along the normal

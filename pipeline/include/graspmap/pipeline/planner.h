@@ -137,6 +137,8 @@ struct PlannerScratch {
   RayShootingResult ray_result;
   std::vector<Wrench> wrenches;
   std::vector<int> owner;
+  Wrench separation = Wrench::Zero();  // the last pick's separating direction (or zero)
+  std::vector<Wrench> union_wrenches;  // every reachable point's wrenches, for one pose
   std::vector<Contact> contacts;
   std::vector<FingerContact> finger_contacts;
   std::vector<std::vector<std::uint8_t>> masks;

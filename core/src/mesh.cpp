@@ -12,10 +12,12 @@
 namespace graspmap {
 namespace {
 
-void Collect(const aiScene& scene, const aiNode& node, const aiMatrix4x4& parent,
+void Collect(const std::filesystem::path& path, const aiScene& scene, const aiNode& node, const aiMatrix4x4& parent,
              const Eigen::Vector3d& scale, TriangleMesh& out) {
   const aiMatrix4x4 transform = parent * node.mTransformation;
   for (unsigned m = 0; m < node.mNumMeshes; ++m) {
+    Require(node.mMeshes[m] < scene.mNumMeshes, "{}: node {} names mesh {} of {}", path.string(), node.mName.C_Str(),
+            node.mMeshes[m], scene.mNumMeshes);
     const aiMesh& mesh = *scene.mMeshes[node.mMeshes[m]];
     const int base = static_cast<int>(out.vertices.size());
     for (unsigned v = 0; v < mesh.mNumVertices; ++v) {
@@ -25,12 +27,15 @@ void Collect(const aiScene& scene, const aiNode& node, const aiMatrix4x4& parent
     for (unsigned f = 0; f < mesh.mNumFaces; ++f) {
       const aiFace& face = mesh.mFaces[f];
       if (face.mNumIndices != 3) continue;  // points and lines carry no surface
+      for (unsigned k = 0; k < 3; ++k)
+        Require(face.mIndices[k] < mesh.mNumVertices, "{}: face {} of mesh {} uses vertex {}, but the mesh has {}", path.string(), f,
+                m, face.mIndices[k], mesh.mNumVertices);
       out.triangles.push_back({base + static_cast<int>(face.mIndices[0]),
                                base + static_cast<int>(face.mIndices[1]),
                                base + static_cast<int>(face.mIndices[2])});
     }
   }
-  for (unsigned c = 0; c < node.mNumChildren; ++c) Collect(scene, *node.mChildren[c], transform, scale, out);
+  for (unsigned c = 0; c < node.mNumChildren; ++c) Collect(path, scene, *node.mChildren[c], transform, scale, out);
 }
 
 }  // namespace
@@ -44,18 +49,21 @@ TriangleMesh LoadMeshFile(const std::filesystem::path& path, const MeshLoadOptio
            options.scale[i]);
     }
   }
+  CheckMeshHeader(path);
   Assimp::Importer importer;
   importer.SetPropertyBool(AI_CONFIG_IMPORT_COLLADA_IGNORE_UP_DIRECTION, true);
   // Drop normals and texture coordinates so that vertices are split by position only.
   importer.SetPropertyInteger(AI_CONFIG_PP_RVC_FLAGS, aiComponent_NORMALS | aiComponent_TEXCOORDS |
                                                          aiComponent_COLORS | aiComponent_TANGENTS_AND_BITANGENTS);
-  const aiScene* scene = importer.ReadFile(
-      path.string(), aiProcess_Triangulate | aiProcess_RemoveComponent | aiProcess_JoinIdenticalVertices);
+  // Validation runs first among the steps: it refuses out-of-range face indices, which
+  // the later steps would follow (a PLY face "3 0 1 99999999" crashed them).
+  const aiScene* scene = importer.ReadFile(path.string(), aiProcess_ValidateDataStructure | aiProcess_Triangulate |
+                                                              aiProcess_RemoveComponent | aiProcess_JoinIdenticalVertices);
   if (scene == nullptr || scene->mRootNode == nullptr) {
     Fail("{}: cannot parse mesh: {}", path.string(), importer.GetErrorString());
   }
   TriangleMesh mesh;
-  Collect(*scene, *scene->mRootNode, aiMatrix4x4(), options.scale, mesh);
+  Collect(path, *scene, *scene->mRootNode, aiMatrix4x4(), options.scale, mesh);
   for (const auto& v : mesh.vertices) {
     if (!v.allFinite()) Fail("{}: mesh has a non-finite vertex coordinate", path.string());
   }

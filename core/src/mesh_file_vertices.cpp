@@ -48,28 +48,47 @@ std::vector<Eigen::Vector3d> ReadObj(const std::filesystem::path& path, std::ist
   return out;
 }
 
-std::vector<Eigen::Vector3d> ReadOff(const std::filesystem::path& path, std::istream& in) {
-  // Tokens, comments (#) dropped.
-  auto next = [&](std::string& tok) {
-    while (in >> tok) {
-      if (tok[0] != '#') return true;
-      std::string rest;
-      std::getline(in, rest);
-    }
-    return false;
-  };
-  std::string tok;
-  Require(next(tok) && tok.size() >= 3 && tok.substr(tok.size() - 3) == "OFF", "{}: no OFF header", path.string());
-  Require(tok == "OFF", "{}: header {} (colour, normal or texture variants) is not read for vertex order; use OBJ, "
-          "PLY or plain OFF", path.string(), tok);
-  std::string nv_text, nf_text, ne_text;
-  Require(next(nv_text) && next(nf_text) && next(ne_text), "{}: OFF counts line missing", path.string());
-  std::uintmax_t nv = 0;
-  try {
-    nv = std::stoull(nv_text);
-  } catch (const std::exception&) {
-    Fail("{}: OFF vertex count \"{}\" is not a number", path.string(), nv_text);
+// The next OFF token, comments (#) dropped.
+bool NextOffToken(std::istream& in, std::string& tok) {
+  while (in >> tok) {
+    if (tok[0] != '#') return true;
+    std::string rest;
+    std::getline(in, rest);
   }
+  return false;
+}
+
+struct OffHeader {
+  std::string keyword;  // OFF, COFF, NOFF, ...
+  std::uintmax_t vertices = 0, faces = 0;
+};
+
+OffHeader ReadOffHeader(const std::filesystem::path& path, std::istream& in) {
+  OffHeader h;
+  Require(NextOffToken(in, h.keyword) && h.keyword.size() >= 3 && h.keyword.substr(h.keyword.size() - 3) == "OFF",
+          "{}: no OFF header", path.string());
+  std::string nv_text, nf_text, ne_text;
+  Require(NextOffToken(in, nv_text) && NextOffToken(in, nf_text) && NextOffToken(in, ne_text), "{}: OFF counts line missing",
+          path.string());
+  auto count = [&](const std::string& text, std::string_view what) -> std::uintmax_t {
+    try {
+      return std::stoull(text);
+    } catch (const std::exception&) {
+      Fail("{}: OFF {} count \"{}\" is not a number", path.string(), what, text.substr(0, 40));
+    }
+  };
+  h.vertices = count(nv_text, "vertex");
+  h.faces = count(nf_text, "face");
+  return h;
+}
+
+std::vector<Eigen::Vector3d> ReadOff(const std::filesystem::path& path, std::istream& in) {
+  const OffHeader h = ReadOffHeader(path, in);
+  Require(h.keyword == "OFF", "{}: header {} (colour, normal or texture variants) is not read for vertex order; use OBJ, "
+          "PLY or plain OFF", path.string(), h.keyword);
+  const std::uintmax_t nv = h.vertices;
+  std::string tok;
+  auto next = [&](std::string& t) { return NextOffToken(in, t); };
   CheckCount(path, nv, 6, "vertices");  // "0 0 0\n" at least
   std::vector<Eigen::Vector3d> out;
   out.reserve(static_cast<std::size_t>(nv));
@@ -124,10 +143,19 @@ double PlyValue(const unsigned char* p, const std::string& t, int n, bool swap) 
   return is_signed ? static_cast<double>(static_cast<std::int32_t>(u)) : u;
 }
 
-std::vector<Eigen::Vector3d> ReadPly(const std::filesystem::path& path, std::istream& in) {
-  std::string line, format;
-  std::getline(in, line);
+struct PlyHeader {
+  std::string format;
   std::vector<PlyElement> elements;
+};
+
+// The header up to end_header (in is left at the first record).
+PlyHeader ReadPlyHeader(const std::filesystem::path& path, std::istream& in) {
+  std::string line;
+  std::getline(in, line);
+  Require(line.rfind("ply", 0) == 0, "{}: no PLY header (first line \"{}\")", path.string(), line.substr(0, 40));
+  PlyHeader header;
+  std::string& format = header.format;
+  std::vector<PlyElement>& elements = header.elements;
   bool ended = false;
   while (!ended && std::getline(in, line)) {
     if (!line.empty() && line.back() == '\r') line.pop_back();
@@ -160,10 +188,16 @@ std::vector<Eigen::Vector3d> ReadPly(const std::filesystem::path& path, std::ist
     }
   }
   Require(ended, "{}: PLY header has no end_header", path.string());
+  Require(format == "ascii" || format == "binary_little_endian" || format == "binary_big_endian",
+          "{}: PLY format \"{}\"; need ascii, binary_little_endian or binary_big_endian", path.string(), format);
+  return header;
+}
+
+std::vector<Eigen::Vector3d> ReadPly(const std::filesystem::path& path, std::istream& in) {
+  const auto [format, elements] = ReadPlyHeader(path, in);
+  std::string line;
   const bool ascii = format == "ascii";
   const bool little = format == "binary_little_endian";
-  Require(ascii || little || format == "binary_big_endian",
-          "{}: PLY format \"{}\"; need ascii, binary_little_endian or binary_big_endian", path.string(), format);
   const bool swap = !ascii && (little != (std::endian::native == std::endian::little));
   std::vector<Eigen::Vector3d> out;
   for (const PlyElement& e : elements) {
@@ -226,7 +260,44 @@ std::vector<Eigen::Vector3d> ReadPly(const std::filesystem::path& path, std::ist
   Fail("{}: PLY file has no vertex element", path.string());
 }
 
+// The fewest bytes one record of e can take: per property a digit and a separator in
+// ASCII, its size (a list's count) in binary.
+std::uintmax_t MinRecordBytes(const std::filesystem::path& path, const PlyElement& e, bool ascii) {
+  std::uintmax_t bytes = 0;
+  for (const auto& p : e.props)
+    bytes += ascii ? 2 : static_cast<std::uintmax_t>(PlyTypeSize(path, p.count_type.empty() ? p.type : p.count_type));
+  return std::max<std::uintmax_t>(bytes, 1);
+}
+
 }  // namespace
+
+void CheckMeshHeader(const std::filesystem::path& path) {
+  const std::string ext = Lower(path.extension().string());
+  if (ext != ".ply" && ext != ".off") return;
+  std::ifstream in(path, std::ios::binary);
+  Require(static_cast<bool>(in), "{}: cannot open mesh file", path.string());
+  std::error_code ec;
+  const std::uintmax_t size = std::filesystem::file_size(path, ec);
+  Require(!ec, "{}: cannot read the file size: {}", path.string(), ec.message());
+  if (ext == ".off") {
+    const OffHeader h = ReadOffHeader(path, in);
+    // "0 0 0\n" per vertex and "0\n" per face at least.
+    Require(h.vertices <= size / 6 && h.faces <= (size - 6 * h.vertices) / 2,
+            "{}: OFF header claims {} vertices and {} faces but the file has only {} bytes", path.string(), h.vertices,
+            h.faces, size);
+    return;
+  }
+  const PlyHeader h = ReadPlyHeader(path, in);
+  const auto at = in.tellg();
+  std::uintmax_t left = at < 0 ? 0 : size - std::min<std::uintmax_t>(size, static_cast<std::uintmax_t>(at));
+  for (const PlyElement& e : h.elements) {
+    const std::uintmax_t min_bytes = MinRecordBytes(path, e, h.format == "ascii");
+    Require(e.count <= left / min_bytes,
+            "{}: PLY header claims {} {} records of at least {} bytes each, but {} bytes follow the header",
+            path.string(), e.count, e.name, min_bytes, left);
+    left -= e.count * min_bytes;
+  }
+}
 
 std::vector<Eigen::Vector3d> ReadFileVertices(const std::filesystem::path& path) {
   std::ifstream in(path, std::ios::binary);

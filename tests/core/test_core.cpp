@@ -51,6 +51,34 @@ TEST(LoadMeshFile, ErrorsNameTheFile) {
   EXPECT_THAT(test::ErrorOf([&] { LoadMeshFile(dir / "garbage.stl"); }), HasSubstr("garbage.stl"));
 }
 
+// Hostile files (issue 22, item 1): an out-of-range face index crashed assimp's
+// post-processing; header counts far beyond the file's size made parsers allocate for
+// them. Each is refused naming the file and the value; the well-formed twin loads.
+TEST(LoadMeshFile, HostileHeadersAndIndicesAreRefused) {
+  const auto dir = test::FreshDir("core_mesh_hostile");
+  const std::string header = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                             "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n";
+  test::WriteFile(dir / "good.ply", header + "3 0 1 2\n");
+  EXPECT_EQ(LoadMeshFile(dir / "good.ply").triangles.size(), 1u);
+  test::WriteFile(dir / "index.ply", header + "3 0 1 99999999\n");
+  EXPECT_THAT(test::ErrorOf([&] { LoadMeshFile(dir / "index.ply"); }), HasSubstr("index.ply"));
+  test::WriteFile(dir / "count.ply", "ply\nformat ascii 1.0\nelement vertex 4000000000\nproperty float x\nproperty float y\n"
+                                     "property float z\nend_header\n0 0 0\n");
+  EXPECT_THAT(test::ErrorOf([&] { LoadMeshFile(dir / "count.ply"); }),
+              HasSubstr("count.ply: PLY header claims 4000000000 vertex records of at least 6 bytes each, but 6 bytes"));
+  test::WriteFile(dir / "binary.ply", "ply\nformat binary_little_endian 1.0\nelement vertex 1000\nproperty float x\n"
+                                      "property float y\nproperty float z\nend_header\n");
+  EXPECT_THAT(test::ErrorOf([&] { LoadMeshFile(dir / "binary.ply"); }),
+              HasSubstr("binary.ply: PLY header claims 1000 vertex records of at least 12 bytes each"));
+  test::WriteFile(dir / "count.off", "OFF\n4000000000 1 0\n0 0 0\n");
+  EXPECT_THAT(test::ErrorOf([&] { LoadMeshFile(dir / "count.off"); }),
+              HasSubstr("count.off: OFF header claims 4000000000 vertices and 1 faces"));
+  test::WriteFile(dir / "faces.off", "OFF\n3 99999999999 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+  EXPECT_THAT(test::ErrorOf([&] { LoadMeshFile(dir / "faces.off"); }), HasSubstr("faces.off: OFF header claims 3 vertices and 99999999999 faces"));
+  test::WriteFile(dir / "words.off", "OFF\nmany 1 0\n");
+  EXPECT_THAT(test::ErrorOf([&] { LoadMeshFile(dir / "words.off"); }), HasSubstr("words.off: OFF vertex count \"many\" is not a number"));
+}
+
 TEST(WeldExactDuplicates, MergesSoupAndDropsCollapsedTriangles) {
   TriangleMesh m;
   m.vertices = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0}, {0, 0, 0}};

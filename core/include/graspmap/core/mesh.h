@@ -33,6 +33,10 @@ TriangleMesh LoadMeshFile(const std::filesystem::path& path, const MeshLoadOptio
 // renumbers vertices; this keeps the user's ids. Throws Error naming the file, the
 // record and the value for other formats and malformed records.
 std::vector<Eigen::Vector3d> ReadFileVertices(const std::filesystem::path& path);
+// PLY and OFF headers: every element count against the bytes the file has for it (each
+// record takes a few at least), so that a corrupt count is refused before any parser
+// allocates for it. Other formats pass. Throws Error naming the file and the counts.
+void CheckMeshHeader(const std::filesystem::path& path);
 
 // Axis-aligned bounds of the vertices; {+inf, -inf} for an empty mesh.
 Eigen::AlignedBox3d Bounds(const TriangleMesh& mesh);

@@ -1,6 +1,7 @@
 // graspmap quality --contacts FILE.json: force closure, epsilon, and the largest
 // disturbance along a direction (Alg. 5, Alg. 6 and the exact LP) for a given grasp.
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <iterator>
@@ -37,16 +38,31 @@ struct QualityInput {
   std::optional<Wrench> direction;
 };
 
+// Contacts files are small: a limit on size and nesting keeps hostile input from
+// exhausting memory or the stack (dump() recurses), and echoed values are shortened.
+constexpr std::size_t kMaxContactsBytes = std::size_t{16} << 20;
+constexpr int kMaxJsonDepth = 32;
+
+// A value for an error message: structures of more than a few items by their size,
+// anything else as JSON cut to 80 characters.
+std::string Shown(const json& j) {
+  if (j.is_array() && j.size() > 8) return fmt::format("[array of {} items]", j.size());
+  if (j.is_object() && j.size() > 8) return fmt::format("{{object of {} keys}}", j.size());
+  std::string s = j.dump();
+  if (s.size() > 80) s = s.substr(0, 77) + "...";
+  return s;
+}
+
 double Number(const json& j, const std::string& where) {
-  Require(j.is_number(), "{} = {}; need a number", where, j.dump());
+  Require(j.is_number(), "{} = {}; need a number", where, Shown(j));
   const double v = j.get<double>();
-  Require(std::isfinite(v), "{} = {}; need a finite number", where, j.dump());
+  Require(std::isfinite(v), "{} = {}; need a finite number", where, Shown(j));
   return v;
 }
 
 template <int N>
 Eigen::Matrix<double, N, 1> Vector(const json& j, const std::string& where) {
-  Require(j.is_array() && j.size() == N, "{} = {}; need an array of {} numbers", where, j.dump(), N);
+  Require(j.is_array() && j.size() == N, "{} = {}; need an array of {} numbers", where, Shown(j), N);
   Eigen::Matrix<double, N, 1> v;
   for (int i = 0; i < N; ++i) v(i) = Number(j[static_cast<std::size_t>(i)], fmt::format("{}[{}]", where, i));
   return v;
@@ -54,7 +70,7 @@ Eigen::Matrix<double, N, 1> Vector(const json& j, const std::string& where) {
 
 Eigen::Vector3d UnitVector(const json& j, const std::string& where) {
   const Eigen::Vector3d v = Vector<3>(j, where);
-  Require(std::abs(v.norm() - 1.0) <= kUnitTolerance, "{} = {} has norm {:.6g}; need a unit vector", where, j.dump(),
+  Require(std::abs(v.norm() - 1.0) <= kUnitTolerance, "{} = {} has norm {:.6g}; need a unit vector", where, Shown(j),
           v.norm());
   return v.normalized();
 }
@@ -71,11 +87,11 @@ QualityInput Parse(const json& j, const std::string& file) {
   }
   if (j.contains("mu")) in.grasp.mu = Number(j["mu"], at("mu"));
   if (j.contains("cone_edges")) {
-    Require(j["cone_edges"].is_number_integer(), "{} = {}; need an integer", at("cone_edges"), j["cone_edges"].dump());
+    Require(j["cone_edges"].is_number_integer(), "{} = {}; need an integer", at("cone_edges"), Shown(j["cone_edges"]));
     in.grasp.cone_edges = j["cone_edges"].get<int>();
   }
   if (j.contains("contact_model")) {
-    Require(j["contact_model"].is_string(), "{} = {}; need a string", at("contact_model"), j["contact_model"].dump());
+    Require(j["contact_model"].is_string(), "{} = {}; need a string", at("contact_model"), Shown(j["contact_model"]));
     try {
       in.grasp.contact_model = ParseContactModel(j["contact_model"].get<std::string>());
     } catch (const Error& e) {
@@ -100,7 +116,7 @@ QualityInput Parse(const json& j, const std::string& file) {
     if (c.contains("s")) {
       const Eigen::Vector3d s = Vector<3>(c["s"], where + ".s");
       Require((s - s.dot(n) * n).norm() > 1e-3 * std::max(1.0, s.norm()), "{}.s = {} is parallel to n; need a tangent",
-              where, c["s"].dump());
+              where, Shown(c["s"]));
       contact = MakeContact(p, n, s);  // s is projected onto the tangent plane
     } else {
       contact = MakeContact(p, n);
@@ -132,7 +148,7 @@ QualityInput Parse(const json& j, const std::string& file) {
     f.tau_max.resize(static_cast<int>(k));
     for (std::size_t l = 0; l < k; ++l) {
       f.tau_max(static_cast<int>(l)) = Number(tau[l], fmt::format("{}.tau_max[{}]", where, l));
-      Require(f.tau_max(static_cast<int>(l)) > 0.0, "{}.tau_max[{}] = {}; need > 0", where, l, tau[l].dump());
+      Require(f.tau_max(static_cast<int>(l)) > 0.0, "{}.tau_max[{}] = {}; need > 0", where, l, Shown(tau[l]));
     }
     in.fingers.push_back(f);
   }
@@ -149,7 +165,7 @@ QualityInput Parse(const json& j, const std::string& file) {
       for (const auto& x : in.contacts) c += x.p_O;
       in.grasp.torque_reference_O = c / static_cast<double>(in.contacts.size());
     } else {
-      Require(r.is_array(), "{} = {}; need [x, y, z], \"origin\" or \"centroid\"", at("torque_reference"), r.dump());
+      Require(r.is_array(), "{} = {}; need [x, y, z], \"origin\" or \"centroid\"", at("torque_reference"), Shown(r));
       in.grasp.torque_reference_O = Vector<3>(r, at("torque_reference"));
     }
   }
@@ -168,7 +184,7 @@ QualityInput Parse(const json& j, const std::string& file) {
   Validate(in.grasp, file);
   if (j.contains("direction")) {
     const Wrench d = Vector<6>(j["direction"], at("direction"));
-    Require(d.norm() > 1e-12, "{} = {} is zero; need a 6-D direction", at("direction"), j["direction"].dump());
+    Require(d.norm() > 1e-12, "{} = {} is zero; need a 6-D direction", at("direction"), Shown(j["direction"]));
     in.direction = d.normalized();
   }
   return in;
@@ -188,11 +204,20 @@ void Quality(const QualityFlags& flags) {
   } else {
     std::ifstream in(file, std::ios::binary);
     Require(static_cast<bool>(in), "{}: cannot open the contacts file", file);
+    std::error_code ec;
+    const auto size = std::filesystem::file_size(file, ec);
+    Require(ec || size <= kMaxContactsBytes, "{}: contacts file of {} bytes; the limit is {} bytes", file, size,
+            kMaxContactsBytes);
     text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
   }
+  Require(text.size() <= kMaxContactsBytes, "{}: contacts of {} bytes; the limit is {} bytes", file, text.size(),
+          kMaxContactsBytes);
   json j;
   try {
-    j = json::parse(text);
+    j = json::parse(text, [&](int depth, json::parse_event_t, json&) {
+      Require(depth <= kMaxJsonDepth, "{}: JSON nested deeper than {} levels", file, kMaxJsonDepth);
+      return true;
+    });
   } catch (const json::exception& e) {  // parse errors and number overflow (1e999)
     Fail("{}: not valid JSON: {}", file, e.what());
   }

@@ -157,6 +157,14 @@ quality_error("quality cone edges", json.dumps(bad), "cone_edges = 2 in " + str(
 bad = json.loads(json.dumps(grasp))
 bad["frobnicate"] = 1
 quality_error("quality unknown field", json.dumps(bad), 'unknown field "frobnicate"')
+# Hostile input (issue 22, item 4): nesting 100,000 deep overflowed the stack in the
+# error message's dump; a huge value is echoed by its size, not whole.
+quality_error("quality deep nesting", '{"contacts": ' + "[" * 100000 + "]" * 100000 + "}", "JSON nested deeper than 32 levels")
+bad = json.loads(json.dumps(grasp))
+bad["contacts"][0]["n"] = list(range(100000))
+quality_error("quality huge value", json.dumps(bad), "contacts[0].n = [array of 100000 items]; need an array of 3 numbers")
+bad["contacts"][0]["n"] = "x" * 1000
+quality_error("quality long value", json.dumps(bad), 'contacts[0].n = "' + "x" * 76 + '...; need an array of 3 numbers')
 r = run("quality", "--contacts", str(tmp / "missing.json"))
 check("quality missing file", r.returncode == 1 and "missing.json: cannot open the contacts file" in r.stderr, r.stderr)
 

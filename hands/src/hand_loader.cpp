@@ -2,6 +2,7 @@
 #include <cmath>
 #include <fstream>
 #include <map>
+#include <unordered_map>
 #include <numbers>
 #include <set>
 #include <sstream>
@@ -402,28 +403,43 @@ class HandLoader {
         model_.dof_joints_.push_back(static_cast<int>(j));
       }
     }
-    for (Joint& joint : model_.joints_) {
-      if (joint.mimic_of.empty() || joint.type == JointType::kFixed) continue;
-      double coeff = joint.mimic_multiplier;
-      double offset = joint.mimic_offset;
-      std::set<std::string> seen{joint.name};
-      std::string target = joint.mimic_of;
-      while (true) {
-        const int t = model_.FindJoint(target);
-        if (t < 0) Fail("{}: joint {} mimics unknown joint {}", urdf_name, joint.name, target);
-        const Joint& tj = model_.joints_[static_cast<std::size_t>(t)];
-        if (tj.type == JointType::kFixed) Fail("{}: joint {} mimics fixed joint {}", urdf_name, joint.name, target);
-        if (!seen.insert(target).second) Fail("{}: joint {}: mimic cycle through {}", urdf_name, joint.name, target);
-        if (tj.mimic_of.empty()) {
-          joint.dof = tj.dof;
-          joint.coeff = coeff;
-          joint.offset = offset;
-          break;
-        }
-        // value = coeff * (c_t * q + o_t) + offset, with the target's own raw mimic terms.
-        offset = coeff * tj.mimic_offset + offset;
-        coeff = coeff * tj.mimic_multiplier;
-        target = tj.mimic_of;
+    // Each mimic joint resolved once, through its target's resolution (memoised, so a
+    // chain of n mimics costs O(n), not O(n^2) walks with O(n) name lookups each).
+    std::unordered_map<std::string_view, int> by_name;
+    for (std::size_t j = 0; j < model_.joints_.size(); ++j) by_name.emplace(model_.joints_[j].name, static_cast<int>(j));
+    enum : std::uint8_t { kOpen, kOnPath, kResolved };
+    std::vector<std::uint8_t> state(model_.joints_.size(), kOpen);
+    for (std::size_t j = 0; j < model_.joints_.size(); ++j)
+      if (model_.joints_[j].independent()) state[j] = kResolved;
+    std::vector<int> path;
+    for (std::size_t j = 0; j < model_.joints_.size(); ++j) {
+      const Joint& start = model_.joints_[j];
+      if (start.mimic_of.empty() || start.type == JointType::kFixed || state[j] == kResolved) continue;
+      path.clear();
+      int cur = static_cast<int>(j);
+      while (state[static_cast<std::size_t>(cur)] != kResolved) {
+        const Joint& cj = model_.joints_[static_cast<std::size_t>(cur)];
+        if (state[static_cast<std::size_t>(cur)] == kOnPath)
+          Fail("{}: joint {}: mimic cycle through {}", urdf_name, start.name, cj.name);
+        state[static_cast<std::size_t>(cur)] = kOnPath;
+        path.push_back(cur);
+        const auto it = by_name.find(cj.mimic_of);
+        if (it == by_name.end()) Fail("{}: joint {} mimics unknown joint {}", urdf_name, cj.name, cj.mimic_of);
+        if (model_.joints_[static_cast<std::size_t>(it->second)].type == JointType::kFixed)
+          Fail("{}: joint {} mimics fixed joint {}", urdf_name, cj.name, cj.mimic_of);
+        cur = it->second;
+      }
+      // value = c_j (coeff_t q + offset_t) + o_j, from the resolved end of the path back.
+      for (auto k = path.rbegin(); k != path.rend(); ++k) {
+        Joint& pj = model_.joints_[static_cast<std::size_t>(*k)];
+        const Joint& tj = model_.joints_[static_cast<std::size_t>(by_name.at(pj.mimic_of))];
+        pj.dof = tj.dof;
+        pj.offset = pj.mimic_multiplier * tj.offset + pj.mimic_offset;
+        pj.coeff = pj.mimic_multiplier * tj.coeff;
+        Require(std::isfinite(pj.coeff) && std::isfinite(pj.offset),
+                "{}: joint {}: mimic multiplier {} and offset {} through {} give a non-finite coupling", urdf_name,
+                pj.name, pj.mimic_multiplier, pj.mimic_offset, tj.name);
+        state[static_cast<std::size_t>(*k)] = kResolved;
       }
     }
   }

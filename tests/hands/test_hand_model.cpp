@@ -3,6 +3,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <fmt/format.h>
+
 #include <numbers>
 
 #include "graspmap/core/mesh.h"
@@ -56,6 +58,46 @@ TEST(LoadHand, ContinuousPrismaticAndNestedMimic) {
   const Eigen::VectorXd full = FullJointValues(m, q);
   EXPECT_DOUBLE_EQ(full[m.FindJoint("c")], 0.9);
   EXPECT_DOUBLE_EQ(full[m.FindJoint("d")], 0.45);
+}
+
+// A chain of 2,000 joints, each mimicking the one before (issue 22, item 6: such chains
+// loaded in cubic time). The couplings compose along the chain; an overflowing product
+// and a cycle are refused, naming the joints.
+TEST(LoadHand, LongMimicChainsComposeAndBadOnesAreRefused) {
+  const auto dir = test::FreshDir("hands_mimic_chain");
+  // Joint k > 0 mimics joint k - 1 (with cycle, joint 0 mimics the last).
+  auto chain = [](int n, std::string_view multiplier, bool cycle) {
+    std::string u = "<?xml version=\"1.0\"?>\n<robot name=\"chain\">\n<link name=\"palm\"/>\n";
+    for (int k = 0; k < n; ++k) u += fmt::format("<link name=\"l{}\"/>\n", k);
+    for (int k = 0; k < n; ++k) {
+      const std::string parent = k == 0 ? std::string("palm") : fmt::format("l{}", k - 1);
+      u += fmt::format("<joint name=\"j{}\" type=\"revolute\"><parent link=\"{}\"/><child link=\"l{}\"/>"
+                       "<origin xyz=\"0.001 0 0\"/><axis xyz=\"0 0 1\"/>"
+                       "<limit lower=\"-1e9\" upper=\"1e9\" effort=\"1\" velocity=\"1\"/>",
+                       k, parent, k);
+      if (k > 0 || cycle)
+        u += fmt::format("<mimic joint=\"j{}\" multiplier=\"{}\" offset=\"0.001\"/>", k > 0 ? k - 1 : n - 1, multiplier);
+      u += "</joint>\n";
+    }
+    return u + "</robot>\n";
+  };
+  test::WriteFile(dir / "chain.toml",
+                  "format = 1\nname = \"chain\"\nurdf = \"chain.urdf\"\npalm_link = \"palm\"\napproach_axis = [0, 0, 1]\n"
+                  "[[fingers]]\nname = \"f\"\ntip_link = \"l5\"\nsphere_center = [0, 0, 0]\nsphere_radius = 0.005\n"
+                  "pad_axis = [0, 0, 1]\npad_half_angle_deg = 45\n");
+  test::WriteFile(dir / "chain.urdf", chain(2000, "1", false));
+  const HandModel m = LoadHand(dir / "chain.toml");
+  ASSERT_EQ(m.num_dofs(), 1);
+  const Joint& last = m.joints()[static_cast<std::size_t>(m.FindJoint("j1999"))];
+  EXPECT_EQ(last.dof, 0);
+  EXPECT_EQ(last.coeff, 1.0);
+  EXPECT_NEAR(last.offset, 1999 * 0.001, 1e-9);
+  // j1 = 1e200 q + ..., j2 = 1e200 j1 + ...: the product overflows at j2.
+  test::WriteFile(dir / "chain.urdf", chain(2000, "1e200", false));
+  EXPECT_THAT(test::ErrorOf([&] { LoadHand(dir / "chain.toml"); }),
+              HasSubstr("joint j2: mimic multiplier 1e+200 and offset 0.001 through j1 give a non-finite coupling"));
+  test::WriteFile(dir / "chain.urdf", chain(2000, "1", true));
+  EXPECT_THAT(test::ErrorOf([&] { LoadHand(dir / "chain.toml"); }), HasSubstr("mimic cycle through"));
 }
 
 TEST(LoadHand, BundledHands) {

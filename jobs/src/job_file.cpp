@@ -232,6 +232,17 @@ JobSpec ParseJobText(const std::string& text, const std::filesystem::path& file)
 
 JobSpec ParseJobFile(const std::filesystem::path& file) { return ParseJobText(ReadText(file), file); }
 
+namespace {
+// One spelling per file: `dup.h5`, `./dup.h5` and a path through a symlinked directory
+// name the same map.
+std::filesystem::path CanonicalOutput(const std::filesystem::path& p) {
+  std::error_code ec;
+  const std::filesystem::path a = std::filesystem::absolute(p, ec).lexically_normal();
+  const std::filesystem::path c = std::filesystem::weakly_canonical(a, ec);
+  return ec ? a : c;
+}
+}  // namespace
+
 std::vector<JobSpec> ParseJobListText(const std::string& text, const std::filesystem::path& file) {
   const toml::table root = ParseToml(text, file);
   const toml::node* list = root.get("job");
@@ -251,8 +262,11 @@ std::vector<JobSpec> ParseJobListText(const std::string& text, const std::filesy
       fallback = FileNamePart(*h) + "_" + FileNamePart(*o) + ".h5";
     jobs.push_back(ParseJobTable(job, file, label, fallback));
     for (std::size_t k = 0; k + 1 < jobs.size(); ++k)
-      Require(jobs[k].output != jobs.back().output, "{}: [[job]] {} and [[job]] {} both write {}; give each its own output",
-              name, k + 1, i + 1, jobs.back().output.string());
+      Require(CanonicalOutput(jobs[k].output) != CanonicalOutput(jobs.back().output),
+              "{}: [[job]] {} and [[job]] {} both write {}; give each its own output", name, k + 1, i + 1,
+              jobs[k].output == jobs.back().output ? jobs.back().output.string()
+                                                   : fmt::format("{} ({} and {})", CanonicalOutput(jobs[k].output).string(),
+                                                                 jobs[k].output.string(), jobs.back().output.string()));
   }
   return jobs;
 }

@@ -341,6 +341,12 @@ RunningServer::RunningServer(MapRegistry& registry, const ServeOptions& options)
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
+  // gRPC sets SO_REUSEPORT by default, so a second server on a port in use would start and
+  // share it; without it the bind fails and so does this constructor.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+  // Requests carry no repeated fields and are well under 1 KB: a larger one is refused
+  // (RESOURCE_EXHAUSTED) as it arrives instead of being buffered whole.
+  builder.SetMaxReceiveMessageSize(kMaxRequestBytes);
   builder.AddListeningPort(options.listen, grpc::InsecureServerCredentials(), &port_);
   builder.RegisterService(&impl_->service);
   impl_->server = builder.BuildAndStart();

@@ -129,6 +129,11 @@ TEST(JobList, ErrorsNameTheJob) {
             "cone_edges = 2 in study.toml [[job]] 2 [grasp]; need 3..64");
   EXPECT_EQ(error(head + "[[job]]\nhand = \"dlr_hit2_like\"\n[[job]]\nhand = \"dlr_hit2_like\"\n"),
             "study.toml: [[job]] 1 and [[job]] 2 both write dlr_hit2_like_cylinder.h5; give each its own output");
+  // Two spellings of one file (issue 22, item 13).
+  const std::string dup = error(head + "[[job]]\nhand = \"dlr_hit2_like\"\noutput = \"dup.h5\"\n[[job]]\nhand = \"schunk_sdh\"\n"
+                                       "output = \"./sub/../dup.h5\"\n");
+  EXPECT_THAT(dup, HasSubstr("study.toml: [[job]] 1 and [[job]] 2 both write "));
+  EXPECT_THAT(dup, HasSubstr("dup.h5 (dup.h5 and ./sub/../dup.h5); give each its own output"));
   EXPECT_EQ(error(head + "[[job]]\nobject = \"cylinder\"\n"), "study.toml [[job]] 1: hand is missing in the top level");
   EXPECT_EQ(error(head + "job = 3\n"),
             "study.toml: job must be a list of tables ([[job]] ... [[job]]), one per hand-object pair");

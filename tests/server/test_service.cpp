@@ -1,6 +1,7 @@
 // The gRPC service in process (issue 7): the adapter returns what the engine computes,
 // statuses are mapped (INVALID_ARGUMENT naming the field, NOT_FOUND), and 100,000 random
 // or hostile requests leave the server up, answering, and without growing memory.
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <grpcpp/grpcpp.h>
 
@@ -65,6 +66,22 @@ grpc::Status Call(LiveServer& s, const pb::RateTargetPoseRequest& r, pb::RateTar
   grpc::ClientContext c;
   c.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
   return s.stub->RateTargetPose(&c, r, out);
+}
+
+// Issue 22, items 16 and 18: a second server on a port in use fails instead of sharing
+// it, and a request over kMaxRequestBytes is refused whole.
+TEST(Service, PortInUseFailsAndOversizedRequestsAreRefused) {
+  const auto dir = test::FreshDir("service_port_in_use");
+  LiveServer s(dir);
+  ServeOptions o;
+  o.listen = s.server->address();
+  EXPECT_THAT(test::ErrorOf([&] { RunningServer second(*s.registry, o); }),
+              testing::HasSubstr("cannot listen on " + s.server->address()));
+  pb::RateTargetPoseRequest big = Approach();
+  big.set_map_id(std::string(kMaxRequestBytes + 1, 'x'));
+  pb::RateTargetPoseResponse res;
+  EXPECT_EQ(Call(s, big, &res).error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  ASSERT_TRUE(Call(s, Approach(), &res).ok());  // and the server still answers
 }
 
 TEST(Service, AnswersWhatTheEngineComputes) {

@@ -12,6 +12,9 @@ class Server;
 
 namespace graspmap::server {
 
+// The largest request message the server accepts (bytes).
+inline constexpr int kMaxRequestBytes = 64 * 1024;
+
 struct ServeOptions {
   std::string listen = "127.0.0.1:50051";  // loopback unless told otherwise; port 0: any free port
 };

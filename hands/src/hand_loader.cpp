@@ -98,6 +98,13 @@ class Sidecar {
   const toml::table& table() const { return table_; }
   std::string file() const { return path_.filename().string(); }
 
+  // Unknown keys are refused, as in job files: `[fingersx]` must not drop a finger silently.
+  void Keys(const toml::table& t, std::string_view where, std::initializer_list<std::string_view> known) const {
+    for (const auto& [key, value] : t)
+      if (std::find(known.begin(), known.end(), key.str()) == known.end())
+        Fail("{}: unknown key \"{}\" in {}; known: {}", path_.string(), key.str(), where, fmt::join(known, ", "));
+  }
+
   std::string String(const toml::table& t, std::string_view key, std::string_view where, bool required = true) const {
     const toml::node* node = t.get(key);
     if (node == nullptr) {
@@ -168,6 +175,8 @@ class HandLoader {
   HandModel Load() {
     hasher_.UpdateFile(sidecar_.path());
     const toml::table& t = sidecar_.table();
+    sidecar_.Keys(t, "the top level",
+                  {"format", "name", "urdf", "palm_link", "approach_axis", "package_path", "torque_limits", "fingers", "open"});
     if (const toml::node* f = t.get("format")) {
       const auto* i = f->as_integer();
       if (i == nullptr || i->get() != 1) Fail("format in {} must be 1 (the only sidecar format so far)", sidecar_.file());
@@ -481,6 +490,8 @@ class HandLoader {
     for (std::size_t f = 0; f < fingers->size(); ++f) {
       const auto* t = fingers->get(f)->as_table();
       if (t == nullptr) Fail("{}: [[fingers]] entry {} is not a table", sidecar_.path().string(), f);
+      sidecar_.Keys(*t, fmt::format("[[fingers]] entry {}", f),
+                    {"name", "tip_link", "sphere_center", "sphere_radius", "pad_axis", "pad_half_angle_deg"});
       Finger finger;
       finger.name = sidecar_.String(*t, "name", fmt::format("[[fingers]] entry {}", f));
       const std::string where = "fingers." + finger.name;

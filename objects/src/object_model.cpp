@@ -212,6 +212,16 @@ Sidecar ReadObjectSidecar(const std::filesystem::path& path) {
     Fail("{}:{}:{}: TOML syntax error: {}", path.string(), e.source().begin.line, e.source().begin.column, e.description());
   }
   const std::string file = path.filename().string();
+  // Unknown keys are refused, as in job files: a typo (`mas = 5.0`) must not fall back to
+  // the default silently.
+  constexpr std::array<std::string_view, 5> kKnown = {"format", "name", "mesh", "mass", "com"};
+  for (const auto& [key, value] : t)
+    if (std::find(kKnown.begin(), kKnown.end(), key.str()) == kKnown.end())
+      Fail("{}: unknown key \"{}\" in the object sidecar; known: {}", path.string(), key.str(), fmt::join(kKnown, ", "));
+  if (const toml::node* f = t.get("format")) {
+    const auto v = f->value<std::int64_t>();
+    if (!v || *v != 1) Fail("format in {} must be 1 (the only object sidecar format so far)", file);
+  }
   Sidecar s;
   const auto mesh = t["mesh"].value<std::string>();
   if (!mesh) Fail("{}: missing string field mesh", path.string());

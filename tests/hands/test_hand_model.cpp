@@ -267,6 +267,14 @@ TEST(LoadHandErrors, SidecarSyntaxAndRanges) {
   EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), HasSubstr("j2 = 3 in planar.toml [open]; need -2.5..2.5"));
   test::WritePlanarHand(dir, test::PlanarUrdf(), test::PlanarSidecar("", "[torque_limits]\nj9 = 1.0\n"));
   EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), HasSubstr("j9 in planar.toml [torque_limits]: no such joint"));
+  // Unknown keys (issue 22, item 12): a misspelt table or finger field is refused.
+  std::string typo = test::PlanarSidecar();
+  typo.replace(typo.find("[[fingers]]"), 11, "[[fingersx]]");
+  test::WritePlanarHand(dir, test::PlanarUrdf(), typo);
+  EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), HasSubstr("planar.toml: unknown key \"fingersx\" in the top level; known: "));
+  test::WritePlanarHand(dir, test::PlanarUrdf(), test::PlanarSidecar("sphere_radiuss = 0.02\n"));
+  EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }),
+              HasSubstr("planar.toml: unknown key \"sphere_radiuss\" in [[fingers]] entry 0; known: name, tip_link"));
 }
 
 TEST(LoadHandErrors, ZeroEffortNeedsAnOverride) {

@@ -446,6 +446,15 @@ TEST(MeshErrors, OpenEmptyAndMissing) {
   EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec((dir / "none.stl").string())); }), HasSubstr("none.stl: object file not found"));
   test::WriteFile(dir / "flat.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 3 2\n");
   EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec((dir / "flat.obj").string())); }), HasSubstr("flat.obj"));
+  // Sidecars (issue 22, item 12): a misspelt key and an unknown format are refused.
+  test::WriteFile(dir / "cube.obj", CubeObj(0.1));
+  test::WriteFile(dir / "cube.toml", "format = 1\nmesh = \"cube.obj\"\nmas = 5.0\n");
+  EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec((dir / "cube.toml").string())); }),
+              HasSubstr("cube.toml: unknown key \"mas\" in the object sidecar; known: format, name, mesh, mass, com"));
+  test::WriteFile(dir / "cube.toml", "format = 9\nmesh = \"cube.obj\"\n");
+  EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec((dir / "cube.toml").string())); }), HasSubstr("format in cube.toml must be 1"));
+  test::WriteFile(dir / "cube.toml", "format = 1\nmesh = \"cube.obj\"\nmass = 5.0\n");
+  EXPECT_DOUBLE_EQ(LoadObject(Spec((dir / "cube.toml").string())).mass().mass, 5.0);
 }
 
 TEST(ObjectSpec, ParsingAndErrors) {

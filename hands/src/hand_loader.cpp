@@ -273,6 +273,16 @@ class HandLoader {
       const char* n = e->Attribute("name");
       if (n != nullptr) joint_order.emplace_back(n);
     }
+    // <collision> elements per link in the file: urdfdom drops every collision element of
+    // a link when one fails to parse (a NaN radius or scale) and only logs it.
+    std::map<std::string, std::size_t> file_collisions;
+    for (auto* e = robot->FirstChildElement("link"); e != nullptr; e = e->NextSiblingElement("link")) {
+      const char* n = e->Attribute("name");
+      if (n == nullptr) continue;
+      std::size_t count = 0;
+      for (auto* c = e->FirstChildElement("collision"); c != nullptr; c = c->NextSiblingElement("collision")) ++count;
+      file_collisions[n] = count;
+    }
 
     CaptureHandler handler;
     console_bridge::useOutputHandler(&handler);
@@ -284,6 +294,14 @@ class HandLoader {
     }
     urdf::LinkConstSharedPtr root = urdf->getRoot();
     if (!root) Fail("{}: broken URDF: no root link", urdf_name);
+    for (const auto& [name, count] : file_collisions) {
+      const urdf::LinkConstSharedPtr link = urdf->getLink(name);
+      if (!link) continue;
+      const std::size_t kept = !link->collision_array.empty() ? link->collision_array.size() : link->collision ? 1 : 0;
+      if (kept != count)
+        Fail("{}: link {}: {} <collision> elements in the file, but urdfdom read {}: {}", urdf_name, name, count, kept,
+             handler.last_.empty() ? std::string("a value it cannot parse (NaN, a missing size?)") : handler.last_);
+    }
 
     // Links in topological order, children of each link in URDF joint order.
     std::map<std::string, int> joint_rank;

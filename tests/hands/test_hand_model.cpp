@@ -225,6 +225,20 @@ TEST(LoadHandErrors, BrokenUrdf) {
   // Well-formed XML that urdfdom rejects (joint to a missing link).
   test::WritePlanarHand(dir, "<robot name=\"x\"><link name=\"palm\"/><joint name=\"j\" type=\"revolute\"><parent link=\"palm\"/><child link=\"ghost\"/><limit lower=\"0\" upper=\"1\" effort=\"1\" velocity=\"1\"/></joint></robot>");
   EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), HasSubstr("broken URDF"));
+  // A NaN in one collision element (issue 22, item 10): urdfdom drops the link's
+  // collision elements and only logs it; the loader compares with the file and refuses.
+  std::string urdf = test::PlanarUrdf();
+  const std::string radius = "radius=\"0.01\"";
+  urdf.replace(urdf.find(radius + " length"), radius.size(), "radius=\"nan\"");
+  test::WritePlanarHand(dir, urdf);
+  EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }),
+              HasSubstr("planar.urdf: link l1: 1 <collision> elements in the file, but urdfdom read 0: radius [nan]"));
+  urdf = test::PlanarUrdf();
+  const std::string scale = "scale=\"0.01 0.01 0.01\"";
+  urdf.replace(urdf.find(scale), scale.size(), "scale=\"nan 1 1\"");
+  test::WritePlanarHand(dir, urdf);
+  EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }),
+              HasSubstr("planar.urdf: link l2: 1 <collision> elements in the file, but urdfdom read 0"));
 }
 
 TEST(LoadHandErrors, MissingMesh) {

@@ -88,7 +88,12 @@ QualityInput Parse(const json& j, const std::string& file) {
   if (j.contains("mu")) in.grasp.mu = Number(j["mu"], at("mu"));
   if (j.contains("cone_edges")) {
     Require(j["cone_edges"].is_number_integer(), "{} = {}; need an integer", at("cone_edges"), Shown(j["cone_edges"]));
-    in.grasp.cone_edges = j["cone_edges"].get<int>();
+    // Range-checked before narrowing: 4294967302 must not become 6.
+    const auto edges = j["cone_edges"].is_number_unsigned() ? static_cast<std::int64_t>(std::min<std::uint64_t>(
+                                                                  j["cone_edges"].get<std::uint64_t>(), std::uint64_t{1} << 62))
+                                                            : j["cone_edges"].get<std::int64_t>();
+    Require(edges >= 3 && edges <= kMaxConeEdges, "cone_edges = {} in {}; need 3..{}", edges, file, kMaxConeEdges);
+    in.grasp.cone_edges = static_cast<int>(edges);
   }
   if (j.contains("contact_model")) {
     Require(j["contact_model"].is_string(), "{} = {}; need a string", at("contact_model"), Shown(j["contact_model"]));

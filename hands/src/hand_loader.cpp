@@ -147,8 +147,10 @@ class Sidecar {
 
   Eigen::Vector3d UnitVector3(const toml::table& t, std::string_view key, std::string_view where) const {
     const Eigen::Vector3d v = Vector3(t, key, where);
-    if (v.norm() < 1e-9) Fail("{} = [{}, {}, {}] in {} [{}]; need a non-zero vector", key, v.x(), v.y(), v.z(), file(), where);
-    return v.normalized();
+    // stableNorm, and a scaled copy where the plain norm overflows: [1e308, 1e308, 0] must
+    // not normalise to zero (other vectors keep the plain arithmetic, bit for bit).
+    if (v.stableNorm() < 1e-9) Fail("{} = [{}, {}, {}] in {} [{}]; need a non-zero vector", key, v.x(), v.y(), v.z(), file(), where);
+    return std::isfinite(v.norm()) ? v.normalized() : (v / v.cwiseAbs().maxCoeff()).normalized();
   }
 
  private:

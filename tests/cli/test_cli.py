@@ -154,6 +154,10 @@ quality_error("quality jacobian rows", json.dumps(bad), "contacts[0].jacobian[1]
 bad = json.loads(json.dumps(grasp))
 bad["cone_edges"] = 2
 quality_error("quality cone edges", json.dumps(bad), "cone_edges = 2 in " + str(qf) + "; need 3..64")
+bad["cone_edges"] = 4294967302  # 2^32 + 6: once narrowed to 6 (issue 22, item 11)
+quality_error("quality cone edges narrowing", json.dumps(bad), "cone_edges = 4294967302 in " + str(qf) + "; need 3..64")
+bad["cone_edges"] = -2**63
+quality_error("quality cone edges negative", json.dumps(bad), "cone_edges = -9223372036854775808 in " + str(qf) + "; need 3..64")
 bad = json.loads(json.dumps(grasp))
 bad["frobnicate"] = 1
 quality_error("quality unknown field", json.dumps(bad), 'unknown field "frobnicate"')

@@ -281,6 +281,11 @@ TEST(LoadHandErrors, SidecarSyntaxAndRanges) {
   EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), HasSubstr("j2 = 3 in planar.toml [open]; need -2.5..2.5"));
   test::WritePlanarHand(dir, test::PlanarUrdf(), test::PlanarSidecar("", "[torque_limits]\nj9 = 1.0\n"));
   EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), HasSubstr("j9 in planar.toml [torque_limits]: no such joint"));
+  // A huge axis keeps its direction (issue 22, item 11: it normalised to zero).
+  std::string huge = test::PlanarSidecar();
+  huge.replace(huge.find("approach_axis = [1, 0, 0]"), 25, "approach_axis = [1e308, 1e308, 0]");
+  test::WritePlanarHand(dir, test::PlanarUrdf(), huge);
+  EXPECT_NEAR(LoadHand(dir / "planar.toml").approach_axis_P().x(), std::sqrt(0.5), 1e-15);
   // Unknown keys (issue 22, item 12): a misspelt table or finger field is refused.
   std::string typo = test::PlanarSidecar();
   typo.replace(typo.find("[[fingers]]"), 11, "[[fingersx]]");

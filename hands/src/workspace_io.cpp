@@ -321,20 +321,32 @@ std::string WorkspaceDigest(const HandWorkspace& workspace) {
   return WorkspaceIo::ContentDigest(data, content_begin);
 }
 
-namespace {
-// The fallback of LoadWorkspace: one read of the whole file.
-HandWorkspace LoadWorkspaceByRead(const std::filesystem::path& file) {
+HandWorkspace LoadWorkspace(const std::filesystem::path& file) {
+  // The whole file, mapped (it is checksummed whole): no zero-filled buffer and no copy
+  // into it, which were half of a cache hit's time on a 90 MB cache. A file that cannot
+  // be mapped is read into memory in one piece instead.
   auto fail = [&](std::string_view why) {
     Fail("{}: unreadable workspace cache: {}; delete it or rerun with --rebuild", file.string(), why);
   };
   const int fd = ::open(file.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) fail("cannot open");
+  struct Close {
+    int fd;
+    ~Close() { ::close(fd); }
+  } close_fd{fd};
   struct ::stat st {};
-  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
-    ::close(fd);
-    fail("not a regular file");
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) fail("not a regular file");
+  const auto size = static_cast<std::size_t>(st.st_size);
+  if (size == 0) return WorkspaceIo::Deserialize(std::string_view(), file.string());
+  if (void* map = ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0); map != MAP_FAILED) {
+    struct Unmap {
+      void* p;
+      std::size_t n;
+      ~Unmap() { ::munmap(p, n); }
+    } unmap{map, size};
+    return WorkspaceIo::Deserialize(std::string_view(static_cast<const char*>(map), size), file.string());
   }
-  std::string data(static_cast<std::size_t>(st.st_size), '\0');
+  std::string data(size, '\0');
   std::size_t done = 0;
   while (done < data.size()) {
     const ssize_t n = ::read(fd, data.data() + done, data.size() - done);
@@ -342,44 +354,9 @@ HandWorkspace LoadWorkspaceByRead(const std::filesystem::path& file) {
     if (n <= 0) break;
     done += static_cast<std::size_t>(n);
   }
-  ::close(fd);
   if (done != data.size()) fail("read error");
   return WorkspaceIo::Deserialize(data, file.string());
 }
-}  // namespace
-
-HandWorkspace LoadWorkspace(const std::filesystem::path& file) {
-  // The whole file, mapped (it is checksummed whole): no zero-filled buffer and no copy
-  // into it, which were half of a cache hit's time on a 90 MB cache. A file that cannot
-  // be mapped is read into memory instead.
-  auto fail = [&](std::string_view why) {
-    Fail("{}: unreadable workspace cache: {}; delete it or rerun with --rebuild", file.string(), why);
-  };
-  const int fd = ::open(file.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) fail("cannot open");
-  struct ::stat st {};
-  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
-    ::close(fd);
-    fail("not a regular file");
-  }
-  const auto size = static_cast<std::size_t>(st.st_size);
-  if (size > 0) {
-    void* map = ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
-    ::close(fd);
-    if (map != MAP_FAILED) {
-      struct Unmap {
-        void* p;
-        std::size_t n;
-        ~Unmap() { ::munmap(p, n); }
-      } unmap{map, size};
-      return WorkspaceIo::Deserialize(std::string_view(static_cast<const char*>(map), size), file.string());
-    }
-    return LoadWorkspaceByRead(file);
-  }
-  ::close(fd);
-  return WorkspaceIo::Deserialize(std::string_view(), file.string());
-}
-
 
 std::filesystem::path WorkspaceCachePath(const HandModel& model, const WorkspaceParams& params,
                                          const std::filesystem::path& cache_dir) {

@@ -447,18 +447,21 @@ class WorkspaceBuilder {
     ws.min_index_ = lo + g_lo;
     ws.dims_ = hi - lo + Eigen::Vector3i::Ones();
     ws.bricks_ = (ws.dims_.array() + 3) / 4;
-    ws.words_.assign(static_cast<std::size_t>(ws.bricks_.cast<std::int64_t>().prod()), FingerWorkspace::Word{});
+    std::vector<FingerWorkspace::Word> words(static_cast<std::size_t>(ws.bricks_.cast<std::int64_t>().prod()));
     std::vector<std::pair<std::size_t, std::size_t>> keyed(cells.size());  // brick key, index into cells
     for (std::size_t c = 0; c < cells.size(); ++c) keyed[c] = {ws.BrickKey(unpack(cells[c].first) - lo), c};
     std::sort(keyed.begin(), keyed.end());
-    for (const auto& [key, c] : keyed) ws.words_[key >> 6].bits |= std::uint64_t{1} << (key & 63);
+    for (const auto& [key, c] : keyed) words[key >> 6].bits |= std::uint64_t{1} << (key & 63);
     std::uint32_t rank = 0;
-    for (auto& w : ws.words_) {
+    for (auto& w : words) {
       w.rank = rank;
       rank += static_cast<std::uint32_t>(std::popcount(w.bits));
     }
-    ws.pose_begin_.reserve(cells.size() + 1);
-    ws.pose_begin_.push_back(0);
+    std::vector<std::uint32_t> pose_begin;
+    std::vector<PackedPose> poses;
+    std::vector<float> refined_q;
+    pose_begin.reserve(cells.size() + 1);
+    pose_begin.push_back(0);
     std::vector<Slot> sorted(static_cast<std::size_t>(max_slots));
     for (const auto& [key, c] : keyed) {
       const auto& where = cells[c].second;
@@ -473,17 +476,21 @@ class WorkspaceBuilder {
         PackedPose pose;
         pose.axis = EncodeUnitVector(Eigen::Vector3f(slot.axis[0], slot.axis[1], slot.axis[2]));
         if (slot.sample & kRefinedSource) {
-          pose.source = PackedPose::kRefined | static_cast<std::uint32_t>(ws.refined_q_.size() / static_cast<std::size_t>(k));
+          pose.source = PackedPose::kRefined | static_cast<std::uint32_t>(refined_q.size() / static_cast<std::size_t>(k));
           const float* v = refined.data() + static_cast<std::size_t>(slot.sample & ~kRefinedSource) * static_cast<std::size_t>(k);
-          ws.refined_q_.insert(ws.refined_q_.end(), v, v + k);
+          refined_q.insert(refined_q.end(), v, v + k);
         } else {
           pose.source = static_cast<std::uint32_t>(slot.sample);
         }
-        ws.poses_.push_back(pose);
+        poses.push_back(pose);
       }
-      ws.pose_begin_.push_back(static_cast<std::uint32_t>(ws.poses_.size()));
+      pose_begin.push_back(static_cast<std::uint32_t>(poses.size()));
     }
-    if (cells.empty()) ws.pose_begin_.clear();
+    if (cells.empty()) pose_begin.clear();
+    ws.words_ = SharedArray<FingerWorkspace::Word>(std::move(words));
+    ws.pose_begin_ = SharedArray<std::uint32_t>(std::move(pose_begin));
+    ws.poses_ = SharedArray<PackedPose>(std::move(poses));
+    ws.refined_q_ = SharedArray<float>(std::move(refined_q));
     return ws;
   }
 
@@ -548,7 +555,7 @@ class WorkspaceBuilder {
     field.origin_T_ = box.min() - Eigen::Vector3d::Constant(m);
     field.dims_ = (((box.max() - box.min()).array() + 2 * m) / field.resolution_).ceil().cast<int>() + 1;
     const std::int64_t total = field.dims_.cast<std::int64_t>().prod();
-    field.values_.assign(static_cast<std::size_t>(total), 0.0f);
+    std::vector<float> values(static_cast<std::size_t>(total), 0.0f);
     auto probe = std::make_shared<fcl::Sphered>(1e-7);
     tbb::parallel_for(tbb::blocked_range<std::int64_t>(0, field.dims_.x()), [&](const tbb::blocked_range<std::int64_t>& r) {
       fcl::CollisionObjectd point(probe);
@@ -566,11 +573,12 @@ class WorkspaceBuilder {
               fcl::distance(&point, &obj, request, result);
               d = std::min(d, std::max(0.0, result.min_distance));
             }
-            field.values_[static_cast<std::size_t>((i * field.dims_.y() + j) * field.dims_.z() + kk)] = static_cast<float>(d);
+            values[static_cast<std::size_t>((i * field.dims_.y() + j) * field.dims_.z() + kk)] = static_cast<float>(d);
           }
         }
       }
     });
+    field.values_ = SharedArray<float>(std::move(values));
     return field;
   }
 };

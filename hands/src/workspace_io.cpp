@@ -23,9 +23,12 @@ namespace {
 
 constexpr char kMagic[8] = {'G', 'M', 'W', 'S', 'P', 'A', 'C', 'E'};
 // 3: compact finger workspaces (brick bits, packed poses, refined configurations), the
-// checksum over the header and the content digest.
-constexpr std::uint32_t kFormatVersion = 3;
+// checksum over the header and the content digest. 4: arrays start at multiples of
+// kArrayAlign in the file, so that a mapped file is used in place.
+constexpr std::uint32_t kFormatVersion = 4;
 constexpr std::size_t kDigestChars = 32;
+constexpr std::size_t kArrayAlign = 16;
+constexpr std::size_t PadTo(std::size_t offset) { return (kArrayAlign - offset % kArrayAlign) % kArrayAlign; }
 
 class Writer {
  public:
@@ -42,9 +45,13 @@ class Writer {
     Pod<std::uint64_t>(s.size());
     out_.append(s);
   }
-  template <typename T>
-  void Vector(const std::vector<T>& v) {
+  // Count, zero padding to the next multiple of kArrayAlign (file offsets), entries.
+  template <typename Array>
+  void Vector(const Array& v) {
+    using T = std::remove_cvref_t<decltype(*v.data())>;
+    static_assert(std::is_trivially_copyable_v<T> && alignof(T) <= kArrayAlign);
     Pod<std::uint64_t>(v.size());
+    out_.append(PadTo(out_.size()), '\0');
     out_.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
   }
   std::string& data() { return out_; }
@@ -55,7 +62,10 @@ class Writer {
 
 class Reader {
  public:
-  Reader(std::string_view data, std::string file) : data_(data), file_(std::move(file)) {}
+  // data starts at file offset `offset`; owner keeps its storage alive for the arrays
+  // that view it.
+  Reader(std::string_view data, std::string file, std::size_t offset = 0, std::shared_ptr<const void> owner = {})
+      : data_(data), file_(std::move(file)), offset_(offset), owner_(std::move(owner)) {}
   template <typename T>
   T Pod(const char* what) {
     T v;
@@ -77,14 +87,22 @@ class Reader {
     pos_ += n;
     return s;
   }
+  // An array written by Writer::Vector: a view of the file's bytes where they are aligned
+  // (a mapped file), else a copy.
   template <typename T>
-  std::vector<T> Vector(const char* what) {
+  SharedArray<T> Array(const char* what) {
     const auto n = Pod<std::uint64_t>(what);
+    Need(PadTo(offset_ + pos_), what);
+    pos_ += PadTo(offset_ + pos_);
     if (n > (data_.size() - pos_) / sizeof(T)) Corrupt(fmt::format("{} claims {} entries, more than the file holds", what, n));
-    std::vector<T> v(n);
-    if (n > 0) std::memcpy(v.data(), data_.data() + pos_, n * sizeof(T));
+    const char* p = data_.data() + pos_;
     pos_ += n * sizeof(T);
-    return v;
+    if (n == 0) return {};
+    if (owner_ && reinterpret_cast<std::uintptr_t>(p) % alignof(T) == 0)
+      return SharedArray<T>(owner_, reinterpret_cast<const T*>(p), n);
+    std::vector<T> v(n);
+    std::memcpy(v.data(), p, n * sizeof(T));
+    return SharedArray<T>(std::move(v));
   }
   [[noreturn]] void Corrupt(const std::string& why) const {
     Fail("{}: unreadable workspace cache: {}; delete it or rerun with --rebuild", file_, why);
@@ -97,6 +115,8 @@ class Reader {
   }
   std::string_view data_;
   std::string file_;
+  std::size_t offset_ = 0;
+  std::shared_ptr<const void> owner_;
   std::size_t pos_ = 0;
 };
 
@@ -198,13 +218,15 @@ class WorkspaceIo {
     return h.HexDigest();
   }
 
-  static HandWorkspace Deserialize(std::string_view data, const std::string& file) {
+  // data: the whole file, kept alive by owner (the arrays view it in place when it is
+  // set and aligned).
+  static HandWorkspace Deserialize(std::string_view data, std::shared_ptr<const void> owner, const std::string& file) {
     Reader r(data, file);
     if (data.size() < sizeof(kMagic) + kDigestChars || std::memcmp(data.data(), kMagic, sizeof(kMagic)) != 0) {
       r.Corrupt("not a graspmap workspace file (bad magic)");
     }
     const std::string_view body = data.substr(sizeof(kMagic), data.size() - sizeof(kMagic) - kDigestChars);
-    Reader b(body, file);
+    Reader b(body, file, sizeof(kMagic), std::move(owner));
     const auto version = b.Pod<std::uint32_t>("format version");
     if (version != kFormatVersion) b.Corrupt(fmt::format("format version {} (this graspmap reads {})", version, kFormatVersion));
     HandWorkspace ws;
@@ -238,10 +260,10 @@ class WorkspaceIo {
       f.refine_samples = b.Pod<std::uint64_t>("finger stats");
       f.last_round_growth = b.Pod<double>("finger stats");
       f.converged = b.Pod<std::uint8_t>("finger stats") != 0;
-      f.words_ = b.Vector<FingerWorkspace::Word>("voxel bricks");
-      f.pose_begin_ = b.Vector<std::uint32_t>("pose offsets");
-      f.poses_ = b.Vector<PackedPose>("poses");
-      f.refined_q_ = b.Vector<float>("refined configurations");
+      f.words_ = b.Array<FingerWorkspace::Word>("voxel bricks");
+      f.pose_begin_ = b.Array<std::uint32_t>("pose offsets");
+      f.poses_ = b.Array<PackedPose>("poses");
+      f.refined_q_ = b.Array<float>("refined configurations");
       f.bricks_ = (f.dims_.array().max(0) + 3) / 4;
       Check(f, i, b);
       ws.fingers.push_back(std::move(f));
@@ -253,7 +275,7 @@ class WorkspaceIo {
       d.resolution_ = b.Pod<double>("tip field");
       d.sphere_center_T_ = b.Vec3<Eigen::Vector3d>("tip field");
       d.sphere_radius_ = b.Pod<double>("tip field");
-      d.values_ = b.Vector<float>("tip field values");
+      d.values_ = b.Array<float>("tip field values");
       if ((d.dims_.array() < 0).any() || static_cast<std::int64_t>(d.values_.size()) != d.dims_.cast<std::int64_t>().prod()) {
         b.Corrupt(fmt::format("tip field {} is inconsistent", i));
       }
@@ -285,10 +307,16 @@ class WorkspaceIo {
         bad("pose offsets are not increasing by 1..16");
     if (f.refined_q_.size() % static_cast<std::size_t>(f.dofs_) != 0) bad("refined configurations are truncated");
     const std::size_t refined = f.refined_q_.size() / static_cast<std::size_t>(f.dofs_);
+    // The largest index of each kind, without branches (millions of poses per finger).
+    std::uint32_t max_refined = 0, max_sample = 0, any_refined = 0, any_sample = 0;
     for (const auto& p : f.poses_) {
-      if ((p.source & PackedPose::kRefined) ? (p.source & ~PackedPose::kRefined) >= refined : p.source >= f.samples)
-        bad("pose source out of range");
+      const std::uint32_t is_refined = p.source >> 31, index = p.source & ~PackedPose::kRefined;
+      any_refined |= is_refined;
+      any_sample |= 1u - is_refined;
+      max_refined = std::max(max_refined, is_refined * index);
+      max_sample = std::max(max_sample, (1u - is_refined) * index);
     }
+    if ((any_refined && max_refined >= refined) || (any_sample && max_sample >= f.samples)) bad("pose source out of range");
   }
 };
 
@@ -337,25 +365,25 @@ HandWorkspace LoadWorkspace(const std::filesystem::path& file) {
   struct ::stat st {};
   if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) fail("not a regular file");
   const auto size = static_cast<std::size_t>(st.st_size);
-  if (size == 0) return WorkspaceIo::Deserialize(std::string_view(), file.string());
+  if (size == 0) return WorkspaceIo::Deserialize(std::string_view(), {}, file.string());
   if (void* map = ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0); map != MAP_FAILED) {
-    struct Unmap {
-      void* p;
-      std::size_t n;
-      ~Unmap() { ::munmap(p, n); }
-    } unmap{map, size};
-    return WorkspaceIo::Deserialize(std::string_view(static_cast<const char*>(map), size), file.string());
+    // The workspace's arrays view the mapping and keep it. Cache files are replaced by
+    // rename, never rewritten in place, so the mapped pages stay those of this file.
+    std::shared_ptr<const void> owner(map, [size](const void* p) { ::munmap(const_cast<void*>(p), size); });
+    return WorkspaceIo::Deserialize(std::string_view(static_cast<const char*>(map), size), owner, file.string());
   }
-  std::string data(size, '\0');
+  // 8-byte aligned storage, so that the arrays view it as they would a mapping.
+  auto buffer = std::make_shared<std::vector<std::uint64_t>>((size + 7) / 8);
+  char* data = reinterpret_cast<char*>(buffer->data());
   std::size_t done = 0;
-  while (done < data.size()) {
-    const ssize_t n = ::read(fd, data.data() + done, data.size() - done);
+  while (done < size) {
+    const ssize_t n = ::read(fd, data + done, size - done);
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) break;
     done += static_cast<std::size_t>(n);
   }
-  if (done != data.size()) fail("read error");
-  return WorkspaceIo::Deserialize(data, file.string());
+  if (done != size) fail("read error");
+  return WorkspaceIo::Deserialize(std::string_view(data, size), std::shared_ptr<const void>(buffer, data), file.string());
 }
 
 std::filesystem::path WorkspaceCachePath(const HandModel& model, const WorkspaceParams& params,

@@ -3,6 +3,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <optional>
 #include <random>
 
 #include <tbb/global_control.h>
@@ -284,6 +285,32 @@ TEST(WorkspaceCache, RoundTripKeepsEveryCellAndPose) {
       }
     }
   }
+}
+
+// A loaded workspace views its mapped file in place: it, and copies of it, stay intact
+// after the loader's own handle is gone and the file is replaced (the cache's rename) or
+// removed.
+TEST(WorkspaceCache, LoadedWorkspaceOutlivesItsFile) {
+  const auto dir = test::FreshDir("ws_mapped");
+  const HandModel m = LoadHand(ResolveHandPath("dlr_hit2_like"));
+  WorkspaceParams p;
+  p.resolution = 0.005;
+  p.fixed_samples = 1u << 12;
+  const HandWorkspace built = BuildWorkspace(m, p);
+  const std::string digest = SaveWorkspace(built, dir / "w.gmws");
+  std::optional<HandWorkspace> copy;
+  {
+    const HandWorkspace loaded = LoadWorkspace(dir / "w.gmws");
+    copy = loaded;
+  }
+  WorkspaceParams other = p;
+  other.fixed_samples = 1u << 11;
+  SaveWorkspace(BuildWorkspace(m, other), dir / "w.gmws");  // replaced by rename
+  EXPECT_EQ(WorkspaceDigest(*copy), digest);
+  std::filesystem::remove(dir / "w.gmws");
+  EXPECT_EQ(WorkspaceDigest(*copy), digest);
+  EXPECT_EQ(copy->fingers[1].PoseQ(0, 0), built.fingers[1].PoseQ(0, 0));
+  EXPECT_EQ(copy->tip_fields[1].Distance(Eigen::Vector3d(0.01, 0, 0)), built.tip_fields[1].Distance(Eigen::Vector3d(0.01, 0, 0)));
 }
 
 TEST(WorkspaceCache, DamagedOrInconsistentFileIsRefusedNamingIt) {

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
+#include <memory>
 #include <span>
 #include <string>
 #include <vector>
@@ -20,6 +21,34 @@
 #include "graspmap/hands/kinematics.h"
 
 namespace graspmap::hands {
+
+// An immutable array sharing its storage: the vector a build made, or the mapped cache
+// file it views in place (a cache hit copies nothing; the mapping lives while any view
+// does). Copies share, which is safe because nothing writes through it.
+template <class T>
+class SharedArray {
+ public:
+  SharedArray() = default;
+  explicit SharedArray(std::vector<T> v) {
+    auto owner = std::make_shared<const std::vector<T>>(std::move(v));
+    size_ = owner->size();
+    data_ = std::shared_ptr<const T>(owner, owner->data());
+  }
+  SharedArray(std::shared_ptr<const void> owner, const T* data, std::size_t size)
+      : data_(std::move(owner), data), size_(size) {}
+  std::size_t size() const { return size_; }
+  bool empty() const { return size_ == 0; }
+  const T* data() const { return data_.get(); }
+  const T* begin() const { return data_.get(); }
+  const T* end() const { return data_.get() + size_; }
+  const T& operator[](std::size_t i) const { return data_.get()[i]; }
+  const T& front() const { return data_.get()[0]; }
+  const T& back() const { return data_.get()[size_ - 1]; }
+
+ private:
+  std::shared_ptr<const T> data_;
+  std::size_t size_ = 0;
+};
 
 // The most poses a voxel may keep (WorkspaceParams::max_poses_per_voxel).
 inline constexpr int kMaxPosesPerVoxel = 16;
@@ -171,10 +200,10 @@ class FingerWorkspace {
   // Joint sampling box and R-sequence, to regenerate a sample's joint values.
   int dofs_ = 0;
   std::array<double, kMaxFingerDofs> lower_{}, range_{}, alpha_{};
-  std::vector<Word> words_;
-  std::vector<std::uint32_t> pose_begin_;  // num_reachable + 1
-  std::vector<PackedPose> poses_;
-  std::vector<float> refined_q_;  // dofs_ values per refined configuration
+  SharedArray<Word> words_;
+  SharedArray<std::uint32_t> pose_begin_;  // num_reachable + 1
+  SharedArray<PackedPose> poses_;
+  SharedArray<float> refined_q_;  // dofs_ values per refined configuration
 };
 
 // Unsigned distance to the tip link's collision geometry united with the fingertip
@@ -197,7 +226,7 @@ class TipDistanceField {
   double resolution_ = 0.0;
   Eigen::Vector3d sphere_center_T_ = Eigen::Vector3d::Zero();
   double sphere_radius_ = 0.0;
-  std::vector<float> values_;
+  SharedArray<float> values_;
 };
 
 struct HandWorkspace {

@@ -63,6 +63,47 @@ void ForwardKinematics(const HandModel& model, const Eigen::VectorXd& q, HandDat
   for (auto& X : data.X_PL) X = X_PR * X;
 }
 
+std::vector<int> KinematicSubset(const HandModel& model, std::span<const int> wanted) {
+  std::vector<char> need(model.links().size(), 0);
+  auto mark = [&](int l) {
+    while (l >= 0 && !need[static_cast<std::size_t>(l)]) {
+      need[static_cast<std::size_t>(l)] = 1;
+      const int j = model.links()[static_cast<std::size_t>(l)].parent_joint;
+      l = j < 0 ? -1 : model.joints()[static_cast<std::size_t>(j)].parent_link;
+    }
+  };
+  for (const int l : wanted) {
+    Require(l >= 0 && static_cast<std::size_t>(l) < need.size(), "hand {}: link index {} out of range", model.name(), l);
+    mark(l);
+  }
+  mark(model.palm_link());
+  std::vector<int> subset;
+  for (const int l : model.link_order())
+    if (need[static_cast<std::size_t>(l)]) subset.push_back(l);
+  return subset;
+}
+
+void ForwardKinematics(const HandModel& model, const Eigen::VectorXd& q, std::span<const int> subset, HandData& data) {
+  Require(q.size() == model.num_dofs(), "hand {}: got {} joint values, need {} (independent joints)", model.name(), q.size(),
+          model.num_dofs());
+  const auto& links = model.links();
+  data.X_PL.resize(links.size());
+  for (const int l : subset) {
+    const Link& link = links[static_cast<std::size_t>(l)];
+    if (link.parent_joint < 0) {
+      data.X_PL[static_cast<std::size_t>(l)] = Eigen::Isometry3d::Identity();
+      continue;
+    }
+    const Joint& joint = model.joints()[static_cast<std::size_t>(link.parent_joint)];
+    // FullJointValues' arithmetic for this joint.
+    const double value = joint.dof >= 0 ? joint.coeff * q[joint.dof] + joint.offset : 0.0;
+    data.X_PL[static_cast<std::size_t>(l)] =
+        data.X_PL[static_cast<std::size_t>(joint.parent_link)] * joint.X_PJ * JointMotion(joint.type, joint.axis_J, value);
+  }
+  const Eigen::Isometry3d X_PR = data.X_PL[static_cast<std::size_t>(model.palm_link())].inverse();
+  for (const int l : subset) data.X_PL[static_cast<std::size_t>(l)] = X_PR * data.X_PL[static_cast<std::size_t>(l)];
+}
+
 void FingertipKinematics(const Finger& finger, const FingerQ& q_finger, FingertipState& state, FingerJacobian* J) {
   // Joint origins and axes in P, for the Jacobian columns (fixed capacity: no allocation).
   // The arithmetic is that of composing Eigen isometries step by step, X = X X_PJ M(q),

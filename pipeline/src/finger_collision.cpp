@@ -165,6 +165,7 @@ FingerCollider::FingerCollider(const hands::HandModel& hand, const FingerCollide
       moving = moving || step.local_dof >= 0;
       if (moving) fs.links.push_back(hand.joints()[static_cast<std::size_t>(step.joint)].child_link);
     }
+    fs.kinematics = hands::KinematicSubset(hand, fs.links);
     fs.shrunk_radius = finger.radius - params.tolerance;
     const double R = finger.radius + params.tolerance;
     for (const int l : fs.links) {
@@ -298,7 +299,8 @@ FingerCollision CheckFingerAt(const FingerCollider& collider, const hands::HandM
   Prepare(collider, hand, &object, sc);
   sc.q = hand.q_open();
   SetFinger(hand, f, q_f, sc.q);
-  hands::ForwardKinematics(hand, sc.q, sc.data);
+  // Only finger f's links are tested: their kinematic subset is enough.
+  hands::ForwardKinematics(hand, sc.q, collider.finger(f).kinematics, sc.data);
   return TestAgainstObject(collider, hand, object, X_OP, f, sc);
 }
 

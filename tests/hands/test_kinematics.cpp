@@ -1,7 +1,9 @@
 // Kinematics: analytic planar 2R, finite differences on every bundled hand, consistency of
 // the whole-hand and per-finger forward kinematics.
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <random>
 
 #include "graspmap/hands/hand_model.h"
@@ -160,6 +162,33 @@ TEST(Kinematics, FingertipKinematicsEqualsComposedIsometriesBitwise) {
       EXPECT_EQ(differ, 0) << name << " " << f.name;
     }
   }
+}
+
+
+// The subset form visits only what the wanted links need and gives their poses bitwise.
+TEST(Kinematics, SubsetForwardKinematicsEqualsFullBitwise) {
+  std::mt19937_64 rng(12);
+  for (const char* name : {"dlr_hit2_like", "allegro_hand_right", "barrett_bh282", "schunk_sdh", "shadow_hand_right"}) {
+    const HandModel m = LoadHand(ResolveHandPath(name), HandLoadOptions{{}, false});
+    for (const Finger& f : m.fingers()) {
+      const std::vector<int> wanted = {f.tip_link};
+      const std::vector<int> subset = KinematicSubset(m, wanted);
+      EXPECT_LT(subset.size(), m.links().size()) << name << " " << f.name;
+      EXPECT_NE(std::find(subset.begin(), subset.end(), m.palm_link()), subset.end());
+      HandData full, part;
+      for (int n = 0; n < 200; ++n) {
+        const Eigen::VectorXd q = RandomQ(m, rng);
+        ForwardKinematics(m, q, full);
+        ForwardKinematics(m, q, subset, part);
+        for (const int l : subset)
+          ASSERT_TRUE(part.X_PL[static_cast<std::size_t>(l)].matrix() == full.X_PL[static_cast<std::size_t>(l)].matrix())
+              << name << " link " << m.links()[static_cast<std::size_t>(l)].name;
+      }
+    }
+  }
+  const HandModel m = LoadHand(ResolveHandPath("dlr_hit2_like"));
+  const std::vector<int> bad = {999};
+  EXPECT_THAT(test::ErrorOf([&] { KinematicSubset(m, bad); }), testing::HasSubstr("link index 999 out of range"));
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 #pragma once
 // Forward kinematics and fingertip Jacobians (pinocchio-style: immutable model,
 // caller-owned data). All poses are in the palm frame P.
+#include <span>
 #include <vector>
 
 #include <Eigen/Core>
@@ -23,6 +24,13 @@ struct HandData {
 
 // Poses of every link in the palm frame for independent joint values q.
 void ForwardKinematics(const HandModel& model, const Eigen::VectorXd& q, HandData& data);
+// The links ForwardKinematics must visit for `wanted` to be right: their ancestors and the
+// palm's, in link_order. For the subset form below.
+std::vector<int> KinematicSubset(const HandModel& model, std::span<const int> wanted);
+// Poses in the palm frame of the links of `subset` (from KinematicSubset) only, bitwise
+// those of the full form (the same products in the same order); other links' entries and
+// data.joint_values are left as they were. No allocation once data is sized.
+void ForwardKinematics(const HandModel& model, const Eigen::VectorXd& q, std::span<const int> subset, HandData& data);
 
 struct FingertipState {
   Eigen::Isometry3d X_PT = Eigen::Isometry3d::Identity();  // tip link pose

@@ -64,6 +64,7 @@ class FingerCollider {
     std::vector<int> tip;      // the tip link's shapes with the contact ball cut out
     std::vector<int> whole;    // every moving link's original shapes, for finger-finger tests
     std::vector<int> links;    // the moving links
+    std::vector<int> kinematics;  // hands::KinematicSubset of `links`: what their poses need
     double shrunk_radius = 0.0;  // r - tolerance (<= 0: no sphere test)
   };
 

@@ -7,11 +7,13 @@
 #include <cstdio>
 #include <cstring>
 #include <string_view>
+#include <type_traits>
 
 #include <fmt/format.h>
 #include <hdf5.h>
 
 #include "graspmap/core/error.h"
+#include "graspmap/core/hash.h"
 
 namespace graspmap::store {
 namespace {
@@ -54,16 +56,54 @@ class Id {
   herr_t (*close_)(hid_t) = nullptr;
 };
 
-// HDF5 prints its error stack to stderr by default; we report errors ourselves.
+// HDF5 prints its error stack to stderr by default; we report errors ourselves. Off for
+// the whole process from the first map read or write on, not restored: HDF5 1.10 can
+// leave state behind after a damaged file (a bounded leak, HDFGroup/hdf5#6677) and then
+// prints "infinite loop closing library" at exit unless printing is off.
 struct QuietErrors {
-  H5E_auto2_t func = nullptr;
-  void* data = nullptr;
   QuietErrors() {
-    H5Eget_auto2(H5E_DEFAULT, &func, &data);
-    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+    static const bool off = H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr) >= 0;
+    (void)off;
   }
-  ~QuietErrors() { H5Eset_auto2(H5E_DEFAULT, func, data); }
 };
+
+// An object's HDF5 path, "" for the root.
+std::string PathOf(hid_t id) {
+  char buffer[256];
+  const ssize_t n = H5Iget_name(id, buffer, sizeof(buffer));
+  if (n <= 0 || n >= static_cast<ssize_t>(sizeof(buffer))) return "?";
+  return n == 1 && buffer[0] == '/' ? std::string() : std::string(buffer, static_cast<std::size_t>(n));
+}
+
+// The content digest (schema 4): XXH3-128 over every attribute and dataset a map holds,
+// each hashed as (HDF5 path, element size, count, values as the program sees them), in
+// path order, so that writer and reader agree whatever order they visit things in. The
+// reader collects what it reads: an item added to a file changes nothing unless it is
+// read, and then it is in the reader's list but not the writer's, and the file is refused.
+class ContentDigest {
+ public:
+  void Add(hid_t parent, const char* name, std::size_t element_size, std::size_t count, const void* values) {
+    Hasher h;
+    h.UpdateValue(static_cast<std::uint64_t>(element_size));
+    h.UpdateValue(static_cast<std::uint64_t>(count));
+    h.Update(values, element_size * count);
+    items_.emplace_back(PathOf(parent) + "/" + name, h.HexDigest());
+  }
+  std::string Finish() {
+    std::sort(items_.begin(), items_.end());
+    Hasher h;
+    for (const auto& [path, digest] : items_) {
+      h.Update(path);
+      h.Update(std::string_view("\0", 1));
+      h.Update(digest);
+    }
+    return h.HexDigest();
+  }
+
+ private:
+  std::vector<std::pair<std::string, std::string>> items_;
+};
+constexpr const char* kDigestAttribute = "content_digest";
 
 template <class T>
 hid_t NativeType();
@@ -75,6 +115,17 @@ template <> hid_t NativeType<std::uint64_t>() { return H5T_NATIVE_UINT64; }
 template <> hid_t NativeType<float>() { return H5T_NATIVE_FLOAT; }
 template <> hid_t NativeType<double>() { return H5T_NATIVE_DOUBLE; }
 // File types: little-endian, fixed.
+template <class T>
+constexpr const char* TypeName() {
+  if constexpr (std::is_same_v<T, float>) return "f32";
+  else if constexpr (std::is_same_v<T, double>) return "f64";
+  else if constexpr (std::is_same_v<T, std::uint16_t>) return "u16";
+  else if constexpr (std::is_same_v<T, std::uint32_t>) return "u32";
+  else if constexpr (std::is_same_v<T, std::int32_t>) return "i32";
+  else if constexpr (std::is_same_v<T, std::int64_t>) return "i64";
+  else return "u64";
+}
+
 template <class T>
 hid_t FileType();
 template <> hid_t FileType<std::uint16_t>() { return H5T_STD_U16LE; }
@@ -89,10 +140,16 @@ class Writer {
  public:
   Writer(const std::filesystem::path& path, const WriteOptions& options, Compression compression)
       : path_(path), options_(options), compression_(compression) {
-    file_ = Id(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
+    // The 1.10 file format: checksums on the superblock and on every object header and
+    // chunk index, so that damaged metadata is an HDF5 error instead of a wild read.
+    Id fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+    Require(fapl.valid() && H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V110, H5F_LIBVER_V110) >= 0,
+            "{}: cannot select the HDF5 1.10 file format", path.string());
+    file_ = Id(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl.get()), H5Fclose);
     Require(file_.valid(), "{}: cannot create the HDF5 file", path.string());
   }
   hid_t file() const { return file_.get(); }
+  ContentDigest& digest() { return digest_; }
   void Close() {
     Require(H5Fflush(file_.get(), H5F_SCOPE_GLOBAL) >= 0, "{}: flush failed", path_.string());
     const hid_t id = file_.release();
@@ -142,6 +199,7 @@ class Writer {
     if (count > 0)
       Require(H5Dwrite(ds.get(), NativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()) >= 0,
               "{}: writing dataset {} failed", path_.string(), name);
+    digest_.Add(parent, name, sizeof(T), data.size(), data.data());
     // Chunks are filtered and written when the dataset closes: check that too.
     const hid_t id = ds.get();
     ds.release();
@@ -155,6 +213,7 @@ class Writer {
     Id a(H5Acreate2(parent, name, FileType<T>(), space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
     Require(a.valid() && H5Awrite(a.get(), NativeType<T>(), values.data()) >= 0, "{}: writing attribute {} failed",
             path_.string(), name);
+    digest_.Add(parent, name, sizeof(T), values.size(), values.data());
   }
   template <class T>
   void Attribute(hid_t parent, const char* name, T value) {
@@ -162,8 +221,11 @@ class Writer {
     Id a(H5Acreate2(parent, name, FileType<T>(), space.get(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
     Require(a.valid() && H5Awrite(a.get(), NativeType<T>(), &value) >= 0, "{}: writing attribute {} failed",
             path_.string(), name);
+    digest_.Add(parent, name, sizeof(T), 1, &value);
   }
-  void StringAttribute(hid_t parent, const char* name, const std::string& value) {
+  void StringAttribute(hid_t parent, const char* name, const std::string& value, bool digested = true) {
+    // (What a reader sees: the value up to its first NUL.)
+    if (digested) digest_.Add(parent, name, 1, std::strlen(value.c_str()), value.c_str());
     Id type(H5Tcopy(H5T_C_S1), H5Tclose);
     H5Tset_size(type.get(), std::max<std::size_t>(1, value.size()));
     H5Tset_cset(type.get(), H5T_CSET_UTF8);
@@ -184,21 +246,33 @@ class Writer {
   WriteOptions options_;
   Compression compression_;
   Id file_;
+  ContentDigest digest_;
 };
 
 class Reader {
  public:
-  explicit Reader(const std::filesystem::path& path) : path_(path) {
+  Reader(const std::filesystem::path& path, std::size_t max_bytes) : path_(path), max_bytes_(max_bytes), budget_(max_bytes) {
     std::error_code ec;
     Require(std::filesystem::is_regular_file(path, ec), "{}: map file not found", path.string());
     Require(H5Fis_hdf5(path.c_str()) > 0, "{}: not an HDF5 file", path.string());
-    file_ = Id(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+    // Strong close: closing the file closes whatever a failed read left open in it, so a
+    // damaged file leaves nothing behind in the library.
+    Id fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+    H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG);
+    file_ = Id(H5Fopen(path.c_str(), H5F_ACC_RDONLY, fapl.get()), H5Fclose);
     Require(file_.valid(), "{}: cannot open the HDF5 file (truncated or damaged?)", path.string());
   }
   hid_t file() const { return file_.get(); }
+  ContentDigest& digest() { return digest_; }
+  // The superblock's version: 2 and later carry a checksum (the 1.10 format has 3).
+  unsigned SuperblockVersion() const {
+    H5F_info2_t info{};
+    Require(H5Fget_info2(file_.get(), &info) >= 0, "{}: cannot read the HDF5 superblock", path_.string());
+    return info.super.version;
+  }
 
   Id Open(hid_t parent, const std::string& where, const char* name) {
-    Require(H5Lexists(parent, name, H5P_DEFAULT) > 0, "{}: {}/{} is missing", path_.string(), where, name);
+    RequireHardLink(parent, where, name);
     Id g(H5Oopen(parent, name, H5P_DEFAULT), H5Oclose);
     Require(g.valid(), "{}: cannot open {}/{}", path_.string(), where, name);
     return g;
@@ -206,12 +280,13 @@ class Reader {
 
   // The shape of a dataset (for datasets whose length the file alone says).
   std::vector<hsize_t> Dims(hid_t parent, const std::string& where, const char* name) {
-    Require(HasLink(parent, name), "{}: {}/{} is missing", path_.string(), where, name);
+    RequireHardLink(parent, where, name);
     Id ds(H5Dopen2(parent, name, H5P_DEFAULT), H5Dclose);
     Require(ds.valid(), "{}: cannot open {}/{}", path_.string(), where, name);
     Id space(H5Dget_space(ds.get()), H5Sclose);
     const int rank = H5Sget_simple_extent_ndims(space.get());
-    std::vector<hsize_t> got(static_cast<std::size_t>(std::max(rank, 0)));
+    Require(rank >= 0 && rank <= 8, "{}: {}/{} has rank {}", path_.string(), where, name, rank);
+    std::vector<hsize_t> got(static_cast<std::size_t>(rank));
     if (rank > 0) H5Sget_simple_extent_dims(space.get(), got.data(), nullptr);
     return got;
   }
@@ -226,19 +301,28 @@ class Reader {
       return "[" + s + "]";
     };
     Require(got == dims, "{}: {}/{} has shape {}; expected {}", path_.string(), where, name, shape(got), shape(dims));
-    hsize_t count = 1;
-    for (const auto d : dims) count *= d;
+    RequireType<T>(Id(H5Dget_type(ds.get()), H5Tclose), where, name);
+    const std::size_t count = Take<T>(dims, where, name);
     std::vector<T> out(count);
     if (count > 0)
       Require(H5Dread(ds.get(), NativeType<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()) >= 0,
               "{}: reading {}/{} failed (checksum mismatch, damaged data, or a missing filter plugin)", path_.string(),
               where, name);
+    digest_.Add(parent, name, sizeof(T), out.size(), out.data());
     return out;
   }
 
-  bool HasAttribute(hid_t parent, const char* name) { return H5Aexists(parent, name) > 0; }
-  bool HasLink(hid_t parent, const char* name) { return H5Lexists(parent, name, H5P_DEFAULT) > 0; }
-
+  // (A negative answer is an HDF5 error, e.g. an object header whose checksum fails.)
+  bool HasAttribute(hid_t parent, const char* name) {
+    const htri_t r = H5Aexists(parent, name);
+    Require(r >= 0, "{}: cannot read the attributes of {}/ (damaged HDF5 metadata)", path_.string(), PathOf(parent));
+    return r > 0;
+  }
+  bool HasLink(hid_t parent, const char* name) {
+    const htri_t r = H5Lexists(parent, name, H5P_DEFAULT);
+    Require(r >= 0, "{}: cannot read the links of {}/ (damaged HDF5 metadata)", path_.string(), PathOf(parent));
+    return r > 0;
+  }
 
   template <class T>
   std::vector<T> Attribute(hid_t parent, const std::string& where, const char* name, std::size_t size) {
@@ -248,26 +332,34 @@ class Reader {
     const hssize_t n = H5Sget_simple_extent_npoints(space.get());
     Require(n == static_cast<hssize_t>(size), "{}: attribute {} of {} has {} values; expected {}", path_.string(), name,
             where, n, size);
+    RequireType<T>(Id(H5Aget_type(a.get()), H5Tclose), where, name);
     std::vector<T> out(size);
     Require(H5Aread(a.get(), NativeType<T>(), out.data()) >= 0, "{}: reading attribute {} of {} failed", path_.string(),
             name, where);
+    digest_.Add(parent, name, sizeof(T), out.size(), out.data());
     return out;
   }
   template <class T>
   T Scalar(hid_t parent, const std::string& where, const char* name) {
     return Attribute<T>(parent, where, name, 1)[0];
   }
-  std::string String(hid_t parent, const std::string& where, const char* name) {
+  std::string String(hid_t parent, const std::string& where, const char* name, bool digested = true) {
     Require(HasAttribute(parent, name), "{}: attribute {} of {} is missing", path_.string(), name, where);
     Id a(H5Aopen(parent, name, H5P_DEFAULT), H5Aclose);
     Id type(H5Aget_type(a.get()), H5Tclose);
     Require(H5Tget_class(type.get()) == H5T_STRING && !H5Tis_variable_str(type.get()),
             "{}: attribute {} of {} is not a fixed-length string", path_.string(), name, where);
+    Id space(H5Aget_space(a.get()), H5Sclose);
+    Require(H5Sget_simple_extent_npoints(space.get()) == 1, "{}: attribute {} of {} is not one string", path_.string(), name,
+            where);
     const std::size_t size = H5Tget_size(type.get());
-    std::string out(size, '\0');
+    Require(size >= 1 && size <= (std::size_t{1} << 20), "{}: attribute {} of {} is {} bytes long; need 1..1048576",
+            path_.string(), name, where, size);
+    std::string out(size + 1, '\0');
     Require(H5Aread(a.get(), type.get(), out.data()) >= 0, "{}: reading attribute {} of {} failed", path_.string(), name,
             where);
     out.resize(std::strlen(out.c_str()));
+    if (digested) digest_.Add(parent, name, 1, out.size(), out.data());
     return out;
   }
   std::vector<std::string> StringList(hid_t parent, const std::string& where, const char* name) {
@@ -283,8 +375,37 @@ class Reader {
   }
 
  private:
+  // A soft or external link could point anywhere (another file, a loop): only hard links.
+  void RequireHardLink(hid_t parent, const std::string& where, const char* name) {
+    Require(HasLink(parent, name), "{}: {}/{} is missing", path_.string(), where, name);
+    H5L_info_t info{};
+    Require(H5Lget_info(parent, name, &info, H5P_DEFAULT) >= 0 && info.type == H5L_TYPE_HARD,
+            "{}: {}/{} is a soft or external link; a map holds its data itself", path_.string(), where, name);
+  }
+  // The stored type must be the one the writer uses: HDF5 would convert any other one
+  // (a damaged float type turned every orientation into (1, 0, 0, 0)).
+  template <class T>
+  void RequireType(const Id& type, const std::string& where, const char* name) {
+    Require(type.valid() && H5Tequal(type.get(), FileType<T>()) > 0, "{}: {}/{} is stored with another type than {}",
+            path_.string(), where, name, TypeName<T>());
+  }
+  // Element count of dims, charged to the read budget before anything is allocated.
+  template <class T>
+  std::size_t Take(const std::vector<hsize_t>& dims, const std::string& where, const char* name) {
+    std::size_t count = 1;
+    for (const auto d : dims) {
+      Require(d == 0 || count <= budget_ / sizeof(T) / d,
+              "{}: {}/{} would need more than the {} bytes a map may take in memory (ReadOptions::max_bytes)",
+              path_.string(), where, name, max_bytes_);
+      count *= static_cast<std::size_t>(d);
+    }
+    budget_ -= count * sizeof(T);
+    return count;
+  }
   std::filesystem::path path_;
+  std::size_t max_bytes_, budget_;
   Id file_;
+  ContentDigest digest_;
 };
 
 }  // namespace
@@ -373,6 +494,61 @@ bool BloscAvailable() {
   return H5Zfilter_avail(kBloscFilter) > 0;
 }
 
+// Values a reader follows or serves (issue 22 item 9): a file with consistent shapes and
+// a valid digest can still have been written by a buggy or hostile program.
+void CheckValues(const MapData& m, const std::string& where) {
+  const auto& a = m.attrs;
+  auto finite3 = [](const std::array<double, 3>& v) { return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]); };
+  auto norm3 = [](const std::array<double, 3>& v) { return std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]); };
+  Require(finite3(m.p_min), "{}: /grid p_min = ({}, {}, {}); need finite values", where, m.p_min[0], m.p_min[1], m.p_min[2]);
+  Require(m.resolution == a.resolution, "{}: /grid resolution = {} but the root resolution = {}; need the same", where,
+          m.resolution, a.resolution);
+  Require(std::isfinite(a.mu) && a.mu > 0.0 && a.mu <= 10.0, "{}: mu = {} at /; need 0 < mu <= 10", where, a.mu);
+  Require(std::isfinite(a.alpha) && a.alpha > 0.0 && a.alpha <= 1.0, "{}: alpha = {} at /; need 0 < alpha <= 1", where, a.alpha);
+  Require(a.cone_edges >= 3 && a.cone_edges <= 64, "{}: cone_edges = {} at /; need 3..64", where, a.cone_edges);
+  Require(std::isfinite(a.object_mass) && a.object_mass > 0.0, "{}: object_mass = {} at /; need > 0", where, a.object_mass);
+  Require(std::isfinite(a.l_hand) && a.l_hand >= 0.0, "{}: l_hand = {} at /; need >= 0", where, a.l_hand);
+  Require(finite3(a.gravity_O) && std::abs(norm3(a.gravity_O) - 1.0) < 1e-6, "{}: gravity_O = ({}, {}, {}) at /; need a unit vector",
+          where, a.gravity_O[0], a.gravity_O[1], a.gravity_O[2]);
+  Require(finite3(a.com_O), "{}: com_O = ({}, {}, {}) at /; need finite values", where, a.com_O[0], a.com_O[1], a.com_O[2]);
+  auto distinct = [&](const std::vector<std::string>& names, const char* what) {
+    for (std::size_t i = 0; i < names.size(); ++i) {
+      Require(!names[i].empty(), "{}: {} entry {} is empty", where, what, i);
+      for (std::size_t j = 0; j < i; ++j)
+        Require(names[i] != names[j], "{}: {} has \"{}\" twice", where, what, names[i]);
+    }
+  };
+  distinct(a.finger_names, "finger_names");
+  distinct(a.joint_names, "joint_names");
+  constexpr double kUnitTolerance = 1e-3;  // float storage of unit quaternions and normals
+  for (std::size_t o = 0; o < m.orientations.size() / 4; ++o) {
+    const float* q = &m.orientations[4 * o];
+    const double n = std::sqrt(double(q[0]) * q[0] + double(q[1]) * q[1] + double(q[2]) * q[2] + double(q[3]) * q[3]);
+    Require(std::abs(n - 1.0) < kUnitTolerance, "{}: /orientations row {} = ({}, {}, {}, {}); need a unit quaternion", where, o,
+            q[0], q[1], q[2], q[3]);
+  }
+  const std::size_t F = static_cast<std::size_t>(m.num_fingers), Q = static_cast<std::size_t>(m.num_joints);
+  for (std::size_t i = 0; i < m.voxel.size(); ++i) {
+    Require(std::isfinite(m.epsilon[i]) && m.epsilon[i] >= 0.0f, "{}: /poses/epsilon[{}] = {}; need finite >= 0", where, i,
+            m.epsilon[i]);
+    Require(std::isfinite(m.max_weight[i]) && m.max_weight[i] >= 0.0f, "{}: /poses/max_weight[{}] = {}; need finite >= 0",
+            where, i, m.max_weight[i]);
+    const std::uint32_t mask = m.finger_mask[i];
+    Require(mask != 0 && (mask >> F) == 0, "{}: /poses/finger_mask[{}] = {}; need 1..{}", where, i, mask, (1u << F) - 1);
+    for (std::size_t j = 0; j < Q; ++j)
+      Require(std::isfinite(m.q_goal[i * Q + j]), "{}: /poses/q_goal[{}, {}] = {}; need finite", where, i, j, m.q_goal[i * Q + j]);
+    for (std::size_t f = 0; f < F; ++f) {
+      if (!((mask >> f) & 1u)) continue;
+      const float* p = &m.contact_p[(i * F + f) * 3];
+      const float* n = &m.contact_n[(i * F + f) * 3];
+      const double nn = std::sqrt(double(n[0]) * n[0] + double(n[1]) * n[1] + double(n[2]) * n[2]);
+      Require(std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]) && std::abs(nn - 1.0) < kUnitTolerance,
+              "{}: /poses row {} finger {}: contact ({}, {}, {}), normal ({}, {}, {}); need a finite point and a unit normal",
+              where, i, f, p[0], p[1], p[2], n[0], n[1], n[2]);
+    }
+  }
+}
+
 void CheckConsistent(const MapData& m, const std::string& where) {
   const auto P = m.voxel.size();
   const auto F = static_cast<std::size_t>(m.num_fingers), Q = static_cast<std::size_t>(m.num_joints);
@@ -419,6 +595,7 @@ void CheckConsistent(const MapData& m, const std::string& where) {
     Require(nv >= -1 && nv < static_cast<std::int64_t>(nc) && (nv < 0 || m.valid_count[static_cast<std::size_t>(nv)] > 0),
             "{}: /voxels/nearest_valid[{}] = {} is not a valid voxel", where, v, nv);
   }
+  CheckValues(m, where);
   const MapStats& s = m.stats;
   Require(s.valid == static_cast<std::int64_t>(P), "{}: /stats valid = {} but /poses has {} rows", where, s.valid, P);
   Require(s.goal_collision >= 0 && s.collision + s.unreachable + s.one_finger + s.no_fc + s.goal_collision + s.valid == s.potential,
@@ -557,6 +734,8 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
       w.Dataset(g, "chunk_evaluated", {K}, evaluated);
       w.Dataset(g, "chunk_seconds", {K}, seconds);
     }
+    // Last: the digest of everything above (not of itself).
+    w.StringAttribute(root, kDigestAttribute, w.digest().Finish(), false);
     w.Close();
     // The data must be on disk before the rename makes it visible under the final name.
     if (FILE* f = std::fopen(tmp.c_str(), "rb")) {
@@ -573,7 +752,7 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
 
 MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
   QuietErrors quiet;
-  Reader r(path);
+  Reader r(path, options.max_bytes);
   const std::string file = path.string();
   const hid_t root = r.file();
   Require(r.HasAttribute(root, "schema"), "{}: not a graspmap map (no schema attribute)", file);
@@ -583,6 +762,11 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
   m.schema_version = r.Scalar<std::int32_t>(root, "/", "schema_version");
   Require(m.schema_version >= 1 && m.schema_version <= kSchemaVersion,
           "{}: schema_version = {}; this graspmap reads 1..{}", file, m.schema_version, kSchemaVersion);
+  if (m.schema_version >= 4) {
+    const unsigned superblock = r.SuperblockVersion();
+    Require(superblock >= 2, "{}: schema_version {} but HDF5 superblock version {}: schema 4 maps are written in the "
+            "checksummed 1.10 format; the file was rewritten by another program", file, m.schema_version, superblock);
+  }
   auto& a = m.attrs;
   a.hand_name = r.String(root, "/", "hand");
   a.hand_sha256 = r.String(root, "/", "hand_sha256");
@@ -754,6 +938,14 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
     }
     Require(sum == m.stats, "{}: /shard/chunk_stats do not add up to /stats (valid {} vs {})", file, sum.valid, m.stats.valid);
     m.shard = std::move(sh);
+  }
+  if (m.schema_version >= 4) {
+    Require(r.HasAttribute(root, kDigestAttribute), "{}: attribute {} of / is missing (schema {} maps carry one)", file,
+            kDigestAttribute, m.schema_version);
+    const std::string stored = r.String(root, "/", kDigestAttribute, false);
+    const std::string computed = r.digest().Finish();
+    Require(stored == computed, "{}: content digest mismatch (stored {}, computed {}): the file was modified or damaged",
+            file, stored.substr(0, 32), computed);
   }
   CheckConsistent(m, file);
   return m;

@@ -322,7 +322,7 @@ check("build ok", r.returncode == 0 and j["stats"]["valid"] > 0 and j["chunks"] 
 r = run("map", "info", str(jobdir / "whole.h5"), "--json", env=env)
 j = json.loads(r.stdout) if r.returncode == 0 else {}
 check("map info", r.returncode == 0 and j["hand"] == "dlr_hit2_like" and j["grid"]["n"] == [19, 19, 21] and j["parameters"]["k_z"] == 26
-      and len(j["hand_sha256"]) == 64 and j["schema_version"] == 3, r.stdout[:300] + r.stderr)
+      and len(j["hand_sha256"]) == 64 and j["schema_version"] == 4, r.stdout[:300] + r.stderr)
 
 
 # Stored goal contacts re-evaluated with graspmap quality are force closure.

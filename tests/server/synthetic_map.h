@@ -27,6 +27,10 @@ inline store::MapData SyntheticMap() {
   m.attrs.k_z = 14;
   m.attrs.k_xy = 1;
   m.attrs.resolution = 0.1;
+  m.attrs.mu = 0.5;
+  m.attrs.alpha = 0.5;
+  m.attrs.cone_edges = 6;
+  m.attrs.object_mass = 0.1;
   m.attrs.approach_axis_P = std::array<double, 3>{0.0, 0.0, 1.0};
   m.n = {3, 3, 3};
   m.p_min = {-0.15, -0.15, -0.15};
@@ -53,7 +57,7 @@ inline store::MapData SyntheticMap() {
     m.region_size.insert(m.region_size.end(), {r.za, r.zb});
     m.q_goal.push_back(0.1f);
     m.contact_p.insert(m.contact_p.end(), 6, 0.0f);
-    m.contact_n.insert(m.contact_n.end(), 6, 0.0f);
+    m.contact_n.insert(m.contact_n.end(), {0.0f, 0.0f, 1.0f, 0.0f, 0.0f, -1.0f});
     m.finger_mask.push_back(3);
   }
   m.valid_count.assign(27, 0);

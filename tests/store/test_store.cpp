@@ -8,8 +8,10 @@
 
 #include <cmath>
 #include <fstream>
+#include <functional>
 #include <random>
 
+#include "graspmap/core/error.h"
 #include "graspmap/store/export.h"
 #include "graspmap/store/map_file.h"
 #include "test_support.h"
@@ -32,6 +34,7 @@ MapData Synthetic(std::uint64_t seed = 1) {
   m.attrs.mu = 0.5;
   m.attrs.cone_edges = 6;
   m.attrs.alpha = 0.5;
+  m.attrs.object_mass = 0.3;
   m.attrs.inclusion = "search-zone";
   m.attrs.resolution = 0.02;
   m.attrs.k_z = 6;
@@ -58,8 +61,15 @@ MapData Synthetic(std::uint64_t seed = 1) {
       m.finger_mask.push_back(static_cast<std::uint16_t>(1 + rng() % 7));
       for (int f = 0; f < 3; ++f) m.region_size.push_back(static_cast<std::uint16_t>(rng() % 20));
       for (int j = 0; j < 7; ++j) m.q_goal.push_back(static_cast<float>(rng() % 100) * 0.01f);
-      for (int k = 0; k < 9; ++k) m.contact_p.push_back(k == 0 ? NAN : static_cast<float>(rng() % 100) * 1e-3f);
-      for (int k = 0; k < 9; ++k) m.contact_n.push_back(static_cast<float>(rng() % 3) - 1.0f);
+      // Fingers not in the grasp: NaN; the others a point and a unit axis normal.
+      for (int f = 0; f < 3; ++f) {
+        const bool used = (m.finger_mask.back() >> f) & 1;
+        const int axis = static_cast<int>(rng() % 3);
+        for (int k = 0; k < 3; ++k) {
+          m.contact_p.push_back(used ? static_cast<float>(rng() % 100) * 1e-3f : NAN);
+          m.contact_n.push_back(used ? (k == axis ? (rng() % 2 ? 1.0f : -1.0f) : 0.0f) : NAN);
+        }
+      }
       ++m.valid_count[v];
     }
   m.first_pose.assign(nc + 1, 0);
@@ -93,7 +103,9 @@ void ExpectSameData(const MapData& a, const MapData& b) {
   ASSERT_EQ(a.contact_p.size(), b.contact_p.size());
   for (std::size_t i = 0; i < a.contact_p.size(); ++i)  // NaN marks unused fingers
     EXPECT_TRUE(a.contact_p[i] == b.contact_p[i] || (std::isnan(a.contact_p[i]) && std::isnan(b.contact_p[i])));
-  EXPECT_EQ(a.contact_n, b.contact_n);
+  ASSERT_EQ(a.contact_n.size(), b.contact_n.size());
+  for (std::size_t i = 0; i < a.contact_n.size(); ++i)
+    EXPECT_TRUE(a.contact_n[i] == b.contact_n[i] || (std::isnan(a.contact_n[i]) && std::isnan(b.contact_n[i])));
   EXPECT_EQ(a.max_weight, b.max_weight);
   EXPECT_EQ(a.finger_mask, b.finger_mask);
   EXPECT_EQ(a.valid_count, b.valid_count);
@@ -322,7 +334,7 @@ TEST(MapFile, BrokenFilesAreNamed) {
     H5Awrite(a, H5T_NATIVE_INT, &v);
     H5Aclose(a);
   });
-  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "version.h5"); }), HasSubstr("version.h5: schema_version = 99; this graspmap reads 1..3"));
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "version.h5"); }), HasSubstr("version.h5: schema_version = 99; this graspmap reads 1..4"));
   // A root string attribute replaced by `value`.
   auto set_string = [](hid_t file, const char* name, const std::string& value) {
     H5Adelete(file, name);
@@ -351,6 +363,107 @@ TEST(MapFile, BrokenFilesAreNamed) {
     H5Gclose(g);
   });
   EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "stats.h5"); }), HasSubstr("stats.h5: /poses/voxel has shape [" + std::to_string(m.num_poses()) + "]; expected [3]"));
+}
+
+
+// Issue 22 item 2: maps are written in the checksummed HDF5 1.10 format with a content
+// digest. Every one of a sweep of single flipped bytes is refused with an Error or reads
+// back the same map (a byte HDF5 never reads); none crashes the reader.
+TEST(MapFile, FlippedBytesAreRefusedOrHarmless) {
+  const auto dir = test::FreshDir("store_flips");
+  const MapData m = Synthetic();
+  WriteOptions o;
+  o.compression = Compression::kDeflate;
+  WriteMap(m, dir / "m.h5", o);
+  {
+    const hid_t file = H5Fopen((dir / "m.h5").c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+    H5F_info2_t info{};
+    ASSERT_GE(H5Fget_info2(file, &info), 0);
+    EXPECT_GE(info.super.version, 3u);  // 1.10 format
+    H5Fclose(file);
+  }
+  const std::string bytes = test::ReadFile(dir / "m.h5");
+  constexpr std::size_t kStride = 5;  // about 1,000 flips of the ~5 kB file
+  int refused = 0, same = 0;
+  for (std::size_t i = 0; i < bytes.size(); i += kStride) {
+    std::string b = bytes;
+    b[i] = static_cast<char>(b[i] ^ (1 << (i % 8)));
+    test::WriteFile(dir / "f.h5", b);
+    try {
+      const MapData r = ReadMap(dir / "f.h5");
+      ExpectSameData(m, r);
+      ++same;
+    } catch (const Error&) {
+      ++refused;
+    }
+    // Nothing of a damaged file stays open in the library.
+    ASSERT_EQ(H5Fget_obj_count(H5F_OBJ_ALL, H5F_OBJ_ALL), 0) << "after the flip at byte " << i;
+  }
+  EXPECT_GT(refused, 0);
+  EXPECT_EQ(refused + same, static_cast<int>((bytes.size() + kStride - 1) / kStride));
+}
+
+// Edits that keep HDF5's checksums valid are caught by the content digest, by the link and
+// type checks, or by the value checks (item 9).
+TEST(MapFile, CraftedEditsAreRefusedNamingWhat) {
+  const auto dir = test::FreshDir("store_crafted");
+  const MapData m = Synthetic();
+  WriteMap(m, dir / "m.h5");
+  auto edit = [&](const std::string& name, const std::function<void(hid_t)>& f) {
+    std::filesystem::copy_file(dir / "m.h5", dir / name);
+    const hid_t file = H5Fopen((dir / name).c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(file, 0);
+    f(file);
+    H5Fclose(file);
+  };
+  edit("mu.h5", [](hid_t file) {
+    const hid_t a = H5Aopen(file, "mu", H5P_DEFAULT);
+    const double mu = 0.4;
+    H5Awrite(a, H5T_NATIVE_DOUBLE, &mu);
+    H5Aclose(a);
+  });
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "mu.h5"); }), HasSubstr("mu.h5: content digest mismatch"));
+  edit("link.h5", [&](hid_t file) {
+    H5Ldelete(file, "/poses/epsilon", H5P_DEFAULT);
+    H5Lcreate_external((dir / "m.h5").c_str(), "/poses/epsilon", file, "/poses/epsilon", H5P_DEFAULT, H5P_DEFAULT);
+  });
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "link.h5"); }),
+              HasSubstr("link.h5: /poses/epsilon is a soft or external link; a map holds its data itself"));
+  edit("type.h5", [&](hid_t file) {
+    H5Ldelete(file, "/orientations", H5P_DEFAULT);
+    const hsize_t dims[2] = {m.num_orientations(), 4};
+    const hid_t space = H5Screate_simple(2, dims, nullptr);
+    const hid_t ds = H5Dcreate2(file, "/orientations", H5T_IEEE_F64LE, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    const std::vector<double> q(m.orientations.begin(), m.orientations.end());
+    H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, q.data());
+    H5Dclose(ds);
+    H5Sclose(space);
+  });
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "type.h5"); }), HasSubstr("type.h5: /orientations is stored with another type than f32"));
+  // Sizes the file claims are charged against the memory budget before allocating.
+  ReadOptions small;
+  small.max_bytes = 1000;
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "m.h5", small); }),
+              HasSubstr("would need more than the 1000 bytes a map may take in memory"));
+}
+
+TEST(MapFile, ValuesAreChecked) {
+  const auto dir = test::FreshDir("store_values");
+  auto refused = [&](const std::function<void(MapData&)>& f) {
+    MapData m = Synthetic();
+    f(m);
+    return test::ErrorOf([&] { WriteMap(m, dir / "m.h5"); });
+  };
+  EXPECT_THAT(refused([](MapData& m) { m.p_min[1] = NAN; }), HasSubstr("/grid p_min = (-0.05, nan, -0.03); need finite values"));
+  EXPECT_THAT(refused([](MapData& m) { m.resolution = 1e-9; }), HasSubstr("/grid resolution = 1e-09 but the root resolution = 0.02"));
+  EXPECT_THAT(refused([](MapData& m) { m.attrs.mu = 0.0; }), HasSubstr("mu = 0 at /; need 0 < mu <= 10"));
+  EXPECT_THAT(refused([](MapData& m) { m.attrs.gravity_O = {0, 0, 0}; }), HasSubstr("gravity_O = (0, 0, 0) at /; need a unit vector"));
+  EXPECT_THAT(refused([](MapData& m) { m.attrs.com_O[0] = INFINITY; }), HasSubstr("com_O = (inf, 0, 0) at /; need finite values"));
+  EXPECT_THAT(refused([](MapData& m) { m.attrs.finger_names[2] = "thumb"; }), HasSubstr("finger_names has \"thumb\" twice"));
+  EXPECT_THAT(refused([](MapData& m) { std::fill(m.orientations.begin(), m.orientations.begin() + 4, 0.0f); }),
+              HasSubstr("/orientations row 0 = (0, 0, 0, 0); need a unit quaternion"));
+  EXPECT_THAT(refused([](MapData& m) { m.max_weight[0] = -1.0f; }), HasSubstr("/poses/max_weight[0] = -1; need finite >= 0"));
+  EXPECT_THAT(refused([](MapData& m) { m.epsilon[0] = NAN; }), HasSubstr("/poses/epsilon[0] = nan; need finite >= 0"));
 }
 
 }  // namespace

@@ -11,7 +11,8 @@
 
 namespace graspmap::store {
 
-constexpr int kSchemaVersion = 3;  // 2: /stats goal_collision, chunk_stats [K, 7]; 3: root inclusion
+constexpr int kSchemaVersion = 4;  // 2: /stats goal_collision, chunk_stats [K, 7]; 3: root inclusion;
+                                   // 4: HDF5 1.10 format (checksummed metadata), content_digest
 
 struct MapAttributes {
   // Identity.
@@ -136,6 +137,9 @@ Compression WriteMap(const MapData& map, const std::filesystem::path& path, cons
 
 struct ReadOptions {
   bool allow_shard = false;  // a shard is not a whole map: refused unless asked for
+  // Memory the arrays may take, checked against the shapes the file claims before any
+  // allocation (a crafted extent of 2^32 poses is refused, not attempted).
+  std::size_t max_bytes = std::size_t{16} << 30;
 };
 
 // Opens, checks the schema name and version and every dataset's shape, and reads all.

@@ -270,6 +270,15 @@ TEST(MapFile, FailedWriteKeepsTheExistingMap) {
   EXPECT_THAT(test::ErrorOf([&] { WriteMap(good, dir / "nodir" / "m.h5"); }), HasSubstr("does not exist"));
 }
 
+// dir/name: a copy of dir/m.h5 edited by f through the HDF5 API.
+void EditCopy(const std::filesystem::path& dir, const std::string& name, const std::function<void(hid_t)>& f) {
+  std::filesystem::copy_file(dir / "m.h5", dir / name);
+  const hid_t file = H5Fopen((dir / name).c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  ASSERT_GE(file, 0);
+  f(file);
+  H5Fclose(file);
+}
+
 TEST(MapFile, BrokenFilesAreNamed) {
   const auto dir = test::FreshDir("store_broken");
   const MapData m = Synthetic();
@@ -321,13 +330,7 @@ TEST(MapFile, BrokenFilesAreNamed) {
   }
   EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "foreign.h5"); }), HasSubstr("foreign.h5: not a graspmap map (no schema attribute)"));
   // Wrong schema and version, missing dataset: edit a copy with HDF5.
-  auto edit = [&](const std::string& name, const std::function<void(hid_t)>& f) {
-    std::filesystem::copy_file(dir / "m.h5", dir / name);
-    const hid_t file = H5Fopen((dir / name).c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
-    ASSERT_GE(file, 0);
-    f(file);
-    H5Fclose(file);
-  };
+  auto edit = [&](const std::string& name, const std::function<void(hid_t)>& f) { EditCopy(dir, name, f); };
   edit("version.h5", [](hid_t file) {
     const hid_t a = H5Aopen(file, "schema_version", H5P_DEFAULT);
     const int v = 99;
@@ -409,13 +412,7 @@ TEST(MapFile, CraftedEditsAreRefusedNamingWhat) {
   const auto dir = test::FreshDir("store_crafted");
   const MapData m = Synthetic();
   WriteMap(m, dir / "m.h5");
-  auto edit = [&](const std::string& name, const std::function<void(hid_t)>& f) {
-    std::filesystem::copy_file(dir / "m.h5", dir / name);
-    const hid_t file = H5Fopen((dir / name).c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
-    ASSERT_GE(file, 0);
-    f(file);
-    H5Fclose(file);
-  };
+  auto edit = [&](const std::string& name, const std::function<void(hid_t)>& f) { EditCopy(dir, name, f); };
   edit("mu.h5", [](hid_t file) {
     const hid_t a = H5Aopen(file, "mu", H5P_DEFAULT);
     const double mu = 0.4;

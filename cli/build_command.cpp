@@ -425,6 +425,29 @@ void Pose(const PoseFlags& f) {
                x["p"][0].get<double>(), x["p"][1].get<double>(), x["p"][2].get<double>(), x["region_size"].get<int>());
 }
 
+struct CheckFlags {
+  std::string map;
+  bool json = false;
+};
+
+// Reads the whole file as a server would (shards too); exit 1 with the reason otherwise.
+// `graspmap serve` runs this in a child before it reads a map itself.
+void CheckMap(const CheckFlags& f) {
+  store::ReadOptions options;
+  options.allow_shard = true;
+  const store::MapData m = store::ReadMap(f.map, options);
+  const bool digest = m.schema_version >= 4;
+  if (f.json) {
+    PrintJson({{"map", f.map}, {"ok", true}, {"schema_version", m.schema_version}, {"poses", m.num_poses()},
+               {"voxels", m.num_voxels()}, {"shard", m.shard.has_value()}, {"content_digest_verified", digest}});
+    return;
+  }
+  fmt::print("{}: ok (schema {}, {} valid poses, {} voxels{}; {})\n", f.map, m.schema_version, m.num_poses(), m.num_voxels(),
+             m.shard ? fmt::format(", shard {} of {}", m.shard->index, m.shard->count) : "",
+             digest ? "content digest verified"
+                    : "no content digest before schema 4: `graspmap map repack FILE FILE` rewrites it with one");
+}
+
 struct RepackFlags {
   std::string in, out, compression = "auto";
   int level = store::WriteOptions{}.level;
@@ -496,6 +519,11 @@ void RegisterBuildCommands(CLI::App& app) {
   diff->add_option("b", fd->b, "Second map file")->required();
   diff->add_flag("--json", fd->json, "Print JSON");
   diff->callback([fd] { Diff(*fd); });
+  auto fc = std::make_shared<CheckFlags>();
+  auto* check = map->add_subcommand("check", "Read a whole map file and verify it (checksums, content digest, values); exit 1 if it is unsound");
+  check->add_option("map", fc->map, "Map file (.h5)")->required();
+  check->add_flag("--json", fc->json, "Print JSON");
+  check->callback([fc] { CheckMap(*fc); });
   auto fr = std::make_shared<RepackFlags>();
   auto* repack = map->add_subcommand("repack", "Rewrite a map file with another compression (e.g. after installing the blosc plugin)");
   repack->add_option("in", fr->in, "Map file to read")->required();

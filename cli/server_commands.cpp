@@ -3,6 +3,7 @@
 #include <signal.h>
 
 #include <atomic>
+#include <cmath>
 #include <chrono>
 #include <random>
 #include <thread>
@@ -13,6 +14,7 @@
 
 #include "commands.h"
 #include "graspmap/core/error.h"
+#include "graspmap/core/paths.h"
 #include "graspmap/server/engine.h"
 #include "graspmap/server/fixture_sim.h"
 #include "graspmap/server/service.h"
@@ -41,6 +43,8 @@ const char* StatusName(grpc::StatusCode c) {
 struct ServeFlags {
   std::vector<std::string> maps;
   std::string listen = server::ServeOptions{}.listen;
+  bool no_map_check = false;
+  double map_check_timeout = server::MapRegistry::Checker{}.timeout_seconds;
 };
 
 // --map FILE or --map ID=FILE.
@@ -71,7 +75,19 @@ void Serve(const ServeFlags& f) {
   sigaddset(&signals, SIGINT);
   // Blocked before gRPC starts its threads, so that only sigwait below sees them.
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
-  server::MapRegistry registry(MapEntries(f.maps));
+  // Every map file is first read by `graspmap map check FILE` in a child process, so that a
+  // file that crashes or hangs the HDF5 reader (a replaced file before a SIGHUP) cannot
+  // take the server down.
+  server::MapRegistry::Checker checker;
+  if (!f.no_map_check) {
+    const auto self = ExecutablePath();
+    Require(!self.empty(), "graspmap serve: cannot find its own executable for the map checks; use --no-map-check");
+    checker.command = {self.string(), "map", "check"};
+    Require(f.map_check_timeout > 0 && std::isfinite(f.map_check_timeout), "--map-check-timeout = {}; need > 0 s",
+            f.map_check_timeout);
+    checker.timeout_seconds = f.map_check_timeout;
+  }
+  server::MapRegistry registry(MapEntries(f.maps), checker);
   server::ServeOptions options;
   options.listen = f.listen;
   server::RunningServer running(registry, options);
@@ -87,7 +103,7 @@ void Serve(const ServeFlags& f) {
       try {
         registry.Reload();
         fmt::print("graspmap serve: reloaded {} maps\n", registry.maps()->size());
-      } catch (const Error& e) {
+      } catch (const std::exception& e) {  // Error, or anything else: the previous maps stay
         fmt::print(stderr, "graspmap serve: reload failed, still serving the previous maps: {}\n", e.what());
       }
       std::fflush(stdout);
@@ -494,6 +510,10 @@ void RegisterServerCommands(CLI::App& app) {
   auto* serve = app.add_subcommand("serve", "Serve graspability maps over gRPC (thesis 4.3; server/README.md)");
   serve->add_option("--map", fs->maps, "Map file, or ID=FILE (default id: HAND/OBJECT); repeat for more")->required();
   serve->add_option("--listen", fs->listen, "Address (loopback unless told otherwise; port 0: any free port)")
+      ->capture_default_str();
+  serve->add_flag("--no-map-check", fs->no_map_check,
+                  "Read map files in this process only (default: each is first read by `graspmap map check` in a child)");
+  serve->add_option("--map-check-timeout", fs->map_check_timeout, "Seconds a map check may take before it is killed")
       ->capture_default_str();
   serve->callback([fs] { Serve(*fs); });
 

@@ -12,13 +12,15 @@
 namespace graspmap {
 namespace {
 
-std::filesystem::path ExecutableDir() {
-  std::error_code ec;
-  const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
-  return ec ? std::filesystem::path() : exe.parent_path();
-}
+std::filesystem::path ExecutableDir() { return ExecutablePath().parent_path(); }
 
 }  // namespace
+
+std::filesystem::path ExecutablePath() {
+  std::error_code ec;
+  const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  return ec ? std::filesystem::path() : exe;
+}
 
 std::filesystem::path BundledDataDir(std::string_view kind) {
   std::vector<std::filesystem::path> tried;

@@ -7,8 +7,10 @@
 #include <limits>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include "graspmap/core/error.h"
+#include "graspmap/core/process.h"
 #include "graspmap/core/inscribed_cylinder.h"
 #include "graspmap/store/export.h"
 
@@ -349,7 +351,10 @@ NearResult GraspsNear(const ServedMap& map, const RateRequest& request, RateScra
   return result;
 }
 
-MapRegistry::MapRegistry(std::vector<Entry> entries) : entries_(std::move(entries)) { Reload(); }
+MapRegistry::MapRegistry(std::vector<Entry> entries, Checker checker)
+    : entries_(std::move(entries)), checker_(std::move(checker)) {
+  Reload();
+}
 
 std::shared_ptr<const MapRegistry::Set> MapRegistry::maps() const {
   std::lock_guard lock(mutex_);
@@ -363,10 +368,35 @@ std::shared_ptr<const ServedMap> MapRegistry::Find(const std::string& id) const 
   return nullptr;
 }
 
+namespace {
+
+// The checker's verdict on one file, in a child process (issue 22 item 3).
+void CheckInChild(const MapRegistry::Checker& checker, const std::filesystem::path& file) {
+  std::vector<std::string> argv = checker.command;
+  argv.push_back(file.string());
+  const ProcessResult r = RunProcess(argv, checker.timeout_seconds);
+  if (r.ok()) return;
+  std::string said = r.output;
+  while (!said.empty() && (said.back() == '\n' || said.back() == ' ')) said.pop_back();
+  if (said.size() > 2000) said = said.substr(0, 2000) + "...";
+  Fail("{}: refused: its check (`{} {}`) ended with {}{}{}", file.string(), fmt::join(checker.command, " "), file.string(),
+       DescribeEnd(r, checker.timeout_seconds), said.empty() ? "" : ": ", said);
+}
+
+}  // namespace
+
 void MapRegistry::Reload() {
   auto set = std::make_shared<Set>();
   for (const auto& e : entries_) {
-    store::MapData data = store::ReadMap(e.file);
+    if (!checker_.command.empty()) CheckInChild(checker_, e.file);
+    store::MapData data;
+    try {
+      data = store::ReadMap(e.file);
+    } catch (const Error&) {
+      throw;
+    } catch (const std::exception& x) {  // std::bad_alloc, or anything else: never past here
+      Fail("{}: reading it failed: {}", e.file.string(), x.what());
+    }
     const std::string id = e.id.empty() ? data.attrs.hand_name + "/" + data.attrs.object_name : e.id;
     for (const auto& m : *set)
       Require(m->id() != id, "map id \"{}\" is given twice ({} and {}); name them with --map ID=FILE", id, m->file().string(),

@@ -316,7 +316,7 @@ class Service final : public pb::GraspMap::Service {
     return Handle(context, [&] {
       try {
         registry_.Reload();
-      } catch (const Error& e) {
+      } catch (const std::exception& e) {  // Error, or anything else: the previous maps stay
         throw CallError{Failure::kFailedPrecondition, fmt::format("reload failed, still serving the previous maps: {}", e.what())};
       }
       for (const auto& m : *registry_.maps()) Summarize(*m, response->add_maps());

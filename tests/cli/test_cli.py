@@ -23,7 +23,7 @@ env = dict(os.environ, GRASPMAP_CACHE_DIR=str(tmp / "cache"))
 
 r = run("--version")
 check("version", r.returncode == 0 and r.stdout.startswith("graspmap 0."), r.stdout + r.stderr)
-for cmd in ([], ["hand"], ["hand", "info"], ["hand", "fk"], ["workspace"], ["object"], ["object", "info"], ["object", "sample"], ["quality"], ["icr"], ["plan"], ["build"], ["map"], ["map", "info"], ["map", "diff"], ["map", "pose"], ["map", "repack"], ["stats"], ["compare"], ["merge"], ["serve"], ["query"], ["fixture-sim"], ["bench", "server"]):
+for cmd in ([], ["hand"], ["hand", "info"], ["hand", "fk"], ["workspace"], ["object"], ["object", "info"], ["object", "sample"], ["quality"], ["icr"], ["plan"], ["build"], ["map"], ["map", "info"], ["map", "diff"], ["map", "pose"], ["map", "repack"], ["map", "check"], ["stats"], ["compare"], ["merge"], ["serve"], ["query"], ["fixture-sim"], ["bench", "server"]):
     r = run(*cmd, "--help")
     check("help " + " ".join(cmd), r.returncode == 0 and "Usage" in r.stdout or "usage" in r.stdout.lower(), r.stderr)
 
@@ -424,5 +424,10 @@ check("export bad color", r.returncode == 1 and "--color = beauty; need count, i
 (jobdir / "broken.h5").write_bytes((jobdir / "whole.h5").read_bytes()[:2000])
 r = run("map", "info", str(jobdir / "broken.h5"), env=env)
 check("map info broken file", r.returncode == 1 and "broken.h5" in r.stderr and "internal" not in r.stderr, r.stderr)
+r = run("map", "check", str(jobdir / "whole.h5"), "--json", env=env)
+j = json.loads(r.stdout) if r.returncode == 0 else {}
+check("map check", j.get("ok") is True and j.get("schema_version") == 4 and j.get("content_digest_verified") is True, r.stdout + r.stderr)
+r = run("map", "check", str(jobdir / "broken.h5"), env=env)
+check("map check broken file", r.returncode == 1 and "broken.h5" in r.stderr and r.stdout == "", r.stderr)
 
 finish()

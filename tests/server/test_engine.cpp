@@ -5,8 +5,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
 
 #include "graspmap/server/engine.h"
+#include "graspmap/store/map_file.h"
 #include "synthetic_map.h"
 #include "test_support.h"
 
@@ -192,6 +194,42 @@ TEST(Engine, MapsWithoutObjectAreRefusedByName) {
   EXPECT_EQ(test::ErrorOf([&] { ServedMap("x", "old.h5", d); }),
             "old.h5: the map has no /object group or approach_axis_P (written by an older graspmap); rebuild it with "
             "graspmap build to serve it");
+}
+
+
+// Issue 22 item 3: a file whose check crashes, hangs or fails in the child is refused with
+// what the child said, and the registry keeps serving the maps it had.
+TEST(MapRegistry, ChildChecksGuardEveryLoad) {
+  const auto dir = test::FreshDir("registry_checks");
+  store::WriteMap(SyntheticMap(), dir / "m.h5");
+  // The checker: a shell that crashes, hangs or fails when a marker file sits beside the
+  // map (the map's path is its $0), and passes otherwise.
+  MapChecker checker;
+  checker.command = {"/bin/sh", "-c",
+                     "[ -e \"$0.segv\" ] && kill -SEGV $$; [ -e \"$0.hang\" ] && sleep 30; "
+                     "[ -e \"$0.fail\" ] && { echo 'graspmap: error: it is broken'; exit 3; }; exit 0"};
+  checker.timeout_seconds = 1.0;
+  MapRegistry registry({{"m", dir / "m.h5"}}, checker);
+  const auto before = registry.maps();
+  ASSERT_EQ(before->size(), 1u);
+  const std::string prefix = (dir / "m.h5").string() + ": refused: its check (`/bin/sh -c ";
+  test::WriteFile(dir / "m.h5.segv", "");
+  EXPECT_THAT(test::ErrorOf([&] { registry.Reload(); }),
+              testing::AllOf(testing::StartsWith(prefix), testing::HasSubstr("ended with signal 11 (Segmentation fault)")));
+  std::filesystem::remove(dir / "m.h5.segv");
+  test::WriteFile(dir / "m.h5.hang", "");
+  EXPECT_THAT(test::ErrorOf([&] { registry.Reload(); }), testing::HasSubstr("ended with no answer within 1 s (killed)"));
+  std::filesystem::remove(dir / "m.h5.hang");
+  test::WriteFile(dir / "m.h5.fail", "");
+  EXPECT_THAT(test::ErrorOf([&] { registry.Reload(); }), testing::HasSubstr("ended with exit code 3: graspmap: error: it is broken"));
+  EXPECT_EQ(registry.maps(), before);  // still the maps it had
+  std::filesystem::remove(dir / "m.h5.fail");
+  registry.Reload();
+  EXPECT_NE(registry.maps(), before);
+  // A checker that cannot be started is an error too, not a crash.
+  checker.command = {"/nonexistent/checker"};
+  EXPECT_THAT(test::ErrorOf([&] { MapRegistry({{"m", dir / "m.h5"}}, checker); }),
+              testing::HasSubstr("/nonexistent/checker: cannot start"));
 }
 
 }  // namespace

@@ -189,6 +189,17 @@ deadline = time.time() + 20
 while time.time() < deadline and stub.GetMapInfo(pb.GetMapInfoRequest(map_id=MAP), timeout=5).created_utc == created:
     time.sleep(0.05)
 check("SIGHUP reloads", stub.GetMapInfo(pb.GetMapInfoRequest(map_id=MAP), timeout=5).created_utc != created, "")
+# A damaged file (a flipped byte in the root object header) before a SIGHUP: the child
+# check refuses it, and the server keeps serving the maps it had (issue 22 item 3).
+created = stub.GetMapInfo(pb.GetMapInfoRequest(map_id=MAP), timeout=5).created_utc
+damaged = bytearray((tmp / "map3.h5").read_bytes())
+damaged[65] ^= 0x02
+(tmp / "map.h5").write_bytes(bytes(damaged))
+server.send_signal(signal.SIGHUP)
+time.sleep(3)
+check("SIGHUP with a damaged file keeps serving", stub.RateTargetPose(req, timeout=5).reason == pb.TARGET_FOUND
+      and stub.GetMapInfo(pb.GetMapInfoRequest(map_id=MAP), timeout=5).created_utc == created, "")
+shutil.copy(tmp / "map3.h5", tmp / "map.h5")
 
 ex = subprocess.run(["/usr/bin/python3", str(SOURCE / "server" / "clients" / "python" / "graspmap_client.py"), "--server",
                      address, "--stubs", str(tmp / "example_stubs")], capture_output=True, text=True, timeout=60)
@@ -213,5 +224,7 @@ check("fixture-sim assisted trials ask the server", all(t["rate_calls"] > 0 for 
 server.send_signal(signal.SIGTERM)
 out, err = server.communicate(timeout=20)
 check("SIGTERM stops gracefully", server.returncode == 0 and "stopping" in out, f"rc {server.returncode}: {out[-200:]} {err[-200:]}")
+check("the damaged file was refused by its check", "reload failed, still serving the previous maps" in err
+      and "refused: its check" in err and "damaged HDF5 metadata" in err, err[-600:])
 
 finish()

@@ -14,6 +14,10 @@ std::filesystem::path BundledDataDir(std::string_view kind);
 // $HOME/.cache/graspmap. Created on demand.
 std::filesystem::path CacheDir();
 
+// This program's own file (/proc/self/exe), for running itself as a helper; empty when
+// the system does not say.
+std::filesystem::path ExecutablePath();
+
 std::string Version();
 // The git commit graspmap was built from ("+dirty" with local changes), or "unknown".
 std::string GitCommit();

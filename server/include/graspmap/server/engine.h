@@ -134,22 +134,33 @@ Eigen::Isometry3d PoseOfRow(const ServedMap& map, const Eigen::Isometry3d& X_WO,
 
 // The maps a server holds. Reload rereads every file and swaps the set at once; calls
 // holding the old set (a shared_ptr) finish on it.
+// A program that reads a map file and exits 0 only when it is sound (`graspmap map
+// check`): run as {command..., FILE} in a child process before this process reads the
+// file, so that a file that crashes or hangs the reader cannot take the server down.
+struct MapChecker {
+  std::vector<std::string> command;  // empty: no child check
+  double timeout_seconds = 600.0;
+};
+
 class MapRegistry {
  public:
   struct Entry {
     std::string id;  // empty: HAND/OBJECT from the file
     std::filesystem::path file;
   };
-  explicit MapRegistry(std::vector<Entry> entries);
+  using Checker = MapChecker;
+  explicit MapRegistry(std::vector<Entry> entries, Checker checker = {});
   using Set = std::vector<std::shared_ptr<const ServedMap>>;
   std::shared_ptr<const Set> maps() const;
   // Null when no map has this id.
   std::shared_ptr<const ServedMap> Find(const std::string& id) const;
-  // Rereads all files; on any error keeps the current set and throws (naming the file).
+  // Rereads all files (each checked by the checker first); on any failure, an exception of
+  // any kind included, keeps the current set and throws Error naming the file.
   void Reload();
 
  private:
   std::vector<Entry> entries_;
+  Checker checker_;
   mutable std::mutex mutex_;
   std::shared_ptr<const Set> maps_;
 };

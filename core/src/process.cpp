@@ -1,0 +1,88 @@
+#include "graspmap/core/process.h"
+
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <chrono>
+#include <cstring>
+
+#include <fmt/format.h>
+
+#include "graspmap/core/error.h"
+
+extern char** environ;
+
+namespace graspmap {
+
+ProcessResult RunProcess(const std::vector<std::string>& argv, double timeout_seconds) {
+  Require(!argv.empty(), "RunProcess: no program given");
+  int pipe_fd[2];
+  Require(::pipe2(pipe_fd, O_CLOEXEC) == 0, "{}: cannot create a pipe: {}", argv[0], std::strerror(errno));
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
+  posix_spawn_file_actions_adddup2(&actions, pipe_fd[1], 1);
+  posix_spawn_file_actions_adddup2(&actions, pipe_fd[1], 2);
+  // The child gets default signal handling and an empty mask (a server blocks SIGHUP and
+  // SIGTERM in every thread to sigwait for them).
+  posix_spawnattr_t attr;
+  posix_spawnattr_init(&attr);
+  sigset_t none, all;
+  sigemptyset(&none);
+  sigfillset(&all);
+  posix_spawnattr_setsigmask(&attr, &none);
+  posix_spawnattr_setsigdefault(&attr, &all);
+  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETSIGDEF);
+  std::vector<char*> args;
+  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  pid_t pid = -1;
+  const int spawned = ::posix_spawn(&pid, argv[0].c_str(), &actions, &attr, args.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  posix_spawnattr_destroy(&attr);
+  ::close(pipe_fd[1]);
+  if (spawned != 0) {
+    ::close(pipe_fd[0]);
+    Fail("{}: cannot start: {}", argv[0], std::strerror(spawned));
+  }
+  ProcessResult r;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_seconds);
+  char buffer[4096];
+  while (true) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now()).count();
+    if (left <= 0) {
+      r.timed_out = true;
+      ::kill(pid, SIGKILL);
+      break;
+    }
+    pollfd p{pipe_fd[0], POLLIN, 0};
+    const int n = ::poll(&p, 1, static_cast<int>(std::min<long long>(left, 1000)));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) continue;
+    const ssize_t got = ::read(pipe_fd[0], buffer, sizeof(buffer));
+    if (got < 0 && errno == EINTR) continue;
+    if (got <= 0) break;  // every writer closed: the child ended (or closed its output)
+    if (r.output.size() < kMaxProcessOutput)
+      r.output.append(buffer, std::min<std::size_t>(static_cast<std::size_t>(got), kMaxProcessOutput - r.output.size()));
+  }
+  ::close(pipe_fd[0]);
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
+  if (WIFSIGNALED(status)) r.signal = WTERMSIG(status);
+  return r;
+}
+
+std::string DescribeEnd(const ProcessResult& r, double timeout_seconds) {
+  if (r.timed_out) return fmt::format("no answer within {} s (killed)", timeout_seconds);
+  if (r.signal != 0) return fmt::format("signal {} ({})", r.signal, ::strsignal(r.signal));
+  return fmt::format("exit code {}", r.exit_code);
+}
+
+}  // namespace graspmap

@@ -1,9 +1,11 @@
 // graspmap object info | object sample
 #include <fstream>
+#include <sstream>
 
 #include <fmt/format.h>
 
 #include "commands.h"
+#include "graspmap/core/atomic_file.h"
 #include "graspmap/core/error.h"
 #include "graspmap/objects/object_model.h"
 
@@ -64,10 +66,8 @@ void Sample(const ObjectFlags& f) {
   const ObjectModel obj = LoadFromFlags(f);
   const objects::PointShell vertices = f.points == "vertices" ? objects::VertexPoints(obj.mesh()) : objects::PointShell{};
   const auto& shell = f.points == "vertices" ? vertices : obj.shell();
-  const std::string tmp = f.out + ".tmp";
   {
-    std::ofstream o(tmp, std::ios::trunc);
-    Require(static_cast<bool>(o), "{}: cannot write", tmp);
+    std::ostringstream o;
     if (ext == ".ply") {
       o << "ply\nformat ascii 1.0\ncomment graspmap point shell of " << obj.name() << ", inward normals\n";
       o << "element vertex " << shell.size() << "\nproperty float x\nproperty float y\nproperty float z\n";
@@ -85,10 +85,8 @@ void Sample(const ObjectFlags& f) {
       o << nlohmann::json{{"object", obj.name()}, {"spacing", shell.spacing}, {"frame", "object"},
                           {"normals", "inward; t = n x s"}, {"points", pts}}.dump() << "\n";
     }
-    o.flush();
-    Require(static_cast<bool>(o), "{}: write failed", tmp);
+    WriteFileAtomically(out, o.str());
   }
-  std::filesystem::rename(tmp, out);
   nlohmann::json j{{"object", obj.name()}, {"points", shell.size()}, {"spacing", shell.spacing}, {"out", f.out}};
   if (f.json) {
     PrintJson(j);

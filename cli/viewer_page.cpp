@@ -19,6 +19,7 @@
 #include <fmt/format.h>
 #include <openssl/evp.h>
 
+#include "graspmap/core/atomic_file.h"
 #include "graspmap/core/error.h"
 #include "graspmap/core/paths.h"
 #include "graspmap/hands/hand_model.h"
@@ -191,26 +192,7 @@ std::string PageHtml(const std::string& title, const json& data) {
   return html;
 }
 
-void WriteAtomically(const std::filesystem::path& out, const std::string& text) {
-  const std::filesystem::path tmp = out.string() + fmt::format(".tmp-{}", ::getpid());
-  {
-    std::ofstream f(tmp, std::ios::binary);
-    Require(static_cast<bool>(f), "{}: cannot write (directory missing or not writable?)", out.string());
-    f.write(text.data(), static_cast<std::streamsize>(text.size()));
-    f.close();
-    if (!f) {
-      std::error_code ec;
-      std::filesystem::remove(tmp, ec);
-      Fail("{}: write failed (disk full?)", out.string());
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, out, ec);
-  if (ec) {
-    std::filesystem::remove(tmp, ec);
-    Fail("{}: cannot replace: {}", out.string(), ec.message());
-  }
-}
+void WriteAtomically(const std::filesystem::path& out, const std::string& text) { WriteFileAtomically(out, text); }
 
 bool Executable(const std::filesystem::path& p) { return ::access(p.c_str(), X_OK) == 0 && !std::filesystem::is_directory(p); }
 

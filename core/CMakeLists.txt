@@ -1,4 +1,4 @@
-graspmap_library(core SOURCES src/hash.cpp src/mesh.cpp src/mesh_shapes.cpp src/mesh_file_vertices.cpp src/paths.cpp src/inscribed_cylinder.cpp src/process.cpp)
+graspmap_library(core SOURCES src/hash.cpp src/mesh.cpp src/mesh_shapes.cpp src/mesh_file_vertices.cpp src/paths.cpp src/inscribed_cylinder.cpp src/process.cpp src/atomic_file.cpp)
 target_link_libraries(graspmap_core
   PUBLIC Eigen3::Eigen fmt::fmt
   PRIVATE assimp::assimp PkgConfig::XXHASH OpenSSL::Crypto)

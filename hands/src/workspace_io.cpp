@@ -1,5 +1,6 @@
 // Workspace cache files: little-endian binary, one file per hand and parameter set,
 // written atomically (temp file + rename) and closed by an XXH3-128 of its contents.
+#include <cctype>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -14,6 +15,7 @@
 
 #include <fmt/format.h>
 
+#include "graspmap/core/atomic_file.h"
 #include "graspmap/core/error.h"
 #include "graspmap/core/hash.h"
 #include "graspmap/hands/workspace.h"
@@ -326,20 +328,7 @@ std::string SaveWorkspace(const HandWorkspace& workspace, const std::filesystem:
   std::error_code dir_ec;
   std::filesystem::create_directories(file.parent_path(), dir_ec);
   if (dir_ec) Fail("{}: cannot create cache directory: {}", file.parent_path().string(), dir_ec.message());
-  const auto tmp = file.string() + fmt::format(".tmp{}", static_cast<long>(::getpid()));
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) Fail("{}: cannot write workspace cache", tmp);
-    out.write(data.data(), static_cast<std::streamsize>(data.size()));
-    out.flush();
-    if (!out) Fail("{}: write failed (disk full?)", tmp);
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, file, ec);
-  if (ec) {
-    std::filesystem::remove(tmp, ec);
-    Fail("{}: cannot move workspace cache into place", file.string());
-  }
+  WriteFileAtomically(file, data);
   return WorkspaceIo::ContentDigest(data, content_begin);
 }
 
@@ -392,7 +381,14 @@ std::filesystem::path WorkspaceCachePath(const HandModel& model, const Workspace
   h.Update(model.content_hash());
   h.Update(ParamsKey(params));
   h.UpdateValue(kFormatVersion);
-  return cache_dir / fmt::format("{}-{}.gmws", model.name(), h.HexDigest().substr(0, 16));
+  // The hand's name is the sidecar's and may hold anything ("../../x", "/abs"): only
+  // letters, digits, '-', '_' and inner dots reach the file name, so the cache file stays
+  // in the cache directory.
+  std::string name;
+  for (const char c : model.name())
+    name += std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' || (c == '.' && !name.empty()) ? c : '_';
+  if (name.size() > 64) name.resize(64);
+  return cache_dir / fmt::format("{}-{}.gmws", name.empty() ? "hand" : name, h.HexDigest().substr(0, 16));
 }
 
 CachedWorkspace LoadOrBuildWorkspace(const HandModel& model, const WorkspaceParams& params,

@@ -1,4 +1,6 @@
 // The batch runner: chunks, checkpoints, the map file.
+#include <fcntl.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -12,6 +14,7 @@
 
 #include <fmt/format.h>
 
+#include "graspmap/core/atomic_file.h"
 #include "graspmap/core/error.h"
 #include "graspmap/core/hash.h"
 #include "graspmap/core/paths.h"
@@ -178,16 +181,7 @@ std::filesystem::path ChunkPath(const PreparedJob& p, std::int64_t c) {
 }
 
 void SaveChunk(const PreparedJob& p, std::int64_t c, const std::string& buf) {
-  const std::filesystem::path path = ChunkPath(p, c);
-  const std::filesystem::path tmp = path.string() + fmt::format(".tmp-{}", ::getpid());
-  {
-    std::FILE* f = std::fopen(tmp.c_str(), "wb");
-    Require(f != nullptr, "{}: cannot write checkpoint: {}", tmp.string(), std::strerror(errno));
-    const bool ok = std::fwrite(buf.data(), 1, buf.size(), f) == buf.size() && std::fflush(f) == 0 && ::fsync(fileno(f)) == 0;
-    std::fclose(f);
-    Require(ok, "{}: writing checkpoint failed (disk full?)", tmp.string());
-  }
-  std::filesystem::rename(tmp, path);
+  WriteFileAtomically(ChunkPath(p, c), buf);
 }
 
 }  // namespace detail
@@ -356,8 +350,52 @@ std::unique_ptr<PreparedJob> Prepare(const JobSpec& job, const RunOptions& optio
             out_dir.string());
     std::filesystem::create_directories(p->checkpoint_dir, ec);
     Require(!ec, "{}: cannot create the checkpoint directory: {}", p->checkpoint_dir.string(), ec.message());
+    p->lock = CheckpointLock(p->checkpoint_root / "lock", p->output);
+    // With the lock held no other build writes here: temporaries are a killed build's.
+    auto remove_stale = [](const std::filesystem::path& dir, auto&& stale) {
+      std::error_code dir_ec;
+      for (const auto& e : std::filesystem::directory_iterator(dir, dir_ec))
+        if (e.is_regular_file(dir_ec) && stale(e.path())) std::filesystem::remove(e.path(), dir_ec);
+    };
+    remove_stale(p->checkpoint_dir, [&](const std::filesystem::path& f) {
+      const std::string name = f.filename().string();
+      return name.find(".bin.tmp-") != std::string::npos;  // ours (.chunk-N.bin.tmp-X) and older (chunk-N.bin.tmp-PID)
+    });
+    remove_stale(out_dir, [&](const std::filesystem::path& f) { return IsTempFileOf(f, p->output); });
   }
   return p;
+}
+
+CheckpointLock::CheckpointLock(const std::filesystem::path& file, const std::filesystem::path& output) {
+  fd_ = ::open(file.c_str(), O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0644);
+  Require(fd_ >= 0, "{}: cannot open the checkpoint lock {}: {}", output.string(), file.string(), std::strerror(errno));
+  if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+    char pid[32] = {};
+    const ssize_t n = ::pread(fd_, pid, sizeof(pid) - 1, 0);
+    std::string owner = n > 0 ? std::string(pid, static_cast<std::size_t>(n)) : std::string("unknown");
+    while (!owner.empty() && (owner.back() == '\n' || owner.back() == ' ')) owner.pop_back();
+    ::close(fd_);
+    fd_ = -1;
+    Fail("{}: another graspmap build (PID {}) is building this map now (lock {}); wait for it to finish or stop it",
+         output.string(), owner, file.string());
+  }
+  const std::string me = fmt::format("{}\n", static_cast<long>(::getpid()));
+  if (::ftruncate(fd_, 0) != 0 || ::pwrite(fd_, me.data(), me.size(), 0) != static_cast<ssize_t>(me.size())) {
+    // (The lock holds without the PID; only the other build's message loses it.)
+  }
+}
+
+CheckpointLock::~CheckpointLock() {
+  if (fd_ >= 0) ::close(fd_);  // releases the flock
+}
+
+CheckpointLock& CheckpointLock::operator=(CheckpointLock&& o) noexcept {
+  if (this != &o) {
+    if (fd_ >= 0) ::close(fd_);
+    fd_ = o.fd_;
+    o.fd_ = -1;
+  }
+  return *this;
 }
 
 std::vector<std::int64_t> RunChunks(const PreparedJob& p, const RunOptions& options) {

@@ -15,6 +15,23 @@ namespace graspmap::jobs::detail {
 
 // A job with its inputs loaded and its chunking fixed. Not movable: the computation
 // keeps references to the hand, workspace and object.
+// An exclusive lock on a map build's checkpoint directory (flock on its `lock` file, which
+// holds the owner's PID): one build per output at a time (issue 22 item 15).
+class CheckpointLock {
+ public:
+  CheckpointLock() = default;
+  // Error naming the output and the other build's PID when another process holds it.
+  CheckpointLock(const std::filesystem::path& file, const std::filesystem::path& output);
+  ~CheckpointLock();
+  CheckpointLock(CheckpointLock&& o) noexcept : fd_(o.fd_) { o.fd_ = -1; }
+  CheckpointLock& operator=(CheckpointLock&& o) noexcept;
+  CheckpointLock(const CheckpointLock&) = delete;
+  CheckpointLock& operator=(const CheckpointLock&) = delete;
+
+ private:
+  int fd_ = -1;
+};
+
 struct PreparedJob {
   JobSpec job;
   hands::HandModel hand;
@@ -29,6 +46,7 @@ struct PreparedJob {
   std::string fingerprint;           // hex, every input that can change a pose
   std::filesystem::path output;      // the map or shard file
   std::filesystem::path checkpoint_root, checkpoint_dir;
+  CheckpointLock lock;  // held from Prepare (with create_dirs) to the end of the build
 
   PreparedJob(JobSpec j, hands::HandModel h, objects::ObjectModel o, hands::HandWorkspace w)
       : job(std::move(j)), hand(std::move(h)), object(std::move(o)), workspace(std::move(w)) {}
@@ -42,7 +60,8 @@ struct PreparedJob {
 
 // Loads the job's hand, object and workspace (building the workspace into the cache
 // when needed) and fixes the output, chunks and checkpoint directory. With
-// `create_dirs`, checks the output directory and creates the checkpoint directory.
+// `create_dirs`, checks the output directory, creates the checkpoint directory, takes its
+// lock and removes the temporary files killed builds left there and beside the output.
 std::unique_ptr<PreparedJob> Prepare(const JobSpec& job, const RunOptions& options, bool create_dirs);
 
 // The chunks this run computes: all, or shard I of N (chunks c with c % N == I, so that

@@ -5,6 +5,7 @@
 
 #include <fmt/format.h>
 
+#include "graspmap/core/atomic_file.h"
 #include "graspmap/core/error.h"
 
 namespace graspmap::store {
@@ -51,10 +52,10 @@ std::array<double, 3> VoxelCenter(const MapData& m, std::int64_t v) {
 }
 
 void WriteFloatArrays(const std::filesystem::path& path, const std::vector<FloatArray>& arrays) {
-  const std::filesystem::path dir = path.has_parent_path() ? path.parent_path() : std::filesystem::path(".");
-  const std::filesystem::path tmp = dir / fmt::format(".{}.tmp-{}", path.filename().string(), ::getpid());
-  const hid_t file = H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-  Require(file >= 0, "{}: cannot create the HDF5 file", tmp.string());
+  TempFile tmp(path);
+  tmp.CheckStillOurs();
+  const hid_t file = H5Fcreate(tmp.path().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  Require(file >= 0, "{}: cannot create the HDF5 file", tmp.path().string());
   bool ok = true;
   const hid_t lcpl = H5Pcreate(H5P_LINK_CREATE);
   H5Pset_create_intermediate_group(lcpl, 1);
@@ -71,12 +72,8 @@ void WriteFloatArrays(const std::filesystem::path& path, const std::vector<Float
   }
   H5Pclose(lcpl);
   ok = H5Fclose(file) >= 0 && ok;
-  std::error_code ec;
-  if (!ok) {
-    std::filesystem::remove(tmp, ec);
-    Fail("{}: writing the arrays failed (disk full?)", path.string());
-  }
-  std::filesystem::rename(tmp, path);
+  Require(ok, "{}: writing the arrays failed (disk full?)", path.string());  // (the temporary goes with tmp)
+  tmp.Commit();
 }
 
 }  // namespace graspmap::store

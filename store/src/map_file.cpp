@@ -12,6 +12,7 @@
 #include <fmt/format.h>
 #include <hdf5.h>
 
+#include "graspmap/core/atomic_file.h"
 #include "graspmap/core/error.h"
 #include "graspmap/core/hash.h"
 
@@ -613,12 +614,11 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
   if (c == Compression::kBlosc)
     Require(BloscAvailable(), "{}: blosc compression asked for, but the HDF5 blosc filter plugin (id 32001) is not "
             "available; install hdf5-filter-plugin-blosc-serial or use deflate", path.string());
-  const std::filesystem::path dir = path.has_parent_path() ? path.parent_path() : std::filesystem::path(".");
-  std::error_code ec;
-  Require(std::filesystem::is_directory(dir, ec), "{}: directory {} does not exist", path.string(), dir.string());
-  const std::filesystem::path tmp = dir / fmt::format(".{}.tmp-{}", path.filename().string(), ::getpid());
-  try {
-    Writer w(tmp, options, c);
+  // A fresh exclusive temporary beside the target, renamed over it when complete.
+  TempFile tmp(path);
+  {
+    tmp.CheckStillOurs();
+    Writer w(tmp.path(), options, c);
     const hid_t root = w.file();
     const auto& a = m.attrs;
     w.StringAttribute(root, "schema", "graspmap");
@@ -737,16 +737,8 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
     // Last: the digest of everything above (not of itself).
     w.StringAttribute(root, kDigestAttribute, w.digest().Finish(), false);
     w.Close();
-    // The data must be on disk before the rename makes it visible under the final name.
-    if (FILE* f = std::fopen(tmp.c_str(), "rb")) {
-      ::fsync(fileno(f));
-      std::fclose(f);
-    }
-    std::filesystem::rename(tmp, path);
-  } catch (...) {
-    std::filesystem::remove(tmp, ec);
-    throw;
   }
+  tmp.Commit();  // fsync (the data is on disk before the rename makes it visible), rename
   return c;
 }
 

@@ -1,9 +1,18 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <filesystem>
+
+#include <fmt/format.h>
+
+#include "graspmap/core/atomic_file.h"
 #include "graspmap/core/error.h"
 #include "graspmap/core/hash.h"
 #include "graspmap/core/mesh.h"
+#include "graspmap/core/process.h"
 #include "test_support.h"
 
 namespace graspmap {
@@ -87,6 +96,61 @@ TEST(WeldExactDuplicates, MergesSoupAndDropsCollapsedTriangles) {
   EXPECT_EQ(m.vertices.size(), 4u);
   ASSERT_EQ(m.triangles.size(), 2u);
   EXPECT_EQ(m.triangles[1][0], 1);
+}
+
+
+// Issue 22 item 14: temporaries are fresh, exclusive and removed on failure; a swapped-in
+// file is detected; a planted file or symlink is never written through.
+TEST(TempFile, ExclusiveRemovedOnFailureAndChecked) {
+  const auto dir = test::FreshDir("tempfile");
+  const auto target = dir / "out.bin";
+  WriteFileAtomically(target, "one");
+  EXPECT_EQ(test::ReadFile(target), "one");
+  struct ::stat st {};
+  ASSERT_EQ(::stat(target.c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 0777, 0644u);
+  std::filesystem::path left;
+  {
+    TempFile a(target), b(target);
+    EXPECT_NE(a.path(), b.path());
+    EXPECT_TRUE(IsTempFileOf(a.path(), target));
+    EXPECT_FALSE(IsTempFileOf(target, target));
+    EXPECT_FALSE(IsTempFileOf(dir / ".other.bin.tmp-abc", target));
+    a.Write("partial");
+    left = a.path();
+    // b's name now holds another file: b refuses to commit.
+    test::WriteFile(dir / "intruder", "x");
+    std::filesystem::rename(dir / "intruder", b.path());
+    EXPECT_THAT(test::ErrorOf([&] { b.Commit(); }), testing::HasSubstr("was replaced by another process"));
+  }  // neither committed: both temporaries removed
+  EXPECT_FALSE(std::filesystem::exists(left));
+  EXPECT_EQ(test::ReadFile(target), "one");
+  int files = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) files += e.is_regular_file();
+  EXPECT_EQ(files, 1);
+  // A symlink planted at the old predictable name leads nowhere now.
+  test::WriteFile(dir / "victim", "precious");
+  std::filesystem::create_symlink(dir / "victim", dir / fmt::format(".out.bin.tmp-{}", static_cast<long>(::getpid())));
+  WriteFileAtomically(target, "two");
+  EXPECT_EQ(test::ReadFile(dir / "victim"), "precious");
+  EXPECT_EQ(test::ReadFile(target), "two");
+  EXPECT_THAT(test::ErrorOf([&] { WriteFileAtomically(dir / "missing" / "x", "y"); }), testing::HasSubstr("does not exist"));
+}
+
+TEST(RunProcess, ExitCodesSignalsTimeoutsAndOutput) {
+  const ProcessResult ok = RunProcess({"/bin/sh", "-c", "echo out; echo err >&2"}, 10.0);
+  EXPECT_TRUE(ok.ok());
+  EXPECT_EQ(ok.output, "out\nerr\n");
+  const ProcessResult fail = RunProcess({"/bin/sh", "-c", "exit 7"}, 10.0);
+  EXPECT_EQ(DescribeEnd(fail, 10.0), "exit code 7");
+  const ProcessResult crash = RunProcess({"/bin/sh", "-c", "kill -SEGV $$"}, 10.0);
+  EXPECT_EQ(crash.signal, 11);
+  const ProcessResult hang = RunProcess({"/bin/sleep", "20"}, 0.3);
+  EXPECT_TRUE(hang.timed_out);
+  EXPECT_EQ(DescribeEnd(hang, 0.3), "no answer within 0.3 s (killed)");
+  const ProcessResult loud = RunProcess({"/bin/sh", "-c", "head -c 1000000 /dev/zero"}, 10.0);
+  EXPECT_TRUE(loud.ok());
+  EXPECT_EQ(loud.output.size(), kMaxProcessOutput);
 }
 
 }  // namespace

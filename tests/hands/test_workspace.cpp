@@ -344,5 +344,22 @@ TEST(WorkspaceParams, ValidationNamesFieldAndValue) {
   EXPECT_THAT(test::ErrorOf([&] { Validate(p); }), HasSubstr("max_poses_per_voxel = 0"));
 }
 
+
+// Issue 22 item 15: a sidecar name that is a path does not lead the cache file out of the
+// cache directory.
+TEST(WorkspaceCache, HandNamesCannotLeaveTheCacheDirectory) {
+  const auto dir = test::FreshDir("ws_names");
+  for (const std::string name : {"../../x", "/etc/passwd", "a/b", ".."}) {
+    std::string sidecar = test::PlanarSidecar();
+    sidecar.replace(sidecar.find("name = \"planar\""), 15, "name = \"" + name + "\"");
+    const HandModel m = LoadHand(test::WritePlanarHand(dir, test::PlanarUrdf(), sidecar));
+    ASSERT_EQ(m.name(), name);
+    const auto path = WorkspaceCachePath(m, WorkspaceParams{}, dir / "cache");
+    EXPECT_EQ(path.parent_path(), dir / "cache") << name;
+    EXPECT_EQ(path.filename().string().find('/'), std::string::npos);
+    EXPECT_NE(path.filename().string().substr(0, 2), "..") << path;
+  }
+}
+
 }  // namespace
 }  // namespace graspmap::hands

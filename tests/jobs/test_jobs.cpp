@@ -4,6 +4,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <atomic>
 
 #include <fmt/format.h>
@@ -207,7 +209,7 @@ TEST(Runner, InterruptedJobResumesToTheSameMap) {
   // A damaged checkpoint is recomputed, not trusted.
   std::filesystem::path damaged;
   for (const auto& e : std::filesystem::recursive_directory_iterator(c.checkpoint_dir))
-    if (e.is_regular_file()) damaged = e.path();
+    if (e.is_regular_file() && e.path().extension() == ".bin") damaged = e.path();
   ASSERT_FALSE(damaged.empty());
   std::string bytes = test::ReadFile(damaged);
   bytes[bytes.size() / 2] = static_cast<char>(bytes[bytes.size() / 2] ^ 1);
@@ -223,6 +225,41 @@ TEST(Runner, InterruptedJobResumesToTheSameMap) {
   std::atomic<bool> now{true};
   stop.cancel = &now;
   EXPECT_EQ(RunJob(other, stop).chunks_resumed, 0);
+}
+
+// Issue 22 item 15: a second build of the same output while one runs is refused naming the
+// first one's PID; temporaries of killed builds are removed by the next build.
+TEST(Runner, OneBuildPerOutputAndStaleTemporariesGo) {
+  const auto dir = test::FreshDir("job_lock");
+  const RunOptions o = TestRun(dir);
+  const JobSpec job = SmallJob(dir);
+  RunOptions stop = o;
+  std::atomic<bool> now{true};
+  stop.cancel = &now;
+  const RunResult first = RunJob(job, stop);  // creates the checkpoint directory, computes nothing
+  ASSERT_EQ(first.status, RunStatus::kCancelled);
+  std::filesystem::path chunks;
+  for (const auto& e : std::filesystem::directory_iterator(first.checkpoint_dir))
+    if (e.is_directory()) chunks = e.path();
+  ASSERT_FALSE(chunks.empty());
+  const std::vector<std::filesystem::path> stale = {chunks / ".chunk-000000.bin.tmp-a1B2c3", chunks / "chunk-000001.bin.tmp-4242",
+                                                    dir / ".map.h5.tmp-Zx9AbC", dir / ".map.h5.tmp-77"};
+  for (const auto& f : stale) test::WriteFile(f, "left by a killed build");
+  test::WriteFile(dir / ".other.h5.tmp-1", "not ours");
+  std::string second;
+  std::atomic<bool> cancel{false};
+  RunOptions running = o;
+  running.cancel = &cancel;
+  running.progress = [&](const RunProgress&) {
+    if (second.empty()) second = test::ErrorOf([&] { RunJob(job, o); });
+    cancel = true;
+  };
+  EXPECT_EQ(RunJob(job, running).status, RunStatus::kCancelled);
+  EXPECT_THAT(second, HasSubstr(fmt::format("{}: another graspmap build (PID {}) is building this map now", job.output.string(),
+                                            static_cast<long>(::getpid()))));
+  for (const auto& f : stale) EXPECT_FALSE(std::filesystem::exists(f)) << f;
+  EXPECT_TRUE(std::filesystem::exists(dir / ".other.h5.tmp-1"));
+  EXPECT_EQ(RunJob(job, o).status, RunStatus::kDone);  // the lock went with the first build
 }
 
 // The thread count changes nothing in the file.

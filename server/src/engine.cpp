@@ -102,7 +102,8 @@ Local ToObjectFrame(const RateRequest& r) {
   Local l;
   l.p_msr = X_OW * r.X_WE.translation();
   l.v = X_OW.linear() * r.v_user_W;
-  l.up = -(X_OW.linear() * r.gravity_W).normalized();
+  // (Scaled first: a gravity of 1e300 is the same direction as one of 1.)
+  l.up = -(X_OW.linear() * r.gravity_W.stableNormalized()).normalized();
   l.R_init = Eigen::Quaterniond(X_OW.linear()) * r.R_init_W.normalized();
   return l;
 }
@@ -201,6 +202,11 @@ ServedMap::ServedMap(std::string id, std::filesystem::path file, store::MapData 
   stored_cylinder_.r_c = og.r_c;
   stored_cylinder_.h_t = og.h_t;
   stored_cylinder_.h_b = og.h_b;
+  // Another gravity direction than the map's (the object placed otherwise) takes the
+  // cylinder from the stored display mesh, sampled at 3 mm: approximate where the mesh
+  // was decimated; eq. 4.8 only uses it to tell top, side and bottom approaches apart.
+  surface_O_ = SurfaceSamples(store::ObjectMesh(og), kCylinderSpacing);
+  cylinders_.store(std::make_shared<const CylinderCache>());
 }
 
 Eigen::Vector3d ServedMap::VoxelCenter(std::int64_t v) const { return Vec(store::VoxelCenter(data_, v)); }
@@ -217,27 +223,27 @@ std::int64_t ServedMap::VoxelAt(const Eigen::Vector3d& p_O) const {
 
 GravityCylinder ServedMap::Cylinder(const Eigen::Vector3d& up_O) const {
   if (1.0 - up_O.dot(stored_cylinder_.up_O) < kSameDirection) return stored_cylinder_;
-  std::lock_guard lock(cache_mutex_);
-  for (const auto& c : cache_)
+  std::shared_ptr<const CylinderCache> seen = cylinders_.load();
+  for (const auto& c : *seen)
     if (1.0 - up_O.dot(c.up_O) < kSameDirection) return c;
-  // Another gravity direction than the map's (the object placed otherwise): the cylinder
-  // from the stored display mesh, sampled at 3 mm. Approximate where the mesh was
-  // decimated; eq. 4.8 only uses it to tell top, side and bottom approaches apart.
-  const auto samples = SurfaceSamples(store::ObjectMesh(*data_.object), kCylinderSpacing);
-  const CylinderAlongAxis c = InscribedCylinder(samples, com_O_, up_O);
+  const CylinderAlongAxis c = InscribedCylinder(surface_O_, com_O_, up_O);
   GravityCylinder g;
   g.up_O = c.up;
   g.r_c = c.r_c;
   g.h_t = c.h_t;
   g.h_b = c.h_b;
-  if (cache_.size() >= kCylinderCache) cache_.erase(cache_.begin());
-  cache_.push_back(g);
+  // Publish it unless another request changed the cache meanwhile (then that one's
+  // snapshot stands and this cylinder is simply recomputed when asked again).
+  auto next = std::make_shared<CylinderCache>(seen->begin() + (seen->size() >= kCylinderCache ? 1 : 0), seen->end());
+  next->push_back(g);
+  cylinders_.compare_exchange_strong(seen, std::shared_ptr<const CylinderCache>(std::move(next)));
   return g;
 }
 
 std::size_t ServedMap::memory_bytes() const {
   std::size_t object = data_.object ? (data_.object->vertices.size() + data_.object->triangles.size()) * 4 : 0;
-  return data_.data_bytes() + object + R_OP_.size() * sizeof(Eigen::Quaterniond) + sizeof(*this);
+  return data_.data_bytes() + object + R_OP_.size() * sizeof(Eigen::Quaterniond) + surface_O_.size() * sizeof(Eigen::Vector3d) +
+         sizeof(*this);
 }
 
 void Validate(const RateRequest& r) {
@@ -246,7 +252,7 @@ void Validate(const RateRequest& r) {
   Require(r.X_WO.linear().allFinite(), "X_WO.q: need finite numbers");
   Require(r.X_WE.linear().allFinite(), "X_WE.q: need finite numbers");
   RequireFinite(r.gravity_W, "gravity_W");
-  Require(r.gravity_W.norm() > 1e-9, "gravity_W = ({}, {}, {}); need a non-zero vector", r.gravity_W.x(), r.gravity_W.y(),
+  Require(r.gravity_W.stableNorm() > 1e-9, "gravity_W = ({}, {}, {}); need a non-zero vector", r.gravity_W.x(), r.gravity_W.y(),
           r.gravity_W.z());
   RequireFinite(r.v_user_W, "v_user_W");
   RequireUnit(r.R_init_W, "R_init_W");

@@ -6,6 +6,8 @@
 
 #include <cmath>
 #include <filesystem>
+#include <thread>
+#include <vector>
 
 #include "graspmap/server/engine.h"
 #include "graspmap/store/map_file.h"
@@ -186,6 +188,39 @@ TEST(Engine, CylinderForAnotherGravityFromTheStoredMesh) {
   EXPECT_NEAR(x.h_t, 0.05, 0.003);
   EXPECT_NEAR(x.h_b, 0.05, 0.003);
   EXPECT_NEAR(x.r_c, 0.05, 0.004);
+}
+
+// Issue 22 items 11 and 17: a huge gravity vector is its direction; cylinders of other
+// directions computed by many threads at once are the ones one thread computes.
+TEST(Engine, GravityScaleAndConcurrentCylinders) {
+  const ServedMap map = Map();
+  RateScratch scratch;
+  RateRequest unit = Approach(), huge = Approach();
+  unit.gravity_W = Eigen::Vector3d(0.3, 0.0, -1.0).normalized();
+  huge.gravity_W = Eigen::Vector3d(0.3e300, 0.0, -1e300);
+  const RateResult a = RateTargetPose(map, unit, scratch), b = RateTargetPose(map, huge, scratch);
+  EXPECT_EQ(a.target.row, b.target.row);
+  EXPECT_EQ(a.target.lambda, b.target.lambda);
+  std::vector<Eigen::Vector3d> ups;
+  for (int i = 0; i < 40; ++i) ups.push_back(Eigen::Vector3d(std::cos(0.3 * i), std::sin(0.3 * i), 0.2 * (i % 5) - 0.4).normalized());
+  const ServedMap fresh = Map();
+  std::vector<GravityCylinder> one;
+  for (const auto& u : ups) one.push_back(fresh.Cylinder(u));
+  const ServedMap shared = Map();
+  std::vector<std::vector<GravityCylinder>> many(4, std::vector<GravityCylinder>(ups.size()));
+  std::vector<std::thread> threads;
+  for (std::size_t t = 0; t < many.size(); ++t)
+    threads.emplace_back([&, t] {
+      for (int round = 0; round < 3; ++round)
+        for (std::size_t i = 0; i < ups.size(); ++i) many[t][(i + 7 * t) % ups.size()] = shared.Cylinder(ups[(i + 7 * t) % ups.size()]);
+    });
+  for (auto& t : threads) t.join();
+  for (const auto& m : many)
+    for (std::size_t i = 0; i < ups.size(); ++i) {
+      EXPECT_EQ(m[i].r_c, one[i].r_c) << i;
+      EXPECT_EQ(m[i].h_t, one[i].h_t) << i;
+      EXPECT_EQ(m[i].h_b, one[i].h_b) << i;
+    }
 }
 
 TEST(Engine, MapsWithoutObjectAreRefusedByName) {

@@ -5,6 +5,8 @@
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <atomic>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -59,8 +61,13 @@ class ServedMap {
   double d1_ = 0.0, d2_ = 0.0;
   std::vector<Eigen::Quaterniond> R_OP_;
   GravityCylinder stored_cylinder_;
-  mutable std::mutex cache_mutex_;
-  mutable std::vector<GravityCylinder> cache_;
+  // Points on the stored mesh (3 mm), sampled once, for cylinders of other gravity.
+  std::vector<Eigen::Vector3d> surface_O_;
+  // The last few cylinders of other gravity directions. Lock-free: a request reads a
+  // snapshot, and one that computes a new cylinder publishes a new snapshot by
+  // compare-and-swap, so that no request ever waits for another's computation.
+  using CylinderCache = std::vector<GravityCylinder>;
+  mutable std::atomic<std::shared_ptr<const CylinderCache>> cylinders_;
 };
 
 // Rating weights of eq. 4.13 (thesis Fig. 4.9: w4 = w6 = 2, w5 = 1).

@@ -23,8 +23,17 @@ namespace {
 using nlohmann::json;
 
 std::atomic<bool> g_cancel{false};
+// Set once a job's chunks are being computed (its first progress report): before that
+// (workspace build, loading, the checkpoint scan) nothing checks g_cancel, so a signal
+// ends the process at once; while computing it stops after the running chunk.
+std::atomic<bool> g_computing{false};
 
 extern "C" void OnInterrupt(int) {
+  if (!g_computing.load()) {
+    static const char kMessage[] = "graspmap build: interrupted before any chunk was computed; nothing to resume\n";
+    [[maybe_unused]] const ssize_t n = ::write(2, kMessage, sizeof(kMessage) - 1);
+    std::_Exit(130);
+  }
   g_cancel.store(true);
   std::signal(SIGINT, SIG_DFL);  // a second Ctrl-C kills at once
   std::signal(SIGTERM, SIG_DFL);
@@ -198,7 +207,11 @@ void Build(const BuildFlags& f) {
     ro.shard_count = shard_count;
     if (!f.output.empty()) ro.output = f.output;
     ProgressPrinter printer(f.quiet || f.json || !leader);
-    ro.progress = [&](const jobs::RunProgress& p) { printer(p); };
+    g_computing = false;
+    ro.progress = [&](const jobs::RunProgress& p) {
+      g_computing = true;
+      printer(p);
+    };
     ro.cancel = &g_cancel;
     if (list.size() > 1 && leader && !f.quiet && !f.json)
       fmt::print(stderr, "graspmap build: job {} of {} ({} on {})\n", i + 1, list.size(), job.hand, job.object);

@@ -316,6 +316,30 @@ std::string UtcNow() {
   return s;
 }
 
+// Issue 22 item 7: a job too large for any run is refused before anything is scanned or
+// allocated, naming the estimate (8.5e13 potential poses once spent 10 minutes in the
+// checkpoint scan at 4.3 GB without a word).
+constexpr std::int64_t kMaxChunks = 1'000'000;
+// Bytes per grid voxel the assembly and the writer hold at once (valid_count, first_pose,
+// nearest_valid and the distance transform's per-voxel arrays, in both the map and the
+// file data), rounded up.
+constexpr double kBytesPerVoxel = 48.0;
+
+void CheckJobSize(const PreparedJob& p) {
+  const std::string where = p.job.file.empty() ? std::string("the job") : p.job.file.string();
+  const double potential = static_cast<double>(p.num_voxels) * p.num_orientations;
+  Require(p.num_chunks <= kMaxChunks,
+          "{}: {} chunks of {} voxels ({} voxels x {} orientations = {:.3g} potential poses at resolution {} m); need at "
+          "most {}: raise [run] chunk_voxels or coarsen [map] resolution",
+          where, p.num_chunks, p.chunk_voxels, p.num_voxels, p.num_orientations, potential, p.job.map.resolution, kMaxChunks);
+  const double need = kBytesPerVoxel * static_cast<double>(p.num_voxels);
+  const double have = static_cast<double>(::sysconf(_SC_PHYS_PAGES)) * static_cast<double>(::sysconf(_SC_PAGE_SIZE));
+  Require(have <= 0.0 || need <= 0.8 * have,
+          "{}: the map grid of {} voxels (resolution {} m) needs about {:.1f} GB for its voxel arrays alone, more than 80 % "
+          "of this machine's {:.1f} GB; coarsen [map] resolution",
+          where, p.num_voxels, p.job.map.resolution, need / 1e9, have / 1e9);
+}
+
 std::unique_ptr<PreparedJob> Prepare(const JobSpec& job, const RunOptions& options, bool create_dirs) {
   Require(options.shard_count >= 1 && options.shard_index >= 0 && options.shard_index < options.shard_count,
           "shard {}/{}: need 0 <= I < N", options.shard_index, options.shard_count);
@@ -332,6 +356,7 @@ std::unique_ptr<PreparedJob> Prepare(const JobSpec& job, const RunOptions& optio
   p->num_orientations = p->computation->num_orientations();
   p->chunk_voxels = job.chunk_voxels > 0 ? job.chunk_voxels : std::max(1, 200000 / p->num_orientations);
   p->num_chunks = (p->num_voxels + p->chunk_voxels - 1) / p->chunk_voxels;
+  CheckJobSize(*p);
   p->F = static_cast<int>(p->hand.fingers().size());
   p->Q = static_cast<int>(p->hand.q_open().size());
   p->fingerprint = Fingerprint(job, p->hand, p->workspace, p->object, *p->computation, p->chunk_voxels);

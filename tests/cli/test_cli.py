@@ -377,6 +377,26 @@ j = json.loads(r.stdout) if r.returncode == 0 else {}
 check("build resumed after Ctrl-C", r.returncode == 0 and j.get("chunks_resumed", 0) >= 2, r.stdout[:300] + r.stderr[-300:])
 r = run("map", "diff", str(jobdir / "small.h5"), str(jobdir / "whole.h5"), env=env)
 check("map after Ctrl-C is identical", r.returncode == 0, r.stdout + r.stderr)
+# Issue 22 item 7: an absurd job is refused at once, naming the estimate; a signal before
+# any chunk is computed (here during a workspace build into a fresh cache) ends the
+# process at once.
+(jobdir / "absurd.toml").write_text((jobdir / "small.toml").read_text().replace("resolution = 0.03", "resolution = 0.002")
+                                    .replace("k_z = 26", "k_z = 182").replace("k_xy = 6", "k_xy = 360")
+                                    .replace("chunk_voxels = 100", "chunk_voxels = 1").replace("small.h5", "absurd.h5"))
+t0 = time.time()
+r = run("build", str(jobdir / "absurd.toml"), "--quiet", env=env)
+check("absurd job refused", r.returncode == 1 and "absurd.toml: " in r.stderr and " chunks of 1 voxels (" in r.stderr
+      and "potential poses at resolution 0.002 m); need at most 1000000" in r.stderr and time.time() - t0 < 60
+      and not (jobdir / "absurd.h5.checkpoint").exists(), r.stderr[-400:])
+fresh_env = dict(env, GRASPMAP_CACHE_DIR=str(tmp / "fresh_cache"))
+proc = subprocess.Popen([EXE, "build", str(jobdir / "small.toml"), "-o", str(jobdir / "early.h5")], env=fresh_env,
+                        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+time.sleep(1.0)
+t0 = time.time()
+proc.send_signal(signal.SIGTERM)
+out, err = proc.communicate(timeout=60)
+check("SIGTERM before computing ends at once", proc.returncode == 130 and time.time() - t0 < 5
+      and "interrupted before any chunk was computed" in err, f"rc {proc.returncode} after {time.time() - t0:.1f} s: {err[-300:]}")
 (jobdir / "other.toml").write_text((jobdir / "small.toml").read_text().replace("k_xy = 6", "k_xy = 4").replace("small.h5", "other.h5"))
 r = run("build", str(jobdir / "other.toml"), "--quiet", env=env)
 r = run("map", "diff", str(jobdir / "other.h5"), str(jobdir / "whole.h5"), env=env)

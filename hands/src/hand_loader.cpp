@@ -72,6 +72,13 @@ Eigen::VectorXd FullJointValues(const HandModel& model, const Eigen::VectorXd& q
 
 namespace {
 
+constexpr std::uintmax_t kMaxUrdfBytes = std::uintmax_t{64} << 20;
+constexpr std::size_t kMaxUrdfElements = 10000;
+
+}  // namespace
+
+namespace {
+
 // Collects urdfdom's console_bridge messages so that they end up in our error text
 // instead of on stderr.
 class CaptureHandler : public console_bridge::OutputHandler {
@@ -258,6 +265,11 @@ class HandLoader {
     if (!std::filesystem::is_regular_file(model_.urdf_path_, ec)) {
       Fail("{}: URDF file not found (urdf = \"{}\" in {})", urdf_name, sidecar_.String(sidecar_.table(), "urdf", ""), sidecar_.file());
     }
+    // Size limits (issue 22 item 8: 10^6 fixed joints took 38 s and 3.7 GB to accept). A
+    // real hand is a few hundred kB and under a hundred links.
+    const auto bytes = std::filesystem::file_size(model_.urdf_path_, ec);
+    if (!ec && bytes > kMaxUrdfBytes)
+      Fail("{}: URDF of {} bytes; the limit is {} ({} MiB)", urdf_name, bytes, kMaxUrdfBytes, kMaxUrdfBytes >> 20);
     std::ifstream in(model_.urdf_path_, std::ios::binary);
     std::stringstream buffer;
     buffer << in.rdbuf();
@@ -270,6 +282,11 @@ class HandLoader {
     }
     const tinyxml2::XMLElement* robot = doc.FirstChildElement("robot");
     if (robot == nullptr) Fail("{}: broken URDF: no <robot> element", urdf_name);
+    std::size_t links = 0, joints = 0;
+    for (auto* e = robot->FirstChildElement("link"); e != nullptr; e = e->NextSiblingElement("link")) ++links;
+    for (auto* e = robot->FirstChildElement("joint"); e != nullptr; e = e->NextSiblingElement("joint")) ++joints;
+    if (links > kMaxUrdfElements || joints > kMaxUrdfElements)
+      Fail("{}: URDF with {} links and {} joints; the limit is {} of each", urdf_name, links, joints, kMaxUrdfElements);
     std::vector<std::string> joint_order;
     for (auto* e = robot->FirstChildElement("joint"); e != nullptr; e = e->NextSiblingElement("joint")) {
       const char* n = e->Attribute("name");

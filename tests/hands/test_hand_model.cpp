@@ -63,6 +63,19 @@ TEST(LoadHand, ContinuousPrismaticAndNestedMimic) {
 // A chain of 2,000 joints, each mimicking the one before (issue 22, item 6: such chains
 // loaded in cubic time). The couplings compose along the chain; an overflowing product
 // and a cycle are refused, naming the joints.
+// Issue 22 item 8: URDF size limits, checked before urdfdom parses anything.
+TEST(LoadHand, OversizedUrdfsAreRefusedBeforeParsing) {
+  const auto dir = test::FreshDir("hands_urdf_limits");
+  const auto sidecar = test::WritePlanarHand(dir);
+  std::string many = "<?xml version=\"1.0\"?>\n<robot name=\"many\">\n";
+  for (int k = 0; k <= 10000; ++k) many += fmt::format("<link name=\"l{}\"/>\n", k);
+  test::WriteFile(dir / "planar.urdf", many + "</robot>\n");
+  EXPECT_THAT(test::ErrorOf([&] { LoadHand(sidecar); }),
+              HasSubstr("planar.urdf: URDF with 10001 links and 0 joints; the limit is 10000 of each"));
+  test::WriteFile(dir / "planar.urdf", "<?xml version=\"1.0\"?>\n<!--" + std::string(std::size_t{65} << 20, 'x') + "-->\n");
+  EXPECT_THAT(test::ErrorOf([&] { LoadHand(sidecar); }), HasSubstr("planar.urdf: URDF of 68157470 bytes; the limit is 67108864 (64 MiB)"));
+}
+
 TEST(LoadHand, LongMimicChainsComposeAndBadOnesAreRefused) {
   const auto dir = test::FreshDir("hands_mimic_chain");
   // Joint k > 0 mimics joint k - 1 (with cycle, joint 0 mimics the last).

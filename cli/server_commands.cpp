@@ -5,7 +5,9 @@
 #include <atomic>
 #include <cmath>
 #include <chrono>
+#include <fstream>
 #include <random>
+#include <sstream>
 #include <thread>
 #include <cstdio>
 
@@ -43,9 +45,64 @@ const char* StatusName(grpc::StatusCode c) {
 struct ServeFlags {
   std::vector<std::string> maps;
   std::string listen = server::ServeOptions{}.listen;
+  std::string tls_cert, tls_key, tls_client_ca, token_file;
+  bool allow_reload = false;
+  int max_threads = server::ServeOptions{}.max_threads;
   bool no_map_check = false;
   double map_check_timeout = server::MapRegistry::Checker{}.timeout_seconds;
 };
+
+// A token from its file: the first line, without surrounding whitespace (a token on the
+// command line would show in `ps`).
+std::string ReadToken(const std::string& file) {
+  std::ifstream in(file);
+  Require(static_cast<bool>(in), "--token-file {}: cannot read", file);
+  std::string token;
+  std::getline(in, token);
+  const auto b = token.find_first_not_of(" \t\r"), e = token.find_last_not_of(" \t\r");
+  token = b == std::string::npos ? std::string() : token.substr(b, e - b + 1);
+  Require(token.size() >= 16 && token.size() <= 4096, "--token-file {}: a token of {} characters; need 16..4096", file,
+          token.size());
+  return token;
+}
+
+std::string ReadText(const std::string& file, const char* flag) {
+  std::ifstream in(file, std::ios::binary);
+  Require(static_cast<bool>(in), "{} {}: cannot read", flag, file);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+// How a client reaches the server: TLS when given a CA (and a client certificate for
+// mutual TLS), and the token as call metadata.
+struct ClientAccess {
+  std::string tls_ca, tls_cert, tls_key, token_file;
+  std::shared_ptr<grpc::ChannelCredentials> Credentials() const {
+    if (tls_ca.empty()) {
+      Require(tls_cert.empty() && tls_key.empty(), "--tls-cert and --tls-key need --tls-ca");
+      return grpc::InsecureChannelCredentials();
+    }
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = ReadText(tls_ca, "--tls-ca");
+    if (!tls_cert.empty() || !tls_key.empty()) {
+      Require(!tls_cert.empty() && !tls_key.empty(), "a client certificate needs both --tls-cert and --tls-key");
+      ssl.pem_cert_chain = ReadText(tls_cert, "--tls-cert");
+      ssl.pem_private_key = ReadText(tls_key, "--tls-key");
+    }
+    return grpc::SslCredentials(ssl);
+  }
+  void Authorize(grpc::ClientContext& context) const {
+    if (!token_file.empty()) context.AddMetadata("authorization", "Bearer " + ReadToken(token_file));
+  }
+};
+
+void AddClientAccessFlags(CLI::App* cmd, ClientAccess& a) {
+  cmd->add_option("--tls-ca", a.tls_ca, "Connect with TLS, trusting this CA (PEM) for the server's certificate");
+  cmd->add_option("--tls-cert", a.tls_cert, "Client certificate (PEM) for mutual TLS");
+  cmd->add_option("--tls-key", a.tls_key, "Client key (PEM) for mutual TLS");
+  cmd->add_option("--token-file", a.token_file, "Send the token in this file (authorization: Bearer TOKEN)");
+}
 
 // --map FILE or --map ID=FILE.
 std::vector<server::MapRegistry::Entry> MapEntries(const std::vector<std::string>& maps) {
@@ -90,6 +147,15 @@ void Serve(const ServeFlags& f) {
   server::MapRegistry registry(MapEntries(f.maps), checker);
   server::ServeOptions options;
   options.listen = f.listen;
+  options.tls_cert_file = f.tls_cert;
+  options.tls_key_file = f.tls_key;
+  options.tls_client_ca_file = f.tls_client_ca;
+  if (!f.token_file.empty()) options.token = ReadToken(f.token_file);
+  options.allow_reload = f.allow_reload;
+  options.max_threads = f.max_threads;
+  if (!server::IsLocalAddress(f.listen) && f.tls_cert.empty())
+    fmt::print(stderr, "graspmap serve: warning: {} accepts connections from other machines without TLS: requests and any "
+               "token travel in clear text (give --tls-cert and --tls-key)\n", f.listen);
   server::RunningServer running(registry, options);
   std::vector<std::string> ids;
   for (const auto& m : *registry.maps()) ids.push_back(fmt::format("{} ({} poses, {:.1f} MB)", m->id(), m->data().num_poses(),
@@ -124,6 +190,7 @@ struct QueryFlags {
   double timeout = 5.0;
   std::optional<double> w4, w5, w6;
   bool json = false;
+  ClientAccess access;
 };
 
 Eigen::Vector3d Vec3Flag(const std::string& text, const std::string& flag) {
@@ -205,8 +272,9 @@ void Query(const QueryFlags& f) {
   if (f.w6) request.set_w6(*f.w6);
   Require(f.candidates >= 0, "--candidates = {}; need >= 0", f.candidates);
   request.set_max_candidates(static_cast<std::uint32_t>(f.candidates));
-  auto stub = pb::GraspMap::NewStub(grpc::CreateChannel(f.server, grpc::InsecureChannelCredentials()));
+  auto stub = pb::GraspMap::NewStub(grpc::CreateChannel(f.server, f.access.Credentials()));
   grpc::ClientContext context;
+  f.access.Authorize(context);
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::microseconds(static_cast<std::int64_t>(f.timeout * 1e6)));
   pb::RateTargetPoseResponse response;
   const grpc::Status status = stub->RateTargetPose(&context, request, &response);
@@ -511,6 +579,13 @@ void RegisterServerCommands(CLI::App& app) {
   serve->add_option("--map", fs->maps, "Map file, or ID=FILE (default id: HAND/OBJECT); repeat for more")->required();
   serve->add_option("--listen", fs->listen, "Address (loopback unless told otherwise; port 0: any free port)")
       ->capture_default_str();
+  serve->add_option("--tls-cert", fs->tls_cert, "TLS: the server's certificate chain (PEM)");
+  serve->add_option("--tls-key", fs->tls_key, "TLS: the server's private key (PEM)");
+  serve->add_option("--tls-client-ca", fs->tls_client_ca, "Mutual TLS: accept only clients with a certificate this CA signed");
+  serve->add_option("--token-file", fs->token_file, "Require this token (first line of the file) on every call");
+  serve->add_flag("--allow-reload", fs->allow_reload, "Allow the ReloadMaps RPC (SIGHUP always reloads)");
+  serve->add_option("--max-threads", fs->max_threads, "Threads for calls in flight; calls beyond get RESOURCE_EXHAUSTED")
+      ->capture_default_str();
   serve->add_flag("--no-map-check", fs->no_map_check,
                   "Read map files in this process only (default: each is first read by `graspmap map check` in a child)");
   serve->add_option("--map-check-timeout", fs->map_check_timeout, "Seconds a map check may take before it is killed")
@@ -519,6 +594,7 @@ void RegisterServerCommands(CLI::App& app) {
 
   auto fq = std::make_shared<QueryFlags>();
   auto* query = app.add_subcommand("query", "One RateTargetPose call to a running server");
+  AddClientAccessFlags(query, fq->access);
   query->add_option("--server", fq->server, "Server address")->capture_default_str();
   query->add_option("--map", fq->map, "Map id (HAND/OBJECT, or as named at serve)")->required();
   query->add_option("--hand-pose", fq->hand_pose, "Palm pose in the world: \"x y z qw qx qy qz\" or a 4x4 matrix")->required();

@@ -11,7 +11,7 @@ cd "$(dirname "$0")/.."
 packages=(build-essential cmake ninja-build pkg-config python3
   libeigen3-dev libfcl-dev libcgal-dev libtbb-dev libassimp-dev liburdfdom-dev libtinyxml2-dev
   libtomlplusplus-dev libcli11-dev libspdlog-dev libfmt-dev nlohmann-json3-dev libnanoflann-dev
-  libxxhash-dev libgtest-dev libgmock-dev libbenchmark-dev libqhull-dev libglpk-dev libssl-dev
+  libxxhash-dev libgtest-dev libgmock-dev libbenchmark-dev libqhull-dev libglpk-dev libssl-dev openssl
   libhdf5-dev hdf5-tools hdf5-filter-plugin hdf5-filter-plugin-blosc-serial libopenmpi-dev openmpi-bin
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler python3-grpcio python3-protobuf
   chromium fonts-dejavu-core)

@@ -7,6 +7,9 @@
 
 #include <chrono>
 #include <cmath>
+#include <fstream>
+#include <sstream>
+#include <string_view>
 
 #include <fmt/format.h>
 
@@ -20,7 +23,16 @@ namespace {
 namespace pb = graspmap::v1;
 
 // Why a call failed, before it becomes a gRPC status.
-enum class Failure { kInvalidArgument, kNotFound, kFailedPrecondition, kCancelled, kDeadlineExceeded, kInternal };
+enum class Failure {
+  kInvalidArgument,
+  kNotFound,
+  kFailedPrecondition,
+  kCancelled,
+  kDeadlineExceeded,
+  kUnauthenticated,
+  kPermissionDenied,
+  kInternal
+};
 
 struct CallError {
   Failure failure;
@@ -35,16 +47,37 @@ grpc::Status ToStatus(const CallError& e) {
     case Failure::kFailedPrecondition: return {grpc::StatusCode::FAILED_PRECONDITION, e.message};
     case Failure::kCancelled: return {grpc::StatusCode::CANCELLED, e.message};
     case Failure::kDeadlineExceeded: return {grpc::StatusCode::DEADLINE_EXCEEDED, e.message};
+    case Failure::kUnauthenticated: return {grpc::StatusCode::UNAUTHENTICATED, e.message};
+    case Failure::kPermissionDenied: return {grpc::StatusCode::PERMISSION_DENIED, e.message};
     case Failure::kInternal: return {grpc::StatusCode::INTERNAL, e.message};
   }
   return {grpc::StatusCode::UNKNOWN, e.message};
 }
 
+// Equal strings, in time independent of where they differ (for the token).
+bool SameSecret(std::string_view a, std::string_view b) {
+  unsigned char diff = a.size() == b.size() ? 0 : 1;
+  for (std::size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ (i < b.size() ? b[i] : 0));
+  return diff == 0;
+}
+
+// The call's credentials: the bearer token, when the server has one.
+void Authenticate(const ServeOptions& options, const grpc::ServerContext* context) {
+  if (options.token.empty()) return;
+  const auto& metadata = context->client_metadata();
+  const auto it = metadata.find("authorization");
+  const std::string_view given = it == metadata.end() ? std::string_view() : std::string_view(it->second.data(), it->second.size());
+  if (!SameSecret(given, "Bearer " + options.token))
+    throw CallError{Failure::kUnauthenticated, it == metadata.end() ? "this server needs a token (metadata authorization: Bearer TOKEN)"
+                                                                    : "the token is not this server's"};
+}
+
 // Runs a handler; graspmap::Error from request conversion or the engine is a bad request
 // (the message names the field), CallError says its own kind.
 template <class F>
-grpc::Status Handle(grpc::ServerContext* context, F&& f) {
+grpc::Status Handle(const ServeOptions& options, grpc::ServerContext* context, F&& f) {
   try {
+    Authenticate(options, context);
     if (context->IsCancelled()) throw CallError{Failure::kCancelled, "cancelled by the client"};
     if (context->deadline() < std::chrono::system_clock::now())
       throw CallError{Failure::kDeadlineExceeded, "the deadline passed before the call started"};
@@ -103,7 +136,9 @@ void ToProto(const Eigen::Isometry3d& X, pb::Pose* out) {
 std::shared_ptr<const ServedMap> FindMap(const MapRegistry& registry, const std::string& id) {
   Require(!id.empty(), "map_id is empty; ListMaps gives the ids");
   auto map = registry.Find(id);
-  if (!map) throw CallError{Failure::kNotFound, fmt::format("map_id \"{}\" is not served; ListMaps gives the ids", id)};
+  if (!map)
+    throw CallError{Failure::kNotFound, fmt::format("map_id \"{}\" is not served; ListMaps gives the ids",
+                                                    id.size() > 64 ? id.substr(0, 64) + "..." : id)};
   return map;
 }
 
@@ -224,16 +259,16 @@ void Summarize(const ServedMap& m, pb::MapSummary* out) {
 
 class Service final : public pb::GraspMap::Service {
  public:
-  explicit Service(MapRegistry& registry) : registry_(registry) {}
+  Service(MapRegistry& registry, const ServeOptions& options) : registry_(registry), options_(options) {}
 
   grpc::Status ListMaps(grpc::ServerContext* context, const pb::ListMapsRequest*, pb::ListMapsResponse* response) override {
-    return Handle(context, [&] {
+    return Handle(options_, context, [&] {
       for (const auto& m : *registry_.maps()) Summarize(*m, response->add_maps());
     });
   }
 
   grpc::Status GetMapInfo(grpc::ServerContext* context, const pb::GetMapInfoRequest* request, pb::MapInfo* info) override {
-    return Handle(context, [&] {
+    return Handle(options_, context, [&] {
       const auto m = FindMap(registry_, request->map_id());
       const auto& d = m->data();
       Summarize(*m, info->mutable_summary());
@@ -263,7 +298,7 @@ class Service final : public pb::GraspMap::Service {
 
   grpc::Status RateTargetPose(grpc::ServerContext* context, const pb::RateTargetPoseRequest* request,
                               pb::RateTargetPoseResponse* response) override {
-    return Handle(context, [&] {
+    return Handle(options_, context, [&] {
       thread_local RateScratch scratch;  // gRPC's sync server runs calls on its own pool
       Rate(registry_, *request, scratch, response);
     });
@@ -271,7 +306,7 @@ class Service final : public pb::GraspMap::Service {
 
   grpc::Status StreamRate(grpc::ServerContext* context,
                           grpc::ServerReaderWriter<pb::RateTargetPoseResponse, pb::RateTargetPoseRequest>* stream) override {
-    return Handle(context, [&] {
+    return Handle(options_, context, [&] {
       RateScratch scratch;
       pb::RateTargetPoseRequest request;
       pb::RateTargetPoseResponse response;
@@ -292,7 +327,7 @@ class Service final : public pb::GraspMap::Service {
 
   grpc::Status GraspsNear(grpc::ServerContext* context, const pb::GraspsNearRequest* request,
                           pb::GraspsNearResponse* response) override {
-    return Handle(context, [&] {
+    return Handle(options_, context, [&] {
       const auto m = FindMap(registry_, request->map_id());
       RateRequest q;
       q.X_WO = FromProto(request->x_wo(), "X_WO");
@@ -313,7 +348,10 @@ class Service final : public pb::GraspMap::Service {
   }
 
   grpc::Status ReloadMaps(grpc::ServerContext* context, const pb::ReloadMapsRequest*, pb::ReloadMapsResponse* response) override {
-    return Handle(context, [&] {
+    return Handle(options_, context, [&] {
+      if (!options_.allow_reload)
+        throw CallError{Failure::kPermissionDenied,
+                        "ReloadMaps is off on this server (start it with --allow-reload, or send it SIGHUP)"};
       try {
         registry_.Reload();
       } catch (const std::exception& e) {  // Error, or anything else: the previous maps stay
@@ -327,17 +365,53 @@ class Service final : public pb::GraspMap::Service {
 
  private:
   MapRegistry& registry_;
+  const ServeOptions options_;
 };
+
+
+std::string ReadPem(const std::string& file, const char* what) {
+  std::ifstream in(file, std::ios::binary);
+  Require(static_cast<bool>(in), "{} {}: cannot read", what, file);
+  std::stringstream text;
+  text << in.rdbuf();
+  Require(text.str().find("-----BEGIN") != std::string::npos, "{} {}: not a PEM file", what, file);
+  return text.str();
+}
+
+std::shared_ptr<grpc::ServerCredentials> Credentials(const ServeOptions& o) {
+  if (o.tls_cert_file.empty() && o.tls_key_file.empty()) {
+    Require(o.tls_client_ca_file.empty(), "--tls-client-ca {} needs --tls-cert and --tls-key", o.tls_client_ca_file);
+    return grpc::InsecureServerCredentials();
+  }
+  Require(!o.tls_cert_file.empty() && !o.tls_key_file.empty(), "TLS needs both --tls-cert and --tls-key");
+  grpc::SslServerCredentialsOptions ssl;
+  ssl.pem_key_cert_pairs.push_back({ReadPem(o.tls_key_file, "--tls-key"), ReadPem(o.tls_cert_file, "--tls-cert")});
+  if (!o.tls_client_ca_file.empty()) {
+    ssl.pem_root_certs = ReadPem(o.tls_client_ca_file, "--tls-client-ca");
+    ssl.client_certificate_request = GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
+  }
+  return grpc::SslServerCredentials(ssl);
+}
 
 }  // namespace
 
+bool IsLocalAddress(const std::string& listen) {
+  if (listen.rfind("unix:", 0) == 0) return true;
+  const auto colon = listen.rfind(':');
+  const std::string host = colon == std::string::npos ? listen : listen.substr(0, colon);
+  return host == "localhost" || host == "[::1]" || host.rfind("127.", 0) == 0;
+}
+
 struct RunningServer::Impl {
-  explicit Impl(MapRegistry& registry) : service(registry) {}
+  Impl(MapRegistry& registry, const ServeOptions& options) : service(registry, options) {}
   Service service;
   std::unique_ptr<grpc::Server> server;
 };
 
-RunningServer::RunningServer(MapRegistry& registry, const ServeOptions& options) : impl_(std::make_unique<Impl>(registry)) {
+RunningServer::RunningServer(MapRegistry& registry, const ServeOptions& options)
+    : impl_(std::make_unique<Impl>(registry, options)) {
+  Require(options.max_threads >= 4 && options.max_threads <= 100000, "--max-threads = {}; need 4..100000", options.max_threads);
+  const auto credentials = Credentials(options);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
@@ -347,12 +421,19 @@ RunningServer::RunningServer(MapRegistry& registry, const ServeOptions& options)
   // Requests carry no repeated fields and are well under 1 KB: a larger one is refused
   // (RESOURCE_EXHAUSTED) as it arrives instead of being buffered whole.
   builder.SetMaxReceiveMessageSize(kMaxRequestBytes);
-  builder.AddListeningPort(options.listen, grpc::InsecureServerCredentials(), &port_);
+  // Bounded threads (issue 22 item 18: 4,000 idle streams took 4,014 threads): a call
+  // that finds none free is refused with RESOURCE_EXHAUSTED.
+  grpc::ResourceQuota quota("graspmap-serve");
+  quota.SetMaxThreads(options.max_threads);
+  builder.SetResourceQuota(quota);
+  builder.AddListeningPort(options.listen, credentials, &port_);
   builder.RegisterService(&impl_->service);
   impl_->server = builder.BuildAndStart();
-  Require(impl_->server != nullptr && port_ > 0, "cannot listen on {} (address in use or invalid?)", options.listen);
+  const bool unix_socket = options.listen.rfind("unix:", 0) == 0;
+  Require(impl_->server != nullptr && (unix_socket || port_ > 0), "cannot listen on {} (address in use or invalid?)",
+          options.listen);
   const auto colon = options.listen.rfind(':');
-  address_ = fmt::format("{}:{}", options.listen.substr(0, colon), port_);
+  address_ = unix_socket ? options.listen : fmt::format("{}:{}", options.listen.substr(0, colon), port_);
   impl_->server->GetHealthCheckService()->SetServingStatus(true);
 }
 

@@ -46,7 +46,7 @@ import health_min_pb2_grpc as hrpc  # noqa: E402
 import reflection_min_pb2 as rpb  # noqa: E402
 import reflection_min_pb2_grpc as rrpc  # noqa: E402
 
-server = subprocess.Popen([EXE, "serve", "--map", str(tmp / "map.h5"), "--map", f"alias={tmp / 'map.h5'}", "--listen",
+server = subprocess.Popen([EXE, "serve", "--allow-reload", "--map", str(tmp / "map.h5"), "--map", f"alias={tmp / 'map.h5'}", "--listen",
                            "127.0.0.1:0"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 line = server.stdout.readline()
 check("serve starts", "listening on 127.0.0.1:" in line, line + (server.stderr.read() if server.poll() is not None else ""))

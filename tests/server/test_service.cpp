@@ -7,6 +7,10 @@
 
 #include <fstream>
 #include <random>
+#include <thread>
+
+#include "graspmap/core/process.h"
+#include "graspmap/store/map_file.h"
 
 #include "graspmap/server/engine.h"
 #include "graspmap/server/service.h"
@@ -226,6 +230,133 @@ TEST(Service, SurvivesRandomAndHostileRequests) {
   EXPECT_GT(invalid, kRequests / 10);
   EXPECT_EQ(other, 0);
   EXPECT_LT(rss_end - rss_warm, 20 * 1024) << "memory grew by " << rss_end - rss_warm << " kB";
+}
+
+
+// Issue 22 item 19: a token on every call, ReloadMaps off unless allowed, TLS and mutual
+// TLS with certificates made here by openssl, and a unix socket.
+TEST(Service, TokenTlsReloadAndUnixSockets) {
+  const auto dir = test::FreshDir("service_access");
+  store::WriteMap(SyntheticMap(), dir / "synthetic.h5");
+  MapRegistry registry({{"test", dir / "synthetic.h5"}});
+  auto rate = [&](pb::GraspMap::Stub& stub, const std::string& token) {
+    grpc::ClientContext c;
+    c.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    if (!token.empty()) c.AddMetadata("authorization", "Bearer " + token);
+    pb::RateTargetPoseResponse res;
+    return stub.RateTargetPose(&c, Approach(), &res);
+  };
+  {
+    ServeOptions o;
+    o.listen = "127.0.0.1:0";
+    o.token = "0123456789abcdef-secret";
+    RunningServer server(registry, o);
+    auto stub = pb::GraspMap::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+    const grpc::Status none = rate(*stub, ""), wrong = rate(*stub, "0123456789abcdef-secreT");
+    EXPECT_EQ(none.error_code(), grpc::StatusCode::UNAUTHENTICATED);
+    EXPECT_THAT(none.error_message(), testing::HasSubstr("this server needs a token"));
+    EXPECT_EQ(wrong.error_code(), grpc::StatusCode::UNAUTHENTICATED);
+    EXPECT_TRUE(rate(*stub, o.token).ok());
+    grpc::ClientContext c;
+    c.AddMetadata("authorization", "Bearer " + o.token);
+    pb::ReloadMapsResponse reloaded;
+    const grpc::Status reload = stub->ReloadMaps(&c, pb::ReloadMapsRequest(), &reloaded);
+    EXPECT_EQ(reload.error_code(), grpc::StatusCode::PERMISSION_DENIED);
+    EXPECT_THAT(reload.error_message(), testing::HasSubstr("start it with --allow-reload"));
+  }
+  {
+    ServeOptions o;
+    o.listen = "unix:" + (dir / "graspmap.sock").string();
+    RunningServer server(registry, o);
+    EXPECT_EQ(server.address(), o.listen);
+    auto stub = pb::GraspMap::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+    EXPECT_TRUE(rate(*stub, "").ok());
+    EXPECT_TRUE(IsLocalAddress(o.listen));
+    EXPECT_TRUE(IsLocalAddress("127.0.0.1:50051"));
+    EXPECT_FALSE(IsLocalAddress("0.0.0.0:50051"));
+  }
+  // A CA, and a server and a client certificate it signs (EC keys: quick to make).
+  const std::string script =
+      "set -e; cd \"$0\"; k='-newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes';"
+      "openssl req -x509 $k -keyout ca.key -out ca.pem -days 2 -subj /CN=graspmap-test-ca 2>/dev/null;"
+      "printf 'subjectAltName=DNS:localhost,IP:127.0.0.1\\n' > san.txt;"
+      "for n in server client; do openssl req $k -keyout $n.key -out $n.csr -subj /CN=localhost 2>/dev/null;"
+      "openssl x509 -req -in $n.csr -CA ca.pem -CAkey ca.key -CAcreateserial -out $n.pem -days 2 -extfile san.txt 2>/dev/null; done";
+  const ProcessResult made = RunProcess({"/bin/sh", "-c", script, dir.string()}, 60.0);
+  ASSERT_TRUE(made.ok()) << made.output;
+  auto pem = [&](const char* name) { return test::ReadFile(dir / name); };
+  ServeOptions o;
+  o.listen = "127.0.0.1:0";
+  o.tls_cert_file = (dir / "server.pem").string();
+  o.tls_key_file = (dir / "server.key").string();
+  o.tls_client_ca_file = (dir / "ca.pem").string();
+  RunningServer server(registry, o);
+  grpc::ChannelArguments args;
+  args.SetSslTargetNameOverride("localhost");
+  grpc::SslCredentialsOptions with_cert;
+  with_cert.pem_root_certs = pem("ca.pem");
+  with_cert.pem_cert_chain = pem("client.pem");
+  with_cert.pem_private_key = pem("client.key");
+  auto good = pb::GraspMap::NewStub(grpc::CreateCustomChannel(server.address(), grpc::SslCredentials(with_cert), args));
+  EXPECT_TRUE(rate(*good, "").ok());
+  grpc::SslCredentialsOptions no_cert;
+  no_cert.pem_root_certs = pem("ca.pem");
+  auto anonymous = pb::GraspMap::NewStub(grpc::CreateCustomChannel(server.address(), grpc::SslCredentials(no_cert), args));
+  EXPECT_EQ(rate(*anonymous, "").error_code(), grpc::StatusCode::UNAVAILABLE);  // the handshake fails
+  auto plain = pb::GraspMap::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+  EXPECT_EQ(rate(*plain, "").error_code(), grpc::StatusCode::UNAVAILABLE);
+  ServeOptions bad = o;
+  bad.tls_key_file = (dir / "san.txt").string();
+  EXPECT_THAT(test::ErrorOf([&] { RunningServer s(registry, bad); }), testing::HasSubstr("san.txt: not a PEM file"));
+}
+
+// Issue 22 item 18: calls beyond the thread budget are refused with RESOURCE_EXHAUSTED,
+// and the server answers again once they close.
+TEST(Service, StreamsBeyondTheThreadBudgetAreRefused) {
+  const auto dir = test::FreshDir("service_threads");
+  store::WriteMap(SyntheticMap(), dir / "synthetic.h5");
+  MapRegistry registry({{"test", dir / "synthetic.h5"}});
+  ServeOptions o;
+  o.listen = "127.0.0.1:0";
+  o.max_threads = 4;
+  RunningServer server(registry, o);
+  auto stub = pb::GraspMap::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+  struct Open {
+    grpc::ClientContext context;
+    std::unique_ptr<grpc::ClientReaderWriter<pb::RateTargetPoseRequest, pb::RateTargetPoseResponse>> stream;
+  };
+  std::vector<std::unique_ptr<Open>> streams;
+  int answered = 0, refused = 0;
+  for (int i = 0; i < 16; ++i) {
+    auto s = std::make_unique<Open>();
+    s->context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
+    s->stream = stub->StreamRate(&s->context);
+    pb::RateTargetPoseResponse res;
+    if (s->stream->Write(Approach()) && s->stream->Read(&res)) {
+      ++answered;
+      streams.push_back(std::move(s));  // held open: it keeps its thread
+    } else {
+      refused += s->stream->Finish().error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED;
+    }
+  }
+  EXPECT_GE(answered, 1);
+  EXPECT_LE(answered, 4);
+  EXPECT_GE(refused, 16 - 4);
+  for (auto& s : streams) {
+    s->stream->WritesDone();
+    EXPECT_TRUE(s->stream->Finish().ok());
+  }
+  streams.clear();
+  pb::RateTargetPoseResponse res;
+  grpc::Status again;
+  for (int i = 0; i < 50 && !(again = [&] {
+         grpc::ClientContext c;
+         c.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+         return stub->RateTargetPose(&c, Approach(), &res);
+       }()).ok();
+       ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  EXPECT_TRUE(again.ok()) << again.error_message();
 }
 
 }  // namespace

@@ -16,8 +16,22 @@ namespace graspmap::server {
 inline constexpr int kMaxRequestBytes = 64 * 1024;
 
 struct ServeOptions {
-  std::string listen = "127.0.0.1:50051";  // loopback unless told otherwise; port 0: any free port
+  // host:port (loopback unless told otherwise; port 0: any free port) or unix:PATH.
+  std::string listen = "127.0.0.1:50051";
+  // TLS: PEM files of the server's certificate chain and key; with a client CA, clients
+  // must present a certificate it signed (mutual TLS). Empty: no TLS.
+  std::string tls_cert_file, tls_key_file, tls_client_ca_file;
+  // Every call must carry the metadata `authorization: Bearer TOKEN` (empty: no token).
+  std::string token;
+  // ReloadMaps over RPC (SIGHUP always reloads): off unless asked for.
+  bool allow_reload = false;
+  // Threads the server may use; each call in flight (a stream included) holds one, and a
+  // call beyond them is refused with RESOURCE_EXHAUSTED.
+  int max_threads = 64;
 };
+
+// Whether `listen` only accepts local connections (a unix socket, or a loopback address).
+bool IsLocalAddress(const std::string& listen);
 
 // A running server. Shutdown waits for calls in flight up to the grace period, then
 // cancels what is left.

@@ -27,6 +27,10 @@ struct ObjectFlags {
 void AddObjectOptions(CLI::App* cmd, ObjectFlags& flags, bool positional);
 objects::ObjectModel LoadFromFlags(const ObjectFlags& flags);
 
+// `graspmap quality` on contacts JSON text: what --json prints. Error naming `file` for bad
+// input (also the fuzz target's entry).
+nlohmann::json EvaluateQuality(const std::string& text, const std::string& file);
+
 void RegisterHandCommands(CLI::App& app);
 void RegisterObjectCommands(CLI::App& app);
 void RegisterQualityCommand(CLI::App& app);

@@ -201,20 +201,7 @@ json ForcesJson(const std::vector<Eigen::Vector3d>& forces) {
   return out;
 }
 
-void Quality(const QualityFlags& flags) {
-  std::string text;
-  const std::string file = flags.contacts;
-  if (file == "-") {
-    text.assign(std::istreambuf_iterator<char>(std::cin), std::istreambuf_iterator<char>());
-  } else {
-    std::ifstream in(file, std::ios::binary);
-    Require(static_cast<bool>(in), "{}: cannot open the contacts file", file);
-    std::error_code ec;
-    const auto size = std::filesystem::file_size(file, ec);
-    Require(ec || size <= kMaxContactsBytes, "{}: contacts file of {} bytes; the limit is {} bytes", file, size,
-            kMaxContactsBytes);
-    text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-  }
+json ParseContactsJson(const std::string& text, const std::string& file) {
   Require(text.size() <= kMaxContactsBytes, "{}: contacts of {} bytes; the limit is {} bytes", file, text.size(),
           kMaxContactsBytes);
   json j;
@@ -226,6 +213,13 @@ void Quality(const QualityFlags& flags) {
   } catch (const json::exception& e) {  // parse errors and number overflow (1e999)
     Fail("{}: not valid JSON: {}", file, e.what());
   }
+  return j;
+}
+
+}  // namespace
+
+json EvaluateQuality(const std::string& text, const std::string& file) {
+  const json j = ParseContactsJson(text, file);
   const QualityInput in = Parse(j, file);
 
   std::vector<Wrench> w;
@@ -274,13 +268,35 @@ void Quality(const QualityFlags& flags) {
       out["forces_from"] = "torque_limited";
     }
   }
+  return out;
+}
+
+namespace {
+
+void Quality(const QualityFlags& flags) {
+  std::string text;
+  const std::string file = flags.contacts;
+  if (file == "-") {
+    text.assign(std::istreambuf_iterator<char>(std::cin), std::istreambuf_iterator<char>());
+  } else {
+    std::ifstream in(file, std::ios::binary);
+    Require(static_cast<bool>(in), "{}: cannot open the contacts file", file);
+    std::error_code ec;
+    const auto size = std::filesystem::file_size(file, ec);
+    Require(ec || size <= kMaxContactsBytes, "{}: contacts file of {} bytes; the limit is {} bytes", file, size,
+            kMaxContactsBytes);
+    text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  const json out = EvaluateQuality(text, file);
   if (flags.json) {
     PrintJson(out);
     return;
   }
+  const QualityInput in = Parse(ParseContactsJson(text, file), file);
   fmt::print("{} contacts, mu {}, {} cone edges, {} contacts\n", in.contacts.size(), in.grasp.mu, in.grasp.cone_edges,
              ContactModelName(in.grasp.contact_model));
-  fmt::print("  {}; epsilon {:.6g} ({} hull facets)\n", ForceClosureName(closure), hull.epsilon, hull.facets.size());
+  fmt::print("  {}; epsilon {:.6g} ({} hull facets)\n", out["force_closure_detail"].get<std::string>(),
+             out["epsilon"].get<double>(), out["facets"].get<std::size_t>());
   if (!in.direction) {
     fmt::print("  no \"direction\" given: no disturbance computed\n");
     return;

@@ -201,7 +201,9 @@ JobSpec ParseJobTable(const toml::table& root, const std::filesystem::path& file
 // list's [map] keys).
 toml::table Merged(const toml::table& base, const toml::table& over) {
   toml::table out = base;
-  for (const auto& [key, node] : over) {
+  for (const auto& entry : over) {  // (not a structured binding: clang 14 cannot capture one)
+    const auto& key = entry.first;
+    const auto& node = entry.second;
     const toml::node* b = out.get(key);
     if (b && b->is_table() && node.is_table())
       out.insert_or_assign(key, Merged(*b->as_table(), *node.as_table()));

@@ -246,19 +246,29 @@ std::size_t ServedMap::memory_bytes() const {
          sizeof(*this);
 }
 
+// Positions and speeds beyond these are no robot's (issue 22 item 11: positions of
+// 1.7e308 m gave NaN fields, the products overflowing): refused, naming the field.
+constexpr double kMaxCoordinate = 1e6;  // m, m/s; weights likewise
+
+void RequireBounded(const Eigen::Vector3d& v, const char* field) {
+  RequireFinite(v, field);
+  Require(v.cwiseAbs().maxCoeff() <= kMaxCoordinate, "{} = ({}, {}, {}); need coordinates within +-{}", field, v.x(), v.y(),
+          v.z(), kMaxCoordinate);
+}
+
 void Validate(const RateRequest& r) {
-  RequireFinite(Eigen::Vector3d(r.X_WO.translation()), "X_WO.p");
-  RequireFinite(Eigen::Vector3d(r.X_WE.translation()), "X_WE.p");
+  RequireBounded(Eigen::Vector3d(r.X_WO.translation()), "X_WO.p");
+  RequireBounded(Eigen::Vector3d(r.X_WE.translation()), "X_WE.p");
   Require(r.X_WO.linear().allFinite(), "X_WO.q: need finite numbers");
   Require(r.X_WE.linear().allFinite(), "X_WE.q: need finite numbers");
   RequireFinite(r.gravity_W, "gravity_W");
   Require(r.gravity_W.stableNorm() > 1e-9, "gravity_W = ({}, {}, {}); need a non-zero vector", r.gravity_W.x(), r.gravity_W.y(),
           r.gravity_W.z());
-  RequireFinite(r.v_user_W, "v_user_W");
+  RequireBounded(r.v_user_W, "v_user_W");
   RequireUnit(r.R_init_W, "R_init_W");
   for (const auto& [v, name] : {std::pair{r.weights.w4, "w4"}, std::pair{r.weights.w5, "w5"}, std::pair{r.weights.w6, "w6"}}) {
     RequireFinite(v, name);
-    Require(v >= 0.0, "{} = {}; need >= 0", name, v);
+    Require(v >= 0.0 && v <= kMaxCoordinate, "{} = {}; need 0..{}", name, v, kMaxCoordinate);
   }
   Require(r.max_candidates >= 0, "max_candidates = {}; need >= 0", r.max_candidates);
 }

@@ -164,10 +164,13 @@ TEST(Engine, BadRequestsNameTheField) {
   EXPECT_THAT(error(q), HasSubstr("R_init_W has norm 1.01; need a unit quaternion (within 0.001)"));
   q = Approach();
   q.weights.w5 = -1.0;
-  EXPECT_EQ(error(q), "w5 = -1; need >= 0");
+  EXPECT_EQ(error(q), "w5 = -1; need 0..1000000");
   q = Approach();
   q.X_WE.translation().y() = INFINITY;
   EXPECT_EQ(error(q), "X_WE.p = (0, inf, 0); need finite numbers");
+  q = Approach();
+  q.X_WE.translation().x() = 1.7e308;  // finite, but every product with it overflows
+  EXPECT_EQ(error(q), "X_WE.p = (1.7e+308, 0.5, 0); need coordinates within +-1000000");
 }
 
 // A gravity direction other than the map's: the cylinder is recomputed from the stored

@@ -129,7 +129,7 @@ for name, mutate, expect in [
         ("non-unit quaternion", lambda r: setattr(r.R_init_W, "w", 2.0), "R_init_W has norm"),
         ("unset object pose", lambda r: r.X_WO.q.Clear(), "X_WO.q has norm 0"),
         ("zero gravity", lambda r: r.gravity_W.Clear(), "gravity_W = (0, 0, 0); need a non-zero vector"),
-        ("negative weight", lambda r: setattr(r, "w5", -1.0), "w5 = -1; need >= 0"),
+        ("negative weight", lambda r: setattr(r, "w5", -1.0), "w5 = -1; need 0..1000000"),
         ("empty map id", lambda r: setattr(r, "map_id", ""), "map_id is empty")]:
     c, d = bad(mutate)
     check(f"INVALID_ARGUMENT {name}", c == grpc.StatusCode.INVALID_ARGUMENT and expect in d, f"{c} {d}")

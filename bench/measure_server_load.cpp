@@ -38,6 +38,10 @@ graspmap::store::MapData Synthetic(std::size_t P) {
   a.k_z = 122;
   a.k_xy = 12;
   a.resolution = 0.01;
+  a.mu = 0.5;
+  a.alpha = 0.5;
+  a.cone_edges = 6;
+  a.object_mass = 0.3;
   a.approach_axis_P = std::array<double, 3>{0.0, 0.0, 1.0};
   m.n = {51, 51, 51};
   m.p_min = {-0.255, -0.255, -0.255};
@@ -66,7 +70,11 @@ graspmap::store::MapData Synthetic(std::size_t P) {
       for (std::size_t f = 0; f < F; ++f) m.region_size.push_back(static_cast<std::uint16_t>(10 + (rng() % 20)));
       for (std::size_t j = 0; j < Q; ++j) m.q_goal.push_back(u(rng));
       for (std::size_t f = 0; f < 3 * F; ++f) m.contact_p.push_back(0.05f * u(rng));
-      for (std::size_t f = 0; f < 3 * F; ++f) m.contact_n.push_back(u(rng));
+      for (std::size_t f = 0; f < F; ++f) {  // unit normals, as the reader checks
+        Eigen::Vector3f n(u(rng), u(rng), u(rng) + 2.0f);
+        n.normalize();
+        m.contact_n.insert(m.contact_n.end(), {n.x(), n.y(), n.z()});
+      }
       ++m.valid_count[static_cast<std::size_t>(v)];
     }
   m.first_pose.assign(static_cast<std::size_t>(nc) + 1, 0);

@@ -213,6 +213,8 @@ void Build(const BuildFlags& f) {
       printer(p);
     };
     ro.cancel = &g_cancel;
+    if (leader && !f.quiet && !f.json)
+      ro.note = [](const std::string& line) { fmt::print(stderr, "graspmap build: {}\n", line); };
     if (list.size() > 1 && leader && !f.quiet && !f.json)
       fmt::print(stderr, "graspmap build: job {} of {} ({} on {})\n", i + 1, list.size(), job.hand, job.object);
     jobs::RunResult r;

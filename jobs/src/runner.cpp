@@ -348,6 +348,9 @@ std::unique_ptr<PreparedJob> Prepare(const JobSpec& job, const RunOptions& optio
   op.gravity_O = job.map.planner.gravity_O;
   auto object = objects::LoadObject(objects::ParseObjectSpec(job.object), op);
   const auto cache = options.cache_dir.empty() ? CacheDir() : options.cache_dir;
+  if (options.note && !std::filesystem::exists(hands::WorkspaceCachePath(hand, job.workspace, cache)))
+    options.note(fmt::format("building the finger workspaces of {} at {} mm (not in the cache yet; once per hand and "
+                             "parameters, 10-60 s)", hand.name(), job.workspace.resolution * 1e3));
   auto ws = hands::LoadOrBuildWorkspace(hand, job.workspace, cache).workspace;
   for (const auto& warning : hands::ConvergenceWarnings(hand, ws)) std::fprintf(stderr, "graspmap: warning: %s\n", warning.c_str());
   auto p = std::make_unique<PreparedJob>(job, std::move(hand), std::move(object), std::move(ws));

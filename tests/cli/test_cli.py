@@ -396,7 +396,9 @@ t0 = time.time()
 proc.send_signal(signal.SIGTERM)
 out, err = proc.communicate(timeout=60)
 check("SIGTERM before computing ends at once", proc.returncode == 130 and time.time() - t0 < 5
-      and "interrupted before any chunk was computed" in err, f"rc {proc.returncode} after {time.time() - t0:.1f} s: {err[-300:]}")
+      and "interrupted before any chunk was computed" in err
+      and "building the finger workspaces of dlr_hit2_like at 2 mm (not in the cache yet" in err,
+      f"rc {proc.returncode} after {time.time() - t0:.1f} s: {err[-300:]}")
 (jobdir / "other.toml").write_text((jobdir / "small.toml").read_text().replace("k_xy = 6", "k_xy = 4").replace("small.h5", "other.h5"))
 r = run("build", str(jobdir / "other.toml"), "--quiet", env=env)
 r = run("map", "diff", str(jobdir / "other.h5"), str(jobdir / "whole.h5"), env=env)

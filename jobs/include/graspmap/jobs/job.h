@@ -53,6 +53,8 @@ struct RunOptions {
   std::filesystem::path cache_dir;  // workspace cache; empty: graspmap::CacheDir()
   std::filesystem::path output;     // overrides JobSpec::output when set
   std::function<void(const RunProgress&)> progress;
+  // One line about a long phase before the chunks (a workspace build), for the user.
+  std::function<void(const std::string&)> note;
   double progress_interval = 2.0;
   const std::atomic<bool>* cancel = nullptr;  // set to stop after the running chunk is dropped
   // Shard I of N (`--shard I/N`): computes chunks c with c % N == I and writes a shard

@@ -55,12 +55,28 @@ TriangleMesh LoadMeshFile(const std::filesystem::path& path, const MeshLoadOptio
   // Drop normals and texture coordinates so that vertices are split by position only.
   importer.SetPropertyInteger(AI_CONFIG_PP_RVC_FLAGS, aiComponent_NORMALS | aiComponent_TEXCOORDS |
                                                          aiComponent_COLORS | aiComponent_TANGENTS_AND_BITANGENTS);
-  // Validation runs first among the steps: it refuses out-of-range face indices, which
-  // the later steps would follow (a PLY face "3 0 1 99999999" crashed them).
-  const aiScene* scene = importer.ReadFile(path.string(), aiProcess_ValidateDataStructure | aiProcess_Triangulate |
-                                                              aiProcess_RemoveComponent | aiProcess_JoinIdenticalVertices);
+  // Two phases: the file is read and validated (out-of-range face indices refused: a PLY
+  // face "3 0 1 99999999" crashed the later steps), then every face is checked here,
+  // and only then do the steps that follow indices run. Debian's assimp keeps its
+  // assertions: a face with no indices aborted the process in Triangulate (fuzz_mesh).
+  const aiScene* scene = importer.ReadFile(path.string(), aiProcess_ValidateDataStructure);
   if (scene == nullptr || scene->mRootNode == nullptr) {
     Fail("{}: cannot parse mesh: {}", path.string(), importer.GetErrorString());
+  }
+  for (unsigned m = 0; m < scene->mNumMeshes; ++m) {
+    const aiMesh* mesh = scene->mMeshes[m];
+    if (mesh == nullptr || (mesh->mNumFaces > 0 && mesh->mFaces == nullptr)) Fail("{}: cannot parse mesh: empty mesh {}", path.string(), m);
+    for (unsigned f = 0; f < mesh->mNumFaces; ++f) {
+      const aiFace& face = mesh->mFaces[f];
+      if (face.mNumIndices == 0 || face.mIndices == nullptr) Fail("{}: mesh {} face {} has no vertices", path.string(), m, f);
+      for (unsigned k = 0; k < face.mNumIndices; ++k)
+        if (face.mIndices[k] >= mesh->mNumVertices)
+          Fail("{}: mesh {} face {} refers to vertex {}; the mesh has {}", path.string(), m, f, face.mIndices[k], mesh->mNumVertices);
+    }
+  }
+  scene = importer.ApplyPostProcessing(aiProcess_Triangulate | aiProcess_RemoveComponent | aiProcess_JoinIdenticalVertices);
+  if (scene == nullptr || scene->mRootNode == nullptr) {
+    Fail("{}: cannot process mesh: {}", path.string(), importer.GetErrorString());
   }
   TriangleMesh mesh;
   Collect(path, *scene, *scene->mRootNode, aiMatrix4x4(), options.scale, mesh);

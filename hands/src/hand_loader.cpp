@@ -329,7 +329,10 @@ class HandLoader {
     std::map<std::string, int> link_index;
     for (std::size_t head = 0; head < queue.size(); ++head) {
       const auto& link = queue[head];
-      link_index[link->name] = static_cast<int>(head);
+      if (!link) Fail("{}: broken URDF: a joint's child link does not exist", urdf_name);
+      // A link reached twice is a loop (urdfdom does not always refuse one).
+      if (!link_index.emplace(link->name, static_cast<int>(head)).second)
+        Fail("{}: broken URDF: link {} is reached twice from the root {} (a kinematic loop)", urdf_name, link->name, root->name);
       std::vector<urdf::JointSharedPtr> children = link->child_joints;
       std::sort(children.begin(), children.end(),
                 [&](const auto& a, const auto& b) { return joint_rank[a->name] < joint_rank[b->name]; });
@@ -346,6 +349,10 @@ class HandLoader {
       if (!uj) continue;
       Joint joint;
       joint.name = name;
+      for (const std::string* l : {&uj->parent_link_name, &uj->child_link_name})
+        if (!link_index.count(*l))
+          Fail("{}: broken URDF: joint {} connects link {}, which the root {} does not reach (a loop or a second tree)",
+               urdf_name, name, *l, root->name);
       joint.parent_link = link_index.at(uj->parent_link_name);
       joint.child_link = link_index.at(uj->child_link_name);
       joint.X_PJ = ToIsometry(uj->parent_to_joint_origin_transform);

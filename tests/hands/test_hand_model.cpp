@@ -63,6 +63,20 @@ TEST(LoadHand, ContinuousPrismaticAndNestedMimic) {
 // A chain of 2,000 joints, each mimicking the one before (issue 22, item 6: such chains
 // loaded in cubic time). The couplings compose along the chain; an overflowing product
 // and a cycle are refused, naming the joints.
+// A loop urdfdom lets through (fuzz_urdf): an error naming the link, not std::out_of_range.
+TEST(LoadHand, KinematicLoopsAreRefusedNamingTheLink) {
+  const auto dir = test::FreshDir("hands_loop");
+  const auto sidecar = test::WritePlanarHand(dir);
+  test::WriteFile(dir / "planar.urdf",
+                  "<?xml version=\"1.0\"?>\n<robot name=\"c\">\n<link name=\"palm\"/><link name=\"a\"/><link name=\"b\"/>\n"
+                  "<joint name=\"j0\" type=\"fixed\"><parent link=\"palm\"/><child link=\"tip\"/></joint>\n"
+                  "<link name=\"tip\"/>\n"
+                  "<joint name=\"j1\" type=\"fixed\"><parent link=\"b\"/><child link=\"a\"/></joint>\n"
+                  "<joint name=\"j2\" type=\"fixed\"><parent link=\"a\"/><child link=\"b\"/></joint>\n</robot>\n");
+  EXPECT_THAT(test::ErrorOf([&] { LoadHand(sidecar); }),
+              testing::AllOf(HasSubstr("planar.urdf: broken URDF: joint j1 connects link "), HasSubstr("which the root palm does not reach")));
+}
+
 // Issue 22 item 8: URDF size limits, checked before urdfdom parses anything.
 TEST(LoadHand, OversizedUrdfsAreRefusedBeforeParsing) {
   const auto dir = test::FreshDir("hands_urdf_limits");

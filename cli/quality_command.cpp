@@ -216,11 +216,8 @@ json ParseContactsJson(const std::string& text, const std::string& file) {
   return j;
 }
 
-}  // namespace
-
-json EvaluateQuality(const std::string& text, const std::string& file) {
-  const json j = ParseContactsJson(text, file);
-  const QualityInput in = Parse(j, file);
+// What --json prints, for parsed contacts.
+json Evaluate(const QualityInput& in) {
 
   std::vector<Wrench> w;
   std::vector<int> owner;
@@ -271,6 +268,12 @@ json EvaluateQuality(const std::string& text, const std::string& file) {
   return out;
 }
 
+}  // namespace
+
+json EvaluateQuality(const std::string& text, const std::string& file) {
+  return Evaluate(Parse(ParseContactsJson(text, file), file));
+}
+
 namespace {
 
 void Quality(const QualityFlags& flags) {
@@ -287,12 +290,12 @@ void Quality(const QualityFlags& flags) {
             kMaxContactsBytes);
     text.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
   }
-  const json out = EvaluateQuality(text, file);
+  const QualityInput in = Parse(ParseContactsJson(text, file), file);
+  const json out = Evaluate(in);
   if (flags.json) {
     PrintJson(out);
     return;
   }
-  const QualityInput in = Parse(ParseContactsJson(text, file), file);
   fmt::print("{} contacts, mu {}, {} cone edges, {} contacts\n", in.contacts.size(), in.grasp.mu, in.grasp.cone_edges,
              ContactModelName(in.grasp.contact_model));
   fmt::print("  {}; epsilon {:.6g} ({} hull facets)\n", out["force_closure_detail"].get<std::string>(),

@@ -1,6 +1,7 @@
 #include "graspmap/pipeline/force_closure.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <vector>
@@ -41,39 +42,112 @@ ForceClosureScratch& ForceClosureScratch::operator=(ForceClosureScratch&&) noexc
 
 namespace {
 
-// Gilbert's min-norm-point iteration (Frank-Wolfe on CH(W)) from the centroid, looking
-// for a separating direction: v with w_k . v > 0 for every k proves the origin outside
-// CH(W), so not force closure (the same certificate as the sum test above, for more
-// directions). Random picks that are not force closure (most of Alg. 10's) mostly have
-// one within a few iterations, where the projection rounds and the LP below cost 10-50
-// us. A margin relative to |w_k| |v| keeps rounding from making a certificate; it stops
-// when v nearly vanishes (the origin is then likely inside) or after kGilbertRounds.
-constexpr int kGilbertRounds = 32;
-bool SeparatedByMinNormPoint(std::span<const Wrench> w, Wrench& v) {
+// Wolfe's min-norm-point algorithm (P. Wolfe, "Finding the nearest point in a
+// polytope", Math. Programming 11, 1976) on CH(W): an active-set method over corrals of
+// at most 7 affinely independent wrenches, exact up to rounding and finite. Its answer is
+// only used as a certificate, each checked on its own:
+// - a nonzero min-norm point x has w_k . x >= |x|^2 > 0 for every k, a separating
+//   direction (checked by the margin test of Separates): not force closure;
+// - the origin as a combination of 7 affinely independent wrenches, every weight at least
+//   kInteriorWeight and the corral well conditioned: the origin is inside that 6-simplex,
+//   so inside CH(W): force closure.
+// Anything else (the origin on a lower-dimensional face, a degenerate corral, the
+// iteration cap) is left to the projection rounds and the LP. Most of the random picks
+// of Alg. 10 end here in a few iterations, where the LP costs 10-50 us each.
+enum class MinNormOutcome { kSeparated, kInterior, kUndecided };
+constexpr int kWolfeMajorRounds = 64;
+constexpr double kInteriorWeight = 1e-6;  // smallest simplex weight accepted (weights sum to 1)
+constexpr double kCorralRcond = 1e-9;     // LDLT reciprocal condition estimate of a corral's Gram matrix
+
+MinNormOutcome WolfeMinNormPoint(std::span<const Wrench> w, Wrench& x) {
+  constexpr int kMaxCorral = 7;
+  using CorralMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxCorral, kMaxCorral>;
+  using CorralVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxCorral, 1>;
+  std::array<std::size_t, kMaxCorral> corral{};
+  CorralVector lambda(1);
+  int m = 1;
   double scale2 = 0.0;
-  for (const auto& x : w) scale2 = std::max(scale2, x.squaredNorm());
-  for (int round = 0; round < kGilbertRounds; ++round) {
-    const double vv = v.squaredNorm();
-    if (!(vv > 1e-12 * scale2)) return false;
-    const double v_norm = std::sqrt(vv);
+  std::size_t start = 0;
+  for (std::size_t k = 0; k < w.size(); ++k) {
+    const double n2 = w[k].squaredNorm();
+    scale2 = std::max(scale2, n2);
+    if (n2 < w[start].squaredNorm()) start = k;
+  }
+  if (!(scale2 > 0.0) || !std::isfinite(scale2)) return MinNormOutcome::kUndecided;
+  corral[0] = start;
+  lambda(0) = 1.0;
+  x = w[start];
+  CorralMatrix G;
+  CorralVector alpha;
+  for (int major = 0; major < kWolfeMajorRounds; ++major) {
+    const double xx = x.squaredNorm();
+    if (xx <= 1e-24 * scale2) break;  // the origin is in the corral's hull
+    // Support point: the wrench least along x (Gilbert's step).
+    const double x_norm = std::sqrt(xx);
     std::size_t best = 0;
     double lowest = std::numeric_limits<double>::infinity();
     bool all_beyond = true;
     for (std::size_t k = 0; k < w.size(); ++k) {
-      const double d = w[k].dot(v);
-      all_beyond = all_beyond && d > kSeparationMargin * std::sqrt(w[k].squaredNorm()) * v_norm;
+      const double d = w[k].dot(x);
+      all_beyond = all_beyond && d > kSeparationMargin * std::sqrt(w[k].squaredNorm()) * x_norm;
       if (d < lowest) lowest = d, best = k;
     }
-    if (all_beyond) return true;
-    // Step towards the support point: v + t (w* - v), t minimising |v|.
-    const Wrench step = w[best] - v;
-    const double ss = step.squaredNorm();
-    if (!(ss > 0.0)) return false;
-    const double t = std::clamp((vv - lowest) / ss, 0.0, 1.0);
-    if (t <= 0.0) return false;  // v is the min-norm point and still not a certificate
-    v += t * step;
+    if (all_beyond) return MinNormOutcome::kSeparated;
+    if (xx - lowest <= 1e-14 * scale2) return MinNormOutcome::kUndecided;  // optimal, no certificate
+    if (m == kMaxCorral || std::find(corral.begin(), corral.begin() + m, best) != corral.begin() + m)
+      return MinNormOutcome::kUndecided;  // only rounding gets here
+    corral[static_cast<std::size_t>(m)] = best;
+    lambda.conservativeResize(m + 1);
+    lambda(m) = 0.0;
+    ++m;
+    // Minor cycle: the affine min-norm point of the corral, argmin |sum a_i w_i| over
+    // sum a_i = 1, is a = G^-1 1 / (1^T G^-1 1) with G the Gram matrix plus 1 1^T (which
+    // leaves the constrained minimum alone and is nonsingular for affinely independent
+    // points). Weights that would go negative move lambda to the corral's boundary and
+    // drop the wrench that reaches zero.
+    for (int minor = 0; minor <= kMaxCorral; ++minor) {
+      G.resize(m, m);
+      for (int i = 0; i < m; ++i)
+        for (int j = 0; j <= i; ++j) G(i, j) = G(j, i) = w[corral[static_cast<std::size_t>(i)]].dot(w[corral[static_cast<std::size_t>(j)]]) + 1.0;
+      const Eigen::LDLT<CorralMatrix> ldlt(G);
+      if (ldlt.info() != Eigen::Success || !(ldlt.rcond() > kCorralRcond)) return MinNormOutcome::kUndecided;
+      alpha = ldlt.solve(CorralVector::Ones(m));
+      const double total = alpha.sum();
+      if (!(std::abs(total) > 0.0)) return MinNormOutcome::kUndecided;
+      alpha /= total;
+      if ((alpha.array() > 0.0).all()) {
+        lambda = alpha;
+        break;
+      }
+      double theta = 1.0;
+      for (int i = 0; i < m; ++i)
+        if (alpha(i) <= 0.0) theta = std::min(theta, lambda(i) / (lambda(i) - alpha(i)));
+      lambda += theta * (alpha - lambda);
+      int kept = 0;
+      for (int i = 0; i < m; ++i) {
+        if (lambda(i) > 1e-15) {
+          corral[static_cast<std::size_t>(kept)] = corral[static_cast<std::size_t>(i)];
+          lambda(kept++) = lambda(i);
+        }
+      }
+      if (kept == m) return MinNormOutcome::kUndecided;  // rounding
+      m = kept;
+      lambda.conservativeResize(m);
+      lambda /= lambda.sum();
+    }
+    x.setZero();
+    for (int i = 0; i < m; ++i) x += lambda(i) * w[corral[static_cast<std::size_t>(i)]];
   }
-  return false;
+  if (x.squaredNorm() > 1e-24 * scale2) return MinNormOutcome::kUndecided;
+  // Interior certificate: 7 corral wrenches, well conditioned, all weights clear of zero,
+  // and their combination (recomputed) is the origin to rounding.
+  if (m != kMaxCorral || !(lambda.minCoeff() >= kInteriorWeight)) return MinNormOutcome::kUndecided;
+  G.resize(m, m);
+  for (int i = 0; i < m; ++i)
+    for (int j = 0; j <= i; ++j) G(i, j) = G(j, i) = w[corral[static_cast<std::size_t>(i)]].dot(w[corral[static_cast<std::size_t>(j)]]) + 1.0;
+  const Eigen::LDLT<CorralMatrix> ldlt(G);
+  if (ldlt.info() != Eigen::Success || !(ldlt.rcond() > kCorralRcond)) return MinNormOutcome::kUndecided;
+  return MinNormOutcome::kInterior;
 }
 
 }  // namespace
@@ -131,11 +205,13 @@ ForceClosure TestForceClosure(std::span<const Wrench> w, ForceClosureScratch& sc
     if (separation) *separation = sum;
     return ForceClosure::kNotForceClosure;
   }
-  Wrench v = sum / n;
-  if (SeparatedByMinNormPoint(w, v)) {
+  Wrench v;
+  const MinNormOutcome min_norm = WolfeMinNormPoint(w, v);
+  if (min_norm == MinNormOutcome::kSeparated) {
     if (separation) *separation = v;
     return ForceClosure::kNotForceClosure;
   }
+  if (min_norm == MinNormOutcome::kInterior && !strictness) return ForceClosure::kForceClosure;
   auto& im = *scratch.impl_;
   if (!strictness) {
     const auto ldlt = M.selfadjointView<Eigen::Lower>().ldlt();

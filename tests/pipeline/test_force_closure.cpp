@@ -218,6 +218,42 @@ TEST(ForceClosure, LpAgreesWithHullOn10000RandomGrasps) {
   RecordProperty("force_closure_share", fc_count / 100.0);
 }
 
+// Across the hull's boundary: with t* = L1RayDistance(W, u), the shifted set W - t u
+// holds the origin inside for t < t* and outside for t > t*. The fast certificates
+// (Wolfe's min-norm point, the projection rounds) and the LP (asked for its strictness)
+// must both follow the crossing at t = t* (1 -+ kCrossing), on many random directions.
+TEST(ForceClosure, ShortcutsAndLpFollowTheBoundaryCrossing) {
+  constexpr double kCrossing = 1e-3;
+  std::mt19937_64 rng(20261217);
+  std::normal_distribution<double> gauss;
+  ForceClosureScratch fc;
+  std::vector<Wrench> w, shifted;
+  std::vector<int> owner;
+  int crossings = 0;
+  for (int k = 0; k < 600; ++k) {
+    GraspParams p;
+    p.mu = std::vector<double>{0.3, 0.5, 0.9}[static_cast<std::size_t>(k % 3)];
+    p.cone_edges = 4 + k % 5;
+    L1WrenchSet(RandomGrasp(rng, 3 + k % 3, 0.6), p, w, owner);
+    if (TestForceClosure(w, fc) != ForceClosure::kForceClosure) continue;
+    Wrench u;
+    for (int r = 0; r < 6; ++r) u(r) = gauss(rng);
+    u.normalize();
+    const double t_star = L1RayDistance(w, u, fc);
+    ASSERT_GT(t_star, 0.0) << "grasp " << k;
+    for (const double t : {t_star * (1.0 - kCrossing), t_star * (1.0 + kCrossing)}) {
+      shifted = w;
+      for (auto& x : shifted) x -= t * u;
+      const ForceClosure expected = t < t_star ? ForceClosure::kForceClosure : ForceClosure::kNotForceClosure;
+      double strictness = 0.0;
+      EXPECT_EQ(TestForceClosure(shifted, fc), expected) << "grasp " << k << " t/t* " << t / t_star;
+      EXPECT_EQ(TestForceClosure(shifted, fc, &strictness), expected) << "grasp " << k << " t/t* " << t / t_star;
+    }
+    ++crossings;
+  }
+  EXPECT_GT(crossings, 150);
+}
+
 // The separating direction TestForceClosure reports (the planner stops Alg. 10's picks
 // when it separates every reachable point's wrenches): whenever one is given, it
 // separates the set, the LP finds the set not force closure, and every subset of the set

@@ -1,7 +1,11 @@
-graspmap_library(core SOURCES src/hash.cpp src/mesh.cpp src/mesh_shapes.cpp src/mesh_file_vertices.cpp src/paths.cpp src/inscribed_cylinder.cpp src/process.cpp src/atomic_file.cpp)
+graspmap_library(core SOURCES src/hash.cpp src/mesh_shapes.cpp src/paths.cpp src/inscribed_cylinder.cpp src/process.cpp src/atomic_file.cpp)
 target_link_libraries(graspmap_core
   PUBLIC Eigen3::Eigen fmt::fmt
-  PRIVATE assimp::assimp PkgConfig::XXHASH OpenSSL::Crypto)
+  PRIVATE PkgConfig::XXHASH OpenSSL::Crypto)
+
+# Mesh files (assimp), for hands and objects; the store and the server never read them.
+graspmap_library(mesh_io SOURCES src/mesh.cpp src/mesh_file_vertices.cpp)
+target_link_libraries(graspmap_mesh_io PUBLIC graspmap::core PRIVATE assimp::assimp)
 target_compile_definitions(graspmap_core PRIVATE
   GRASPMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}" GRASPMAP_VERSION="${PROJECT_VERSION}")
 

@@ -7,5 +7,5 @@ graspmap_warnings(graspmap_objects_cgal)
 graspmap_library(objects SOURCES src/object_model.cpp src/primitives.cpp src/point_shell.cpp
   $<TARGET_OBJECTS:graspmap_objects_cgal>)
 target_link_libraries(graspmap_objects
-  PUBLIC graspmap::core Eigen3::Eigen fcl
+  PUBLIC graspmap::core graspmap::mesh_io Eigen3::Eigen fcl
   PRIVATE CGAL::CGAL nanoflann::nanoflann tomlplusplus::tomlplusplus)

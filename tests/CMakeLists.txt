@@ -14,7 +14,7 @@ function(graspmap_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
 
-graspmap_test(core_tests SOURCES core/test_core.cpp LIBS graspmap::core)
+graspmap_test(core_tests SOURCES core/test_core.cpp LIBS graspmap::core graspmap::mesh_io)
 graspmap_test(hands_tests SOURCES hands/test_hand_model.cpp hands/test_kinematics.cpp hands/test_workspace.cpp LIBS graspmap::hands)
 graspmap_test(objects_tests SOURCES objects/test_objects.cpp LIBS graspmap::objects fcl)
 
@@ -70,7 +70,7 @@ function(graspmap_fuzz name)
   set_tests_properties(${name}_replay PROPERTIES TIMEOUT 300)
 endfunction()
 graspmap_fuzz(fuzz_urdf LIBS graspmap::hands)
-graspmap_fuzz(fuzz_mesh LIBS graspmap::core)
+graspmap_fuzz(fuzz_mesh LIBS graspmap::mesh_io)
 graspmap_fuzz(fuzz_job LIBS graspmap::jobs)
 graspmap_fuzz(fuzz_contacts SOURCES ${PROJECT_SOURCE_DIR}/cli/quality_command.cpp
   LIBS graspmap::pipeline CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)

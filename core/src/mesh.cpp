@@ -1,4 +1,4 @@
-#include "graspmap/core/mesh.h"
+#include "graspmap/core/mesh_file.h"
 
 #include <map>
 #include <tuple>
@@ -86,39 +86,6 @@ TriangleMesh LoadMeshFile(const std::filesystem::path& path, const MeshLoadOptio
   WeldExactDuplicates(mesh);
   if (mesh.triangles.empty()) Fail("{}: mesh has no triangles", path.string());
   return mesh;
-}
-
-Eigen::AlignedBox3d Bounds(const TriangleMesh& mesh) {
-  Eigen::AlignedBox3d box;
-  for (const auto& v : mesh.vertices) box.extend(v);
-  return box;
-}
-
-int WeldExactDuplicates(TriangleMesh& mesh) {
-  std::map<std::tuple<double, double, double>, int> index;
-  std::vector<int> remap(mesh.vertices.size());
-  std::vector<Eigen::Vector3d> welded;
-  welded.reserve(mesh.vertices.size());
-  for (std::size_t i = 0; i < mesh.vertices.size(); ++i) {
-    const auto& v = mesh.vertices[i];
-    auto [it, inserted] = index.emplace(std::make_tuple(v.x(), v.y(), v.z()), static_cast<int>(welded.size()));
-    if (inserted) welded.push_back(v);
-    remap[i] = it->second;
-  }
-  std::vector<std::array<int, 3>> kept;
-  kept.reserve(mesh.triangles.size());
-  int dropped = 0;
-  for (const auto& t : mesh.triangles) {
-    const std::array<int, 3> r{remap[t[0]], remap[t[1]], remap[t[2]]};
-    if (r[0] == r[1] || r[1] == r[2] || r[0] == r[2]) {
-      ++dropped;
-      continue;
-    }
-    kept.push_back(r);
-  }
-  mesh.vertices = std::move(welded);
-  mesh.triangles = std::move(kept);
-  return dropped;
 }
 
 }  // namespace graspmap

@@ -12,7 +12,7 @@
 #include <string>
 
 #include "graspmap/core/error.h"
-#include "graspmap/core/mesh.h"
+#include "graspmap/core/mesh_file.h"
 
 namespace graspmap {
 namespace {

@@ -15,6 +15,7 @@
 #include "collision_geometry.h"
 #include "graspmap/core/error.h"
 #include "graspmap/core/hash.h"
+#include "graspmap/core/mesh_file.h"
 #include "graspmap/core/paths.h"
 #include "graspmap/hands/hand_model.h"
 

@@ -12,6 +12,7 @@
 #include "graspmap/core/error.h"
 #include "graspmap/core/hash.h"
 #include "graspmap/core/mesh.h"
+#include "graspmap/core/mesh_file.h"
 #include "graspmap/core/process.h"
 #include "test_support.h"
 

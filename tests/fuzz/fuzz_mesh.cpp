@@ -2,6 +2,7 @@
 #include "fuzz_support.h"
 #include "graspmap/core/error.h"
 #include "graspmap/core/mesh.h"
+#include "graspmap/core/mesh_file.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using namespace graspmap;

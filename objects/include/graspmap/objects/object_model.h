@@ -15,6 +15,7 @@
 #include <Eigen/Geometry>
 
 #include "graspmap/core/mesh.h"
+#include "graspmap/core/mesh_file.h"
 
 namespace fcl {
 template <typename S>

@@ -1,6 +1,9 @@
 // graspmap serve / query: the query server (thesis 4.3) and a one-shot client.
-#include <pthread.h>
-#include <signal.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
 
 #include <atomic>
 #include <cmath>
@@ -42,29 +45,6 @@ const char* StatusName(grpc::StatusCode c) {
   }
 }
 
-struct ServeFlags {
-  std::vector<std::string> maps;
-  std::string listen = server::ServeOptions{}.listen;
-  std::string tls_cert, tls_key, tls_client_ca, token_file;
-  bool allow_reload = false;
-  int max_threads = server::ServeOptions{}.max_threads;
-  bool no_map_check = false;
-  double map_check_timeout = server::MapRegistry::Checker{}.timeout_seconds;
-};
-
-// A token from its file: the first line, without surrounding whitespace (a token on the
-// command line would show in `ps`).
-std::string ReadToken(const std::string& file) {
-  std::ifstream in(file);
-  Require(static_cast<bool>(in), "--token-file {}: cannot read", file);
-  std::string token;
-  std::getline(in, token);
-  const auto b = token.find_first_not_of(" \t\r"), e = token.find_last_not_of(" \t\r");
-  token = b == std::string::npos ? std::string() : token.substr(b, e - b + 1);
-  Require(token.size() >= 16 && token.size() <= 4096, "--token-file {}: a token of {} characters; need 16..4096", file,
-          token.size());
-  return token;
-}
 
 std::string ReadText(const std::string& file, const char* flag) {
   std::ifstream in(file, std::ios::binary);
@@ -93,7 +73,7 @@ struct ClientAccess {
     return grpc::SslCredentials(ssl);
   }
   void Authorize(grpc::ClientContext& context) const {
-    if (!token_file.empty()) context.AddMetadata("authorization", "Bearer " + ReadToken(token_file));
+    if (!token_file.empty()) context.AddMetadata("authorization", "Bearer " + server::ReadTokenFile(token_file));
   }
 };
 
@@ -104,82 +84,23 @@ void AddClientAccessFlags(CLI::App* cmd, ClientAccess& a) {
   cmd->add_option("--token-file", a.token_file, "Send the token in this file (authorization: Bearer TOKEN)");
 }
 
-// --map FILE or --map ID=FILE.
-std::vector<server::MapRegistry::Entry> MapEntries(const std::vector<std::string>& maps) {
-  Require(!maps.empty(), "graspmap serve: give at least one --map FILE (or ID=FILE)");
-  std::vector<server::MapRegistry::Entry> entries;
-  for (const auto& m : maps) {
-    const auto eq = m.find('=');
-    server::MapRegistry::Entry e;
-    if (eq != std::string::npos && eq > 0) {
-      e.id = m.substr(0, eq);
-      e.file = m.substr(eq + 1);
-    } else {
-      e.file = m;
-    }
-    entries.push_back(e);
-  }
-  return entries;
-}
-
-// Serves until SIGTERM or SIGINT (graceful: calls in flight finish, up to 5 s); SIGHUP
-// rereads every map file (on error the previous maps stay served).
-void Serve(const ServeFlags& f) {
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGHUP);
-  sigaddset(&signals, SIGTERM);
-  sigaddset(&signals, SIGINT);
-  // Blocked before gRPC starts its threads, so that only sigwait below sees them.
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
-  // Every map file is first read by `graspmap map check FILE` in a child process, so that a
-  // file that crashes or hangs the HDF5 reader (a replaced file before a SIGHUP) cannot
-  // take the server down.
-  server::MapRegistry::Checker checker;
-  if (!f.no_map_check) {
-    const auto self = ExecutablePath();
-    Require(!self.empty(), "graspmap serve: cannot find its own executable for the map checks; use --no-map-check");
-    checker.command = {self.string(), "map", "check"};
-    Require(f.map_check_timeout > 0 && std::isfinite(f.map_check_timeout), "--map-check-timeout = {}; need > 0 s",
-            f.map_check_timeout);
-    checker.timeout_seconds = f.map_check_timeout;
-  }
-  server::MapRegistry registry(MapEntries(f.maps), checker);
-  server::ServeOptions options;
-  options.listen = f.listen;
-  options.tls_cert_file = f.tls_cert;
-  options.tls_key_file = f.tls_key;
-  options.tls_client_ca_file = f.tls_client_ca;
-  if (!f.token_file.empty()) options.token = ReadToken(f.token_file);
-  options.allow_reload = f.allow_reload;
-  options.max_threads = f.max_threads;
-  if (!server::IsLocalAddress(f.listen) && f.tls_cert.empty())
-    fmt::print(stderr, "graspmap serve: warning: {} accepts connections from other machines without TLS: requests and any "
-               "token travel in clear text (give --tls-cert and --tls-key)\n", f.listen);
-  server::RunningServer running(registry, options);
-  std::vector<std::string> ids;
-  for (const auto& m : *registry.maps()) ids.push_back(fmt::format("{} ({} poses, {:.1f} MB)", m->id(), m->data().num_poses(),
-                                                                   static_cast<double>(m->memory_bytes()) / 1e6));
-  fmt::print("graspmap serve: listening on {}; maps: {}\n", running.address(), fmt::join(ids, ", "));
+// `graspmap serve ARGS` runs graspmap-serve ARGS (next to this executable) in this
+// process's place, so that the server is the lean executable whatever way it is started.
+[[noreturn]] void ExecServe(const std::vector<std::string>& args) {
+  const auto self = ExecutablePath();
+  const auto serve = self.empty() ? std::filesystem::path() : self.parent_path() / "graspmap-serve";
+  Require(!serve.empty() && ::access(serve.c_str(), X_OK) == 0,
+          "graspmap serve runs graspmap-serve, which is not at {}: build or install it with graspmap",
+          serve.empty() ? std::string("(cannot find this executable)") : serve.string());
+  std::vector<std::string> argv_text{"graspmap-serve"};
+  argv_text.insert(argv_text.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (auto& a : argv_text) argv.push_back(a.data());
+  argv.push_back(nullptr);
   std::fflush(stdout);
-  while (true) {
-    int sig = 0;
-    sigwait(&signals, &sig);
-    if (sig == SIGHUP) {
-      try {
-        registry.Reload();
-        fmt::print("graspmap serve: reloaded {} maps\n", registry.maps()->size());
-      } catch (const std::exception& e) {  // Error, or anything else: the previous maps stay
-        fmt::print(stderr, "graspmap serve: reload failed, still serving the previous maps: {}\n", e.what());
-      }
-      std::fflush(stdout);
-      continue;
-    }
-    fmt::print("graspmap serve: stopping (signal {})\n", sig);
-    std::fflush(stdout);
-    running.Shutdown(5.0);
-    return;
-  }
+  std::fflush(stderr);
+  ::execv(serve.c_str(), argv.data());
+  Fail("graspmap serve: cannot run {}: {}", serve.string(), std::strerror(errno));
 }
 
 struct QueryFlags {
@@ -574,23 +495,12 @@ void BenchServer(const BenchFlags& f) {
 }  // namespace
 
 void RegisterServerCommands(CLI::App& app) {
-  auto fs = std::make_shared<ServeFlags>();
-  auto* serve = app.add_subcommand("serve", "Serve graspability maps over gRPC (thesis 4.3; server/README.md)");
-  serve->add_option("--map", fs->maps, "Map file, or ID=FILE (default id: HAND/OBJECT); repeat for more")->required();
-  serve->add_option("--listen", fs->listen, "Address (loopback unless told otherwise; port 0: any free port)")
-      ->capture_default_str();
-  serve->add_option("--tls-cert", fs->tls_cert, "TLS: the server's certificate chain (PEM)");
-  serve->add_option("--tls-key", fs->tls_key, "TLS: the server's private key (PEM)");
-  serve->add_option("--tls-client-ca", fs->tls_client_ca, "Mutual TLS: accept only clients with a certificate this CA signed");
-  serve->add_option("--token-file", fs->token_file, "Require this token (first line of the file) on every call");
-  serve->add_flag("--allow-reload", fs->allow_reload, "Allow the ReloadMaps RPC (SIGHUP always reloads)");
-  serve->add_option("--max-threads", fs->max_threads, "Threads for calls in flight; calls beyond get RESOURCE_EXHAUSTED")
-      ->capture_default_str();
-  serve->add_flag("--no-map-check", fs->no_map_check,
-                  "Read map files in this process only (default: each is first read by `graspmap map check` in a child)");
-  serve->add_option("--map-check-timeout", fs->map_check_timeout, "Seconds a map check may take before it is killed")
-      ->capture_default_str();
-  serve->callback([fs] { Serve(*fs); });
+  // Every argument goes to graspmap-serve as given (its --help included).
+  auto* serve = app.add_subcommand("serve", "Serve graspability maps over gRPC: runs graspmap-serve with these "
+                                            "arguments (`graspmap serve --help` lists them; server/README.md)");
+  serve->allow_extras()->set_help_flag();
+  serve->prefix_command();
+  serve->callback([serve] { ExecServe(serve->remaining()); });
 
   auto fq = std::make_shared<QueryFlags>();
   auto* query = app.add_subcommand("query", "One RateTargetPose call to a running server");

@@ -29,3 +29,11 @@ graspmap_library(server SOURCES src/engine.cpp src/service.cpp src/fixture.cpp s
 target_link_libraries(graspmap_server
   PUBLIC graspmap::store graspmap::core Eigen3::Eigen
   PRIVATE graspmap_proto gRPC::grpc++ gRPC::grpc++_reflection fmt::fmt)
+
+# graspmap-serve: the server as its own lean executable (`graspmap serve` runs it). Built
+# next to `graspmap` so that each finds the other in the build tree as when installed.
+add_executable(graspmap-serve src/serve_main.cpp)
+target_link_libraries(graspmap-serve PRIVATE graspmap::server graspmap::store graspmap::core CLI11::CLI11 fmt::fmt)
+set_target_properties(graspmap-serve PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/cli)
+graspmap_warnings(graspmap-serve)
+install(TARGETS graspmap-serve EXPORT graspmapTargets RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

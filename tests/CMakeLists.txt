@@ -38,9 +38,13 @@ graspmap_test(server_tests SOURCES server/test_engine.cpp server/test_service.cp
 add_test(NAME server_live_tests COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/test_live.py $<TARGET_FILE:graspmap> ${PROJECT_SOURCE_DIR})
 set_tests_properties(server_live_tests PROPERTIES TIMEOUT 600)
 graspmap_test(fixture_tests SOURCES server/test_fixture.cpp LIBS graspmap::server)
-# The server links store, core and gRPC only: no geometry library (issue 7).
+# The server links store, core and gRPC only: no geometry library, no mesh reader, no MPI
+# (issues 7 and 21); graspmap-serve, the executable, likewise.
+set(GRASPMAP_SERVER_FORBIDDEN "libfcl|libccd|liboctomap|libqhull|libglpk|libtbb|libassimp|libmpi|libopen-pal|libmpfr|graspmap_(pipeline|objects|hands|jobs|mesh_io)")
 add_test(NAME server_links_no_geometry
-  COMMAND sh -c "ldd $<TARGET_FILE:graspmap_server> | grep -E 'libfcl|libccd|liboctomap|libqhull|libglpk|libtbb|graspmap_(pipeline|objects|hands|jobs)' && exit 1 || exit 0")
+  COMMAND sh -c "ldd $<TARGET_FILE:graspmap_server> | grep -E '${GRASPMAP_SERVER_FORBIDDEN}' && exit 1 || exit 0")
+add_test(NAME serve_executable_is_lean
+  COMMAND sh -c "ldd $<TARGET_FILE:graspmap-serve> | grep -E '${GRASPMAP_SERVER_FORBIDDEN}' && exit 1 || exit 0")
 
 # The viewer in headless Chromium (Debian's chromium, driven by playwright-core from
 # viewer/node_modules). Without the viewer bundle the test fails and says why.

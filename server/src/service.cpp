@@ -395,6 +395,18 @@ std::shared_ptr<grpc::ServerCredentials> Credentials(const ServeOptions& o) {
 
 }  // namespace
 
+std::string ReadTokenFile(const std::string& file, const char* flag) {
+  std::ifstream in(file);
+  Require(static_cast<bool>(in), "{} {}: cannot read", flag, file);
+  std::string token;
+  std::getline(in, token);
+  const auto b = token.find_first_not_of(" \t\r"), e = token.find_last_not_of(" \t\r");
+  token = b == std::string::npos ? std::string() : token.substr(b, e - b + 1);
+  Require(token.size() >= 16 && token.size() <= 4096, "{} {}: a token of {} characters; need 16..4096", flag, file,
+          token.size());
+  return token;
+}
+
 bool IsLocalAddress(const std::string& listen) {
   if (listen.rfind("unix:", 0) == 0) return true;
   const auto colon = listen.rfind(':');

@@ -30,6 +30,10 @@ struct ServeOptions {
   int max_threads = 64;
 };
 
+// A token from its file: the first line, without surrounding whitespace (a token on the
+// command line would show in `ps`); 16..4096 characters. Throws Error naming flag and file.
+std::string ReadTokenFile(const std::string& file, const char* flag = "--token-file");
+
 // Whether `listen` only accepts local connections (a unix socket, or a loopback address).
 bool IsLocalAddress(const std::string& listen);
 

@@ -21,6 +21,7 @@
 #include "graspmap/pipeline/optimal_grasp.h"
 #include "graspmap/pipeline/planner.h"
 #include "graspmap/pipeline/ray_shooting.h"
+#include "graspmap/pipeline/ray_shooting_lp.h"
 #include "graspmap/pipeline/reachability.h"
 
 namespace {

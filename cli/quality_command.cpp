@@ -15,6 +15,7 @@
 #include "graspmap/pipeline/force_closure.h"
 #include "graspmap/pipeline/hull.h"
 #include "graspmap/pipeline/ray_shooting.h"
+#include "graspmap/pipeline/ray_shooting_lp.h"
 
 namespace graspmap::cli {
 namespace {

@@ -9,6 +9,7 @@
 
 #include "graspmap/pipeline/force_closure.h"
 #include "graspmap/pipeline/ray_shooting.h"
+#include "graspmap/pipeline/ray_shooting_lp.h"
 #include "grasp_cases.h"
 #include "test_support.h"
 

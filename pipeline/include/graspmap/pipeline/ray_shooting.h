@@ -2,7 +2,9 @@
 // Largest disturbance a grasp resists along a direction (thesis 3.6): Zheng's ray
 // shooting (Alg. 5, eq. 3.9-3.24) on the L-infinity set of circular cones with unit
 // normal forces, and its torque-limited generalisation with rings of friction cones
-// (Alg. 6, eq. 3.25-3.33). An LP over linearised cones (GLPK) is the exact reference.
+// (Alg. 6, eq. 3.25-3.33). An LP over linearised cones (GLPK) is the exact reference
+// (ray_shooting_lp.h). This and grasp.h are the graspmap::grasp library: Eigen and core
+// only, linked by the pipeline and by the server (f3 under another gravity).
 #include <array>
 #include <span>
 #include <string_view>
@@ -81,22 +83,6 @@ void ShootRayUnitNormal(std::span<const Contact> contacts, const GraspParams& gr
 // treated as a point contact with friction, which is conservative.
 void ShootRayTorqueLimited(std::span<const FingerContact> contacts, const GraspParams& grasp, const Wrench& d,
                            const RayShootingParams& params, RayShootingScratch& scratch, RayShootingResult& out);
-
-// The exact reference: max t s.t. sum of edge wrenches = -t d over m-edge cones that
-// inscribe (edges on the circular cone) or circumscribe it (edges at mu / cos(pi/m)).
-// Unit-normal mode caps each contact's normal force at 1; torque mode (contacts with
-// Jacobians) applies |J^T f| <= tau_max and the max_normal_force cap.
-enum class ConeLinearization { kInscribed, kCircumscribed };
-struct LpDisturbanceResult {
-  RayStatus status = RayStatus::kNotForceClosure;  // kNoConvergence: the solver failed
-  double t = 0.0;
-  std::vector<Eigen::Vector3d> forces_O;
-};
-LpDisturbanceResult MaxDisturbanceLp(std::span<const Contact> contacts, const GraspParams& grasp, const Wrench& d,
-                                     int edges, ConeLinearization cone);
-LpDisturbanceResult MaxDisturbanceLp(std::span<const FingerContact> contacts, const GraspParams& grasp,
-                                     const Wrench& d, int edges, ConeLinearization cone,
-                                     const RayShootingParams& params);
 
 // Gravity on the object as a disturbance direction: d = [g; 0], unit.
 Wrench GravityDirection(const Eigen::Vector3d& gravity_O);

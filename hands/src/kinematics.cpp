@@ -179,4 +179,39 @@ FingerQ FingerJointValues(const Finger& finger, const Eigen::VectorXd& q) {
   return qf;
 }
 
+HandTree KinematicTree(const HandModel& model, std::vector<int>* tree_index) {
+  std::vector<int> index(model.links().size(), -1);
+  HandTree tree;
+  tree.num_dofs = model.num_dofs();
+  for (const int l : model.link_order()) {
+    const Link& link = model.links()[static_cast<std::size_t>(l)];
+    index[static_cast<std::size_t>(l)] = static_cast<int>(tree.links.size());
+    HandTreeLink t;
+    t.name = link.name;
+    if (link.parent_joint >= 0) {
+      const Joint& joint = model.joints()[static_cast<std::size_t>(link.parent_joint)];
+      t.parent = index[static_cast<std::size_t>(joint.parent_link)];
+      t.X_PJ = joint.X_PJ;
+      t.axis_J = joint.axis_J;
+      switch (joint.type) {
+        case JointType::kRevolute:
+        case JointType::kContinuous: t.kind = TreeJointKind::kRevolute; break;
+        case JointType::kPrismatic: t.kind = TreeJointKind::kPrismatic; break;
+        case JointType::kFixed: t.kind = TreeJointKind::kFixed; break;
+      }
+      if (t.kind != TreeJointKind::kFixed && joint.dof >= 0) {
+        t.dof = joint.dof;
+        t.coeff = joint.coeff;
+        t.offset = joint.offset;
+      } else {
+        t.kind = TreeJointKind::kFixed;  // a joint with no dof stays at zero (FullJointValues)
+      }
+    }
+    tree.links.push_back(std::move(t));
+  }
+  tree.palm = index[static_cast<std::size_t>(model.palm_link())];
+  if (tree_index) *tree_index = std::move(index);
+  return tree;
+}
+
 }  // namespace graspmap::hands

@@ -4,7 +4,10 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <limits>
 #include <random>
+
+#include <fmt/format.h>
 
 #include "graspmap/hands/hand_model.h"
 #include "graspmap/hands/kinematics.h"
@@ -189,6 +192,90 @@ TEST(Kinematics, SubsetForwardKinematicsEqualsFullBitwise) {
   const HandModel m = LoadHand(ResolveHandPath("dlr_hit2_like"));
   const std::vector<int> bad = {999};
   EXPECT_THAT(test::ErrorOf([&] { KinematicSubset(m, bad); }), testing::HasSubstr("link index 999 out of range"));
+}
+
+// The plain tree (core, what a map stores in /hand): its forward kinematics equals the
+// model's for every link, its point Jacobian equals finite differences of its own
+// kinematics for a point on every link (links above the palm included) and, restricted
+// to a finger's dofs, the fingertip Jacobian; on every bundled hand and the synthetic
+// hand with prismatic and nested mimic joints.
+void CheckTree(const HandModel& m, int samples) {
+  std::mt19937_64 rng(21);
+  std::vector<int> index;
+  const HandTree tree = KinematicTree(m, &index);
+  Validate(tree, m.name());
+  ASSERT_EQ(tree.links.size(), m.links().size());
+  EXPECT_EQ(tree.links[static_cast<std::size_t>(tree.palm)].name, m.links()[static_cast<std::size_t>(m.palm_link())].name);
+  std::vector<Eigen::Isometry3d> X(tree.links.size()), Xp(tree.links.size()), Xm(tree.links.size());
+  Eigen::Matrix3Xd J(3, tree.num_dofs);
+  HandData data;
+  for (int n = 0; n < samples; ++n) {
+    const Eigen::VectorXd q = RandomQ(m, rng);
+    ForwardKinematics(m, q, data);
+    ForwardKinematics(tree, q, X);
+    for (std::size_t l = 0; l < m.links().size(); ++l) {
+      const auto t = static_cast<std::size_t>(index[l]);
+      ASSERT_NEAR((X[t].matrix() - data.X_PL[l].matrix()).norm(), 0.0, kExactTol) << m.name() << " link " << m.links()[l].name;
+      const Eigen::Vector3d p_L(0.01, -0.02, 0.03);
+      const Eigen::Vector3d p_P = X[t] * p_L;
+      PointJacobian(tree, X, static_cast<int>(t), p_P, J);
+      for (int k = 0; k < tree.num_dofs; ++k) {
+        Eigen::VectorXd plus = q, minus = q;
+        plus[k] += kFdStep;
+        minus[k] -= kFdStep;
+        ForwardKinematics(tree, plus, Xp);
+        ForwardKinematics(tree, minus, Xm);
+        const Eigen::Vector3d fd = (Xp[t] * p_L - Xm[t] * p_L) / (2 * kFdStep);
+        ASSERT_NEAR((fd - J.col(k)).norm(), 0.0, kJacobianTol) << m.name() << " link " << m.links()[l].name << " dof " << k;
+      }
+    }
+    for (const Finger& f : m.fingers()) {
+      FingertipState s;
+      FingerJacobian Jf;
+      FingertipKinematics(f, FingerJointValues(f, q), s, &Jf);
+      PointJacobian(tree, X, index[static_cast<std::size_t>(f.tip_link)], s.p_PC, J);
+      for (std::size_t k = 0; k < f.dofs.size(); ++k)
+        EXPECT_NEAR((J.col(f.dofs[k]) - Jf.col(static_cast<Eigen::Index>(k))).norm(), 0.0, kExactTol) << m.name() << " " << f.name;
+    }
+  }
+}
+
+TEST(HandTree, KinematicsAndJacobiansEqualTheModelsOnEveryHand) {
+  for (const auto& name : BundledHandNames()) CheckTree(LoadHand(ResolveHandPath(name), HandLoadOptions{{}, false}), 5);
+  const auto dir = test::FreshDir("tree_mixed");
+  CheckTree(LoadHand(test::WriteMixedHand(dir)), 20);
+}
+
+TEST(HandTree, BadTreesAreNamed) {
+  const HandTree good = KinematicTree(LoadHand(ResolveHandPath("dlr_hit2_like"), HandLoadOptions{{}, false}));
+  HandTree t = good;
+  t.links[3].parent = 7;
+  EXPECT_THAT(test::ErrorOf([&] { Validate(t, "map.h5 /hand"); }),
+              testing::HasSubstr("map.h5 /hand: link 3 (" + t.links[3].name + ") has parent 7; need 0..2"));
+  t = good;
+  t.palm = 99;
+  EXPECT_THAT(test::ErrorOf([&] { Validate(t, "map.h5 /hand"); }), testing::HasSubstr("palm = 99; need 0.."));
+  t = good;
+  for (auto& l : t.links)
+    if (l.dof >= 0) {
+      l.axis_J = Eigen::Vector3d(0.0, 0.0, 2.0);
+      break;
+    }
+  EXPECT_THAT(test::ErrorOf([&] { Validate(t, "map.h5 /hand"); }), testing::HasSubstr("has axis of length 2; need 1"));
+  t = good;
+  for (auto& l : t.links)
+    if (l.dof >= 0) {
+      l.dof = t.num_dofs;
+      break;
+    }
+  EXPECT_THAT(test::ErrorOf([&] { Validate(t, "map.h5 /hand"); }),
+              testing::HasSubstr(fmt::format("has dof {}; need 0..{}", t.num_dofs, t.num_dofs - 1)));
+  t = good;
+  t.links[2].X_PJ.translation().x() = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THAT(test::ErrorOf([&] { Validate(t, "map.h5 /hand"); }), testing::HasSubstr("non-finite joint origin"));
+  std::vector<Eigen::Isometry3d> X(3);
+  EXPECT_THAT(test::ErrorOf([&] { ForwardKinematics(good, Eigen::VectorXd::Zero(good.num_dofs), X); }),
+              testing::HasSubstr("poses; need"));
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include "graspmap/core/hand_tree.h"
 #include "graspmap/hands/hand_model.h"
 
 namespace graspmap::hands {
@@ -45,5 +46,10 @@ void FingertipKinematics(const Finger& finger, const FingerQ& q_finger, Fingerti
 
 // Gathers a finger's joint values out of the hand's q.
 FingerQ FingerJointValues(const Finger& finger, const Eigen::VectorXd& q);
+
+// The hand's kinematic tree in core's plain form (what a map stores in /hand): links in
+// link_order, so parents come first; tree_index (optional out) maps each model link
+// index to its tree index. Continuous joints become revolute ones.
+HandTree KinematicTree(const HandModel& model, std::vector<int>* tree_index = nullptr);
 
 }  // namespace graspmap::hands

@@ -118,6 +118,7 @@ MergeResult MergeShards(const std::vector<std::filesystem::path>& files, const s
   m.resolution = s0.resolution;
   m.orientations = s0.orientations;
   m.object = s0.object;
+  m.hand = s0.hand;
   m.num_fingers = s0.num_fingers;
   m.num_joints = s0.num_joints;
   const auto F = static_cast<std::size_t>(m.num_fingers), Q = static_cast<std::size_t>(m.num_joints);

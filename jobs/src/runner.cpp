@@ -18,6 +18,7 @@
 #include "graspmap/core/error.h"
 #include "graspmap/core/hash.h"
 #include "graspmap/core/paths.h"
+#include "graspmap/hands/kinematics.h"
 #include "graspmap/jobs/job.h"
 #include "runner_internal.h"
 
@@ -213,6 +214,50 @@ std::string ObjectSha256(const objects::ObjectModel& object, const std::string& 
   return h.HexDigest();
 }
 
+// /hand (schema 5): the kinematic tree, torque limits and fingertips, and the parameters
+// max_weight was computed with, for the server's Alg. 6 under another gravity.
+store::HandGeometry ToHandGeometry(const hands::HandModel& hand, const pipeline::PlannerParams& p) {
+  store::HandGeometry h;
+  std::vector<int> index;
+  const HandTree tree = hands::KinematicTree(hand, &index);
+  for (const auto& l : tree.links) {
+    h.link_names.push_back(l.name);
+    h.link_parent.push_back(l.parent);
+    const Eigen::Quaterniond q(l.X_PJ.linear());
+    const Eigen::Vector3d t = l.X_PJ.translation();
+    h.joint_origin.insert(h.joint_origin.end(), {t.x(), t.y(), t.z(), q.w(), q.x(), q.y(), q.z()});
+    h.joint_axis.insert(h.joint_axis.end(), {l.axis_J.x(), l.axis_J.y(), l.axis_J.z()});
+    h.joint_kind.push_back(static_cast<std::int32_t>(l.kind));
+    h.joint_dof.push_back(l.dof);
+    h.joint_coeff.push_back(l.coeff);
+    h.joint_offset.push_back(l.offset);
+  }
+  h.palm_link = tree.palm;
+  const Eigen::VectorXd lo = hand.q_lower(), hi = hand.q_upper();
+  for (int k = 0; k < hand.num_dofs(); ++k) {
+    h.dof_lower.push_back(lo[k]);
+    h.dof_upper.push_back(hi[k]);
+    h.dof_effort.push_back(hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(k)])].effort);
+    h.q_open.push_back(hand.q_open()[k]);
+  }
+  for (const auto& f : hand.fingers()) {
+    h.tip_link.push_back(index[static_cast<std::size_t>(f.tip_link)]);
+    h.tip_center.insert(h.tip_center.end(), {f.p_LC.x(), f.p_LC.y(), f.p_LC.z()});
+    h.tip_radius.push_back(f.radius);
+    std::vector<std::uint16_t> mask(static_cast<std::size_t>(hand.num_dofs()), 0);
+    for (const int k : f.dofs) mask[static_cast<std::size_t>(k)] = 1;
+    h.finger_dofs.insert(h.finger_dofs.end(), mask.begin(), mask.end());
+  }
+  h.contact_model = std::string(pipeline::ContactModelName(p.grasp.contact_model));
+  h.torsion_coefficient = p.grasp.torsion_coefficient;
+  h.torque_scale = p.grasp.torque_scale;
+  h.ray_rings = p.ray.rings;
+  h.ray_max_iterations = p.ray.max_iterations;
+  h.ray_tolerance = p.ray.tolerance;
+  h.ray_max_normal_force = p.ray.max_normal_force;
+  return h;
+}
+
 store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& hand, const objects::ObjectModel& object,
                          const JobSpec& job, const std::string& hand_sha256, const std::string& object_sha256) {
   store::MapData d;
@@ -267,6 +312,7 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
   og.h_t = cyl.h_t;
   og.h_b = cyl.h_b;
   d.object = std::move(og);
+  d.hand = ToHandGeometry(hand, p);
   d.n = {map.grid.n.x(), map.grid.n.y(), map.grid.n.z()};
   d.p_min = {map.grid.p_min.x(), map.grid.p_min.y(), map.grid.p_min.z()};
   d.resolution = map.grid.resolution;

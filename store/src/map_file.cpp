@@ -476,6 +476,26 @@ std::vector<std::string> DiffMaps(const MapData& a, const MapData& b) {
     DiffColumn("/object/vertices", a.object->vertices, b.object->vertices, d);
     DiffColumn("/object/triangles", a.object->triangles, b.object->triangles, d);
   }
+  DiffValue("/hand", std::string(a.hand ? "present" : "absent"), std::string(b.hand ? "present" : "absent"), d);
+  if (a.hand && b.hand) {
+    const HandGeometry &x = *a.hand, &y = *b.hand;
+    DiffValue("/hand link_names", fmt::format("{}", fmt::join(x.link_names, ",")), fmt::format("{}", fmt::join(y.link_names, ",")), d);
+    DiffColumn("/hand link_parent", x.link_parent, y.link_parent, d);
+    DiffColumn("/hand joint_origin", x.joint_origin, y.joint_origin, d);
+    DiffColumn("/hand joint_axis", x.joint_axis, y.joint_axis, d);
+    DiffColumn("/hand joint_kind", x.joint_kind, y.joint_kind, d);
+    DiffColumn("/hand joint_dof", x.joint_dof, y.joint_dof, d);
+    DiffColumn("/hand joint_coeff", x.joint_coeff, y.joint_coeff, d);
+    DiffColumn("/hand joint_offset", x.joint_offset, y.joint_offset, d);
+    DiffValue("/hand palm_link", x.palm_link, y.palm_link, d);
+    DiffColumn("/hand dof_effort", x.dof_effort, y.dof_effort, d);
+    DiffColumn("/hand q_open", x.q_open, y.q_open, d);
+    DiffColumn("/hand tip_link", x.tip_link, y.tip_link, d);
+    DiffColumn("/hand tip_center", x.tip_center, y.tip_center, d);
+    DiffColumn("/hand tip_radius", x.tip_radius, y.tip_radius, d);
+    DiffColumn("/hand finger_dofs", x.finger_dofs, y.finger_dofs, d);
+    DiffValue("/hand contact_model", x.contact_model, y.contact_model, d);
+  }
   const auto stats = [](const MapStats& s) {
     return std::vector<std::int64_t>{s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.valid, s.goal_collision};
   };
@@ -493,6 +513,61 @@ std::optional<Compression> ParseCompression(const std::string& name) {
 bool BloscAvailable() {
   QuietErrors quiet;
   return H5Zfilter_avail(kBloscFilter) > 0;
+}
+
+// /hand: shapes and every value the server follows (indices, units, limits).
+void CheckHand(const HandGeometry& h, const MapData& m, const std::string& where) {
+  const std::size_t L = h.num_links(), Q = static_cast<std::size_t>(m.num_joints), F = static_cast<std::size_t>(m.num_fingers);
+  Require(L >= 1 && h.link_parent.size() == L && h.joint_origin.size() == 7 * L && h.joint_axis.size() == 3 * L &&
+              h.joint_kind.size() == L && h.joint_dof.size() == L && h.joint_coeff.size() == L && h.joint_offset.size() == L,
+          "{}: /hand link columns of different lengths ({} link names)", where, L);
+  Require(h.dof_lower.size() == Q && h.dof_upper.size() == Q && h.dof_effort.size() == Q && h.q_open.size() == Q,
+          "{}: /hand dof columns need {} values (the map's joints)", where, Q);
+  Require(h.tip_link.size() == F && h.tip_center.size() == 3 * F && h.tip_radius.size() == F && h.finger_dofs.size() == F * Q,
+          "{}: /hand finger columns need {} fingers", where, F);
+  auto finite = [](const std::vector<double>& v) { return std::all_of(v.begin(), v.end(), [](double x) { return std::isfinite(x); }); };
+  Require(finite(h.joint_origin) && finite(h.joint_axis) && finite(h.joint_coeff) && finite(h.joint_offset) &&
+              finite(h.dof_lower) && finite(h.dof_upper) && finite(h.dof_effort) && finite(h.q_open) && finite(h.tip_center) &&
+              finite(h.tip_radius),
+          "{}: /hand holds a non-finite value", where);
+  for (std::size_t l = 0; l < L; ++l) {
+    const std::int32_t parent = h.link_parent[l];
+    Require(l == 0 ? parent == -1 : (parent >= 0 && static_cast<std::size_t>(parent) < l),
+            "{}: /hand link_parent value {} = {}; need {}", where, l, parent, l == 0 ? std::string("-1") : fmt::format("0..{}", l - 1));
+    const std::int32_t kind = h.joint_kind[l], dof = h.joint_dof[l];
+    Require(kind >= 0 && kind <= 2, "{}: /hand joint_kind value {} = {}; need 0, 1 or 2", where, l, kind);
+    Require(kind == 0 ? dof == -1 : (dof >= 0 && static_cast<std::size_t>(dof) < Q),
+            "{}: /hand joint_dof value {} = {}; need {}", where, l, dof, kind == 0 ? std::string("-1 (fixed joint)") : fmt::format("0..{}", Q - 1));
+    const double* o = &h.joint_origin[7 * l];
+    const double qn = std::sqrt(o[3] * o[3] + o[4] * o[4] + o[5] * o[5] + o[6] * o[6]);
+    Require(std::abs(qn - 1.0) < 1e-6, "{}: /hand joint_origin row {} has a quaternion of norm {}; need 1", where, l, qn);
+    const double* a = &h.joint_axis[3 * l];
+    const double an = std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+    Require(std::abs(an - 1.0) < 1e-6, "{}: /hand joint_axis row {} has norm {}; need 1", where, l, an);
+  }
+  Require(h.palm_link >= 0 && static_cast<std::size_t>(h.palm_link) < L, "{}: /hand palm_link = {}; need 0..{}", where,
+          h.palm_link, L - 1);
+  for (std::size_t q = 0; q < Q; ++q) {
+    Require(h.dof_lower[q] <= h.dof_upper[q], "{}: /hand dof {} limits [{}, {}]; need lower <= upper", where, q, h.dof_lower[q],
+            h.dof_upper[q]);
+    Require(h.dof_effort[q] > 0.0, "{}: /hand dof_effort value {} = {}; need > 0", where, q, h.dof_effort[q]);
+  }
+  for (std::size_t f = 0; f < F; ++f) {
+    Require(h.tip_link[f] >= 0 && static_cast<std::size_t>(h.tip_link[f]) < L, "{}: /hand tip_link value {} = {}; need 0..{}",
+            where, f, h.tip_link[f], L - 1);
+    Require(h.tip_radius[f] > 0.0, "{}: /hand tip_radius value {} = {}; need > 0", where, f, h.tip_radius[f]);
+    for (std::size_t q = 0; q < Q; ++q)
+      Require(h.finger_dofs[f * Q + q] <= 1, "{}: /hand finger_dofs [{}, {}] = {}; need 0 or 1", where, f, q, h.finger_dofs[f * Q + q]);
+  }
+  Require(h.contact_model == "point" || h.contact_model == "soft" || h.contact_model == "frictionless",
+          "{}: /hand contact_model = \"{}\"; need point, soft or frictionless", where, h.contact_model);
+  Require(std::isfinite(h.torsion_coefficient) && h.torsion_coefficient >= 0.0 && std::isfinite(h.torque_scale) && h.torque_scale > 0.0,
+          "{}: /hand torsion_coefficient = {}, torque_scale = {}; need >= 0 and > 0", where, h.torsion_coefficient, h.torque_scale);
+  Require(h.ray_rings >= 1 && h.ray_rings <= 64 && h.ray_max_iterations >= 1 && h.ray_max_iterations <= 1000000 &&
+              std::isfinite(h.ray_tolerance) && h.ray_tolerance > 0.0 && std::isfinite(h.ray_max_normal_force) &&
+              h.ray_max_normal_force > 0.0,
+          "{}: /hand ray parameters rings = {}, max_iterations = {}, tolerance = {}, max_normal_force = {} out of range", where,
+          h.ray_rings, h.ray_max_iterations, h.ray_tolerance, h.ray_max_normal_force);
 }
 
 // Values a reader follows or serves (issue 22 item 9): a file with consistent shapes and
@@ -597,6 +672,7 @@ void CheckConsistent(const MapData& m, const std::string& where) {
             "{}: /voxels/nearest_valid[{}] = {} is not a valid voxel", where, v, nv);
   }
   CheckValues(m, where);
+  if (m.hand) CheckHand(*m.hand, m, where);
   const MapStats& s = m.stats;
   Require(s.valid == static_cast<std::int64_t>(P), "{}: /stats valid = {} but /poses has {} rows", where, s.valid, P);
   Require(s.goal_collision >= 0 && s.collision + s.unreachable + s.one_finger + s.no_fc + s.goal_collision + s.valid == s.potential,
@@ -710,6 +786,38 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
       w.Attribute<double>(g, "r_c", o.r_c);
       w.Attribute<double>(g, "h_t", o.h_t);
       w.Attribute<double>(g, "h_b", o.h_b);
+    }
+    if (m.hand) {
+      const HandGeometry& h = *m.hand;
+      for (const auto& name : h.link_names)
+        Require(name.find(',') == std::string::npos, "{}: /hand link name \"{}\" has a comma; link names are stored "
+                "comma-separated", path.string(), name);
+      Id hand = w.Group(root, "hand");
+      const hid_t g = hand.get();
+      w.StringListAttribute(g, "link_names", h.link_names);
+      w.Attribute<std::int32_t>(g, "link_parent", h.link_parent);
+      w.Attribute<double>(g, "joint_origin", h.joint_origin);
+      w.Attribute<double>(g, "joint_axis", h.joint_axis);
+      w.Attribute<std::int32_t>(g, "joint_kind", h.joint_kind);
+      w.Attribute<std::int32_t>(g, "joint_dof", h.joint_dof);
+      w.Attribute<double>(g, "joint_coeff", h.joint_coeff);
+      w.Attribute<double>(g, "joint_offset", h.joint_offset);
+      w.Attribute<std::int32_t>(g, "palm_link", h.palm_link);
+      w.Attribute<double>(g, "dof_lower", h.dof_lower);
+      w.Attribute<double>(g, "dof_upper", h.dof_upper);
+      w.Attribute<double>(g, "dof_effort", h.dof_effort);
+      w.Attribute<double>(g, "q_open", h.q_open);
+      w.Attribute<std::int32_t>(g, "tip_link", h.tip_link);
+      w.Attribute<double>(g, "tip_center", h.tip_center);
+      w.Attribute<double>(g, "tip_radius", h.tip_radius);
+      w.Attribute<std::uint16_t>(g, "finger_dofs", h.finger_dofs);
+      w.StringAttribute(g, "contact_model", h.contact_model);
+      w.Attribute<double>(g, "torsion_coefficient", h.torsion_coefficient);
+      w.Attribute<double>(g, "torque_scale", h.torque_scale);
+      w.Attribute<std::int32_t>(g, "ray_rings", h.ray_rings);
+      w.Attribute<std::int32_t>(g, "ray_max_iterations", h.ray_max_iterations);
+      w.Attribute<double>(g, "ray_tolerance", h.ray_tolerance);
+      w.Attribute<double>(g, "ray_max_normal_force", h.ray_max_normal_force);
     }
     if (m.shard) {
       const ShardInfo& sh = *m.shard;
@@ -879,6 +987,39 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
     Require(o.r_c >= 0.0 && o.h_t >= 0.0 && o.h_b >= 0.0 && std::isfinite(o.r_c + o.h_t + o.h_b),
             "{}: /object inscribed cylinder r_c = {}, h_t = {}, h_b = {}; need finite values >= 0", file, o.r_c, o.h_t, o.h_b);
     m.object = std::move(o);
+  }
+  if (m.schema_version >= 5 && r.HasLink(root, "hand")) {
+    Id hand = r.Open(root, "", "hand");
+    const hid_t g = hand.get();
+    HandGeometry h;
+    h.link_names = r.StringList(g, "/hand", "link_names");
+    const std::size_t L = h.link_names.size(), Q = static_cast<std::size_t>(m.num_joints),
+                      F = static_cast<std::size_t>(m.num_fingers);
+    Require(L >= 1 && L <= 4096, "{}: /hand has {} links; need 1..4096", file, L);
+    h.link_parent = r.Attribute<std::int32_t>(g, "/hand", "link_parent", L);
+    h.joint_origin = r.Attribute<double>(g, "/hand", "joint_origin", 7 * L);
+    h.joint_axis = r.Attribute<double>(g, "/hand", "joint_axis", 3 * L);
+    h.joint_kind = r.Attribute<std::int32_t>(g, "/hand", "joint_kind", L);
+    h.joint_dof = r.Attribute<std::int32_t>(g, "/hand", "joint_dof", L);
+    h.joint_coeff = r.Attribute<double>(g, "/hand", "joint_coeff", L);
+    h.joint_offset = r.Attribute<double>(g, "/hand", "joint_offset", L);
+    h.palm_link = r.Scalar<std::int32_t>(g, "/hand", "palm_link");
+    h.dof_lower = r.Attribute<double>(g, "/hand", "dof_lower", Q);
+    h.dof_upper = r.Attribute<double>(g, "/hand", "dof_upper", Q);
+    h.dof_effort = r.Attribute<double>(g, "/hand", "dof_effort", Q);
+    h.q_open = r.Attribute<double>(g, "/hand", "q_open", Q);
+    h.tip_link = r.Attribute<std::int32_t>(g, "/hand", "tip_link", F);
+    h.tip_center = r.Attribute<double>(g, "/hand", "tip_center", 3 * F);
+    h.tip_radius = r.Attribute<double>(g, "/hand", "tip_radius", F);
+    h.finger_dofs = r.Attribute<std::uint16_t>(g, "/hand", "finger_dofs", F * Q);
+    h.contact_model = r.String(g, "/hand", "contact_model");
+    h.torsion_coefficient = r.Scalar<double>(g, "/hand", "torsion_coefficient");
+    h.torque_scale = r.Scalar<double>(g, "/hand", "torque_scale");
+    h.ray_rings = r.Scalar<std::int32_t>(g, "/hand", "ray_rings");
+    h.ray_max_iterations = r.Scalar<std::int32_t>(g, "/hand", "ray_max_iterations");
+    h.ray_tolerance = r.Scalar<double>(g, "/hand", "ray_tolerance");
+    h.ray_max_normal_force = r.Scalar<double>(g, "/hand", "ray_max_normal_force");
+    m.hand = std::move(h);
   }
   if (r.HasLink(root, "shard")) {
     Id shard = r.Open(root, "", "shard");

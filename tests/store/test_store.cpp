@@ -337,7 +337,7 @@ TEST(MapFile, BrokenFilesAreNamed) {
     H5Awrite(a, H5T_NATIVE_INT, &v);
     H5Aclose(a);
   });
-  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "version.h5"); }), HasSubstr("version.h5: schema_version = 99; this graspmap reads 1..4"));
+  EXPECT_THAT(test::ErrorOf([&] { ReadMap(dir / "version.h5"); }), HasSubstr(fmt::format("version.h5: schema_version = 99; this graspmap reads 1..{}", kSchemaVersion)));
   // A root string attribute replaced by `value`.
   auto set_string = [](hid_t file, const char* name, const std::string& value) {
     H5Adelete(file, name);
@@ -461,6 +461,88 @@ TEST(MapFile, ValuesAreChecked) {
               HasSubstr("/orientations row 0 = (0, 0, 0, 0); need a unit quaternion"));
   EXPECT_THAT(refused([](MapData& m) { m.max_weight[0] = -1.0f; }), HasSubstr("/poses/max_weight[0] = -1; need finite >= 0"));
   EXPECT_THAT(refused([](MapData& m) { m.epsilon[0] = NAN; }), HasSubstr("/poses/epsilon[0] = nan; need finite >= 0"));
+}
+
+// A palm and three fingers of 2, 2 and 3 links (7 dofs, the last finger's third joint a
+// mimic of its second), as the runner writes /hand.
+HandGeometry SyntheticHand() {
+  HandGeometry h;
+  auto link = [&](const std::string& name, int parent, int kind, int dof, double coeff, double offset) {
+    h.link_names.push_back(name);
+    h.link_parent.push_back(parent);
+    h.joint_origin.insert(h.joint_origin.end(), {0.01 * static_cast<double>(h.link_names.size()), 0.0, 0.03, 1.0, 0.0, 0.0, 0.0});
+    h.joint_axis.insert(h.joint_axis.end(), {0.0, 1.0, 0.0});
+    h.joint_kind.push_back(kind);
+    h.joint_dof.push_back(dof);
+    h.joint_coeff.push_back(coeff);
+    h.joint_offset.push_back(offset);
+    return static_cast<int>(h.link_names.size()) - 1;
+  };
+  const int palm = link("palm", -1, 0, -1, 1.0, 0.0);
+  int dof = 0;
+  for (int f = 0; f < 3; ++f) {
+    int parent = palm;
+    for (int k = 0; k < (f == 2 ? 3 : 2); ++k) {
+      const bool mimic = f == 2 && k == 2;
+      parent = link(fmt::format("f{}_l{}", f, k), parent, 1, mimic ? dof - 1 : dof, mimic ? 0.5 : 1.0, mimic ? 0.1 : 0.0);
+      if (!mimic) ++dof;
+    }
+    h.tip_link.push_back(parent);
+    h.tip_center.insert(h.tip_center.end(), {0.0, 0.0, 0.02});
+    h.tip_radius.push_back(0.01);
+  }
+  h.palm_link = palm;
+  for (int q = 0; q < 7; ++q) {
+    h.dof_lower.push_back(-0.5);
+    h.dof_upper.push_back(1.5);
+    h.dof_effort.push_back(0.5 + 0.1 * q);
+    h.q_open.push_back(0.0);
+  }
+  const int first[] = {0, 2, 4, 7};
+  for (int f = 0; f < 3; ++f)
+    for (int q = 0; q < 7; ++q) h.finger_dofs.push_back(q >= first[f] && q < first[f + 1] ? 1 : 0);
+  h.ray_rings = 4;
+  return h;
+}
+
+TEST(MapFile, HandGeometryRoundTripsAndIsChecked) {
+  const auto dir = test::FreshDir("store_hand");
+  MapData m = Synthetic();
+  m.hand = SyntheticHand();
+  WriteMap(m, dir / "h.h5");
+  const MapData r = ReadMap(dir / "h.h5");
+  ASSERT_TRUE(r.hand.has_value());
+  EXPECT_EQ(r.schema_version, kSchemaVersion);
+  // (The synthetic map's q_goal is rounded on write and its contact_tolerance is NaN.)
+  for (const auto& line : DiffMaps(m, r)) EXPECT_NE(line.rfind("/hand", 0), 0u) << line;
+  MapData other = r;
+  other.hand->joint_offset[3] += 1e-3;
+  EXPECT_THAT(fmt::format("{}", fmt::join(DiffMaps(r, other), "; ")), HasSubstr("/hand joint_offset: first difference at value 3"));
+  EXPECT_EQ(r.hand->dof_effort, m.hand->dof_effort);
+  EXPECT_EQ(r.hand->ray_rings, 4);
+  EXPECT_EQ(r.hand->contact_model, "point");
+  EXPECT_FALSE(ReadMap([&] {
+    MapData plain = Synthetic();
+    WriteMap(plain, dir / "plain.h5");
+    return dir / "plain.h5";
+  }()).hand.has_value());
+  auto refused = [&](const std::function<void(HandGeometry&)>& f) {
+    MapData bad = Synthetic();
+    bad.hand = SyntheticHand();
+    f(*bad.hand);
+    return test::ErrorOf([&] { WriteMap(bad, dir / "bad.h5"); });
+  };
+  EXPECT_THAT(refused([](HandGeometry& h) { h.link_parent[3] = 5; }), HasSubstr("/hand link_parent value 3 = 5; need 0..2"));
+  EXPECT_THAT(refused([](HandGeometry& h) { h.joint_dof[1] = 7; }), HasSubstr("/hand joint_dof value 1 = 7; need 0..6"));
+  EXPECT_THAT(refused([](HandGeometry& h) { h.joint_kind[0] = 3; }), HasSubstr("/hand joint_kind value 0 = 3; need 0, 1 or 2"));
+  EXPECT_THAT(refused([](HandGeometry& h) { h.joint_axis[4] = 2.0; }), HasSubstr("/hand joint_axis row 1 has norm"));
+  EXPECT_THAT(refused([](HandGeometry& h) { h.dof_effort[2] = 0.0; }), HasSubstr("/hand dof_effort value 2 = 0; need > 0"));
+  EXPECT_THAT(refused([](HandGeometry& h) { h.tip_link[1] = 40; }), HasSubstr("/hand tip_link value 1 = 40; need 0..7"));
+  EXPECT_THAT(refused([](HandGeometry& h) { h.tip_radius.pop_back(); }), HasSubstr("/hand finger columns need 3 fingers"));
+  EXPECT_THAT(refused([](HandGeometry& h) { h.joint_origin[0] = NAN; }), HasSubstr("/hand holds a non-finite value"));
+  EXPECT_THAT(refused([](HandGeometry& h) { h.contact_model = "sticky"; }),
+              HasSubstr("/hand contact_model = \"sticky\"; need point, soft or frictionless"));
+  EXPECT_THAT(refused([](HandGeometry& h) { h.link_names[2] = "a,b"; }), HasSubstr("link name \"a,b\" has a comma"));
 }
 
 }  // namespace

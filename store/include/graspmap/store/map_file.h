@@ -11,8 +11,9 @@
 
 namespace graspmap::store {
 
-constexpr int kSchemaVersion = 4;  // 2: /stats goal_collision, chunk_stats [K, 7]; 3: root inclusion;
-                                   // 4: HDF5 1.10 format (checksummed metadata), content_digest
+constexpr int kSchemaVersion = 5;  // 2: /stats goal_collision, chunk_stats [K, 7]; 3: root inclusion;
+                                   // 4: HDF5 1.10 format (checksummed metadata), content_digest;
+                                   // 5: /hand (kinematic tree, torque limits, fingertips)
 
 struct MapAttributes {
   // Identity.
@@ -49,6 +50,34 @@ struct ObjectGeometry {
   // Inscribed cylinder along the map's gravity (eq. 4.8), from the full mesh and shell.
   std::array<double, 3> cylinder_up{0.0, 0.0, 1.0};
   double r_c = 0.0, h_t = 0.0, h_b = 0.0;
+};
+
+// /hand (schema 5): what the server needs of the hand without the hands library: the
+// kinematic tree (core HandTree in columns; links parents first), the joint torque
+// limits and fingertip spheres, and the grasp parameters max_weight was computed with
+// (Alg. 6), so that it can be recomputed for another gravity.
+struct HandGeometry {
+  std::vector<std::string> link_names;        // [L]
+  std::vector<std::int32_t> link_parent;      // [L]; -1 for link 0 (the root) only
+  std::vector<double> joint_origin;           // [L, 7]: x y z qw qx qy qz of the joint frame in the parent link
+  std::vector<double> joint_axis;             // [L, 3], unit
+  std::vector<std::int32_t> joint_kind;       // [L]: 0 fixed, 1 revolute, 2 prismatic
+  std::vector<std::int32_t> joint_dof;        // [L]: column of q_goal moving it, -1 for fixed joints
+  std::vector<double> joint_coeff, joint_offset;  // [L]: value = coeff q[dof] + offset (mimic couplings)
+  std::int32_t palm_link = 0;                 // frame P
+  std::vector<double> dof_lower, dof_upper;   // [Q] position limits
+  std::vector<double> dof_effort;             // [Q] torque (Nm) or force (N) limit
+  std::vector<double> q_open;                 // [Q] the open configuration
+  std::vector<std::int32_t> tip_link;         // [F] fingertip link
+  std::vector<double> tip_center;             // [F, 3] fingertip sphere centre in the tip link frame
+  std::vector<double> tip_radius;             // [F]
+  std::vector<std::uint16_t> finger_dofs;     // [F, Q]: 1 when dof q moves finger f
+  // The grasp and ray-shooting parameters of max_weight.
+  std::string contact_model = "point";
+  double torsion_coefficient = 0.005, torque_scale = 1.0;
+  std::int32_t ray_rings = 3, ray_max_iterations = 1000;
+  double ray_tolerance = 1e-6, ray_max_normal_force = 1000.0;
+  std::size_t num_links() const { return link_names.size(); }
 };
 
 struct MapStats {
@@ -98,6 +127,7 @@ struct MapData {
   std::vector<std::int32_t> nearest_valid;  // n_c
   MapStats stats;
   std::optional<ObjectGeometry> object;  // /object: unset in files written before it was stored
+  std::optional<HandGeometry> hand;      // /hand: unset in files before schema 5
   std::optional<ShardInfo> shard;  // /shard: set in shard files only
 
   std::int64_t num_voxels() const { return static_cast<std::int64_t>(n[0]) * n[1] * n[2]; }

@@ -15,6 +15,7 @@
 #include "graspmap/jobs/job.h"
 #include "graspmap/jobs/mpi.h"
 #include "graspmap/objects/object_model.h"
+#include "graspmap/pipeline/map.h"
 #include "graspmap/store/map_file.h"
 
 namespace graspmap::cli {
@@ -425,6 +426,9 @@ void Pose(const PoseFlags& f) {
                   {"X_OP", {{"p", position}, {"q_wxyz", {q[0], q[1], q[2], q[3]}}}},
                   {"epsilon", m.epsilon[i]},
                   {"max_weight_N", m.max_weight[i]},
+                  // The seed the build planned this pose with: `graspmap plan --plan-seed` replays it.
+                  {"plan_seed", pipeline::PoseSeed(m.attrs.seed, static_cast<std::uint64_t>(v) * m.num_orientations() +
+                                                                     m.orientation[i])},
                   {"fingers", fingers},
                   {"q_goal", q_goal}};
   if (f.json) {

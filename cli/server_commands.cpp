@@ -153,6 +153,7 @@ json ToJson(const pb::Candidate& c) {
           {"orientation", c.grasp().orientation()},
           {"epsilon", c.grasp().epsilon()},
           {"max_weight_N", c.grasp().max_weight_n()},
+          {"weight_N", c.grasp().weight_n()},
           {"region_size_sum", c.grasp().region_size_sum()},
           {"q_goal", std::vector<double>(c.grasp().q_goal().begin(), c.grasp().q_goal().end())},
           {"contacts", contacts},

@@ -27,7 +27,7 @@ target_link_libraries(graspmap_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 
 graspmap_library(server SOURCES src/engine.cpp src/service.cpp src/fixture.cpp src/fixture_sim.cpp)
 target_link_libraries(graspmap_server
-  PUBLIC graspmap::store graspmap::core Eigen3::Eigen
+  PUBLIC graspmap::store graspmap::core graspmap::grasp Eigen3::Eigen
   PRIVATE graspmap_proto gRPC::grpc++ gRPC::grpc++_reflection fmt::fmt)
 
 # graspmap-serve: the server as its own lean executable (`graspmap serve` runs it). Built

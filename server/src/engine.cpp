@@ -22,8 +22,32 @@ constexpr double kQuatTolerance = 1e-3;     // |q| - 1 accepted in requests
 constexpr double kSameDirection = 1e-9;     // gravity directions treated as equal (1 - cos)
 constexpr double kCylinderSpacing = 0.003;  // m, samples on the stored mesh for other gravity
 constexpr std::size_t kCylinderCache = 8;
+constexpr std::size_t kWeightCache = 8;  // gravity directions whose per-row weights are kept
 
 Eigen::Vector3d Vec(const std::array<double, 3>& a) { return {a[0], a[1], a[2]}; }
+
+// /hand as core's HandTree (the store has checked every index and unit).
+HandTree TreeOf(const store::HandGeometry& h, int num_dofs, const std::string& where) {
+  HandTree tree;
+  tree.num_dofs = num_dofs;
+  tree.palm = h.palm_link;
+  for (std::size_t l = 0; l < h.num_links(); ++l) {
+    HandTreeLink link;
+    link.name = h.link_names[l];
+    link.parent = h.link_parent[l];
+    const double* o = &h.joint_origin[7 * l];
+    link.X_PJ.linear() = Eigen::Quaterniond(o[3], o[4], o[5], o[6]).normalized().toRotationMatrix();
+    link.X_PJ.translation() = Eigen::Vector3d(o[0], o[1], o[2]);
+    link.axis_J = Eigen::Vector3d(h.joint_axis[3 * l], h.joint_axis[3 * l + 1], h.joint_axis[3 * l + 2]).normalized();
+    link.kind = static_cast<TreeJointKind>(h.joint_kind[l]);
+    link.dof = h.joint_dof[l];
+    link.coeff = h.joint_coeff[l];
+    link.offset = h.joint_offset[l];
+    tree.links.push_back(std::move(link));
+  }
+  Validate(tree, where);
+  return tree;
+}
 
 double Angle(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
   const double na = a.norm(), nb = b.norm();
@@ -110,14 +134,16 @@ Local ToObjectFrame(const RateRequest& r) {
 
 // Rates scratch.candidates (rows) in place: raw criteria, then the normalisations of eq.
 // 4.14 over the candidate set, then lambda (eq. 4.13).
+// f3 uses the weight along the request's gravity (ServedMap::WeightAlong).
 void Rate(const ServedMap& map, const Local& l, const GravityCylinder& c, const RatingWeights& w,
-          std::vector<RatedPose>& candidates) {
+          std::vector<RatedPose>& candidates, WeightScratch& scratch) {
   const auto& d = map.data();
   const auto F = static_cast<std::size_t>(d.num_fingers);
   double max_q = 0.0, max_z = 0.0, max_m = 0.0;
-  for (const auto& rp : candidates) {
+  for (auto& rp : candidates) {
+    rp.weight = map.WeightAlong(rp.row, -l.up, scratch);
     max_q = std::max(max_q, static_cast<double>(d.epsilon[rp.row]));
-    max_m = std::max(max_m, static_cast<double>(d.max_weight[rp.row]));
+    max_m = std::max(max_m, rp.weight);
     double z = 0.0;
     for (std::size_t f = 0; f < F; ++f) z += d.region_size[rp.row * F + f];
     max_z = std::max(max_z, z);
@@ -134,7 +160,7 @@ void Rate(const ServedMap& map, const Local& l, const GravityCylinder& c, const 
     RatingTerms& t = rp.terms;
     t.f1 = normalised(max_q, d.epsilon[row]);
     t.f2 = normalised(max_z, z);
-    t.f3 = normalised(max_m, d.max_weight[row]);
+    t.f3 = normalised(max_m, rp.weight);
     t.theta_align = Angle(MajorAxis(c, map.com_O(), p_r), R_OP * a_P);
     const Eigen::Quaterniond R12 = R_init_inv * R_OP;  // eq. 4.10
     t.theta_tot = RotationAngle(R12);                   // eq. 4.11, 4.12: the angle beta
@@ -207,6 +233,92 @@ ServedMap::ServedMap(std::string id, std::filesystem::path file, store::MapData 
   // was decimated; eq. 4.8 only uses it to tell top, side and bottom approaches apart.
   surface_O_ = SurfaceSamples(store::ObjectMesh(og), kCylinderSpacing);
   cylinders_.store(std::make_shared<const CylinderCache>());
+  weights_.store(std::make_shared<const WeightCache>());
+  if (data_.hand) {
+    const auto& h = *data_.hand;
+    tree_ = TreeOf(h, data_.num_joints, file_.string() + " /hand");
+    const auto Q = static_cast<std::size_t>(data_.num_joints);
+    for (std::size_t f = 0; f < static_cast<std::size_t>(data_.num_fingers); ++f) {
+      std::vector<int> dofs;
+      for (std::size_t q = 0; q < Q; ++q)
+        if (h.finger_dofs[f * Q + q]) dofs.push_back(static_cast<int>(q));
+      Require(dofs.size() <= static_cast<std::size_t>(pipeline::kMaxContactJoints), "{}: /hand finger {} has {} joints; need <= {}",
+              file_.string(), f, dofs.size(), pipeline::kMaxContactJoints);
+      finger_dofs_.push_back(std::move(dofs));
+    }
+    grasp_.mu = data_.attrs.mu;
+    grasp_.cone_edges = data_.attrs.cone_edges;
+    grasp_.contact_model = pipeline::ParseContactModel(h.contact_model);
+    grasp_.torsion_coefficient = h.torsion_coefficient;
+    grasp_.torque_reference_O = com_O_;
+    grasp_.torque_scale = h.torque_scale;
+    pipeline::Validate(grasp_, file_.string() + " grasp parameters");
+    ray_.rings = h.ray_rings;
+    ray_.max_iterations = h.ray_max_iterations;
+    ray_.tolerance = h.ray_tolerance;
+    ray_.max_normal_force = h.ray_max_normal_force;
+    pipeline::Validate(ray_, file_.string() + " /hand ray parameters");
+  }
+}
+
+double ServedMap::ComputeWeight(std::uint32_t row, const Eigen::Vector3d& gravity_O, WeightScratch& sc) const {
+  Require(tree_.has_value(), "{}: the map has no /hand group (written before schema 5); rebuild it with graspmap build for "
+          "weights along another gravity", file_.string());
+  Require(row < data_.num_poses(), "{}: pose row {} of {}", file_.string(), row, data_.num_poses());
+  const auto& h = *data_.hand;
+  const auto Q = static_cast<std::size_t>(data_.num_joints), F = static_cast<std::size_t>(data_.num_fingers);
+  Eigen::VectorXd q(static_cast<Eigen::Index>(Q));
+  for (std::size_t k = 0; k < Q; ++k) q[static_cast<Eigen::Index>(k)] = data_.q_goal[row * Q + k];
+  sc.X_PL.resize(tree_->links.size());
+  ForwardKinematics(*tree_, q, sc.X_PL);
+  const Eigen::Matrix3d R_OP = R_OP_[data_.orientation[row]].toRotationMatrix();
+  const Eigen::Vector3d p_OP = VoxelCenter(data_.voxel[row]);
+  sc.J_P.resize(3, static_cast<Eigen::Index>(Q));
+  sc.contacts.clear();
+  for (std::size_t f = 0; f < F; ++f) {
+    if (!(data_.finger_mask[row] >> f & 1u)) continue;
+    const float* p = &data_.contact_p[(row * F + f) * 3];
+    const float* n = &data_.contact_n[(row * F + f) * 3];
+    const Eigen::Vector3d p_O(p[0], p[1], p[2]);
+    pipeline::FingerContact fc;
+    fc.contact = pipeline::MakeContact(p_O, Eigen::Vector3d(n[0], n[1], n[2]).normalized());
+    // Eq. 3.29: the contact point fixed to the fingertip link, its Jacobian in O.
+    PointJacobian(*tree_, sc.X_PL, h.tip_link[f], R_OP.transpose() * (p_O - p_OP), sc.J_P);
+    const auto& dofs = finger_dofs_[f];
+    fc.J_O.resize(3, static_cast<Eigen::Index>(dofs.size()));
+    fc.tau_max.resize(static_cast<Eigen::Index>(dofs.size()));
+    for (std::size_t k = 0; k < dofs.size(); ++k) {
+      fc.J_O.col(static_cast<Eigen::Index>(k)) = R_OP * sc.J_P.col(dofs[k]);
+      fc.tau_max[static_cast<Eigen::Index>(k)] = h.dof_effort[static_cast<std::size_t>(dofs[k])];
+    }
+    sc.contacts.push_back(fc);
+  }
+  pipeline::ShootRayTorqueLimited(sc.contacts, grasp_, pipeline::GravityDirection(gravity_O), ray_, sc.ray, sc.result);
+  return sc.result.status == pipeline::RayStatus::kNotForceClosure ? 0.0 : sc.result.t;
+}
+
+double ServedMap::WeightAlong(std::uint32_t row, const Eigen::Vector3d& gravity_O, WeightScratch& sc) const {
+  if (!tree_ || 1.0 + gravity_O.dot(stored_cylinder_.up_O) < kSameDirection) return data_.max_weight[row];
+  std::shared_ptr<const WeightCache> seen = weights_.load();
+  std::shared_ptr<WeightTable> table;
+  for (const auto& t : *seen)
+    if (1.0 - gravity_O.dot(t->gravity_O) < kSameDirection) table = t;
+  if (!table) {
+    table = std::make_shared<WeightTable>();
+    table->gravity_O = gravity_O;
+    table->weight = std::make_unique<std::atomic<float>[]>(data_.num_poses());
+    for (std::size_t i = 0; i < data_.num_poses(); ++i) table->weight[i].store(std::numeric_limits<float>::quiet_NaN());
+    auto next = std::make_shared<WeightCache>(seen->begin() + (seen->size() >= kWeightCache ? 1 : 0), seen->end());
+    next->push_back(table);
+    weights_.compare_exchange_strong(seen, std::shared_ptr<const WeightCache>(std::move(next)));
+  }
+  // Stored as f32 like max_weight; two requests may compute a row at once, to the same value.
+  float w = table->weight[row].load(std::memory_order_relaxed);
+  if (std::isnan(w)) {
+    w = static_cast<float>(ComputeWeight(row, gravity_O, sc));
+    table->weight[row].store(w, std::memory_order_relaxed);
+  }
+  return w;
 }
 
 Eigen::Vector3d ServedMap::VoxelCenter(std::int64_t v) const { return Vec(store::VoxelCenter(data_, v)); }
@@ -327,7 +439,7 @@ RateResult RateTargetPose(const ServedMap& map, const RateRequest& request, Rate
     result.reason = RateReason::kNoValidPoses;
     return result;
   }
-  Rate(map, l, c, request.weights, scratch.candidates);
+  Rate(map, l, c, request.weights, scratch.candidates, scratch.weight);
   if (request.current) {
     // The rank of the client's current target among this step's candidates.
     const auto [cv, co] = *request.current;
@@ -361,7 +473,7 @@ NearResult GraspsNear(const ServedMap& map, const RateRequest& request, RateScra
   result.distance = (l.p_msr - map.VoxelCenter(v)).norm();
   scratch.candidates.clear();
   AddVoxelPoses(d, v, scratch.candidates);
-  Rate(map, l, map.Cylinder(l.up), request.weights, scratch.candidates);
+  Rate(map, l, map.Cylinder(l.up), request.weights, scratch.candidates, scratch.weight);
   const int limit = request.max_candidates > 0 ? request.max_candidates : static_cast<int>(scratch.candidates.size());
   result.ranked = Ranked(scratch.candidates, limit);
   return result;

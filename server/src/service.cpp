@@ -189,6 +189,7 @@ void ToProto(const ServedMap& map, const Eigen::Isometry3d& X_WO, const RatedPos
     c->set_region_size(d.region_size[row * F + f]);
   }
   g->set_region_size_sum(sum);
+  g->set_weight_n(rp.weight);
   for (std::size_t j = 0; j < Q; ++j) g->add_q_goal(d.q_goal[row * Q + j]);
   ToProto(PoseOfRow(map, X_WO, row), out->mutable_x_wt());
   out->set_lambda(rp.lambda);

@@ -234,6 +234,26 @@ TEST(Engine, MapsWithoutObjectAreRefusedByName) {
             "graspmap build to serve it");
 }
 
+// A map without /hand (schema 1-4) still serves; the weight under another gravity falls
+// back to the stored one, and computing it says to rebuild, naming the file.
+TEST(Engine, MapsWithoutHandServeTheStoredWeight) {
+  const ServedMap map = Map();
+  ASSERT_FALSE(map.has_hand());
+  WeightScratch sc;
+  const Eigen::Vector3d sideways(1.0, 0.0, 0.0);
+  EXPECT_EQ(map.WeightAlong(0, sideways, sc), static_cast<double>(map.data().max_weight[0]));
+  EXPECT_EQ(test::ErrorOf([&] { map.ComputeWeight(0, sideways, sc); }),
+            "synthetic.h5: the map has no /hand group (written before schema 5); rebuild it with graspmap build for "
+            "weights along another gravity");
+  RateScratch scratch;
+  RateRequest r;
+  r.gravity_W = sideways;
+  r.X_WE.translation() = map.VoxelCenter(map.data().voxel[0]);
+  const auto near = GraspsNear(map, r, scratch);
+  ASSERT_FALSE(near.ranked.empty());
+  for (const auto& rp : near.ranked) EXPECT_EQ(rp.weight, static_cast<double>(map.data().max_weight[rp.row]));
+}
+
 
 // Issue 22 item 3: a file whose check crashes, hangs or fails in the child is refused with
 // what the child said, and the registry keeps serving the maps it had.

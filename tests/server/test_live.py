@@ -83,6 +83,57 @@ qj = json.loads(q.stdout) if q.returncode == 0 else {}
 check("graspmap query agrees", qj.get("target", {}).get("voxel") == res.grasp.voxel
       and abs(qj["target"]["lambda"] - getattr(res, "lambda")) < 1e-12, q.stdout[:300] + q.stderr)
 
+# f3 under another gravity (issue 21): the server's weight along the request's gravity,
+# recomputed from the map's /hand, against `graspmap plan --gravity` at the same pose with
+# the seed the build used (`map pose` prints it), within 1 %. The map's own gravity gives
+# the stored weight back.
+check("the map's gravity serves the stored weight", all(c.grasp.weight_N == c.grasp.max_weight_N for c in res.candidates)
+      and res.grasp.weight_N == res.grasp.max_weight_N, str(res.grasp)[:200])
+sideways = graspmap_client.approach_request(pb, MAP)
+sideways.gravity_W.x, sideways.gravity_W.y, sideways.gravity_W.z = 0.6, 0.0, -0.8
+sideways.max_candidates = 4
+side = stub.RateTargetPose(sideways, timeout=30)
+side_candidates, seen_poses = [], set()
+for x, y, z in [(0, 0.06, 0), (0.06, 0, 0), (-0.06, 0, 0), (0, -0.06, 0), (0, 0.05, 0.06), (0, 0.05, -0.06), (0.05, 0.05, 0)]:
+    at = pb.GraspsNearRequest(map_id=MAP, X_WO=sideways.X_WO, gravity_W=sideways.gravity_W, X_WE=sideways.X_WE,
+                              R_init_W=sideways.R_init_W, max_candidates=2)
+    at.X_WE.p.x, at.X_WE.p.y, at.X_WE.p.z = x, y, z
+    for c in list(stub.GraspsNear(at, timeout=30).candidates) + (list(side.candidates) if not side_candidates else []):
+        if (c.grasp.voxel, c.grasp.orientation) not in seen_poses:
+            seen_poses.add((c.grasp.voxel, c.grasp.orientation))
+            side_candidates.append(c)
+rows = {}
+for row in range(0, 100000):
+    mp = subprocess.run([EXE, "map", "pose", str(tmp / "map.h5"), str(row), "--json"], capture_output=True, text=True, timeout=30)
+    if mp.returncode != 0:
+        break
+    pj = json.loads(mp.stdout)
+    rows[(pj["voxel"], pj["orientation"])] = pj
+    if all((c.grasp.voxel, c.grasp.orientation) in rows for c in side_candidates):
+        break
+compared, worst = 0, 0.0
+for c in side_candidates:
+    pj = rows.get((c.grasp.voxel, c.grasp.orientation))
+    if pj is None:
+        continue
+    X = pj["X_OP"]
+    pose = " ".join(str(v) for v in X["p"] + X["q_wxyz"])
+    # The world is the object frame here (X_WO = identity).
+    pl = subprocess.run([EXE, "plan", "--hand", "dlr_hit2_like", "--object", "cylinder", "--resolution", "0.002", "--pose", pose,
+                         "--plan-seed", str(pj["plan_seed"]), "--gravity", "0.6,0,-0.8", "--json"], env=env,
+                        capture_output=True, text=True, timeout=120)
+    plj = json.loads(pl.stdout) if pl.returncode == 0 else {}
+    planned = (plj.get("max_weight_N") or {}).get("torque_limited")
+    planned = float("nan") if planned is None else planned
+    rel = abs(c.grasp.weight_N - planned) / max(planned, 1e-9)
+    worst = max(worst, rel if rel == rel else float("inf"))
+    compared += 1
+check("weight under another gravity matches graspmap plan --gravity within 1 %", compared >= 5 and worst <= 0.01
+      and any(abs(c.grasp.weight_N - c.grasp.max_weight_N) > 0.02 * c.grasp.max_weight_N for c in side_candidates),
+      f"compared {compared}, worst relative difference {worst:.2e}; " +
+      str([(c.grasp.weight_N, c.grasp.max_weight_N) for c in side_candidates]))
+print(f"weight under gravity (0.6, 0, -0.8) against graspmap plan --gravity: {compared} poses, worst relative difference {worst:.2e}")
+
 away = graspmap_client.approach_request(pb, MAP)
 away.v_user_W.y = 0.1
 check("retracting keeps the target", stub.RateTargetPose(away, timeout=5).reason == pb.OUTSIDE_MOVING_AWAY, "")

@@ -14,6 +14,8 @@
 
 #include <Eigen/Geometry>
 
+#include "graspmap/core/hand_tree.h"
+#include "graspmap/pipeline/ray_shooting.h"
 #include "graspmap/store/map_file.h"
 #include "graspmap/store/map_stats.h"
 
@@ -24,6 +26,15 @@ namespace graspmap::server {
 struct GravityCylinder {
   Eigen::Vector3d up_O = Eigen::Vector3d::UnitZ();
   double r_c = 0.0, h_t = 0.0, h_b = 0.0;
+};
+
+// Buffers of one weight computation (Alg. 6 at a stored pose).
+struct WeightScratch {
+  std::vector<Eigen::Isometry3d> X_PL;
+  Eigen::Matrix3Xd J_P;
+  std::vector<pipeline::FingerContact> contacts;
+  pipeline::RayShootingScratch ray;
+  pipeline::RayShootingResult result;
 };
 
 // One map as served: the stored data plus what the rating derives from it once.
@@ -49,6 +60,16 @@ class ServedMap {
   // The cylinder for this gravity direction (object frame): the stored one when it is the
   // map's gravity, else computed from the stored surface points (cached).
   GravityCylinder Cylinder(const Eigen::Vector3d& up_O) const;
+  // Whether the map has /hand (schema 5): the weight under another gravity and the hand's
+  // geometry need it.
+  bool has_hand() const { return tree_.has_value(); }
+  // The torque-limited weight (N, Alg. 6) pose `row` holds along gravity_O (unit, object
+  // frame): the stored max_weight for the map's own gravity; else computed from the
+  // stored contacts, normals and q_goal with the /hand kinematics (each row once per
+  // direction, cached); the stored max_weight when the map has no /hand.
+  double WeightAlong(std::uint32_t row, const Eigen::Vector3d& gravity_O, WeightScratch& scratch) const;
+  // The same, computed now, never cached (tests and benchmarks).
+  double ComputeWeight(std::uint32_t row, const Eigen::Vector3d& gravity_O, WeightScratch& scratch) const;
   std::size_t memory_bytes() const;
 
  private:
@@ -68,6 +89,19 @@ class ServedMap {
   // compare-and-swap, so that no request ever waits for another's computation.
   using CylinderCache = std::vector<GravityCylinder>;
   mutable std::atomic<std::shared_ptr<const CylinderCache>> cylinders_;
+  // /hand, converted once.
+  std::optional<HandTree> tree_;
+  std::vector<std::vector<int>> finger_dofs_;  // [F] the dofs of each finger, ascending
+  pipeline::GraspParams grasp_;
+  pipeline::RayShootingParams ray_;
+  // Weights along other gravity directions, per row (NaN: not yet computed), for the
+  // last few directions; published like the cylinders (lock-free snapshots).
+  struct WeightTable {
+    Eigen::Vector3d gravity_O;
+    std::unique_ptr<std::atomic<float>[]> weight;
+  };
+  using WeightCache = std::vector<std::shared_ptr<WeightTable>>;
+  mutable std::atomic<std::shared_ptr<const WeightCache>> weights_;
 };
 
 // Rating weights of eq. 4.13 (thesis Fig. 4.9: w4 = w6 = 2, w5 = 1).
@@ -96,6 +130,7 @@ struct RatingTerms {
 struct RatedPose {
   std::uint32_t row = 0;  // pose row of the map
   double lambda = 0.0;
+  double weight = 0.0;  // N the pose holds along the request's gravity (f3's input)
   RatingTerms terms;
   int rank = 0;  // 1 = best
 };
@@ -114,6 +149,7 @@ struct RateResult {
 struct RateScratch {
   std::vector<std::int64_t> voxels;
   std::vector<RatedPose> candidates;
+  WeightScratch weight;
 };
 
 // Checks a request: finite values, unit quaternions within 1e-3, non-zero gravity,

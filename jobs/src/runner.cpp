@@ -19,6 +19,7 @@
 #include "graspmap/core/hash.h"
 #include "graspmap/core/paths.h"
 #include "graspmap/hands/kinematics.h"
+#include "graspmap/hands/sphere_cover.h"
 #include "graspmap/jobs/job.h"
 #include "runner_internal.h"
 
@@ -248,6 +249,19 @@ store::HandGeometry ToHandGeometry(const hands::HandModel& hand, const pipeline:
     for (const int k : f.dofs) mask[static_cast<std::size_t>(k)] = 1;
     h.finger_dofs.insert(h.finger_dofs.end(), mask.begin(), mask.end());
   }
+  // The sphere cover for scene queries. Radii go up by 1 um before rounding to f32, more
+  // than the rounding of any centre within 10 m of its link (2^-24 relative).
+  constexpr double kCoverOvershoot = 0.003;  // m (issue 21's target)
+  constexpr double kCoverSlack = 1e-6;
+  const auto covers = hands::CoverHand(hand, hands::SphereCoverParams{kCoverOvershoot});
+  h.cover_overshoot = kCoverOvershoot + kCoverSlack;
+  for (std::size_t l = 0; l < covers.size(); ++l)
+    for (const auto& sphere : covers[l]) {
+      h.sphere_link.push_back(index[l]);
+      h.sphere_center.insert(h.sphere_center.end(), {static_cast<float>(sphere.c_L.x()), static_cast<float>(sphere.c_L.y()),
+                                                     static_cast<float>(sphere.c_L.z())});
+      h.sphere_radius.push_back(static_cast<float>(sphere.radius + kCoverSlack));
+    }
   h.contact_model = std::string(pipeline::ContactModelName(p.grasp.contact_model));
   h.torsion_coefficient = p.grasp.torsion_coefficient;
   h.torque_scale = p.grasp.torque_scale;

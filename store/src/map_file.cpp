@@ -495,6 +495,9 @@ std::vector<std::string> DiffMaps(const MapData& a, const MapData& b) {
     DiffColumn("/hand tip_radius", x.tip_radius, y.tip_radius, d);
     DiffColumn("/hand finger_dofs", x.finger_dofs, y.finger_dofs, d);
     DiffValue("/hand contact_model", x.contact_model, y.contact_model, d);
+    DiffColumn("/hand/sphere_link", x.sphere_link, y.sphere_link, d);
+    DiffColumn("/hand/sphere_center", x.sphere_center, y.sphere_center, d);
+    DiffColumn("/hand/sphere_radius", x.sphere_radius, y.sphere_radius, d);
   }
   const auto stats = [](const MapStats& s) {
     return std::vector<std::int64_t>{s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.valid, s.goal_collision};
@@ -558,6 +561,19 @@ void CheckHand(const HandGeometry& h, const MapData& m, const std::string& where
     Require(h.tip_radius[f] > 0.0, "{}: /hand tip_radius value {} = {}; need > 0", where, f, h.tip_radius[f]);
     for (std::size_t q = 0; q < Q; ++q)
       Require(h.finger_dofs[f * Q + q] <= 1, "{}: /hand finger_dofs [{}, {}] = {}; need 0 or 1", where, f, q, h.finger_dofs[f * Q + q]);
+  }
+  const std::size_t S = h.sphere_radius.size();
+  Require(h.sphere_link.size() == S && h.sphere_center.size() == 3 * S, "{}: /hand sphere columns of different lengths ({} radii)",
+          where, S);
+  Require(std::isfinite(h.cover_overshoot) && h.cover_overshoot >= 0.0 && h.cover_overshoot <= 0.05,
+          "{}: /hand cover_overshoot = {}; need 0..0.05 m", where, h.cover_overshoot);
+  for (std::size_t i = 0; i < S; ++i) {
+    Require(h.sphere_link[i] >= 0 && static_cast<std::size_t>(h.sphere_link[i]) < L, "{}: /hand/sphere_link[{}] = {}; need 0..{}",
+            where, i, h.sphere_link[i], L - 1);
+    Require(std::isfinite(h.sphere_radius[i]) && h.sphere_radius[i] > 0.0f && h.sphere_radius[i] < 10.0f,
+            "{}: /hand/sphere_radius[{}] = {}; need 0 < r < 10 m", where, i, h.sphere_radius[i]);
+    Require(std::isfinite(h.sphere_center[3 * i]) && std::isfinite(h.sphere_center[3 * i + 1]) && std::isfinite(h.sphere_center[3 * i + 2]),
+            "{}: /hand/sphere_center row {} is not finite", where, i);
   }
   Require(h.contact_model == "point" || h.contact_model == "soft" || h.contact_model == "frictionless",
           "{}: /hand contact_model = \"{}\"; need point, soft or frictionless", where, h.contact_model);
@@ -818,6 +834,10 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
       w.Attribute<std::int32_t>(g, "ray_max_iterations", h.ray_max_iterations);
       w.Attribute<double>(g, "ray_tolerance", h.ray_tolerance);
       w.Attribute<double>(g, "ray_max_normal_force", h.ray_max_normal_force);
+      w.Attribute<double>(g, "cover_overshoot", h.cover_overshoot);
+      w.Dataset(g, "sphere_link", {h.sphere_link.size()}, h.sphere_link);
+      w.Dataset(g, "sphere_center", {h.sphere_radius.size(), 3}, h.sphere_center);
+      w.Dataset(g, "sphere_radius", {h.sphere_radius.size()}, h.sphere_radius);
     }
     if (m.shard) {
       const ShardInfo& sh = *m.shard;
@@ -1019,6 +1039,13 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
     h.ray_max_iterations = r.Scalar<std::int32_t>(g, "/hand", "ray_max_iterations");
     h.ray_tolerance = r.Scalar<double>(g, "/hand", "ray_tolerance");
     h.ray_max_normal_force = r.Scalar<double>(g, "/hand", "ray_max_normal_force");
+    h.cover_overshoot = r.Scalar<double>(g, "/hand", "cover_overshoot");
+    const auto sd = r.Dims(g, "/hand", "sphere_radius");
+    Require(sd.size() == 1, "{}: /hand/sphere_radius must be [S]", file);
+    const hsize_t S = sd[0];
+    h.sphere_link = r.Dataset<std::int32_t>(g, "/hand", "sphere_link", {S});
+    h.sphere_center = r.Dataset<float>(g, "/hand", "sphere_center", {S, 3});
+    h.sphere_radius = r.Dataset<float>(g, "/hand", "sphere_radius", {S});
     m.hand = std::move(h);
   }
   if (r.HasLink(root, "shard")) {

@@ -5,10 +5,13 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <limits>
+#include <random>
 
 #include <fmt/format.h>
 
 #include "graspmap/core/atomic_file.h"
+#include "graspmap/core/distance_transform.h"
 #include "graspmap/core/error.h"
 #include "graspmap/core/hash.h"
 #include "graspmap/core/mesh.h"
@@ -20,6 +23,39 @@ namespace graspmap {
 namespace {
 
 using ::testing::HasSubstr;
+
+// The separable transform against brute force: the squared distance in grid steps to the
+// nearest seed, on random seed sets of a 9 x 7 x 5 grid; no seed: +inf everywhere.
+TEST(DistanceTransform, EqualsBruteForce) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  const int n[3] = {9, 7, 5};
+  std::mt19937_64 rng(3);
+  DistanceTransformScratch scratch;
+  for (int trial = 0; trial < 20; ++trial) {
+    std::vector<double> grid(9 * 7 * 5, kInf);
+    std::vector<std::array<int, 3>> seeds;
+    for (int s = 0; s < 1 + trial % 5; ++s) {
+      const std::array<int, 3> p{static_cast<int>(rng() % 9), static_cast<int>(rng() % 7), static_cast<int>(rng() % 5)};
+      seeds.push_back(p);
+      grid[static_cast<std::size_t>((p[0] * 7 + p[1]) * 5 + p[2])] = 0.0;
+    }
+    SquaredDistanceTransform3d(grid, n, scratch);
+    for (int i = 0; i < 9; ++i)
+      for (int j = 0; j < 7; ++j)
+        for (int k = 0; k < 5; ++k) {
+          double best = kInf;
+          for (const auto& p : seeds)
+            best = std::min(best, static_cast<double>((i - p[0]) * (i - p[0]) + (j - p[1]) * (j - p[1]) + (k - p[2]) * (k - p[2])));
+          ASSERT_EQ(grid[static_cast<std::size_t>((i * 7 + j) * 5 + k)], best) << i << " " << j << " " << k;
+        }
+  }
+  std::vector<double> empty(9 * 7 * 5, kInf);
+  SquaredDistanceTransform3d(empty, n, scratch);
+  for (const double x : empty) EXPECT_EQ(x, kInf);
+  std::vector<double> wrong(10);
+  EXPECT_THAT(test::ErrorOf([&] { SquaredDistanceTransform3d(wrong, n, scratch); }),
+              testing::HasSubstr("a grid of 10 values for 9 x 7 x 5"));
+}
 
 TEST(Hasher, StreamingEqualsOneShotAndDetectsChange) {
   Hasher a, b, c;

@@ -502,6 +502,12 @@ HandGeometry SyntheticHand() {
   for (int f = 0; f < 3; ++f)
     for (int q = 0; q < 7; ++q) h.finger_dofs.push_back(q >= first[f] && q < first[f + 1] ? 1 : 0);
   h.ray_rings = 4;
+  h.cover_overshoot = 0.003;
+  for (int l = 0; l < static_cast<int>(h.link_names.size()); ++l) {
+    h.sphere_link.push_back(l);
+    h.sphere_center.insert(h.sphere_center.end(), {0.0f, 0.001f * static_cast<float>(l), 0.01f});
+    h.sphere_radius.push_back(0.012f);
+  }
   return h;
 }
 
@@ -517,7 +523,10 @@ TEST(MapFile, HandGeometryRoundTripsAndIsChecked) {
   for (const auto& line : DiffMaps(m, r)) EXPECT_NE(line.rfind("/hand", 0), 0u) << line;
   MapData other = r;
   other.hand->joint_offset[3] += 1e-3;
+  other.hand->sphere_radius[2] += 1e-3f;
   EXPECT_THAT(fmt::format("{}", fmt::join(DiffMaps(r, other), "; ")), HasSubstr("/hand joint_offset: first difference at value 3"));
+  EXPECT_THAT(fmt::format("{}", fmt::join(DiffMaps(r, other), "; ")), HasSubstr("/hand/sphere_radius: first difference at value 2"));
+  EXPECT_EQ(r.hand->sphere_center, m.hand->sphere_center);
   EXPECT_EQ(r.hand->dof_effort, m.hand->dof_effort);
   EXPECT_EQ(r.hand->ray_rings, 4);
   EXPECT_EQ(r.hand->contact_model, "point");
@@ -543,6 +552,9 @@ TEST(MapFile, HandGeometryRoundTripsAndIsChecked) {
   EXPECT_THAT(refused([](HandGeometry& h) { h.contact_model = "sticky"; }),
               HasSubstr("/hand contact_model = \"sticky\"; need point, soft or frictionless"));
   EXPECT_THAT(refused([](HandGeometry& h) { h.link_names[2] = "a,b"; }), HasSubstr("link name \"a,b\" has a comma"));
+  EXPECT_THAT(refused([](HandGeometry& h) { h.sphere_link[4] = 9; }), HasSubstr("/hand/sphere_link[4] = 9; need 0..7"));
+  EXPECT_THAT(refused([](HandGeometry& h) { h.sphere_radius[1] = -1.0f; }), HasSubstr("/hand/sphere_radius[1] = -1; need 0 < r < 10 m"));
+  EXPECT_THAT(refused([](HandGeometry& h) { h.sphere_center.pop_back(); }), HasSubstr("/hand sphere columns of different lengths"));
 }
 
 }  // namespace

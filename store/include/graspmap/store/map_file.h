@@ -72,6 +72,13 @@ struct HandGeometry {
   std::vector<double> tip_center;             // [F, 3] fingertip sphere centre in the tip link frame
   std::vector<double> tip_radius;             // [F]
   std::vector<std::uint16_t> finger_dofs;     // [F, Q]: 1 when dof q moves finger f
+  // Conservative sphere cover of every link's collision geometry (hands/sphere_cover.h):
+  // the spheres of a link contain its shapes; none reaches more than cover_overshoot
+  // beyond them. Radii are rounded up on write so that the f32 centres stay conservative.
+  std::vector<std::int32_t> sphere_link;      // [S] link index
+  std::vector<float> sphere_center;           // [S, 3] link frame
+  std::vector<float> sphere_radius;           // [S]
+  double cover_overshoot = 0.0;               // m
   // The grasp and ray-shooting parameters of max_weight.
   std::string contact_model = "point";
   double torsion_coefficient = 0.005, torque_scale = 1.0;

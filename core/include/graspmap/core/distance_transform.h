@@ -1,0 +1,24 @@
+#pragma once
+// The squared Euclidean distance transform of sampled functions (Felzenszwalb and
+// Huttenlocher, "Distance transforms of sampled functions", Theory of Computing 8, 2012):
+// out(i) = min_j (i - j)^2 + f(j), the lower envelope of parabolas, in O(n). Applied along
+// each axis of a grid in turn it gives the exact squared distance (in grid steps) to the
+// nearest seed (f = 0 at seeds, +inf elsewhere).
+#include <span>
+#include <vector>
+
+namespace graspmap {
+
+// Buffers of one pass, reused across lines.
+struct DistanceTransformScratch {
+  std::vector<int> v;
+  std::vector<double> z;
+};
+
+// f and out have the same size and may not overlap; +inf entries of f are never sites.
+void SquaredDistanceTransform1d(std::span<const double> f, std::span<double> out, DistanceTransformScratch& scratch);
+
+// In place over a 3-D grid of n[0] x n[1] x n[2] values, index (i n[1] + j) n[2] + k.
+void SquaredDistanceTransform3d(std::span<double> grid, const int n[3], DistanceTransformScratch& scratch);
+
+}  // namespace graspmap

@@ -95,6 +95,37 @@ std::optional<Eigen::Vector3d> EnterBox(const Eigen::AlignedBox3d& box, const Ei
   return p + t0 * v;
 }
 
+// The least distance from the segment a..b (box frame) to the box [-h, h]: golden-section
+// search of the convex distance along the segment, less the Lipschitz bound of what the
+// bracket left (|b - a| times its width), so that it never exceeds the true distance.
+double SegmentBoxDistance(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& h) {
+  auto dist = [&](double t) { return ((a + t * (b - a)).cwiseAbs() - h).cwiseMax(0.0).norm(); };
+  const double length = (b - a).norm();
+  if (length < 1e-12) return dist(0.0);
+  constexpr double kGolden = 0.6180339887498949;
+  constexpr int kRounds = 40;
+  double lo = 0.0, hi = 1.0, x1 = hi - kGolden * (hi - lo), x2 = lo + kGolden * (hi - lo);
+  double f1 = dist(x1), f2 = dist(x2);
+  for (int i = 0; i < kRounds; ++i) {
+    if (f1 <= f2) {
+      hi = x2, x2 = x1, f2 = f1, x1 = hi - kGolden * (hi - lo), f1 = dist(x1);
+    } else {
+      lo = x1, x1 = x2, f1 = f2, x2 = lo + kGolden * (hi - lo), f2 = dist(x2);
+    }
+  }
+  const double best = std::min({f1, f2, dist(0.0), dist(1.0)});
+  return std::max(0.0, best - length * (hi - lo));
+}
+
+// Whether the sphere of radius r swept from a to b (object frame) meets the scene.
+bool SweptSphereHits(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double r, const LocalScene& scene) {
+  for (const auto& p : scene.planes)
+    if (std::min(p.n_W.dot(a), p.n_W.dot(b)) - p.offset <= r) return true;
+  for (std::size_t i = 0; i < scene.X_BO.size(); ++i)
+    if (SegmentBoxDistance(scene.X_BO[i] * a, scene.X_BO[i] * b, scene.half_extents[i]) <= r) return true;
+  return false;
+}
+
 // Eq. 4.8: the point of interest. "Within the object" is the projection onto the gravity
 // line through the CM falling between the cylinder's faces; then p_o is on the cylinder's
 // side, offset by r_c from the projection towards the hand.
@@ -258,7 +289,62 @@ ServedMap::ServedMap(std::string id, std::filesystem::path file, store::MapData 
     ray_.tolerance = h.ray_tolerance;
     ray_.max_normal_force = h.ray_max_normal_force;
     pipeline::Validate(ray_, file_.string() + " /hand ray parameters");
+    // The cover per link, each link's bounding sphere, the open hand's link poses.
+    link_spheres_.assign(tree_->links.size(), {});
+    for (std::size_t i = 0; i < h.sphere_radius.size(); ++i)
+      link_spheres_[static_cast<std::size_t>(h.sphere_link[i])].emplace_back(h.sphere_center[3 * i], h.sphere_center[3 * i + 1],
+                                                                             h.sphere_center[3 * i + 2], h.sphere_radius[i]);
+    for (const auto& spheres : link_spheres_) {
+      if (spheres.empty()) {
+        link_bounds_.emplace_back(0.0, 0.0, 0.0, -1.0);
+        continue;
+      }
+      Eigen::AlignedBox3d box;
+      for (const auto& sp : spheres) box.extend(Eigen::Vector3d(sp.head<3>()));
+      const Eigen::Vector3d c = box.center();
+      double r = 0.0;
+      for (const auto& sp : spheres) r = std::max(r, (Eigen::Vector3d(sp.head<3>()) - c).norm() + sp.w());
+      link_bounds_.emplace_back(c.x(), c.y(), c.z(), r * (1.0 + 1e-12) + 1e-12);
+    }
+    Eigen::VectorXd q_open(data_.num_joints);
+    for (int k = 0; k < data_.num_joints; ++k) q_open[k] = h.q_open[static_cast<std::size_t>(k)];
+    X_PL_open_.resize(tree_->links.size());
+    ForwardKinematics(*tree_, q_open, X_PL_open_);
   }
+}
+
+bool ServedMap::CollidesWithScene(std::uint32_t row, const LocalScene& scene, WeightScratch& sc) const {
+  if (!tree_)
+    throw MapPreconditionError(fmt::format("{}: the map has no /hand group (written before schema 5), so its hand cannot be "
+                                           "placed in a scene; rebuild it with graspmap build", file_.string()));
+  if (scene.planes.empty() && scene.X_BO.empty()) return false;
+  Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
+  X_OP.linear() = R_OP_[data_.orientation[row]].toRotationMatrix();
+  X_OP.translation() = VoxelCenter(data_.voxel[row]);
+  auto hits = [&](const std::vector<Eigen::Isometry3d>& X_PL, const Eigen::Vector3d& sweep) {
+    for (std::size_t l = 0; l < link_spheres_.size(); ++l) {
+      const Eigen::Vector4d& bound = link_bounds_[l];
+      if (bound.w() < 0.0) continue;
+      const Eigen::Isometry3d X_OL = X_OP * X_PL[l];
+      const Eigen::Vector3d b = X_OL * Eigen::Vector3d(bound.head<3>());
+      if (!SweptSphereHits(b + sweep, b, bound.w(), scene)) continue;
+      for (const auto& sp : link_spheres_[l]) {
+        const Eigen::Vector3d c = X_OL * Eigen::Vector3d(sp.head<3>());
+        if (SweptSphereHits(c + sweep, c, sp.w(), scene)) return true;
+      }
+    }
+    return false;
+  };
+  // Open, along the approach: from approach_distance back along the approach axis.
+  const Eigen::Vector3d sweep = -scene.approach_distance * (X_OP.linear() * approach_axis_P_);
+  if (hits(X_PL_open_, sweep)) return true;
+  // Closed at q_goal.
+  const auto Q = static_cast<std::size_t>(data_.num_joints);
+  Eigen::VectorXd q(static_cast<Eigen::Index>(Q));
+  for (std::size_t k = 0; k < Q; ++k) q[static_cast<Eigen::Index>(k)] = data_.q_goal[row * Q + k];
+  sc.X_PL.resize(tree_->links.size());
+  ForwardKinematics(*tree_, q, sc.X_PL);
+  return hits(sc.X_PL, Eigen::Vector3d::Zero());
 }
 
 double ServedMap::ComputeWeight(std::uint32_t row, const Eigen::Vector3d& gravity_O, WeightScratch& sc) const {
@@ -383,6 +469,50 @@ void Validate(const RateRequest& r) {
     Require(v >= 0.0 && v <= kMaxCoordinate, "{} = {}; need 0..{}", name, v, kMaxCoordinate);
   }
   Require(r.max_candidates >= 0, "max_candidates = {}; need >= 0", r.max_candidates);
+  if (r.scene) Validate(*r.scene);
+}
+
+LocalScene ToObjectFrame(const Scene& scene, const Eigen::Isometry3d& X_WO) {
+  LocalScene l;
+  for (const auto& p : scene.planes) {
+    // n . x_W <= offset with x_W = X_WO x_O: (R^T n) . x_O <= offset - n . p_WO.
+    SupportPlane q;
+    q.n_W = X_WO.linear().transpose() * p.n_W;
+    q.offset = p.offset - p.n_W.dot(X_WO.translation());
+    l.planes.push_back(q);
+  }
+  for (const auto& b : scene.boxes) {
+    l.X_BO.push_back(b.X_WB.inverse() * X_WO);
+    l.half_extents.push_back(b.half_extents);
+  }
+  l.approach_distance = scene.approach_distance;
+  return l;
+}
+
+void Validate(const Scene& scene) {
+  Require(scene.planes.size() <= kMaxSceneObstacles && scene.boxes.size() <= kMaxSceneObstacles,
+          "scene: {} planes and {} boxes; need at most {} of each", scene.planes.size(), scene.boxes.size(), kMaxSceneObstacles);
+  for (std::size_t i = 0; i < scene.planes.size(); ++i) {
+    const auto& p = scene.planes[i];
+    const std::string field = fmt::format("scene.planes[{}]", i);
+    RequireBounded(p.n_W, (field + ".n_W").c_str());
+    Require(std::abs(p.n_W.norm() - 1.0) <= 1e-6, "{}.n_W = ({}, {}, {}) has norm {}; need a unit normal", field, p.n_W.x(),
+            p.n_W.y(), p.n_W.z(), p.n_W.norm());
+    RequireFinite(p.offset, (field + ".offset").c_str());
+    Require(std::abs(p.offset) <= kMaxCoordinate, "{}.offset = {}; need within +-{}", field, p.offset, kMaxCoordinate);
+  }
+  for (std::size_t i = 0; i < scene.boxes.size(); ++i) {
+    const auto& b = scene.boxes[i];
+    const std::string field = fmt::format("scene.boxes[{}]", i);
+    RequireBounded(Eigen::Vector3d(b.X_WB.translation()), (field + ".X_WB.p").c_str());
+    Require(b.X_WB.linear().allFinite(), "{}.X_WB.q: need finite numbers", field);
+    RequireBounded(b.half_extents, (field + ".half_extents").c_str());
+    Require((b.half_extents.array() >= 0.0).all(), "{}.half_extents = ({}, {}, {}); need >= 0", field, b.half_extents.x(),
+            b.half_extents.y(), b.half_extents.z());
+  }
+  RequireFinite(scene.approach_distance, "scene.approach_distance");
+  Require(scene.approach_distance >= 0.0 && scene.approach_distance <= 2.0, "scene.approach_distance = {}; need 0..2 m",
+          scene.approach_distance);
 }
 
 Eigen::Isometry3d PoseOfRow(const ServedMap& map, const Eigen::Isometry3d& X_WO, std::uint32_t row) {
@@ -440,6 +570,44 @@ RateResult RateTargetPose(const ServedMap& map, const RateRequest& request, Rate
     return result;
   }
   Rate(map, l, c, request.weights, scratch.candidates, scratch.weight);
+  if (request.scene) {
+    // Best first; the first max(1, max_candidates) whose hand stays clear of the scene
+    // are the answer, and those before them that meet it are counted.
+    const LocalScene scene = ToObjectFrame(*request.scene, request.X_WO);
+    std::sort(scratch.candidates.begin(), scratch.candidates.end(), Better);
+    const std::size_t want = static_cast<std::size_t>(std::max(1, request.max_candidates));
+    std::vector<RatedPose> clear;
+    bool current_seen = false;
+    for (const auto& rp : scratch.candidates) {
+      const bool is_current = request.current && d.voxel[rp.row] == request.current->first &&
+                              d.orientation[rp.row] == request.current->second;
+      if (clear.size() >= want && (!request.current || current_seen)) break;
+      if (map.CollidesWithScene(rp.row, scene, scratch.weight)) {
+        if (clear.size() < want) ++result.scene_skipped;
+        if (is_current) current_seen = true;
+        continue;
+      }
+      if (is_current) {
+        RatedPose cur = rp;
+        cur.rank = static_cast<int>(clear.size()) + 1;
+        result.current = cur;
+        current_seen = true;
+      }
+      clear.push_back(rp);
+    }
+    if (clear.empty()) {
+      result.reason = RateReason::kNoValidPoses;
+      return result;
+    }
+    if (clear.size() > want) clear.resize(want);
+    for (std::size_t i = 0; i < clear.size(); ++i) clear[i].rank = static_cast<int>(i) + 1;
+    result.ranked = std::move(clear);
+    result.target = result.ranked.front();
+    if (request.max_candidates == 0) result.ranked.clear();
+    result.reason = RateReason::kTargetFound;
+    result.X_WT = PoseOfRow(map, request.X_WO, result.target.row);
+    return result;
+  }
   if (request.current) {
     // The rank of the client's current target among this step's candidates.
     const auto [cv, co] = *request.current;
@@ -475,6 +643,20 @@ NearResult GraspsNear(const ServedMap& map, const RateRequest& request, RateScra
   AddVoxelPoses(d, v, scratch.candidates);
   Rate(map, l, map.Cylinder(l.up), request.weights, scratch.candidates, scratch.weight);
   const int limit = request.max_candidates > 0 ? request.max_candidates : static_cast<int>(scratch.candidates.size());
+  if (request.scene) {
+    const LocalScene scene = ToObjectFrame(*request.scene, request.X_WO);
+    std::sort(scratch.candidates.begin(), scratch.candidates.end(), Better);
+    for (const auto& rp : scratch.candidates) {
+      if (static_cast<int>(result.ranked.size()) >= limit) break;
+      if (map.CollidesWithScene(rp.row, scene, scratch.weight)) {
+        ++result.scene_skipped;
+        continue;
+      }
+      result.ranked.push_back(rp);
+      result.ranked.back().rank = static_cast<int>(result.ranked.size());
+    }
+    return result;
+  }
   result.ranked = Ranked(scratch.candidates, limit);
   return result;
 }

@@ -73,7 +73,8 @@ void Authenticate(const ServeOptions& options, const grpc::ServerContext* contex
 }
 
 // Runs a handler; graspmap::Error from request conversion or the engine is a bad request
-// (the message names the field), CallError says its own kind.
+// (the message names the field), MapPreconditionError a map that lacks what the request
+// needs (FAILED_PRECONDITION), CallError says its own kind.
 template <class F>
 grpc::Status Handle(const ServeOptions& options, grpc::ServerContext* context, F&& f) {
   try {
@@ -85,6 +86,8 @@ grpc::Status Handle(const ServeOptions& options, grpc::ServerContext* context, F
     return grpc::Status::OK;
   } catch (const CallError& e) {
     return ToStatus(e);
+  } catch (const MapPreconditionError& e) {
+    return ToStatus({Failure::kFailedPrecondition, e.what()});
   } catch (const Error& e) {
     return ToStatus({Failure::kInvalidArgument, e.what()});
   } catch (const std::exception& e) {
@@ -150,6 +153,27 @@ RatingWeights Weights(bool has4, double w4, bool has5, double w5, bool has6, dou
   return w;
 }
 
+// The proto scene (unset optional fields: the engine's defaults; Validate names the rest).
+Scene FromProto(const pb::Scene& s) {
+  Scene scene;
+  Require(s.planes_size() <= kMaxSceneObstacles && s.boxes_size() <= kMaxSceneObstacles,
+          "scene: {} planes and {} boxes; need at most {} of each", s.planes_size(), s.boxes_size(), kMaxSceneObstacles);
+  for (int i = 0; i < s.planes_size(); ++i) {
+    SupportPlane p;
+    p.n_W = FromProto(s.planes(i).n_w(), fmt::format("scene.planes[{}].n_W", i));
+    p.offset = s.planes(i).offset();
+    scene.planes.push_back(p);
+  }
+  for (int i = 0; i < s.boxes_size(); ++i) {
+    ObstacleBox b;
+    b.X_WB = FromProto(s.boxes(i).x_wb(), fmt::format("scene.boxes[{}].X_WB", i));
+    b.half_extents = FromProto(s.boxes(i).half_extents(), fmt::format("scene.boxes[{}].half_extents", i));
+    scene.boxes.push_back(b);
+  }
+  if (s.has_approach_distance()) scene.approach_distance = s.approach_distance();
+  return scene;
+}
+
 RateRequest FromProto(const pb::RateTargetPoseRequest& r) {
   RateRequest q;
   q.X_WO = FromProto(r.x_wo(), "X_WO");
@@ -163,6 +187,7 @@ RateRequest FromProto(const pb::RateTargetPoseRequest& r) {
   Require(r.has_current_voxel() == r.has_current_orientation(),
           "current_voxel and current_orientation must be given together");
   if (r.has_current_voxel()) q.current = std::pair{r.current_voxel(), r.current_orientation()};
+  if (r.has_scene()) q.scene = FromProto(r.scene());
   return q;
 }
 
@@ -221,6 +246,7 @@ void Rate(const MapRegistry& registry, const pb::RateTargetPoseRequest& request,
   response->set_request_id(request.request_id());
   response->set_reason(ToProto(r.reason));
   response->set_candidate_count(static_cast<std::uint32_t>(r.candidate_count));
+  response->set_scene_skipped(static_cast<std::uint32_t>(r.scene_skipped));
   ToProto(r.p_o_W, response->mutable_p_o_w());
   ToProto(r.p_out_W, response->mutable_p_out_w());
   if (r.reason == RateReason::kTargetFound) {
@@ -318,6 +344,8 @@ class Service final : public pb::GraspMap::Service {
         // request id, so that the client knows which one.
         try {
           Rate(registry_, request, scratch, &response);
+        } catch (const MapPreconditionError& e) {
+          throw MapPreconditionError(fmt::format("request_id {}: {}", request.request_id(), e.what()));
         } catch (const Error& e) {
           throw Error(fmt::format("request_id {}: {}", request.request_id(), e.what()));
         }
@@ -339,9 +367,11 @@ class Service final : public pb::GraspMap::Service {
                           request->w6());
       Require(request->max_candidates() <= 100000, "max_candidates = {}; need 0..100000", request->max_candidates());
       q.max_candidates = static_cast<int>(request->max_candidates());
+      if (request->has_scene()) q.scene = FromProto(request->scene());
       thread_local RateScratch scratch;
       const NearResult r = server::GraspsNear(*m, q, scratch);
       if (r.voxel < 0) return;
+      response->set_scene_skipped(static_cast<std::uint32_t>(r.scene_skipped));
       response->set_voxel(static_cast<std::uint32_t>(r.voxel));
       response->set_distance(r.distance);
       for (const auto& rp : r.ranked) ToProto(*m, q.X_WO, rp, response->add_candidates());

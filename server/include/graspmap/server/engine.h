@@ -14,6 +14,7 @@
 
 #include <Eigen/Geometry>
 
+#include "graspmap/core/error.h"
 #include "graspmap/core/hand_tree.h"
 #include "graspmap/pipeline/ray_shooting.h"
 #include "graspmap/store/map_file.h"
@@ -27,6 +28,45 @@ struct GravityCylinder {
   Eigen::Vector3d up_O = Eigen::Vector3d::UnitZ();
   double r_c = 0.0, h_t = 0.0, h_b = 0.0;
 };
+
+// A map lacks what a request needs (a scene without /hand): FAILED_PRECONDITION, not a
+// bad request.
+class MapPreconditionError : public Error {
+ public:
+  using Error::Error;
+};
+
+// The scene around the object (issue 21), world frame: support planes (the obstacle is
+// the half-space n . x <= offset: a table top at height h has n = +z, offset = h) and
+// oriented boxes. A candidate is skipped when its hand meets one, open at every point of
+// its approach (the last approach_distance along the approach axis to the pose) or
+// closed at q_goal, by the map's sphere cover (conservative: never a pose whose hand
+// meets an obstacle; at most cover_overshoot of false alarms).
+struct SupportPlane {
+  Eigen::Vector3d n_W = Eigen::Vector3d::UnitZ();  // unit, out of the obstacle
+  double offset = 0.0;
+};
+struct ObstacleBox {
+  Eigen::Isometry3d X_WB = Eigen::Isometry3d::Identity();
+  Eigen::Vector3d half_extents = Eigen::Vector3d::Zero();  // >= 0
+};
+struct Scene {
+  std::vector<SupportPlane> planes;
+  std::vector<ObstacleBox> boxes;
+  double approach_distance = 0.10;  // m
+};
+inline constexpr int kMaxSceneObstacles = 256;  // planes and boxes, each
+
+// The scene in the object frame, as ServedMap::CollidesWithScene takes it.
+struct LocalScene {
+  std::vector<SupportPlane> planes;  // n_O, offset in O
+  std::vector<Eigen::Isometry3d> X_BO;  // per box: object frame to box frame
+  std::vector<Eigen::Vector3d> half_extents;
+  double approach_distance = 0.0;
+};
+LocalScene ToObjectFrame(const Scene& scene, const Eigen::Isometry3d& X_WO);
+// Throws Error naming the field: a non-unit plane normal, negative box extents, NaN.
+void Validate(const Scene& scene);
 
 // Buffers of one weight computation (Alg. 6 at a stored pose).
 struct WeightScratch {
@@ -70,6 +110,9 @@ class ServedMap {
   double WeightAlong(std::uint32_t row, const Eigen::Vector3d& gravity_O, WeightScratch& scratch) const;
   // The same, computed now, never cached (tests and benchmarks).
   double ComputeWeight(std::uint32_t row, const Eigen::Vector3d& gravity_O, WeightScratch& scratch) const;
+  // Whether pose `row`'s hand meets the scene (see Scene). Throws MapPreconditionError
+  // naming the file for a map without /hand.
+  bool CollidesWithScene(std::uint32_t row, const LocalScene& scene, WeightScratch& scratch) const;
   std::size_t memory_bytes() const;
 
  private:
@@ -102,6 +145,12 @@ class ServedMap {
   };
   using WeightCache = std::vector<std::shared_ptr<WeightTable>>;
   mutable std::atomic<std::shared_ptr<const WeightCache>> weights_;
+  // The sphere cover per tree link (centre in the link frame, radius), each link's
+  // bounding sphere of its cover (radius < 0: no geometry), and the links' palm-frame
+  // poses at the open configuration.
+  std::vector<std::vector<Eigen::Vector4d>> link_spheres_;
+  std::vector<Eigen::Vector4d> link_bounds_;
+  std::vector<Eigen::Isometry3d> X_PL_open_;
 };
 
 // Rating weights of eq. 4.13 (thesis Fig. 4.9: w4 = w6 = 2, w5 = 1).
@@ -118,6 +167,7 @@ struct RateRequest {
   RatingWeights weights;
   int max_candidates = 0;  // ranked candidates to return besides the target
   std::optional<std::pair<std::uint32_t, std::uint32_t>> current;  // (voxel, orientation)
+  std::optional<Scene> scene;  // skip candidates whose hand meets it
 };
 
 enum class RateReason { kTargetFound, kOutsideMovingAway, kOutsideNotMoving, kNoValidPoses };
@@ -141,6 +191,7 @@ struct RateResult {
   Eigen::Isometry3d X_WT = Eigen::Isometry3d::Identity();
   std::size_t candidate_count = 0;
   std::vector<RatedPose> ranked;  // best first, up to max_candidates
+  std::size_t scene_skipped = 0;  // better-rated candidates skipped because their hand meets the scene
   Eigen::Vector3d p_o_W = Eigen::Vector3d::Zero(), p_out_W = Eigen::Vector3d::Zero();
   std::optional<RatedPose> current;
 };
@@ -169,6 +220,7 @@ struct NearResult {
   std::int64_t voxel = -1;
   double distance = 0.0;
   std::vector<RatedPose> ranked;
+  std::size_t scene_skipped = 0;
 };
 NearResult GraspsNear(const ServedMap& map, const RateRequest& request, RateScratch& scratch);
 

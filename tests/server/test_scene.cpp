@@ -1,0 +1,211 @@
+// Scene-aware queries (issue 21): the engine's sphere-cover test against FCL on the hand's
+// full collision geometry (never a pose FCL finds in an obstacle), a table under the
+// object, and the scene's validation. Builds a small map of the bundled hand.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include <fcl/fcl.h>
+
+#include "graspmap/hands/kinematics.h"
+#include "graspmap/jobs/job.h"
+#include "graspmap/server/engine.h"
+#include "graspmap/store/map_file.h"
+#include "test_support.h"
+
+namespace graspmap::server {
+namespace {
+
+using testing::HasSubstr;
+
+constexpr double kApproach = 0.1;  // m, the scene's approach distance in these tests
+constexpr int kApproachSteps = 8;  // FCL checks along the approach
+
+struct Fixture {
+  std::filesystem::path dir;
+  store::MapData data;
+  hands::HandModel hand;
+};
+
+const Fixture& Built() {
+  static const Fixture f = [] {
+    Fixture x;
+    x.dir = test::FreshDir("scene_map");
+    jobs::JobSpec j;
+    j.hand = "dlr_hit2_like";
+    j.object = "cylinder";
+    j.output = x.dir / "map.h5";
+    j.workspace.resolution = 0.002;
+    j.workspace.fixed_samples = 1u << 18;
+    j.map.resolution = 0.03;
+    j.map.k_z = 26;
+    j.map.k_xy = 6;
+    j.map.seed = 3;
+    jobs::RunOptions o;
+    o.cache_dir = x.dir / "cache";
+    std::filesystem::create_directories(o.cache_dir);
+    jobs::RunJob(j, o);
+    x.data = store::ReadMap(j.output);
+    x.hand = hands::LoadHand(hands::ResolveHandPath("dlr_hit2_like"));
+    return x;
+  }();
+  return f;
+}
+
+// FCL on the full geometry: whether any link meets `obstacle` (object frame), the hand
+// open at the steps of its approach to row's pose, or closed at q_goal.
+bool FclCollides(const Fixture& f, const ServedMap& map, std::uint32_t row, const fcl::CollisionObjectd& obstacle) {
+  const auto& d = f.data;
+  Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
+  X_OP.linear() = map.R_OP(d.orientation[row]).toRotationMatrix();
+  X_OP.translation() = map.VoxelCenter(d.voxel[row]);
+  const Eigen::Vector3d a_O = X_OP.linear() * f.hand.approach_axis_P().normalized();
+  auto meets = [&](const Eigen::VectorXd& q, const Eigen::Vector3d& shift) {
+    hands::HandData hd;
+    hands::ForwardKinematics(f.hand, q, hd);
+    for (std::size_t l = 0; l < f.hand.links().size(); ++l)
+      for (const auto& shape : f.hand.links()[l].collisions) {
+        Eigen::Isometry3d X = X_OP * hd.X_PL[l] * shape.X_LG;
+        X.translation() += shift;
+        fcl::CollisionObjectd link(shape.fcl_geometry, fcl::Transform3d(X.matrix()));
+        fcl::CollisionRequestd req;
+        fcl::CollisionResultd res;
+        if (fcl::collide(&link, &obstacle, req, res) > 0) return true;
+      }
+    return false;
+  };
+  for (int s = 0; s <= kApproachSteps; ++s)
+    if (meets(f.hand.q_open(), -kApproach * s / kApproachSteps * a_O)) return true;
+  Eigen::VectorXd q(d.num_joints);
+  for (int k = 0; k < d.num_joints; ++k) q[k] = d.q_goal[static_cast<std::size_t>(row) * d.num_joints + k];
+  return meets(q, Eigen::Vector3d::Zero());
+}
+
+TEST(Scene, SphereCoverNeverMissesWhatFclFinds) {
+  const Fixture& f = Built();
+  const ServedMap map("m", f.dir / "map.h5", f.data);
+  ASSERT_TRUE(map.has_hand());
+  ASSERT_GT(f.data.num_poses(), 20u);
+  std::mt19937_64 rng(21);
+  std::normal_distribution<double> gauss;
+  std::uniform_real_distribution<double> u(-0.12, 0.12);
+  WeightScratch sc;
+  int fcl_hits = 0, cover_hits = 0, checked = 0;
+  for (int trial = 0; trial < 40; ++trial) {
+    Scene scene;
+    scene.approach_distance = kApproach;
+    std::shared_ptr<fcl::CollisionGeometryd> geometry;
+    if (trial % 2 == 0) {
+      SupportPlane p;
+      p.n_W = Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng)).normalized();
+      p.offset = p.n_W.dot(Eigen::Vector3d(u(rng), u(rng), u(rng)));
+      scene.planes.push_back(p);
+      geometry = std::make_shared<fcl::Halfspaced>(p.n_W, p.offset);
+    } else {
+      ObstacleBox b;
+      b.X_WB.linear() = Eigen::AngleAxisd(u(rng) * 20, Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng)).normalized()).toRotationMatrix();
+      b.X_WB.translation() = Eigen::Vector3d(u(rng), u(rng), u(rng));
+      b.half_extents = Eigen::Vector3d(0.01 + 0.05 * std::abs(u(rng)), 0.01 + 0.05 * std::abs(u(rng)), 0.01 + 0.05 * std::abs(u(rng)));
+      scene.boxes.push_back(b);
+      geometry = std::make_shared<fcl::Boxd>(2.0 * b.half_extents);
+    }
+    const Eigen::Isometry3d X_WB = scene.boxes.empty() ? Eigen::Isometry3d::Identity() : scene.boxes[0].X_WB;
+    const fcl::CollisionObjectd obstacle(geometry, fcl::Transform3d(X_WB.matrix()));
+    const LocalScene local = ToObjectFrame(scene, Eigen::Isometry3d::Identity());
+    for (std::uint32_t row = static_cast<std::uint32_t>(trial % 3); row < f.data.num_poses(); row += 3) {
+      const bool fcl = FclCollides(f, map, row, obstacle);
+      const bool cover = map.CollidesWithScene(row, local, sc);
+      ASSERT_TRUE(cover || !fcl) << "row " << row << " trial " << trial << ": FCL finds the hand in the obstacle, the cover does not";
+      fcl_hits += fcl;
+      cover_hits += cover;
+      ++checked;
+    }
+  }
+  // Both outcomes occur, and false alarms stay a minority of the cover's hits.
+  EXPECT_GT(fcl_hits, checked / 10);
+  EXPECT_LT(fcl_hits, checked);
+  EXPECT_LE(cover_hits - fcl_hits, std::max(3, cover_hits / 4));
+  std::printf("%d checks: FCL %d in collision, the cover %d\n", checked, fcl_hits, cover_hits);
+}
+
+// The object standing on a table (the plane through the bottom of its box): no pose the
+// engine offers has its hand through the table (FCL on the full geometry), and the
+// approaches from below are skipped and counted.
+TEST(Scene, NoOfferedPoseGoesThroughTheTable) {
+  const Fixture& f = Built();
+  const ServedMap map("m", f.dir / "map.h5", f.data);
+  const double bottom = f.data.object->bbox_min[2];
+  Scene scene;
+  scene.approach_distance = kApproach;
+  scene.planes.push_back({Eigen::Vector3d::UnitZ(), bottom});
+  const fcl::CollisionObjectd table(std::make_shared<fcl::Halfspaced>(Eigen::Vector3d::UnitZ(), bottom), fcl::Transform3d::Identity());
+  RateScratch scratch;
+  std::size_t offered = 0, skipped = 0;
+  for (std::int64_t v = 0; v < f.data.num_voxels(); ++v) {
+    if (f.data.valid_count[static_cast<std::size_t>(v)] == 0) continue;
+    RateRequest r;
+    r.X_WE.translation() = map.VoxelCenter(v);
+    r.scene = scene;
+    const NearResult near = GraspsNear(map, r, scratch);
+    skipped += near.scene_skipped;
+    for (const auto& rp : near.ranked) {
+      ++offered;
+      EXPECT_FALSE(FclCollides(f, map, rp.row, table)) << "row " << rp.row;
+    }
+    EXPECT_EQ(near.ranked.size() + near.scene_skipped, f.data.valid_count[static_cast<std::size_t>(v)]);
+  }
+  EXPECT_GT(offered, 0u);
+  EXPECT_GT(skipped, 0u);
+  std::printf("table at z = %.3f: %zu poses offered, %zu skipped\n", bottom, offered, skipped);
+  // RateTargetPose: the target is clear of the table too, and the count is reported.
+  RateRequest r;
+  r.X_WE.translation() = Eigen::Vector3d(0.0, 0.0, bottom - 0.2);
+  r.v_user_W = Eigen::Vector3d(0.0, 0.0, 0.1);
+  r.scene = scene;
+  r.max_candidates = 5;
+  const RateResult res = RateTargetPose(map, r, scratch);
+  if (res.reason == RateReason::kTargetFound) {
+    for (const auto& rp : res.ranked) EXPECT_FALSE(FclCollides(f, map, rp.row, table)) << "row " << rp.row;
+  } else {
+    EXPECT_GT(res.scene_skipped, 0u);
+  }
+}
+
+TEST(Scene, BadScenesAndMapsWithoutHandAreNamed) {
+  const Fixture& f = Built();
+  const ServedMap map("m", f.dir / "map.h5", f.data);
+  RateScratch scratch;
+  auto error = [&](const std::function<void(Scene&)>& edit) {
+    RateRequest r;
+    r.scene = Scene{};
+    r.scene->planes.push_back({Eigen::Vector3d::UnitZ(), 0.0});
+    r.scene->boxes.push_back({Eigen::Isometry3d::Identity(), Eigen::Vector3d(0.1, 0.1, 0.1)});
+    edit(*r.scene);
+    return test::ErrorOf([&] { RateTargetPose(map, r, scratch); });
+  };
+  EXPECT_THAT(error([](Scene& s) { s.planes[0].n_W = Eigen::Vector3d(0, 0, 2); }),
+              HasSubstr("scene.planes[0].n_W = (0, 0, 2) has norm 2; need a unit normal"));
+  EXPECT_THAT(error([](Scene& s) { s.boxes[0].half_extents.y() = -0.1; }),
+              HasSubstr("scene.boxes[0].half_extents = (0.1, -0.1, 0.1); need >= 0"));
+  EXPECT_THAT(error([](Scene& s) { s.planes[0].offset = NAN; }), HasSubstr("scene.planes[0].offset = nan; need a finite number"));
+  EXPECT_THAT(error([](Scene& s) { s.approach_distance = -1.0; }), HasSubstr("scene.approach_distance = -1; need 0..2 m"));
+  store::MapData old = f.data;
+  old.hand.reset();
+  const ServedMap without("old", "old.h5", old);
+  RateRequest r;
+  r.X_WE.translation() = without.VoxelCenter(old.voxel[0]);
+  r.scene = Scene{};
+  r.scene->planes.push_back({Eigen::Vector3d::UnitZ(), -1.0});
+  try {
+    GraspsNear(without, r, scratch);
+    FAIL() << "no MapPreconditionError";
+  } catch (const MapPreconditionError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("old.h5: the map has no /hand group (written before schema 5), so its hand cannot be placed "
+                                    "in a scene; rebuild it with graspmap build"));
+  }
+}
+
+}  // namespace
+}  // namespace graspmap::server

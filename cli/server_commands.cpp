@@ -110,6 +110,7 @@ struct QueryFlags {
   int candidates = 0;
   double timeout = 5.0;
   std::optional<double> w4, w5, w6;
+  std::string scene;  // JSON scene file
   bool json = false;
   ClientAccess access;
 };
@@ -119,6 +120,7 @@ Eigen::Vector3d Vec3Flag(const std::string& text, const std::string& flag) {
   Require(v.size() == 3, "{} = {}: {} numbers; need 3", flag, text, v.size());
   return {v[0], v[1], v[2]};
 }
+
 
 void Set(const Eigen::Vector3d& v, pb::Vec3* out) {
   out->set_x(v.x());
@@ -136,6 +138,72 @@ void Set(const Eigen::Quaterniond& q, pb::Quat* out) {
 void Set(const Eigen::Isometry3d& X, pb::Pose* out) {
   Set(Eigen::Vector3d(X.translation()), out->mutable_p());
   Set(Eigen::Quaterniond(X.linear()), out->mutable_q());
+}
+
+// A scene file (JSON; server/README.md "Scenes"):
+//   {"planes": [{"n_W": [0, 0, 1], "offset": -0.06}],
+//    "boxes": [{"X_WB": {"p": [x, y, z], "q_wxyz": [w, x, y, z]}, "half_extents": [hx, hy, hz]}],
+//    "approach_distance": 0.1}
+// Errors name the file and the field; the server checks the values (unit normals, ...).
+pb::Scene ReadSceneFile(const std::string& file) {
+  std::ifstream in(file);
+  Require(static_cast<bool>(in), "--scene {}: cannot read", file);
+  json j;
+  try {
+    j = json::parse(in);
+  } catch (const std::exception& e) {
+    Fail("--scene {}: not JSON: {}", file, e.what());
+  }
+  Require(j.is_object(), "--scene {}: need a JSON object with planes, boxes and approach_distance", file);
+  for (const auto& [key, value] : j.items())
+    Require(key == "planes" || key == "boxes" || key == "approach_distance", "--scene {}: unknown key \"{}\" (known: planes, "
+            "boxes, approach_distance)", file, key);
+  auto numbers = [&](const json& v, std::size_t n, const std::string& field) {
+    Require(v.is_array() && v.size() == n && std::all_of(v.begin(), v.end(), [](const json& x) { return x.is_number(); }),
+            "--scene {}: {} = {}; need {} numbers", file, field, v.dump(), n);
+    std::vector<double> out;
+    for (const auto& x : v) out.push_back(x.get<double>());
+    return out;
+  };
+  pb::Scene scene;
+  if (j.contains("planes")) {
+    Require(j["planes"].is_array(), "--scene {}: planes must be a list", file);
+    for (std::size_t i = 0; i < j["planes"].size(); ++i) {
+      const auto& p = j["planes"][i];
+      const std::string field = fmt::format("planes[{}]", i);
+      Require(p.is_object() && p.contains("n_W") && p.contains("offset") && p["offset"].is_number(),
+              "--scene {}: {} needs n_W (3 numbers) and offset (a number)", file, field);
+      const auto n = numbers(p["n_W"], 3, field + ".n_W");
+      auto* out = scene.add_planes();
+      Set(Eigen::Vector3d(n[0], n[1], n[2]), out->mutable_n_w());
+      out->set_offset(p["offset"].get<double>());
+    }
+  }
+  if (j.contains("boxes")) {
+    Require(j["boxes"].is_array(), "--scene {}: boxes must be a list", file);
+    for (std::size_t i = 0; i < j["boxes"].size(); ++i) {
+      const auto& b = j["boxes"][i];
+      const std::string field = fmt::format("boxes[{}]", i);
+      Require(b.is_object() && b.contains("X_WB") && b["X_WB"].is_object() && b.contains("half_extents"),
+              "--scene {}: {} needs X_WB ({{\"p\": [3], \"q_wxyz\": [4]}}) and half_extents (3 numbers)", file, field);
+      const auto p = numbers(b["X_WB"].value("p", json()), 3, field + ".X_WB.p");
+      const auto q = numbers(b["X_WB"].value("q_wxyz", json::array({1, 0, 0, 0})), 4, field + ".X_WB.q_wxyz");
+      const auto h = numbers(b["half_extents"], 3, field + ".half_extents");
+      auto* out = scene.add_boxes();
+      Set(Eigen::Vector3d(p[0], p[1], p[2]), out->mutable_x_wb()->mutable_p());
+      auto* oq = out->mutable_x_wb()->mutable_q();
+      oq->set_w(q[0]);
+      oq->set_x(q[1]);
+      oq->set_y(q[2]);
+      oq->set_z(q[3]);
+      Set(Eigen::Vector3d(h[0], h[1], h[2]), out->mutable_half_extents());
+    }
+  }
+  if (j.contains("approach_distance")) {
+    Require(j["approach_distance"].is_number(), "--scene {}: approach_distance must be a number (m)", file);
+    scene.set_approach_distance(j["approach_distance"].get<double>());
+  }
+  return scene;
 }
 
 json ToJson(const pb::Vec3& v) { return {v.x(), v.y(), v.z()}; }
@@ -194,6 +262,7 @@ void Query(const QueryFlags& f) {
   if (f.w6) request.set_w6(*f.w6);
   Require(f.candidates >= 0, "--candidates = {}; need >= 0", f.candidates);
   request.set_max_candidates(static_cast<std::uint32_t>(f.candidates));
+  if (!f.scene.empty()) *request.mutable_scene() = ReadSceneFile(f.scene);
   auto stub = pb::GraspMap::NewStub(grpc::CreateChannel(f.server, f.access.Credentials()));
   grpc::ClientContext context;
   f.access.Authorize(context);
@@ -205,6 +274,7 @@ void Query(const QueryFlags& f) {
   for (const auto& c : response.candidates()) candidates.push_back(ToJson(c));
   json j = {{"reason", ReasonName(response.reason())},
             {"candidate_count", response.candidate_count()},
+            {"scene_skipped", response.scene_skipped()},
             {"p_o_W", ToJson(response.p_o_w())},
             {"p_out_W", ToJson(response.p_out_w())},
             {"candidates", candidates}};
@@ -221,7 +291,8 @@ void Query(const QueryFlags& f) {
     PrintJson(j);
     return;
   }
-  fmt::print("{}: {} candidates\n", ReasonName(response.reason()), response.candidate_count());
+  fmt::print("{}: {} candidates{}\n", ReasonName(response.reason()), response.candidate_count(),
+             f.scene.empty() ? std::string() : fmt::format(", {} skipped for the scene", response.scene_skipped()));
   if (response.reason() == pb::TARGET_FOUND) {
     const auto& p = response.x_wt().p();
     const auto& q = response.x_wt().q();
@@ -332,6 +403,8 @@ void FixtureSim(const SimFlags& f) {
 
 struct BenchFlags {
   std::string map;
+  std::string scene;            // JSON scene file for every request
+  std::string gravity = "0,0,-1";  // requests' gravity in the world (the object at the origin)
   int clients = 1;
   double seconds = 10.0;
   int stream_hz = 0;
@@ -357,12 +430,21 @@ Percentiles Summarize(std::vector<double> us) {
 }
 
 // Requests from hands around the object, moving towards it (seeded per client).
-pb::RateTargetPoseRequest BenchRequest(const std::string& id, const server::ServedMap& map, std::mt19937_64& rng) {
+// Requests of the benchmark: the object at the world origin, the hand 0.5-0.8 m out in a
+// random direction, moving towards it; every request with the same scene and gravity.
+struct BenchSetup {
+  std::optional<pb::Scene> scene;
+  Eigen::Vector3d gravity_W{0.0, 0.0, -1.0};
+};
+
+pb::RateTargetPoseRequest BenchRequest(const std::string& id, const server::ServedMap& map, const BenchSetup& setup,
+                                       std::mt19937_64& rng) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   pb::RateTargetPoseRequest r;
   r.set_map_id(id);
   r.mutable_x_wo()->mutable_q()->set_w(1.0);
-  r.mutable_gravity_w()->set_z(-1.0);
+  Set(setup.gravity_W, r.mutable_gravity_w());
+  if (setup.scene) *r.mutable_scene() = *setup.scene;
   Eigen::Vector3d dir(u(rng), u(rng), u(rng));
   dir.normalize();
   const Eigen::Vector3d p = map.com_O() + dir * (0.5 + 0.3 * std::abs(u(rng)));
@@ -382,6 +464,10 @@ void BenchServer(const BenchFlags& f) {
   Require(f.seconds > 0.0 && f.seconds <= 3600.0, "--seconds = {}; need 0..3600", f.seconds);
   server::MapRegistry registry({{"", f.map}});
   const auto map = registry.maps()->front();
+  BenchSetup setup;
+  if (!f.scene.empty()) setup.scene = ReadSceneFile(f.scene);
+  setup.gravity_W = Vec3Flag(f.gravity, "--gravity");
+  Require(setup.gravity_W.norm() > 1e-9, "--gravity = {}: need a non-zero vector", f.gravity);
   server::ServeOptions o;
   o.listen = "127.0.0.1:0";
   server::RunningServer running(registry, o);
@@ -390,7 +476,8 @@ void BenchServer(const BenchFlags& f) {
     args.SetInt("graspmap.bench.client", i);  // a connection per client
     return grpc::CreateCustomChannel(running.address(), grpc::InsecureChannelCredentials(), args);
   };
-  json out = {{"map", f.map}, {"address", running.address()}, {"clients", f.clients}, {"seconds", f.seconds}};
+  json out = {{"map", f.map}, {"address", running.address()}, {"clients", f.clients}, {"seconds", f.seconds},
+              {"scene", f.scene}, {"gravity_W", {setup.gravity_W.x(), setup.gravity_W.y(), setup.gravity_W.z()}}};
   auto to_json = [](const Percentiles& p) {
     return json{{"count", p.count}, {"p50_us", p.p50}, {"p90_us", p.p90}, {"p99_us", p.p99}, {"max_us", p.max}};
   };
@@ -422,7 +509,7 @@ void BenchServer(const BenchFlags& f) {
     std::mt19937_64 rng(1);
     auto next = Clock::now();
     for (std::int64_t i = 0; i < n; ++i) {
-      pb::RateTargetPoseRequest r = BenchRequest(map->id(), *map, rng);
+      pb::RateTargetPoseRequest r = BenchRequest(map->id(), *map, setup, rng);
       r.set_request_id(static_cast<std::uint64_t>(i));
       std::this_thread::sleep_until(next);
       sent[static_cast<std::size_t>(i)] = Clock::now();
@@ -458,7 +545,7 @@ void BenchServer(const BenchFlags& f) {
         while (Clock::now() < end) {
           grpc::ClientContext context;
           grpc::Status st;
-          const pb::RateTargetPoseRequest r = BenchRequest(map->id(), *map, rng);
+          const pb::RateTargetPoseRequest r = BenchRequest(map->id(), *map, setup, rng);
           const auto t0 = Clock::now();
           if (rate) {
             pb::RateTargetPoseResponse res;
@@ -518,6 +605,7 @@ void RegisterServerCommands(CLI::App& app) {
   query->add_option("--w5", fq->w5, "Weight of theta_tot (default 1)");
   query->add_option("--w6", fq->w6, "Weight of theta_roll (default 2)");
   query->add_option("--timeout", fq->timeout, "Deadline in seconds")->capture_default_str();
+  query->add_option("--scene", fq->scene, "Obstacles in the world: a JSON file of planes and boxes (server/README.md, Scenes)");
   query->add_flag("--json", fq->json, "Print JSON");
   query->callback([fq] { Query(*fq); });
 
@@ -544,6 +632,8 @@ void RegisterServerCommands(CLI::App& app) {
   bs->add_option("--clients", fb->clients, "Concurrent clients, each with its own connection")->capture_default_str();
   bs->add_option("--seconds", fb->seconds, "Per phase")->capture_default_str();
   bs->add_option("--stream-hz", fb->stream_hz, "Instead: one StreamRate client at this rate (e.g. 1000)");
+  bs->add_option("--scene", fb->scene, "Every request with this scene (JSON file of planes and boxes)");
+  bs->add_option("--gravity", fb->gravity, "Requests' gravity in the world, x,y,z (the object at the origin)")->capture_default_str();
   bs->add_flag("--json", fb->json, "Print JSON");
   bs->callback([fb] { BenchServer(*fb); });
 }

@@ -117,13 +117,58 @@ double SegmentBoxDistance(const Eigen::Vector3d& a, const Eigen::Vector3d& b, co
   return std::max(0.0, best - length * (hi - lo));
 }
 
-// Whether the sphere of radius r swept from a to b (object frame) meets the scene.
-bool SweptSphereHits(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double r, const LocalScene& scene) {
-  for (const auto& p : scene.planes)
-    if (std::min(p.n_W.dot(a), p.n_W.dot(b)) - p.offset <= r) return true;
-  for (std::size_t i = 0; i < scene.X_BO.size(); ++i)
-    if (SegmentBoxDistance(scene.X_BO[i] * a, scene.X_BO[i] * b, scene.half_extents[i]) <= r) return true;
-  return false;
+// Whether the sphere of radius r swept from a to b (box frame) meets the box [-h, h]:
+// quick answers from the midpoint and the ends first, the search only when they do not
+// decide.
+bool SweptSphereMeetsBox(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& h, double r) {
+  auto dist = [&](const Eigen::Vector3d& p) { return (p.cwiseAbs() - h).cwiseMax(0.0).norm(); };
+  if (dist(0.5 * (a + b)) - 0.5 * (b - a).norm() > r) return false;
+  if (dist(a) <= r || dist(b) <= r) return true;
+  return SegmentBoxDistance(a, b, h) <= r;
+}
+
+// Which obstacles of the scene the sphere of radius r swept from a to b (object frame)
+// meets, among those listed (all when `only` is null); the first hit ends the search
+// unless `hit` collects them.
+bool SweptSphereHits(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double r, const LocalScene& scene,
+                     const std::vector<int>* only_planes, const std::vector<int>* only_boxes, std::vector<int>* planes_hit,
+                     std::vector<int>* boxes_hit) {
+  bool any = false;
+  auto plane = [&](int i) {
+    const auto& p = scene.planes[static_cast<std::size_t>(i)];
+    if (std::min(p.n_W.dot(a), p.n_W.dot(b)) - p.offset > r) return false;
+    if (planes_hit) planes_hit->push_back(i);
+    return any = true;
+  };
+  auto box = [&](int i) {
+    const auto k = static_cast<std::size_t>(i);
+    // The box's circumscribed sphere against the segment, in O: most spheres are far.
+    const Eigen::Vector3d c = scene.box_bounds[k].head<3>();
+    const Eigen::Vector3d ab = b - a;
+    const double len2 = ab.squaredNorm();
+    const double t = len2 > 0.0 ? std::clamp((c - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
+    const double reach = r + scene.box_bounds[k].w();
+    if ((a + t * ab - c).squaredNorm() > reach * reach) return false;
+    if (!SweptSphereMeetsBox(scene.X_BO[k] * a, scene.X_BO[k] * b, scene.half_extents[k], r)) return false;
+    if (boxes_hit) boxes_hit->push_back(i);
+    return any = true;
+  };
+  const bool collect = planes_hit || boxes_hit;
+  if (only_planes) {
+    for (const int i : *only_planes)
+      if (plane(i) && !collect) return true;
+  } else {
+    for (int i = 0; i < static_cast<int>(scene.planes.size()); ++i)
+      if (plane(i) && !collect) return true;
+  }
+  if (only_boxes) {
+    for (const int i : *only_boxes)
+      if (box(i) && !collect) return true;
+  } else {
+    for (int i = 0; i < static_cast<int>(scene.X_BO.size()); ++i)
+      if (box(i) && !collect) return true;
+  }
+  return any;
 }
 
 // Eq. 4.8: the point of interest. "Within the object" is the projection onto the gravity
@@ -327,10 +372,13 @@ bool ServedMap::CollidesWithScene(std::uint32_t row, const LocalScene& scene, We
       if (bound.w() < 0.0) continue;
       const Eigen::Isometry3d X_OL = X_OP * X_PL[l];
       const Eigen::Vector3d b = X_OL * Eigen::Vector3d(bound.head<3>());
-      if (!SweptSphereHits(b + sweep, b, bound.w(), scene)) continue;
+      // The link's bounding sphere first: its spheres are tested against what it meets.
+      sc.planes_hit.clear();
+      sc.boxes_hit.clear();
+      if (!SweptSphereHits(b + sweep, b, bound.w(), scene, nullptr, nullptr, &sc.planes_hit, &sc.boxes_hit)) continue;
       for (const auto& sp : link_spheres_[l]) {
         const Eigen::Vector3d c = X_OL * Eigen::Vector3d(sp.head<3>());
-        if (SweptSphereHits(c + sweep, c, sp.w(), scene)) return true;
+        if (SweptSphereHits(c + sweep, c, sp.w(), scene, &sc.planes_hit, &sc.boxes_hit, nullptr, nullptr)) return true;
       }
     }
     return false;
@@ -484,6 +532,8 @@ LocalScene ToObjectFrame(const Scene& scene, const Eigen::Isometry3d& X_WO) {
   for (const auto& b : scene.boxes) {
     l.X_BO.push_back(b.X_WB.inverse() * X_WO);
     l.half_extents.push_back(b.half_extents);
+    const Eigen::Vector3d c_O = X_WO.inverse() * Eigen::Vector3d(b.X_WB.translation());
+    l.box_bounds.emplace_back(c_O.x(), c_O.y(), c_O.z(), b.half_extents.norm());
   }
   l.approach_distance = scene.approach_distance;
   return l;

@@ -134,6 +134,22 @@ check("weight under another gravity matches graspmap plan --gravity within 1 %",
       str([(c.grasp.weight_N, c.grasp.max_weight_N) for c in side_candidates]))
 print(f"weight under gravity (0.6, 0, -0.8) against graspmap plan --gravity: {compared} poses, worst relative difference {worst:.2e}")
 
+# A scene over RPC and from `graspmap query --scene` (issue 21): the table under the object.
+scene_file = SOURCE / "server" / "scenes" / "table_10_boxes.json"
+q = subprocess.run([EXE, "query", "--server", address, "--map", MAP, "--hand-pose", f"0 0 -0.4 1 0 0 0", "--velocity", "0,0,0.1",
+                    "--scene", str(scene_file), "--candidates", "3", "--json"], capture_output=True, text=True, timeout=30)
+qj = json.loads(q.stdout) if q.returncode == 0 else {}
+check("graspmap query --scene", q.returncode == 0 and "scene_skipped" in qj, q.stdout[:300] + q.stderr)
+(tmp / "bad_scene.json").write_text('{"planes": [{"n_W": [0, 0, 2], "offset": 0}]}')
+q = subprocess.run([EXE, "query", "--server", address, "--map", MAP, "--hand-pose", "0 0 -0.4 1 0 0 0", "--scene",
+                    str(tmp / "bad_scene.json")], capture_output=True, text=True, timeout=30)
+check("a bad scene is INVALID_ARGUMENT naming the field", q.returncode != 0 and "INVALID_ARGUMENT" in q.stderr
+      and "scene.planes[0].n_W = (0, 0, 2) has norm 2; need a unit normal" in q.stderr, q.stderr)
+(tmp / "typo_scene.json").write_text('{"plane": []}')
+q = subprocess.run([EXE, "query", "--server", address, "--map", MAP, "--hand-pose", "0 0 -0.4 1 0 0 0", "--scene",
+                    str(tmp / "typo_scene.json")], capture_output=True, text=True, timeout=30)
+check("a scene file's unknown key is named", q.returncode != 0 and 'unknown key "plane"' in q.stderr, q.stderr)
+
 away = graspmap_client.approach_request(pb, MAP)
 away.v_user_W.y = 0.1
 check("retracting keeps the target", stub.RateTargetPose(away, timeout=5).reason == pb.OUTSIDE_MOVING_AWAY, "")

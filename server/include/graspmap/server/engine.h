@@ -62,6 +62,7 @@ struct LocalScene {
   std::vector<SupportPlane> planes;  // n_O, offset in O
   std::vector<Eigen::Isometry3d> X_BO;  // per box: object frame to box frame
   std::vector<Eigen::Vector3d> half_extents;
+  std::vector<Eigen::Vector4d> box_bounds;  // per box: centre in O and circumscribed radius
   double approach_distance = 0.0;
 };
 LocalScene ToObjectFrame(const Scene& scene, const Eigen::Isometry3d& X_WO);
@@ -75,6 +76,7 @@ struct WeightScratch {
   std::vector<pipeline::FingerContact> contacts;
   pipeline::RayShootingScratch ray;
   pipeline::RayShootingResult result;
+  std::vector<int> planes_hit, boxes_hit;  // scene obstacles a link's bounding sphere meets
 };
 
 // One map as served: the stored data plus what the rating derives from it once.

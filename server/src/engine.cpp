@@ -518,6 +518,15 @@ void Validate(const RateRequest& r) {
   }
   Require(r.max_candidates >= 0, "max_candidates = {}; need >= 0", r.max_candidates);
   if (r.scene) Validate(*r.scene);
+  RequireFinite(r.min_weight, "min_weight_N");
+  Require(r.min_weight >= 0.0 && r.min_weight <= kMaxCoordinate, "min_weight_N = {}; need 0..{}", r.min_weight, kMaxCoordinate);
+  if (r.approach_cone_W) {
+    const auto& [axis, angle] = *r.approach_cone_W;
+    RequireBounded(axis, "approach_cone.axis_W");
+    Require(axis.norm() > 1e-9, "approach_cone.axis_W = ({}, {}, {}); need a non-zero vector", axis.x(), axis.y(), axis.z());
+    RequireFinite(angle, "approach_cone.max_angle_deg");
+    Require(angle >= 0.0 && angle <= M_PI, "approach_cone.max_angle_deg = {}; need 0..180", angle * 180.0 / M_PI);
+  }
 }
 
 LocalScene ToObjectFrame(const Scene& scene, const Eigen::Isometry3d& X_WO) {
@@ -692,6 +701,17 @@ NearResult GraspsNear(const ServedMap& map, const RateRequest& request, RateScra
   scratch.candidates.clear();
   AddVoxelPoses(d, v, scratch.candidates);
   Rate(map, l, map.Cylinder(l.up), request.weights, scratch.candidates, scratch.weight);
+  // The user's filters: weight, approach direction, fingers.
+  if (request.min_weight > 0.0 || request.approach_cone_W || request.required_fingers != 0) {
+    const Eigen::Matrix3d R_OW = request.X_WO.linear().transpose();
+    const Eigen::Vector3d axis_O = request.approach_cone_W ? Eigen::Vector3d(R_OW * request.approach_cone_W->first) : Eigen::Vector3d::Zero();
+    const double cos_max = request.approach_cone_W ? std::cos(request.approach_cone_W->second) : -2.0;
+    std::erase_if(scratch.candidates, [&](const RatedPose& rp) {
+      if (rp.weight < request.min_weight) return true;
+      if ((d.finger_mask[rp.row] & request.required_fingers) != request.required_fingers) return true;
+      return request.approach_cone_W && (map.R_OP(d.orientation[rp.row]) * map.approach_axis_P()).dot(axis_O) < cos_max;
+    });
+  }
   const int limit = request.max_candidates > 0 ? request.max_candidates : static_cast<int>(scratch.candidates.size());
   if (request.scene) {
     const LocalScene scene = ToObjectFrame(*request.scene, request.X_WO);

@@ -5,6 +5,7 @@
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <fstream>
@@ -368,6 +369,20 @@ class Service final : public pb::GraspMap::Service {
       Require(request->max_candidates() <= 100000, "max_candidates = {}; need 0..100000", request->max_candidates());
       q.max_candidates = static_cast<int>(request->max_candidates());
       if (request->has_scene()) q.scene = FromProto(request->scene());
+      if (request->has_min_weight_n()) q.min_weight = request->min_weight_n();
+      if (request->has_approach_cone()) {
+        const Eigen::Vector3d axis = FromProto(request->approach_cone().axis_w(), "approach_cone.axis_W");
+        const double deg = request->approach_cone().max_angle_deg();
+        RequireFiniteField(deg, "approach_cone.max_angle_deg");
+        q.approach_cone_W = std::pair{axis.norm() > 0.0 ? Eigen::Vector3d(axis.normalized()) : axis, deg * M_PI / 180.0};
+      }
+      const auto& names = m->data().attrs.finger_names;
+      for (const auto& name : request->required_fingers()) {
+        const auto it = std::find(names.begin(), names.end(), name);
+        Require(it != names.end(), "required_fingers: \"{}\" is not a finger of map {} (it has {})",
+                name.size() > 64 ? name.substr(0, 64) + "..." : name, m->id(), fmt::join(names, ", "));
+        q.required_fingers |= 1u << static_cast<unsigned>(it - names.begin());
+      }
       thread_local RateScratch scratch;
       const NearResult r = server::GraspsNear(*m, q, scratch);
       if (r.voxel < 0) return;

@@ -174,6 +174,17 @@ near.X_WE.p.y = 0.06
 gn = stub.GraspsNear(near, timeout=5)
 check("GraspsNear", len(gn.candidates) > 0 and [c.rank for c in gn.candidates] == list(range(1, len(gn.candidates) + 1))
       and all(c.grasp.voxel == gn.voxel for c in gn.candidates), str(gn)[:300])
+filtered = pb.GraspsNearRequest()
+filtered.CopyFrom(near)
+filtered.required_fingers.append("thumb")
+filtered.min_weight_N = 0.5
+fg = stub.GraspsNear(filtered, timeout=5)
+check("GraspsNear filters", all(c.grasp.weight_N >= 0.5 and any(k.finger == "thumb" for k in c.grasp.contacts) for c in fg.candidates)
+      and len(fg.candidates) <= len(gn.candidates), str(fg)[:300])
+filtered.required_fingers.append("pinky")
+st, msg = code(lambda: stub.GraspsNear(filtered, timeout=5))
+check("an unknown required finger is INVALID_ARGUMENT naming it", st == grpc.StatusCode.INVALID_ARGUMENT
+      and 'required_fingers: "pinky" is not a finger of map' in msg, msg)
 check("Ping", code(lambda: stub.Ping(pb.PingRequest(), timeout=5))[0] == grpc.StatusCode.OK, "")
 
 health = hrpc.HealthStub(channel).Check(hpb.HealthCheckRequest(), timeout=5)

@@ -4,6 +4,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -205,6 +206,56 @@ TEST(Scene, BadScenesAndMapsWithoutHandAreNamed) {
     EXPECT_THAT(e.what(), HasSubstr("old.h5: the map has no /hand group (written before schema 5), so its hand cannot be placed "
                                     "in a scene; rebuild it with graspmap build"));
   }
+}
+
+// GraspsNear's filters: every pose it gives holds at least min_weight along the request's
+// gravity, approaches within the cone and uses the required fingers; without filters it
+// gives every pose of the voxel; bad filters are named.
+TEST(Scene, GraspsNearFilters) {
+  const Fixture& f = Built();
+  const ServedMap map("m", f.dir / "map.h5", f.data);
+  RateScratch scratch;
+  std::size_t all = 0, heavy = 0, coned = 0, fingered = 0;
+  const Eigen::Vector3d down(0.0, 0.0, -1.0);
+  std::vector<float> weights = f.data.max_weight;
+  std::nth_element(weights.begin(), weights.begin() + static_cast<std::ptrdiff_t>(weights.size() / 2), weights.end());
+  const double median = weights[weights.size() / 2];
+  for (std::int64_t v = 0; v < f.data.num_voxels(); ++v) {
+    if (f.data.valid_count[static_cast<std::size_t>(v)] == 0) continue;
+    RateRequest r;
+    r.X_WE.translation() = map.VoxelCenter(v);
+    all += GraspsNear(map, r, scratch).ranked.size();
+    r.min_weight = median;
+    for (const auto& rp : GraspsNear(map, r, scratch).ranked) {
+      EXPECT_GE(rp.weight, median);
+      ++heavy;
+    }
+    r.min_weight = 0.0;
+    r.approach_cone_W = std::pair{down, 60.0 * M_PI / 180.0};
+    for (const auto& rp : GraspsNear(map, r, scratch).ranked) {
+      EXPECT_GE((map.R_OP(f.data.orientation[rp.row]) * map.approach_axis_P()).dot(down), std::cos(M_PI / 3) - 1e-12);
+      ++coned;
+    }
+    r.approach_cone_W.reset();
+    r.required_fingers = 0b11;  // thumb and index
+    for (const auto& rp : GraspsNear(map, r, scratch).ranked) {
+      EXPECT_EQ(f.data.finger_mask[rp.row] & 0b11u, 0b11u);
+      ++fingered;
+    }
+  }
+  EXPECT_EQ(all, f.data.num_poses());
+  for (const std::size_t n : {heavy, coned, fingered}) {
+    EXPECT_GT(n, 0u);
+    EXPECT_LT(n, all);
+  }
+  std::printf("GraspsNear over every voxel: %zu poses; >= the median weight %zu, approach within 60 deg of down %zu, thumb and index %zu\n",
+              all, heavy, coned, fingered);
+  RateRequest bad;
+  bad.min_weight = -1.0;
+  EXPECT_THAT(test::ErrorOf([&] { GraspsNear(map, bad, scratch); }), HasSubstr("min_weight_N = -1; need 0.."));
+  bad.min_weight = 0.0;
+  bad.approach_cone_W = std::pair{Eigen::Vector3d::Zero(), 0.5};
+  EXPECT_THAT(test::ErrorOf([&] { GraspsNear(map, bad, scratch); }), HasSubstr("approach_cone.axis_W = (0, 0, 0); need a non-zero vector"));
 }
 
 }  // namespace

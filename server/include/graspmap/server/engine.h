@@ -170,6 +170,10 @@ struct RateRequest {
   int max_candidates = 0;  // ranked candidates to return besides the target
   std::optional<std::pair<std::uint32_t, std::uint32_t>> current;  // (voxel, orientation)
   std::optional<Scene> scene;  // skip candidates whose hand meets it
+  // GraspsNear only: poses that fail these are left out (after rating).
+  double min_weight = 0.0;  // N along the request's gravity
+  std::optional<std::pair<Eigen::Vector3d, double>> approach_cone_W;  // unit axis, max angle (rad) of the hand's approach axis
+  std::uint32_t required_fingers = 0;  // finger bits every pose must use
 };
 
 enum class RateReason { kTargetFound, kOutsideMovingAway, kOutsideNotMoving, kNoValidPoses };

@@ -283,6 +283,10 @@ ex = subprocess.run(["/usr/bin/python3", str(SOURCE / "server" / "clients" / "py
                      address, "--stubs", str(tmp / "example_stubs")], capture_output=True, text=True, timeout=60)
 check("python client example", ex.returncode == 0 and "TARGET_FOUND" in ex.stdout and "alias" in ex.stdout,
       ex.stdout[-300:] + ex.stderr[-300:])
+ex = subprocess.run(["/usr/bin/python3", str(SOURCE / "server" / "clients" / "python" / "graspmap_client.py"), "--server",
+                     address, "--stubs", str(tmp / "example_stubs"), "--scene", str(scene_file)], capture_output=True, text=True,
+                    timeout=60)
+check("python client with a scene", ex.returncode == 0 and "skipped for the scene" in ex.stdout, ex.stdout[-300:] + ex.stderr[-300:])
 
 # Study 3 with the simulated operator: in process and through the server give the same
 # trials (the same engine), and a seed fixes every trial.

@@ -9,7 +9,8 @@ python3-grpcio, python3-protobuf) into a directory of your choice:
         --stubs /tmp/graspmap_stubs
 
 prints the served maps and rates one target pose for a hand 0.4 m from the first map's
-object, moving towards it.
+object, moving towards it; `--scene FILE` (a JSON scene, server/README.md "Scenes") rates
+it with the object on that table among those obstacles.
 """
 import argparse
 import math
@@ -54,10 +55,30 @@ def approach_request(pb, map_id, distance=0.4):
     return r
 
 
+def scene_from_json(pb, scene):
+    """A graspmap.v1.Scene from the JSON scene format of `graspmap query --scene`
+    (a dict: planes [{n_W, offset}], boxes [{X_WB: {p, q_wxyz}, half_extents}],
+    approach_distance)."""
+    out = pb.Scene()
+    for p in scene.get("planes", []):
+        plane = out.planes.add()
+        plane.n_W.x, plane.n_W.y, plane.n_W.z = p["n_W"]
+        plane.offset = p["offset"]
+    for b in scene.get("boxes", []):
+        box = out.boxes.add()
+        box.X_WB.p.x, box.X_WB.p.y, box.X_WB.p.z = b["X_WB"]["p"]
+        box.X_WB.q.w, box.X_WB.q.x, box.X_WB.q.y, box.X_WB.q.z = b["X_WB"].get("q_wxyz", [1, 0, 0, 0])
+        box.half_extents.x, box.half_extents.y, box.half_extents.z = b["half_extents"]
+    if "approach_distance" in scene:
+        out.approach_distance = scene["approach_distance"]
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--server", default="127.0.0.1:50051")
     ap.add_argument("--stubs", default="/tmp/graspmap_python_stubs")
+    ap.add_argument("--scene", help="JSON scene file (planes and boxes in the world)")
     args = ap.parse_args()
     import grpc
     pb, rpc = load(generate_stubs(args.stubs))
@@ -67,8 +88,12 @@ def main():
         print(f"{m.map_id}: {m.valid_poses} valid poses in {m.voxels} voxels ({m.file})")
     if not maps:
         return
-    r = stub.RateTargetPose(approach_request(pb, maps[0].map_id), timeout=5)
-    print(f"{pb.Reason.Name(r.reason)}: {r.candidate_count} candidates")
+    request = approach_request(pb, maps[0].map_id)
+    if args.scene:
+        import json
+        request.scene.CopyFrom(scene_from_json(pb, json.loads(pathlib.Path(args.scene).read_text())))
+    r = stub.RateTargetPose(request, timeout=5)
+    print(f"{pb.Reason.Name(r.reason)}: {r.candidate_count} candidates, {r.scene_skipped} skipped for the scene")
     if r.reason == pb.TARGET_FOUND:
         p = r.X_WT.p
         print(f"target ({p.x:.3f}, {p.y:.3f}, {p.z:.3f}), lambda {getattr(r, 'lambda'):.4g}, "

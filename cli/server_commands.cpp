@@ -310,6 +310,7 @@ struct SimFlags {
   double position_noise = server::OperatorModel{}.position_noise;
   double direction_noise = server::OperatorModel{}.direction_noise_deg;
   std::uint64_t seed = 1;
+  bool table = false;
   bool json = false;
 };
 
@@ -333,6 +334,9 @@ void FixtureSim(const SimFlags& f) {
           f.direction_noise);
   sp.op.position_noise = f.position_noise;
   sp.op.direction_noise_deg = f.direction_noise;
+  sp.table = f.table;
+  Require(!f.table || map.has_hand(), "--table: {} has no /hand group (written before schema 5), so hands cannot be kept out "
+          "of the table; rebuild it with graspmap build", f.map);
   server::Rater rate;
   server::RateScratch scratch;
   std::unique_ptr<pb::GraspMap::Stub> stub;
@@ -352,6 +356,14 @@ void FixtureSim(const SimFlags& f) {
       if (q.current) {
         r.set_current_voxel(q.current->first);
         r.set_current_orientation(q.current->second);
+      }
+      if (q.scene) {
+        for (const auto& plane : q.scene->planes) {
+          auto* out = r.mutable_scene()->add_planes();
+          Set(plane.n_W, out->mutable_n_w());
+          out->set_offset(plane.offset);
+        }
+        r.mutable_scene()->set_approach_distance(q.scene->approach_distance);
       }
       grpc::ClientContext c;
       c.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
@@ -390,11 +402,13 @@ void FixtureSim(const SimFlags& f) {
                          {"mean_time_s", s.mean_time}, {"mean_path_m", s.mean_path}});
     PrintJson({{"map", f.map}, {"seed", f.seed}, {"repetitions", f.repetitions},
                {"aim_O", {r.aim_O.x(), r.aim_O.y(), r.aim_O.z()}}, {"aim_graspable", r.aim_graspable},
-               {"tcp_offset_m", r.tcp_offset}, {"summary", summary}, {"trials", trials}});
+               {"tcp_offset_m", r.tcp_offset}, {"table", f.table}, {"through_table", r.through_table}, {"summary", summary},
+               {"trials", trials}});
     return;
   }
-  fmt::print("Study 3 (thesis 5.6.1), simulated operator, {} on {}; {} trials per condition (3 starts x {})\n",
-             map.data().attrs.hand_name, map.data().attrs.object_name, 3 * f.repetitions, f.repetitions);
+  fmt::print("Study 3 (thesis 5.6.1), simulated operator, {} on {}{}; {} trials per condition (3 starts x {})\n",
+             map.data().attrs.hand_name, map.data().attrs.object_name,
+             f.table ? fmt::format(" on a table ({} grasps through it)", r.through_table) : "", 3 * f.repetitions, f.repetitions);
   fmt::print("| mapping | condition | success | mean time to trigger [s] | mean path [m] |\n| --- | --- | --- | --- | --- |\n");
   for (const auto& s : r.summary)
     fmt::print("| {} | {} | {}/{} | {:.2f} | {:.3f} |\n", s.distorted ? "distorted" : "undistorted", server::ToString(s.condition),
@@ -620,6 +634,7 @@ void RegisterServerCommands(CLI::App& app) {
       ->capture_default_str();
   sim->add_option("--direction-noise", fsim->direction_noise, "Operator's command direction error, std (degrees)")
       ->capture_default_str();
+  sim->add_flag("--table", fsim->table, "The object on a table (the plane under its box): hands kept out of it");
   sim->add_flag("--json", fsim->json, "Print JSON (summary and every trial)");
   sim->callback([fsim] { FixtureSim(*fsim); });
 

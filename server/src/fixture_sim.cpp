@@ -72,13 +72,24 @@ double Distance(const Geometry& g, const Eigen::Vector3d& p) {
 }
 
 // Whether the map has a valid pose in p's voxel within max_angle of q (a manual grasp).
-bool GraspableHere(const ServedMap& map, const Eigen::Vector3d& p, const Eigen::Quaterniond& q, double max_angle) {
+// A valid pose of the voxel at p with about the hand's orientation (and, with a scene,
+// its hand clear of it).
+bool GraspableHere(const ServedMap& map, const Eigen::Vector3d& p, const Eigen::Quaterniond& q, double max_angle,
+                   const LocalScene* scene, WeightScratch& scratch) {
   const auto& d = map.data();
   const std::int64_t v = map.VoxelAt(p);
   if (v < 0) return false;
   for (std::uint32_t row = d.first_pose[static_cast<std::size_t>(v)]; row < d.first_pose[static_cast<std::size_t>(v) + 1]; ++row)
-    if (AngleBetween(map.R_OP(d.orientation[row]), q) <= max_angle) return true;
+    if (AngleBetween(map.R_OP(d.orientation[row]), q) <= max_angle && !(scene && map.CollidesWithScene(row, *scene, scratch)))
+      return true;
   return false;
+}
+
+// The map row of (voxel, orientation), or -1.
+std::int64_t RowOf(const store::MapData& d, std::uint32_t voxel, std::uint32_t orientation) {
+  for (std::uint32_t row = d.first_pose[voxel]; row < d.first_pose[static_cast<std::size_t>(voxel) + 1]; ++row)
+    if (d.orientation[row] == orientation) return row;
+  return -1;
 }
 
 }  // namespace
@@ -112,6 +123,15 @@ StudyResult RunStudy(const ServedMap& map, const Rater& rate, const StudyParams&
   const Eigen::Vector3d right = Eigen::Vector3d::UnitY();
   const double grasp_angle = sp.grasp_angle_deg * M_PI / 180.0;
   StudyResult result;
+  // The table: the object frame is the world here (the object at the origin).
+  const double table_z = d.object->bbox_min[2];
+  std::optional<Scene> scene;
+  if (sp.table) {
+    scene = Scene{};
+    scene->planes.push_back({Eigen::Vector3d::UnitZ(), table_z});
+  }
+  const std::optional<LocalScene> local = scene ? std::optional(ToObjectFrame(*scene, Eigen::Isometry3d::Identity())) : std::nullopt;
+  WeightScratch scratch;
   {
     std::vector<double> ahead;
     const auto F = static_cast<std::size_t>(d.num_fingers);
@@ -222,6 +242,7 @@ StudyResult RunStudy(const ServedMap& map, const Rater& rate, const StudyParams&
                 rq.v_user_W = v_user;
                 rq.R_init_W = R_init;
                 if (fs.target.valid) rq.current = std::pair{fs.target.voxel, fs.target.orientation};
+                rq.scene = scene;
                 const RateResult rr = rate(rq);
                 ++tr.rate_calls;
                 if (rr.reason == RateReason::kTargetFound) {
@@ -251,7 +272,7 @@ StudyResult RunStudy(const ServedMap& map, const Rater& rate, const StudyParams&
               surface = Distance(geometry, p);
               tcp_distance = tcp_surface();
             }
-            if (surface < sp.collision) {
+            if (surface < sp.collision || (sp.table && p.z() - table_z < sp.collision)) {
               tr.outcome = "collision";
               tr.time = t;
               break;
@@ -273,8 +294,12 @@ StudyResult RunStudy(const ServedMap& map, const Rater& rate, const StudyParams&
               // Assisted: the hand moves to the planned target, a valid force-closure pose.
               // Manual: the predefined closing grasps only if the map has a valid pose here
               // with the hand's orientation.
-              tr.success = cond != Condition::kManual || GraspableHere(map, p, q, grasp_angle);
+              tr.success = cond != Condition::kManual || GraspableHere(map, p, q, grasp_angle, local ? &*local : nullptr, scratch);
               tr.outcome = tr.success ? "grasped" : "no graspable pose";
+              if (tr.success && local && cond != Condition::kManual) {
+                const std::int64_t row = RowOf(d, fs.target.voxel, fs.target.orientation);
+                if (row < 0 || map.CollidesWithScene(static_cast<std::uint32_t>(row), *local, scratch)) ++result.through_table;
+              }
               break;
             }
           }

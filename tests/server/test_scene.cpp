@@ -13,6 +13,7 @@
 #include "graspmap/hands/kinematics.h"
 #include "graspmap/jobs/job.h"
 #include "graspmap/server/engine.h"
+#include "graspmap/server/fixture_sim.h"
 #include "graspmap/store/map_file.h"
 #include "test_support.h"
 
@@ -256,6 +257,27 @@ TEST(Scene, GraspsNearFilters) {
   bad.min_weight = 0.0;
   bad.approach_cone_W = std::pair{Eigen::Vector3d::Zero(), 0.5};
   EXPECT_THAT(test::ErrorOf([&] { GraspsNear(map, bad, scratch); }), HasSubstr("approach_cone.axis_W = (0, 0, 0); need a non-zero vector"));
+}
+
+// Study 3 on a table (fixture-sim --table): no successful trial ends at a pose whose hand
+// goes through the table, and a study without the table on the same map is unchanged by it.
+TEST(Scene, StudyOnATableNeverGraspsThroughIt) {
+  const Fixture& f = Built();
+  const ServedMap map("m", f.dir / "map.h5", f.data);
+  RateScratch scratch;
+  const Rater rate = [&](const RateRequest& q) { return RateTargetPose(map, q, scratch); };
+  StudyParams sp;
+  sp.repetitions = 1;
+  const StudyResult plain = RunStudy(map, rate, sp);
+  sp.table = true;
+  const StudyResult table = RunStudy(map, rate, sp);
+  EXPECT_EQ(plain.through_table, 0);
+  EXPECT_EQ(table.through_table, 0);
+  ASSERT_EQ(plain.trials.size(), table.trials.size());
+  int successes = 0;
+  for (const auto& t : table.trials) successes += t.success;
+  EXPECT_GT(successes, 0);
+  std::printf("Study 3 on the small map: %d of %zu trials grasp on the table\n", successes, table.trials.size());
 }
 
 }  // namespace

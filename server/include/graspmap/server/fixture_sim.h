@@ -43,6 +43,10 @@ struct StudyParams {
   double d3 = 0.0;              // interpolation depth; 0: the map's l_hand
   OperatorModel op;
   std::uint64_t seed = 1;
+  // The object on a table: the support plane through the bottom of its box (n = +z). The
+  // rating skips poses whose hand meets it (a map with /hand), the hand's palm centre
+  // within `collision` of it is a collision, and a manual grasp needs a pose clear of it.
+  bool table = false;
 };
 
 struct TrialResult {
@@ -67,6 +71,9 @@ struct StudyResult {
   Eigen::Vector3d aim_O = Eigen::Vector3d::Zero();  // the operator's aim (palm position)
   bool aim_graspable = false;  // a valid pose there has the start orientation (manual can succeed)
   double tcp_offset = 0.0;     // m, grasp centre ahead of the palm
+  // With a table: successful trials whose grasp pose has the hand through it (by the
+  // map's sphere cover; always 0 unless the rating lets such a pose through).
+  int through_table = 0;
   std::vector<TrialResult> trials;
   std::vector<ConditionSummary> summary;  // (undistorted, distorted) x (manual, near, far)
 };

@@ -34,7 +34,8 @@ struct Fixture {
 const Fixture& Built() {
   static const Fixture f = [] {
     Fixture x;
-    x.dir = test::FreshDir("scene_map");
+    // A directory per test process: ctest runs the tests of this file in parallel.
+    x.dir = test::FreshDir(std::string("scene_map_") + ::testing::UnitTest::GetInstance()->current_test_info()->name());
     jobs::JobSpec j;
     j.hand = "dlr_hit2_like";
     j.object = "cylinder";

@@ -14,6 +14,7 @@
 #include "graspmap/core/distance_transform.h"
 #include "graspmap/core/error.h"
 #include "graspmap/core/hash.h"
+#include "graspmap/core/inscribed_cylinder.h"
 #include "graspmap/core/mesh.h"
 #include "graspmap/core/mesh_file.h"
 #include "graspmap/core/process.h"
@@ -55,6 +56,34 @@ TEST(DistanceTransform, EqualsBruteForce) {
   std::vector<double> wrong(10);
   EXPECT_THAT(test::ErrorOf([&] { SquaredDistanceTransform3d(wrong, n, scratch); }),
               testing::HasSubstr("a grid of 10 values for 9 x 7 x 5"));
+}
+
+// Surface samples for the server's cylinders: every point of the surface within the
+// spacing of a sample, about area / spacing^2 of them, slivers included (a long thin box).
+TEST(SurfaceSamples, CoverTheSurfaceWithoutOversampling) {
+  constexpr double kSpacing = 0.003;
+  const TriangleMesh box = BoxMesh(Eigen::Vector3d(0.2, 0.004, 0.05));
+  const auto samples = SurfaceSamples(box, kSpacing);
+  double area = 0.0;
+  for (const auto& t : box.triangles)
+    area += 0.5 * (box.vertices[static_cast<std::size_t>(t[1])] - box.vertices[static_cast<std::size_t>(t[0])])
+                      .cross(box.vertices[static_cast<std::size_t>(t[2])] - box.vertices[static_cast<std::size_t>(t[0])])
+                      .norm();
+  EXPECT_LT(static_cast<double>(samples.size()), 4.0 * area / (kSpacing * kSpacing) + 2000.0);
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  double worst = 0.0;
+  for (int n = 0; n < 3000; ++n) {
+    const auto& t = box.triangles[rng() % box.triangles.size()];
+    double x = u(rng), y = u(rng);
+    if (x + y > 1.0) x = 1.0 - x, y = 1.0 - y;
+    const auto& a = box.vertices[static_cast<std::size_t>(t[0])];
+    const Eigen::Vector3d p = a + x * (box.vertices[static_cast<std::size_t>(t[1])] - a) + y * (box.vertices[static_cast<std::size_t>(t[2])] - a);
+    double nearest = 1e9;
+    for (const auto& s : samples) nearest = std::min(nearest, (s - p).norm());
+    worst = std::max(worst, nearest);
+  }
+  EXPECT_LE(worst, kSpacing);
 }
 
 TEST(Hasher, StreamingEqualsOneShotAndDetectsChange) {

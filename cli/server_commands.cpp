@@ -318,8 +318,8 @@ struct SimFlags {
 std::uint32_t RowOf(const store::MapData& d, std::uint32_t voxel, std::uint32_t orientation) {
   Require(voxel < d.num_voxels(), "server answered voxel {}; the local map has {} voxels: not the same map", voxel,
           d.num_voxels());
-  for (std::uint32_t r = d.first_pose[voxel]; r < d.first_pose[voxel + 1]; ++r)
-    if (d.orientation[r] == orientation) return r;
+  const std::int64_t row = server::FindRow(d, voxel, orientation);
+  if (row >= 0) return static_cast<std::uint32_t>(row);
   Fail("server answered a pose (voxel {}, orientation {}) the local map does not have: not the same map", voxel, orientation);
 }
 

@@ -388,10 +388,10 @@ bool ServedMap::CollidesWithScene(std::uint32_t row, const LocalScene& scene, We
   if (hits(X_PL_open_, sweep)) return true;
   // Closed at q_goal.
   const auto Q = static_cast<std::size_t>(data_.num_joints);
-  Eigen::VectorXd q(static_cast<Eigen::Index>(Q));
-  for (std::size_t k = 0; k < Q; ++k) q[static_cast<Eigen::Index>(k)] = data_.q_goal[row * Q + k];
+  sc.q.resize(static_cast<Eigen::Index>(Q));
+  for (std::size_t k = 0; k < Q; ++k) sc.q[static_cast<Eigen::Index>(k)] = data_.q_goal[row * Q + k];
   sc.X_PL.resize(tree_->links.size());
-  ForwardKinematics(*tree_, q, sc.X_PL);
+  ForwardKinematics(*tree_, sc.q, sc.X_PL);
   return hits(sc.X_PL, Eigen::Vector3d::Zero());
 }
 
@@ -401,10 +401,10 @@ double ServedMap::ComputeWeight(std::uint32_t row, const Eigen::Vector3d& gravit
   Require(row < data_.num_poses(), "{}: pose row {} of {}", file_.string(), row, data_.num_poses());
   const auto& h = *data_.hand;
   const auto Q = static_cast<std::size_t>(data_.num_joints), F = static_cast<std::size_t>(data_.num_fingers);
-  Eigen::VectorXd q(static_cast<Eigen::Index>(Q));
-  for (std::size_t k = 0; k < Q; ++k) q[static_cast<Eigen::Index>(k)] = data_.q_goal[row * Q + k];
+  sc.q.resize(static_cast<Eigen::Index>(Q));
+  for (std::size_t k = 0; k < Q; ++k) sc.q[static_cast<Eigen::Index>(k)] = data_.q_goal[row * Q + k];
   sc.X_PL.resize(tree_->links.size());
-  ForwardKinematics(*tree_, q, sc.X_PL);
+  ForwardKinematics(*tree_, sc.q, sc.X_PL);
   const Eigen::Matrix3d R_OP = R_OP_[data_.orientation[row]].toRotationMatrix();
   const Eigen::Vector3d p_OP = VoxelCenter(data_.voxel[row]);
   sc.J_P.resize(3, static_cast<Eigen::Index>(Q));
@@ -572,6 +572,13 @@ void Validate(const Scene& scene) {
   RequireFinite(scene.approach_distance, "scene.approach_distance");
   Require(scene.approach_distance >= 0.0 && scene.approach_distance <= 2.0, "scene.approach_distance = {}; need 0..2 m",
           scene.approach_distance);
+}
+
+std::int64_t FindRow(const store::MapData& d, std::uint32_t voxel, std::uint32_t orientation) {
+  if (voxel >= d.num_voxels()) return -1;
+  for (std::uint32_t row = d.first_pose[voxel]; row < d.first_pose[static_cast<std::size_t>(voxel) + 1]; ++row)
+    if (d.orientation[row] == orientation) return row;
+  return -1;
 }
 
 Eigen::Isometry3d PoseOfRow(const ServedMap& map, const Eigen::Isometry3d& X_WO, std::uint32_t row) {

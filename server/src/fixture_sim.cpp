@@ -85,12 +85,6 @@ bool GraspableHere(const ServedMap& map, const Eigen::Vector3d& p, const Eigen::
   return false;
 }
 
-// The map row of (voxel, orientation), or -1.
-std::int64_t RowOf(const store::MapData& d, std::uint32_t voxel, std::uint32_t orientation) {
-  for (std::uint32_t row = d.first_pose[voxel]; row < d.first_pose[static_cast<std::size_t>(voxel) + 1]; ++row)
-    if (d.orientation[row] == orientation) return row;
-  return -1;
-}
 
 }  // namespace
 
@@ -297,7 +291,7 @@ StudyResult RunStudy(const ServedMap& map, const Rater& rate, const StudyParams&
               tr.success = cond != Condition::kManual || GraspableHere(map, p, q, grasp_angle, local ? &*local : nullptr, scratch);
               tr.outcome = tr.success ? "grasped" : "no graspable pose";
               if (tr.success && local && cond != Condition::kManual) {
-                const std::int64_t row = RowOf(d, fs.target.voxel, fs.target.orientation);
+                const std::int64_t row = FindRow(d, fs.target.voxel, fs.target.orientation);
                 if (row < 0 || map.CollidesWithScene(static_cast<std::uint32_t>(row), *local, scratch)) ++result.through_table;
               }
               break;

@@ -71,6 +71,7 @@ void Validate(const Scene& scene);
 
 // Buffers of one weight computation (Alg. 6 at a stored pose).
 struct WeightScratch {
+  Eigen::VectorXd q;  // the pose's q_goal
   std::vector<Eigen::Isometry3d> X_PL;
   Eigen::Matrix3Xd J_P;
   std::vector<pipeline::FingerContact> contacts;
@@ -229,6 +230,10 @@ struct NearResult {
   std::size_t scene_skipped = 0;
 };
 NearResult GraspsNear(const ServedMap& map, const RateRequest& request, RateScratch& scratch);
+
+// The row of (voxel, orientation) in the map, or -1 when the voxel is out of range or has
+// no such pose.
+std::int64_t FindRow(const store::MapData& d, std::uint32_t voxel, std::uint32_t orientation);
 
 // The target pose of a map row: X_WO * (voxel centre, R_OP).
 Eigen::Isometry3d PoseOfRow(const ServedMap& map, const Eigen::Isometry3d& X_WO, std::uint32_t row);

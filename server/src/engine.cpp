@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <span>
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -12,13 +13,13 @@
 #include "graspmap/core/error.h"
 #include "graspmap/core/process.h"
 #include "graspmap/core/inscribed_cylinder.h"
+#include "graspmap/core/segment_box.h"
 #include "graspmap/store/export.h"
 
 namespace graspmap::server {
 namespace {
 
 constexpr double kTwoPi = 2.0 * M_PI;
-constexpr double kQuatTolerance = 1e-3;     // |q| - 1 accepted in requests
 constexpr double kSameDirection = 1e-9;     // gravity directions treated as equal (1 - cos)
 constexpr double kCylinderSpacing = 0.003;  // m, samples on the stored mesh for other gravity
 constexpr std::size_t kCylinderCache = 8;
@@ -95,36 +96,41 @@ std::optional<Eigen::Vector3d> EnterBox(const Eigen::AlignedBox3d& box, const Ei
   return p + t0 * v;
 }
 
-// The least distance from the segment a..b (box frame) to the box [-h, h]: golden-section
-// search of the convex distance along the segment, less the Lipschitz bound of what the
-// bracket left (|b - a| times its width), so that it never exceeds the true distance.
-double SegmentBoxDistance(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& h) {
-  auto dist = [&](double t) { return ((a + t * (b - a)).cwiseAbs() - h).cwiseMax(0.0).norm(); };
-  const double length = (b - a).norm();
-  if (length < 1e-12) return dist(0.0);
-  constexpr double kGolden = 0.6180339887498949;
-  constexpr int kRounds = 40;
-  double lo = 0.0, hi = 1.0, x1 = hi - kGolden * (hi - lo), x2 = lo + kGolden * (hi - lo);
-  double f1 = dist(x1), f2 = dist(x2);
-  for (int i = 0; i < kRounds; ++i) {
-    if (f1 <= f2) {
-      hi = x2, x2 = x1, f2 = f1, x1 = hi - kGolden * (hi - lo), f1 = dist(x1);
-    } else {
-      lo = x1, x1 = x2, f1 = f2, x2 = lo + kGolden * (hi - lo), f2 = dist(x2);
+// Whether the segment a + t (b - a), t in [0, 1], meets the box [-g, g] (slab test);
+// inv_ab is 1 / (b - a) per axis (inf where b - a is 0).
+bool SegmentMeetsBox(const Eigen::Vector3d& a, const Eigen::Vector3d& inv_ab, const Eigen::Vector3d& g) {
+  double t0 = 0.0, t1 = 1.0;
+  for (int i = 0; i < 3; ++i) {
+    if (std::isinf(inv_ab[i])) {
+      if (std::abs(a[i]) > g[i]) return false;
+      continue;
     }
+    double lo = (-g[i] - a[i]) * inv_ab[i], hi = (g[i] - a[i]) * inv_ab[i];
+    if (lo > hi) std::swap(lo, hi);
+    t0 = std::max(t0, lo);
+    t1 = std::min(t1, hi);
+    if (t0 > t1) return false;
   }
-  const double best = std::min({f1, f2, dist(0.0), dist(1.0)});
-  return std::max(0.0, best - length * (hi - lo));
+  return true;
 }
 
 // Whether the sphere of radius r swept from a to b (box frame) meets the box [-h, h]:
-// quick answers from the midpoint and the ends first, the search only when they do not
-// decide.
-bool SweptSphereMeetsBox(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& h, double r) {
-  auto dist = [&](const Eigen::Vector3d& p) { return (p.cwiseAbs() - h).cwiseMax(0.0).norm(); };
-  if (dist(0.5 * (a + b)) - 0.5 * (b - a).norm() > r) return false;
-  if (dist(a) <= r || dist(b) <= r) return true;
-  return SegmentBoxDistance(a, b, h) <= r;
+// quick answers first (the midpoint's sphere of reach r + half_ab, the segment against
+// the box grown by r, the ends), the exact distance only when they do not decide.
+// half_ab is |b - a| / 2, inv_ab as for SegmentMeetsBox.
+bool SweptSphereMeetsBox(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double half_ab, const Eigen::Vector3d& inv_ab,
+                         const Eigen::Vector3d& h, double r) {
+  auto dist2 = [&](const Eigen::Vector3d& p) { return (p.cwiseAbs() - h).cwiseMax(0.0).squaredNorm(); };
+  if (half_ab == 0.0) return dist2(a) <= r * r;
+  const double reach = r + half_ab;
+  if (dist2(0.5 * (a + b)) > reach * reach) return false;
+  if (!SegmentMeetsBox(a, inv_ab, h.array() + r)) return false;
+  if (dist2(a) <= r * r || dist2(b) <= r * r) return true;
+  return SegmentBoxSquaredDistance(a, b, h) <= r * r;
+}
+
+Eigen::Vector3d Inverse(const Eigen::Vector3d& d) {
+  return d.unaryExpr([](double x) { return x == 0.0 ? std::numeric_limits<double>::infinity() : 1.0 / x; });
 }
 
 // Which obstacles of the scene the sphere of radius r swept from a to b (object frame)
@@ -149,7 +155,8 @@ bool SweptSphereHits(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double 
     const double t = len2 > 0.0 ? std::clamp((c - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
     const double reach = r + scene.box_bounds[k].w();
     if ((a + t * ab - c).squaredNorm() > reach * reach) return false;
-    if (!SweptSphereMeetsBox(scene.X_BO[k] * a, scene.X_BO[k] * b, scene.half_extents[k], r)) return false;
+    const Eigen::Vector3d a_B = scene.X_BO[k] * a, b_B = scene.X_BO[k] * b;
+    if (!SweptSphereMeetsBox(a_B, b_B, 0.5 * std::sqrt(len2), Inverse(b_B - a_B), scene.half_extents[k], r)) return false;
     if (boxes_hit) boxes_hit->push_back(i);
     return any = true;
   };
@@ -168,6 +175,68 @@ bool SweptSphereHits(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double 
     for (int i = 0; i < static_cast<int>(scene.X_BO.size()); ++i)
       if (box(i) && !collect) return true;
   }
+  return any;
+}
+
+// A sphere holding the spheres (centre, radius) of the range: about their centres' box
+// centre, a little enlarged so that rounding never leaves one outside.
+Eigen::Vector4d BoundingSphere(std::span<const Eigen::Vector4d> spheres) {
+  Eigen::AlignedBox3d box;
+  for (const auto& sp : spheres) box.extend(Eigen::Vector3d(sp.head<3>()));
+  const Eigen::Vector3d c = box.center();
+  double r = 0.0;
+  for (const auto& sp : spheres) r = std::max(r, (Eigen::Vector3d(sp.head<3>()) - c).norm() + sp.w());
+  return {c.x(), c.y(), c.z(), r * (1.0 + 1e-12) + 1e-12};
+}
+
+// The cover's second level: median splits along the longest side of the centres' box
+// until a range holds at most kClusterSpheres (a link near an obstacle then tests its
+// clusters' bounds, and only the spheres of the clusters that meet it).
+constexpr std::uint32_t kClusterSpheres = 16;
+template <class Cluster>
+void ClusterSpheres(std::vector<Eigen::Vector4d>& s, std::uint32_t begin, std::uint32_t end, std::vector<Cluster>& out) {
+  if (end == begin) return;
+  if (end - begin <= kClusterSpheres) {
+    out.push_back({BoundingSphere(std::span(s).subspan(begin, end - begin)), begin, end});
+    return;
+  }
+  Eigen::AlignedBox3d box;
+  for (std::uint32_t i = begin; i < end; ++i) box.extend(Eigen::Vector3d(s[i].head<3>()));
+  Eigen::Index axis = 0;
+  box.sizes().maxCoeff(&axis);
+  const std::uint32_t mid = begin + (end - begin) / 2;
+  std::nth_element(s.begin() + begin, s.begin() + mid, s.begin() + end,
+                   [axis](const Eigen::Vector4d& a, const Eigen::Vector4d& b) { return a[axis] < b[axis]; });
+  ClusterSpheres(s, begin, mid, out);
+  ClusterSpheres(s, mid, end, out);
+}
+
+// Whether the sphere (c_L, r) of a link, swept as the link's obstacles say (WeightScratch),
+// meets the listed obstacles (all when the lists are null); the hit ones are collected
+// when `planes_hit` and `boxes_hit` are given, else the first hit ends the search.
+bool LinkSphereHits(const Eigen::Vector3d& c_L, double r, const WeightScratch& sc, const std::vector<int>* only_planes,
+                    const std::vector<int>* only_boxes, std::vector<int>* planes_hit, std::vector<int>* boxes_hit) {
+  bool any = false;
+  auto plane = [&](int i) {
+    const auto& p = sc.link_planes[static_cast<std::size_t>(i)];
+    if (p.n_L.dot(c_L) + p.k > r) return false;
+    if (planes_hit) planes_hit->push_back(i);
+    return any = true;
+  };
+  auto box = [&](int i) {
+    const auto& b = sc.link_boxes[static_cast<std::size_t>(i)];
+    const Eigen::Vector3d end = b.X_BL * c_L;
+    if (!SweptSphereMeetsBox(end + b.sweep_B, end, b.half_sweep, b.inv_sweep_B, b.half_extents, r)) return false;
+    if (boxes_hit) boxes_hit->push_back(i);
+    return any = true;
+  };
+  const bool collect = planes_hit != nullptr;
+  const int np = only_planes ? static_cast<int>(only_planes->size()) : static_cast<int>(sc.link_planes.size());
+  for (int j = 0; j < np; ++j)
+    if (plane(only_planes ? (*only_planes)[static_cast<std::size_t>(j)] : j) && !collect) return true;
+  const int nb = only_boxes ? static_cast<int>(only_boxes->size()) : static_cast<int>(sc.link_boxes.size());
+  for (int j = 0; j < nb; ++j)
+    if (box(only_boxes ? (*only_boxes)[static_cast<std::size_t>(j)] : j) && !collect) return true;
   return any;
 }
 
@@ -334,28 +403,36 @@ ServedMap::ServedMap(std::string id, std::filesystem::path file, store::MapData 
     ray_.tolerance = h.ray_tolerance;
     ray_.max_normal_force = h.ray_max_normal_force;
     pipeline::Validate(ray_, file_.string() + " /hand ray parameters");
-    // The cover per link, each link's bounding sphere, the open hand's link poses.
+    // The cover per link in clusters, each cluster's and link's bounding sphere, the open
+    // hand's link poses.
     link_spheres_.assign(tree_->links.size(), {});
+    link_clusters_.assign(tree_->links.size(), {});
     for (std::size_t i = 0; i < h.sphere_radius.size(); ++i)
       link_spheres_[static_cast<std::size_t>(h.sphere_link[i])].emplace_back(h.sphere_center[3 * i], h.sphere_center[3 * i + 1],
                                                                              h.sphere_center[3 * i + 2], h.sphere_radius[i]);
-    for (const auto& spheres : link_spheres_) {
-      if (spheres.empty()) {
-        link_bounds_.emplace_back(0.0, 0.0, 0.0, -1.0);
-        continue;
-      }
-      Eigen::AlignedBox3d box;
-      for (const auto& sp : spheres) box.extend(Eigen::Vector3d(sp.head<3>()));
-      const Eigen::Vector3d c = box.center();
-      double r = 0.0;
-      for (const auto& sp : spheres) r = std::max(r, (Eigen::Vector3d(sp.head<3>()) - c).norm() + sp.w());
-      link_bounds_.emplace_back(c.x(), c.y(), c.z(), r * (1.0 + 1e-12) + 1e-12);
+    for (std::size_t l = 0; l < link_spheres_.size(); ++l) {
+      auto& spheres = link_spheres_[l];
+      link_bounds_.push_back(spheres.empty() ? Eigen::Vector4d(0.0, 0.0, 0.0, -1.0) : BoundingSphere(spheres));
+      ClusterSpheres(spheres, 0, static_cast<std::uint32_t>(spheres.size()), link_clusters_[l]);
     }
     Eigen::VectorXd q_open(data_.num_joints);
     for (int k = 0; k < data_.num_joints; ++k) q_open[k] = h.q_open[static_cast<std::size_t>(k)];
     X_PL_open_.resize(tree_->links.size());
     ForwardKinematics(*tree_, q_open, X_PL_open_);
+    std::vector<Eigen::Vector4d> buffer;
+    open_bound_P_ = HandBound(X_PL_open_, buffer);
   }
+}
+
+Eigen::Vector4d ServedMap::HandBound(const std::vector<Eigen::Isometry3d>& X_PL, std::vector<Eigen::Vector4d>& buffer) const {
+  buffer.clear();
+  for (std::size_t l = 0; l < link_bounds_.size(); ++l) {
+    const Eigen::Vector4d& b = link_bounds_[l];
+    if (b.w() < 0.0) continue;
+    const Eigen::Vector3d c_P = X_PL[l] * Eigen::Vector3d(b.head<3>());
+    buffer.emplace_back(c_P.x(), c_P.y(), c_P.z(), b.w());
+  }
+  return buffer.empty() ? Eigen::Vector4d(0.0, 0.0, 0.0, 0.0) : BoundingSphere(buffer);
 }
 
 bool ServedMap::CollidesWithScene(std::uint32_t row, const LocalScene& scene, WeightScratch& sc) const {
@@ -366,33 +443,62 @@ bool ServedMap::CollidesWithScene(std::uint32_t row, const LocalScene& scene, We
   Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
   X_OP.linear() = R_OP_[data_.orientation[row]].toRotationMatrix();
   X_OP.translation() = VoxelCenter(data_.voxel[row]);
-  auto hits = [&](const std::vector<Eigen::Isometry3d>& X_PL, const Eigen::Vector3d& sweep) {
+  auto hits = [&](const std::vector<Eigen::Isometry3d>& X_PL, const Eigen::Vector4d& hand_P, const Eigen::Vector3d& sweep) {
+    // The whole hand's bounding sphere first: the obstacles it meets are the only ones
+    // its links are tested against.
+    const Eigen::Vector3d h = X_OP * Eigen::Vector3d(hand_P.head<3>());
+    sc.hand_planes.clear();
+    sc.hand_boxes.clear();
+    if (!SweptSphereHits(h + sweep, h, hand_P.w(), scene, nullptr, nullptr, &sc.hand_planes, &sc.hand_boxes)) return false;
+    const double half_sweep = 0.5 * sweep.norm();
     for (std::size_t l = 0; l < link_spheres_.size(); ++l) {
       const Eigen::Vector4d& bound = link_bounds_[l];
       if (bound.w() < 0.0) continue;
       const Eigen::Isometry3d X_OL = X_OP * X_PL[l];
       const Eigen::Vector3d b = X_OL * Eigen::Vector3d(bound.head<3>());
-      // The link's bounding sphere first: its spheres are tested against what it meets.
+      // The link's bounding sphere first; what it meets, in the link's frame, against the
+      // clusters' bounds; what those meet against their spheres.
       sc.planes_hit.clear();
       sc.boxes_hit.clear();
-      if (!SweptSphereHits(b + sweep, b, bound.w(), scene, nullptr, nullptr, &sc.planes_hit, &sc.boxes_hit)) continue;
-      for (const auto& sp : link_spheres_[l]) {
-        const Eigen::Vector3d c = X_OL * Eigen::Vector3d(sp.head<3>());
-        if (SweptSphereHits(c + sweep, c, sp.w(), scene, &sc.planes_hit, &sc.boxes_hit, nullptr, nullptr)) return true;
+      if (!SweptSphereHits(b + sweep, b, bound.w(), scene, &sc.hand_planes, &sc.hand_boxes, &sc.planes_hit, &sc.boxes_hit))
+        continue;
+      sc.link_planes.clear();
+      for (const int i : sc.planes_hit) {
+        const auto& p = scene.planes[static_cast<std::size_t>(i)];
+        // min over the sweep of n . x - offset, x = X_OL c_L + t sweep, t in [0, 1].
+        sc.link_planes.push_back({X_OL.linear().transpose() * p.n_W,
+                                  p.n_W.dot(X_OL.translation()) + std::min(0.0, p.n_W.dot(sweep)) - p.offset});
+      }
+      sc.link_boxes.clear();
+      for (const int i : sc.boxes_hit) {
+        const auto k = static_cast<std::size_t>(i);
+        const Eigen::Vector3d sweep_B = scene.X_BO[k].linear() * sweep;
+        sc.link_boxes.push_back({scene.X_BO[k] * X_OL, sweep_B, Inverse(-sweep_B), scene.half_extents[k], half_sweep});
+      }
+      for (const auto& cluster : link_clusters_[l]) {
+        sc.cluster_planes.clear();
+        sc.cluster_boxes.clear();
+        if (!LinkSphereHits(cluster.bound.head<3>(), cluster.bound.w(), sc, nullptr, nullptr, &sc.cluster_planes,
+                            &sc.cluster_boxes))
+          continue;
+        for (std::uint32_t i = cluster.begin; i < cluster.end; ++i) {
+          const Eigen::Vector4d& sp = link_spheres_[l][i];
+          if (LinkSphereHits(sp.head<3>(), sp.w(), sc, &sc.cluster_planes, &sc.cluster_boxes, nullptr, nullptr)) return true;
+        }
       }
     }
     return false;
   };
   // Open, along the approach: from approach_distance back along the approach axis.
   const Eigen::Vector3d sweep = -scene.approach_distance * (X_OP.linear() * approach_axis_P_);
-  if (hits(X_PL_open_, sweep)) return true;
+  if (hits(X_PL_open_, open_bound_P_, sweep)) return true;
   // Closed at q_goal.
   const auto Q = static_cast<std::size_t>(data_.num_joints);
   sc.q.resize(static_cast<Eigen::Index>(Q));
   for (std::size_t k = 0; k < Q; ++k) sc.q[static_cast<Eigen::Index>(k)] = data_.q_goal[row * Q + k];
   sc.X_PL.resize(tree_->links.size());
   ForwardKinematics(*tree_, sc.q, sc.X_PL);
-  return hits(sc.X_PL, Eigen::Vector3d::Zero());
+  return hits(sc.X_PL, HandBound(sc.X_PL, sc.link_bounds_P), Eigen::Vector3d::Zero());
 }
 
 double ServedMap::ComputeWeight(std::uint32_t row, const Eigen::Vector3d& gravity_O, WeightScratch& sc) const {
@@ -531,6 +637,15 @@ void Validate(const RateRequest& r) {
 
 LocalScene ToObjectFrame(const Scene& scene, const Eigen::Isometry3d& X_WO) {
   LocalScene l;
+  ToObjectFrame(scene, X_WO, l);
+  return l;
+}
+
+void ToObjectFrame(const Scene& scene, const Eigen::Isometry3d& X_WO, LocalScene& l) {
+  l.planes.clear();
+  l.X_BO.clear();
+  l.half_extents.clear();
+  l.box_bounds.clear();
   for (const auto& p : scene.planes) {
     // n . x_W <= offset with x_W = X_WO x_O: (R^T n) . x_O <= offset - n . p_WO.
     SupportPlane q;
@@ -545,14 +660,18 @@ LocalScene ToObjectFrame(const Scene& scene, const Eigen::Isometry3d& X_WO) {
     l.box_bounds.emplace_back(c_O.x(), c_O.y(), c_O.z(), b.half_extents.norm());
   }
   l.approach_distance = scene.approach_distance;
-  return l;
 }
 
 void Validate(const Scene& scene) {
   Require(scene.planes.size() <= kMaxSceneObstacles && scene.boxes.size() <= kMaxSceneObstacles,
           "scene: {} planes and {} boxes; need at most {} of each", scene.planes.size(), scene.boxes.size(), kMaxSceneObstacles);
+  // Field names are spelled out only when a check fails (dozens of obstacles per request).
+  auto bounded = [](const Eigen::Vector3d& v) { return v.allFinite() && v.cwiseAbs().maxCoeff() <= kMaxCoordinate; };
   for (std::size_t i = 0; i < scene.planes.size(); ++i) {
     const auto& p = scene.planes[i];
+    if (bounded(p.n_W) && std::abs(p.n_W.norm() - 1.0) <= 1e-6 && std::isfinite(p.offset) &&
+        std::abs(p.offset) <= kMaxCoordinate)
+      continue;
     const std::string field = fmt::format("scene.planes[{}]", i);
     RequireBounded(p.n_W, (field + ".n_W").c_str());
     Require(std::abs(p.n_W.norm() - 1.0) <= 1e-6, "{}.n_W = ({}, {}, {}) has norm {}; need a unit normal", field, p.n_W.x(),
@@ -562,6 +681,9 @@ void Validate(const Scene& scene) {
   }
   for (std::size_t i = 0; i < scene.boxes.size(); ++i) {
     const auto& b = scene.boxes[i];
+    if (bounded(b.X_WB.translation()) && b.X_WB.linear().allFinite() && bounded(b.half_extents) &&
+        (b.half_extents.array() >= 0.0).all())
+      continue;
     const std::string field = fmt::format("scene.boxes[{}]", i);
     RequireBounded(Eigen::Vector3d(b.X_WB.translation()), (field + ".X_WB.p").c_str());
     Require(b.X_WB.linear().allFinite(), "{}.X_WB.q: need finite numbers", field);
@@ -639,10 +761,12 @@ RateResult RateTargetPose(const ServedMap& map, const RateRequest& request, Rate
   if (request.scene) {
     // Best first; the first max(1, max_candidates) whose hand stays clear of the scene
     // are the answer, and those before them that meet it are counted.
-    const LocalScene scene = ToObjectFrame(*request.scene, request.X_WO);
+    ToObjectFrame(*request.scene, request.X_WO, scratch.scene);
+    const LocalScene& scene = scratch.scene;
     std::sort(scratch.candidates.begin(), scratch.candidates.end(), Better);
     const std::size_t want = static_cast<std::size_t>(std::max(1, request.max_candidates));
-    std::vector<RatedPose> clear;
+    std::vector<RatedPose>& clear = scratch.clear;
+    clear.clear();
     bool current_seen = false;
     for (const auto& rp : scratch.candidates) {
       const bool is_current = request.current && d.voxel[rp.row] == request.current->first &&
@@ -667,9 +791,8 @@ RateResult RateTargetPose(const ServedMap& map, const RateRequest& request, Rate
     }
     if (clear.size() > want) clear.resize(want);
     for (std::size_t i = 0; i < clear.size(); ++i) clear[i].rank = static_cast<int>(i) + 1;
-    result.ranked = std::move(clear);
-    result.target = result.ranked.front();
-    if (request.max_candidates == 0) result.ranked.clear();
+    result.target = clear.front();
+    if (request.max_candidates > 0) result.ranked.assign(clear.begin(), clear.end());
     result.reason = RateReason::kTargetFound;
     result.X_WT = PoseOfRow(map, request.X_WO, result.target.row);
     return result;
@@ -721,7 +844,8 @@ NearResult GraspsNear(const ServedMap& map, const RateRequest& request, RateScra
   }
   const int limit = request.max_candidates > 0 ? request.max_candidates : static_cast<int>(scratch.candidates.size());
   if (request.scene) {
-    const LocalScene scene = ToObjectFrame(*request.scene, request.X_WO);
+    ToObjectFrame(*request.scene, request.X_WO, scratch.scene);
+    const LocalScene& scene = scratch.scene;
     std::sort(scratch.candidates.begin(), scratch.candidates.end(), Better);
     for (const auto& rp : scratch.candidates) {
       if (static_cast<int>(result.ranked.size()) >= limit) break;

@@ -18,6 +18,7 @@
 #include "graspmap/core/mesh.h"
 #include "graspmap/core/mesh_file.h"
 #include "graspmap/core/process.h"
+#include "graspmap/core/segment_box.h"
 #include "test_support.h"
 
 namespace graspmap {
@@ -60,6 +61,36 @@ TEST(DistanceTransform, EqualsBruteForce) {
 
 // Surface samples for the server's cylinders: every point of the surface within the
 // spacing of a sample, about area / spacing^2 of them, slivers included (a long thin box).
+// The segment-box distance: analytic cases, then random segments against the least of
+// 20,001 samples along each (the sampled minimum is an upper bound, within one sample
+// step of the exact one).
+TEST(SegmentBox, AnalyticCasesAndDenseSampling) {
+  constexpr double kExact = 1e-12;
+  const Eigen::Vector3d h(0.1, 0.2, 0.3);
+  // Through the box; parallel to a face at 0.05; past an edge; past a corner; a point.
+  EXPECT_NEAR(SegmentBoxSquaredDistance({-1, 0, 0}, {1, 0, 0}, h), 0.0, kExact);
+  EXPECT_NEAR(SegmentBoxSquaredDistance({-1, 0.25, 0}, {1, 0.25, 0}, h), 0.05 * 0.05, kExact);
+  EXPECT_NEAR(SegmentBoxSquaredDistance({0.2, -1, 0.4}, {0.2, 1, 0.4}, h), 0.1 * 0.1 + 0.1 * 0.1, kExact);
+  EXPECT_NEAR(SegmentBoxSquaredDistance({0.3, 0.4, 0.5}, {0.3, 0.4, 0.5}, h), 3 * 0.2 * 0.2, kExact);
+  // Across the corner's diagonal: closest at the segment's midpoint (0.2, 0.3, 0.3).
+  EXPECT_NEAR(SegmentBoxSquaredDistance({0.3, 0.2, 0.3}, {0.1, 0.4, 0.3}, h), 0.1 * 0.1 + 0.1 * 0.1, kExact);
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-0.6, 0.6);
+  constexpr int kSamples = 20000;
+  for (int trial = 0; trial < 2000; ++trial) {
+    const Eigen::Vector3d a(u(rng), u(rng), u(rng));
+    const Eigen::Vector3d b = trial % 5 == 0 ? Eigen::Vector3d(a.x(), u(rng), a.z()) : Eigen::Vector3d(u(rng), u(rng), u(rng));
+    double sampled = std::numeric_limits<double>::infinity();
+    for (int k = 0; k <= kSamples; ++k) {
+      const Eigen::Vector3d x = a + (b - a) * (static_cast<double>(k) / kSamples);
+      sampled = std::min(sampled, (x.cwiseAbs() - h).cwiseMax(0.0).norm());
+    }
+    const double exact = std::sqrt(SegmentBoxSquaredDistance(a, b, h));
+    ASSERT_LE(exact, sampled + kExact) << "trial " << trial;
+    ASSERT_GE(exact, sampled - (b - a).norm() / kSamples - kExact) << "trial " << trial;
+  }
+}
+
 TEST(SurfaceSamples, CoverTheSurfaceWithoutOversampling) {
   constexpr double kSpacing = 0.003;
   const TriangleMesh box = BoxMesh(Eigen::Vector3d(0.2, 0.004, 0.05));

@@ -6,10 +6,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include <fcl/fcl.h>
 
+#include "graspmap/core/hand_tree.h"
+#include "graspmap/core/segment_box.h"
 #include "graspmap/hands/kinematics.h"
 #include "graspmap/jobs/job.h"
 #include "graspmap/server/engine.h"
@@ -86,6 +89,18 @@ bool FclCollides(const Fixture& f, const ServedMap& map, std::uint32_t row, cons
   return meets(q, Eigen::Vector3d::Zero());
 }
 
+// A box turned about a random axis, its centre within +-spread of the origin, each half
+// extent min_half + up to spread * half_scale.
+ObstacleBox RandomBox(std::mt19937_64& rng, double spread, double min_half, double half_scale) {
+  std::normal_distribution<double> gauss;
+  std::uniform_real_distribution<double> u(-spread, spread);
+  ObstacleBox b;
+  b.X_WB.linear() = Eigen::AngleAxisd(u(rng) * 20, Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng)).normalized()).toRotationMatrix();
+  b.X_WB.translation() = Eigen::Vector3d(u(rng), u(rng), u(rng));
+  for (int i = 0; i < 3; ++i) b.half_extents[i] = min_half + half_scale * std::abs(u(rng));
+  return b;
+}
+
 TEST(Scene, SphereCoverNeverMissesWhatFclFinds) {
   const Fixture& f = Built();
   const ServedMap map("m", f.dir / "map.h5", f.data);
@@ -107,10 +122,7 @@ TEST(Scene, SphereCoverNeverMissesWhatFclFinds) {
       scene.planes.push_back(p);
       geometry = std::make_shared<fcl::Halfspaced>(p.n_W, p.offset);
     } else {
-      ObstacleBox b;
-      b.X_WB.linear() = Eigen::AngleAxisd(u(rng) * 20, Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng)).normalized()).toRotationMatrix();
-      b.X_WB.translation() = Eigen::Vector3d(u(rng), u(rng), u(rng));
-      b.half_extents = Eigen::Vector3d(0.01 + 0.05 * std::abs(u(rng)), 0.01 + 0.05 * std::abs(u(rng)), 0.01 + 0.05 * std::abs(u(rng)));
+      const ObstacleBox b = RandomBox(rng, 0.12, 0.01, 0.05 / 0.12);
       scene.boxes.push_back(b);
       geometry = std::make_shared<fcl::Boxd>(2.0 * b.half_extents);
     }
@@ -131,6 +143,71 @@ TEST(Scene, SphereCoverNeverMissesWhatFclFinds) {
   EXPECT_LT(fcl_hits, checked);
   EXPECT_LE(cover_hits - fcl_hits, std::max(3, cover_hits / 4));
   std::printf("%d checks: FCL %d in collision, the cover %d\n", checked, fcl_hits, cover_hits);
+}
+
+// The engine's hierarchy (hand, link and cluster bounds, tests in each link's frame)
+// against every sphere of the cover tested on its own in the object frame: the same
+// answer for every pose and scene, but where a sphere's margin is within kTieMargin of 0
+// (rounding may decide those either way).
+TEST(Scene, HierarchyAnswersAsEverySphereOnItsOwn) {
+  constexpr double kTieMargin = 1e-9;  // m
+  const Fixture& f = Built();
+  const ServedMap map("m", f.dir / "map.h5", f.data);
+  const auto& h = *f.data.hand;
+  const HandTree tree = hands::KinematicTree(f.hand);
+  const auto Q = static_cast<std::size_t>(f.data.num_joints);
+  // The least margin (distance - radius) of any sphere against any obstacle.
+  auto brute = [&](std::uint32_t row, const LocalScene& scene) {
+    Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
+    X_OP.linear() = map.R_OP(f.data.orientation[row]).toRotationMatrix();
+    X_OP.translation() = map.VoxelCenter(f.data.voxel[row]);
+    const Eigen::Vector3d sweep = -scene.approach_distance * (X_OP.linear() * map.approach_axis_P());
+    double margin = std::numeric_limits<double>::infinity();
+    auto spheres = [&](const Eigen::VectorXd& q, const Eigen::Vector3d& s) {
+      std::vector<Eigen::Isometry3d> X_PL(tree.links.size());
+      ForwardKinematics(tree, q, X_PL);
+      for (std::size_t i = 0; i < h.sphere_radius.size(); ++i) {
+        const Eigen::Vector3d c_L(h.sphere_center[3 * i], h.sphere_center[3 * i + 1], h.sphere_center[3 * i + 2]);
+        const Eigen::Vector3d c = X_OP * X_PL[static_cast<std::size_t>(h.sphere_link[i])] * c_L;
+        const double r = h.sphere_radius[i];
+        for (const auto& p : scene.planes)
+          margin = std::min(margin, std::min(p.n_W.dot(c + s), p.n_W.dot(c)) - p.offset - r);
+        for (std::size_t k = 0; k < scene.X_BO.size(); ++k)
+          margin = std::min(margin, std::sqrt(SegmentBoxSquaredDistance(scene.X_BO[k] * (c + s), scene.X_BO[k] * c,
+                                                                        scene.half_extents[k])) - r);
+      }
+    };
+    spheres(Eigen::Map<const Eigen::VectorXd>(h.q_open.data(), static_cast<Eigen::Index>(Q)), sweep);
+    Eigen::VectorXd q(static_cast<Eigen::Index>(Q));
+    for (std::size_t k = 0; k < Q; ++k) q[static_cast<Eigen::Index>(k)] = f.data.q_goal[row * Q + k];
+    spheres(q, Eigen::Vector3d::Zero());
+    return margin;
+  };
+  std::mt19937_64 rng(23);
+  std::normal_distribution<double> gauss;
+  WeightScratch sc;
+  int hits = 0, clear = 0, ties = 0;
+  for (int trial = 0; trial < 6; ++trial) {
+    Scene scene;
+    scene.approach_distance = 0.05 + 0.02 * trial;
+    scene.planes.push_back({Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng)).normalized(), -0.08});
+    for (int b = 0; b < 5; ++b) scene.boxes.push_back(RandomBox(rng, 0.15, 0.0, 0.2));
+    const LocalScene local = ToObjectFrame(scene, Eigen::Isometry3d::Identity());
+    for (std::uint32_t row = static_cast<std::uint32_t>(trial); row < f.data.num_poses(); row += 4) {
+      const double margin = brute(row, local);
+      if (std::abs(margin) < kTieMargin) {
+        ++ties;
+        continue;
+      }
+      const bool hit = margin <= 0.0;
+      ASSERT_EQ(map.CollidesWithScene(row, local, sc), hit) << "row " << row << " trial " << trial << " margin " << margin;
+      hits += hit;
+      clear += !hit;
+    }
+  }
+  EXPECT_GT(hits, 20);
+  EXPECT_GT(clear, 20);
+  EXPECT_LE(ties, 2);
 }
 
 // The object standing on a table (the plane through the bottom of its box): no pose the

@@ -56,6 +56,7 @@ struct Scene {
   double approach_distance = 0.10;  // m
 };
 inline constexpr int kMaxSceneObstacles = 256;  // planes and boxes, each
+inline constexpr double kQuatTolerance = 1e-3;  // | |q| - 1 | accepted in requests
 
 // The scene in the object frame, as ServedMap::CollidesWithScene takes it.
 struct LocalScene {
@@ -66,6 +67,7 @@ struct LocalScene {
   double approach_distance = 0.0;
 };
 LocalScene ToObjectFrame(const Scene& scene, const Eigen::Isometry3d& X_WO);
+void ToObjectFrame(const Scene& scene, const Eigen::Isometry3d& X_WO, LocalScene& out);  // reusing out's buffers
 // Throws Error naming the field: a non-unit plane normal, negative box extents, NaN.
 void Validate(const Scene& scene);
 
@@ -77,7 +79,23 @@ struct WeightScratch {
   std::vector<pipeline::FingerContact> contacts;
   pipeline::RayShootingScratch ray;
   pipeline::RayShootingResult result;
-  std::vector<int> planes_hit, boxes_hit;  // scene obstacles a link's bounding sphere meets
+  std::vector<int> hand_planes, hand_boxes;  // scene obstacles the hand's bounding sphere meets
+  std::vector<int> planes_hit, boxes_hit;    // those a link's bounding sphere meets
+  std::vector<Eigen::Vector4d> link_bounds_P;
+  // Those obstacles in the link's frame, and the ones a sphere cluster's bound meets
+  // (indices into them), for CollidesWithScene.
+  struct LinkPlane {
+    Eigen::Vector3d n_L;  // the swept sphere (c_L, r) meets the half-space when n_L . c_L + k <= r
+    double k = 0.0;
+  };
+  struct LinkBox {
+    Eigen::Isometry3d X_BL;  // link frame to box frame
+    Eigen::Vector3d sweep_B, inv_sweep_B, half_extents;  // inv_sweep_B: 1 / -sweep_B per axis (inf for 0)
+    double half_sweep = 0.0;  // |sweep| / 2
+  };
+  std::vector<LinkPlane> link_planes;
+  std::vector<LinkBox> link_boxes;
+  std::vector<int> cluster_planes, cluster_boxes;
 };
 
 // One map as served: the stored data plus what the rating derives from it once.
@@ -148,12 +166,20 @@ class ServedMap {
   };
   using WeightCache = std::vector<std::shared_ptr<WeightTable>>;
   mutable std::atomic<std::shared_ptr<const WeightCache>> weights_;
-  // The sphere cover per tree link (centre in the link frame, radius), each link's
-  // bounding sphere of its cover (radius < 0: no geometry), and the links' palm-frame
-  // poses at the open configuration.
+  // The sphere cover per tree link (centre in the link frame, radius), ordered by
+  // clusters of nearby spheres, each cluster's and each link's bounding sphere (radius
+  // < 0: no geometry), and the links' palm-frame poses at the open configuration.
+  struct SphereCluster {
+    Eigen::Vector4d bound;
+    std::uint32_t begin = 0, end = 0;  // range in link_spheres_[link]
+  };
   std::vector<std::vector<Eigen::Vector4d>> link_spheres_;
+  std::vector<std::vector<SphereCluster>> link_clusters_;
   std::vector<Eigen::Vector4d> link_bounds_;
   std::vector<Eigen::Isometry3d> X_PL_open_;
+  Eigen::Vector4d open_bound_P_ = Eigen::Vector4d::Zero();  // the open hand's bounding sphere, palm frame
+  // The bounding sphere (palm frame) of the links' bounds at link poses X_PL.
+  Eigen::Vector4d HandBound(const std::vector<Eigen::Isometry3d>& X_PL, std::vector<Eigen::Vector4d>& buffer) const;
 };
 
 // Rating weights of eq. 4.13 (thesis Fig. 4.9: w4 = w6 = 2, w5 = 1).
@@ -208,6 +234,8 @@ struct RateScratch {
   std::vector<std::int64_t> voxels;
   std::vector<RatedPose> candidates;
   WeightScratch weight;
+  LocalScene scene;              // the request's scene in the object frame
+  std::vector<RatedPose> clear;  // candidates clear of it, best first
 };
 
 // Checks a request: finite values, unit quaternions within 1e-3, non-zero gravity,

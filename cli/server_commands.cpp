@@ -471,7 +471,7 @@ pb::RateTargetPoseRequest BenchRequest(const std::string& id, const server::Serv
 }
 
 // A server in process on loopback, N client threads (each its own channel) for the
-// given time: RateTargetPose, then Ping (the empty RPC) under the same load; or one
+// given time, each alternating RateTargetPose and Ping (the empty RPC); or one
 // StreamRate client at a fixed rate (--stream-hz).
 void BenchServer(const BenchFlags& f) {
   Require(f.clients >= 1 && f.clients <= 256, "--clients = {}; need 1..256", f.clients);
@@ -546,39 +546,45 @@ void BenchServer(const BenchFlags& f) {
     fmt::print("  latency p50 {:.0f} us, p90 {:.0f} us, p99 {:.0f} us, max {:.0f} us\n", p.p50, p.p90, p.p99, p.max);
     return;
   }
-  auto phase = [&](bool rate) {
-    std::vector<std::vector<double>> per(static_cast<std::size_t>(f.clients));
-    std::vector<std::thread> threads;
-    std::atomic<int> errors{0};
-    const auto end = Clock::now() + std::chrono::microseconds(static_cast<std::int64_t>(f.seconds * 1e6));
-    for (int c = 0; c < f.clients; ++c)
-      threads.emplace_back([&, c] {
-        auto stub = pb::GraspMap::NewStub(channel(c));
-        std::mt19937_64 rng(static_cast<std::uint64_t>(c) + 1);
-        auto& lat = per[static_cast<std::size_t>(c)];
-        while (Clock::now() < end) {
+  // Each client alternates RateTargetPose and Ping (the empty RPC), so that both see the
+  // same load and the same machine: on a noisy machine, phases one after the other
+  // drifted apart by more than the difference measured.
+  std::vector<std::vector<double>> rate_us(static_cast<std::size_t>(f.clients)), ping_us(rate_us.size());
+  std::vector<std::thread> threads;
+  std::atomic<int> errors{0};
+  const auto end = Clock::now() + std::chrono::microseconds(static_cast<std::int64_t>(f.seconds * 1e6));
+  for (int c = 0; c < f.clients; ++c)
+    threads.emplace_back([&, c] {
+      auto stub = pb::GraspMap::NewStub(channel(c));
+      std::mt19937_64 rng(static_cast<std::uint64_t>(c) + 1);
+      auto& rate_lat = rate_us[static_cast<std::size_t>(c)];
+      auto& ping_lat = ping_us[static_cast<std::size_t>(c)];
+      while (Clock::now() < end) {
+        const pb::RateTargetPoseRequest r = BenchRequest(map->id(), *map, setup, rng);
+        {
           grpc::ClientContext context;
-          grpc::Status st;
-          const pb::RateTargetPoseRequest r = BenchRequest(map->id(), *map, setup, rng);
+          pb::RateTargetPoseResponse res;
           const auto t0 = Clock::now();
-          if (rate) {
-            pb::RateTargetPoseResponse res;
-            st = stub->RateTargetPose(&context, r, &res);
-          } else {
-            pb::PingResponse res;
-            st = stub->Ping(&context, pb::PingRequest(), &res);
-          }
-          lat.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
-          errors += !st.ok();
+          errors += !stub->RateTargetPose(&context, r, &res).ok();
+          rate_lat.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
         }
-      });
-    for (auto& t : threads) t.join();
-    std::vector<double> all;
-    for (auto& v : per) all.insert(all.end(), v.begin(), v.end());
-    Require(errors == 0, "graspmap bench server: {} calls failed", errors.load());
-    return Summarize(all);
+        {
+          grpc::ClientContext context;
+          pb::PingResponse res;
+          const auto t0 = Clock::now();
+          errors += !stub->Ping(&context, pb::PingRequest(), &res).ok();
+          ping_lat.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+        }
+      }
+    });
+  for (auto& t : threads) t.join();
+  Require(errors == 0, "graspmap bench server: {} calls failed", errors.load());
+  auto all = [](const std::vector<std::vector<double>>& per) {
+    std::vector<double> v;
+    for (const auto& p : per) v.insert(v.end(), p.begin(), p.end());
+    return Summarize(std::move(v));
   };
-  const Percentiles rate = phase(true), ping = phase(false);
+  const Percentiles rate = all(rate_us), ping = all(ping_us);
   out["rate_target_pose"] = to_json(rate);
   out["ping"] = to_json(ping);
   out["p50_ratio"] = ping.p50 > 0 ? rate.p50 / ping.p50 : 0.0;
@@ -586,7 +592,7 @@ void BenchServer(const BenchFlags& f) {
     PrintJson(out);
     return;
   }
-  fmt::print("graspmap bench server: {} ({} poses), {} client{}, {} s each\n", map->id(), map->data().num_poses(), f.clients,
+  fmt::print("graspmap bench server: {} ({} poses), {} client{}, {} s, RateTargetPose and Ping alternating\n", map->id(), map->data().num_poses(), f.clients,
              f.clients > 1 ? "s" : "", f.seconds);
   fmt::print("| RPC | calls | p50 [us] | p90 [us] | p99 [us] | max [us] |\n| --- | --- | --- | --- | --- | --- |\n");
   fmt::print("| RateTargetPose | {} | {:.0f} | {:.0f} | {:.0f} | {:.0f} |\n", rate.count, rate.p50, rate.p90, rate.p99, rate.max);
@@ -645,7 +651,7 @@ void RegisterServerCommands(CLI::App& app) {
   auto* bs = bench->add_subcommand("server", "Latency of RateTargetPose against an empty RPC, in-process server on loopback");
   bs->add_option("--map", fb->map, "Map file")->required();
   bs->add_option("--clients", fb->clients, "Concurrent clients, each with its own connection")->capture_default_str();
-  bs->add_option("--seconds", fb->seconds, "Per phase")->capture_default_str();
+  bs->add_option("--seconds", fb->seconds, "How long the clients run")->capture_default_str();
   bs->add_option("--stream-hz", fb->stream_hz, "Instead: one StreamRate client at this rate (e.g. 1000)");
   bs->add_option("--scene", fb->scene, "Every request with this scene (JSON file of planes and boxes)");
   bs->add_option("--gravity", fb->gravity, "Requests' gravity in the world, x,y,z (the object at the origin)")->capture_default_str();

@@ -28,7 +28,6 @@ enum class Failure {
   kInvalidArgument,
   kNotFound,
   kFailedPrecondition,
-  kCancelled,
   kDeadlineExceeded,
   kUnauthenticated,
   kPermissionDenied,
@@ -46,7 +45,6 @@ grpc::Status ToStatus(const CallError& e) {
     case Failure::kInvalidArgument: return {grpc::StatusCode::INVALID_ARGUMENT, e.message};
     case Failure::kNotFound: return {grpc::StatusCode::NOT_FOUND, e.message};
     case Failure::kFailedPrecondition: return {grpc::StatusCode::FAILED_PRECONDITION, e.message};
-    case Failure::kCancelled: return {grpc::StatusCode::CANCELLED, e.message};
     case Failure::kDeadlineExceeded: return {grpc::StatusCode::DEADLINE_EXCEEDED, e.message};
     case Failure::kUnauthenticated: return {grpc::StatusCode::UNAUTHENTICATED, e.message};
     case Failure::kPermissionDenied: return {grpc::StatusCode::PERMISSION_DENIED, e.message};
@@ -80,7 +78,10 @@ template <class F>
 grpc::Status Handle(const ServeOptions& options, grpc::ServerContext* context, F&& f) {
   try {
     Authenticate(options, context);
-    if (context->IsCancelled()) throw CallError{Failure::kCancelled, "cancelled by the client"};
+    // No IsCancelled() here or per stream message: in the sync API it plucks the
+    // completion queue (grpc/grpc#2534), about 20 us a call on our machine, more than a
+    // whole rating; a cancelled stream ends Read or Write, and gRPC drops the reply of a
+    // cancelled unary call.
     if (context->deadline() < std::chrono::system_clock::now())
       throw CallError{Failure::kDeadlineExceeded, "the deadline passed before the call started"};
     f();
@@ -96,29 +97,60 @@ grpc::Status Handle(const ServeOptions& options, grpc::ServerContext* context, F
   }
 }
 
+// A request field's name ("scene.boxes[3].X_WB.q"), spelled out only for an error
+// message: a request with a scene converts dozens of fields, and naming each up front
+// cost microseconds per call.
+struct Field {
+  std::string_view name;
+  int index = -1;           // name[index] when >= 0
+  std::string_view member;  // then .member, when given
+  std::string_view leaf;    // then .leaf, when given
+  Field(const char* n) : name(n) {}  // NOLINT: implicit from a literal
+  Field(std::string_view n, int i, std::string_view m) : name(n), index(i), member(m) {}
+  Field Leaf(std::string_view l) const {
+    Field f = *this;
+    f.leaf = l;
+    return f;
+  }
+  std::string str() const {
+    std::string s(name);
+    if (index >= 0) s += fmt::format("[{}]", index);
+    if (!member.empty()) (s += '.') += member;
+    if (!leaf.empty()) (s += '.') += leaf;
+    return s;
+  }
+};
+
 void RequireFiniteField(double v, const std::string& field) {
   Require(std::isfinite(v), "{} = {}; need a finite number", field, v);
 }
 
-Eigen::Vector3d FromProto(const pb::Vec3& v, const std::string& field) {
-  RequireFiniteField(v.x(), field + ".x");
-  RequireFiniteField(v.y(), field + ".y");
-  RequireFiniteField(v.z(), field + ".z");
+void RequireFiniteComponent(double v, const Field& field, const char* component) {
+  if (!std::isfinite(v)) Fail("{}.{} = {}; need a finite number", field.str(), component, v);
+}
+
+Eigen::Vector3d FromProto(const pb::Vec3& v, const Field& field) {
+  RequireFiniteComponent(v.x(), field, "x");
+  RequireFiniteComponent(v.y(), field, "y");
+  RequireFiniteComponent(v.z(), field, "z");
   return {v.x(), v.y(), v.z()};
 }
 
-Eigen::Quaterniond FromProto(const pb::Quat& q, const std::string& field) {
-  for (const auto& [v, c] : {std::pair{q.w(), "w"}, std::pair{q.x(), "x"}, std::pair{q.y(), "y"}, std::pair{q.z(), "z"}})
-    RequireFiniteField(v, fmt::format("{}.{}", field, c));
+Eigen::Quaterniond FromProto(const pb::Quat& q, const Field& field) {
+  RequireFiniteComponent(q.w(), field, "w");
+  RequireFiniteComponent(q.x(), field, "x");
+  RequireFiniteComponent(q.y(), field, "y");
+  RequireFiniteComponent(q.z(), field, "z");
   const double n = std::sqrt(q.w() * q.w() + q.x() * q.x() + q.y() * q.y() + q.z() * q.z());
-  Require(std::abs(n - 1.0) <= 1e-3, "{} has norm {}; need a unit quaternion (within 0.001)", field, n);
+  if (std::abs(n - 1.0) > kQuatTolerance)
+    Fail("{} has norm {}; need a unit quaternion (within {})", field.str(), n, kQuatTolerance);
   return Eigen::Quaterniond(q.w(), q.x(), q.y(), q.z()).normalized();
 }
 
-Eigen::Isometry3d FromProto(const pb::Pose& p, const std::string& field) {
+Eigen::Isometry3d FromProto(const pb::Pose& p, const Field& field) {
   Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
-  X.translation() = FromProto(p.p(), field + ".p");
-  X.linear() = FromProto(p.q(), field + ".q").toRotationMatrix();
+  X.translation() = FromProto(p.p(), field.Leaf("p"));
+  X.linear() = FromProto(p.q(), field.Leaf("q")).toRotationMatrix();
   return X;
 }
 
@@ -161,14 +193,14 @@ Scene FromProto(const pb::Scene& s) {
           "scene: {} planes and {} boxes; need at most {} of each", s.planes_size(), s.boxes_size(), kMaxSceneObstacles);
   for (int i = 0; i < s.planes_size(); ++i) {
     SupportPlane p;
-    p.n_W = FromProto(s.planes(i).n_w(), fmt::format("scene.planes[{}].n_W", i));
+    p.n_W = FromProto(s.planes(i).n_w(), Field("scene.planes", i, "n_W"));
     p.offset = s.planes(i).offset();
     scene.planes.push_back(p);
   }
   for (int i = 0; i < s.boxes_size(); ++i) {
     ObstacleBox b;
-    b.X_WB = FromProto(s.boxes(i).x_wb(), fmt::format("scene.boxes[{}].X_WB", i));
-    b.half_extents = FromProto(s.boxes(i).half_extents(), fmt::format("scene.boxes[{}].half_extents", i));
+    b.X_WB = FromProto(s.boxes(i).x_wb(), Field("scene.boxes", i, "X_WB"));
+    b.half_extents = FromProto(s.boxes(i).half_extents(), Field("scene.boxes", i, "half_extents"));
     scene.boxes.push_back(b);
   }
   if (s.has_approach_distance()) scene.approach_distance = s.approach_distance();
@@ -192,10 +224,10 @@ RateRequest FromProto(const pb::RateTargetPoseRequest& r) {
   return q;
 }
 
-void ToProto(const ServedMap& map, const Eigen::Isometry3d& X_WO, const RatedPose& rp, pb::Candidate* out) {
+// The stored grasp of a rated pose (its weight along the request's gravity).
+void ToProto(const ServedMap& map, const RatedPose& rp, pb::GraspRecord* g) {
   const auto& d = map.data();
   const std::uint32_t row = rp.row;
-  auto* g = out->mutable_grasp();
   g->set_voxel(d.voxel[row]);
   g->set_orientation(d.orientation[row]);
   ToProto(PoseOfRow(map, Eigen::Isometry3d::Identity(), row), g->mutable_x_ot());
@@ -216,17 +248,25 @@ void ToProto(const ServedMap& map, const Eigen::Isometry3d& X_WO, const RatedPos
   }
   g->set_region_size_sum(sum);
   g->set_weight_n(rp.weight);
+  g->mutable_q_goal()->Reserve(static_cast<int>(Q));
   for (std::size_t j = 0; j < Q; ++j) g->add_q_goal(d.q_goal[row * Q + j]);
-  ToProto(PoseOfRow(map, X_WO, row), out->mutable_x_wt());
+}
+
+void ToProto(const RatingTerms& terms, pb::RatingTerms* t) {
+  t->set_f1(terms.f1);
+  t->set_f2(terms.f2);
+  t->set_f3(terms.f3);
+  t->set_theta_align(terms.theta_align);
+  t->set_theta_tot(terms.theta_tot);
+  t->set_theta_roll(terms.theta_roll);
+}
+
+void ToProto(const ServedMap& map, const Eigen::Isometry3d& X_WO, const RatedPose& rp, pb::Candidate* out) {
+  ToProto(map, rp, out->mutable_grasp());
+  ToProto(PoseOfRow(map, X_WO, rp.row), out->mutable_x_wt());
   out->set_lambda(rp.lambda);
   out->set_rank(static_cast<std::uint32_t>(rp.rank));
-  auto* t = out->mutable_terms();
-  t->set_f1(rp.terms.f1);
-  t->set_f2(rp.terms.f2);
-  t->set_f3(rp.terms.f3);
-  t->set_theta_align(rp.terms.theta_align);
-  t->set_theta_tot(rp.terms.theta_tot);
-  t->set_theta_roll(rp.terms.theta_roll);
+  ToProto(rp.terms, out->mutable_terms());
 }
 
 pb::Reason ToProto(RateReason r) {
@@ -251,13 +291,11 @@ void Rate(const MapRegistry& registry, const pb::RateTargetPoseRequest& request,
   ToProto(r.p_o_W, response->mutable_p_o_w());
   ToProto(r.p_out_W, response->mutable_p_out_w());
   if (r.reason == RateReason::kTargetFound) {
-    pb::Candidate best;
-    ToProto(*map, q.X_WO, r.target, &best);
-    *response->mutable_x_wt() = best.x_wt();
-    response->set_lambda(best.lambda());
-    response->set_rank(best.rank());
-    *response->mutable_grasp() = best.grasp();
-    *response->mutable_terms() = best.terms();
+    ToProto(r.X_WT, response->mutable_x_wt());
+    response->set_lambda(r.target.lambda);
+    response->set_rank(static_cast<std::uint32_t>(r.target.rank));
+    ToProto(*map, r.target, response->mutable_grasp());
+    ToProto(r.target.terms, response->mutable_terms());
     for (const auto& rp : r.ranked) ToProto(*map, q.X_WO, rp, response->add_candidates());
   }
   if (r.current) {
@@ -339,7 +377,6 @@ class Service final : public pb::GraspMap::Service {
       pb::RateTargetPoseRequest request;
       pb::RateTargetPoseResponse response;
       while (stream->Read(&request)) {
-        if (context->IsCancelled()) throw CallError{Failure::kCancelled, "cancelled by the client"};
         response.Clear();
         // A bad request ends the stream with INVALID_ARGUMENT naming the field and the
         // request id, so that the client knows which one.

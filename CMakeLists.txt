@@ -43,6 +43,7 @@ find_package(OpenSSL REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)  # needs protobuf-compiler-grpc installed
+find_package(mujoco REQUIRED)  # libmujoco-dev: physics verification (issue 20)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
 

@@ -78,6 +78,7 @@ int main(int argc, char** argv) {
   graspmap::cli::RegisterPlanCommand(app);
   graspmap::cli::RegisterBuildCommands(app);
   graspmap::cli::RegisterStatsCommands(app);
+  graspmap::cli::RegisterVerifyCommand(app);
   graspmap::cli::RegisterServerCommands(app);
   graspmap::cli::RegisterExportCommand(app);
   graspmap::cli::RegisterViewCommand(app);

@@ -19,6 +19,7 @@
 #include <fmt/format.h>
 #include <openssl/evp.h>
 
+#include "graspmap/core/markup.h"
 #include "graspmap/core/atomic_file.h"
 #include "graspmap/core/error.h"
 #include "graspmap/core/paths.h"
@@ -142,20 +143,6 @@ std::optional<hands::HandModel> FindHand(const store::MapData& m, const std::str
   return hand;
 }
 
-std::string HtmlEscape(const std::string& s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '&': out += "&amp;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
-
 // Text inside <script> must not contain "</": JSON may write it as "<\/", and the bundle
 // (minified three.js) has none, which is checked.
 std::string ScriptSafeJson(const json& data) {
@@ -183,7 +170,7 @@ std::string PageHtml(const std::string& title, const json& data) {
   html.reserve(bundle.size() + 4096);
   html += "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<meta name=\"viewport\" content=\"width=device-width\">\n";
   html += fmt::format("<meta name=\"generator\" content=\"graspmap {}\">\n<title>{}</title>\n</head>\n<body>\n", Version(),
-                      HtmlEscape(title));
+                      EscapeMarkup(title));
   html += "<script type=\"application/json\" id=\"graspmap-data\">";
   html += ScriptSafeJson(data);
   html += "</script>\n<script>\n";

@@ -13,3 +13,9 @@ target_include_directories(graspmap_pipeline PRIVATE ${GLPK_INCLUDE_DIR})
 target_link_libraries(graspmap_pipeline
   PUBLIC graspmap::grasp graspmap::core graspmap::hands graspmap::objects Eigen3::Eigen
   PRIVATE Qhull::qhull_r fcl TBB::tbb ${GLPK_LIBRARY})
+
+# graspmap::physics: stored grasps simulated in MuJoCo (issue 20, physics.h).
+graspmap_library(physics SOURCES src/physics.cpp)
+target_link_libraries(graspmap_physics
+  PUBLIC graspmap::hands graspmap::objects Eigen3::Eigen
+  PRIVATE mujoco::mujoco Qhull::qhull_r fmt::fmt)

@@ -23,7 +23,7 @@ env = dict(os.environ, GRASPMAP_CACHE_DIR=str(tmp / "cache"))
 
 r = run("--version")
 check("version", r.returncode == 0 and r.stdout.startswith("graspmap 0."), r.stdout + r.stderr)
-for cmd in ([], ["hand"], ["hand", "info"], ["hand", "fk"], ["workspace"], ["object"], ["object", "info"], ["object", "sample"], ["quality"], ["icr"], ["plan"], ["build"], ["map"], ["map", "info"], ["map", "diff"], ["map", "pose"], ["map", "repack"], ["map", "check"], ["stats"], ["compare"], ["merge"], ["serve"], ["query"], ["fixture-sim"], ["bench", "server"]):
+for cmd in ([], ["hand"], ["hand", "info"], ["hand", "fk"], ["workspace"], ["object"], ["object", "info"], ["object", "sample"], ["quality"], ["icr"], ["plan"], ["build"], ["map"], ["map", "info"], ["map", "diff"], ["map", "pose"], ["map", "repack"], ["map", "check"], ["stats"], ["compare"], ["merge"], ["serve"], ["query"], ["fixture-sim"], ["bench", "server"], ["verify"]):
     r = run(*cmd, "--help")
     check("help " + " ".join(cmd), r.returncode == 0 and "Usage" in r.stdout or "usage" in r.stdout.lower(), r.stderr)
 
@@ -451,5 +451,20 @@ j = json.loads(r.stdout) if r.returncode == 0 else {}
 check("map check", j.get("ok") is True and j.get("schema_version") == 5 and j.get("content_digest_verified") is True, r.stdout + r.stderr)
 r = run("map", "check", str(jobdir / "broken.h5"), env=env)
 check("map check broken file", r.returncode == 1 and "broken.h5" in r.stderr and r.stdout == "", r.stderr)
+
+# graspmap verify (issue 20): stored grasps in MuJoCo; a seeded sample is reproducible,
+# bad input is named.
+r = run("verify", str(jobdir / "whole.h5"), "--samples", "3", "--seed", "4", "--json", "--csv", str(exp / "verify.csv"), env=env)
+v = json.loads(r.stdout) if r.returncode == 0 else {}
+csv_rows = (exp / "verify.csv").read_text().splitlines() if r.returncode == 0 else []
+check("verify json and csv", v.get("samples") == 3 and 0 <= v.get("held", -1) <= 3 and len(csv_rows) == 4 and
+      csv_rows[0].startswith("row,voxel,orientation,predicted_N,liftable,outcome"), r.stdout[-300:] + r.stderr)
+r2 = run("verify", str(jobdir / "whole.h5"), "--samples", "3", "--seed", "4", "--json", env=env)
+check("verify is deterministic", r2.returncode == 0 and json.loads(r2.stdout)["held"] == v.get("held") and
+      json.loads(r2.stdout)["load_ratio"] == v.get("load_ratio"), r2.stderr)
+r = run("verify", str(jobdir / "whole.h5"), "--samples", "0", env=env)
+check("verify bad samples", r.returncode == 1 and "--samples = 0; need 1..1000000" in r.stderr, r.stderr)
+r = run("verify", str(jobdir / "broken.h5"), env=env)
+check("verify broken file", r.returncode == 1 and "broken.h5" in r.stderr and "internal" not in r.stderr, r.stderr)
 
 finish()

@@ -1,0 +1,210 @@
+// graspmap verify: stored grasps simulated in MuJoCo (issue 20; pipeline/physics.h): does
+// each hold its object for 2 s, and how much does it lift against the stored max_weight?
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <random>
+
+#include <fmt/format.h>
+
+#include "commands.h"
+#include "graspmap/core/atomic_file.h"
+#include "graspmap/core/error.h"
+#include "graspmap/hands/hand_model.h"
+#include "graspmap/jobs/job.h"
+#include "graspmap/pipeline/physics.h"
+#include "graspmap/store/export.h"
+#include "graspmap/store/map_file.h"
+
+namespace graspmap::cli {
+namespace {
+
+using nlohmann::json;
+
+struct VerifyFlags {
+  std::string map, hand, object, csv;
+  std::vector<std::uint32_t> rows;  // these rows instead of a sample
+  int samples = 200;
+  pipeline::PhysicsParams physics;
+  std::uint64_t seed = 1;
+  bool json = false;
+};
+
+struct Row {
+  std::uint32_t row = 0;
+  double predicted_N = 0.0;
+  bool liftable = false;
+  pipeline::GraspSimResult sim;
+};
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<std::size_t>(q * static_cast<double>(v.size())))];
+}
+
+void Verify(const VerifyFlags& f) {
+  Require(f.samples >= 1 && f.samples <= 1000000, "--samples = {}; need 1..1000000", f.samples);
+  const store::MapData m = store::ReadMap(f.map);
+  Require(m.num_poses() > 0, "{}: no valid poses to verify", f.map);
+  const hands::HandModel hand = hands::LoadHand(hands::ResolveHandPath(f.hand.empty() ? m.attrs.hand_name : f.hand));
+  std::vector<std::string> dofs;
+  for (const int j : hand.dof_joints()) dofs.push_back(hand.joints()[static_cast<std::size_t>(j)].name);
+  Require(dofs == m.attrs.joint_names, "{}: hand {} has joints [{}], the map [{}]; pass --hand with the hand it was built with",
+          f.map, hand.name(), fmt::join(dofs, ","), fmt::join(m.attrs.joint_names, ","));
+  // The object as the map had it: its mass, CM and gravity.
+  const std::string spec = f.object.empty() ? m.attrs.object_name : f.object;
+  objects::ObjectParams op;
+  op.mass = m.attrs.object_mass;
+  op.com_O = Eigen::Vector3d(m.attrs.com_O[0], m.attrs.com_O[1], m.attrs.com_O[2]);
+  op.gravity_O = Eigen::Vector3d(m.attrs.gravity_O[0], m.attrs.gravity_O[1], m.attrs.gravity_O[2]);
+  objects::ObjectModel object;
+  try {
+    object = objects::LoadObject(objects::ParseObjectSpec(spec), op);
+  } catch (const Error& e) {
+    Fail("{}: cannot load its object \"{}\" ({}); pass --object with the object spec it was built with", f.map, spec, e.what());
+  }
+  std::vector<std::string> notes;
+  if (jobs::HandSha256(hand) != m.attrs.hand_sha256)
+    notes.push_back(fmt::format("hand {} differs from the files the map was built with (hand_sha256)", hand.name()));
+  if (jobs::ObjectSha256(object, spec) != m.attrs.object_sha256)
+    notes.push_back(fmt::format("object {} differs from the one the map was built with (object_sha256)", spec));
+  pipeline::PhysicsParams pp = f.physics;
+  pp.mu = m.attrs.mu;
+  const double hull_excess = pipeline::HullExcess(object);
+  Require(hull_excess <= pp.max_hull_excess,
+          "{}: object {} has a convex hull {:.1f} % larger than its mesh; MuJoCo collides meshes by their hulls, so grasps on "
+          "it cannot be verified (limit {:.0f} %)",
+          f.map, object.name(), 100.0 * hull_excess, 100.0 * pp.max_hull_excess);
+  // The rows: a seeded sample without replacement (all when there are fewer).
+  std::vector<std::uint32_t> rows(m.num_poses());
+  std::iota(rows.begin(), rows.end(), 0u);
+  std::mt19937_64 rng(f.seed);
+  const std::size_t n = std::min<std::size_t>(rows.size(), static_cast<std::size_t>(f.samples));
+  for (std::size_t i = 0; i < n; ++i) std::swap(rows[i], rows[i + std::uniform_int_distribution<std::size_t>(0, rows.size() - 1 - i)(rng)]);
+  rows.resize(n);
+  std::sort(rows.begin(), rows.end());
+  if (!f.rows.empty()) {
+    for (const auto r : f.rows) Require(r < m.num_poses(), "--rows: row {} of {}; the map has rows 0..{}", r, f.map, m.num_poses() - 1);
+    rows = f.rows;
+  }
+  pipeline::GraspSim sim(hand, object, pp);
+  const double weight_N = object.mass().mass * pp.gravity;
+  const Eigen::Vector3d g(m.attrs.gravity_O[0], m.attrs.gravity_O[1], m.attrs.gravity_O[2]);
+  const auto Q = static_cast<std::size_t>(m.num_joints);
+  std::vector<Row> out;
+  for (const std::uint32_t row : rows) {
+    Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
+    const float* o = &m.orientations[4 * static_cast<std::size_t>(m.orientation[row])];
+    X_OP.linear() = Eigen::Quaterniond(o[0], o[1], o[2], o[3]).normalized().toRotationMatrix();
+    const auto c = store::VoxelCenter(m, m.voxel[row]);
+    X_OP.translation() = Eigen::Vector3d(c[0], c[1], c[2]);
+    Eigen::VectorXd q(static_cast<Eigen::Index>(Q));
+    for (std::size_t k = 0; k < Q; ++k) q[static_cast<Eigen::Index>(k)] = m.q_goal[row * Q + k];
+    // Each finger in the grasp presses along the inward normal at its stored contact.
+    std::vector<Eigen::Vector3d> press(hand.fingers().size(), Eigen::Vector3d::Zero());
+    for (std::size_t fi = 0; fi < press.size(); ++fi)
+      if (m.finger_mask[row] >> fi & 1u) {
+        const float* nrm = &m.contact_n[(row * press.size() + fi) * 3];
+        press[fi] = Eigen::Vector3d(nrm[0], nrm[1], nrm[2]);
+      }
+    Row r;
+    r.row = row;
+    r.predicted_N = m.max_weight[row];
+    r.liftable = r.predicted_N >= weight_N;
+    r.sim = sim.Run(X_OP, hand.q_open(), q, press, g, r.predicted_N);
+    out.push_back(r);
+  }
+  // The summary: success overall and by the map's liftable flag, the confusion matrix,
+  // the simulated load over the prediction.
+  int held = 0, held_liftable = 0, liftable = 0, held_not = 0, unstable = 0;
+  std::vector<double> ratio, seconds;
+  std::vector<std::uint32_t> failing;
+  for (const auto& r : out) {
+    const bool h = r.sim.outcome == pipeline::SimOutcome::kHeld;
+    held += h;
+    liftable += r.liftable;
+    held_liftable += h && r.liftable;
+    held_not += h && !r.liftable;
+    unstable += r.sim.outcome == pipeline::SimOutcome::kUnstable;
+    if (h && r.predicted_N > 0.0) ratio.push_back(r.sim.load_N / r.predicted_N);
+    if (!h && r.liftable) failing.push_back(r.row);
+    seconds.push_back(r.sim.seconds);
+  }
+  const int total = static_cast<int>(out.size());
+  const int not_liftable = total - liftable;
+  if (!f.csv.empty()) {
+    std::string csv = "row,voxel,orientation,predicted_N,liftable,outcome,close_translation_m,translation_m,rotation_deg,contacts,"
+                      "load_N,load_capped,load_ratio,seconds\n";
+    for (const auto& r : out)
+      csv += fmt::format("{},{},{},{:.6g},{},{},{:.6g},{:.6g},{:.6g},{},{:.6g},{},{:.6g},{:.6g}\n", r.row, m.voxel[r.row],
+                         m.orientation[r.row], r.predicted_N, r.liftable ? 1 : 0, pipeline::ToString(r.sim.outcome),
+                         r.sim.close_translation, r.sim.translation, r.sim.rotation_deg, r.sim.contacts, r.sim.load_N,
+                         r.sim.load_capped ? 1 : 0, r.predicted_N > 0.0 ? r.sim.load_N / r.predicted_N : std::nan(""), r.sim.seconds);
+    WriteFileAtomically(f.csv, csv);
+  }
+  const json summary = {
+      {"map", f.map},
+      {"hand", hand.name()},
+      {"object", object.name()},
+      {"object_weight_N", weight_N},
+      {"hull_excess", hull_excess},
+      {"samples", total},
+      {"seed", f.seed},
+      {"held", held},
+      {"held_share", static_cast<double>(held) / total},
+      {"liftable", liftable},
+      {"held_share_liftable", liftable ? static_cast<double>(held_liftable) / liftable : std::nan("")},
+      {"held_share_not_liftable", not_liftable ? static_cast<double>(held_not) / not_liftable : std::nan("")},
+      {"confusion", {{"liftable_held", held_liftable}, {"liftable_dropped", liftable - held_liftable},
+                     {"not_liftable_held", held_not}, {"not_liftable_dropped", not_liftable - held_not}}},
+      {"unstable", unstable},
+      {"load_ratio", {{"count", ratio.size()}, {"p10", Quantile(ratio, 0.1)}, {"median", Median(ratio)}, {"p90", Quantile(ratio, 0.9)}}},
+      {"seconds_per_grasp", {{"median", Median(seconds)}, {"max", seconds.empty() ? 0.0 : *std::max_element(seconds.begin(), seconds.end())}}},
+      {"failing_liftable_rows", failing},
+      {"notes", notes}};
+  if (f.json) {
+    PrintJson(summary);
+    return;
+  }
+  fmt::print("graspmap verify {}: {} on {} ({:.3f} N), {} grasps simulated in MuJoCo (seed {})\n", f.map, hand.name(), object.name(),
+             weight_N, total, f.seed);
+  for (const auto& note : notes) fmt::print("  note: {}\n", note);
+  fmt::print("  held for {} s: {} of {} ({:.1f} %); the map says liftable: {} of {} held; not liftable: {} of {} held\n",
+             pp.hold_seconds, held, total, 100.0 * held / total, held_liftable, liftable, held_not, not_liftable);
+  fmt::print("  simulated load / max_weight: median {:.2f} (p10 {:.2f}, p90 {:.2f}) over {} held grasps\n", Median(ratio),
+             Quantile(ratio, 0.1), Quantile(ratio, 0.9), ratio.size());
+  fmt::print("  {:.1f} ms per grasp (median); {} unstable\n", 1e3 * Median(seconds), unstable);
+  if (!failing.empty())
+    fmt::print("  liftable grasps that dropped (graspmap view {} --pose ROW): {}\n", f.map,
+               fmt::join(failing.begin(), failing.begin() + static_cast<std::ptrdiff_t>(std::min<std::size_t>(failing.size(), 20)), " "));
+}
+
+}  // namespace
+
+void RegisterVerifyCommand(CLI::App& app) {
+  auto f = std::make_shared<VerifyFlags>();
+  auto* cmd = app.add_subcommand("verify", "Simulate stored grasps in MuJoCo: held for 2 s? simulated load against max_weight");
+  cmd->add_option("map", f->map, "Map file (.h5)")->required();
+  cmd->add_option("--samples", f->samples, "Grasps to simulate (a seeded sample of the map's poses)")->capture_default_str();
+  cmd->add_option("--seed", f->seed, "Seed of the sample")->capture_default_str();
+  cmd->add_option("--hand", f->hand, "Hand sidecar or bundled name (default: the map's hand)");
+  cmd->add_option("--object", f->object, "Object spec (default: the map's object name)");
+  cmd->add_option("--rows", f->rows, "Simulate these pose rows instead of a sample")->delimiter(',');
+  cmd->add_option("--csv", f->csv, "Write one row per simulated grasp to this CSV file");
+  cmd->add_option("--squeeze", f->physics.squeeze, "Fingertip targets past the contact along the inward normal (m)")->capture_default_str();
+  cmd->add_option("--servo-deflection", f->physics.servo_deflection, "Deflection at which a servo reaches its torque limit (rad, m)")
+      ->capture_default_str();
+  cmd->add_option("--timestep", f->physics.timestep, "Simulation time step (s)")->capture_default_str();
+  cmd->add_flag("--json", f->json, "Print JSON");
+  cmd->callback([f] { Verify(*f); });
+}
+
+}  // namespace graspmap::cli

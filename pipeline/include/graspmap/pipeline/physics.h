@@ -1,0 +1,114 @@
+#pragma once
+// Physics verification of stored grasps (issue 20): the hand and the object as a MuJoCo
+// model built from our own models, and a seeded, deterministic protocol that closes the
+// fingers on the object, turns gravity on, holds, and then raises a load along gravity
+// until the object slips. An independent check of what a map promises: that a stored
+// grasp holds its object, and how much it lifts within the joint torque limits (Alg. 6).
+//
+// Choices the issue leaves open, and why:
+// - The hand's base (its palm) is fixed at the stored pose; links that are not below the
+//   palm in the tree (a forearm) are fixed where the open hand has them.
+// - Links get a nominal mass and inertia (HandModel has no inertials, and with a fixed
+//   base under position servos they only shape transients); joints an armature and
+//   damping so that the servos are stable at the time step.
+// - Servos: position actuators on the independent joints, stiffness kp = effort /
+//   servo_deflection, force capped at the joint's torque limit (effort). Each fingertip's
+//   target lies `squeeze` past its stored contact along the inward normal (mapped to the
+//   joints by the finger's Jacobian), so that a finger at contact presses into the object
+//   and presses harder, up to its limits, as a load deflects it.
+// - The object is held where it rests while the fingers close (as a support or the
+//   operator would hold it), then released between them before gravity comes on: the
+//   first finger to arrive would otherwise push a free, weightless object away.
+// - Mimic joints are MuJoCo joint equalities (value = coeff * master + offset).
+// - Contacts: hand against object only (no self-collision), friction mu of the map,
+//   elliptic cones; MuJoCo collides a mesh by its convex hull, so an object is verified
+//   only when its hull volume is within max_hull_excess of its mesh volume.
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "graspmap/hands/hand_model.h"
+#include "graspmap/objects/object_model.h"
+
+namespace graspmap::pipeline {
+
+struct PhysicsParams {
+  double timestep = 0.002;          // s
+  double mu = 0.5;                  // Coulomb friction, hand-object
+  double torsional_friction = 0.0;  // > 0: soft-finger contacts (condim 4), m
+  double link_mass = 0.02;          // kg, nominal per moving link
+  double armature = 0.002;          // kg m^2 (or kg) per joint
+  double damping = 0.05;            // N m s / rad per joint
+  double servo_deflection = 0.02;   // rad (m for prismatic joints): kp = effort / this
+  double squeeze = 0.002;           // m: each fingertip's target past its contact, along the inward normal
+  double close_seconds = 0.4;       // open -> goal + squeeze, linearly
+  double settle_seconds = 0.2;      // at the target, gravity off (the object held where it rests)
+  double release_seconds = 0.1;     // the object released between the fingers, gravity off
+  double hold_seconds = 2.0;        // gravity on
+  double max_translation = 0.01;    // m: held while the object moves less
+  double max_rotation_deg = 10.0;   // and turns less
+  // Load test after a successful hold: an extra force along gravity, raised by
+  // load_step_fraction of the predicted weight (at least of the object's weight) every
+  // load_step_seconds, until the object slips or load_max_factor x the prediction.
+  double load_step_fraction = 0.1;
+  double load_step_seconds = 0.1;
+  double load_max_factor = 3.0;
+  double max_hull_excess = 0.05;  // hull volume / mesh volume - 1 accepted for the object
+  double gravity = 9.81;          // m/s^2
+};
+// Throws Error naming the field and value.
+void Validate(const PhysicsParams& params, const std::string& where);
+
+// The MJCF text of the hand at palm pose X_OP (object frame = world) and the object free
+// at rest. Throws Error naming the hand or object when a shape cannot be expressed.
+std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectModel& object, const Eigen::Isometry3d& X_OP,
+                           const PhysicsParams& params);
+
+// The object's convex-hull volume over its mesh volume, minus 1.
+double HullExcess(const objects::ObjectModel& object);
+
+enum class SimOutcome {
+  kHeld,            // moved and turned less than the limits over the hold
+  kDropped,         // moved or turned more
+  kUnstable,        // the simulation diverged (NaN or a warning)
+};
+const char* ToString(SimOutcome outcome);
+
+struct GraspSimResult {
+  SimOutcome outcome = SimOutcome::kDropped;
+  double close_translation = 0.0;  // m, the object's motion from release to gravity on
+  double translation = 0.0;        // m, over the hold (from the pose when gravity came on)
+  double rotation_deg = 0.0;
+  int contacts = 0;                // hand-object contacts when gravity came on
+  double load_N = 0.0;             // simulated maximum load along gravity (weight + extra force); 0 if not held
+  bool load_capped = false;        // held up to load_max_factor x the prediction
+  double seconds = 0.0;            // wall time of the simulation
+};
+
+// A compiled model of one hand and object (MuJoCo's mjModel and mjData), reused for every
+// grasp: the palm's pose is set per run.
+class GraspSim {
+ public:
+  GraspSim(const hands::HandModel& hand, const objects::ObjectModel& object, const PhysicsParams& params);
+  ~GraspSim();
+  GraspSim(const GraspSim&) = delete;
+  GraspSim& operator=(const GraspSim&) = delete;
+
+  // Runs the protocol with the palm at X_OP, from q_open to q_goal, gravity along
+  // gravity_O (object frame); press_O per finger: the inward normal at its contact
+  // (object frame), zero for a finger without one; predicted_N scales the load test's
+  // steps (the stored max_weight).
+  GraspSimResult Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorXd& q_open, const Eigen::VectorXd& q_goal,
+                     std::span<const Eigen::Vector3d> press_O, const Eigen::Vector3d& gravity_O, double predicted_N);
+  const std::string& mjcf() const { return mjcf_; }
+
+ private:
+  struct Impl;
+  Impl* impl_ = nullptr;
+  std::string mjcf_;
+};
+
+}  // namespace graspmap::pipeline

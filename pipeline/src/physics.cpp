@@ -1,0 +1,435 @@
+// Physics verification (issue 20): the MJCF of a hand and an object, and the grasp
+// protocol of physics.h, on MuJoCo 2.2.
+#include "graspmap/pipeline/physics.h"
+
+#include <mujoco/mujoco.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <functional>
+#include <memory>
+#include <numbers>
+
+#include <Eigen/Eigenvalues>
+#include <fmt/format.h>
+#include <libqhull_r/qhull_ra.h>
+
+#include "graspmap/core/error.h"
+#include "graspmap/core/markup.h"
+#include "graspmap/hands/kinematics.h"
+
+namespace graspmap::pipeline {
+namespace {
+
+constexpr const char* kModelFile = "graspmap_grasp.xml";
+constexpr double kMinInertia = 1e-9;  // kg m^2, floor of each principal moment given to MuJoCo
+constexpr double kSqueezeDamping = 1e-6;  // m^2, damped least squares near singular fingers
+
+std::string PoseAttributes(const Eigen::Isometry3d& X) {
+  const Eigen::Quaterniond q(X.linear());
+  const Eigen::Vector3d p = X.translation();
+  return fmt::format("pos=\"{:.17g} {:.17g} {:.17g}\" quat=\"{:.17g} {:.17g} {:.17g} {:.17g}\"", p.x(), p.y(), p.z(), q.w(), q.x(),
+                     q.y(), q.z());
+}
+
+// A mesh asset: vertices and faces inline (MuJoCo collides it by its convex hull).
+void AppendMesh(std::string& out, const std::string& name, const TriangleMesh& mesh, const Eigen::Isometry3d& X) {
+  out += fmt::format("    <mesh name=\"{}\" vertex=\"", EscapeMarkup(name));
+  for (const auto& v : mesh.vertices) {
+    const Eigen::Vector3d w = X * v;
+    out += fmt::format("{:.9g} {:.9g} {:.9g} ", w.x(), w.y(), w.z());
+  }
+  out += "\" face=\"";
+  for (const auto& t : mesh.triangles) out += fmt::format("{} {} {} ", t[0], t[1], t[2]);
+  out += "\"/>\n";
+}
+
+struct Builder {
+  const hands::HandModel& hand;
+  const PhysicsParams& params;
+  hands::HandData open;
+  std::vector<std::vector<int>> child_joints;  // per link, the joints whose parent it is
+  std::vector<bool> below_palm;
+  std::string assets, bodies, equalities, actuators;
+  int mesh_count = 0;
+
+  Builder(const hands::HandModel& h, const PhysicsParams& p) : hand(h), params(p) {
+    hands::ForwardKinematics(hand, hand.q_open(), open);
+    child_joints.resize(hand.links().size());
+    for (std::size_t j = 0; j < hand.joints().size(); ++j)
+      child_joints[static_cast<std::size_t>(hand.joints()[j].parent_link)].push_back(static_cast<int>(j));
+    below_palm.assign(hand.links().size(), false);
+    std::function<void(int)> mark = [&](int l) {
+      below_palm[static_cast<std::size_t>(l)] = true;
+      for (const int j : child_joints[static_cast<std::size_t>(l)]) mark(hand.joints()[static_cast<std::size_t>(j)].child_link);
+    };
+    mark(hand.palm_link());
+  }
+
+  // The geoms of link l, placed by X_BL in the body they go into.
+  void Geoms(std::string& out, int l, const Eigen::Isometry3d& X_BL, const std::string& indent) {
+    const auto& link = hand.links()[static_cast<std::size_t>(l)];
+    for (std::size_t s = 0; s < link.collisions.size(); ++s) {
+      const auto& shape = link.collisions[s];
+      const Eigen::Isometry3d X_BG = X_BL * shape.X_LG;
+      const std::string common = "class=\"hand\"";
+      switch (shape.kind) {
+        case hands::CollisionShape::Kind::kBox:
+          out += fmt::format("{}<geom {} type=\"box\" size=\"{:.17g} {:.17g} {:.17g}\" {}/>\n", indent, common, 0.5 * shape.size.x(),
+                             0.5 * shape.size.y(), 0.5 * shape.size.z(), PoseAttributes(X_BG));
+          break;
+        case hands::CollisionShape::Kind::kSphere:
+          out += fmt::format("{}<geom {} type=\"sphere\" size=\"{:.17g}\" {}/>\n", indent, common, shape.size.x(), PoseAttributes(X_BG));
+          break;
+        case hands::CollisionShape::Kind::kCylinder:
+          out += fmt::format("{}<geom {} type=\"cylinder\" size=\"{:.17g} {:.17g}\" {}/>\n", indent, common, shape.size.x(),
+                             0.5 * shape.size.y(), PoseAttributes(X_BG));
+          break;
+        case hands::CollisionShape::Kind::kMesh: {
+          Require(shape.mesh && !shape.mesh->empty(), "hand {}: link {} collision {} has no mesh loaded ({})", hand.name(), link.name,
+                  s, shape.mesh_path.string());
+          // Vertices in the body frame, the geom at the body's origin: MuJoCo re-centres a
+          // mesh on its own inertial frame, and this keeps where it ends up obvious.
+          const std::string name = fmt::format("mesh{}", mesh_count++);
+          AppendMesh(assets, name, *shape.mesh, X_BG);
+          out += fmt::format("{}<geom {} type=\"mesh\" mesh=\"{}\"/>\n", indent, common, name);
+          break;
+        }
+      }
+    }
+  }
+
+  void Body(int joint_index, const std::string& indent) {
+    const auto& joint = hand.joints()[static_cast<std::size_t>(joint_index)];
+    const int l = joint.child_link;
+    const auto& link = hand.links()[static_cast<std::size_t>(l)];
+    bodies += fmt::format("{}<body name=\"L_{}\" {}>\n", indent, EscapeMarkup(link.name), PoseAttributes(joint.X_PJ));
+    const double I = params.link_mass * 1e-4;  // a 1 cm radius of gyration
+    bodies += fmt::format("{}  <inertial pos=\"0 0 0\" mass=\"{:.17g}\" diaginertia=\"{:.17g} {:.17g} {:.17g}\"/>\n", indent,
+                          params.link_mass, I, I, I);
+    if (joint.type != hands::JointType::kFixed) {
+      const Eigen::Vector3d a = joint.axis_J.normalized();
+      const bool slide = joint.type == hands::JointType::kPrismatic;
+      std::string range;
+      if (joint.type != hands::JointType::kContinuous) range = fmt::format(" range=\"{:.17g} {:.17g}\"", joint.lower, joint.upper);
+      bodies += fmt::format("{}  <joint name=\"J_{}\" type=\"{}\" axis=\"{:.17g} {:.17g} {:.17g}\"{} armature=\"{:.17g}\" "
+                            "damping=\"{:.17g}\"/>\n",
+                            indent, EscapeMarkup(joint.name), slide ? "slide" : "hinge", a.x(), a.y(), a.z(), range, params.armature,
+                            params.damping);
+      if (joint.independent()) {
+        Require(joint.effort > 0.0, "hand {}: joint {} has effort {}; physics needs its torque limit > 0", hand.name(), joint.name,
+                joint.effort);
+        actuators += fmt::format("    <position name=\"A_{0}\" joint=\"J_{0}\" kp=\"{1:.17g}\" forcelimited=\"true\" "
+                                 "forcerange=\"{2:.17g} {3:.17g}\"/>\n",
+                                 EscapeMarkup(joint.name), joint.effort / params.servo_deflection, -joint.effort, joint.effort);
+      } else {
+        const auto& master = hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(joint.dof)])];
+        equalities += fmt::format("    <joint joint1=\"J_{}\" joint2=\"J_{}\" polycoef=\"{:.17g} {:.17g} 0 0 0\"/>\n",
+                                  EscapeMarkup(joint.name), EscapeMarkup(master.name), joint.offset, joint.coeff);
+      }
+    }
+    Geoms(bodies, l, Eigen::Isometry3d::Identity(), indent + "  ");
+    for (const int j : child_joints[static_cast<std::size_t>(l)]) Body(j, indent + "  ");
+    bodies += fmt::format("{}</body>\n", indent);
+  }
+};
+
+}  // namespace
+
+void Validate(const PhysicsParams& p, const std::string& where) {
+  auto positive = [&](double v, const char* name) {
+    Require(std::isfinite(v) && v > 0.0, "{} = {} in {}; need a finite value > 0", name, v, where);
+  };
+  positive(p.timestep, "timestep");
+  Require(p.timestep <= 0.01, "timestep = {} in {}; need <= 0.01 s", p.timestep, where);
+  Require(std::isfinite(p.mu) && p.mu >= 0.0, "mu = {} in {}; need >= 0", p.mu, where);
+  Require(std::isfinite(p.torsional_friction) && p.torsional_friction >= 0.0, "torsional_friction = {} in {}; need >= 0",
+          p.torsional_friction, where);
+  positive(p.link_mass, "link_mass");
+  positive(p.armature, "armature");
+  Require(std::isfinite(p.damping) && p.damping >= 0.0, "damping = {} in {}; need >= 0", p.damping, where);
+  positive(p.servo_deflection, "servo_deflection");
+  Require(std::isfinite(p.squeeze) && p.squeeze >= 0.0, "squeeze = {} in {}; need >= 0", p.squeeze, where);
+  positive(p.close_seconds, "close_seconds");
+  Require(std::isfinite(p.settle_seconds) && p.settle_seconds >= 0.0, "settle_seconds = {} in {}; need >= 0", p.settle_seconds,
+          where);
+  positive(p.release_seconds, "release_seconds");
+  positive(p.hold_seconds, "hold_seconds");
+  positive(p.max_translation, "max_translation");
+  positive(p.max_rotation_deg, "max_rotation_deg");
+  positive(p.load_step_fraction, "load_step_fraction");
+  positive(p.load_step_seconds, "load_step_seconds");
+  Require(std::isfinite(p.load_max_factor) && p.load_max_factor >= 1.0, "load_max_factor = {} in {}; need >= 1",
+          p.load_max_factor, where);
+  positive(p.max_hull_excess, "max_hull_excess");
+  positive(p.gravity, "gravity");
+}
+
+std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectModel& object, const Eigen::Isometry3d& X_OP,
+                           const PhysicsParams& params) {
+  Validate(params, "physics parameters");
+  Builder b(hand, params);
+  // The palm, fixed at X_OP, with the links not below it where the open hand has them.
+  const int palm = hand.palm_link();
+  b.bodies += fmt::format("    <body name=\"L_{}\" {}>\n", EscapeMarkup(hand.links()[static_cast<std::size_t>(palm)].name), PoseAttributes(X_OP));
+  b.Geoms(b.bodies, palm, Eigen::Isometry3d::Identity(), "      ");
+  for (std::size_t l = 0; l < hand.links().size(); ++l)
+    if (!b.below_palm[l]) b.Geoms(b.bodies, static_cast<int>(l), b.open.X_PL[l], "      ");
+  for (const int j : b.child_joints[static_cast<std::size_t>(palm)]) b.Body(j, "      ");
+  b.bodies += "    </body>\n";
+  // The object, free, at rest in its own frame (the world).
+  const auto& mp = object.mass();
+  Require(mp.mass > 0.0 && std::isfinite(mp.mass), "object {}: mass {} kg; physics needs a positive mass", object.name(), mp.mass);
+  AppendMesh(b.assets, "object", object.mesh(), Eigen::Isometry3d::Identity());
+  const Eigen::Matrix3d I = 0.5 * (mp.inertia_com + mp.inertia_com.transpose());
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(I);
+  const Eigen::Vector3d moments = eig.eigenvalues().cwiseMax(kMinInertia);
+  Eigen::Quaterniond q_principal(eig.eigenvectors().determinant() > 0 ? eig.eigenvectors() : Eigen::Matrix3d(-eig.eigenvectors()));
+  q_principal.normalize();
+  const std::string object_body = fmt::format(
+      "    <body name=\"object\">\n      <freejoint name=\"object\"/>\n      <inertial pos=\"{:.17g} {:.17g} {:.17g}\" "
+      "quat=\"{:.17g} {:.17g} {:.17g} {:.17g}\" mass=\"{:.17g}\" diaginertia=\"{:.17g} {:.17g} {:.17g}\"/>\n"
+      "      <geom class=\"object\" type=\"mesh\" mesh=\"object\"/>\n    </body>\n",
+      mp.com_O.x(), mp.com_O.y(), mp.com_O.z(), q_principal.w(), q_principal.x(), q_principal.y(), q_principal.z(), mp.mass,
+      moments.x(), moments.y(), moments.z());
+  // Hand geoms collide with the object's only: contype & conaffinity pairs 1-2. Contacts
+  // are stiffer than MuJoCo's default (time constant 2 time steps, impedance 0.99-0.999):
+  // with the default, a 5 N pad sank 1.7 mm into a 0.2 kg box and pressed with 0.7 N (the
+  // servo's error used up); the analytic gripper test checks the force reaches the limit.
+  const int condim = params.torsional_friction > 0.0 ? 4 : 3;
+  std::string xml = fmt::format(
+      "<mujoco model=\"graspmap {} on {}\">\n"
+      "  <compiler angle=\"radian\" inertiafromgeom=\"false\" autolimits=\"true\"/>\n"
+      "  <option timestep=\"{:.17g}\" cone=\"elliptic\" impratio=\"10\" noslip_iterations=\"5\" gravity=\"0 0 0\"/>\n"
+      "  <default>\n"
+      "    <default class=\"hand\"><geom contype=\"1\" conaffinity=\"2\" condim=\"{}\" friction=\"{:.17g} {:.17g} 0.0001\" solref=\"0.004 1\" solimp=\"0.99 0.999 0.001\"/></default>\n"
+      "    <default class=\"object\"><geom contype=\"2\" conaffinity=\"1\" condim=\"{}\" friction=\"{:.17g} {:.17g} 0.0001\" solref=\"0.004 1\" solimp=\"0.99 0.999 0.001\"/></default>\n"
+      "  </default>\n"
+      "  <asset>\n{}  </asset>\n"
+      "  <worldbody>\n{}{}  </worldbody>\n",
+      EscapeMarkup(hand.name()), EscapeMarkup(object.name()), params.timestep, condim, params.mu, params.torsional_friction, condim, params.mu,
+      params.torsional_friction, b.assets, b.bodies, object_body);
+  if (!b.equalities.empty()) xml += "  <equality>\n" + b.equalities + "  </equality>\n";
+  if (!b.actuators.empty()) xml += "  <actuator>\n" + b.actuators + "  </actuator>\n";
+  xml += "</mujoco>\n";
+  return xml;
+}
+
+double HullExcess(const objects::ObjectModel& object) {
+  const auto& v = object.mesh().vertices;
+  Require(v.size() >= 4, "object {}: {} vertices; a hull needs 4", object.name(), v.size());
+  std::vector<double> coords;
+  coords.reserve(3 * v.size());
+  for (const auto& p : v) coords.insert(coords.end(), {p.x(), p.y(), p.z()});
+  qhT qh;
+  FILE* devnull = std::fopen("/dev/null", "w");
+  qh_zero(&qh, devnull);
+  char command[] = "qhull FA";
+  const int rc = qh_new_qhull(&qh, 3, static_cast<int>(v.size()), coords.data(), False, command, nullptr, devnull);
+  const double hull = rc == 0 ? qh.totvol : 0.0;
+  qh_freeqhull(&qh, !qh_ALL);
+  int curlong = 0, totlong = 0;
+  qh_memfreeshort(&qh, &curlong, &totlong);
+  if (devnull) std::fclose(devnull);
+  Require(rc == 0, "object {}: Qhull failed on its {} vertices (code {})", object.name(), v.size(), rc);
+  const double volume = object.mass().volume;
+  Require(volume > 0.0, "object {}: mesh volume {} m^3", object.name(), volume);
+  return hull / volume - 1.0;
+}
+
+const char* ToString(SimOutcome o) {
+  switch (o) {
+    case SimOutcome::kHeld: return "held";
+    case SimOutcome::kDropped: return "dropped";
+    case SimOutcome::kUnstable: return "unstable";
+  }
+  return "?";
+}
+
+struct GraspSim::Impl {
+  PhysicsParams params;
+  const hands::HandModel* hand = nullptr;
+  mjModel* m = nullptr;
+  mjData* d = nullptr;
+  int object_body = -1, object_joint = -1, object_qpos = -1, palm_body = -1;
+  std::vector<int> joint_qpos;     // per hand joint (HandModel order), its qpos address or -1
+  std::vector<int> dof_actuator;   // per hand dof, its actuator
+  double object_weight = 0.0;      // N
+
+  ~Impl() {
+    if (d) mj_deleteData(d);
+    if (m) mj_deleteModel(m);
+  }
+  Eigen::Vector3d ObjectPosition() const { return {d->xpos[3 * object_body], d->xpos[3 * object_body + 1], d->xpos[3 * object_body + 2]}; }
+  Eigen::Quaterniond ObjectQuat() const {
+    const mjtNum* q = d->xquat + 4 * object_body;
+    return Eigen::Quaterniond(q[0], q[1], q[2], q[3]);
+  }
+  bool Diverged() const {
+    for (int i = 0; i < m->nq; ++i)
+      if (!std::isfinite(d->qpos[i])) return true;
+    return d->warning[mjWARN_BADQACC].number > 0;
+  }
+};
+
+GraspSim::GraspSim(const hands::HandModel& hand, const objects::ObjectModel& object, const PhysicsParams& params)
+    : impl_(new Impl) {
+  impl_->params = params;
+  impl_->hand = &hand;
+  mjcf_ = BuildGraspMjcf(hand, object, Eigen::Isometry3d::Identity(), params);
+  auto vfs = std::make_unique<mjVFS>();
+  mj_defaultVFS(vfs.get());
+  Require(mj_makeEmptyFileVFS(vfs.get(), kModelFile, static_cast<int>(mjcf_.size())) == 0, "MuJoCo: cannot make the model file");
+  std::memcpy(vfs->filedata[mj_findFileVFS(vfs.get(), kModelFile)], mjcf_.data(), mjcf_.size());
+  char error[1024] = "";
+  impl_->m = mj_loadXML(kModelFile, vfs.get(), error, sizeof error);
+  mj_deleteVFS(vfs.get());
+  if (!impl_->m) {
+    delete impl_;
+    impl_ = nullptr;
+    Fail("MuJoCo cannot compile the model of hand {} on object {}: {}", hand.name(), object.name(), error);
+  }
+  auto& s = *impl_;
+  s.d = mj_makeData(s.m);
+  s.object_body = mj_name2id(s.m, mjOBJ_BODY, "object");
+  s.palm_body = mj_name2id(s.m, mjOBJ_BODY, ("L_" + hand.links()[static_cast<std::size_t>(hand.palm_link())].name).c_str());
+  s.object_joint = mj_name2id(s.m, mjOBJ_JOINT, "object");
+  s.object_qpos = s.m->jnt_qposadr[s.object_joint];
+  s.joint_qpos.assign(hand.joints().size(), -1);
+  for (std::size_t j = 0; j < hand.joints().size(); ++j) {
+    if (hand.joints()[j].type == hands::JointType::kFixed) continue;
+    const int id = mj_name2id(s.m, mjOBJ_JOINT, ("J_" + hand.joints()[j].name).c_str());
+    if (id >= 0) s.joint_qpos[j] = s.m->jnt_qposadr[id];
+  }
+  for (const int j : hand.dof_joints())
+    s.dof_actuator.push_back(mj_name2id(s.m, mjOBJ_ACTUATOR, ("A_" + hand.joints()[static_cast<std::size_t>(j)].name).c_str()));
+  s.object_weight = object.mass().mass * params.gravity;
+}
+
+GraspSim::~GraspSim() { delete impl_; }
+
+GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorXd& q_open, const Eigen::VectorXd& q_goal,
+                             std::span<const Eigen::Vector3d> press_O, const Eigen::Vector3d& gravity_O, double predicted_N) {
+  auto& s = *impl_;
+  const auto& p = s.params;
+  const auto& hand = *s.hand;
+  const int Q = hand.num_dofs();
+  Require(q_open.size() == Q && q_goal.size() == Q, "GraspSim::Run: q of {} and {} values; the hand has {} joints", q_open.size(),
+          q_goal.size(), Q);
+  const auto t0 = std::chrono::steady_clock::now();
+  GraspSimResult r;
+  mj_resetData(s.m, s.d);
+  // The palm is a static body: its pose in the model, read by every step's kinematics.
+  const Eigen::Quaterniond q_OP(X_OP.linear());
+  for (int k = 0; k < 3; ++k) s.m->body_pos[3 * s.palm_body + k] = X_OP.translation()[k];
+  s.m->body_quat[4 * s.palm_body] = q_OP.w();
+  for (int k = 0; k < 3; ++k) s.m->body_quat[4 * s.palm_body + 1 + k] = q_OP.vec()[k];
+  const Eigen::VectorXd full = hands::FullJointValues(hand, q_open);
+  for (std::size_t j = 0; j < s.joint_qpos.size(); ++j)
+    if (s.joint_qpos[j] >= 0) s.d->qpos[s.joint_qpos[j]] = full[static_cast<Eigen::Index>(j)];
+  for (int k = 0; k < 7; ++k) s.d->qpos[s.object_qpos + k] = k == 3 ? 1.0 : 0.0;
+  for (int k = 0; k < 3; ++k) s.m->opt.gravity[k] = 0.0;
+  mj_forward(s.m, s.d);
+  // Targets: each finger's fingertip `squeeze` past its contact along press_O (the
+  // inward contact normal), through its Jacobian at q_goal (damped least squares), within
+  // the joint limits; fingers without a contact go to q_goal.
+  Require(press_O.size() == hand.fingers().size(), "GraspSim::Run: {} press directions for {} fingers", press_O.size(),
+          hand.fingers().size());
+  Eigen::VectorXd target = q_goal;
+  const Eigen::Matrix3d R_PO = X_OP.linear().transpose();
+  for (std::size_t f = 0; f < hand.fingers().size(); ++f) {
+    if (press_O[f].squaredNorm() == 0.0) continue;
+    const auto& finger = hand.fingers()[f];
+    hands::FingertipState tip;
+    hands::FingerJacobian J;
+    hands::FingertipKinematics(finger, hands::FingerJointValues(finger, q_goal), tip, &J);
+    const Eigen::Vector3d dx = p.squeeze * (R_PO * press_O[f].normalized());
+    const Eigen::Matrix3d JJt = J * J.transpose() + kSqueezeDamping * Eigen::Matrix3d::Identity();
+    const Eigen::VectorXd dq = J.transpose() * JJt.ldlt().solve(dx);
+    for (std::size_t k = 0; k < finger.dofs.size(); ++k) target[finger.dofs[k]] += dq[static_cast<Eigen::Index>(k)];
+  }
+  for (int k = 0; k < Q; ++k) {
+    const auto& joint = hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(k)])];
+    if (joint.type != hands::JointType::kContinuous) target[k] = std::clamp(target[k], joint.lower, joint.upper);
+  }
+  auto steps = [&](double seconds) { return std::max(1, static_cast<int>(std::lround(seconds / p.timestep))); };
+  auto finish = [&](SimOutcome o) {
+    r.outcome = o;
+    r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return r;
+  };
+  // The object is held where it rests while the fingers close and settle (as a support
+  // or the operator would hold it): a finger that arrives first would otherwise push a
+  // free, weightless object away before the others touch it. Then it is released and
+  // left to settle between the fingers, gravity still off.
+  auto pin = [&] {
+    for (int k = 0; k < 7; ++k) s.d->qpos[s.object_qpos + k] = k == 3 ? 1.0 : 0.0;
+    for (int k = 0; k < 6; ++k) s.d->qvel[s.m->jnt_dofadr[s.object_joint] + k] = 0.0;
+  };
+  const int n_close = steps(p.close_seconds);
+  for (int i = 0; i < n_close; ++i) {
+    const double a = static_cast<double>(i + 1) / n_close;
+    for (int k = 0; k < Q; ++k) s.d->ctrl[s.dof_actuator[static_cast<std::size_t>(k)]] = q_open[k] + a * (target[k] - q_open[k]);
+    mj_step(s.m, s.d);
+    pin();
+  }
+  for (int i = 0, n = p.settle_seconds > 0.0 ? steps(p.settle_seconds) : 0; i < n; ++i) {
+    mj_step(s.m, s.d);
+    pin();
+  }
+  for (int i = 0, n = steps(p.release_seconds); i < n; ++i) mj_step(s.m, s.d);
+  if (s.Diverged()) return finish(SimOutcome::kUnstable);
+  const Eigen::Vector3d x0 = s.ObjectPosition();
+  const Eigen::Quaterniond q0 = s.ObjectQuat();
+  r.close_translation = x0.norm();
+  for (int c = 0; c < s.d->ncon; ++c) {
+    const int b1 = s.m->geom_bodyid[s.d->contact[c].geom1], b2 = s.m->geom_bodyid[s.d->contact[c].geom2];
+    r.contacts += (b1 == s.object_body) != (b2 == s.object_body);
+  }
+  // Gravity on; held while the object stays within the limits over the whole hold.
+  const Eigen::Vector3d g = gravity_O.normalized();
+  for (int k = 0; k < 3; ++k) s.m->opt.gravity[k] = p.gravity * g[k];
+  const double max_rot = p.max_rotation_deg * std::numbers::pi / 180.0;
+  auto moved = [&](const Eigen::Vector3d& x_ref, const Eigen::Quaterniond& q_ref, double& translation, double& rotation) {
+    translation = std::max(translation, (s.ObjectPosition() - x_ref).norm());
+    rotation = std::max(rotation, s.ObjectQuat().angularDistance(q_ref));
+    return translation > p.max_translation || rotation > max_rot;
+  };
+  double rot = 0.0;
+  bool dropped = false;
+  for (int i = 0, n = steps(p.hold_seconds); i < n && !dropped; ++i) {
+    mj_step(s.m, s.d);
+    dropped = moved(x0, q0, r.translation, rot);
+  }
+  r.rotation_deg = rot * 180.0 / std::numbers::pi;
+  if (s.Diverged()) return finish(SimOutcome::kUnstable);
+  if (dropped) return finish(SimOutcome::kDropped);
+  // Load test: an extra force along gravity at the CM, raised in steps until it slips.
+  const double scale = std::max(predicted_N, s.object_weight);
+  const double step_N = p.load_step_fraction * scale;
+  const Eigen::Vector3d x1 = s.ObjectPosition();
+  const Eigen::Quaterniond q1 = s.ObjectQuat();
+  double held_extra = 0.0, t_ignored = 0.0, r_ignored = 0.0;
+  r.load_capped = true;
+  for (double extra = step_N; s.object_weight + extra <= p.load_max_factor * scale + 1e-12; extra += step_N) {
+    for (int k = 0; k < 3; ++k) s.d->xfrc_applied[6 * s.object_body + k] = extra * g[k];
+    bool slipped = false;
+    for (int i = 0, n = steps(p.load_step_seconds); i < n && !slipped; ++i) {
+      mj_step(s.m, s.d);
+      slipped = moved(x1, q1, t_ignored, r_ignored);
+    }
+    if (slipped || s.Diverged()) {
+      r.load_capped = false;
+      break;
+    }
+    held_extra = extra;
+  }
+  for (int k = 0; k < 3; ++k) s.d->xfrc_applied[6 * s.object_body + k] = 0.0;
+  r.load_N = s.object_weight + held_extra;
+  return finish(SimOutcome::kHeld);
+}
+
+}  // namespace graspmap::pipeline

@@ -1,0 +1,107 @@
+// Physics verification (issue 20): an analytic parallel gripper (two prismatic pads with a
+// force limit F squeezing a box; friction holds up to 2 mu F), its negative controls
+// (no friction, a weight over 2 mu F), and every bundled hand compiled by MuJoCo.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "graspmap/core/error.h"
+#include "graspmap/hands/hand_model.h"
+#include "graspmap/objects/object_model.h"
+#include "graspmap/pipeline/physics.h"
+#include "test_support.h"
+
+namespace graspmap::pipeline {
+namespace {
+
+constexpr double kPadForce = 5.0;  // N, each pad's force limit (prismatic effort)
+constexpr double kLoadTolerance = 0.15;  // relative, simulated load against 2 mu F (soft contacts, 5 % load steps)
+
+// Two spherical tips (radius 1 cm) on prismatic joints along +-y, 5 cm from the centre
+// when open: the antipodal two-finger grasp of the box of 4 cm, touched at q = 0.02 each.
+std::filesystem::path WriteGripper(const std::filesystem::path& dir) {
+  test::WriteFile(dir / "gripper.urdf", fmt::format(R"(<?xml version="1.0"?>
+<robot name="gripper">
+  <link name="palm"><collision><geometry><box size="0.06 0.14 0.02"/></geometry></collision></link>
+  <link name="left"><collision><geometry><sphere radius="0.01"/></geometry></collision></link>
+  <link name="right"><collision><geometry><sphere radius="0.01"/></geometry></collision></link>
+  <joint name="jl" type="prismatic"><parent link="palm"/><child link="left"/><origin xyz="0 -0.05 0.06"/><axis xyz="0 1 0"/><limit lower="0" upper="0.05" effort="{0}" velocity="1"/></joint>
+  <joint name="jr" type="prismatic"><parent link="palm"/><child link="right"/><origin xyz="0 0.05 0.06"/><axis xyz="0 -1 0"/><limit lower="0" upper="0.05" effort="{0}" velocity="1"/></joint>
+</robot>
+)", kPadForce));
+  test::WriteFile(dir / "gripper.toml",
+                  "format = 1\nname = \"gripper\"\nurdf = \"gripper.urdf\"\npalm_link = \"palm\"\napproach_axis = [0, 0, 1]\n"
+                  "[[fingers]]\nname = \"left\"\ntip_link = \"left\"\nsphere_center = [0, 0, 0]\nsphere_radius = 0.01\n"
+                  "pad_axis = [0, 1, 0]\npad_half_angle_deg = 60\n"
+                  "[[fingers]]\nname = \"right\"\ntip_link = \"right\"\nsphere_center = [0, 0, 0]\nsphere_radius = 0.01\n"
+                  "pad_axis = [0, 1, 0]\npad_half_angle_deg = 60\n");
+  return dir / "gripper.toml";
+}
+
+struct GripperCase {
+  hands::HandModel hand;
+  objects::ObjectModel box;
+};
+
+GripperCase Gripper(double mass) {
+  const auto dir = test::FreshDir("physics_gripper");
+  GripperCase c{hands::LoadHand(WriteGripper(dir)), {}};
+  objects::ObjectParams op;
+  op.mass = mass;
+  c.box = objects::LoadObject(objects::ParseObjectSpec("box:x=0.04,y=0.04,z=0.04"), op);
+  return c;
+}
+
+GraspSimResult Squeeze(const GripperCase& c, double mu, double predicted_N) {
+  PhysicsParams p;
+  p.mu = mu;
+  p.squeeze = 0.002;
+  p.servo_deflection = 0.002;  // the pads press with their full force limit
+  p.load_step_fraction = 0.05;
+  GraspSim sim(c.hand, c.box, p);
+  Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
+  X_OP.translation() = Eigen::Vector3d(0.0, 0.0, -0.06);
+  const std::vector<Eigen::Vector3d> press = {Eigen::Vector3d::UnitY(), -Eigen::Vector3d::UnitY()};
+  // Gravity along -z, along the pads: only friction holds the box.
+  return sim.Run(X_OP, Eigen::Vector2d(0.0, 0.0), Eigen::Vector2d(0.02, 0.02), press, -Eigen::Vector3d::UnitZ(), predicted_N);
+}
+
+TEST(Physics, ParallelGripperHoldsUpToTwoMuF) {
+  const GripperCase c = Gripper(0.2);  // 1.96 N < 2 mu F = 5 N
+  const GraspSimResult r = Squeeze(c, 0.5, 2.0 * 0.5 * kPadForce);
+  ASSERT_EQ(r.outcome, SimOutcome::kHeld) << "moved " << r.translation << " m, turned " << r.rotation_deg << " deg";
+  EXPECT_EQ(r.contacts >= 2, true) << r.contacts;
+  EXPECT_FALSE(r.load_capped);
+  EXPECT_NEAR(r.load_N, 2.0 * 0.5 * kPadForce, kLoadTolerance * 2.0 * 0.5 * kPadForce);
+}
+
+TEST(Physics, NoFrictionOrTooHeavyDrops) {
+  const GripperCase light = Gripper(0.2);
+  EXPECT_EQ(Squeeze(light, 0.0, 1.0).outcome, SimOutcome::kDropped);
+  const GripperCase heavy = Gripper(1.0);  // 9.81 N > 2 mu F = 5 N
+  EXPECT_EQ(Squeeze(heavy, 0.5, 5.0).outcome, SimOutcome::kDropped);
+}
+
+TEST(Physics, EveryBundledHandCompiles) {
+  objects::ObjectParams op;
+  const objects::ObjectModel cylinder = objects::LoadObject(objects::ParseObjectSpec("cylinder"), op);
+  EXPECT_LT(HullExcess(cylinder), 0.01);
+  for (const auto& name : hands::BundledHandNames()) {
+    const hands::HandModel hand = hands::LoadHand(hands::ResolveHandPath(name));
+    PhysicsParams p;
+    EXPECT_NO_THROW(GraspSim(hand, cylinder, p)) << name;
+  }
+}
+
+TEST(Physics, BadParametersAreNamed) {
+  PhysicsParams p;
+  p.timestep = 0.0;
+  EXPECT_THAT([&] { Validate(p, "test"); }, testing::ThrowsMessage<Error>(testing::HasSubstr("timestep = 0 in test")));
+  p = {};
+  p.load_max_factor = 0.5;
+  EXPECT_THAT([&] { Validate(p, "test"); }, testing::ThrowsMessage<Error>(testing::HasSubstr("load_max_factor = 0.5")));
+}
+
+}  // namespace
+}  // namespace graspmap::pipeline

@@ -96,6 +96,21 @@ void Verify(const VerifyFlags& f) {
     rows = f.rows;
   }
   pipeline::GraspSim sim(hand, object, pp);
+  // The map's Alg. 6 parameters (its /hand group; the defaults for older maps).
+  pipeline::GraspParams grasp;
+  grasp.mu = m.attrs.mu;
+  grasp.cone_edges = m.attrs.cone_edges;
+  grasp.torque_reference_O = op.com_O.value();
+  pipeline::RayShootingParams ray;
+  if (m.hand) {
+    grasp.contact_model = pipeline::ParseContactModel(m.hand->contact_model);
+    grasp.torsion_coefficient = m.hand->torsion_coefficient;
+    grasp.torque_scale = m.hand->torque_scale;
+    ray.rings = m.hand->ray_rings;
+    ray.max_iterations = m.hand->ray_max_iterations;
+    ray.tolerance = m.hand->ray_tolerance;
+    ray.max_normal_force = m.hand->ray_max_normal_force;
+  }
   const double weight_N = object.mass().mass * pp.gravity;
   const Eigen::Vector3d g(m.attrs.gravity_O[0], m.attrs.gravity_O[1], m.attrs.gravity_O[2]);
   const auto Q = static_cast<std::size_t>(m.num_joints);
@@ -108,18 +123,18 @@ void Verify(const VerifyFlags& f) {
     X_OP.translation() = Eigen::Vector3d(c[0], c[1], c[2]);
     Eigen::VectorXd q(static_cast<Eigen::Index>(Q));
     for (std::size_t k = 0; k < Q; ++k) q[static_cast<Eigen::Index>(k)] = m.q_goal[row * Q + k];
-    // Each finger in the grasp presses along the inward normal at its stored contact.
-    std::vector<Eigen::Vector3d> press(hand.fingers().size(), Eigen::Vector3d::Zero());
-    for (std::size_t fi = 0; fi < press.size(); ++fi)
+    std::vector<pipeline::SimContact> contacts;
+    for (std::size_t fi = 0; fi < hand.fingers().size(); ++fi)
       if (m.finger_mask[row] >> fi & 1u) {
-        const float* nrm = &m.contact_n[(row * press.size() + fi) * 3];
-        press[fi] = Eigen::Vector3d(nrm[0], nrm[1], nrm[2]);
+        const float* cp = &m.contact_p[(row * hand.fingers().size() + fi) * 3];
+        const float* cn = &m.contact_n[(row * hand.fingers().size() + fi) * 3];
+        contacts.push_back({static_cast<int>(fi), Eigen::Vector3d(cp[0], cp[1], cp[2]), Eigen::Vector3d(cn[0], cn[1], cn[2])});
       }
     Row r;
     r.row = row;
     r.predicted_N = m.max_weight[row];
     r.liftable = r.predicted_N >= weight_N;
-    r.sim = sim.Run(X_OP, hand.q_open(), q, press, g, r.predicted_N);
+    r.sim = sim.Run(X_OP, hand.q_open(), q, contacts, grasp, ray, g, r.predicted_N);
     out.push_back(r);
   }
   // The summary: success overall and by the map's liftable flag, the confusion matrix,
@@ -200,9 +215,13 @@ void RegisterVerifyCommand(CLI::App& app) {
   cmd->add_option("--rows", f->rows, "Simulate these pose rows instead of a sample")->delimiter(',');
   cmd->add_option("--csv", f->csv, "Write one row per simulated grasp to this CSV file");
   cmd->add_option("--squeeze", f->physics.squeeze, "Fingertip targets past the contact along the inward normal (m)")->capture_default_str();
+  cmd->add_option("--press", f->physics.press_torque_fraction, "Internal grasp forces' largest joint torque, as a fraction of its limit")
+      ->capture_default_str();
   cmd->add_option("--servo-deflection", f->physics.servo_deflection, "Deflection at which a servo reaches its torque limit (rad, m)")
       ->capture_default_str();
   cmd->add_option("--timestep", f->physics.timestep, "Simulation time step (s)")->capture_default_str();
+  cmd->add_flag("!--no-feed-forward", f->physics.feed_forward,
+                "Fingers only press and yield: no servo torques for the load from the map's Alg. 6 contact forces");
   cmd->add_flag("--json", f->json, "Print JSON");
   cmd->callback([f] { Verify(*f); });
 }

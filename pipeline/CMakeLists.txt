@@ -17,5 +17,5 @@ target_link_libraries(graspmap_pipeline
 # graspmap::physics: stored grasps simulated in MuJoCo (issue 20, physics.h).
 graspmap_library(physics SOURCES src/physics.cpp)
 target_link_libraries(graspmap_physics
-  PUBLIC graspmap::hands graspmap::objects Eigen3::Eigen
+  PUBLIC graspmap::pipeline graspmap::grasp graspmap::hands graspmap::objects Eigen3::Eigen
   PRIVATE mujoco::mujoco Qhull::qhull_r fmt::fmt)

@@ -20,6 +20,7 @@
 #include "graspmap/core/error.h"
 #include "graspmap/core/markup.h"
 #include "graspmap/hands/kinematics.h"
+#include "graspmap/pipeline/planner.h"
 
 namespace graspmap::pipeline {
 namespace {
@@ -137,6 +138,25 @@ struct Builder {
   }
 };
 
+// Internal forces of a grasp: no net wrench, each inside its friction cone. Alg. 6 along
+// +d and -d gives forces f+ and f- with sum G f+ = -t+ d and sum G f- = t- d, so
+// f+ / t+ + f- / t- has none; summed over the 6 axes of wrench space, most contacts
+// press. Zero forces when the grasp is not force closure.
+std::vector<Eigen::Vector3d> InternalForces(std::span<const FingerContact> contacts, const GraspParams& grasp,
+                                            const RayShootingParams& ray) {
+  std::vector<Eigen::Vector3d> f(contacts.size(), Eigen::Vector3d::Zero());
+  RayShootingScratch scratch;
+  RayShootingResult out;
+  for (int axis = 0; axis < 6; ++axis)
+    for (const double sign : {1.0, -1.0}) {
+      const Wrench d = sign * Wrench::Unit(axis);
+      ShootRayTorqueLimited(contacts, grasp, d, ray, scratch, out);
+      if (out.status == RayStatus::kNotForceClosure || !(out.t > 0.0)) continue;
+      for (std::size_t i = 0; i < f.size(); ++i) f[i] += out.forces_O[i] / out.t;
+    }
+  return f;
+}
+
 }  // namespace
 
 void Validate(const PhysicsParams& p, const std::string& where) {
@@ -153,6 +173,8 @@ void Validate(const PhysicsParams& p, const std::string& where) {
   Require(std::isfinite(p.damping) && p.damping >= 0.0, "damping = {} in {}; need >= 0", p.damping, where);
   positive(p.servo_deflection, "servo_deflection");
   Require(std::isfinite(p.squeeze) && p.squeeze >= 0.0, "squeeze = {} in {}; need >= 0", p.squeeze, where);
+  Require(std::isfinite(p.press_torque_fraction) && p.press_torque_fraction >= 0.0 && p.press_torque_fraction <= 1.0,
+          "press_torque_fraction = {} in {}; need 0..1", p.press_torque_fraction, where);
   positive(p.close_seconds, "close_seconds");
   Require(std::isfinite(p.settle_seconds) && p.settle_seconds >= 0.0, "settle_seconds = {} in {}; need >= 0", p.settle_seconds,
           where);
@@ -196,22 +218,23 @@ std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectMo
       mp.com_O.x(), mp.com_O.y(), mp.com_O.z(), q_principal.w(), q_principal.x(), q_principal.y(), q_principal.z(), mp.mass,
       moments.x(), moments.y(), moments.z());
   // Hand geoms collide with the object's only: contype & conaffinity pairs 1-2. Contacts
-  // are stiffer than MuJoCo's default (time constant 2 time steps, impedance 0.99-0.999):
+  // are stiffer than MuJoCo's default (time constant 2 time steps, the least MuJoCo
+  // advises, and impedance 0.99-0.999):
   // with the default, a 5 N pad sank 1.7 mm into a 0.2 kg box and pressed with 0.7 N (the
   // servo's error used up); the analytic gripper test checks the force reaches the limit.
   const int condim = params.torsional_friction > 0.0 ? 4 : 3;
   std::string xml = fmt::format(
       "<mujoco model=\"graspmap {} on {}\">\n"
       "  <compiler angle=\"radian\" inertiafromgeom=\"false\" autolimits=\"true\"/>\n"
-      "  <option timestep=\"{:.17g}\" cone=\"elliptic\" impratio=\"10\" noslip_iterations=\"5\" gravity=\"0 0 0\"/>\n"
+      "  <option timestep=\"{:.17g}\" cone=\"elliptic\" impratio=\"10\" gravity=\"0 0 0\"/>\n"
       "  <default>\n"
-      "    <default class=\"hand\"><geom contype=\"1\" conaffinity=\"2\" condim=\"{}\" friction=\"{:.17g} {:.17g} 0.0001\" solref=\"0.004 1\" solimp=\"0.99 0.999 0.001\"/></default>\n"
-      "    <default class=\"object\"><geom contype=\"2\" conaffinity=\"1\" condim=\"{}\" friction=\"{:.17g} {:.17g} 0.0001\" solref=\"0.004 1\" solimp=\"0.99 0.999 0.001\"/></default>\n"
+      "    <default class=\"hand\"><geom contype=\"1\" conaffinity=\"2\" condim=\"{}\" friction=\"{:.17g} {:.17g} 0.0001\" solref=\"{:.17g} 1\" solimp=\"0.99 0.999 0.001\"/></default>\n"
+      "    <default class=\"object\"><geom contype=\"2\" conaffinity=\"1\" condim=\"{}\" friction=\"{:.17g} {:.17g} 0.0001\" solref=\"{:.17g} 1\" solimp=\"0.99 0.999 0.001\"/></default>\n"
       "  </default>\n"
       "  <asset>\n{}  </asset>\n"
       "  <worldbody>\n{}{}  </worldbody>\n",
-      EscapeMarkup(hand.name()), EscapeMarkup(object.name()), params.timestep, condim, params.mu, params.torsional_friction, condim, params.mu,
-      params.torsional_friction, b.assets, b.bodies, object_body);
+      EscapeMarkup(hand.name()), EscapeMarkup(object.name()), params.timestep, condim, params.mu, params.torsional_friction,
+      2.0 * params.timestep, condim, params.mu, params.torsional_friction, 2.0 * params.timestep, b.assets, b.bodies, object_body);
   if (!b.equalities.empty()) xml += "  <equality>\n" + b.equalities + "  </equality>\n";
   if (!b.actuators.empty()) xml += "  <actuator>\n" + b.actuators + "  </actuator>\n";
   xml += "</mujoco>\n";
@@ -312,7 +335,8 @@ GraspSim::GraspSim(const hands::HandModel& hand, const objects::ObjectModel& obj
 GraspSim::~GraspSim() { delete impl_; }
 
 GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorXd& q_open, const Eigen::VectorXd& q_goal,
-                             std::span<const Eigen::Vector3d> press_O, const Eigen::Vector3d& gravity_O, double predicted_N) {
+                             std::span<const SimContact> contacts, const GraspParams& grasp, const RayShootingParams& ray,
+                             const Eigen::Vector3d& gravity_O, double predicted_N) {
   auto& s = *impl_;
   const auto& p = s.params;
   const auto& hand = *s.hand;
@@ -333,30 +357,79 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
   for (int k = 0; k < 7; ++k) s.d->qpos[s.object_qpos + k] = k == 3 ? 1.0 : 0.0;
   for (int k = 0; k < 3; ++k) s.m->opt.gravity[k] = 0.0;
   mj_forward(s.m, s.d);
-  // Targets: each finger's fingertip `squeeze` past its contact along press_O (the
-  // inward contact normal), through its Jacobian at q_goal (damped least squares), within
-  // the joint limits; fingers without a contact go to q_goal.
-  Require(press_O.size() == hand.fingers().size(), "GraspSim::Run: {} press directions for {} fingers", press_O.size(),
-          hand.fingers().size());
-  Eigen::VectorXd target = q_goal;
+  // Targets (physics.h): q_goal + J^T f / kp for internal forces f in equilibrium, plus
+  // `squeeze` along each inward normal.
   const Eigen::Matrix3d R_PO = X_OP.linear().transpose();
-  for (std::size_t f = 0; f < hand.fingers().size(); ++f) {
-    if (press_O[f].squaredNorm() == 0.0) continue;
-    const auto& finger = hand.fingers()[f];
+  std::vector<FingerContact> fc(contacts.size());
+  for (std::size_t i = 0; i < contacts.size(); ++i) {
+    const auto& c = contacts[i];
+    Require(c.finger >= 0 && c.finger < static_cast<int>(hand.fingers().size()), "GraspSim::Run: contact {} has finger {}", i,
+            c.finger);
+    const auto& finger = hand.fingers()[static_cast<std::size_t>(c.finger)];
+    fc[i].contact = MakeContact(c.p_O, c.n_O.normalized());
+    fc[i].J_O = X_OP.linear() * TipPointJacobian(finger, hands::FingerJointValues(finger, q_goal), X_OP.inverse() * c.p_O);
+    fc[i].tau_max.resize(static_cast<Eigen::Index>(finger.dofs.size()));
+    for (std::size_t k = 0; k < finger.dofs.size(); ++k)
+      fc[i].tau_max[static_cast<Eigen::Index>(k)] =
+          hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(finger.dofs[k])])].effort;
+  }
+  const std::vector<Eigen::Vector3d> f_int = InternalForces(fc, grasp, ray);
+  double peak = 0.0;  // the largest |tau| / tau_max of the internal forces
+  for (std::size_t i = 0; i < fc.size(); ++i)
+    peak = std::max(peak, ((fc[i].J_O.transpose() * f_int[i]).cwiseAbs().array() / fc[i].tau_max.array()).maxCoeff());
+  const double press = peak > 0.0 ? p.press_torque_fraction / peak : 0.0;
+  // Feed-forward of the load (physics.h): Alg. 6's forces along gravity, sum G f_g = -t_g d.
+  const Eigen::Vector3d g = gravity_O.normalized();
+  std::vector<Eigen::Vector3d> f_g(fc.size(), Eigen::Vector3d::Zero());
+  double t_g = 0.0;
+  if (p.feed_forward) {
+    RayShootingScratch scratch;
+    RayShootingResult out;
+    ShootRayTorqueLimited(fc, grasp, GravityDirection(g), ray, scratch, out);
+    if (out.status != RayStatus::kNotForceClosure && out.t > 0.0) {
+      f_g = out.forces_O;
+      t_g = out.t;
+    }
+  }
+  // Per finger dof, the squeeze along the normals, the internal forces' torque and the
+  // load's torque per newton.
+  Eigen::VectorXd dq_base = Eigen::VectorXd::Zero(Q), tau_int = Eigen::VectorXd::Zero(Q), tau_load = Eigen::VectorXd::Zero(Q),
+                  tau_limit = Eigen::VectorXd::Ones(Q);
+  for (std::size_t i = 0; i < fc.size(); ++i) {
+    const auto& finger = hand.fingers()[static_cast<std::size_t>(contacts[i].finger)];
     hands::FingertipState tip;
     hands::FingerJacobian J;
     hands::FingertipKinematics(finger, hands::FingerJointValues(finger, q_goal), tip, &J);
-    const Eigen::Vector3d dx = p.squeeze * (R_PO * press_O[f].normalized());
+    const Eigen::Vector3d dx = p.squeeze * (R_PO * fc[i].contact.n_O);
     const Eigen::Matrix3d JJt = J * J.transpose() + kSqueezeDamping * Eigen::Matrix3d::Identity();
-    const Eigen::VectorXd dq = J.transpose() * JJt.ldlt().solve(dx);
-    for (std::size_t k = 0; k < finger.dofs.size(); ++k) target[finger.dofs[k]] += dq[static_cast<Eigen::Index>(k)];
+    const Eigen::VectorXd dq_squeeze = J.transpose() * JJt.ldlt().solve(dx);
+    const Eigen::VectorXd ti = press * (fc[i].J_O.transpose() * f_int[i]);
+    const Eigen::VectorXd tl = t_g > 0.0 ? Eigen::VectorXd(fc[i].J_O.transpose() * f_g[i] / t_g) : Eigen::VectorXd::Zero(ti.size());
+    for (std::size_t k = 0; k < finger.dofs.size(); ++k) {
+      const auto kk = static_cast<Eigen::Index>(k);
+      const int dof = finger.dofs[k];
+      dq_base[dof] += dq_squeeze[kk];
+      tau_int[dof] += ti[kk];
+      tau_load[dof] += tl[kk];
+      tau_limit[dof] = fc[i].tau_max[kk];
+    }
   }
-  for (int k = 0; k < Q; ++k) {
-    const auto& joint = hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(k)])];
-    if (joint.type != hands::JointType::kContinuous) target[k] = std::clamp(target[k], joint.lower, joint.upper);
-  }
+  // A servo presses with kp (target - q) = tau at q = q_goal: target = q_goal + tau / kp.
+  auto targets = [&](double load_N, Eigen::VectorXd& target) {
+    target = q_goal + dq_base + (tau_int + load_N * tau_load).cwiseQuotient(tau_limit) * p.servo_deflection;
+    for (int k = 0; k < Q; ++k) {
+      const auto& joint = hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(k)])];
+      if (joint.type != hands::JointType::kContinuous) target[k] = std::clamp(target[k], joint.lower, joint.upper);
+    }
+  };
+  auto command = [&](const Eigen::VectorXd& target) {
+    for (int k = 0; k < Q; ++k) s.d->ctrl[s.dof_actuator[static_cast<std::size_t>(k)]] = target[k];
+  };
+  Eigen::VectorXd target;
+  targets(0.0, target);
   auto steps = [&](double seconds) { return std::max(1, static_cast<int>(std::lround(seconds / p.timestep))); };
   auto finish = [&](SimOutcome o) {
+
     r.outcome = o;
     r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return r;
@@ -389,9 +462,11 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
     const int b1 = s.m->geom_bodyid[s.d->contact[c].geom1], b2 = s.m->geom_bodyid[s.d->contact[c].geom2];
     r.contacts += (b1 == s.object_body) != (b2 == s.object_body);
   }
-  // Gravity on; held while the object stays within the limits over the whole hold.
-  const Eigen::Vector3d g = gravity_O.normalized();
+  // Gravity on (and its feed-forward); held while the object stays within the limits
+  // over the whole hold.
   for (int k = 0; k < 3; ++k) s.m->opt.gravity[k] = p.gravity * g[k];
+  targets(s.object_weight, target);
+  command(target);
   const double max_rot = p.max_rotation_deg * std::numbers::pi / 180.0;
   auto moved = [&](const Eigen::Vector3d& x_ref, const Eigen::Quaterniond& q_ref, double& translation, double& rotation) {
     translation = std::max(translation, (s.ObjectPosition() - x_ref).norm());
@@ -405,6 +480,7 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
     dropped = moved(x0, q0, r.translation, rot);
   }
   r.rotation_deg = rot * 180.0 / std::numbers::pi;
+
   if (s.Diverged()) return finish(SimOutcome::kUnstable);
   if (dropped) return finish(SimOutcome::kDropped);
   // Load test: an extra force along gravity at the CM, raised in steps until it slips.
@@ -416,6 +492,8 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
   r.load_capped = true;
   for (double extra = step_N; s.object_weight + extra <= p.load_max_factor * scale + 1e-12; extra += step_N) {
     for (int k = 0; k < 3; ++k) s.d->xfrc_applied[6 * s.object_body + k] = extra * g[k];
+    targets(s.object_weight + extra, target);
+    command(target);
     bool slipped = false;
     for (int i = 0, n = steps(p.load_step_seconds); i < n && !slipped; ++i) {
       mj_step(s.m, s.d);

@@ -56,15 +56,20 @@ GripperCase Gripper(double mass) {
 GraspSimResult Squeeze(const GripperCase& c, double mu, double predicted_N) {
   PhysicsParams p;
   p.mu = mu;
-  p.squeeze = 0.002;
-  p.servo_deflection = 0.002;  // the pads press with their full force limit
+  p.squeeze = 0.0;
+  p.press_torque_fraction = 1.0;  // the pads press with their full force limit
+  p.servo_deflection = 0.002;
   p.load_step_fraction = 0.05;
   GraspSim sim(c.hand, c.box, p);
   Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
   X_OP.translation() = Eigen::Vector3d(0.0, 0.0, -0.06);
-  const std::vector<Eigen::Vector3d> press = {Eigen::Vector3d::UnitY(), -Eigen::Vector3d::UnitY()};
+  const std::vector<SimContact> contacts = {{0, Eigen::Vector3d(0, -0.02, 0), Eigen::Vector3d::UnitY()},
+                                            {1, Eigen::Vector3d(0, 0.02, 0), -Eigen::Vector3d::UnitY()}};
+  GraspParams grasp;
+  grasp.mu = std::max(mu, 0.1);  // the internal forces need friction cones; the simulation gets mu
   // Gravity along -z, along the pads: only friction holds the box.
-  return sim.Run(X_OP, Eigen::Vector2d(0.0, 0.0), Eigen::Vector2d(0.02, 0.02), press, -Eigen::Vector3d::UnitZ(), predicted_N);
+  return sim.Run(X_OP, Eigen::Vector2d(0.0, 0.0), Eigen::Vector2d(0.02, 0.02), contacts, grasp, RayShootingParams{},
+                 -Eigen::Vector3d::UnitZ(), predicted_N);
 }
 
 TEST(Physics, ParallelGripperHoldsUpToTwoMuF) {

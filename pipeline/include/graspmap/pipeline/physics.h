@@ -12,10 +12,18 @@
 //   base under position servos they only shape transients); joints an armature and
 //   damping so that the servos are stable at the time step.
 // - Servos: position actuators on the independent joints, stiffness kp = effort /
-//   servo_deflection, force capped at the joint's torque limit (effort). Each fingertip's
-//   target lies `squeeze` past its stored contact along the inward normal (mapped to the
-//   joints by the finger's Jacobian), so that a finger at contact presses into the object
-//   and presses harder, up to its limits, as a load deflects it.
+//   servo_deflection, force capped at the joint's torque limit (effort). The fingers press
+//   with internal forces in equilibrium (no net wrench on the object, inside the friction
+//   cones): the sum over +-6 wrench directions of Alg. 6's contact forces, each over its
+//   ray length, scaled so that the largest joint torque is press_torque_fraction of its
+//   limit. A servo's target is q_goal + J^T f / kp (it presses with J^T f while the
+//   fingertip stays at the contact), plus `squeeze` along the inward normal, so that the
+//   contact is made; a load then deflects the fingers, and they press harder, up to
+//   their limits. Equal squeezes instead pushed the released object about and lost
+//   contacts (23 of 40 held on the default map). With feed_forward, the servos add
+//   J^T f for Alg. 6's forces holding the current load (weight, then the load test's
+//   force): a check of the prediction's contact forces in physics, beyond which the
+//   servos saturate at their torque limits and the object slips.
 // - The object is held where it rests while the fingers close (as a support or the
 //   operator would hold it), then released between them before gravity comes on: the
 //   first finger to arrive would otherwise push a free, weightless object away.
@@ -32,18 +40,24 @@
 
 #include "graspmap/hands/hand_model.h"
 #include "graspmap/objects/object_model.h"
+#include "graspmap/pipeline/ray_shooting.h"
 
 namespace graspmap::pipeline {
 
 struct PhysicsParams {
-  double timestep = 0.002;          // s
+  double timestep = 0.004;          // s
   double mu = 0.5;                  // Coulomb friction, hand-object
   double torsional_friction = 0.0;  // > 0: soft-finger contacts (condim 4), m
   double link_mass = 0.02;          // kg, nominal per moving link
   double armature = 0.002;          // kg m^2 (or kg) per joint
   double damping = 0.05;            // N m s / rad per joint
   double servo_deflection = 0.02;   // rad (m for prismatic joints): kp = effort / this
-  double squeeze = 0.002;           // m: each fingertip's target past its contact, along the inward normal
+  double squeeze = 0.0005;          // m: each fingertip's target past its contact, along the inward normal
+  double press_torque_fraction = 0.3;  // of the torque limits, the internal forces' largest joint torque
+  // Model-based grasp force control: the servos also add the torques of Alg. 6's contact
+  // forces for the current load (the weight once gravity is on, plus the load test's
+  // force), as a hand that knows its object would. Off: the fingers only press and yield.
+  bool feed_forward = true;
   double close_seconds = 0.4;       // open -> goal + squeeze, linearly
   double settle_seconds = 0.2;      // at the target, gravity off (the object held where it rests)
   double release_seconds = 0.1;     // the object released between the fingers, gravity off
@@ -88,6 +102,12 @@ struct GraspSimResult {
   double seconds = 0.0;            // wall time of the simulation
 };
 
+// One contact of a stored grasp: the finger and the point and inward normal (object frame).
+struct SimContact {
+  int finger = -1;
+  Eigen::Vector3d p_O = Eigen::Vector3d::Zero(), n_O = Eigen::Vector3d::UnitZ();
+};
+
 // A compiled model of one hand and object (MuJoCo's mjModel and mjData), reused for every
 // grasp: the palm's pose is set per run.
 class GraspSim {
@@ -97,12 +117,12 @@ class GraspSim {
   GraspSim(const GraspSim&) = delete;
   GraspSim& operator=(const GraspSim&) = delete;
 
-  // Runs the protocol with the palm at X_OP, from q_open to q_goal, gravity along
-  // gravity_O (object frame); press_O per finger: the inward normal at its contact
-  // (object frame), zero for a finger without one; predicted_N scales the load test's
-  // steps (the stored max_weight).
+  // Runs the protocol with the palm at X_OP, from q_open to q_goal, the grasp's contacts
+  // (object frame), gravity along gravity_O (object frame); predicted_N scales the load
+  // test's steps (the stored max_weight). grasp and ray are the map's Alg. 6 parameters.
   GraspSimResult Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorXd& q_open, const Eigen::VectorXd& q_goal,
-                     std::span<const Eigen::Vector3d> press_O, const Eigen::Vector3d& gravity_O, double predicted_N);
+                     std::span<const SimContact> contacts, const GraspParams& grasp, const RayShootingParams& ray,
+                     const Eigen::Vector3d& gravity_O, double predicted_N);
   const std::string& mjcf() const { return mjcf_; }
 
  private:

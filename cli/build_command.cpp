@@ -435,7 +435,7 @@ void Pose(const PoseFlags& f) {
     PrintJson(j);
     return;
   }
-  fmt::print("pose {} of {}: voxel {}, orientation {}; palm at ({:.4f}, {:.4f}, {:.4f}), q = ({:.5f}, {:.5f}, {:.5f}, {:.5f})\n",
+  fmt::print("pose {} of {}: voxel {}, orientation {}; palm at ({:.4f}, {:.4f}, {:.4f}), R_OP wxyz ({:.5f}, {:.5f}, {:.5f}, {:.5f})\n",
              f.row, f.map, v, m.orientation[i], position[0].get<double>(), position[1].get<double>(),
              position[2].get<double>(), q[0], q[1], q[2], q[3]);
   fmt::print("  epsilon {:.5f}, max weight {:.3f} N\n", m.epsilon[i], m.max_weight[i]);

@@ -79,10 +79,6 @@ void Verify(const VerifyFlags& f) {
   pipeline::PhysicsParams pp = f.physics;
   pp.mu = m.attrs.mu;
   const double hull_excess = pipeline::HullExcess(object);
-  Require(hull_excess <= pp.max_hull_excess,
-          "{}: object {} has a convex hull {:.1f} % larger than its mesh; MuJoCo collides meshes by their hulls, so grasps on "
-          "it cannot be verified (limit {:.0f} %)",
-          f.map, object.name(), 100.0 * hull_excess, 100.0 * pp.max_hull_excess);
   // The rows: a seeded sample without replacement (all when there are fewer).
   std::vector<std::uint32_t> rows(m.num_poses());
   std::iota(rows.begin(), rows.end(), 0u);
@@ -171,6 +167,8 @@ void Verify(const VerifyFlags& f) {
       {"object", object.name()},
       {"object_weight_N", weight_N},
       {"hull_excess", hull_excess},
+      {"collision_pieces", sim.object_collision().pieces},
+      {"collision_excess", sim.object_collision().excess},
       {"samples", total},
       {"seed", f.seed},
       {"held", held},
@@ -191,6 +189,10 @@ void Verify(const VerifyFlags& f) {
   }
   fmt::print("graspmap verify {}: {} on {} ({:.3f} N), {} grasps simulated in MuJoCo (seed {})\n", f.map, hand.name(), object.name(),
              weight_N, total, f.seed);
+  fmt::print("  object collides as {}: {:.1f} % of its volume outside it (its own hull: {:.1f} %)\n",
+             sim.object_collision().pieces == 1 ? std::string("its mesh's convex hull")
+                                                : fmt::format("{} convex pieces", sim.object_collision().pieces),
+             100.0 * sim.object_collision().excess, 100.0 * hull_excess);
   for (const auto& note : notes) fmt::print("  note: {}\n", note);
   fmt::print("  held for {} s: {} of {} ({:.1f} %); the map says liftable: {} of {} held; not liftable: {} of {} held\n",
              pp.hold_seconds, held, total, 100.0 * held / total, held_liftable, liftable, held_not, not_liftable);
@@ -215,6 +217,8 @@ void RegisterVerifyCommand(CLI::App& app) {
   cmd->add_option("--rows", f->rows, "Simulate these pose rows instead of a sample")->delimiter(',');
   cmd->add_option("--csv", f->csv, "Write one row per simulated grasp to this CSV file");
   cmd->add_option("--squeeze", f->physics.squeeze, "Fingertip targets past the contact along the inward normal (m)")->capture_default_str();
+  cmd->add_option("--press-weight", f->physics.press_weight_factor, "Internal forces' largest contact force at most this x the weight (0: off)")
+      ->capture_default_str();
   cmd->add_option("--press", f->physics.press_torque_fraction, "Internal grasp forces' largest joint torque, as a fraction of its limit")
       ->capture_default_str();
   cmd->add_option("--servo-deflection", f->physics.servo_deflection, "Deflection at which a servo reaches its torque limit (rad, m)")

@@ -133,6 +133,12 @@ struct Builder {
       }
     }
     Geoms(bodies, l, Eigen::Isometry3d::Identity(), indent + "  ");
+    // The fingertip spheres the planner made its contacts with (sidecar), on their links:
+    // a URDF's meshes need not reach them (the Shadow hand's distal meshes do not).
+    for (const auto& finger : hand.fingers())
+      if (finger.tip_link == l)
+        bodies += fmt::format("{}  <geom class=\"hand\" type=\"sphere\" size=\"{:.17g}\" pos=\"{:.17g} {:.17g} {:.17g}\"/>\n", indent,
+                              finger.radius, finger.p_LC.x(), finger.p_LC.y(), finger.p_LC.z());
     for (const int j : child_joints[static_cast<std::size_t>(l)]) Body(j, indent + "  ");
     bodies += fmt::format("{}</body>\n", indent);
   }
@@ -191,7 +197,7 @@ void Validate(const PhysicsParams& p, const std::string& where) {
 }
 
 std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectModel& object, const Eigen::Isometry3d& X_OP,
-                           const PhysicsParams& params) {
+                           const PhysicsParams& params, ObjectCollision* collision) {
   Validate(params, "physics parameters");
   Builder b(hand, params);
   // The palm, fixed at X_OP, with the links not below it where the open hand has them.
@@ -205,7 +211,32 @@ std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectMo
   // The object, free, at rest in its own frame (the world).
   const auto& mp = object.mass();
   Require(mp.mass > 0.0 && std::isfinite(mp.mass), "object {}: mass {} kg; physics needs a positive mass", object.name(), mp.mass);
-  AppendMesh(b.assets, "object", object.mesh(), Eigen::Isometry3d::Identity());
+  // The object's collision geometry: its mesh when its hull is close enough to it, else
+  // the convex pieces of its decomposition.
+  std::string object_geoms;
+  ObjectCollision used;
+  used.excess = HullExcess(object);
+  if (used.excess <= params.max_hull_excess) {
+    AppendMesh(b.assets, "object", object.mesh(), Eigen::Isometry3d::Identity());
+    object_geoms = "      <geom class=\"object\" type=\"mesh\" mesh=\"object\"/>\n";
+  } else {
+    const ConvexDecomposition parts = DecomposeConvex(object, params.decomposition);
+    Require(parts.excess <= params.max_hull_excess,
+            "object {}: its convex hull is {:.1f} % larger than its mesh, and a decomposition into {} convex pieces still "
+            "{:.1f} % (limit {:.0f} %): MuJoCo collides meshes by convex hulls, so grasps on it cannot be verified",
+            object.name(), 100.0 * HullExcess(object), parts.pieces.size(), 100.0 * parts.excess, 100.0 * params.max_hull_excess);
+    used.pieces = static_cast<int>(parts.pieces.size());
+    used.excess = parts.excess;
+    for (std::size_t i = 0; i < parts.pieces.size(); ++i) {
+      TriangleMesh piece;
+      piece.vertices = parts.pieces[i];  // MuJoCo takes the hull of the vertices
+      const std::string name = fmt::format("object{}", i);
+      b.assets += fmt::format("    <mesh name=\"{}\" vertex=\"", name);
+      for (const auto& v : piece.vertices) b.assets += fmt::format("{:.9g} {:.9g} {:.9g} ", v.x(), v.y(), v.z());
+      b.assets += "\"/>\n";
+      object_geoms += fmt::format("      <geom class=\"object\" type=\"mesh\" mesh=\"{}\"/>\n", name);
+    }
+  }
   const Eigen::Matrix3d I = 0.5 * (mp.inertia_com + mp.inertia_com.transpose());
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(I);
   const Eigen::Vector3d moments = eig.eigenvalues().cwiseMax(kMinInertia);
@@ -214,9 +245,9 @@ std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectMo
   const std::string object_body = fmt::format(
       "    <body name=\"object\">\n      <freejoint name=\"object\"/>\n      <inertial pos=\"{:.17g} {:.17g} {:.17g}\" "
       "quat=\"{:.17g} {:.17g} {:.17g} {:.17g}\" mass=\"{:.17g}\" diaginertia=\"{:.17g} {:.17g} {:.17g}\"/>\n"
-      "      <geom class=\"object\" type=\"mesh\" mesh=\"object\"/>\n    </body>\n",
+      "{}    </body>\n",
       mp.com_O.x(), mp.com_O.y(), mp.com_O.z(), q_principal.w(), q_principal.x(), q_principal.y(), q_principal.z(), mp.mass,
-      moments.x(), moments.y(), moments.z());
+      moments.x(), moments.y(), moments.z(), object_geoms);
   // Hand geoms collide with the object's only: contype & conaffinity pairs 1-2. Contacts
   // are stiffer than MuJoCo's default (time constant 2 time steps, the least MuJoCo
   // advises, and impedance 0.99-0.999):
@@ -235,32 +266,175 @@ std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectMo
       "  <worldbody>\n{}{}  </worldbody>\n",
       EscapeMarkup(hand.name()), EscapeMarkup(object.name()), params.timestep, condim, params.mu, params.torsional_friction,
       2.0 * params.timestep, condim, params.mu, params.torsional_friction, 2.0 * params.timestep, b.assets, b.bodies, object_body);
+  if (collision) *collision = used;
   if (!b.equalities.empty()) xml += "  <equality>\n" + b.equalities + "  </equality>\n";
   if (!b.actuators.empty()) xml += "  <actuator>\n" + b.actuators + "  </actuator>\n";
   xml += "</mujoco>\n";
   return xml;
 }
 
-double HullExcess(const objects::ObjectModel& object) {
-  const auto& v = object.mesh().vertices;
-  Require(v.size() >= 4, "object {}: {} vertices; a hull needs 4", object.name(), v.size());
+namespace {
+
+// A 3-D convex hull by Qhull: its volume, its vertices and its facets' planes
+// (n . x + offset <= 0 inside).
+struct Hull3 {
+  double volume = 0.0;
+  std::vector<Eigen::Vector3d> vertices;
+  std::vector<Eigen::Vector4d> planes;
+};
+
+std::optional<Hull3> ConvexHull3(std::span<const Eigen::Vector3d> points) {
+  if (points.size() < 4) return std::nullopt;
   std::vector<double> coords;
-  coords.reserve(3 * v.size());
-  for (const auto& p : v) coords.insert(coords.end(), {p.x(), p.y(), p.z()});
+  coords.reserve(3 * points.size());
+  for (const auto& p : points) coords.insert(coords.end(), {p.x(), p.y(), p.z()});
   qhT qh;
   FILE* devnull = std::fopen("/dev/null", "w");
   qh_zero(&qh, devnull);
-  char command[] = "qhull FA";
-  const int rc = qh_new_qhull(&qh, 3, static_cast<int>(v.size()), coords.data(), False, command, nullptr, devnull);
-  const double hull = rc == 0 ? qh.totvol : 0.0;
+  char command[] = "qhull Qt FA";
+  const int rc = qh_new_qhull(&qh, 3, static_cast<int>(points.size()), coords.data(), False, command, nullptr, devnull);
+  std::optional<Hull3> hull;
+  if (rc == 0) {
+    hull.emplace();
+    hull->volume = qh.totvol;
+    for (vertexT* v = qh.vertex_list; v && v->next; v = v->next) hull->vertices.emplace_back(v->point[0], v->point[1], v->point[2]);
+    for (facetT* f = qh.facet_list; f && f->next; f = f->next)
+      hull->planes.emplace_back(f->normal[0], f->normal[1], f->normal[2], f->offset);
+  }
   qh_freeqhull(&qh, !qh_ALL);
   int curlong = 0, totlong = 0;
   qh_memfreeshort(&qh, &curlong, &totlong);
   if (devnull) std::fclose(devnull);
-  Require(rc == 0, "object {}: Qhull failed on its {} vertices (code {})", object.name(), v.size(), rc);
+  return hull;
+}
+
+}  // namespace
+
+double HullExcess(const objects::ObjectModel& object) {
+  const auto& v = object.mesh().vertices;
+  const auto hull = ConvexHull3(v);
+  Require(hull.has_value(), "object {}: Qhull failed on its {} vertices", object.name(), v.size());
   const double volume = object.mass().volume;
   Require(volume > 0.0, "object {}: mesh volume {} m^3", object.name(), volume);
-  return hull / volume - 1.0;
+  return hull->volume / volume - 1.0;
+}
+
+ConvexDecomposition DecomposeConvex(const objects::ObjectModel& object, const DecompositionParams& params) {
+  Require(params.grid >= 8 && params.grid <= 256, "decomposition grid = {}; need 8..256", params.grid);
+  Require(params.max_pieces >= 1 && params.max_pieces <= 1024, "decomposition max_pieces = {}; need 1..1024", params.max_pieces);
+  const double volume = object.mass().volume;
+  Require(volume > 0.0, "object {}: mesh volume {} m^3", object.name(), volume);
+  // The grid: cells of side h over the bounding box, each centre inside the object or not.
+  const Eigen::AlignedBox3d box = object.bbox_O();
+  const double h = box.sizes().maxCoeff() / params.grid;
+  Eigen::Array3i n = ((box.sizes() / h).array().ceil().cast<int>()).max(1);
+  std::vector<Eigen::Vector3d> cells;
+  std::vector<char> inside;
+  for (int k = 0; k < n.z(); ++k)
+    for (int j = 0; j < n.y(); ++j)
+      for (int i = 0; i < n.x(); ++i) {
+        const Eigen::Vector3d c = box.min() + h * Eigen::Vector3d(i + 0.5, j + 0.5, k + 0.5);
+        cells.push_back(c);
+        inside.push_back(object.IsInside(c) ? 1 : 0);
+      }
+  const auto& surface = object.mesh().vertices;
+  const auto& shell = object.shell().p_O;
+  // A piece: an axis-aligned region; its points are the surface vertices and the inside
+  // cell centres in it. Its excess: cells in its hull but outside the object, over the
+  // hull's volume.
+  struct Piece {
+    Eigen::AlignedBox3d region;
+    Hull3 hull;
+    double excess_volume = 0.0;
+  };
+  auto make = [&](const Eigen::AlignedBox3d& region) -> std::optional<Piece> {
+    std::vector<Eigen::Vector3d> pts;
+    for (const auto& p : surface)
+      if (region.contains(p)) pts.push_back(p);
+    for (const auto& p : shell)
+      if (region.contains(p)) pts.push_back(p);
+    // Inside cells, and those within a cell of the region's faces moved onto them, so
+    // that neighbouring pieces meet at their common face.
+    for (std::size_t c = 0; c < cells.size(); ++c) {
+      if (!inside[c] || !region.contains(cells[c])) continue;
+      pts.push_back(cells[c]);
+      for (int a = 0; a < 3; ++a)
+        for (const double face : {region.min()[a], region.max()[a]})
+          if (std::abs(cells[c][a] - face) < h) {
+            Eigen::Vector3d q = cells[c];
+            q[a] = face;
+            pts.push_back(q);
+          }
+    }
+    auto hull = ConvexHull3(pts);
+    if (!hull) return std::nullopt;
+    Piece piece{region, std::move(*hull), 0.0};
+    int outside = 0;
+    for (std::size_t c = 0; c < cells.size(); ++c) {
+      if (inside[c] || !region.contains(cells[c])) continue;
+      bool in = true;
+      for (const auto& pl : piece.hull.planes)
+        if (pl.head<3>().dot(cells[c]) + pl.w() > 0.0) {
+          in = false;
+          break;
+        }
+      outside += in;
+    }
+    piece.excess_volume = outside * h * h * h;
+    return piece;
+  };
+  Eigen::AlignedBox3d all = box;
+  all.min().array() -= h;
+  all.max().array() += h;
+  std::vector<Piece> pieces;
+  if (auto p = make(all)) pieces.push_back(std::move(*p));
+  Require(!pieces.empty(), "object {}: Qhull failed on its points", object.name());
+  // Split the piece with the most excess at the middle of its region's longest side,
+  // until every piece is within max_excess of its hull or the budget is used.
+  while (static_cast<int>(pieces.size()) < params.max_pieces) {
+    std::size_t worst = 0;
+    for (std::size_t i = 1; i < pieces.size(); ++i)
+      if (pieces[i].excess_volume > pieces[worst].excess_volume) worst = i;
+    const Piece& w = pieces[worst];
+    if (w.excess_volume <= params.max_excess * w.hull.volume) break;
+    Eigen::Index axis = 0;
+    w.region.sizes().maxCoeff(&axis);
+    if (w.region.sizes()[axis] < 2.0 * h) break;
+    Eigen::AlignedBox3d lo = w.region, hi = w.region;
+    lo.max()[axis] = hi.min()[axis] = 0.5 * (w.region.min()[axis] + w.region.max()[axis]);
+    const Piece old = w;
+    pieces.erase(pieces.begin() + static_cast<std::ptrdiff_t>(worst));
+    auto a = make(lo), b = make(hi);
+    if (!a && !b) {
+      pieces.push_back(old);
+      break;
+    }
+    if (a) pieces.push_back(std::move(*a));
+    if (b) pieces.push_back(std::move(*b));
+  }
+  // Coverage on the grid: cells outside the object in some piece (excess), inside it in
+  // none (missing).
+  auto in_hull = [](const Hull3& hull, const Eigen::Vector3d& x) {
+    for (const auto& pl : hull.planes)
+      if (pl.head<3>().dot(x) + pl.w() > 0.0) return false;
+    return true;
+  };
+  int over = 0, under = 0;
+  for (std::size_t c = 0; c < cells.size(); ++c) {
+    bool covered = false;
+    for (const auto& p : pieces)
+      if (p.region.contains(cells[c]) && in_hull(p.hull, cells[c])) {
+        covered = true;
+        break;
+      }
+    over += covered && !inside[c];
+    under += !covered && inside[c];
+  }
+  ConvexDecomposition out;
+  for (auto& p : pieces) out.pieces.push_back(std::move(p.hull.vertices));
+  out.excess = over * h * h * h / volume;
+  out.missing = under * h * h * h / volume;
+  return out;
 }
 
 const char* ToString(SimOutcome o) {
@@ -302,7 +476,7 @@ GraspSim::GraspSim(const hands::HandModel& hand, const objects::ObjectModel& obj
     : impl_(new Impl) {
   impl_->params = params;
   impl_->hand = &hand;
-  mjcf_ = BuildGraspMjcf(hand, object, Eigen::Isometry3d::Identity(), params);
+  mjcf_ = BuildGraspMjcf(hand, object, Eigen::Isometry3d::Identity(), params, &collision_);
   auto vfs = std::make_unique<mjVFS>();
   mj_defaultVFS(vfs.get());
   Require(mj_makeEmptyFileVFS(vfs.get(), kModelFile, static_cast<int>(mjcf_.size())) == 0, "MuJoCo: cannot make the model file");
@@ -377,7 +551,10 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
   double peak = 0.0;  // the largest |tau| / tau_max of the internal forces
   for (std::size_t i = 0; i < fc.size(); ++i)
     peak = std::max(peak, ((fc[i].J_O.transpose() * f_int[i]).cwiseAbs().array() / fc[i].tau_max.array()).maxCoeff());
-  const double press = peak > 0.0 ? p.press_torque_fraction / peak : 0.0;
+  double largest = 0.0;  // the internal forces' largest contact force
+  for (const auto& f : f_int) largest = std::max(largest, f.norm());
+  double press = peak > 0.0 ? p.press_torque_fraction / peak : 0.0;
+  if (largest > 0.0 && p.press_weight_factor > 0.0) press = std::min(press, p.press_weight_factor * s.object_weight / largest);
   // Feed-forward of the load (physics.h): Alg. 6's forces along gravity, sum G f_g = -t_g d.
   const Eigen::Vector3d g = gravity_O.normalized();
   std::vector<Eigen::Vector3d> f_g(fc.size(), Eigen::Vector3d::Zero());

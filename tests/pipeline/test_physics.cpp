@@ -4,6 +4,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 
 #include "graspmap/core/error.h"
@@ -58,6 +59,7 @@ GraspSimResult Squeeze(const GripperCase& c, double mu, double predicted_N) {
   p.mu = mu;
   p.squeeze = 0.0;
   p.press_torque_fraction = 1.0;  // the pads press with their full force limit
+  p.press_weight_factor = 0.0;
   p.servo_deflection = 0.002;
   p.load_step_fraction = 0.05;
   GraspSim sim(c.hand, c.box, p);
@@ -97,6 +99,44 @@ TEST(Physics, EveryBundledHandCompiles) {
     PhysicsParams p;
     EXPECT_NO_THROW(GraspSim(hand, cylinder, p)) << name;
   }
+}
+
+// An L-shaped prism (a 4 x 4 cm square less a 2 x 2 cm quadrant, 2 cm thick): its hull is
+// a third larger than it; the decomposition's pieces cover it within a few percent.
+TEST(Physics, DecompositionOfAnLShapeCoversItClosely) {
+  constexpr double kMaxExcess = 0.05, kMaxMissing = 0.01;
+  const auto dir = test::FreshDir("physics_l_shape");
+  // The L polygon counter-clockwise in xy, extruded along z.
+  const std::vector<Eigen::Vector2d> poly = {{0, 0}, {0.04, 0}, {0.04, 0.02}, {0.02, 0.02}, {0.02, 0.04}, {0, 0.04}};
+  std::string obj;
+  for (const double z : {0.0, 0.02})
+    for (const auto& v : poly) obj += fmt::format("v {} {} {}\n", v.x(), v.y(), z);
+  // Caps (the L split into the triangles of a fan from vertex 3, the inner corner), sides.
+  const std::vector<std::array<int, 3>> cap = {{3, 4, 5}, {3, 5, 0}, {3, 0, 1}, {3, 1, 2}};
+  for (const auto& t : cap) {
+    obj += fmt::format("f {} {} {}\n", t[0] + 1, t[2] + 1, t[1] + 1);  // bottom, facing -z
+    obj += fmt::format("f {} {} {}\n", t[0] + 7, t[1] + 7, t[2] + 7);  // top
+  }
+  for (int i = 0; i < 6; ++i) {
+    const int j = (i + 1) % 6;
+    obj += fmt::format("f {} {} {}\nf {} {} {}\n", i + 1, j + 1, j + 7, i + 1, j + 7, i + 7);
+  }
+  test::WriteFile(dir / "l.obj", obj);
+  objects::ObjectParams op;
+  const objects::ObjectModel l = objects::LoadObject(objects::ParseObjectSpec((dir / "l.obj").string()), op);
+  ASSERT_NEAR(l.mass().volume, 3 * 0.02 * 0.02 * 0.02, 1e-9);
+  EXPECT_NEAR(HullExcess(l), 1.0 / 6.0, 0.01);  // the hull cuts the missing quadrant in half
+  const ConvexDecomposition d = DecomposeConvex(l);
+  EXPECT_GE(d.pieces.size(), 2u);
+  EXPECT_LE(d.pieces.size(), 8u);
+  EXPECT_LE(d.excess, kMaxExcess);
+  EXPECT_LE(d.missing, kMaxMissing);
+  // Every piece's vertices lie in the object's box.
+  Eigen::AlignedBox3d box = l.bbox_O();
+  box.min().array() -= 1e-9;
+  box.max().array() += 1e-9;
+  for (const auto& piece : d.pieces)
+    for (const auto& v : piece) EXPECT_TRUE(box.contains(v));
 }
 
 TEST(Physics, BadParametersAreNamed) {

@@ -28,9 +28,12 @@
 //   operator would hold it), then released between them before gravity comes on: the
 //   first finger to arrive would otherwise push a free, weightless object away.
 // - Mimic joints are MuJoCo joint equalities (value = coeff * master + offset).
+// - Each finger's fingertip sphere (sidecar) collides too: the planner's contacts are made
+//   with it, and a URDF's meshes need not reach it (the Shadow hand's do not).
 // - Contacts: hand against object only (no self-collision), friction mu of the map,
-//   elliptic cones; MuJoCo collides a mesh by its convex hull, so an object is verified
-//   only when its hull volume is within max_hull_excess of its mesh volume.
+//   elliptic cones; MuJoCo collides a mesh by its convex hull, so an object whose hull
+//   volume exceeds its mesh volume by more than max_hull_excess is split into convex
+//   pieces (DecomposeConvex), and refused when their hulls still exceed it.
 #include <optional>
 #include <span>
 #include <string>
@@ -44,6 +47,22 @@
 
 namespace graspmap::pipeline {
 
+// An approximate convex decomposition of an object (voxel-based, ours): the bounding box
+// split at the middle of its longest side, the piece whose hull leaves the most volume
+// outside the object first, until each piece's hull is within max_excess of the object
+// inside it (measured on a grid of `grid` cells along the longest side) or max_pieces.
+struct DecompositionParams {
+  int grid = 48;
+  int max_pieces = 48;
+  double max_excess = 0.02;
+};
+struct ConvexDecomposition {
+  std::vector<std::vector<Eigen::Vector3d>> pieces;  // hull vertices per piece, object frame
+  double excess = 0.0;   // grid volume outside the object inside some piece, over the mesh volume
+  double missing = 0.0;  // grid volume inside the object in no piece, over the mesh volume
+};
+ConvexDecomposition DecomposeConvex(const objects::ObjectModel& object, const DecompositionParams& params = {});
+
 struct PhysicsParams {
   double timestep = 0.004;          // s
   double mu = 0.5;                  // Coulomb friction, hand-object
@@ -54,6 +73,7 @@ struct PhysicsParams {
   double servo_deflection = 0.02;   // rad (m for prismatic joints): kp = effort / this
   double squeeze = 0.0005;          // m: each fingertip's target past its contact, along the inward normal
   double press_torque_fraction = 0.3;  // of the torque limits, the internal forces' largest joint torque
+  double press_weight_factor = 2.0;    // > 0: and their largest contact force at most this x the weight
   // Model-based grasp force control: the servos also add the torques of Alg. 6's contact
   // forces for the current load (the weight once gravity is on, plus the load test's
   // force), as a hand that knows its object would. Off: the fingers only press and yield.
@@ -70,16 +90,23 @@ struct PhysicsParams {
   double load_step_fraction = 0.1;
   double load_step_seconds = 0.1;
   double load_max_factor = 3.0;
-  double max_hull_excess = 0.05;  // hull volume / mesh volume - 1 accepted for the object
+  double max_hull_excess = 0.05;  // hull volume / mesh volume - 1 accepted for the object (or its pieces)
+  DecompositionParams decomposition;  // for an object whose own hull exceeds that
   double gravity = 9.81;          // m/s^2
 };
 // Throws Error naming the field and value.
 void Validate(const PhysicsParams& params, const std::string& where);
 
+// How the object collides in the model: its mesh's hull (1 piece) or convex pieces, and
+// the grid volume outside the object they cover, over its volume.
+struct ObjectCollision {
+  int pieces = 1;
+  double excess = 0.0;
+};
 // The MJCF text of the hand at palm pose X_OP (object frame = world) and the object free
 // at rest. Throws Error naming the hand or object when a shape cannot be expressed.
 std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectModel& object, const Eigen::Isometry3d& X_OP,
-                           const PhysicsParams& params);
+                           const PhysicsParams& params, ObjectCollision* collision = nullptr);
 
 // The object's convex-hull volume over its mesh volume, minus 1.
 double HullExcess(const objects::ObjectModel& object);
@@ -124,11 +151,13 @@ class GraspSim {
                      std::span<const SimContact> contacts, const GraspParams& grasp, const RayShootingParams& ray,
                      const Eigen::Vector3d& gravity_O, double predicted_N);
   const std::string& mjcf() const { return mjcf_; }
+  const ObjectCollision& object_collision() const { return collision_; }
 
  private:
   struct Impl;
   Impl* impl_ = nullptr;
   std::string mjcf_;
+  ObjectCollision collision_;
 };
 
 }  // namespace graspmap::pipeline

@@ -151,6 +151,23 @@ void Verify(const VerifyFlags& f) {
   }
   const int total = static_cast<int>(out.size());
   const int not_liftable = total - liftable;
+  // The liftable grasps by quartile of epsilon (the map's quality): barely force-closure
+  // grasps are the ones physics drops.
+  std::vector<const Row*> by_eps;
+  for (const auto& r : out)
+    if (r.liftable) by_eps.push_back(&r);
+  std::sort(by_eps.begin(), by_eps.end(), [&](const Row* a, const Row* b) { return m.epsilon[a->row] < m.epsilon[b->row]; });
+  json quartiles = json::array();
+  std::string quartile_text;
+  for (std::size_t q = 0; q < 4 && !by_eps.empty(); ++q) {
+    const std::size_t b = q * by_eps.size() / 4, e = (q + 1) * by_eps.size() / 4;
+    if (b == e) continue;
+    int h = 0;
+    for (std::size_t i = b; i < e; ++i) h += by_eps[i]->sim.outcome == pipeline::SimOutcome::kHeld;
+    const double lo = m.epsilon[by_eps[b]->row], hi = m.epsilon[by_eps[e - 1]->row];
+    quartiles.push_back({{"epsilon_min", lo}, {"epsilon_max", hi}, {"grasps", e - b}, {"held", h}});
+    quartile_text += fmt::format("{}{:.4f}-{:.4f}: {} of {}", quartile_text.empty() ? "" : "; ", lo, hi, h, e - b);
+  }
   if (!f.csv.empty()) {
     std::string csv = "row,voxel,orientation,predicted_N,liftable,outcome,close_translation_m,translation_m,rotation_deg,contacts,"
                       "load_N,load_capped,load_ratio,seconds\n";
@@ -179,6 +196,7 @@ void Verify(const VerifyFlags& f) {
       {"confusion", {{"liftable_held", held_liftable}, {"liftable_dropped", liftable - held_liftable},
                      {"not_liftable_held", held_not}, {"not_liftable_dropped", not_liftable - held_not}}},
       {"unstable", unstable},
+      {"liftable_by_epsilon_quartile", quartiles},
       {"load_ratio", {{"count", ratio.size()}, {"p10", Quantile(ratio, 0.1)}, {"median", Median(ratio)}, {"p90", Quantile(ratio, 0.9)}}},
       {"seconds_per_grasp", {{"median", Median(seconds)}, {"max", seconds.empty() ? 0.0 : *std::max_element(seconds.begin(), seconds.end())}}},
       {"failing_liftable_rows", failing},
@@ -192,10 +210,11 @@ void Verify(const VerifyFlags& f) {
   fmt::print("  object collides as {}: {:.1f} % of its volume outside it (its own hull: {:.1f} %)\n",
              sim.object_collision().pieces == 1 ? std::string("its mesh's convex hull")
                                                 : fmt::format("{} convex pieces", sim.object_collision().pieces),
-             100.0 * sim.object_collision().excess, 100.0 * hull_excess);
+             std::max(0.0, 100.0 * sim.object_collision().excess), std::max(0.0, 100.0 * hull_excess));
   for (const auto& note : notes) fmt::print("  note: {}\n", note);
   fmt::print("  held for {} s: {} of {} ({:.1f} %); the map says liftable: {} of {} held; not liftable: {} of {} held\n",
              pp.hold_seconds, held, total, 100.0 * held / total, held_liftable, liftable, held_not, not_liftable);
+  if (!quartile_text.empty()) fmt::print("  liftable ones held, by epsilon quartile: {}\n", quartile_text);
   fmt::print("  simulated load / max_weight: median {:.2f} (p10 {:.2f}, p90 {:.2f}) over {} held grasps\n", Median(ratio),
              Quantile(ratio, 0.1), Quantile(ratio, 0.9), ratio.size());
   fmt::print("  {:.1f} ms per grasp (median); {} unstable\n", 1e3 * Median(seconds), unstable);

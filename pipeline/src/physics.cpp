@@ -5,6 +5,7 @@
 #include <mujoco/mujoco.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -12,6 +13,7 @@
 #include <functional>
 #include <memory>
 #include <numbers>
+#include <span>
 
 #include <Eigen/Eigenvalues>
 #include <fmt/format.h>
@@ -36,15 +38,19 @@ std::string PoseAttributes(const Eigen::Isometry3d& X) {
                      q.y(), q.z());
 }
 
-// A mesh asset: vertices and faces inline (MuJoCo collides it by its convex hull).
-void AppendMesh(std::string& out, const std::string& name, const TriangleMesh& mesh, const Eigen::Isometry3d& X) {
+// A mesh asset: vertices (placed by X) and, when given, faces inline (MuJoCo collides it
+// by its convex hull; a convex piece needs no faces).
+void AppendMesh(std::string& out, const std::string& name, std::span<const Eigen::Vector3d> vertices,
+                std::span<const std::array<int, 3>> triangles, const Eigen::Isometry3d& X) {
   out += fmt::format("    <mesh name=\"{}\" vertex=\"", EscapeMarkup(name));
-  for (const auto& v : mesh.vertices) {
+  for (const auto& v : vertices) {
     const Eigen::Vector3d w = X * v;
     out += fmt::format("{:.9g} {:.9g} {:.9g} ", w.x(), w.y(), w.z());
   }
-  out += "\" face=\"";
-  for (const auto& t : mesh.triangles) out += fmt::format("{} {} {} ", t[0], t[1], t[2]);
+  if (!triangles.empty()) {
+    out += "\" face=\"";
+    for (const auto& t : triangles) out += fmt::format("{} {} {} ", t[0], t[1], t[2]);
+  }
   out += "\"/>\n";
 }
 
@@ -95,7 +101,7 @@ struct Builder {
           // Vertices in the body frame, the geom at the body's origin: MuJoCo re-centres a
           // mesh on its own inertial frame, and this keeps where it ends up obvious.
           const std::string name = fmt::format("mesh{}", mesh_count++);
-          AppendMesh(assets, name, *shape.mesh, X_BG);
+          AppendMesh(assets, name, shape.mesh->vertices, shape.mesh->triangles, X_BG);
           out += fmt::format("{}<geom {} type=\"mesh\" mesh=\"{}\"/>\n", indent, common, name);
           break;
         }
@@ -217,7 +223,7 @@ std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectMo
   ObjectCollision used;
   used.excess = HullExcess(object);
   if (used.excess <= params.max_hull_excess) {
-    AppendMesh(b.assets, "object", object.mesh(), Eigen::Isometry3d::Identity());
+    AppendMesh(b.assets, "object", object.mesh().vertices, object.mesh().triangles, Eigen::Isometry3d::Identity());
     object_geoms = "      <geom class=\"object\" type=\"mesh\" mesh=\"object\"/>\n";
   } else {
     const ConvexDecomposition parts = DecomposeConvex(object, params.decomposition);
@@ -228,12 +234,8 @@ std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectMo
     used.pieces = static_cast<int>(parts.pieces.size());
     used.excess = parts.excess;
     for (std::size_t i = 0; i < parts.pieces.size(); ++i) {
-      TriangleMesh piece;
-      piece.vertices = parts.pieces[i];  // MuJoCo takes the hull of the vertices
       const std::string name = fmt::format("object{}", i);
-      b.assets += fmt::format("    <mesh name=\"{}\" vertex=\"", name);
-      for (const auto& v : piece.vertices) b.assets += fmt::format("{:.9g} {:.9g} {:.9g} ", v.x(), v.y(), v.z());
-      b.assets += "\"/>\n";
+      AppendMesh(b.assets, name, parts.pieces[i], {}, Eigen::Isometry3d::Identity());
       object_geoms += fmt::format("      <geom class=\"object\" type=\"mesh\" mesh=\"{}\"/>\n", name);
     }
   }

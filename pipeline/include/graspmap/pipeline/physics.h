@@ -136,7 +136,7 @@ struct SimContact {
 };
 
 // A compiled model of one hand and object (MuJoCo's mjModel and mjData), reused for every
-// grasp: the palm's pose is set per run.
+// grasp: the palm's pose is set per run. The hand must outlive it.
 class GraspSim {
  public:
   GraspSim(const hands::HandModel& hand, const objects::ObjectModel& object, const PhysicsParams& params);

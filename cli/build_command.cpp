@@ -9,6 +9,7 @@
 #include <optional>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include "commands.h"
 #include "graspmap/core/error.h"
@@ -60,6 +61,7 @@ struct BuildFlags {
   bool quiet = false;
   bool mpi = false;
   std::string shard;  // "I/N"
+  std::vector<std::string> job_flags_given;  // map and grasp flags on the command line, e.g. "--mu"
 };
 
 // "--shard 2/8" -> (2, 8).
@@ -179,6 +181,9 @@ void PrintResult(const jobs::RunResult& r, bool shard) {
 
 void Build(const BuildFlags& f) {
   Require(f.job.empty() || (f.hand.empty() && f.object.empty()), "graspmap build: give a job file or --hand/--object, not both");
+  Require(f.job.empty() || f.job_flags_given.empty(),
+          "graspmap build {}: {} {} the job file's to set (it does, or takes the default); change the job file, or give "
+          "--hand and --object instead of it", f.job, fmt::join(f.job_flags_given, ", "), f.job_flags_given.size() == 1 ? "is" : "are");
   const std::vector<jobs::JobSpec> list = f.job.empty() ? std::vector<jobs::JobSpec>{JobFromFlags(f)} : jobs::ParseJobList(f.job);
   Require(list.size() == 1 || f.output.empty(), "graspmap build {}: -o names one map file, but the file lists {} jobs, "
           "each with its own output", f.job, list.size());
@@ -513,7 +518,12 @@ void RegisterBuildCommands(CLI::App& app) {
   cmd->add_flag("--json", f->json, "Print the result as JSON");
   cmd->add_flag("--mpi", f->mpi, "Run under mpirun: rank 0 hands out voxel chunks and writes the map (jobs/README.md)");
   cmd->add_option("--shard", f->shard, "I/N: compute shard I of N and write a shard file for graspmap merge");
-  cmd->callback([f] { Build(*f); });
+  cmd->callback([f, cmd] {
+    for (const char* name : {"--resolution", "--k-z", "--k-xy", "--mu", "--cone-edges", "--alpha", "--inclusion", "--max-tries",
+                             "--seed", "--workspace-resolution", "--spacing", "--chunk-voxels"})
+      if (cmd->count(name) > 0) f->job_flags_given.emplace_back(name);
+    Build(*f);
+  });
 
   auto fm = std::make_shared<MergeFlags>();
   auto* merge = app.add_subcommand("merge", "Join the shard files of `build --shard I/N` into one map (bitwise that of an unsharded build)");

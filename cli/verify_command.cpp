@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <optional>
 #include <random>
 
 #include <fmt/format.h>
@@ -27,6 +28,7 @@ struct VerifyFlags {
   int samples = 200;
   pipeline::PhysicsParams physics;
   std::uint64_t seed = 1;
+  std::optional<double> mu;  // default: the map's
   bool json = false;
 };
 
@@ -77,7 +79,9 @@ void Verify(const VerifyFlags& f) {
   if (jobs::ObjectSha256(object, spec) != m.attrs.object_sha256)
     notes.push_back(fmt::format("object {} differs from the one the map was built with (object_sha256)", spec));
   pipeline::PhysicsParams pp = f.physics;
-  pp.mu = m.attrs.mu;
+  Require(!f.mu || (std::isfinite(*f.mu) && *f.mu >= 0.0 && *f.mu <= 10.0), "--mu = {}; need 0..10 (or leave it out for the map's {})",
+          f.mu.value_or(0.0), m.attrs.mu);
+  pp.mu = f.mu.value_or(m.attrs.mu);
   const double hull_excess = pipeline::HullExcess(object);
   // The rows: a seeded sample without replacement (all when there are fewer).
   std::vector<std::uint32_t> rows(m.num_poses());
@@ -183,6 +187,8 @@ void Verify(const VerifyFlags& f) {
       {"hand", hand.name()},
       {"object", object.name()},
       {"object_weight_N", weight_N},
+      {"map_mu", m.attrs.mu},
+      {"simulated_mu", pp.mu},
       {"hull_excess", hull_excess},
       {"collision_pieces", sim.object_collision().pieces},
       {"collision_excess", sim.object_collision().excess},
@@ -205,8 +211,8 @@ void Verify(const VerifyFlags& f) {
     PrintJson(summary);
     return;
   }
-  fmt::print("graspmap verify {}: {} on {} ({:.3f} N), {} grasps simulated in MuJoCo (seed {})\n", f.map, hand.name(), object.name(),
-             weight_N, total, f.seed);
+  fmt::print("graspmap verify {}: {} on {} ({:.3f} N), {} grasps simulated in MuJoCo (seed {}), mu {}{}\n", f.map, hand.name(),
+             object.name(), weight_N, total, f.seed, pp.mu, pp.mu == m.attrs.mu ? std::string(" as planned") : fmt::format(" (planned at {})", m.attrs.mu));
   fmt::print("  object collides as {}: {:.1f} % of its volume outside it (its own hull: {:.1f} %)\n",
              sim.object_collision().pieces == 1 ? std::string("its mesh's convex hull")
                                                 : fmt::format("{} convex pieces", sim.object_collision().pieces),
@@ -242,7 +248,12 @@ void RegisterVerifyCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--servo-deflection", f->physics.servo_deflection, "Deflection at which a servo reaches its torque limit (rad, m)")
       ->capture_default_str();
+  cmd->add_option("--mu", f->mu,
+                  "Friction in the simulation (default: the map's mu); e.g. a map planned at mu / 1.5 checked at mu");
   cmd->add_option("--timestep", f->physics.timestep, "Simulation time step (s)")->capture_default_str();
+  cmd->add_option("--contact-time-constant", f->physics.contact_time_constant,
+                  "Time constant of the contacts' spring-damper (s; at least 2 time steps)")
+      ->capture_default_str();
   cmd->add_flag("!--no-feed-forward", f->physics.feed_forward,
                 "Fingers only press and yield: no servo torques for the load from the map's Alg. 6 contact forces");
   cmd->add_flag("--json", f->json, "Print JSON");

@@ -18,4 +18,4 @@ target_link_libraries(graspmap_pipeline
 graspmap_library(physics SOURCES src/physics.cpp)
 target_link_libraries(graspmap_physics
   PUBLIC graspmap::pipeline graspmap::grasp graspmap::hands graspmap::objects Eigen3::Eigen
-  PRIVATE mujoco::mujoco Qhull::qhull_r fmt::fmt)
+  PRIVATE mujoco::mujoco Qhull::qhull_r fmt::fmt ${GLPK_LIBRARY})

@@ -17,12 +17,14 @@
 
 #include <Eigen/Eigenvalues>
 #include <fmt/format.h>
+#include <glpk.h>
 #include <libqhull_r/qhull_ra.h>
 
 #include "graspmap/core/error.h"
 #include "graspmap/core/markup.h"
 #include "graspmap/hands/kinematics.h"
 #include "graspmap/pipeline/planner.h"
+#include "glpk_util.h"
 
 namespace graspmap::pipeline {
 namespace {
@@ -38,19 +40,53 @@ std::string PoseAttributes(const Eigen::Isometry3d& X) {
                      q.y(), q.z());
 }
 
-// A mesh asset: vertices (placed by X) and, when given, faces inline (MuJoCo collides it
-// by its convex hull; a convex piece needs no faces).
-void AppendMesh(std::string& out, const std::string& name, std::span<const Eigen::Vector3d> vertices,
-                std::span<const std::array<int, 3>> triangles, const Eigen::Isometry3d& X) {
+// A 3-D convex hull by Qhull: its volume, its vertices and its facets' planes
+// (n . x + offset <= 0 inside).
+struct Hull3 {
+  double volume = 0.0;
+  std::vector<Eigen::Vector3d> vertices;
+  std::vector<Eigen::Vector4d> planes;
+};
+
+// tolerance > 0: points within it of the hull are left out (Qhull's W option), so the
+// vertices are a subset whose hull is within about that of every point.
+std::optional<Hull3> ConvexHull3(std::span<const Eigen::Vector3d> points, double tolerance = 0.0) {
+  if (points.size() < 4) return std::nullopt;
+  std::vector<double> coords;
+  coords.reserve(3 * points.size());
+  for (const auto& p : points) coords.insert(coords.end(), {p.x(), p.y(), p.z()});
+  qhT qh;
+  FILE* devnull = std::fopen("/dev/null", "w");
+  qh_zero(&qh, devnull);
+  std::string command = tolerance > 0.0 ? fmt::format("qhull Qt FA W{:.9g}", tolerance) : std::string("qhull Qt FA");
+  const int rc = qh_new_qhull(&qh, 3, static_cast<int>(points.size()), coords.data(), False, command.data(), nullptr, devnull);
+  std::optional<Hull3> hull;
+  if (rc == 0) {
+    hull.emplace();
+    hull->volume = qh.totvol;
+    for (vertexT* v = qh.vertex_list; v && v->next; v = v->next) hull->vertices.emplace_back(v->point[0], v->point[1], v->point[2]);
+    for (facetT* f = qh.facet_list; f && f->next; f = f->next)
+      hull->planes.emplace_back(f->normal[0], f->normal[1], f->normal[2], f->offset);
+  }
+  qh_freeqhull(&qh, !qh_ALL);
+  int curlong = 0, totlong = 0;
+  qh_memfreeshort(&qh, &curlong, &totlong);
+  if (devnull) std::fclose(devnull);
+  return hull;
+}
+
+// A mesh asset for collision: the vertices of the hull of X * vertices, less those
+// within `tolerance` of it (`what` names the mesh in an error). MuJoCo collides a mesh by
+// its convex hull, climbing the hull's vertex graph for every support point: the default
+// object's 256-sided cylinder took most of each step's collision time.
+void AppendMesh(std::string& out, const std::string& name, const std::string& what, std::span<const Eigen::Vector3d> vertices,
+                const Eigen::Isometry3d& X, double tolerance) {
+  std::vector<Eigen::Vector3d> placed(vertices.size());
+  for (std::size_t i = 0; i < vertices.size(); ++i) placed[i] = X * vertices[i];
+  const auto hull = ConvexHull3(placed, tolerance);
+  Require(hull.has_value(), "{}: Qhull found no convex hull of its {} vertices (flat or degenerate)", what, vertices.size());
   out += fmt::format("    <mesh name=\"{}\" vertex=\"", EscapeMarkup(name));
-  for (const auto& v : vertices) {
-    const Eigen::Vector3d w = X * v;
-    out += fmt::format("{:.9g} {:.9g} {:.9g} ", w.x(), w.y(), w.z());
-  }
-  if (!triangles.empty()) {
-    out += "\" face=\"";
-    for (const auto& t : triangles) out += fmt::format("{} {} {} ", t[0], t[1], t[2]);
-  }
+  for (const auto& w : hull->vertices) out += fmt::format("{:.9g} {:.9g} {:.9g} ", w.x(), w.y(), w.z());
   out += "\"/>\n";
 }
 
@@ -101,7 +137,8 @@ struct Builder {
           // Vertices in the body frame, the geom at the body's origin: MuJoCo re-centres a
           // mesh on its own inertial frame, and this keeps where it ends up obvious.
           const std::string name = fmt::format("mesh{}", mesh_count++);
-          AppendMesh(assets, name, shape.mesh->vertices, shape.mesh->triangles, X_BG);
+          AppendMesh(assets, name, fmt::format("hand {}: link {} collision mesh {}", hand.name(), link.name, shape.mesh_path.string()),
+                     shape.mesh->vertices, X_BG, params.hull_tolerance);
           out += fmt::format("{}<geom {} type=\"mesh\" mesh=\"{}\"/>\n", indent, common, name);
           break;
         }
@@ -150,32 +187,62 @@ struct Builder {
   }
 };
 
-// Internal forces of a grasp: no net wrench, each inside its friction cone. Alg. 6 along
-// +d and -d gives forces f+ and f- with sum G f+ = -t+ d and sum G f- = t- d, so
-// f+ / t+ + f- / t- has none; summed over the 6 axes of wrench space, most contacts
-// press. Zero forces when the grasp is not force closure.
-std::vector<Eigen::Vector3d> InternalForces(std::span<const FingerContact> contacts, const GraspParams& grasp,
-                                            const RayShootingParams& ray) {
+}  // namespace
+
+// InternalGraspForces (physics.h): columns t, then mu_ij = lambda_ij - t >= 0; rows the 6
+// wrench components and the normalisation.
+std::vector<Eigen::Vector3d> InternalGraspForces(std::span<const FingerContact> contacts, const GraspParams& grasp) {
+  const int n = static_cast<int>(contacts.size());
   std::vector<Eigen::Vector3d> f(contacts.size(), Eigen::Vector3d::Zero());
-  RayShootingScratch scratch;
-  RayShootingResult out;
-  for (int axis = 0; axis < 6; ++axis)
-    for (const double sign : {1.0, -1.0}) {
-      const Wrench d = sign * Wrench::Unit(axis);
-      ShootRayTorqueLimited(contacts, grasp, d, ray, scratch, out);
-      if (out.status == RayStatus::kNotForceClosure || !(out.t > 0.0)) continue;
-      for (std::size_t i = 0; i < f.size(); ++i) f[i] += out.forces_O[i] / out.t;
+  if (n == 0 || grasp.contact_model == ContactModel::kFrictionless) return f;
+  GraspParams point = grasp;
+  point.contact_model = ContactModel::kPointWithFriction;
+  const int m = point.cone_edges;
+  std::vector<Wrench> w(static_cast<std::size_t>(m));
+  std::vector<Eigen::Vector3d> edge(static_cast<std::size_t>(n * m));
+  GlpkProblem problem;
+  glp_prob* lp = problem.Reset(7, 1 + n * m);
+  glp_set_obj_dir(lp, GLP_MAX);
+  for (int r = 1; r <= 6; ++r) glp_set_row_bnds(lp, r, GLP_FX, 0.0, 0.0);
+  glp_set_row_bnds(lp, 7, GLP_FX, 1.0, 1.0);
+  Wrench sum = Wrench::Zero();
+  std::array<int, 8> idx{};
+  std::array<double, 8> val{};
+  for (int i = 0; i < n; ++i) {
+    const Contact& c = contacts[static_cast<std::size_t>(i)].contact;
+    PrimitiveWrenches(c, point, w);
+    for (int j = 0; j < m; ++j) {
+      const auto e = static_cast<std::size_t>(i * m + j);
+      const double a = 2.0 * std::numbers::pi * j / m;  // eq. 3.3, as PrimitiveWrenches
+      edge[e] = c.n_O + point.mu * (std::cos(a) * c.s_O + std::sin(a) * c.t_O);
+      const Wrench& wj = w[static_cast<std::size_t>(j)];
+      sum += wj;
+      for (int r = 0; r < 6; ++r) idx[static_cast<std::size_t>(r + 1)] = r + 1, val[static_cast<std::size_t>(r + 1)] = wj[r];
+      idx[7] = 7, val[7] = 1.0;
+      glp_set_col_bnds(lp, 2 + i * m + j, GLP_LO, 0.0, 0.0);
+      glp_set_mat_col(lp, 2 + i * m + j, 7, idx.data(), val.data());
     }
+  }
+  for (int r = 0; r < 6; ++r) idx[static_cast<std::size_t>(r + 1)] = r + 1, val[static_cast<std::size_t>(r + 1)] = sum[r];
+  idx[7] = 7, val[7] = static_cast<double>(n * m);
+  glp_set_col_bnds(lp, 1, GLP_FR, 0.0, 0.0);
+  glp_set_obj_coef(lp, 1, 1.0);
+  glp_set_mat_col(lp, 1, 7, idx.data(), val.data());
+  const double t = problem.SolveSimplex();
+  if (!(t > 0.0) || !std::isfinite(t)) return f;
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < m; ++j)
+      f[static_cast<std::size_t>(i)] += (t + glp_get_col_prim(lp, 2 + i * m + j)) * edge[static_cast<std::size_t>(i * m + j)];
   return f;
 }
-
-}  // namespace
 
 void Validate(const PhysicsParams& p, const std::string& where) {
   auto positive = [&](double v, const char* name) {
     Require(std::isfinite(v) && v > 0.0, "{} = {} in {}; need a finite value > 0", name, v, where);
   };
   positive(p.timestep, "timestep");
+  Require(std::isfinite(p.contact_time_constant) && p.contact_time_constant >= 2.0 * p.timestep,
+          "contact_time_constant = {} in {}; need >= 2 x timestep = {} s", p.contact_time_constant, where, 2.0 * p.timestep);
   Require(p.timestep <= 0.01, "timestep = {} in {}; need <= 0.01 s", p.timestep, where);
   Require(std::isfinite(p.mu) && p.mu >= 0.0, "mu = {} in {}; need >= 0", p.mu, where);
   Require(std::isfinite(p.torsional_friction) && p.torsional_friction >= 0.0, "torsional_friction = {} in {}; need >= 0",
@@ -199,6 +266,8 @@ void Validate(const PhysicsParams& p, const std::string& where) {
   Require(std::isfinite(p.load_max_factor) && p.load_max_factor >= 1.0, "load_max_factor = {} in {}; need >= 1",
           p.load_max_factor, where);
   positive(p.max_hull_excess, "max_hull_excess");
+  Require(std::isfinite(p.hull_tolerance) && p.hull_tolerance >= 0.0 && p.hull_tolerance <= 0.005,
+          "hull_tolerance = {} in {}; need 0..0.005 m", p.hull_tolerance, where);
   positive(p.gravity, "gravity");
 }
 
@@ -223,7 +292,8 @@ std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectMo
   ObjectCollision used;
   used.excess = HullExcess(object);
   if (used.excess <= params.max_hull_excess) {
-    AppendMesh(b.assets, "object", object.mesh().vertices, object.mesh().triangles, Eigen::Isometry3d::Identity());
+    AppendMesh(b.assets, "object", fmt::format("object {}", object.name()), object.mesh().vertices, Eigen::Isometry3d::Identity(),
+               params.hull_tolerance);
     object_geoms = "      <geom class=\"object\" type=\"mesh\" mesh=\"object\"/>\n";
   } else {
     const ConvexDecomposition parts = DecomposeConvex(object, params.decomposition);
@@ -235,7 +305,8 @@ std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectMo
     used.excess = parts.excess;
     for (std::size_t i = 0; i < parts.pieces.size(); ++i) {
       const std::string name = fmt::format("object{}", i);
-      AppendMesh(b.assets, name, parts.pieces[i], {}, Eigen::Isometry3d::Identity());
+      AppendMesh(b.assets, name, fmt::format("object {}: convex piece {}", object.name(), i), parts.pieces[i],
+                 Eigen::Isometry3d::Identity(), params.hull_tolerance);
       object_geoms += fmt::format("      <geom class=\"object\" type=\"mesh\" mesh=\"{}\"/>\n", name);
     }
   }
@@ -251,10 +322,10 @@ std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectMo
       mp.com_O.x(), mp.com_O.y(), mp.com_O.z(), q_principal.w(), q_principal.x(), q_principal.y(), q_principal.z(), mp.mass,
       moments.x(), moments.y(), moments.z(), object_geoms);
   // Hand geoms collide with the object's only: contype & conaffinity pairs 1-2. Contacts
-  // are stiffer than MuJoCo's default (time constant 2 time steps, the least MuJoCo
-  // advises, and impedance 0.99-0.999):
-  // with the default, a 5 N pad sank 1.7 mm into a 0.2 kg box and pressed with 0.7 N (the
-  // servo's error used up); the analytic gripper test checks the force reaches the limit.
+  // have the time constant of PhysicsParams and a stiffer impedance than MuJoCo's
+  // default, 0.99-0.999: with 0.9-0.95, a 5 N pad sank 1.7 mm into a 0.2 kg box and
+  // pressed with 0.7 N (the servo's error used up); the analytic gripper test checks that
+  // the force reaches the limit.
   const int condim = params.torsional_friction > 0.0 ? 4 : 3;
   std::string xml = fmt::format(
       "<mujoco model=\"graspmap {} on {}\">\n"
@@ -267,50 +338,17 @@ std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectMo
       "  <asset>\n{}  </asset>\n"
       "  <worldbody>\n{}{}  </worldbody>\n",
       EscapeMarkup(hand.name()), EscapeMarkup(object.name()), params.timestep, condim, params.mu, params.torsional_friction,
-      2.0 * params.timestep, condim, params.mu, params.torsional_friction, 2.0 * params.timestep, b.assets, b.bodies, object_body);
+      params.contact_time_constant, condim, params.mu, params.torsional_friction, params.contact_time_constant, b.assets, b.bodies, object_body);
   if (collision) *collision = used;
-  if (!b.equalities.empty()) xml += "  <equality>\n" + b.equalities + "  </equality>\n";
+  // The support that holds the object while the fingers close (GraspSim::Run): a weld to
+  // the world at its rest pose, as stiff as the contacts.
+  b.equalities += fmt::format("    <weld name=\"hold\" body1=\"object\" solref=\"{:.17g} 1\" solimp=\"0.99 0.999 0.001\"/>\n",
+                              params.contact_time_constant);
+  xml += "  <equality>\n" + b.equalities + "  </equality>\n";
   if (!b.actuators.empty()) xml += "  <actuator>\n" + b.actuators + "  </actuator>\n";
   xml += "</mujoco>\n";
   return xml;
 }
-
-namespace {
-
-// A 3-D convex hull by Qhull: its volume, its vertices and its facets' planes
-// (n . x + offset <= 0 inside).
-struct Hull3 {
-  double volume = 0.0;
-  std::vector<Eigen::Vector3d> vertices;
-  std::vector<Eigen::Vector4d> planes;
-};
-
-std::optional<Hull3> ConvexHull3(std::span<const Eigen::Vector3d> points) {
-  if (points.size() < 4) return std::nullopt;
-  std::vector<double> coords;
-  coords.reserve(3 * points.size());
-  for (const auto& p : points) coords.insert(coords.end(), {p.x(), p.y(), p.z()});
-  qhT qh;
-  FILE* devnull = std::fopen("/dev/null", "w");
-  qh_zero(&qh, devnull);
-  char command[] = "qhull Qt FA";
-  const int rc = qh_new_qhull(&qh, 3, static_cast<int>(points.size()), coords.data(), False, command, nullptr, devnull);
-  std::optional<Hull3> hull;
-  if (rc == 0) {
-    hull.emplace();
-    hull->volume = qh.totvol;
-    for (vertexT* v = qh.vertex_list; v && v->next; v = v->next) hull->vertices.emplace_back(v->point[0], v->point[1], v->point[2]);
-    for (facetT* f = qh.facet_list; f && f->next; f = f->next)
-      hull->planes.emplace_back(f->normal[0], f->normal[1], f->normal[2], f->offset);
-  }
-  qh_freeqhull(&qh, !qh_ALL);
-  int curlong = 0, totlong = 0;
-  qh_memfreeshort(&qh, &curlong, &totlong);
-  if (devnull) std::fclose(devnull);
-  return hull;
-}
-
-}  // namespace
 
 double HullExcess(const objects::ObjectModel& object) {
   const auto& v = object.mesh().vertices;
@@ -453,7 +491,7 @@ struct GraspSim::Impl {
   const hands::HandModel* hand = nullptr;
   mjModel* m = nullptr;
   mjData* d = nullptr;
-  int object_body = -1, object_joint = -1, object_qpos = -1, palm_body = -1;
+  int object_body = -1, object_joint = -1, object_qpos = -1, palm_body = -1, hold = -1;
   std::vector<int> joint_qpos;     // per hand joint (HandModel order), its qpos address or -1
   std::vector<int> dof_actuator;   // per hand dof, its actuator
   double object_weight = 0.0;      // N
@@ -497,6 +535,7 @@ GraspSim::GraspSim(const hands::HandModel& hand, const objects::ObjectModel& obj
   s.palm_body = mj_name2id(s.m, mjOBJ_BODY, ("L_" + hand.links()[static_cast<std::size_t>(hand.palm_link())].name).c_str());
   s.object_joint = mj_name2id(s.m, mjOBJ_JOINT, "object");
   s.object_qpos = s.m->jnt_qposadr[s.object_joint];
+  s.hold = mj_name2id(s.m, mjOBJ_EQUALITY, "hold");
   s.joint_qpos.assign(hand.joints().size(), -1);
   for (std::size_t j = 0; j < hand.joints().size(); ++j) {
     if (hand.joints()[j].type == hands::JointType::kFixed) continue;
@@ -522,6 +561,7 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
   const auto t0 = std::chrono::steady_clock::now();
   GraspSimResult r;
   mj_resetData(s.m, s.d);
+  s.m->eq_active[s.hold] = 1;
   // The palm is a static body: its pose in the model, read by every step's kinematics.
   const Eigen::Quaterniond q_OP(X_OP.linear());
   for (int k = 0; k < 3; ++k) s.m->body_pos[3 * s.palm_body + k] = X_OP.translation()[k];
@@ -549,7 +589,7 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
       fc[i].tau_max[static_cast<Eigen::Index>(k)] =
           hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(finger.dofs[k])])].effort;
   }
-  const std::vector<Eigen::Vector3d> f_int = InternalForces(fc, grasp, ray);
+  const std::vector<Eigen::Vector3d> f_int = InternalGraspForces(fc, grasp);
   double peak = 0.0;  // the largest |tau| / tau_max of the internal forces
   for (std::size_t i = 0; i < fc.size(); ++i)
     peak = std::max(peak, ((fc[i].J_O.transpose() * f_int[i]).cwiseAbs().array() / fc[i].tau_max.array()).maxCoeff());
@@ -594,8 +634,9 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
     }
   }
   // A servo presses with kp (target - q) = tau at q = q_goal: target = q_goal + tau / kp.
+  Eigen::VectorXd base = q_goal + dq_base;
   auto targets = [&](double load_N, Eigen::VectorXd& target) {
-    target = q_goal + dq_base + (tau_int + load_N * tau_load).cwiseQuotient(tau_limit) * p.servo_deflection;
+    target = base + (tau_int + load_N * tau_load).cwiseQuotient(tau_limit) * p.servo_deflection;
     for (int k = 0; k < Q; ++k) {
       const auto& joint = hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(k)])];
       if (joint.type != hands::JointType::kContinuous) target[k] = std::clamp(target[k], joint.lower, joint.upper);
@@ -613,25 +654,35 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
     r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return r;
   };
-  // The object is held where it rests while the fingers close and settle (as a support
-  // or the operator would hold it): a finger that arrives first would otherwise push a
-  // free, weightless object away before the others touch it. Then it is released and
-  // left to settle between the fingers, gravity still off.
-  auto pin = [&] {
-    for (int k = 0; k < 7; ++k) s.d->qpos[s.object_qpos + k] = k == 3 ? 1.0 : 0.0;
-    for (int k = 0; k < 6; ++k) s.d->qvel[s.m->jnt_dofadr[s.object_joint] + k] = 0.0;
-  };
+  // The object is held where it rests while the fingers close and settle (by the weld
+  // "hold", as a support or the operator would hold it): a finger that arrives first
+  // would otherwise push a free, weightless object away before the others touch it. Then
+  // it is released and left to settle between the fingers, gravity still off. (Resetting
+  // its pose every step instead left it free in each step's contact solve, so every
+  // contact showed sliding friction.)
   const int n_close = steps(p.close_seconds);
   for (int i = 0; i < n_close; ++i) {
     const double a = static_cast<double>(i + 1) / n_close;
     for (int k = 0; k < Q; ++k) s.d->ctrl[s.dof_actuator[static_cast<std::size_t>(k)]] = q_open[k] + a * (target[k] - q_open[k]);
     mj_step(s.m, s.d);
-    pin();
   }
-  for (int i = 0, n = p.settle_seconds > 0.0 ? steps(p.settle_seconds) : 0; i < n; ++i) {
-    mj_step(s.m, s.d);
-    pin();
+  auto settle = [&](double seconds) {
+    for (int i = 0, n = seconds > 0.0 ? steps(seconds) : 0; i < n; ++i) mj_step(s.m, s.d);
+  };
+  if (p.grasp_on_contact) {
+    // Where the fingers stopped on the object, they now press with the intended torques
+    // alone: the servo error left by the fingers meeting the object a little off the
+    // plan (a hull piece bulging 0.5 mm, a link mesh touching first) no longer adds to it.
+    settle(0.5 * p.settle_seconds);
+    for (int k = 0; k < Q; ++k)
+      base[k] = s.d->qpos[s.joint_qpos[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(k)])]];
+    targets(0.0, target);
+    command(target);
+    settle(0.5 * p.settle_seconds);
+  } else {
+    settle(p.settle_seconds);
   }
+  s.m->eq_active[s.hold] = 0;
   for (int i = 0, n = steps(p.release_seconds); i < n; ++i) mj_step(s.m, s.d);
   if (s.Diverged()) return finish(SimOutcome::kUnstable);
   const Eigen::Vector3d x0 = s.ObjectPosition();

@@ -415,6 +415,8 @@ check("build bad job", r.returncode == 1 and "cone_edges = 2 in bad.toml [grasp]
 (jobdir / "typo.toml").write_text('hand = "dlr_hit2_like"\nobject = "cylinder"\n[map]\nkz = 62\n')
 r = run("build", str(jobdir / "typo.toml"), env=env)
 check("build unknown key", r.returncode == 1 and 'typo.toml: unknown key "kz" in [map]' in r.stderr, r.stderr)
+r = run("build", str(jobdir / "bad.toml"), "--mu", "0.3", "--seed", "2", env=env)
+check("build job with job flags refused", r.returncode == 1 and "bad.toml: --mu, --seed are the job file's to set" in r.stderr, r.stderr)
 # Export: the XDMF file parses, and every HDF5 dataset it names exists with the shape it
 # says (h5ls); the PLY holds the voxels above the threshold; the CSV one row per pose.
 import xml.etree.ElementTree as ET  # noqa: E402
@@ -462,6 +464,11 @@ check("verify json and csv", v.get("samples") == 3 and 0 <= v.get("held", -1) <=
 r2 = run("verify", str(jobdir / "whole.h5"), "--samples", "3", "--seed", "4", "--json", env=env)
 check("verify is deterministic", r2.returncode == 0 and json.loads(r2.stdout)["held"] == v.get("held") and
       json.loads(r2.stdout)["load_ratio"] == v.get("load_ratio"), r2.stderr)
+r = run("verify", str(jobdir / "whole.h5"), "--samples", "1", "--mu", "-1", env=env)
+check("verify bad mu", r.returncode == 1 and "--mu = -1; need 0..10 (or leave it out for the map's 0.5)" in r.stderr, r.stderr)
+r = run("verify", str(jobdir / "whole.h5"), "--samples", "1", "--mu", "0.75", "--json", env=env)
+check("verify at another mu", r.returncode == 0 and json.loads(r.stdout)["simulated_mu"] == 0.75 and json.loads(r.stdout)["map_mu"] == 0.5,
+      r.stdout[:300] + r.stderr)
 r = run("verify", str(jobdir / "whole.h5"), "--samples", "0", env=env)
 check("verify bad samples", r.returncode == 1 and "--samples = 0; need 1..1000000" in r.stderr, r.stderr)
 r = run("verify", str(jobdir / "broken.h5"), env=env)

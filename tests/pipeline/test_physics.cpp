@@ -6,10 +6,12 @@
 
 #include <array>
 #include <cmath>
+#include <random>
 
 #include "graspmap/core/error.h"
 #include "graspmap/hands/hand_model.h"
 #include "graspmap/objects/object_model.h"
+#include "graspmap/pipeline/grasp.h"
 #include "graspmap/pipeline/physics.h"
 #include "test_support.h"
 
@@ -139,6 +141,66 @@ TEST(Physics, DecompositionOfAnLShapeCoversItClosely) {
     for (const auto& v : piece) EXPECT_TRUE(box.contains(v));
 }
 
+// Internal forces: an antipodal pair presses along its normals, equal and opposite; a
+// random force-closure grasp's forces have no net wrench and lie inside their cones; a
+// grasp that is not force closure gets none.
+constexpr double kForceTolerance = 1e-7;  // N, LP rounding
+
+std::vector<FingerContact> Contacts(const std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>>& pn) {
+  std::vector<FingerContact> c(pn.size());
+  for (std::size_t i = 0; i < pn.size(); ++i) c[i].contact = MakeContact(pn[i].first, pn[i].second.normalized());
+  return c;
+}
+
+TEST(Physics, InternalForcesOfAnAntipodalPairAreAlongTheNormals) {
+  const auto c = Contacts({{{0, -0.02, 0}, {0, 1, 0}}, {{0, 0.02, 0}, {0, -1, 0}}});
+  const auto f = InternalGraspForces(c, GraspParams{});
+  ASSERT_EQ(f.size(), 2u);
+  EXPECT_NEAR((f[0] - Eigen::Vector3d(0, 0.5, 0)).norm(), 0.0, kForceTolerance);
+  EXPECT_NEAR((f[1] - Eigen::Vector3d(0, -0.5, 0)).norm(), 0.0, kForceTolerance);
+}
+
+TEST(Physics, InternalForcesBalanceInsideTheirCones) {
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> gauss;
+  GraspParams params;
+  int checked = 0;
+  for (int trial = 0; trial < 50; ++trial) {
+    // Four points on a sphere of 3 cm, normals inward and tilted by up to 0.3 rad.
+    std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> pn;
+    for (int i = 0; i < 4; ++i) {
+      const Eigen::Vector3d p = 0.03 * Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng)).normalized();
+      const Eigen::Vector3d tilt = 0.3 * Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng)) / std::sqrt(3.0);
+      pn.emplace_back(p, (-p.normalized() + tilt).normalized());
+    }
+    const auto c = Contacts(pn);
+    const auto f = InternalGraspForces(c, params);
+    double normal = 0.0;
+    for (const auto& fi : f) normal += fi.norm();
+    if (normal == 0.0) continue;  // not force closure
+    ++checked;
+    Eigen::Vector3d force = Eigen::Vector3d::Zero(), torque = Eigen::Vector3d::Zero();
+    double normal_sum = 0.0;
+    for (std::size_t i = 0; i < f.size(); ++i) {
+      force += f[i];
+      torque += c[i].contact.p_O.cross(f[i]);
+      const double fn = f[i].dot(c[i].contact.n_O);
+      normal_sum += fn;
+      EXPECT_LE((f[i] - fn * c[i].contact.n_O).norm(), params.mu * fn + kForceTolerance) << "trial " << trial << " contact " << i;
+    }
+    EXPECT_NEAR(force.norm(), 0.0, kForceTolerance) << trial;
+    EXPECT_NEAR(torque.norm(), 0.0, kForceTolerance) << trial;
+    EXPECT_NEAR(normal_sum, 1.0, kForceTolerance) << trial;
+  }
+  EXPECT_GE(checked, 10);
+}
+
+TEST(Physics, NoInternalForcesWithoutForceClosure) {
+  // Three contacts pushing the same way (+z): nothing balances them.
+  const auto c = Contacts({{{0, 0, 0}, {0, 0, 1}}, {{0.02, 0, 0}, {0, 0, 1}}, {{0, 0.02, 0}, {0, 0, 1}}});
+  for (const auto& f : InternalGraspForces(c, GraspParams{})) EXPECT_EQ(f, Eigen::Vector3d::Zero());
+}
+
 TEST(Physics, BadParametersAreNamed) {
   PhysicsParams p;
   p.timestep = 0.0;
@@ -146,6 +208,13 @@ TEST(Physics, BadParametersAreNamed) {
   p = {};
   p.load_max_factor = 0.5;
   EXPECT_THAT([&] { Validate(p, "test"); }, testing::ThrowsMessage<Error>(testing::HasSubstr("load_max_factor = 0.5")));
+  p = {};
+  p.contact_time_constant = 0.004;
+  EXPECT_THAT([&] { Validate(p, "test"); },
+              testing::ThrowsMessage<Error>(testing::HasSubstr("contact_time_constant = 0.004 in test; need >= 2 x timestep = 0.008 s")));
+  p = {};
+  p.hull_tolerance = 0.01;
+  EXPECT_THAT([&] { Validate(p, "test"); }, testing::ThrowsMessage<Error>(testing::HasSubstr("hull_tolerance = 0.01 in test; need 0..0.005 m")));
 }
 
 }  // namespace

@@ -12,26 +12,33 @@
 //   base under position servos they only shape transients); joints an armature and
 //   damping so that the servos are stable at the time step.
 // - Servos: position actuators on the independent joints, stiffness kp = effort /
-//   servo_deflection, force capped at the joint's torque limit (effort). The fingers press
-//   with internal forces in equilibrium (no net wrench on the object, inside the friction
-//   cones): the sum over +-6 wrench directions of Alg. 6's contact forces, each over its
-//   ray length, scaled so that the largest joint torque is press_torque_fraction of its
-//   limit. A servo's target is q_goal + J^T f / kp (it presses with J^T f while the
-//   fingertip stays at the contact), plus `squeeze` along the inward normal, so that the
-//   contact is made; a load then deflects the fingers, and they press harder, up to
-//   their limits. Equal squeezes instead pushed the released object about and lost
-//   contacts (23 of 40 held on the default map). With feed_forward, the servos add
-//   J^T f for Alg. 6's forces holding the current load (weight, then the load test's
-//   force): a check of the prediction's contact forces in physics, beyond which the
-//   servos saturate at their torque limits and the object slips.
-// - The object is held where it rests while the fingers close (as a support or the
-//   operator would hold it), then released between them before gravity comes on: the
-//   first finger to arrive would otherwise push a free, weightless object away.
+//   servo_deflection, force capped at the joint's torque limit (effort). 0.05 rad, about
+//   3 degrees at the full torque, is a stiff impedance controller; at 0.02 rad the Shadow
+//   map held 62 % of its liftable grasps instead of 74 % (a fingertip 0.05 mm off its
+//   contact lost 1 N there).
+// - Pressing: internal forces in equilibrium (InternalGraspForces: no net wrench, as far
+//   inside the friction cones as the geometry allows), scaled so that the largest joint
+//   torque is press_torque_fraction of its limit and the largest contact force at most
+//   press_weight_factor x the weight. A servo's target is q_goal + J^T f / kp (it presses
+//   with J^T f while the fingertip stays at the contact), plus `squeeze` along the inward
+//   normal, so that the contact is made. With grasp_on_contact, halfway through the
+//   settle the targets become where the joints stopped plus J^T f / kp, so that what the
+//   fingers press with no longer depends on where exactly they met the object. With
+//   feed_forward, the servos add J^T f for Alg. 6's forces holding the current load
+//   (weight, then the load test's force): a check of the prediction's contact forces in
+//   physics, beyond which the servos saturate at their torque limits and the object
+//   slips. (Equal squeezes pushed the released object about and lost contacts: 23 of 40
+//   held on the default map.)
+// - The object is held where it rests while the fingers close (by a weld to the world, as
+//   a support or the operator would hold it), then released between them before gravity
+//   comes on: the first finger to arrive would otherwise push a free, weightless object
+//   away.
 // - Mimic joints are MuJoCo joint equalities (value = coeff * master + offset).
 // - Each finger's fingertip sphere (sidecar) collides too: the planner's contacts are made
 //   with it, and a URDF's meshes need not reach it (the Shadow hand's do not).
-// - Contacts: hand against object only (no self-collision), friction mu of the map,
-//   elliptic cones; MuJoCo collides a mesh by its convex hull, so an object whose hull
+// - Contacts: hand against object only (no self-collision), friction mu of the map (or
+//   another, to check a map planned with a friction safety factor), elliptic cones, a
+//   20 ms time constant; MuJoCo collides a mesh by its convex hull, so an object whose hull
 //   volume exceeds its mesh volume by more than max_hull_excess is split into convex
 //   pieces (DecomposeConvex), and refused when their hulls still exceed it.
 #include <optional>
@@ -63,14 +70,30 @@ struct ConvexDecomposition {
 };
 ConvexDecomposition DecomposeConvex(const objects::ObjectModel& object, const DecompositionParams& params = {});
 
+// Internal forces of a grasp (object frame, per contact): no net wrench, each contact
+// pressing as far inside its friction cone as equilibrium allows. Our choice (the thesis
+// closes its fingers by impedance control and says nothing on the squeeze): the LP
+//   max t  over  lambda_ij >= t,  sum_ij lambda_ij = 1,  sum_ij lambda_ij w_ij = 0,
+// with w_ij the wrench of cone edge j at contact i (eq. 3.3, normal part 1), puts the same
+// least weight t on every edge of every cone. Normal forces sum to 1 N; all zero when
+// t <= 0 (not force closure) or the LP fails. Only contact, not J_O or tau_max, is read.
+// (The sum of Alg. 6's forces along the +-6 wrench axes, which lie on the cones' edges,
+// held 139 of 165 liftable grasps on the default map where these hold 150.)
+std::vector<Eigen::Vector3d> InternalGraspForces(std::span<const FingerContact> contacts, const GraspParams& grasp);
+
 struct PhysicsParams {
   double timestep = 0.004;          // s
+  // s, of the contacts' spring-damper (MuJoCo's solref, critically damped). 20 ms is
+  // MuJoCo's default. With it the liftable grasps held on the default map are 150, 151
+  // and 152 of 165 at 4, 2 and 1 ms steps; 2 steps (8 ms) hold 148, 105 and 119 on the
+  // three maps of docs/RESULTS.md where 20 ms holds 150, 108 and 126.
+  double contact_time_constant = 0.02;
   double mu = 0.5;                  // Coulomb friction, hand-object
   double torsional_friction = 0.0;  // > 0: soft-finger contacts (condim 4), m
   double link_mass = 0.02;          // kg, nominal per moving link
   double armature = 0.002;          // kg m^2 (or kg) per joint
   double damping = 0.05;            // N m s / rad per joint
-  double servo_deflection = 0.02;   // rad (m for prismatic joints): kp = effort / this
+  double servo_deflection = 0.05;   // rad (m for prismatic joints): kp = effort / this
   double squeeze = 0.0005;          // m: each fingertip's target past its contact, along the inward normal
   double press_torque_fraction = 0.3;  // of the torque limits, the internal forces' largest joint torque
   double press_weight_factor = 2.0;    // > 0: and their largest contact force at most this x the weight
@@ -78,6 +101,9 @@ struct PhysicsParams {
   // forces for the current load (the weight once gravity is on, plus the load test's
   // force), as a hand that knows its object would. Off: the fingers only press and yield.
   bool feed_forward = true;
+  // Halfway through the settle, each servo's target becomes where its joint stopped plus
+  // the intended torques, as a grasp controller switches from closing to pressing.
+  bool grasp_on_contact = true;
   double close_seconds = 0.4;       // open -> goal + squeeze, linearly
   double settle_seconds = 0.2;      // at the target, gravity off (the object held where it rests)
   double release_seconds = 0.1;     // the object released between the fingers, gravity off
@@ -90,6 +116,9 @@ struct PhysicsParams {
   double load_step_fraction = 0.1;
   double load_step_seconds = 0.1;
   double load_max_factor = 3.0;
+  // Meshes collide by the hull of their vertices less those within this of it (m): fewer
+  // vertices for MuJoCo's support search, a surface within this of the true hull.
+  double hull_tolerance = 1e-4;
   double max_hull_excess = 0.05;  // hull volume / mesh volume - 1 accepted for the object (or its pieces)
   DecompositionParams decomposition;  // for an object whose own hull exceeds that
   double gravity = 9.81;          // m/s^2

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <numbers>
 #include <random>
 #include <vector>
 
@@ -198,7 +199,7 @@ void BM_Alg7Regions8To18(benchmark::State& state) {
   std::vector<std::vector<std::vector<FingerContact>>> cases;
   while (cases.size() < 16) {
     std::vector<int> init;
-    const double a0 = 2 * M_PI * u01(rng);
+    const double a0 = 2 * std::numbers::pi * u01(rng);
     for (int i = 0; i < 3; ++i) {
       const double a = a0 + 2.1 * i;
       init.push_back(nearest({0.025 * std::cos(a), 0.025 * std::sin(a), 0.08 * (u01(rng) - 0.5)}));
@@ -338,7 +339,7 @@ void BM_ReachableSets(benchmark::State& state) {
   for (int k = 0; k < 64; ++k) {
     const Eigen::Vector3d u = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
     Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
-    X.linear() = Eigen::AngleAxisd(2 * M_PI * u01(rng), u).toRotationMatrix() *
+    X.linear() = Eigen::AngleAxisd(2 * std::numbers::pi * u01(rng), u).toRotationMatrix() *
                  Eigen::Quaterniond::FromTwoVectors(hand.approach_axis_P(), -u).toRotationMatrix();
     X.translation() = object.mass().com_O + (0.05 + 0.10 * u01(rng)) * u;
     poses.push_back(X);
@@ -375,7 +376,7 @@ void BM_PlanPose(benchmark::State& state) {
   for (int k = 0; k < 3000 && poses.size() < 16; ++k) {
     Eigen::Isometry3d X_PO = Eigen::Isometry3d::Identity();
     X_PO.linear() = (Eigen::AngleAxisd(0.3 * (u01(rng) - 0.5), Eigen::Vector3d::UnitZ()) *
-                     Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitX())).toRotationMatrix();
+                     Eigen::AngleAxisd(std::numbers::pi / 2, Eigen::Vector3d::UnitX())).toRotationMatrix();
     X_PO.translation() = Eigen::Vector3d(0.04 + 0.02 * u01(rng), 0.01 * (u01(rng) - 0.5), 0.19 + 0.02 * u01(rng));
     PlanPose(hand, ws, object, index, X_PO.inverse(), {}, 1, sc, res);
     if (res.status == PlanStatus::kOk) poses.push_back(X_PO.inverse());

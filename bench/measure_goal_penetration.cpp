@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <numbers>
 #include <random>
 #include <string>
 #include <vector>
@@ -47,22 +48,22 @@ std::vector<Eigen::Vector3d> SampleShape(const hands::CollisionShape& s, double 
   using Kind = hands::CollisionShape::Kind;
   if (s.kind == Kind::kSphere) {
     const double r = s.size.x();
-    const int n = std::max(20, static_cast<int>(4 * M_PI * r * r / (h * h)));
+    const int n = std::max(20, static_cast<int>(4 * std::numbers::pi * r * r / (h * h)));
     for (int i = 0; i < n; ++i) {  // Fibonacci sphere
-      const double z = 1.0 - 2.0 * (i + 0.5) / n, rho = std::sqrt(1 - z * z), phi = i * M_PI * (3.0 - std::sqrt(5.0));
+      const double z = 1.0 - 2.0 * (i + 0.5) / n, rho = std::sqrt(1 - z * z), phi = i * std::numbers::pi * (3.0 - std::sqrt(5.0));
       out.emplace_back(r * rho * std::cos(phi), r * rho * std::sin(phi), r * z);
     }
   } else if (s.kind == Kind::kCylinder) {
     const double r = s.size.x(), L = s.size.y();
-    const int na = std::max(12, static_cast<int>(2 * M_PI * r / h)), nz = std::max(2, static_cast<int>(L / h) + 1);
+    const int na = std::max(12, static_cast<int>(2 * std::numbers::pi * r / h)), nz = std::max(2, static_cast<int>(L / h) + 1);
     for (int k = 0; k < nz; ++k)
       for (int i = 0; i < na; ++i) {
-        const double a = 2 * M_PI * i / na;
+        const double a = 2 * std::numbers::pi * i / na;
         out.emplace_back(r * std::cos(a), r * std::sin(a), -L / 2 + L * k / (nz - 1));
       }
     for (double rr = h; rr < r; rr += h)
       for (int i = 0; i < na; ++i) {
-        const double a = 2 * M_PI * i / na;
+        const double a = 2 * std::numbers::pi * i / na;
         out.emplace_back(rr * std::cos(a), rr * std::sin(a), -L / 2);
         out.emplace_back(rr * std::cos(a), rr * std::sin(a), L / 2);
       }

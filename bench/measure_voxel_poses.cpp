@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <numbers>
 #include <random>
 #include <string>
 
@@ -57,7 +58,7 @@ int main(int argc, char** argv) {
   dirs.emplace_back(0, 0, 1);
   for (int i = 1; i <= 5; ++i)
     for (int j = 0; j < 12; ++j) {
-      const double th = M_PI * i / 6.0, ph = 2 * M_PI * j / 12.0;
+      const double th = std::numbers::pi * i / 6.0, ph = 2 * std::numbers::pi * j / 12.0;
       dirs.emplace_back(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph), std::cos(th));
     }
   dirs.emplace_back(0, 0, -1);
@@ -72,7 +73,7 @@ int main(int argc, char** argv) {
     const Eigen::Vector3d p_OP = box.min() + (box.max() - box.min()).cwiseProduct(
                                                  Eigen::Vector3d(u01(rng), u01(rng), u01(rng)));
     const Eigen::Vector3d& u = dirs[rng() % dirs.size()];
-    const double roll = 2 * M_PI * u01(rng);
+    const double roll = 2 * std::numbers::pi * u01(rng);
     const Eigen::Matrix3d R_align =
         Eigen::Quaterniond::FromTwoVectors(hand.approach_axis_P(), u).toRotationMatrix();
     const Eigen::Matrix3d R_OP = Eigen::AngleAxisd(roll, u).toRotationMatrix() * R_align;

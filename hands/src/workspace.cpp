@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <numbers>
 
 #include <fcl/fcl.h>
 #include <tbb/blocked_range.h>
@@ -199,7 +200,7 @@ class WorkspaceBuilder {
     }
     const double res = params.resolution;
     const int max_slots = params.max_poses_per_voxel;
-    const float merge_cos = static_cast<float>(std::cos(params.pose_merge_angle_deg * M_PI / 180.0));
+    const float merge_cos = static_cast<float>(std::cos(params.pose_merge_angle_deg * std::numbers::pi / 180.0));
 
     // Build grid: the ball that bounds the tip around the first moving joint, whose origin
     // does not depend on q.

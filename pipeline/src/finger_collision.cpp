@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numbers>
 
 #include <fcl/fcl.h>
 
@@ -60,10 +61,10 @@ TriangleMesh CircumscribedMesh(const hands::CollisionShape& shape, double max_ga
     // its corners stand out by r (1 / cos(pi / N) - 1) <= max_gap.
     const double r = shape.size.x(), half = 0.5 * shape.size.y();
     int n = 8;
-    while (r * (1.0 / std::cos(M_PI / n) - 1.0) > max_gap && n < 4096) n *= 2;
-    const double R = r / std::cos(M_PI / n);
+    while (r * (1.0 / std::cos(std::numbers::pi / n) - 1.0) > max_gap && n < 4096) n *= 2;
+    const double R = r / std::cos(std::numbers::pi / n);
     for (int i = 0; i < n; ++i) {
-      const double a = 2.0 * M_PI * i / n;
+      const double a = 2.0 * std::numbers::pi * i / n;
       m.vertices.emplace_back(R * std::cos(a), R * std::sin(a), -half);
       m.vertices.emplace_back(R * std::cos(a), R * std::sin(a), half);
     }

@@ -1,6 +1,7 @@
 #include "graspmap/pipeline/grasp.h"
 
 #include <cmath>
+#include <numbers>
 
 #include <Eigen/Geometry>
 
@@ -79,7 +80,7 @@ void PrimitiveWrenches(const Contact& c, const GraspParams& params, std::span<Wr
   }
   const int m = params.cone_edges;
   for (int j = 0; j < m; ++j) {
-    const double a = 2.0 * M_PI * j / m;  // eq. 3.3 edge j, normal component 1
+    const double a = 2.0 * std::numbers::pi * j / m;  // eq. 3.3 edge j, normal component 1
     const Wrench w = G.col(0) + params.mu * (std::cos(a) * G.col(1) + std::sin(a) * G.col(2));
     if (params.contact_model == ContactModel::kPointWithFriction) {
       out[static_cast<std::size_t>(j)] = w;

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <numbers>
 
 #include <fmt/format.h>
 
@@ -72,8 +73,8 @@ inline const EdgeTable& Edges(int m) {
   thread_local EdgeTable table;
   if (table.m != m) {
     for (int j = 0; j < m; ++j) {
-      table.c[static_cast<std::size_t>(j)] = std::cos(2.0 * M_PI * j / m);
-      table.s[static_cast<std::size_t>(j)] = std::sin(2.0 * M_PI * j / m);
+      table.c[static_cast<std::size_t>(j)] = std::cos(2.0 * std::numbers::pi * j / m);
+      table.s[static_cast<std::size_t>(j)] = std::sin(2.0 * std::numbers::pi * j / m);
     }
     table.m = m;
   }
@@ -103,7 +104,7 @@ bool ThesisTest(const Contact& c, std::span<const Plane> planes, double eps_min,
                 int* first_plane) {
   const Eigen::Vector3d r = (c.p_O - gp.torque_reference_O) / gp.torque_scale;
   const double inv_rho = 1.0 / gp.torque_scale;
-  const double chs = std::cos(M_PI / gp.cone_edges) * std::cos(M_PI / gp.cone_edges);
+  const double chs = std::cos(std::numbers::pi / gp.cone_edges) * std::cos(std::numbers::pi / gp.cone_edges);
   const int k0 = first_plane ? *first_plane : 0;
   const int n = static_cast<int>(planes.size());
   // Start at the plane that rejected the last point: neighbours tend to fail on it too.
@@ -219,7 +220,7 @@ bool StrictTest(const Contact& c, std::span<const Plane> planes, double eps_min,
   const int signs = gp.contact_model == ContactModel::kSoftFinger ? 2 : 1;
   const double mu = gp.contact_model == ContactModel::kFrictionless ? 0.0 : gp.mu;
   for (int j = 0; j < m; ++j) {
-    const double a = 2.0 * M_PI * j / m;
+    const double a = 2.0 * std::numbers::pi * j / m;
     const double cj = mu * std::cos(a), sj = mu * std::sin(a);
     for (int sg = 0; sg < signs; ++sg) {
       const double torsion = signs == 2 ? (sg == 0 ? 1.0 : -1.0) * gp.torsion_coefficient : 0.0;
@@ -558,7 +559,7 @@ void ComputeIcr(const ContactPoints& pts, std::span<const int> initial, const Gr
     const std::uint8_t* mask = allowed.empty() ? nullptr : allowed[static_cast<std::size_t>(i)].data();
     const int g = initial[static_cast<std::size_t>(i)];
     int first_plane = 0;
-    const double cos2_half_step = std::cos(M_PI / gp.cone_edges) * std::cos(M_PI / gp.cone_edges);
+    const double cos2_half_step = std::cos(std::numbers::pi / gp.cone_edges) * std::cos(std::numbers::pi / gp.cone_edges);
     auto test = [&](int p) {
       ++out.tested_points;
       switch (params.inclusion) {

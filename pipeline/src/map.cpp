@@ -6,6 +6,7 @@
 #include <condition_variable>
 #include <limits>
 #include <mutex>
+#include <numbers>
 #include <thread>
 
 #include <fcl/fcl.h>
@@ -15,6 +16,7 @@
 #include <oneapi/tbb/task_arena.h>
 
 #include "graspmap/core/error.h"
+#include "graspmap/core/splitmix.h"
 #include "graspmap/hands/kinematics.h"
 
 namespace graspmap::pipeline {
@@ -67,8 +69,8 @@ std::vector<Eigen::Matrix3d> MapOrientations(const Eigen::Vector3d& approach_axi
   };
   add(0.0, 0.0);
   for (int i = 1; i <= rings; ++i)
-    for (int j = 0; j < 12; ++j) add(M_PI * i / (rings + 1), 2.0 * M_PI * j / 12.0);
-  add(M_PI, 0.0);
+    for (int j = 0; j < 12; ++j) add(std::numbers::pi * i / (rings + 1), 2.0 * std::numbers::pi * j / 12.0);
+  add(std::numbers::pi, 0.0);
   // R_AP takes the hand's approach axis to z (and is the identity when it is z).
   const Eigen::Matrix3d R_AP = Eigen::Quaterniond::FromTwoVectors(approach_axis_P.normalized(), Eigen::Vector3d::UnitZ())
                                    .toRotationMatrix();
@@ -76,7 +78,7 @@ std::vector<Eigen::Matrix3d> MapOrientations(const Eigen::Vector3d& approach_axi
   out.reserve(static_cast<std::size_t>(k_z * k_xy));
   for (const auto& F : frames)
     for (int k = 0; k < k_xy; ++k)
-      out.push_back(F * Eigen::AngleAxisd(2.0 * M_PI * k / k_xy, Eigen::Vector3d::UnitZ()).toRotationMatrix() * R_AP);
+      out.push_back(F * Eigen::AngleAxisd(2.0 * std::numbers::pi * k / k_xy, Eigen::Vector3d::UnitZ()).toRotationMatrix() * R_AP);
   return out;
 }
 
@@ -106,10 +108,7 @@ void Validate(const MapParams& p, std::string_view where) {
 }
 
 std::uint64_t PoseSeed(std::uint64_t seed, std::uint64_t pose_index) {
-  std::uint64_t z = seed * 0x9E3779B97F4A7C15ull + pose_index + 0x632BE59BD9B4E019ull;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
+  return Mix64(seed * kSplitMixGamma + pose_index + 0x632BE59BD9B4E019ull);
 }
 
 namespace {

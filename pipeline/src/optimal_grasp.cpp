@@ -5,6 +5,7 @@
 #include <random>
 
 #include "graspmap/core/error.h"
+#include "graspmap/core/splitmix.h"
 #include "ties.h"
 #include "ring_support.h"
 
@@ -37,13 +38,9 @@ std::uint64_t Key(std::span<const int> choice, std::span<const std::span<const F
     radix *= size;
   }
   if (!overflow) return key;
-  std::uint64_t h = 0x9E3779B97F4A7C15ull;  // splitmix64 over the indices
-  for (const int c : choice) {
-    h ^= static_cast<std::uint64_t>(c) + 0x9E3779B97F4A7C15ull + (h << 6) + (h >> 2);
-    h = (h ^ (h >> 30)) * 0xBF58476D1CE4E5B9ull;
-    h = (h ^ (h >> 27)) * 0x94D049BB133111EBull;
-  }
-  return h ^ (h >> 31);
+  std::uint64_t h = kSplitMixGamma;  // SplitMix64's finaliser over the indices
+  for (const int c : choice) h = Mix64(h ^ (static_cast<std::uint64_t>(c) + kSplitMixGamma + (h << 6) + (h >> 2)));
+  return h;
 }
 
 double Evaluate(std::span<const std::span<const FingerContact>> regions, std::span<const int> choice,

@@ -3,6 +3,7 @@
 #include "graspmap/pipeline/ray_shooting_lp.h"
 
 #include <cmath>
+#include <numbers>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -16,7 +17,7 @@ namespace {
 
 // Edge force j of m of the linearised cone (object frame), normal part 1.
 Eigen::Vector3d EdgeForce(const Contact& c, double mu_edge, int j, int m) {
-  const double a = 2.0 * M_PI * j / m;
+  const double a = 2.0 * std::numbers::pi * j / m;
   return c.n_O + mu_edge * (std::cos(a) * c.s_O + std::sin(a) * c.t_O);
 }
 
@@ -31,7 +32,7 @@ LpDisturbanceResult SolveDisturbanceLp(std::span<const Contact> contacts, std::s
   const int edges = frictionless ? 1 : m;
   const int per = edges * (torsion ? 2 : 1);
   const double mu_edge =
-      frictionless ? 0.0 : (cone == ConeLinearization::kCircumscribed ? gp.mu / std::cos(M_PI / m) : gp.mu);
+      frictionless ? 0.0 : (cone == ConeLinearization::kCircumscribed ? gp.mu / std::cos(std::numbers::pi / m) : gp.mu);
   int torque_rows = 0;
   for (const auto& f : fingers) torque_rows += static_cast<int>(f.J_O.cols());
   const int rows = 6 + n + torque_rows;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numbers>
 
 #include <oneapi/tbb/parallel_for.h>
 
@@ -85,7 +86,7 @@ ShellIndex::ShellIndex(const std::vector<Eigen::Vector3d>& pts, const std::vecto
     const Eigen::Vector3d axis = sum.norm() > 1e-9 ? Eigen::Vector3d(sum.normalized()) : Eigen::Vector3d::UnitZ();
     double h = 0.0;
     each([&](std::size_t k) { h = std::max(h, std::acos(std::clamp(normals[k].normalized().dot(axis), -1.0, 1.0))); });
-    h = sum.norm() > 1e-9 ? h + 1e-3 : M_PI;
+    h = sum.norm() > 1e-9 ? h + 1e-3 : std::numbers::pi;
     cell_cones_[c] = {static_cast<float>(axis.x()), static_cast<float>(axis.y()), static_cast<float>(axis.z()),
                       static_cast<float>(h), static_cast<float>(std::cos(h)), static_cast<float>(std::sin(h))};
   }
@@ -228,7 +229,7 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double margin, double
   // An axis of length 1 + 1e-7 shrinks an angle by at most sqrt(2e-7) < 5e-4 rad.
   constexpr double kFloatAxisAngle = 5e-4;
   for (std::size_t b = 0; b < blocks; ++b)
-    if (least[b] <= 1.5) h[b] = sum[b].norm() > 1e-9 ? std::acos(std::clamp(least[b], -1.0, 1.0)) + kFloatAxisAngle : M_PI;
+    if (least[b] <= 1.5) h[b] = sum[b].norm() > 1e-9 ? std::acos(std::clamp(least[b], -1.0, 1.0)) + kFloatAxisAngle : std::numbers::pi;
   // Block offsets with a voxel centre within T (voxel units): per axis, the nearest voxel
   // centre of a block d away is 3|d| - 1 voxels from the centre voxel.
   const double T = (0.5 * std::sqrt(3.0) * block_ + margin + slack_) / res;
@@ -312,7 +313,7 @@ void PrefetchLines(const T* first, const T* last) {
 }  // namespace
 
 std::uint32_t PackedCone::Pack(const Eigen::Vector3d& axis, double half_angle) {
-  if (!(half_angle < M_PI) || !(axis.norm() > 1e-9)) return 0;
+  if (!(half_angle < std::numbers::pi) || !(axis.norm() > 1e-9)) return 0;
   const Eigen::Vector3d a = axis.normalized();
   const double l1 = std::abs(a.x()) + std::abs(a.y()) + std::abs(a.z());
   double u = a.x() / l1, v = a.y() / l1;

@@ -2,18 +2,13 @@
 #include "graspmap/server/fixture.h"
 
 #include <cmath>
+#include <numbers>
 
 #include "graspmap/core/error.h"
+#include "graspmap/core/splitmix.h"
 
 namespace graspmap::server {
 namespace {
-
-std::uint64_t SplitMix64(std::uint64_t& state) {
-  std::uint64_t z = (state += 0x9e3779b97f4a7c15ULL);
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-  return z ^ (z >> 31);
-}
 
 double Uniform(std::uint64_t& state) { return static_cast<double>(SplitMix64(state) >> 11) * 0x1.0p-53; }
 
@@ -107,7 +102,7 @@ bool OfferTarget(const FixtureParams& p, const FixtureTarget& offer, double curr
     const double now = current_lambda >= 0.0 ? current_lambda : s.target.lambda;
     const double n0 = s.v_at_change_W.norm(), n1 = v_user_W.norm();
     const bool turned = n0 > 0.0 && n1 > 0.0 &&
-                        s.v_at_change_W.dot(v_user_W) < std::cos(p.drastic_turn_deg * M_PI / 180.0) * n0 * n1;
+                        s.v_at_change_W.dot(v_user_W) < std::cos(p.drastic_turn_deg * std::numbers::pi / 180.0) * n0 * n1;
     take = offer.lambda > (1.0 + p.improvement) * now || turned || Uniform(s.rng) < 1.0 - s.alpha;
   }
   if (!take) return false;

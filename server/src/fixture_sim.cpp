@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numbers>
 #include <random>
 
 #include "graspmap/core/error.h"
@@ -115,7 +116,7 @@ StudyResult RunStudy(const ServedMap& map, const Rater& rate, const StudyParams&
   const auto& d = map.data();
   const Eigen::Vector3d cm = map.com_O();
   const Eigen::Vector3d right = Eigen::Vector3d::UnitY();
-  const double grasp_angle = sp.grasp_angle_deg * M_PI / 180.0;
+  const double grasp_angle = sp.grasp_angle_deg * std::numbers::pi / 180.0;
   StudyResult result;
   // The table: the object frame is the world here (the object at the origin).
   const double table_z = d.object->bbox_min[2];
@@ -222,7 +223,7 @@ StudyResult RunStudy(const ServedMap& map, const Rater& rate, const StudyParams&
               Eigen::Vector3d dir = to_aim.normalized();
               Eigen::Vector3d axis = dir.cross(Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng)));
               if (axis.norm() > 1e-9)
-                dir = Eigen::AngleAxisd(sp.op.direction_noise_deg * M_PI / 180.0 * gauss(rng), axis.normalized()) * dir;
+                dir = Eigen::AngleAxisd(sp.op.direction_noise_deg * std::numbers::pi / 180.0 * gauss(rng), axis.normalized()) * dir;
               const double share = std::clamp(to_aim.norm() / sp.op.slow_radius, sp.op.min_speed_share, 1.0);
               v_cmd = sp.op.speed * share * dir;
             }

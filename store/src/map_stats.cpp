@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <numbers>
 
 #include "graspmap/core/error.h"
 
@@ -42,7 +43,7 @@ std::array<double, 3> ApproachDirection(int k_z, int d) {
   if (d == 0) return {0.0, 0.0, 1.0};
   if (d == k_z - 1) return {0.0, 0.0, -1.0};
   const int ring = (d - 1) / 12 + 1, lon = (d - 1) % 12;
-  const double theta = M_PI * ring / (rings + 1), phi = 2.0 * M_PI * lon / 12.0;
+  const double theta = std::numbers::pi * ring / (rings + 1), phi = 2.0 * std::numbers::pi * lon / 12.0;
   return {std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi), std::cos(theta)};
 }
 

@@ -19,6 +19,7 @@
 #include "graspmap/core/mesh_file.h"
 #include "graspmap/core/process.h"
 #include "graspmap/core/segment_box.h"
+#include "graspmap/core/splitmix.h"
 #include "test_support.h"
 
 namespace graspmap {
@@ -248,6 +249,16 @@ TEST(RunProcess, ExitCodesSignalsTimeoutsAndOutput) {
   const ProcessResult loud = RunProcess({"/bin/sh", "-c", "head -c 1000000 /dev/zero"}, 10.0);
   EXPECT_TRUE(loud.ok());
   EXPECT_EQ(loud.output.size(), kMaxProcessOutput);
+}
+
+// SplitMix64 seeded with 0 gives the published reference sequence (Vigna's splitmix64.c).
+TEST(SplitMix, ReferenceSequenceFromZero) {
+  std::uint64_t state = 0;
+  EXPECT_EQ(SplitMix64(state), 0xE220A8397B1DCDAFull);
+  EXPECT_EQ(SplitMix64(state), 0x6E789E6AA1B965F4ull);
+  EXPECT_EQ(SplitMix64(state), 0x06C45D188009454Full);
+  EXPECT_EQ(state, 3 * kSplitMixGamma);
+  static_assert(Mix64(0) == 0);
 }
 
 }  // namespace

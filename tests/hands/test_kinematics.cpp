@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <limits>
+#include <numbers>
 #include <random>
 
 #include <fmt/format.h>
@@ -111,7 +112,7 @@ TEST(Kinematics, OpenDlrHandPointsAlongApproachAxis) {
     const auto& base = m.joints()[static_cast<std::size_t>(m.FindJoint(f.name + "_abd"))].X_PJ.translation();
     // Straight finger: 55 + 25 + 25 mm along +z from its base; the thumb's mount is tilted
     // 20 deg about y, away from the fingers (tools/make_dlr_hands.py).
-    const double tilt = f.name == "thumb" ? 20.0 * M_PI / 180.0 : 0.0;
+    const double tilt = f.name == "thumb" ? 20.0 * std::numbers::pi / 180.0 : 0.0;
     const Eigen::Vector3d along(std::sin(tilt), 0.0, std::cos(tilt));
     EXPECT_NEAR((s.p_PC - base - 0.105 * along).norm(), 0.0, 1e-9) << f.name;
   }

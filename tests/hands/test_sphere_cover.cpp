@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <functional>
+#include <numbers>
 #include <random>
 #include <string>
 
@@ -121,7 +122,7 @@ TEST(SphereCover, CylinderIsCoveredWithinTheOvershoot) {
   };
   s.sample = [r, hl](std::mt19937_64& rng) {
     std::uniform_real_distribution<double> u(0.0, 1.0);
-    const double a = 2 * M_PI * u(rng);
+    const double a = 2 * std::numbers::pi * u(rng);
     const int where = static_cast<int>(rng() % 3);  // side, cap, inside
     const double rho = where == 0 ? r : r * std::sqrt(u(rng));
     const double z = where == 1 ? (rng() % 2 ? hl : -hl) : hl * (2 * u(rng) - 1);

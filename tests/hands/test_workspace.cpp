@@ -3,6 +3,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <numbers>
 #include <optional>
 #include <random>
 
@@ -48,7 +49,7 @@ TEST(Workspace, Planar2RCoversTheAnnulus) {
   }
   EXPECT_GE(found, total * 995 / 1000);
   // The annulus area over the voxel face area bounds the voxel count (one layer in z or two).
-  const double area = M_PI * (std::pow(test::kL1 + test::kL2, 2) - std::pow(test::kL1 - test::kL2, 2));
+  const double area = std::numbers::pi * (std::pow(test::kL1 + test::kL2, 2) - std::pow(test::kL1 - test::kL2, 2));
   EXPECT_GT(ws.num_reachable(), 0.9 * area / (res * res));
   EXPECT_LT(ws.num_reachable(), 2.2 * (area / (res * res)) * 1.1);
 }

@@ -3,6 +3,7 @@
 // checked against the collider (and shown to collide without the check).
 #include <gtest/gtest.h>
 
+#include <numbers>
 #include <random>
 
 #include "hand_cases.h"
@@ -100,7 +101,7 @@ BoxCase PlaceFinger(const std::string& spec, double tip_depth, double tip_above_
   const auto& finger = hand.fingers()[static_cast<std::size_t>(f)];
   hands::FingertipKinematics(finger, hands::FingerJointValues(finger, hand.q_open()), st);
   // Palm z (the straight finger's direction) along -z of O.
-  b.X_OP.linear() = Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  b.X_OP.linear() = Eigen::AngleAxisd(std::numbers::pi, Eigen::Vector3d::UnitX()).toRotationMatrix();
   const double top = b.object.bbox_O().max().z();
   const Eigen::Vector3d c_O(0.0, 0.0, top + finger.radius - tip_depth + tip_above_top);
   b.X_OP.translation() = c_O - b.X_OP.linear() * st.p_PC;
@@ -132,7 +133,7 @@ TEST(FingerCollision, AnalyticPlacementsAgainstABox) {
     if (hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(finger.dofs[k])])].name == "index_prox")
       prox = static_cast<int>(k);
   ASSERT_GE(prox, 0);
-  const double theta = 80.0 * M_PI / 180.0;
+  const double theta = 80.0 * std::numbers::pi / 180.0;
   q_goal[prox] = theta;
   hands::HandData data;
   hands::ForwardKinematics(hand, hand.q_open(), data);
@@ -141,7 +142,7 @@ TEST(FingerCollision, AnalyticPlacementsAgainstABox) {
   hands::FingertipKinematics(finger, q, st);
   const double L = (st.p_PC - p_PJ).norm();
   BoxCase sweep{objects::LoadObject(objects::ParseObjectSpec("box:x=0.01,y=0.01,z=0.01")), Eigen::Isometry3d::Identity()};
-  sweep.X_OP.linear() = Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  sweep.X_OP.linear() = Eigen::AngleAxisd(std::numbers::pi, Eigen::Vector3d::UnitX()).toRotationMatrix();
   const Eigen::Vector3d cube_O = sweep.object.bbox_O().center();
   const double half = 0.5 * theta;
   const Eigen::Vector3d p_OJ = cube_O - L * Eigen::Vector3d(std::sin(half), 0.0, -std::cos(half));
@@ -179,7 +180,7 @@ TEST(FingerCollision, PlannerGoalsAreClearAndWouldCollideWithoutTheCheck) {
     // its axis along the palm's y turned by up to +-0.3 rad, 3-7 cm palmar, 18-22 cm out.
     Eigen::Isometry3d X_PO = Eigen::Isometry3d::Identity();
     X_PO.linear() = (Eigen::AngleAxisd(0.3 * u(rng), Eigen::Vector3d::UnitZ()) *
-                     Eigen::AngleAxisd(M_PI / 2 + 0.3 * u(rng), Eigen::Vector3d::UnitX()))
+                     Eigen::AngleAxisd(std::numbers::pi / 2 + 0.3 * u(rng), Eigen::Vector3d::UnitX()))
                         .toRotationMatrix();
     X_PO.translation() = Eigen::Vector3d(0.05 + 0.02 * u(rng), 0.02 * u(rng), 0.20 + 0.02 * u(rng));
     const Eigen::Isometry3d X_OP = X_PO.inverse();

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <limits>
+#include <numbers>
 
 #include "graspmap/pipeline/force_closure.h"
 #include "graspmap/pipeline/hull.h"
@@ -107,7 +108,7 @@ TEST(ForceClosure, AntipodalPairNeedsSoftFingers) {
 // wrenches is zero, so the LP's strictness is exactly 1.
 TEST(ForceClosure, PlanarThreeFingerGraspIsNotForceClosureIn6D) {
   std::vector<Contact> tri;
-  for (int i = 0; i < 3; ++i) tri.push_back(SphereContact({std::cos(2 * M_PI * i / 3), std::sin(2 * M_PI * i / 3), 0}));
+  for (int i = 0; i < 3; ++i) tri.push_back(SphereContact({std::cos(2 * std::numbers::pi * i / 3), std::sin(2 * std::numbers::pi * i / 3), 0}));
   GraspParams p;
   p.contact_model = ContactModel::kFrictionless;
   Verdicts v = Analyse(tri, p);

@@ -2,6 +2,7 @@
 // (Alg. 9), culling, determinism across thread counts, and the exact nearest valid voxel.
 #include <gtest/gtest.h>
 
+#include <numbers>
 #include <random>
 
 #include "hand_cases.h"
@@ -57,13 +58,13 @@ TEST(MapOrientations, LatitudeLongitudeGridWithPolesAndRolls) {
   EXPECT_LT((R.front() * approach - Eigen::Vector3d::UnitZ()).norm(), kTol);
   EXPECT_LT((R.back() * approach + Eigen::Vector3d::UnitZ()).norm(), kTol);
   const Eigen::Vector3d d13 = R[13 * 12] * approach;  // ring 2 (theta = 2 pi / 11), longitude 0
-  EXPECT_NEAR(std::acos(d13.z()), 2.0 * M_PI / 11.0, kTol);
+  EXPECT_NEAR(std::acos(d13.z()), 2.0 * std::numbers::pi / 11.0, kTol);
   EXPECT_NEAR(d13.y(), 0.0, kTol);
   // The rolls of one direction share it and turn about it by 2 pi / k_xy.
   for (int k = 1; k < 12; ++k) {
     EXPECT_LT((R[static_cast<std::size_t>(40 * 12 + k)] * approach - R[40 * 12] * approach).norm(), kTol);
     const Eigen::Matrix3d rel = R[40 * 12].transpose() * R[static_cast<std::size_t>(40 * 12 + k)];
-    EXPECT_NEAR(Eigen::AngleAxisd(rel).angle(), std::min(2 * M_PI * k / 12, 2 * M_PI - 2 * M_PI * k / 12), 1e-9);
+    EXPECT_NEAR(Eigen::AngleAxisd(rel).angle(), std::min(2 * std::numbers::pi * k / 12, 2 * std::numbers::pi - 2 * std::numbers::pi * k / 12), 1e-9);
   }
   // 62 = 5 x 12 + 2; a hand whose approach axis is x is turned the same way.
   EXPECT_EQ(MapOrientations(approach, 62, 6).size(), 62u * 6u);

@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <numbers>
 #include <random>
 
 #include <Eigen/Geometry>
@@ -51,7 +52,7 @@ std::vector<RegionCase> RegionCases(int count, int per_region, std::uint64_t see
   std::vector<RegionCase> out;
   while (static_cast<int>(out.size()) < count) {
     std::vector<int> init;
-    const double a0 = 2 * M_PI * u01(rng);
+    const double a0 = 2 * std::numbers::pi * u01(rng);
     for (int i = 0; i < 3; ++i) {
       const double a = a0 + 2.1 * i + 0.3 * (u01(rng) - 0.5);
       init.push_back(Nearest(shell, {0.025 * std::cos(a), 0.025 * std::sin(a), 0.08 * (u01(rng) - 0.5)}));

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <numbers>
 #include <random>
 
 #include "hand_cases.h"
@@ -34,7 +35,7 @@ Eigen::Isometry3d GraspReadyPose(std::mt19937_64& rng) {
   std::uniform_real_distribution<double> u01(0.0, 1.0);
   Eigen::Isometry3d X_PO = Eigen::Isometry3d::Identity();
   X_PO.linear() = (Eigen::AngleAxisd(0.3 * (u01(rng) - 0.5), Eigen::Vector3d::UnitZ()) *
-                   Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitX()))
+                   Eigen::AngleAxisd(std::numbers::pi / 2, Eigen::Vector3d::UnitX()))
                       .toRotationMatrix();
   X_PO.translation() = Eigen::Vector3d(0.04 + 0.02 * u01(rng), 0.01 * (u01(rng) - 0.5), 0.19 + 0.02 * u01(rng));
   return X_PO.inverse();

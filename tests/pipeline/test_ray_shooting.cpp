@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <numbers>
 #include <random>
 
 #include <Eigen/Geometry>
@@ -75,8 +76,8 @@ TEST(RayShooting, TetrahedronSymmetry) {
   ShootRayUnitNormal(tet, p, d, {}, sc, a);
   ASSERT_EQ(a.status, RayStatus::kOk);
   // 120 degrees about (1,1,1) and 180 degrees about x permute the contacts.
-  for (const Eigen::Matrix3d& R : {Eigen::AngleAxisd(2 * M_PI / 3, Eigen::Vector3d(1, 1, 1).normalized()).toRotationMatrix(),
-                                  Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix()}) {
+  for (const Eigen::Matrix3d& R : {Eigen::AngleAxisd(2 * std::numbers::pi / 3, Eigen::Vector3d(1, 1, 1).normalized()).toRotationMatrix(),
+                                  Eigen::AngleAxisd(std::numbers::pi, Eigen::Vector3d::UnitX()).toRotationMatrix()}) {
     Wrench Qd;
     Qd << R * d.head<3>(), R * d.tail<3>();
     ShootRayUnitNormal(tet, p, Qd, {}, sc, b);

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <limits>
+#include <numbers>
 #include <random>
 
 #include "graspmap/hands/kinematics.h"
@@ -32,7 +33,7 @@ std::vector<Eigen::Isometry3d> PosesAround(int count, std::uint64_t seed) {
     const Eigen::Vector3d u = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
     Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
     const Eigen::Matrix3d R_align = Eigen::Quaterniond::FromTwoVectors(Hand().approach_axis_P(), -u).toRotationMatrix();
-    X.linear() = Eigen::AngleAxisd(2 * M_PI * u01(rng), u).toRotationMatrix() * R_align;
+    X.linear() = Eigen::AngleAxisd(2 * std::numbers::pi * u01(rng), u).toRotationMatrix() * R_align;
     X.translation() = Cylinder().mass().com_O + (0.05 + 0.10 * u01(rng)) * u;
     out.push_back(X);
   }
@@ -410,14 +411,14 @@ TEST(PackedCone, HoldsItsConeAndLittleMore) {
     auto at = [&](double a) { return Eigen::Vector3f((std::cos(a) * axis + std::sin(a) * side).cast<float>()); };
     EXPECT_TRUE(PackedCone::Holds(c, at(h * u01(rng)))) << "h = " << h;
     EXPECT_TRUE(PackedCone::Holds(c, at(h))) << "h = " << h;
-    if (h + kPackedLoss < M_PI) {
+    if (h + kPackedLoss < std::numbers::pi) {
       EXPECT_FALSE(PackedCone::Holds(c, at(h + kPackedLoss))) << "h = " << h;
       ++outside_checked;
     }
   }
   EXPECT_GT(outside_checked, 19000);
   // Half-angle pi or more, or no axis: the whole sphere.
-  EXPECT_EQ(PackedCone::Pack(Eigen::Vector3d::UnitZ(), M_PI), 0u);
+  EXPECT_EQ(PackedCone::Pack(Eigen::Vector3d::UnitZ(), std::numbers::pi), 0u);
   EXPECT_EQ(PackedCone::Pack(Eigen::Vector3d::Zero(), 0.1), 0u);
   EXPECT_TRUE(PackedCone::Holds(0u, Eigen::Vector3f(0.0f, 0.0f, -1.0f)));
   // The whole sphere's bound lies below the dot product of a slightly long float normal

@@ -1,6 +1,7 @@
 #pragma once
 // The synthetic map of the server tests (test_engine.cpp computes its lambdas by hand).
 #include <cmath>
+#include <numbers>
 
 #include <Eigen/Geometry>
 
@@ -35,7 +36,7 @@ inline store::MapData SyntheticMap() {
   m.n = {3, 3, 3};
   m.p_min = {-0.15, -0.15, -0.15};
   m.resolution = 0.1;
-  const Eigen::Quaterniond qs[3] = {Rx(M_PI / 2), Eigen::Quaterniond::Identity(), Rx(M_PI / 2) * Rz(M_PI / 2)};
+  const Eigen::Quaterniond qs[3] = {Rx(std::numbers::pi / 2), Eigen::Quaterniond::Identity(), Rx(std::numbers::pi / 2) * Rz(std::numbers::pi / 2)};
   for (int o = 0; o < 14; ++o) {
     const Eigen::Quaterniond q = qs[std::min(o, 2)];
     m.orientations.insert(m.orientations.end(), {float(q.w()), float(q.x()), float(q.y()), float(q.z())});

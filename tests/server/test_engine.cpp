@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <numbers>
 #include <thread>
 #include <vector>
 
@@ -29,7 +30,7 @@ RateRequest Approach() {
   RateRequest r;
   r.X_WE.translation() = Eigen::Vector3d(0.0, 0.5, 0.0);
   r.v_user_W = Eigen::Vector3d(0.0, -0.1, 0.0);
-  r.R_init_W = Rx(M_PI / 2);
+  r.R_init_W = Rx(std::numbers::pi / 2);
   r.max_candidates = 10;
   return r;
 }
@@ -47,29 +48,29 @@ TEST(Engine, HandComputedLambdasOnTheApproachLine) {
   ASSERT_EQ(r.ranked.size(), 3u);
   // max eps 0.2, max region sum 30, max weight 10 (eq. 4.14); w4 = w6 = 2, w5 = 1.
   // Row 1: f2 = 2 pi / 3, f3 = pi; aligned with a = -y, no rotation from R_init.
-  const double l1 = std::exp(-(2 * M_PI / 3 + M_PI));
+  const double l1 = std::exp(-(2 * std::numbers::pi / 3 + std::numbers::pi));
   // Row 2: f1 = pi; theta_align = pi / 2, theta_tot = pi / 2 about x, no roll about z.
-  const double l2 = std::exp(-(M_PI + 2 * (M_PI / 2) + M_PI / 2));
+  const double l2 = std::exp(-(std::numbers::pi + 2 * (std::numbers::pi / 2) + std::numbers::pi / 2));
   // Row 3: as row 1, rolled pi / 2 about the hand axis: theta_tot = theta_roll = pi / 2.
-  const double l3 = std::exp(-(2 * M_PI / 3 + M_PI + M_PI / 2 + 2 * (M_PI / 2)));
+  const double l3 = std::exp(-(2 * std::numbers::pi / 3 + std::numbers::pi + std::numbers::pi / 2 + 2 * (std::numbers::pi / 2)));
   EXPECT_EQ(r.target.row, 1u);
   EXPECT_EQ(r.target.rank, 1);
   EXPECT_NEAR(r.target.lambda, l1, kTol);
-  EXPECT_NEAR(r.target.terms.f2, 2 * M_PI / 3, kTol);
-  EXPECT_NEAR(r.target.terms.f3, M_PI, 1e-6);  // float weights
+  EXPECT_NEAR(r.target.terms.f2, 2 * std::numbers::pi / 3, kTol);
+  EXPECT_NEAR(r.target.terms.f3, std::numbers::pi, 1e-6);  // float weights
   EXPECT_EQ(r.ranked[1].row, 2u);  // l2 = e^(-2.5 pi) > l3 = e^(-19 pi / 6)
   EXPECT_EQ(r.ranked[1].rank, 2);
   EXPECT_NEAR(r.ranked[1].lambda, l2, 1e-9);
-  EXPECT_NEAR(r.ranked[1].terms.theta_align, M_PI / 2, kTol);
+  EXPECT_NEAR(r.ranked[1].terms.theta_align, std::numbers::pi / 2, kTol);
   EXPECT_NEAR(r.ranked[1].terms.theta_roll, 0.0, kTol);
-  EXPECT_NEAR(r.ranked[1].terms.f1, M_PI, 1e-6);
+  EXPECT_NEAR(r.ranked[1].terms.f1, std::numbers::pi, 1e-6);
   EXPECT_EQ(r.ranked[2].row, 3u);
   EXPECT_NEAR(r.ranked[2].lambda, l3, 1e-9);
-  EXPECT_NEAR(r.ranked[2].terms.theta_roll, M_PI / 2, kTol);
-  EXPECT_NEAR(r.ranked[2].terms.theta_tot, M_PI / 2, kTol);
+  EXPECT_NEAR(r.ranked[2].terms.theta_roll, std::numbers::pi / 2, kTol);
+  EXPECT_NEAR(r.ranked[2].terms.theta_tot, std::numbers::pi / 2, kTol);
   // The target pose: voxel 16's centre with orientation 0.
   EXPECT_LT((r.X_WT.translation() - Eigen::Vector3d(0.0, 0.1, 0.0)).norm(), kTol);
-  EXPECT_TRUE(r.X_WT.linear().isApprox(Rx(M_PI / 2).toRotationMatrix(), 1e-6));
+  EXPECT_TRUE(r.X_WT.linear().isApprox(Rx(std::numbers::pi / 2).toRotationMatrix(), 1e-6));
 }
 
 TEST(Engine, WeightsAndTheCurrentTargetsRank) {
@@ -80,7 +81,7 @@ TEST(Engine, WeightsAndTheCurrentTargetsRank) {
   q.current = std::pair<std::uint32_t, std::uint32_t>{16, 0};
   const RateResult r = RateTargetPose(map, q, scratch);
   EXPECT_EQ(r.target.row, 2u);
-  EXPECT_NEAR(r.target.lambda, std::exp(-M_PI), 1e-6);
+  EXPECT_NEAR(r.target.lambda, std::exp(-std::numbers::pi), 1e-6);
   ASSERT_TRUE(r.current.has_value());
   EXPECT_EQ(r.current->row, 1u);
   EXPECT_EQ(r.current->rank, 2);  // rows 1 and 3 tie (no rotation terms): the lower row ranks first

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <new>
+#include <numbers>
 
 #include "graspmap/server/fixture.h"
 #include "test_support.h"
@@ -76,7 +77,7 @@ TEST(Fixture, VelocityBlendsTowardsTheTargetWithoutOvershoot) {
   FixtureTarget t;
   t.valid = true;
   t.p_W = Eigen::Vector3d(0.08, 0.06, 0.0);
-  t.q_W = Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()));
+  t.q_W = Eigen::Quaterniond(Eigen::AngleAxisd(std::numbers::pi / 2, Eigen::Vector3d::UnitZ()));
   ASSERT_TRUE(OfferTarget(p, t, -1.0, Eigen::Vector3d(-0.1, 0, 0), s));
   // Interpolation zone at x = 1/2: v_res = (1 - a) v_user + a |v_user| dir (eq. 4.15, 4.16).
   auto o = StepAt(p, s, 0.25);

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numbers>
 #include <random>
 
 #include <fcl/fcl.h>
@@ -310,9 +311,9 @@ TEST(Scene, GraspsNearFilters) {
       ++heavy;
     }
     r.min_weight = 0.0;
-    r.approach_cone_W = std::pair{down, 60.0 * M_PI / 180.0};
+    r.approach_cone_W = std::pair{down, 60.0 * std::numbers::pi / 180.0};
     for (const auto& rp : GraspsNear(map, r, scratch).ranked) {
-      EXPECT_GE((map.R_OP(f.data.orientation[rp.row]) * map.approach_axis_P()).dot(down), std::cos(M_PI / 3) - 1e-12);
+      EXPECT_GE((map.R_OP(f.data.orientation[rp.row]) * map.approach_axis_P()).dot(down), std::cos(std::numbers::pi / 3) - 1e-12);
       ++coned;
     }
     r.approach_cone_W.reset();

@@ -6,6 +6,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <fstream>
+#include <numbers>
 #include <random>
 #include <thread>
 
@@ -45,7 +46,7 @@ pb::RateTargetPoseRequest Approach() {
   r.mutable_x_we()->mutable_p()->set_y(0.5);
   r.mutable_x_we()->mutable_q()->set_w(1.0);
   r.mutable_v_user_w()->set_y(-0.1);
-  const Eigen::Quaterniond q = Rx(M_PI / 2);
+  const Eigen::Quaterniond q = Rx(std::numbers::pi / 2);
   r.mutable_r_init_w()->set_w(q.w());
   r.mutable_r_init_w()->set_x(q.x());
   r.set_max_candidates(5);
@@ -97,7 +98,7 @@ TEST(Service, AnswersWhatTheEngineComputes) {
   RateRequest q;
   q.X_WE.translation() = Eigen::Vector3d(0.0, 0.5, 0.0);
   q.v_user_W = Eigen::Vector3d(0.0, -0.1, 0.0);
-  q.R_init_W = Rx(M_PI / 2);
+  q.R_init_W = Rx(std::numbers::pi / 2);
   q.max_candidates = 5;
   RateScratch scratch;
   const RateResult e = RateTargetPose(map, q, scratch);

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <numbers>
 #include <span>
 #include <vector>
 
@@ -152,7 +153,7 @@ struct PackedCone {
     return n.dot(a) >= CosHalfAngle(c) * a.norm();
   }
   static constexpr float kOctStep = 2.0f / 2047.0f;
-  static constexpr double kAngleStep = M_PI / 1023.0;
+  static constexpr double kAngleStep = std::numbers::pi / 1023.0;
   // Per code s: -2 for s = 0, else cos((1023 - s) * kAngleStep) less 1e-5 for the float
   // rounding of the test.
   static const std::array<float, 1024> kCos;

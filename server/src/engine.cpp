@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numbers>
 #include <span>
 
 #include <fmt/format.h>
@@ -19,7 +20,7 @@
 namespace graspmap::server {
 namespace {
 
-constexpr double kTwoPi = 2.0 * M_PI;
+constexpr double kTwoPi = 2.0 * std::numbers::pi;
 constexpr double kSameDirection = 1e-9;     // gravity directions treated as equal (1 - cos)
 constexpr double kCylinderSpacing = 0.003;  // m, samples on the stored mesh for other gravity
 constexpr std::size_t kCylinderCache = 8;
@@ -67,15 +68,15 @@ double TwistAngle(const Eigen::Quaterniond& q, const Eigen::Vector3d& axis) {
   return 2.0 * std::atan2(std::abs(axial), std::abs(q.w()));
 }
 
-void RequireFinite(double v, const char* field) { Require(std::isfinite(v), "{} = {}; need a finite number", field, v); }
+void RequireFinite(double v, const char* field) { RequireRequest(std::isfinite(v), "{} = {}; need a finite number", field, v); }
 
 void RequireFinite(const Eigen::Vector3d& v, const char* field) {
-  Require(v.allFinite(), "{} = ({}, {}, {}); need finite numbers", field, v.x(), v.y(), v.z());
+  RequireRequest(v.allFinite(), "{} = ({}, {}, {}); need finite numbers", field, v.x(), v.y(), v.z());
 }
 
 void RequireUnit(const Eigen::Quaterniond& q, const char* field) {
-  Require(q.coeffs().allFinite(), "{} = ({}, {}, {}, {}); need finite numbers", field, q.w(), q.x(), q.y(), q.z());
-  Require(std::abs(q.norm() - 1.0) <= kQuatTolerance, "{} has norm {}; need a unit quaternion (within {})", field, q.norm(),
+  RequireRequest(q.coeffs().allFinite(), "{} = ({}, {}, {}, {}); need finite numbers", field, q.w(), q.x(), q.y(), q.z());
+  RequireRequest(std::abs(q.norm() - 1.0) <= kQuatTolerance, "{} has norm {}; need a unit quaternion (within {})", field, q.norm(),
           kQuatTolerance);
 }
 
@@ -604,34 +605,34 @@ constexpr double kMaxCoordinate = 1e6;  // m, m/s; weights likewise
 
 void RequireBounded(const Eigen::Vector3d& v, const char* field) {
   RequireFinite(v, field);
-  Require(v.cwiseAbs().maxCoeff() <= kMaxCoordinate, "{} = ({}, {}, {}); need coordinates within +-{}", field, v.x(), v.y(),
+  RequireRequest(v.cwiseAbs().maxCoeff() <= kMaxCoordinate, "{} = ({}, {}, {}); need coordinates within +-{}", field, v.x(), v.y(),
           v.z(), kMaxCoordinate);
 }
 
 void Validate(const RateRequest& r) {
   RequireBounded(Eigen::Vector3d(r.X_WO.translation()), "X_WO.p");
   RequireBounded(Eigen::Vector3d(r.X_WE.translation()), "X_WE.p");
-  Require(r.X_WO.linear().allFinite(), "X_WO.q: need finite numbers");
-  Require(r.X_WE.linear().allFinite(), "X_WE.q: need finite numbers");
+  RequireRequest(r.X_WO.linear().allFinite(), "X_WO.q: need finite numbers");
+  RequireRequest(r.X_WE.linear().allFinite(), "X_WE.q: need finite numbers");
   RequireFinite(r.gravity_W, "gravity_W");
-  Require(r.gravity_W.stableNorm() > 1e-9, "gravity_W = ({}, {}, {}); need a non-zero vector", r.gravity_W.x(), r.gravity_W.y(),
+  RequireRequest(r.gravity_W.stableNorm() > 1e-9, "gravity_W = ({}, {}, {}); need a non-zero vector", r.gravity_W.x(), r.gravity_W.y(),
           r.gravity_W.z());
   RequireBounded(r.v_user_W, "v_user_W");
   RequireUnit(r.R_init_W, "R_init_W");
   for (const auto& [v, name] : {std::pair{r.weights.w4, "w4"}, std::pair{r.weights.w5, "w5"}, std::pair{r.weights.w6, "w6"}}) {
     RequireFinite(v, name);
-    Require(v >= 0.0 && v <= kMaxCoordinate, "{} = {}; need 0..{}", name, v, kMaxCoordinate);
+    RequireRequest(v >= 0.0 && v <= kMaxCoordinate, "{} = {}; need 0..{}", name, v, kMaxCoordinate);
   }
-  Require(r.max_candidates >= 0, "max_candidates = {}; need >= 0", r.max_candidates);
+  RequireRequest(r.max_candidates >= 0, "max_candidates = {}; need >= 0", r.max_candidates);
   if (r.scene) Validate(*r.scene);
   RequireFinite(r.min_weight, "min_weight_N");
-  Require(r.min_weight >= 0.0 && r.min_weight <= kMaxCoordinate, "min_weight_N = {}; need 0..{}", r.min_weight, kMaxCoordinate);
+  RequireRequest(r.min_weight >= 0.0 && r.min_weight <= kMaxCoordinate, "min_weight_N = {}; need 0..{}", r.min_weight, kMaxCoordinate);
   if (r.approach_cone_W) {
     const auto& [axis, angle] = *r.approach_cone_W;
     RequireBounded(axis, "approach_cone.axis_W");
-    Require(axis.norm() > 1e-9, "approach_cone.axis_W = ({}, {}, {}); need a non-zero vector", axis.x(), axis.y(), axis.z());
+    RequireRequest(axis.norm() > 1e-9, "approach_cone.axis_W = ({}, {}, {}); need a non-zero vector", axis.x(), axis.y(), axis.z());
     RequireFinite(angle, "approach_cone.max_angle_deg");
-    Require(angle >= 0.0 && angle <= M_PI, "approach_cone.max_angle_deg = {}; need 0..180", angle * 180.0 / M_PI);
+    RequireRequest(angle >= 0.0 && angle <= std::numbers::pi, "approach_cone.max_angle_deg = {}; need 0..180", angle * 180.0 / std::numbers::pi);
   }
 }
 
@@ -663,7 +664,7 @@ void ToObjectFrame(const Scene& scene, const Eigen::Isometry3d& X_WO, LocalScene
 }
 
 void Validate(const Scene& scene) {
-  Require(scene.planes.size() <= kMaxSceneObstacles && scene.boxes.size() <= kMaxSceneObstacles,
+  RequireRequest(scene.planes.size() <= kMaxSceneObstacles && scene.boxes.size() <= kMaxSceneObstacles,
           "scene: {} planes and {} boxes; need at most {} of each", scene.planes.size(), scene.boxes.size(), kMaxSceneObstacles);
   // Field names are spelled out only when a check fails (dozens of obstacles per request).
   auto bounded = [](const Eigen::Vector3d& v) { return v.allFinite() && v.cwiseAbs().maxCoeff() <= kMaxCoordinate; };
@@ -674,10 +675,10 @@ void Validate(const Scene& scene) {
       continue;
     const std::string field = fmt::format("scene.planes[{}]", i);
     RequireBounded(p.n_W, (field + ".n_W").c_str());
-    Require(std::abs(p.n_W.norm() - 1.0) <= 1e-6, "{}.n_W = ({}, {}, {}) has norm {}; need a unit normal", field, p.n_W.x(),
+    RequireRequest(std::abs(p.n_W.norm() - 1.0) <= 1e-6, "{}.n_W = ({}, {}, {}) has norm {}; need a unit normal", field, p.n_W.x(),
             p.n_W.y(), p.n_W.z(), p.n_W.norm());
     RequireFinite(p.offset, (field + ".offset").c_str());
-    Require(std::abs(p.offset) <= kMaxCoordinate, "{}.offset = {}; need within +-{}", field, p.offset, kMaxCoordinate);
+    RequireRequest(std::abs(p.offset) <= kMaxCoordinate, "{}.offset = {}; need within +-{}", field, p.offset, kMaxCoordinate);
   }
   for (std::size_t i = 0; i < scene.boxes.size(); ++i) {
     const auto& b = scene.boxes[i];
@@ -686,13 +687,13 @@ void Validate(const Scene& scene) {
       continue;
     const std::string field = fmt::format("scene.boxes[{}]", i);
     RequireBounded(Eigen::Vector3d(b.X_WB.translation()), (field + ".X_WB.p").c_str());
-    Require(b.X_WB.linear().allFinite(), "{}.X_WB.q: need finite numbers", field);
+    RequireRequest(b.X_WB.linear().allFinite(), "{}.X_WB.q: need finite numbers", field);
     RequireBounded(b.half_extents, (field + ".half_extents").c_str());
-    Require((b.half_extents.array() >= 0.0).all(), "{}.half_extents = ({}, {}, {}); need >= 0", field, b.half_extents.x(),
+    RequireRequest((b.half_extents.array() >= 0.0).all(), "{}.half_extents = ({}, {}, {}); need >= 0", field, b.half_extents.x(),
             b.half_extents.y(), b.half_extents.z());
   }
   RequireFinite(scene.approach_distance, "scene.approach_distance");
-  Require(scene.approach_distance >= 0.0 && scene.approach_distance <= 2.0, "scene.approach_distance = {}; need 0..2 m",
+  RequireRequest(scene.approach_distance >= 0.0 && scene.approach_distance <= 2.0, "scene.approach_distance = {}; need 0..2 m",
           scene.approach_distance);
 }
 

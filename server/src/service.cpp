@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cmath>
 #include <fstream>
+#include <numbers>
 #include <sstream>
 #include <string_view>
 
@@ -71,9 +72,11 @@ void Authenticate(const ServeOptions& options, const grpc::ServerContext* contex
                                                                     : "the token is not this server's"};
 }
 
-// Runs a handler; graspmap::Error from request conversion or the engine is a bad request
-// (the message names the field), MapPreconditionError a map that lacks what the request
-// needs (FAILED_PRECONDITION), CallError says its own kind.
+// Runs a handler and maps every failure to its status, here only: RequestError (request
+// conversion, the engine's checks of a request; the message names the field) is
+// INVALID_ARGUMENT, MapPreconditionError a map that lacks what the request needs
+// (FAILED_PRECONDITION), CallError says its own kind, and any other error (a damaged map,
+// a bug) is INTERNAL, not the client's mistake.
 template <class F>
 grpc::Status Handle(const ServeOptions& options, grpc::ServerContext* context, F&& f) {
   try {
@@ -88,10 +91,10 @@ grpc::Status Handle(const ServeOptions& options, grpc::ServerContext* context, F
     return grpc::Status::OK;
   } catch (const CallError& e) {
     return ToStatus(e);
+  } catch (const RequestError& e) {
+    return ToStatus({Failure::kInvalidArgument, e.what()});
   } catch (const MapPreconditionError& e) {
     return ToStatus({Failure::kFailedPrecondition, e.what()});
-  } catch (const Error& e) {
-    return ToStatus({Failure::kInvalidArgument, e.what()});
   } catch (const std::exception& e) {
     return ToStatus({Failure::kInternal, e.what()});
   }
@@ -122,11 +125,11 @@ struct Field {
 };
 
 void RequireFiniteField(double v, const std::string& field) {
-  Require(std::isfinite(v), "{} = {}; need a finite number", field, v);
+  RequireRequest(std::isfinite(v), "{} = {}; need a finite number", field, v);
 }
 
 void RequireFiniteComponent(double v, const Field& field, const char* component) {
-  if (!std::isfinite(v)) Fail("{}.{} = {}; need a finite number", field.str(), component, v);
+  if (!std::isfinite(v)) throw RequestError(fmt::format("{}.{} = {}; need a finite number", field.str(), component, v));
 }
 
 Eigen::Vector3d FromProto(const pb::Vec3& v, const Field& field) {
@@ -143,7 +146,7 @@ Eigen::Quaterniond FromProto(const pb::Quat& q, const Field& field) {
   RequireFiniteComponent(q.z(), field, "z");
   const double n = std::sqrt(q.w() * q.w() + q.x() * q.x() + q.y() * q.y() + q.z() * q.z());
   if (std::abs(n - 1.0) > kQuatTolerance)
-    Fail("{} has norm {}; need a unit quaternion (within {})", field.str(), n, kQuatTolerance);
+    throw RequestError(fmt::format("{} has norm {}; need a unit quaternion (within {})", field.str(), n, kQuatTolerance));
   return Eigen::Quaterniond(q.w(), q.x(), q.y(), q.z()).normalized();
 }
 
@@ -170,7 +173,7 @@ void ToProto(const Eigen::Isometry3d& X, pb::Pose* out) {
 }
 
 std::shared_ptr<const ServedMap> FindMap(const MapRegistry& registry, const std::string& id) {
-  Require(!id.empty(), "map_id is empty; ListMaps gives the ids");
+  RequireRequest(!id.empty(), "map_id is empty; ListMaps gives the ids");
   auto map = registry.Find(id);
   if (!map)
     throw CallError{Failure::kNotFound, fmt::format("map_id \"{}\" is not served; ListMaps gives the ids",
@@ -189,7 +192,7 @@ RatingWeights Weights(bool has4, double w4, bool has5, double w5, bool has6, dou
 // The proto scene (unset optional fields: the engine's defaults; Validate names the rest).
 Scene FromProto(const pb::Scene& s) {
   Scene scene;
-  Require(s.planes_size() <= kMaxSceneObstacles && s.boxes_size() <= kMaxSceneObstacles,
+  RequireRequest(s.planes_size() <= kMaxSceneObstacles && s.boxes_size() <= kMaxSceneObstacles,
           "scene: {} planes and {} boxes; need at most {} of each", s.planes_size(), s.boxes_size(), kMaxSceneObstacles);
   for (int i = 0; i < s.planes_size(); ++i) {
     SupportPlane p;
@@ -215,9 +218,9 @@ RateRequest FromProto(const pb::RateTargetPoseRequest& r) {
   q.v_user_W = FromProto(r.v_user_w(), "v_user_W");
   q.R_init_W = FromProto(r.r_init_w(), "R_init_W");
   q.weights = Weights(r.has_w4(), r.w4(), r.has_w5(), r.w5(), r.has_w6(), r.w6());
-  Require(r.max_candidates() <= 100000, "max_candidates = {}; need 0..100000", r.max_candidates());
+  RequireRequest(r.max_candidates() <= 100000, "max_candidates = {}; need 0..100000", r.max_candidates());
   q.max_candidates = static_cast<int>(r.max_candidates());
-  Require(r.has_current_voxel() == r.has_current_orientation(),
+  RequireRequest(r.has_current_voxel() == r.has_current_orientation(),
           "current_voxel and current_orientation must be given together");
   if (r.has_current_voxel()) q.current = std::pair{r.current_voxel(), r.current_orientation()};
   if (r.has_scene()) q.scene = FromProto(r.scene());
@@ -382,6 +385,8 @@ class Service final : public pb::GraspMap::Service {
         // request id, so that the client knows which one.
         try {
           Rate(registry_, request, scratch, &response);
+        } catch (const RequestError& e) {
+          throw RequestError(fmt::format("request_id {}: {}", request.request_id(), e.what()));
         } catch (const MapPreconditionError& e) {
           throw MapPreconditionError(fmt::format("request_id {}: {}", request.request_id(), e.what()));
         } catch (const Error& e) {
@@ -403,7 +408,7 @@ class Service final : public pb::GraspMap::Service {
       q.R_init_W = FromProto(request->r_init_w(), "R_init_W");
       q.weights = Weights(request->has_w4(), request->w4(), request->has_w5(), request->w5(), request->has_w6(),
                           request->w6());
-      Require(request->max_candidates() <= 100000, "max_candidates = {}; need 0..100000", request->max_candidates());
+      RequireRequest(request->max_candidates() <= 100000, "max_candidates = {}; need 0..100000", request->max_candidates());
       q.max_candidates = static_cast<int>(request->max_candidates());
       if (request->has_scene()) q.scene = FromProto(request->scene());
       if (request->has_min_weight_n()) q.min_weight = request->min_weight_n();
@@ -411,12 +416,12 @@ class Service final : public pb::GraspMap::Service {
         const Eigen::Vector3d axis = FromProto(request->approach_cone().axis_w(), "approach_cone.axis_W");
         const double deg = request->approach_cone().max_angle_deg();
         RequireFiniteField(deg, "approach_cone.max_angle_deg");
-        q.approach_cone_W = std::pair{axis.norm() > 0.0 ? Eigen::Vector3d(axis.normalized()) : axis, deg * M_PI / 180.0};
+        q.approach_cone_W = std::pair{axis.norm() > 0.0 ? Eigen::Vector3d(axis.normalized()) : axis, deg * std::numbers::pi / 180.0};
       }
       const auto& names = m->data().attrs.finger_names;
       for (const auto& name : request->required_fingers()) {
         const auto it = std::find(names.begin(), names.end(), name);
-        Require(it != names.end(), "required_fingers: \"{}\" is not a finger of map {} (it has {})",
+        RequireRequest(it != names.end(), "required_fingers: \"{}\" is not a finger of map {} (it has {})",
                 name.size() > 64 ? name.substr(0, 64) + "..." : name, m->id(), fmt::join(names, ", "));
         q.required_fingers |= 1u << static_cast<unsigned>(it - names.begin());
       }

@@ -29,6 +29,20 @@ struct GravityCylinder {
   double r_c = 0.0, h_t = 0.0, h_b = 0.0;
 };
 
+// A request's own mistake (a field out of range, not finite, not a unit quaternion):
+// INVALID_ARGUMENT. Any other Error on a call is the map's or ours: INTERNAL.
+class RequestError : public Error {
+ public:
+  using Error::Error;
+};
+
+// Throws RequestError with the formatted message (naming the field and value) when
+// `condition` is false.
+template <typename... Args>
+void RequireRequest(bool condition, fmt::format_string<Args...> format, Args&&... args) {
+  if (!condition) throw RequestError(fmt::format(format, std::forward<Args>(args)...));
+}
+
 // A map lacks what a request needs (a scene without /hand): FAILED_PRECONDITION, not a
 // bad request.
 class MapPreconditionError : public Error {

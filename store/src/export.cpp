@@ -7,6 +7,7 @@
 
 #include "graspmap/core/atomic_file.h"
 #include "graspmap/core/error.h"
+#include "hdf5_id.h"
 
 namespace graspmap::store {
 
@@ -52,27 +53,29 @@ std::array<double, 3> VoxelCenter(const MapData& m, std::int64_t v) {
 }
 
 void WriteFloatArrays(const std::filesystem::path& path, const std::vector<FloatArray>& arrays) {
-  TempFile tmp(path);
-  tmp.CheckStillOurs();
-  const hid_t file = H5Fcreate(tmp.path().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-  Require(file >= 0, "{}: cannot create the HDF5 file", tmp.path().string());
-  bool ok = true;
-  const hid_t lcpl = H5Pcreate(H5P_LINK_CREATE);
-  H5Pset_create_intermediate_group(lcpl, 1);
   for (const auto& a : arrays) {
     std::uint64_t count = 1;
-    std::vector<hsize_t> dims(a.dims.begin(), a.dims.end());
-    for (const auto d : dims) count *= d;
+    for (const auto d : a.dims) count *= d;
     Require(count == a.data.size(), "{}: array {} has {} values for its shape", path.string(), a.name, a.data.size());
-    const hid_t space = H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr);
-    const hid_t ds = H5Dcreate2(file, a.name.c_str(), H5T_IEEE_F32LE, space, lcpl, H5P_DEFAULT, H5P_DEFAULT);
-    ok = ok && ds >= 0 && (count == 0 || H5Dwrite(ds, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, a.data.data()) >= 0);
-    if (ds >= 0) ok = H5Dclose(ds) >= 0 && ok;
-    H5Sclose(space);
   }
-  H5Pclose(lcpl);
-  ok = H5Fclose(file) >= 0 && ok;
-  Require(ok, "{}: writing the arrays failed (disk full?)", path.string());  // (the temporary goes with tmp)
+  TempFile tmp(path);  // removed on any error below
+  tmp.CheckStillOurs();
+  Id file(H5Fcreate(tmp.path().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
+  Require(file.valid(), "{}: cannot create the HDF5 file", tmp.path().string());
+  Id lcpl(H5Pcreate(H5P_LINK_CREATE), H5Pclose);
+  Require(lcpl.valid() && H5Pset_create_intermediate_group(lcpl.get(), 1) >= 0, "{}: HDF5 link properties failed",
+          tmp.path().string());
+  for (const auto& a : arrays) {
+    const std::vector<hsize_t> dims(a.dims.begin(), a.dims.end());
+    const Id space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), H5Sclose);
+    const Id ds(space.valid() ? H5Dcreate2(file.get(), a.name.c_str(), H5T_IEEE_F32LE, space.get(), lcpl.get(), H5P_DEFAULT, H5P_DEFAULT)
+                              : H5I_INVALID_HID,
+                H5Dclose);
+    Require(ds.valid() && (a.data.empty() || H5Dwrite(ds.get(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, a.data.data()) >= 0),
+            "{}: writing array {} failed (disk full?)", path.string(), a.name);
+  }
+  lcpl.reset();
+  Require(H5Fclose(file.release()) >= 0, "{}: closing the HDF5 file failed (disk full?)", path.string());
   tmp.Commit();
 }
 

@@ -121,7 +121,7 @@ void Plan(const PlanFlags& f) {
                     {"tip_collision", g.tip_collision}});
   }
   const bool ok = res.status == PlanStatus::kOk;
-  const double weight_needed = obj.mass().mass * 9.81;
+  const double weight_needed = obj.mass().mass * objects::kStandardGravity;
   json out{{"status", std::string(PlanStatusName(res.status))},
            {"hand", hand.name()},
            {"object", obj.name()},

@@ -11,15 +11,6 @@ extern "C" {
 
 namespace graspmap::pipeline {
 
-std::string_view HullStatusName(HullStatus status) {
-  switch (status) {
-    case HullStatus::kOk: return "ok";
-    case HullStatus::kOriginOutside: return "origin outside the hull";
-    case HullStatus::kDegenerate: return "degenerate wrench set";
-  }
-  return "?";
-}
-
 // Qhull options. Fast path 'Q0': no merging, so a true facet comes out as several
 // simplicial pieces with equal normals, regrouped below; about half the time of the 6-D
 // defaults ('C-0 Qx', merged facets), which are the fallback when Q0 reports a precision

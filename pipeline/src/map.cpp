@@ -226,7 +226,7 @@ struct MapComputation::Impl {
     Require(grid.num_voxels() <= std::numeric_limits<std::int32_t>::max(), "map grid of {} voxels; need < 2^31",
             grid.num_voxels());
     R_OP = MapOrientations(hand.approach_axis_P(), params.k_z, params.k_xy);
-    index = BuildReachabilityIndex(hand, ws, object, 0.0075, params.planner.grasp.mu);
+    index = BuildReachabilityIndex(hand, ws, object, kReachCellSize, params.planner.grasp.mu);
     // Culling radii and per-orientation boxes: the workspace grid boxes grown by the tip
     // radius (reachable points are within r of a tip centre) and the open hand's shapes.
     double reach = 0.0;

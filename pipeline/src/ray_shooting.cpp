@@ -11,15 +11,6 @@
 
 namespace graspmap::pipeline {
 
-std::string_view RayStatusName(RayStatus status) {
-  switch (status) {
-    case RayStatus::kOk: return "ok";
-    case RayStatus::kNotForceClosure: return "not force closure";
-    case RayStatus::kNoConvergence: return "no convergence";
-  }
-  return "?";
-}
-
 void Validate(const RayShootingParams& p, std::string_view where) {
   Require(p.rings >= 1 && p.rings <= 32, "rings = {} in {}; need 1..32", p.rings, where);
   Require(std::isfinite(p.tolerance) && p.tolerance > 0.0 && p.tolerance < 0.1, "tolerance = {} in {}; need 0..0.1",

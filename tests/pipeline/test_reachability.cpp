@@ -115,7 +115,7 @@ class CullingChangesNothing : public ::testing::TestWithParam<std::pair<double, 
 
 TEST_P(CullingChangesNothing, AgainstBruteForce) {
   const auto [index_mu, mu] = GetParam();
-  const ReachabilityIndex index = BuildReachabilityIndex(Hand(), Workspace(), Cylinder(), 0.0075, index_mu);
+  const ReachabilityIndex index = BuildReachabilityIndex(Hand(), Workspace(), Cylinder(), kReachCellSize, index_mu);
   const ReachabilityIndex direct = DirectReachabilityIndex(Hand());
   ReachabilityResult res, res_direct;
   long reachable = 0;
@@ -152,7 +152,7 @@ TEST(Reachability, RoundedAxesGiveTheExactAxesSets) {
   p.resolution = 0.003;
   p.fixed_samples = 1u << 20;
   const hands::HandWorkspace ws = hands::BuildWorkspace(hand, p);
-  const ReachabilityIndex index = BuildReachabilityIndex(hand, ws, Cylinder(), 0.0075, kMu);
+  const ReachabilityIndex index = BuildReachabilityIndex(hand, ws, Cylinder(), kReachCellSize, kMu);
   const ReachabilityIndex direct = DirectReachabilityIndex(hand);
   ReachabilityResult res, res_direct;
   long reachable = 0, exact = 0, several = 0;

@@ -104,7 +104,6 @@ class HandModel {
   const std::vector<Finger>& fingers() const { return fingers_; }
   // Links in topological order (parents before children).
   const std::vector<int>& link_order() const { return link_order_; }
-  int root_link() const { return link_order_.front(); }
   int palm_link() const { return palm_link_; }
   const Eigen::Vector3d& approach_axis_P() const { return approach_axis_P_; }
 

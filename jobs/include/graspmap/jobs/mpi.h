@@ -23,7 +23,6 @@ class MpiSession {
   int rank() const { return rank_; }
   int size() const { return size_; }
   int local_size() const { return local_size_; }  // ranks on this node
-  const std::string& host() const { return host_; }
   // Default threads per rank: this node's cores shared by its ranks.
   int DefaultThreads() const;
   // Prints "graspmap (rank R of N on HOST): message" and aborts every rank.

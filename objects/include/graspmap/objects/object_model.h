@@ -24,6 +24,9 @@ class CollisionGeometry;
 
 namespace graspmap::objects {
 
+// m/s^2: an object's weight is its mass times this (Alg. 6's load, verify's gravity).
+inline constexpr double kStandardGravity = 9.81;
+
 enum class PrimitiveKind { kNone, kCylinder, kBox, kSphere, kEllipsoid };
 
 // Where an object comes from: a primitive made by code, a bundled object ("ycb:NAME"),

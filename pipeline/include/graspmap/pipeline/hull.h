@@ -17,7 +17,6 @@ enum class HullStatus {
   kOriginOutside,    // a hull exists but the origin is outside or on it: not force closure
   kDegenerate,       // fewer than 7 points or they span fewer than 6 dimensions
 };
-std::string_view HullStatusName(HullStatus status);
 
 // Hull epsilon at or below this counts as "origin on the boundary".
 inline constexpr double kHullEpsilonTolerance = 1e-12;

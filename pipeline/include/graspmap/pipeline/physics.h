@@ -121,7 +121,7 @@ struct PhysicsParams {
   double hull_tolerance = 1e-4;
   double max_hull_excess = 0.05;  // hull volume / mesh volume - 1 accepted for the object (or its pieces)
   DecompositionParams decomposition;  // for an object whose own hull exceeds that
-  double gravity = 9.81;          // m/s^2
+  double gravity = objects::kStandardGravity;  // m/s^2
 };
 // Throws Error naming the field and value.
 void Validate(const PhysicsParams& params, const std::string& where);

@@ -52,7 +52,6 @@ enum class RayStatus {
   kNotForceClosure,  // the origin is not inside W: no facet encloses it along the ray
   kNoConvergence,    // max_iterations reached; t is a valid lower bound
 };
-std::string_view RayStatusName(RayStatus status);
 
 struct RayShootingResult {
   RayStatus status = RayStatus::kNotForceClosure;

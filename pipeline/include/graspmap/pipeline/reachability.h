@@ -280,12 +280,9 @@ class ReachBits {
   // at mu (ComputeReachableSets uses the cones only at this mu).
   ReachBits(const hands::FingerWorkspace& fw, double mu, double L);
   static constexpr std::size_t kOutside = ~std::size_t{0};
-  // Key of the voxel holding p_P (the voxel rule of FingerWorkspace::FindCell): brick
-  // index * 64 + bit, or kOutside.
-  std::size_t Locate(const Eigen::Vector3d& p_P) const { return LocateScaled((p_P / res_).eval()); }
-  // The same for x = p_P / resolution, which batched callers get from one affine map
-  // (no division per point; it may differ from Locate in the last bit of a coordinate
-  // exactly on a voxel face, which no real point is).
+  // Key of the voxel holding p_P (the voxel rule of FingerWorkspace::FindCell: brick
+  // index * 64 + bit, or kOutside) for x = p_P / resolution, which batched callers get
+  // from one affine map (no division per point).
   std::size_t LocateScaled(const Eigen::Vector3d& x) const {
     const Eigen::Vector3i v = FloorToInt(x) - min_index_;
     if ((v.array() < 0).any() || (v.array() >= dims_.array()).any()) return kOutside;
@@ -331,7 +328,6 @@ class ReachBits {
   // False when no pad axis of the brick of key i (a reachable voxel's key) is within L
   // of the unit normal n_P, by the brick cone; true also without cones.
   bool MayPassDirection(std::size_t i, const Eigen::Vector3f& n_P) const { return PackedCone::Holds(words_[i >> 6].cone, n_P); }
-  int Find(const Eigen::Vector3d& p_P) const { return RankAt(Locate(p_P)); }
   // Batched callers fetch ahead: the word of key i, the entry of a rank.
   void PrefetchWord(std::size_t i) const {
     if (i != kOutside) __builtin_prefetch(&words_[i >> 6]);
@@ -385,10 +381,12 @@ struct ReachabilityIndex {
   std::vector<ReachBits> voxels;          // point level
   bool direct = false;                    // no tables: every shell point is tested (DirectReachabilityIndex)
 };
+// m, the cells of the coarse reachability tables over the shell (map builds use it).
+inline constexpr double kReachCellSize = 0.0075;
 // mu: the friction coefficient the directional cones are made for. ComputeReachableSets
 // with another mu gives the same result, without the cone shortcut.
 ReachabilityIndex BuildReachabilityIndex(const hands::HandModel& hand, const hands::HandWorkspace& workspace,
-                                         const objects::ObjectModel& object, double cell_size = 0.0075,
+                                         const objects::ObjectModel& object, double cell_size = kReachCellSize,
                                          double mu = 0.5);
 
 // An index without tables, for one or a few poses (graspmap plan): each call tests every

@@ -150,7 +150,8 @@ class Writer {
     for (std::size_t i = 1; i < dims.size(); ++i) chunk[i] = std::max<hsize_t>(1, dims[i]);
     Id space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), maxdims.data()), H5Sclose);
     Id dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
-    H5Pset_chunk(dcpl.get(), static_cast<int>(chunk.size()), chunk.data());
+    Require(space.valid() && dcpl.valid() && H5Pset_chunk(dcpl.get(), static_cast<int>(chunk.size()), chunk.data()) >= 0,
+            "{}: HDF5 refused the layout of dataset {}", path_.string(), name);
     if (compression_ == Compression::kBlosc) {
       // Optional: blosc fails on chunks it cannot shrink (under 128 bytes, or noise), and
       // HDF5 then stores that chunk unfiltered (its filter mask says so) instead of failing.
@@ -158,10 +159,10 @@ class Writer {
       Require(H5Pset_filter(dcpl.get(), kBloscFilter, H5Z_FLAG_OPTIONAL, 7, cd) >= 0, "{}: blosc filter rejected",
               path_.string());
     } else {
-      if (shuffle) H5Pset_shuffle(dcpl.get());
-      H5Pset_deflate(dcpl.get(), static_cast<unsigned>(options_.level));
+      Require((!shuffle || H5Pset_shuffle(dcpl.get()) >= 0) && H5Pset_deflate(dcpl.get(), static_cast<unsigned>(options_.level)) >= 0,
+              "{}: HDF5 refused the deflate filters of dataset {}", path_.string(), name);
     }
-    H5Pset_fletcher32(dcpl.get());
+    Require(H5Pset_fletcher32(dcpl.get()) >= 0, "{}: HDF5 refused the checksum filter of dataset {}", path_.string(), name);
     Id ds(H5Dcreate2(parent, name, FileType<T>(), space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT), H5Dclose);
     Require(ds.valid(), "{}: cannot create dataset {}", path_.string(), name);
     if (count > 0)
@@ -226,7 +227,8 @@ class Reader {
     // Strong close: closing the file closes whatever a failed read left open in it, so a
     // damaged file leaves nothing behind in the library.
     Id fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
-    H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG);
+    Require(fapl.valid() && H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG) >= 0, "{}: HDF5 file access properties failed",
+            path.string());
     file_ = Id(H5Fopen(path.c_str(), H5F_ACC_RDONLY, fapl.get()), H5Fclose);
     Require(file_.valid(), "{}: cannot open the HDF5 file (truncated or damaged?)", path.string());
   }

@@ -1,5 +1,7 @@
 #include "test_support.h"
 
+#include <unistd.h>
+
 #include <fstream>
 #include <sstream>
 
@@ -8,7 +10,9 @@
 namespace graspmap::test {
 
 std::filesystem::path FreshDir(const std::string& name) {
-  const auto dir = std::filesystem::path(GRASPMAP_TEST_TMP) / name;
+  // One directory per process: ctest runs each test as its own process, two at a time,
+  // and two tests of one suite share names (the physics gripper's wiped the other's).
+  const auto dir = std::filesystem::path(GRASPMAP_TEST_TMP) / (name + "-" + std::to_string(::getpid()));
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir;

@@ -210,20 +210,27 @@ Scene FromProto(const pb::Scene& s) {
   return scene;
 }
 
-RateRequest FromProto(const pb::RateTargetPoseRequest& r) {
+// The fields RateTargetPose and GraspsNear share (the same names in both messages).
+template <class Request>
+RateRequest CommonFromProto(const Request& r) {
   RateRequest q;
   q.X_WO = FromProto(r.x_wo(), "X_WO");
   q.gravity_W = FromProto(r.gravity_w(), "gravity_W");
   q.X_WE = FromProto(r.x_we(), "X_WE");
-  q.v_user_W = FromProto(r.v_user_w(), "v_user_W");
   q.R_init_W = FromProto(r.r_init_w(), "R_init_W");
   q.weights = Weights(r.has_w4(), r.w4(), r.has_w5(), r.w5(), r.has_w6(), r.w6());
   RequireRequest(r.max_candidates() <= 100000, "max_candidates = {}; need 0..100000", r.max_candidates());
   q.max_candidates = static_cast<int>(r.max_candidates());
-  RequireRequest(r.has_current_voxel() == r.has_current_orientation(),
-          "current_voxel and current_orientation must be given together");
-  if (r.has_current_voxel()) q.current = std::pair{r.current_voxel(), r.current_orientation()};
   if (r.has_scene()) q.scene = FromProto(r.scene());
+  return q;
+}
+
+RateRequest FromProto(const pb::RateTargetPoseRequest& r) {
+  RateRequest q = CommonFromProto(r);
+  q.v_user_W = FromProto(r.v_user_w(), "v_user_W");
+  RequireRequest(r.has_current_voxel() == r.has_current_orientation(),
+                 "current_voxel and current_orientation must be given together");
+  if (r.has_current_voxel()) q.current = std::pair{r.current_voxel(), r.current_orientation()};
   return q;
 }
 
@@ -401,16 +408,7 @@ class Service final : public pb::GraspMap::Service {
                           pb::GraspsNearResponse* response) override {
     return Handle(options_, context, [&] {
       const auto m = FindMap(registry_, request->map_id());
-      RateRequest q;
-      q.X_WO = FromProto(request->x_wo(), "X_WO");
-      q.gravity_W = FromProto(request->gravity_w(), "gravity_W");
-      q.X_WE = FromProto(request->x_we(), "X_WE");
-      q.R_init_W = FromProto(request->r_init_w(), "R_init_W");
-      q.weights = Weights(request->has_w4(), request->w4(), request->has_w5(), request->w5(), request->has_w6(),
-                          request->w6());
-      RequireRequest(request->max_candidates() <= 100000, "max_candidates = {}; need 0..100000", request->max_candidates());
-      q.max_candidates = static_cast<int>(request->max_candidates());
-      if (request->has_scene()) q.scene = FromProto(request->scene());
+      RateRequest q = CommonFromProto(*request);
       if (request->has_min_weight_n()) q.min_weight = request->min_weight_n();
       if (request->has_approach_cone()) {
         const Eigen::Vector3d axis = FromProto(request->approach_cone().axis_w(), "approach_cone.axis_W");

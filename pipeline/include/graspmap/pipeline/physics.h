@@ -78,7 +78,8 @@ ConvexDecomposition DecomposeConvex(const objects::ObjectModel& object, const De
 // least weight t on every edge of every cone. Normal forces sum to 1 N; all zero when
 // t <= 0 (not force closure) or the LP fails. Only contact, not J_O or tau_max, is read.
 // (The sum of Alg. 6's forces along the +-6 wrench axes, which lie on the cones' edges,
-// held 139 of 165 liftable grasps on the default map where these hold 150.)
+// held 139 of 165 liftable grasps on the default map, without grasp_on_contact; these
+// forces with it hold 150.)
 std::vector<Eigen::Vector3d> InternalGraspForces(std::span<const FingerContact> contacts, const GraspParams& grasp);
 
 struct PhysicsParams {

@@ -71,7 +71,10 @@ if(GRASPMAP_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
 
-# Exported CMake package: find_package(graspmap) gives graspmap::core, ::hands, ::objects.
+# Exported CMake package: find_package(graspmap) gives every graspmap_library target
+# (graspmap::core, ::mesh_io, ::hands, ::objects, ::grasp, ::pipeline, ::physics, ::store,
+# ::jobs, ::jobs_mpi, ::server) and the executables graspmap::graspmap and
+# graspmap::graspmap-serve; README.md lists them.
 install(EXPORT graspmapTargets NAMESPACE graspmap:: FILE graspmapTargets.cmake
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/graspmap)
 configure_package_config_file(cmake/graspmapConfig.cmake.in

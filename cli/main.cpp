@@ -1,3 +1,4 @@
+#include <cmath>
 #include <cstdio>
 #include <iostream>
 #include <sstream>
@@ -7,6 +8,7 @@
 #include "commands.h"
 #include "graspmap/core/error.h"
 #include "graspmap/core/paths.h"
+#include "graspmap/server/engine.h"
 
 namespace graspmap::cli {
 
@@ -46,6 +48,11 @@ Eigen::Isometry3d ParsePose(const std::string& text, const std::string& flag) {
   if (v.size() == 7) {
     Eigen::Quaterniond q(v[3], v[4], v[5], v[6]);
     Require(q.norm() > 1e-9, "{} = {}: the quaternion (qw qx qy qz) is zero", flag, text);
+    // As the server: a quaternion off unit length is refused, not silently normalised
+    // (a norm of 2 is a typo, not a rotation); within the tolerance, rounding is.
+    Require(std::abs(q.norm() - 1.0) <= server::kQuatTolerance,
+            "{} = {}: the quaternion (qw qx qy qz) has norm {:.6g}; need a unit quaternion (within {})", flag, text, q.norm(),
+            server::kQuatTolerance);
     X.linear() = q.normalized().toRotationMatrix();
     X.translation() = Eigen::Vector3d(v[0], v[1], v[2]);
     return X;

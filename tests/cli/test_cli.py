@@ -271,6 +271,8 @@ check("plan optimal", j["max_weight_N"]["optimal"] is not None and j["max_weight
 r = run(*plan, "--pose", ready, "--init", "closest", "--json", env=env)
 j = json.loads(r.stdout) if r.returncode == 0 else {}
 check("plan closest", r.returncode == 0 and j["status"] in ("ok", "no_initial_fc", "goal_collision"), r.stdout[:200] + r.stderr)
+r = run(*plan, "--pose", "-0.05 -0.19 0 1.41421356 -1.41421356 0 0", env=env)
+check("plan refuses a quaternion of norm 2", r.returncode == 1 and "has norm 2; need a unit quaternion (within 0.001)" in r.stderr, r.stderr)
 r = run(*plan, "--pose", ready, "--init", "nearest", env=env)
 check("plan bad init", r.returncode == 1 and "--init = nearest; need random (Alg. 10) or closest (Alg. 3)" in r.stderr, r.stderr)
 suggested = 0

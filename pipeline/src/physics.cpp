@@ -212,10 +212,8 @@ std::vector<Eigen::Vector3d> InternalGraspForces(std::span<const FingerContact> 
     const Contact& c = contacts[static_cast<std::size_t>(i)].contact;
     PrimitiveWrenches(c, point, w);
     for (int j = 0; j < m; ++j) {
-      const auto e = static_cast<std::size_t>(i * m + j);
-      const double a = 2.0 * std::numbers::pi * j / m;  // eq. 3.3, as PrimitiveWrenches
-      edge[e] = c.n_O + point.mu * (std::cos(a) * c.s_O + std::sin(a) * c.t_O);
       const Wrench& wj = w[static_cast<std::size_t>(j)];
+      edge[static_cast<std::size_t>(i * m + j)] = wj.head<3>();  // the edge's force (eq. 3.3): G's force rows
       sum += wj;
       for (int r = 0; r < 6; ++r) idx[static_cast<std::size_t>(r + 1)] = r + 1, val[static_cast<std::size_t>(r + 1)] = wj[r];
       idx[7] = 7, val[7] = 1.0;

@@ -48,6 +48,7 @@ struct BuildFlags {
   double resolution = pipeline::MapParams{}.resolution;
   int k_z = pipeline::MapParams{}.k_z, k_xy = pipeline::MapParams{}.k_xy;
   double mu = pipeline::GraspParams{}.mu, alpha = pipeline::IcrParams{}.alpha;
+  double friction_safety = pipeline::PlannerParams{}.friction_safety;
   std::string inclusion{pipeline::InclusionTestName(pipeline::IcrParams{}.inclusion)};
   int cone_edges = pipeline::GraspParams{}.cone_edges, max_tries = pipeline::PlannerParams{}.max_tries;
   std::uint64_t seed = 1;
@@ -140,6 +141,7 @@ jobs::JobSpec JobFromFlags(const BuildFlags& f) {
   job.map.k_xy = f.k_xy;
   job.map.seed = f.seed;
   job.map.planner.grasp.mu = f.mu;
+  job.map.planner.friction_safety = f.friction_safety;
   job.map.planner.grasp.cone_edges = f.cone_edges;
   job.map.planner.icr.alpha = f.alpha;
   job.map.planner.icr.inclusion = pipeline::ParseInclusionTest(f.inclusion, "flags (--inclusion)");
@@ -431,6 +433,7 @@ void Pose(const PoseFlags& f) {
                   {"X_OP", {{"p", position}, {"q_wxyz", {q[0], q[1], q[2], q[3]}}}},
                   {"epsilon", m.epsilon[i]},
                   {"max_weight_N", m.max_weight[i]},
+                  {"safe_weight_N", !m.has_safe_weight() ? json() : json(m.safe_weight[i])},
                   // The seed the build planned this pose with: `graspmap plan --plan-seed` replays it.
                   {"plan_seed", pipeline::PoseSeed(m.attrs.seed, static_cast<std::uint64_t>(v) * m.num_orientations() +
                                                                      m.orientation[i])},
@@ -443,7 +446,9 @@ void Pose(const PoseFlags& f) {
   fmt::print("pose {} of {}: voxel {}, orientation {}; palm at ({:.4f}, {:.4f}, {:.4f}), R_OP wxyz ({:.5f}, {:.5f}, {:.5f}, {:.5f})\n",
              f.row, f.map, v, m.orientation[i], position[0].get<double>(), position[1].get<double>(),
              position[2].get<double>(), q[0], q[1], q[2], q[3]);
-  fmt::print("  epsilon {:.5f}, max weight {:.3f} N\n", m.epsilon[i], m.max_weight[i]);
+  fmt::print("  epsilon {:.5f}, max weight {:.3f} N{}\n", m.epsilon[i], m.max_weight[i],
+             !m.has_safe_weight() ? std::string()
+                                   : fmt::format(", safe weight {:.3f} N (mu / {})", m.safe_weight[i], m.attrs.friction_safety));
   for (const auto& x : fingers)
     fmt::print("  {}: contact ({:.4f}, {:.4f}, {:.4f}), region of {} points\n", x["finger"].get<std::string>(),
                x["p"][0].get<double>(), x["p"][1].get<double>(), x["p"][2].get<double>(), x["region_size"].get<int>());
@@ -504,6 +509,8 @@ void RegisterBuildCommands(CLI::App& app) {
   cmd->add_option("--k-xy", f->k_xy, "Rolls per direction")->capture_default_str();
   cmd->add_option("--mu", f->mu, "Friction coefficient")->capture_default_str();
   cmd->add_option("--cone-edges", f->cone_edges, "Edges of the linearised friction cone")->capture_default_str();
+  cmd->add_option("--friction-safety", f->friction_safety,
+                  "The liftable weight (safe_weight) is Alg. 6 at mu / this")->capture_default_str();
   cmd->add_option("--alpha", f->alpha, "eps_min = alpha * eps")->capture_default_str();
   cmd->add_option("--inclusion", f->inclusion, "ICR inclusion test: search-zone, thesis or strict")->capture_default_str();
   cmd->add_option("--max-tries", f->max_tries, "Random initial grasps per pose (Alg. 10)")->capture_default_str();
@@ -519,7 +526,7 @@ void RegisterBuildCommands(CLI::App& app) {
   cmd->add_flag("--mpi", f->mpi, "Run under mpirun: rank 0 hands out voxel chunks and writes the map (jobs/README.md)");
   cmd->add_option("--shard", f->shard, "I/N: compute shard I of N and write a shard file for graspmap merge");
   cmd->callback([f, cmd] {
-    for (const char* name : {"--resolution", "--k-z", "--k-xy", "--mu", "--cone-edges", "--alpha", "--inclusion", "--max-tries",
+    for (const char* name : {"--resolution", "--k-z", "--k-xy", "--mu", "--cone-edges", "--friction-safety", "--alpha", "--inclusion", "--max-tries",
                              "--seed", "--workspace-resolution", "--spacing", "--chunk-voxels"})
       if (cmd->count(name) > 0) f->job_flags_given.emplace_back(name);
     Build(*f);

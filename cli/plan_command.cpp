@@ -22,6 +22,7 @@ struct PlanFlags {
   ObjectFlags object;
   std::string pose;
   double mu = GraspParams{}.mu;
+  double friction_safety = PlannerParams{}.friction_safety;
   int cone_edges = GraspParams{}.cone_edges;
   double alpha = IcrParams{}.alpha;
   std::string inclusion{InclusionTestName(IcrParams{}.inclusion)};
@@ -83,6 +84,7 @@ void Plan(const PlanFlags& f) {
 
   PlannerParams params;
   params.grasp.mu = f.mu;
+  params.friction_safety = f.friction_safety;
   params.grasp.cone_edges = f.cone_edges;
   params.icr.alpha = f.alpha;
   params.icr.inclusion = ParseInclusionTest(f.inclusion, "flags (--inclusion)");
@@ -136,9 +138,11 @@ void Plan(const PlanFlags& f) {
            {"max_weight_N",
             {{"torque_limited", ok ? json(res.weight_torque_limited) : json()},
              {"unit_normal_forces", ok ? json(res.weight_unit_normal) : json()},
+             {"safe", ok ? json(res.weight_safe) : json()},
              {"optimal", ok && res.optimal_computed ? json(res.weight_optimal) : json()}}},
            {"object_weight_N", weight_needed},
-           {"liftable", ok ? json(res.weight_torque_limited >= weight_needed) : json()},
+           {"friction_safety", f.friction_safety},
+           {"liftable", ok ? json(res.weight_safe >= weight_needed) : json()},
            {"suggestion", nullptr},
            {"timing_ms",
             {{"collision", 1e3 * res.collision_seconds},
@@ -204,6 +208,8 @@ void Plan(const PlanFlags& f) {
                res.goal[i].point, 1e3 * res.goal[i].ik_error);
   fmt::print("  max weight {:.3f} N within the torque limits ({:.3f} with unit normal forces); the object weighs {:.3f} N\n",
              res.weight_torque_limited, res.weight_unit_normal, weight_needed);
+  fmt::print("  safe weight {:.3f} N (friction mu / {}): {}\n", res.weight_safe, f.friction_safety,
+             res.weight_safe >= weight_needed ? "liftable" : "not liftable");
   if (res.optimal_computed) fmt::print("  optimal contacts in the regions (Alg. 7): {:.3f} N\n", res.weight_optimal);
 }
 
@@ -218,6 +224,8 @@ void RegisterPlanCommand(CLI::App& app) {
       ->required();
   cmd->add_option("--mu", f->mu, "Friction coefficient")->capture_default_str();
   cmd->add_option("--cone-edges", f->cone_edges, "Edges of the linearised friction cone")->capture_default_str();
+  cmd->add_option("--friction-safety", f->friction_safety, "The safe (liftable) weight is Alg. 6 at mu / this")
+      ->capture_default_str();
   cmd->add_option("--alpha", f->alpha, "eps_min = alpha * eps")->capture_default_str();
   cmd->add_option("--inclusion", f->inclusion, "ICR inclusion test: search-zone, thesis or strict")->capture_default_str();
   cmd->add_option("--plan-seed", f->plan_seed, "Seed of the random initial grasp (Alg. 10)")->capture_default_str();

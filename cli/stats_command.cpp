@@ -43,6 +43,8 @@ json SummaryJson(const std::string& file, const store::MapData& m, const store::
           {"epsilon", DistributionJson(s.epsilon)},
           {"region_size", DistributionJson(s.region_size)},
           {"max_weight_N", DistributionJson(s.max_weight)},
+          {"safe_weight_N", m.has_safe_weight() ? DistributionJson(s.safe_weight) : json()},
+          {"friction_safety", m.has_safe_weight() ? json(m.attrs.friction_safety) : json()},
           {"fingers_in_grasp", DistributionJson(s.fingers)},
           {"valid_per_direction", s.valid_per_direction}};
 }
@@ -80,6 +82,8 @@ void Stats(const StatsFlags& f) {
   fmt::print("  epsilon           {}\n", Dist(s.epsilon, "{:.5f}"));
   fmt::print("  region size       {}\n", Dist(s.region_size, "{:.1f}"));
   fmt::print("  max weight [N]    {}\n", Dist(s.max_weight, "{:.2f}"));
+  if (m.has_safe_weight())
+    fmt::print("  safe weight [N]   {} (mu / {})\n", Dist(s.safe_weight, "{:.2f}"), m.attrs.friction_safety);
   fmt::print("  fingers in grasp  {}\n", Dist(s.fingers, "{:.2f}"));
 }
 

@@ -78,6 +78,9 @@ void Verify(const VerifyFlags& f) {
     notes.push_back(fmt::format("hand {} differs from the files the map was built with (hand_sha256)", hand.name()));
   if (jobs::ObjectSha256(object, spec) != m.attrs.object_sha256)
     notes.push_back(fmt::format("object {} differs from the one the map was built with (object_sha256)", spec));
+  if (!m.has_safe_weight())
+    notes.push_back("the map has no safe_weight (schema < 6): liftable means max_weight >= the object's weight, at the "
+                    "friction's edge; rebuild it for a friction margin");
   pipeline::PhysicsParams pp = f.physics;
   Require(!f.mu || (std::isfinite(*f.mu) && *f.mu >= 0.0 && *f.mu <= 10.0), "--mu = {}; need 0..10 (or leave it out for the map's {})",
           f.mu.value_or(0.0), m.attrs.mu);
@@ -133,7 +136,9 @@ void Verify(const VerifyFlags& f) {
     Row r;
     r.row = row;
     r.predicted_N = m.max_weight[row];
-    r.liftable = r.predicted_N >= weight_N;
+    // The map's promise: safe_weight (Alg. 6 at mu / friction_safety); max_weight in maps
+    // before schema 6. The load test still compares with max_weight, Alg. 6 at mu.
+    r.liftable = m.liftable_weight(row) >= weight_N;
     r.sim = sim.Run(X_OP, hand.q_open(), q, contacts, grasp, ray, g, r.predicted_N);
     out.push_back(r);
   }
@@ -174,12 +179,13 @@ void Verify(const VerifyFlags& f) {
   }
   if (!f.csv.empty()) {
     std::string csv = "row,voxel,orientation,predicted_N,liftable,outcome,close_translation_m,translation_m,rotation_deg,contacts,"
-                      "load_N,load_capped,load_ratio,seconds\n";
+                      "load_N,load_capped,load_ratio,seconds,safe_weight_N\n";
     for (const auto& r : out)
-      csv += fmt::format("{},{},{},{:.6g},{},{},{:.6g},{:.6g},{:.6g},{},{:.6g},{},{:.6g},{:.6g}\n", r.row, m.voxel[r.row],
+      csv += fmt::format("{},{},{},{:.6g},{},{},{:.6g},{:.6g},{:.6g},{},{:.6g},{},{:.6g},{:.6g},{:.6g}\n", r.row, m.voxel[r.row],
                          m.orientation[r.row], r.predicted_N, r.liftable ? 1 : 0, pipeline::ToString(r.sim.outcome),
                          r.sim.close_translation, r.sim.translation, r.sim.rotation_deg, r.sim.contacts, r.sim.load_N,
-                         r.sim.load_capped ? 1 : 0, r.predicted_N > 0.0 ? r.sim.load_N / r.predicted_N : std::nan(""), r.sim.seconds);
+                         r.sim.load_capped ? 1 : 0, r.predicted_N > 0.0 ? r.sim.load_N / r.predicted_N : std::nan(""), r.sim.seconds,
+                         m.has_safe_weight() ? static_cast<double>(m.safe_weight[r.row]) : std::nan(""));
     WriteFileAtomically(f.csv, csv);
   }
   const json summary = {
@@ -189,6 +195,8 @@ void Verify(const VerifyFlags& f) {
       {"object_weight_N", weight_N},
       {"map_mu", m.attrs.mu},
       {"simulated_mu", pp.mu},
+      {"liftable_by", !m.has_safe_weight() ? "max_weight" : "safe_weight"},
+      {"friction_safety", !m.has_safe_weight() ? json() : json(m.attrs.friction_safety)},
       {"hull_excess", hull_excess},
       {"collision_pieces", sim.object_collision().pieces},
       {"collision_excess", sim.object_collision().excess},
@@ -218,8 +226,10 @@ void Verify(const VerifyFlags& f) {
                                                 : fmt::format("{} convex pieces", sim.object_collision().pieces),
              std::max(0.0, 100.0 * sim.object_collision().excess), std::max(0.0, 100.0 * hull_excess));
   for (const auto& note : notes) fmt::print("  note: {}\n", note);
-  fmt::print("  held for {} s: {} of {} ({:.1f} %); the map says liftable: {} of {} held; not liftable: {} of {} held\n",
-             pp.hold_seconds, held, total, 100.0 * held / total, held_liftable, liftable, held_not, not_liftable);
+  fmt::print("  held for {} s: {} of {} ({:.1f} %); the map says liftable ({}): {} of {} held; not liftable: {} of {} held\n",
+             pp.hold_seconds, held, total, 100.0 * held / total,
+             !m.has_safe_weight() ? std::string("max_weight") : fmt::format("safe_weight, mu / {}", m.attrs.friction_safety),
+             held_liftable, liftable, held_not, not_liftable);
   if (!quartile_text.empty()) fmt::print("  liftable ones held, by epsilon quartile: {}\n", quartile_text);
   fmt::print("  simulated load / max_weight: median {:.2f} (p10 {:.2f}, p90 {:.2f}) over {} held grasps\n", Median(ratio),
              Quantile(ratio, 0.1), Quantile(ratio, 0.9), ratio.size());

@@ -158,11 +158,13 @@ JobSpec ParseJobTable(const toml::table& root, const std::filesystem::path& file
   }
   auto& g = m.planner;
   if (const auto* t = r.Table("grasp")) {
-    r.Keys(*t, "grasp", {"mu", "cone_edges", "alpha", "inclusion", "max_tries", "contact_model", "goal_collision", "contact_tolerance"});
+    r.Keys(*t, "grasp", {"mu", "cone_edges", "alpha", "inclusion", "max_tries", "contact_model", "goal_collision", "contact_tolerance",
+                            "friction_safety"});
     g.grasp.mu = r.Number(*t, "grasp", "mu", g.grasp.mu, 0.0, 10.0);
     g.grasp.cone_edges = static_cast<int>(r.Integer(*t, "grasp", "cone_edges", g.grasp.cone_edges,
                                                     std::numeric_limits<int>::min(), std::numeric_limits<int>::max()));
     g.icr.alpha = r.Number(*t, "grasp", "alpha", g.icr.alpha, 0.0, 1.0);
+    g.friction_safety = r.Number(*t, "grasp", "friction_safety", g.friction_safety, 1.0, 10.0);
     g.max_tries = static_cast<int>(r.Integer(*t, "grasp", "max_tries", g.max_tries, 1, 1'000'000));
     if (const toml::node* n = t->get("goal_collision")) {
       Require(n->is_boolean(), "goal_collision in {} must be true or false", r.Where("grasp"));

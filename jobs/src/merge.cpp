@@ -23,6 +23,7 @@ std::vector<std::pair<std::string, std::string>> Identity(const store::MapData& 
           {"object_sha256", a.object_sha256},
           {"mu", fmt::format("{}", a.mu)},
           {"cone_edges", fmt::format("{}", a.cone_edges)},
+          {"friction_safety", fmt::format("{}", a.friction_safety)},
           {"alpha", fmt::format("{}", a.alpha)},
           {"inclusion", a.inclusion},
           {"resolution", fmt::format("{}", a.resolution)},
@@ -147,6 +148,7 @@ MergeResult MergeShards(const std::vector<std::filesystem::path>& files, const s
     append(m.contact_p, s.contact_p, a, b, 3 * F);
     append(m.contact_n, s.contact_n, a, b, 3 * F);
     append(m.max_weight, s.max_weight, a, b, 1);
+    append(m.safe_weight, s.safe_weight, a, b, 1);
     append(m.finger_mask, s.finger_mask, a, b, 1);
   }
   // The voxel index as the pipeline builds it (IndexGraspMap).

@@ -29,7 +29,7 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 constexpr std::uint32_t kCheckpointMagic = 0x4b434d47;  // "GMCK"
-constexpr std::uint32_t kCheckpointVersion = 3;  // 3: goal_collision count
+constexpr std::uint32_t kCheckpointVersion = 4;  // 3: goal_collision count; 4: safe_weight
 
 // Every input that can change a pose's result, so that checkpoints of another job, other
 // parameters or another build are never mixed in.
@@ -73,6 +73,7 @@ std::string Fingerprint(const JobSpec& job, const hands::HandModel& hand, const 
   h.UpdateValue(p.ik_iterations);
   h.UpdateValue(p.ik_damping);
   h.UpdateValue(p.fingers);
+  h.UpdateValue(p.friction_safety);
   h.UpdateValue(chunk_voxels);
   h.Update(Version());
   h.Update(GitCommit());
@@ -107,6 +108,7 @@ std::string SerializeChunk(const PreparedJob& pj, const pipeline::MapChunk& c) {
     put_value(p.orientation);
     put_value(p.epsilon);
     put_value(p.max_weight);
+    put_value(p.safe_weight);
     put_value(p.finger_mask);
     put(p.region_size.data(), sizeof(std::uint16_t) * static_cast<std::size_t>(F));
     put(p.q_goal.data(), sizeof(float) * static_cast<std::size_t>(Q));
@@ -163,6 +165,7 @@ std::optional<pipeline::MapChunk> ParseChunk(const PreparedJob& pj, std::string_
     get_value(p.orientation);
     get_value(p.epsilon);
     get_value(p.max_weight);
+    get_value(p.safe_weight);
     get_value(p.finger_mask);
     p.region_size.resize(static_cast<std::size_t>(F));
     p.q_goal.resize(static_cast<std::size_t>(Q));
@@ -289,6 +292,7 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
   a.contact_tolerance = p.check_goal_collision ? p.goal_collision.tolerance : -1.0;
   a.inclusion = std::string(pipeline::InclusionTestName(p.icr.inclusion));
   a.cone_edges = p.grasp.cone_edges;
+  a.friction_safety = p.friction_safety;
   a.resolution = job.map.resolution;
   a.k_z = map.k_z;
   a.k_xy = map.k_xy;
@@ -349,6 +353,7 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
     for (const auto& c : mp.contact_p) d.contact_p.insert(d.contact_p.end(), c.begin(), c.end());
     for (const auto& c : mp.contact_n) d.contact_n.insert(d.contact_n.end(), c.begin(), c.end());
     d.max_weight.push_back(mp.max_weight);
+    d.safe_weight.push_back(mp.safe_weight);
     d.finger_mask.push_back(mp.finger_mask);
   }
   d.valid_count = map.valid_count;

@@ -305,6 +305,7 @@ struct MapComputation::Impl {
       mp.orientation = static_cast<std::uint16_t>(o);
       mp.epsilon = static_cast<float>(res.icr.epsilon);
       mp.max_weight = static_cast<float>(res.weight_torque_limited);
+      mp.safe_weight = static_cast<float>(res.weight_safe);
       mp.region_size.assign(static_cast<std::size_t>(nf), 0);
       constexpr float kNan = std::numeric_limits<float>::quiet_NaN();
       mp.contact_p.assign(static_cast<std::size_t>(nf), {kNan, kNan, kNan});

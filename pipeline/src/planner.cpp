@@ -37,6 +37,8 @@ void Validate(const PlannerParams& p, std::string_view where) {
   Require(p.ik_iterations >= 0, "ik_iterations = {} in {}; need >= 0", p.ik_iterations, where);
   Require(std::isfinite(p.ik_damping) && p.ik_damping >= 0.0, "ik_damping = {} in {}; need >= 0", p.ik_damping, where);
   Validate(p.goal_collision, where);
+  Require(std::isfinite(p.friction_safety) && p.friction_safety >= 1.0 && p.friction_safety <= 10.0,
+          "friction_safety = {} in {}; need 1..10", p.friction_safety, where);
 }
 
 const FingerCollider& EnsureFingerCollider(const hands::HandModel& hand, const FingerColliderParams& params,
@@ -611,6 +613,13 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
   }
   ShootRayTorqueLimited(sc.finger_contacts, gp, d, params.ray, sc.ray, sc.ray_result);
   out.weight_torque_limited = sc.ray_result.status == RayStatus::kNotForceClosure ? 0.0 : sc.ray_result.t;
+  out.weight_safe = out.weight_torque_limited;
+  if (params.friction_safety > 1.0) {
+    GraspParams safe = gp;
+    safe.mu = gp.mu / params.friction_safety;
+    ShootRayTorqueLimited(sc.finger_contacts, safe, d, params.ray, sc.ray, sc.ray_result);
+    out.weight_safe = sc.ray_result.status == RayStatus::kNotForceClosure ? 0.0 : sc.ray_result.t;
+  }
   ShootRayUnitNormal(sc.contacts, gp, d, params.ray, sc.ray, sc.ray_result);
   out.weight_unit_normal = sc.ray_result.status == RayStatus::kNotForceClosure ? 0.0 : sc.ray_result.t;
   if (params.optimal) {

@@ -382,7 +382,7 @@ class Reader {
 
 std::size_t MapData::data_bytes() const {
   return voxel.size() * 4 + orientation.size() * 2 + epsilon.size() * 4 + region_size.size() * 2 + q_goal.size() * 4 +
-         contact_p.size() * 4 + contact_n.size() * 4 + max_weight.size() * 4 + finger_mask.size() * 2 +
+         contact_p.size() * 4 + contact_n.size() * 4 + max_weight.size() * 4 + safe_weight.size() * 4 + finger_mask.size() * 2 +
          valid_count.size() * 2 + first_pose.size() * 4 + nearest_valid.size() * 4 + orientations.size() * 4;
 }
 
@@ -402,6 +402,9 @@ void DiffColumn(const char* name, const std::vector<T>& a, const std::vector<T>&
 }
 template <class T>
 void DiffValue(const char* name, const T& a, const T& b, std::vector<std::string>& out) {
+  if constexpr (std::is_floating_point_v<T>) {
+    if (std::isnan(a) && std::isnan(b)) return;  // e.g. contact_tolerance of schema 1 maps
+  }
   if (!(a == b)) out.push_back(fmt::format("{}: {} vs {}", name, a, b));
 }
 }  // namespace
@@ -415,6 +418,7 @@ std::vector<std::string> DiffMaps(const MapData& a, const MapData& b) {
   DiffValue("object_sha256", a.attrs.object_sha256, b.attrs.object_sha256, d);
   DiffValue("mu", a.attrs.mu, b.attrs.mu, d);
   DiffValue("cone_edges", a.attrs.cone_edges, b.attrs.cone_edges, d);
+  DiffValue("friction_safety", a.attrs.friction_safety, b.attrs.friction_safety, d);
   DiffValue("alpha", a.attrs.alpha, b.attrs.alpha, d);
   DiffValue("contact_tolerance", a.attrs.contact_tolerance, b.attrs.contact_tolerance, d);
   DiffValue("inclusion", a.attrs.inclusion, b.attrs.inclusion, d);
@@ -436,6 +440,7 @@ std::vector<std::string> DiffMaps(const MapData& a, const MapData& b) {
   DiffColumn("/poses/contact_p", a.contact_p, b.contact_p, d);
   DiffColumn("/poses/contact_n", a.contact_n, b.contact_n, d);
   DiffColumn("/poses/max_weight", a.max_weight, b.max_weight, d);
+  DiffColumn("/poses/safe_weight", a.safe_weight, b.safe_weight, d);
   DiffColumn("/poses/finger_mask", a.finger_mask, b.finger_mask, d);
   DiffColumn("/voxels/valid_count", a.valid_count, b.valid_count, d);
   DiffColumn("/voxels/first_pose", a.first_pose, b.first_pose, d);
@@ -594,6 +599,9 @@ void CheckValues(const MapData& m, const std::string& where) {
             m.epsilon[i]);
     Require(std::isfinite(m.max_weight[i]) && m.max_weight[i] >= 0.0f, "{}: /poses/max_weight[{}] = {}; need finite >= 0",
             where, i, m.max_weight[i]);
+    if (m.has_safe_weight())
+      Require(std::isfinite(m.safe_weight[i]) && m.safe_weight[i] >= 0.0f, "{}: /poses/safe_weight[{}] = {}; need finite >= 0",
+              where, i, m.safe_weight[i]);
     const std::uint32_t mask = m.finger_mask[i];
     Require(mask != 0 && (mask >> F) == 0, "{}: /poses/finger_mask[{}] = {}; need 1..{}", where, i, mask, (1u << F) - 1);
     for (std::size_t j = 0; j < Q; ++j)
@@ -631,6 +639,10 @@ void CheckConsistent(const MapData& m, const std::string& where) {
   rows(m.contact_p.size(), F * 3, "contact_p");
   rows(m.contact_n.size(), F * 3, "contact_n");
   rows(m.max_weight.size(), 1, "max_weight");
+  // friction_safety 0: no safe_weight (maps before schema 6).
+  Require(m.attrs.friction_safety == 0.0 || (m.attrs.friction_safety >= 1.0 && m.attrs.friction_safety <= 10.0),
+          "{}: friction_safety = {} at /poses; need 1..10 (or 0: no safe_weight)", where, m.attrs.friction_safety);
+  rows(m.safe_weight.size(), m.has_safe_weight() ? 1 : 0, "safe_weight");
   rows(m.finger_mask.size(), 1, "finger_mask");
   const auto nc = static_cast<std::size_t>(n_c);
   Require(m.valid_count.size() == nc, "{}: /voxels/valid_count has {} values; the grid has {} voxels", where,
@@ -736,6 +748,10 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
       w.Dataset(g, "contact_p", {P, F, 3}, m.contact_p, false);
       w.Dataset(g, "contact_n", {P, F, 3}, m.contact_n, false);
       w.Dataset(g, "max_weight", {P}, m.max_weight);
+      if (m.has_safe_weight()) {
+        w.Dataset(g, "safe_weight", {P}, m.safe_weight);
+        w.Attribute<double>(g, "friction_safety", m.attrs.friction_safety);
+      }
       w.Dataset(g, "finger_mask", {P}, m.finger_mask);
     }
     {
@@ -939,6 +955,11 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
     m.contact_p = r.Dataset<float>(p, "/poses", "contact_p", {P, F, 3});
     m.contact_n = r.Dataset<float>(p, "/poses", "contact_n", {P, F, 3});
     m.max_weight = r.Dataset<float>(p, "/poses", "max_weight", {P});
+    // Schema 6; optional so that maps assembled without it (tests, tools) still write.
+    if (m.schema_version >= 6 && r.HasLink(p, "safe_weight")) {
+      m.safe_weight = r.Dataset<float>(p, "/poses", "safe_weight", {P});
+      a.friction_safety = r.Scalar<double>(p, "/poses", "friction_safety");
+    }
     m.finger_mask = r.Dataset<std::uint16_t>(p, "/poses", "finger_mask", {P});
   }
   {

@@ -84,6 +84,7 @@ MapSummary Summarize(const MapData& m) {
   s.epsilon = Describe(eps);
   s.region_size = Describe(region);
   s.max_weight = Describe(weight);
+  if (m.has_safe_weight()) s.safe_weight = Describe(std::vector<double>(m.safe_weight.begin(), m.safe_weight.end()));
   s.fingers = Describe(fingers, static_cast<int>(std::max<std::size_t>(1, F)));
   const bool grid_directions = a.k_z >= 14 && (a.k_z - 2) % 12 == 0 && a.k_xy >= 1;
   if (grid_directions) {

@@ -259,6 +259,8 @@ if j.get("status") == "ok":
     check("plan five fingers", sorted(g["finger"] for g in j["goal"]) == ["index", "little", "middle", "ring", "thumb"], str(j["goal"])[:300])
     check("plan goal", len(j["goal"]) == len(j["regions"]) >= 2 and all(len(g["q"]) == 3 for g in j["goal"])
           and j["max_weight_N"]["torque_limited"] > 0 and j["epsilon_min"] == 0.5 * j["epsilon"], str(j)[:300])
+    check("plan safe weight", 0 <= j["max_weight_N"]["safe"] <= j["max_weight_N"]["torque_limited"] * (1 + 1e-6)
+          and j["friction_safety"] == 1.5 and j["liftable"] == (j["max_weight_N"]["safe"] >= j["object_weight_N"]), str(j["max_weight_N"]))
 r = run(*plan, "--pose", ready, "--fingers", "thumb,index,middle", "--json", env=env)
 j = json.loads(r.stdout) if r.returncode == 0 else {}
 check("plan --fingers", r.returncode == 0 and j["status"] == "ok" and sorted(g["finger"] for g in j["goal"]) == ["index", "middle", "thumb"]
@@ -324,7 +326,7 @@ check("build ok", r.returncode == 0 and j["stats"]["valid"] > 0 and j["chunks"] 
 r = run("map", "info", str(jobdir / "whole.h5"), "--json", env=env)
 j = json.loads(r.stdout) if r.returncode == 0 else {}
 check("map info", r.returncode == 0 and j["hand"] == "dlr_hit2_like" and j["grid"]["n"] == [19, 19, 21] and j["parameters"]["k_z"] == 26
-      and len(j["hand_sha256"]) == 64 and j["schema_version"] == 5, r.stdout[:300] + r.stderr)
+      and len(j["hand_sha256"]) == 64 and j["schema_version"] == 6, r.stdout[:300] + r.stderr)
 
 
 # Stored goal contacts re-evaluated with graspmap quality are force closure.
@@ -419,6 +421,12 @@ r = run("build", str(jobdir / "typo.toml"), env=env)
 check("build unknown key", r.returncode == 1 and 'typo.toml: unknown key "kz" in [map]' in r.stderr, r.stderr)
 r = run("build", str(jobdir / "bad.toml"), "--mu", "0.3", "--seed", "2", env=env)
 check("build job with job flags refused", r.returncode == 1 and "bad.toml: --mu, --seed are the job file's to set" in r.stderr, r.stderr)
+r = run("build", "--hand", "dlr_hit2_like", "--object", "cylinder", "--friction-safety", "0.5", "-o", str(jobdir / "x.h5"), env=env)
+check("build bad friction safety", r.returncode == 1 and "friction_safety = 0.5 in flags; need 1..10" in r.stderr, r.stderr)
+r = run("stats", str(jobdir / "whole.h5"), "--json", env=env)
+j = json.loads(r.stdout) if r.returncode == 0 else {}
+check("stats safe weight", r.returncode == 0 and j["friction_safety"] == 1.5 and j["safe_weight_N"]["count"] == j["max_weight_N"]["count"] > 0
+      and j["safe_weight_N"]["p50"] <= j["max_weight_N"]["p50"], r.stdout[-300:] + r.stderr)
 # Export: the XDMF file parses, and every HDF5 dataset it names exists with the shape it
 # says (h5ls); the PLY holds the voxels above the threshold; the CSV one row per pose.
 import xml.etree.ElementTree as ET  # noqa: E402
@@ -452,7 +460,7 @@ r = run("map", "info", str(jobdir / "broken.h5"), env=env)
 check("map info broken file", r.returncode == 1 and "broken.h5" in r.stderr and "internal" not in r.stderr, r.stderr)
 r = run("map", "check", str(jobdir / "whole.h5"), "--json", env=env)
 j = json.loads(r.stdout) if r.returncode == 0 else {}
-check("map check", j.get("ok") is True and j.get("schema_version") == 5 and j.get("content_digest_verified") is True, r.stdout + r.stderr)
+check("map check", j.get("ok") is True and j.get("schema_version") == 6 and j.get("content_digest_verified") is True, r.stdout + r.stderr)
 r = run("map", "check", str(jobdir / "broken.h5"), env=env)
 check("map check broken file", r.returncode == 1 and "broken.h5" in r.stderr and r.stdout == "", r.stderr)
 
@@ -463,6 +471,12 @@ v = json.loads(r.stdout) if r.returncode == 0 else {}
 csv_rows = (exp / "verify.csv").read_text().splitlines() if r.returncode == 0 else []
 check("verify json and csv", v.get("samples") == 3 and 0 <= v.get("held", -1) <= 3 and len(csv_rows) == 4 and
       csv_rows[0].startswith("row,voxel,orientation,predicted_N,liftable,outcome"), r.stdout[-300:] + r.stderr)
+# The map's liftable promise is safe_weight (Alg. 6 at mu / 1.5), per CSV row.
+lift_rows = [l.split(",") for l in csv_rows[1:]]
+check("verify liftable is safe_weight >= weight", v.get("liftable_by") == "safe_weight" and v.get("friction_safety") == 1.5 and
+      csv_rows[0].endswith(",safe_weight_N") and len(lift_rows) == 3 and
+      all((float(c[-1]) >= v["object_weight_N"]) == (c[4] == "1") for c in lift_rows) and
+      v.get("liftable") == sum(c[4] == "1" for c in lift_rows), str(csv_rows) + r.stderr)
 r2 = run("verify", str(jobdir / "whole.h5"), "--samples", "3", "--seed", "4", "--json", env=env)
 check("verify is deterministic", r2.returncode == 0 and json.loads(r2.stdout)["held"] == v.get("held") and
       json.loads(r2.stdout)["load_ratio"] == v.get("load_ratio"), r2.stderr)

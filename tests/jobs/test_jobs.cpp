@@ -37,6 +37,7 @@ mu = 0.4
 cone_edges = 8
 inclusion = "thesis"
 alpha = 0.0
+friction_safety = 1.25
 [run]
 chunk_voxels = 100
 compression = "deflate"
@@ -51,6 +52,7 @@ compression = "deflate"
   EXPECT_EQ(j.map.planner.grasp.cone_edges, 8);
   EXPECT_EQ(j.map.planner.icr.inclusion, pipeline::InclusionTest::kThesis);
   EXPECT_EQ(j.map.planner.icr.alpha, 0.0);  // force closure only is allowed
+  EXPECT_EQ(j.map.planner.friction_safety, 1.25);
   EXPECT_EQ(j.chunk_voxels, 100);
   EXPECT_EQ(j.compression, store::Compression::kDeflate);
   const JobSpec d = ParseJobText("hand = \"allegro_hand_right\"\nobject = \"ycb:006_mustard_bottle\"\n", dir / "m.toml");
@@ -78,6 +80,7 @@ TEST(JobFile, ErrorsNameTheFileTableKeyAndValue) {
   EXPECT_EQ(error(head + "[grasp]\ninclusion = \"loose\"\n"),
             "inclusion = loose in job.toml [grasp]; need thesis, search-zone or strict");
   EXPECT_EQ(error(head + "[grasp]\nalpha = -0.5\n"), "alpha = -0.5 in job.toml [grasp]; need 0..1");
+  EXPECT_EQ(error(head + "[grasp]\nfriction_safety = 0.9\n"), "friction_safety = 0.9 in job.toml [grasp]; need 1..10");
   EXPECT_EQ(error(head + "[run]\ncompression = \"zip\"\n"), "compression = \"zip\" in job.toml [run]; need auto, deflate or blosc");
   EXPECT_EQ(test::ErrorOf([] { ParseJobFile("/nonexistent/job.toml"); }), "/nonexistent/job.toml: job file not found");
 }
@@ -177,6 +180,7 @@ void ExpectSameMaps(const store::MapData& a, const store::MapData& b) {
   EXPECT_EQ(a.region_size, b.region_size);
   EXPECT_EQ(a.q_goal, b.q_goal);
   EXPECT_EQ(a.max_weight, b.max_weight);
+  EXPECT_EQ(a.safe_weight, b.safe_weight);
   EXPECT_EQ(a.finger_mask, b.finger_mask);
   EXPECT_EQ(a.valid_count, b.valid_count);
   EXPECT_EQ(a.first_pose, b.first_pose);

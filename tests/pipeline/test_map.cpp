@@ -226,6 +226,7 @@ TEST(GraspMap, PosesReplayAndIndexIsConsistent) {
     ASSERT_EQ(res.status, PlanStatus::kOk);
     EXPECT_EQ(static_cast<float>(res.icr.epsilon), mp.epsilon);
     EXPECT_EQ(static_cast<float>(res.weight_torque_limited), mp.max_weight);
+    EXPECT_EQ(static_cast<float>(res.weight_safe), mp.safe_weight);
     for (std::size_t k = 0; k < res.fingers.size(); ++k) {
       const auto f = static_cast<std::size_t>(res.fingers[k]);
       EXPECT_EQ(mp.region_size[f], res.icr.regions[k].size());

@@ -7,8 +7,10 @@
 #include <random>
 
 #include "hand_cases.h"
+#include "graspmap/core/error.h"
 #include "graspmap/pipeline/hull.h"
 #include "graspmap/pipeline/planner.h"
+#include "graspmap/pipeline/ray_shooting_lp.h"
 
 namespace graspmap::pipeline {
 namespace {
@@ -171,6 +173,74 @@ TEST(Planner, SeededAndDeterministic) {
   EXPECT_EQ(a.initial, b.initial);
   EXPECT_EQ(a.icr.regions, b.icr.regions);
   EXPECT_EQ(a.weight_torque_limited, b.weight_torque_limited);
+}
+
+// The safe weight (issue 20) is Alg. 6 at mu / friction_safety on the same goal grasp:
+// friction_safety changes no other field; 1 gives max_weight itself; and the weight at
+// mu / 1.5 is cross-checked against the exact LP (64-edge circumscribed cones, an upper
+// bound) on the goal's contacts, Jacobians and torque limits rebuilt here.
+TEST(Planner, SafeWeightIsAlg6AtReducedFrictionAgainstLp) {
+  const auto poses = OkPoses(8);
+  ASSERT_GE(poses.size(), 6u);
+  PlannerParams one, safe;
+  one.friction_safety = 1.0;
+  ASSERT_EQ(safe.friction_safety, 1.5);  // the default
+  PlannerScratch sc;
+  PlanResult a, b;
+  constexpr double kExceedTolerance = 1e-6;  // ring result over the exact LP, relative
+  constexpr double kRingRatioMin = 0.9;      // ring / exact: 0.97 median over 1000 cases (test_ray_shooting)
+  int below = 0, not_closure = 0;
+  for (const auto& X_OP : poses) {
+    PlanPose(Hand(), Workspace(), Cylinder(), Index(), X_OP, one, 1, sc, a);
+    PlanPose(Hand(), Workspace(), Cylinder(), Index(), X_OP, safe, 1, sc, b);
+    ASSERT_EQ(a.status, PlanStatus::kOk);
+    ASSERT_EQ(b.status, PlanStatus::kOk);
+    EXPECT_EQ(a.weight_safe, a.weight_torque_limited);
+    EXPECT_EQ(a.weight_torque_limited, b.weight_torque_limited);
+    EXPECT_EQ(a.icr.regions, b.icr.regions);
+    ASSERT_EQ(a.goal.size(), b.goal.size());
+    for (std::size_t i = 0; i < a.goal.size(); ++i) EXPECT_EQ(a.goal[i].point, b.goal[i].point);
+    below += b.weight_safe < b.weight_torque_limited;
+    // The exact LP on the goal at mu / 1.5.
+    GraspParams gp;
+    gp.mu = GraspParams{}.mu / safe.friction_safety;
+    gp.torque_reference_O = Cylinder().mass().com_O;
+    const Eigen::Isometry3d X_PO = X_OP.inverse();
+    std::vector<FingerContact> fc;
+    for (const auto& g : b.goal) {
+      const auto& finger = Hand().fingers()[static_cast<std::size_t>(g.finger)];
+      const auto k = static_cast<std::size_t>(g.point);
+      FingerContact c;
+      c.contact = MakeContact(g.p_O, g.n_O, Cylinder().shell().s_O[k]);
+      c.J_O = X_OP.linear() * TipPointJacobian(finger, g.q, X_PO * g.p_O);
+      c.tau_max.resize(static_cast<int>(finger.dofs.size()));
+      for (std::size_t j = 0; j < finger.dofs.size(); ++j)
+        c.tau_max[static_cast<int>(j)] =
+            Hand().joints()[static_cast<std::size_t>(Hand().dof_joints()[static_cast<std::size_t>(finger.dofs[j])])].effort;
+      fc.push_back(c);
+    }
+    const auto exact = MaxDisturbanceLp(fc, gp, GravityDirection(safe.gravity_O), 64, ConeLinearization::kCircumscribed, safe.ray);
+    if (exact.status != RayStatus::kOk) {  // force closure at mu only: nothing is safe
+      EXPECT_EQ(b.weight_safe, 0.0);
+      ++not_closure;
+      continue;
+    }
+    EXPECT_LE(b.weight_safe, exact.t * (1 + kExceedTolerance));
+    EXPECT_GE(b.weight_safe, kRingRatioMin * exact.t);
+  }
+  EXPECT_EQ(below, static_cast<int>(poses.size()));  // less friction holds less on every grasp here
+  EXPECT_LT(not_closure, static_cast<int>(poses.size()) / 2);
+}
+
+TEST(Planner, FrictionSafetyOutOfRangeIsNamed) {
+  PlannerParams p;
+  p.friction_safety = 0.5;
+  try {
+    Validate(p, "job.toml [grasp]");
+    FAIL() << "friction_safety 0.5 accepted";
+  } catch (const Error& e) {
+    EXPECT_STREQ(e.what(), "friction_safety = 0.5 in job.toml [grasp]; need 1..10");
+  }
 }
 
 // Invariance: moving the object and the hand by one rigid transform T changes nothing.

@@ -33,6 +33,7 @@ MapData Synthetic(std::uint64_t seed = 1) {
   for (int j = 0; j < 7; ++j) m.attrs.joint_names.push_back("j" + std::to_string(j));
   m.attrs.mu = 0.5;
   m.attrs.cone_edges = 6;
+  m.attrs.friction_safety = 1.5;
   m.attrs.alpha = 0.5;
   m.attrs.object_mass = 0.3;
   m.attrs.inclusion = "search-zone";
@@ -58,6 +59,7 @@ MapData Synthetic(std::uint64_t seed = 1) {
       m.orientation.push_back(o);
       m.epsilon.push_back(static_cast<float>(rng() % 1000) * 1e-5f);
       m.max_weight.push_back(static_cast<float>(rng() % 1000) * 0.01f);
+      m.safe_weight.push_back(0.625f * m.max_weight.back());  // no draw: the other columns stay as they were
       m.finger_mask.push_back(static_cast<std::uint16_t>(1 + rng() % 7));
       for (int f = 0; f < 3; ++f) m.region_size.push_back(static_cast<std::uint16_t>(rng() % 20));
       for (int j = 0; j < 7; ++j) m.q_goal.push_back(static_cast<float>(rng() % 100) * 0.01f);
@@ -107,6 +109,8 @@ void ExpectSameData(const MapData& a, const MapData& b) {
   for (std::size_t i = 0; i < a.contact_n.size(); ++i)
     EXPECT_TRUE(a.contact_n[i] == b.contact_n[i] || (std::isnan(a.contact_n[i]) && std::isnan(b.contact_n[i])));
   EXPECT_EQ(a.max_weight, b.max_weight);
+  EXPECT_EQ(a.safe_weight, b.safe_weight);
+  EXPECT_EQ(a.attrs.friction_safety, b.attrs.friction_safety);
   EXPECT_EQ(a.finger_mask, b.finger_mask);
   EXPECT_EQ(a.valid_count, b.valid_count);
   EXPECT_EQ(a.first_pose, b.first_pose);
@@ -148,6 +152,7 @@ TEST(MapFile, EmptyMapRoundTrips) {
   m.contact_p.clear();
   m.contact_n.clear();
   m.max_weight.clear();
+  m.safe_weight.clear();
   m.finger_mask.clear();
   std::fill(m.valid_count.begin(), m.valid_count.end(), 0);
   std::fill(m.first_pose.begin(), m.first_pose.end(), 0);
@@ -461,6 +466,31 @@ TEST(MapFile, ValuesAreChecked) {
               HasSubstr("/orientations row 0 = (0, 0, 0, 0); need a unit quaternion"));
   EXPECT_THAT(refused([](MapData& m) { m.max_weight[0] = -1.0f; }), HasSubstr("/poses/max_weight[0] = -1; need finite >= 0"));
   EXPECT_THAT(refused([](MapData& m) { m.epsilon[0] = NAN; }), HasSubstr("/poses/epsilon[0] = nan; need finite >= 0"));
+  EXPECT_THAT(refused([](MapData& m) { m.safe_weight[1] = -2.0f; }), HasSubstr("/poses/safe_weight[1] = -2; need finite >= 0"));
+  EXPECT_THAT(refused([](MapData& m) { m.safe_weight.pop_back(); }),
+              HasSubstr(fmt::format("/poses/safe_weight has {} values; need {}", Synthetic().num_poses() - 1, Synthetic().num_poses())));
+  EXPECT_THAT(refused([](MapData& m) { m.attrs.friction_safety = 0.0; }),
+              HasSubstr(fmt::format("/poses/safe_weight has {} values; need 0", Synthetic().num_poses())));
+  EXPECT_THAT(refused([](MapData& m) { m.attrs.friction_safety = 0.5; }),
+              HasSubstr("friction_safety = 0.5 at /poses; need 1..10 (or 0: no safe_weight)"));
+}
+
+// A map without safe_weight (as every map before schema 6) writes and reads, and promises
+// max_weight; with it, the promise is safe_weight.
+TEST(MapFile, SafeWeightIsOptionalAndLiftableWeightFallsBack) {
+  const auto dir = test::FreshDir("store_safe_weight");
+  MapData m = Synthetic();
+  EXPECT_EQ(m.liftable_weight(2), m.safe_weight[2]);
+  m.safe_weight.clear();
+  m.attrs.friction_safety = 0.0;
+  WriteMap(m, dir / "old.h5");
+  const MapData r = ReadMap(dir / "old.h5");
+  EXPECT_TRUE(r.safe_weight.empty());
+  EXPECT_EQ(r.attrs.friction_safety, 0.0);
+  EXPECT_EQ(r.liftable_weight(2), r.max_weight[2]);
+  WriteMap(Synthetic(), dir / "new.h5");
+  EXPECT_EQ(DiffMaps(ReadMap(dir / "new.h5"), r),
+            (std::vector<std::string>{"friction_safety: 1.5 vs 0", fmt::format("/poses/safe_weight: {} vs 0 values", m.num_poses())}));
 }
 
 // A palm and three fingers of 2, 2 and 3 links (7 dofs, the last finger's third joint a

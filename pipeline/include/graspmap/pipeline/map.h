@@ -79,6 +79,7 @@ struct MapPose {
   std::uint16_t orientation = 0;
   float epsilon = 0.0f;
   float max_weight = 0.0f;           // N along object -z (Alg. 6)
+  float safe_weight = 0.0f;          // the same at mu / friction_safety (PlanResult::weight_safe)
   std::uint16_t finger_mask = 0;     // bit f: finger f in the grasp
   std::vector<std::uint16_t> region_size;  // F
   std::vector<float> q_goal;               // Q

@@ -57,6 +57,11 @@ struct PlannerParams {
   // a candidate that fails gives way to the next one.
   bool check_goal_collision = true;
   FingerColliderParams goal_collision;
+  // Alg. 6 once more with mu / friction_safety: the weight the map promises as liftable
+  // (PlanResult::weight_safe). Our choice, not the thesis's: Alg. 6's forces lie on the
+  // friction cones' edges, and in MuJoCo 15-26 % of the grasps whose max_weight just
+  // exceeds the object's weight slip (docs/RESULTS.md, issue 20). 1 skips the second ray.
+  double friction_safety = 1.5;
   // Bit f set: finger f may be used (in the grasp and the suggestion). Others are still
   // reported in `reachable` and still collide. Default: every finger.
   std::uint32_t fingers = kAllFingers;
@@ -103,6 +108,7 @@ struct PlanResult {
   bool goal_is_initial = false;  // the centroid goal was not force closure: the initial grasp is the goal
   double weight_torque_limited = 0.0;  // N along gravity (Alg. 6)
   double weight_unit_normal = 0.0;     // along gravity with normal forces <= 1 (Alg. 5)
+  double weight_safe = 0.0;            // Alg. 6 at mu / PlannerParams::friction_safety (N)
   int tries = 0;                        // initial-grasp candidates tested
   int goal_rejections = 0;              // goal candidates passed over for a link collision
   FingerCollision goal_failure = FingerCollision::kClear;  // with kGoalCollision: the last reason

@@ -11,9 +11,10 @@
 
 namespace graspmap::store {
 
-constexpr int kSchemaVersion = 5;  // 2: /stats goal_collision, chunk_stats [K, 7]; 3: root inclusion;
+constexpr int kSchemaVersion = 6;  // 2: /stats goal_collision, chunk_stats [K, 7]; 3: root inclusion;
                                    // 4: HDF5 1.10 format (checksummed metadata), content_digest;
                                    // 5: /hand (kinematic tree, torque limits, fingertips)
+                                   // 6: /poses/safe_weight, friction_safety
 
 struct MapAttributes {
   // Identity.
@@ -29,6 +30,8 @@ struct MapAttributes {
   // which predate the choice.
   std::string inclusion = "thesis";
   int cone_edges = 0, k_z = 0, k_xy = 0, max_tries = 0;
+  // safe_weight is Alg. 6 at mu / friction_safety; 0 when the map has no safe_weight.
+  double friction_safety = 0.0;
   std::uint64_t seed = 0;
   std::array<double, 3> gravity_O{0.0, 0.0, -1.0};
   std::array<double, 3> com_O{0.0, 0.0, 0.0};
@@ -127,6 +130,10 @@ struct MapData {
   std::vector<float> q_goal;               // [P, Q]
   std::vector<float> contact_p, contact_n;  // [P, F, 3]
   std::vector<float> max_weight;
+  // [P] when attrs.friction_safety > 0, else empty (maps before schema 6): Alg. 6 at
+  // mu / friction_safety, the weight the map promises as liftable (pipeline
+  // PlannerParams::friction_safety).
+  std::vector<float> safe_weight;
   std::vector<std::uint16_t> finger_mask;
   // /voxels.
   std::vector<std::uint16_t> valid_count;   // [n0, n1, n2]
@@ -140,6 +147,9 @@ struct MapData {
   std::int64_t num_voxels() const { return static_cast<std::int64_t>(n[0]) * n[1] * n[2]; }
   std::size_t num_poses() const { return voxel.size(); }
   std::size_t num_orientations() const { return orientations.size() / 4; }
+  bool has_safe_weight() const { return attrs.friction_safety > 0.0; }
+  // The weight the map promises for row: safe_weight, or max_weight in older maps.
+  float liftable_weight(std::size_t row) const { return has_safe_weight() ? safe_weight[row] : max_weight[row]; }
   // Bytes of the pose and voxel arrays (what the file holds, uncompressed).
   std::size_t data_bytes() const;
 };

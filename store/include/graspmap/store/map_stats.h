@@ -28,6 +28,7 @@ struct MapSummary {
   MapStats stats;
   // Per valid pose.
   Distribution epsilon, region_size, max_weight;  // region_size: points over all fingers
+  Distribution safe_weight;                        // count 0 in maps without it (schema < 6)
   Distribution fingers;                            // fingers in the grasp
   // Per approach direction d (orientation / k_xy): valid poses, and the direction.
   std::vector<std::int64_t> valid_per_direction;

@@ -24,7 +24,11 @@ nlohmann::json PoseJson(const Eigen::Isometry3d& X) {
 }
 nlohmann::json VecJson(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
-HandModel LoadHandArg(const std::string& hand) { return hands::LoadHand(hands::ResolveHandPath(hand)); }
+HandModel LoadHandArg(const std::string& hand) {
+  HandModel model = hands::LoadHand(hands::ResolveHandPath(hand));
+  for (const auto& warning : model.warnings()) fmt::print(stderr, "graspmap: warning: {}\n", warning);
+  return model;
+}
 
 void HandInfo(const std::string& hand_arg, bool json) {
   const HandModel model = LoadHandArg(hand_arg);

@@ -76,6 +76,7 @@ void Plan(const PlanFlags& f) {
   const auto cached = hands::LoadOrBuildWorkspace(hand, wp, dir);
   const auto& ws = cached.workspace;
   const double workspace_ms = since(t);
+  for (const auto& warning : hand.warnings()) fmt::print(stderr, "graspmap: warning: {}\n", warning);
   for (const auto& warning : hands::ConvergenceWarnings(hand, ws)) fmt::print(stderr, "graspmap: warning: {}\n", warning);
   t = Clock::now();
   // One pose: the direct test of every shell point costs far less than the culling tables.

@@ -1,4 +1,4 @@
-graspmap_library(core SOURCES src/hash.cpp src/distance_transform.cpp src/hand_tree.cpp src/mesh_shapes.cpp src/paths.cpp src/inscribed_cylinder.cpp src/process.cpp src/atomic_file.cpp src/segment_box.cpp src/markup.cpp)
+graspmap_library(core SOURCES src/hash.cpp src/distance_transform.cpp src/hand_tree.cpp src/mesh_shapes.cpp src/paths.cpp src/inscribed_cylinder.cpp src/process.cpp src/atomic_file.cpp src/segment_box.cpp src/markup.cpp src/names.cpp)
 target_link_libraries(graspmap_core
   PUBLIC Eigen3::Eigen fmt::fmt
   PRIVATE PkgConfig::XXHASH OpenSSL::Crypto)

@@ -16,6 +16,7 @@
 #include "graspmap/core/error.h"
 #include "graspmap/core/hash.h"
 #include "graspmap/core/mesh_file.h"
+#include "graspmap/core/names.h"
 #include "graspmap/core/paths.h"
 #include "graspmap/hands/hand_model.h"
 
@@ -110,7 +111,8 @@ class Sidecar {
   void Keys(const toml::table& t, std::string_view where, std::initializer_list<std::string_view> known) const {
     for (const auto& [key, value] : t)
       if (std::find(known.begin(), known.end(), key.str()) == known.end())
-        Fail("{}: unknown key \"{}\" in {}; known: {}", path_.string(), key.str(), where, fmt::join(known, ", "));
+        Fail("{}: unknown key \"{}\" in {}; known: {}{}", path_.string(), key.str(), where, fmt::join(known, ", "),
+             DidYouMean(key.str(), std::vector<std::string>(known.begin(), known.end())));
   }
 
   std::string String(const toml::table& t, std::string_view key, std::string_view where, bool required = true) const {
@@ -201,7 +203,9 @@ class HandLoader {
     ApplyTorqueLimits();
     const std::string palm = sidecar_.String(t, "palm_link", "the top level");
     model_.palm_link_ = model_.FindLink(palm);
-    if (model_.palm_link_ < 0) Fail("palm_link = \"{}\" in {}: no such link in {}", palm, sidecar_.file(), model_.urdf_path_.string());
+    if (model_.palm_link_ < 0)
+      Fail("palm_link = \"{}\" in {}: no such link in {}{}", palm, sidecar_.file(), model_.urdf_path_.string(),
+           DidYouMean(palm, LinkNames()));
     model_.approach_axis_P_ = sidecar_.UnitVector3(t, "approach_axis", "top level");
     ReadFingers();
     ReadOpenConfiguration();
@@ -498,6 +502,12 @@ class HandLoader {
     }
   }
 
+  std::vector<std::string> LinkNames() const {
+    std::vector<std::string> names;
+    for (const auto& l : model_.links_) names.push_back(l.name);
+    return names;
+  }
+
   void ApplyTorqueLimits() {
     std::map<std::string, double> overrides;
     double fallback = -1.0;
@@ -510,13 +520,32 @@ class HandLoader {
         if (key.str() == "default") {
           fallback = v;
         } else {
-          if (model_.FindJoint(key.str()) < 0) Fail("{} in {} [torque_limits]: no such joint in {}", key.str(), sidecar_.file(), model_.urdf_path_.string());
+          if (model_.FindJoint(key.str()) < 0) {
+            std::vector<std::string> names;
+            for (const auto& j : model_.joints_) names.push_back(j.name);
+            Fail("{} in {} [torque_limits]: no such joint in {}{}", key.str(), sidecar_.file(), model_.urdf_path_.string(),
+                 DidYouMean(key.str(), names));
+          }
           overrides[std::string(key.str())] = v;
         }
       }
     }
     for (Joint& joint : model_.joints_) {
       if (auto it = overrides.find(joint.name); it != overrides.end()) {
+        // Only independent joints are actuated and limited (Alg. 6, the simulator's servos):
+        // a limit on a mimic or fixed joint would be dropped without a word.
+        if (!joint.independent()) {
+          const std::string carrier =
+              joint.dof >= 0 ? model_.joints_[static_cast<std::size_t>(model_.dof_joints_[static_cast<std::size_t>(joint.dof)])].name
+                             : std::string();
+          model_.warnings_.push_back(
+              carrier.empty()
+                  ? fmt::format("{} = {} in {} [torque_limits] is not used: {} is a fixed joint", joint.name, it->second,
+                                sidecar_.file(), joint.name)
+                  : fmt::format("{} = {} in {} [torque_limits] is not used: {} mimics {}, and the limit is the independent "
+                                "joint's; set {} = <Nm> instead", joint.name, it->second, sidecar_.file(), joint.name, carrier,
+                                carrier));
+        }
         joint.effort = it->second;
       } else if (joint.effort <= 0.0 && fallback > 0.0) {
         joint.effort = fallback;
@@ -543,7 +572,9 @@ class HandLoader {
       if (model_.FindFinger(finger.name) >= 0) Fail("{}: duplicate finger name {}", sidecar_.path().string(), finger.name);
       const std::string tip = sidecar_.String(*t, "tip_link", where);
       finger.tip_link = model_.FindLink(tip);
-      if (finger.tip_link < 0) Fail("tip_link = \"{}\" in {} [{}]: no such link in {}", tip, sidecar_.file(), where, model_.urdf_path_.string());
+      if (finger.tip_link < 0)
+        Fail("tip_link = \"{}\" in {} [{}]: no such link in {}{}", tip, sidecar_.file(), where, model_.urdf_path_.string(),
+             DidYouMean(tip, LinkNames()));
       finger.p_LC = sidecar_.Vector3(*t, "sphere_center", where);
       finger.radius = sidecar_.Number(*t, "sphere_radius", where);
       if (finger.radius <= 0.0 || finger.radius > 0.1) Fail("sphere_radius = {} in {} [{}]; need 0 < r <= 0.1 m", finger.radius, sidecar_.file(), where);

@@ -11,6 +11,7 @@
 #include <toml++/toml.h>
 
 #include "graspmap/core/error.h"
+#include "graspmap/core/names.h"
 #include "graspmap/jobs/job.h"
 
 namespace graspmap::jobs {
@@ -38,7 +39,8 @@ class JobReader {
       bool ok = false;
       for (const auto k : known) ok = ok || key.str() == k;
       if (!ok) {
-        Fail("{}: unknown key \"{}\" in {}; known: {}", name(), key.str(), TableName(table), fmt::join(known, ", "));
+        Fail("{}: unknown key \"{}\" in {}; known: {}{}", name(), key.str(), TableName(table), fmt::join(known, ", "),
+             DidYouMean(key.str(), std::vector<std::string>(known.begin(), known.end())));
       }
     }
   }

@@ -417,6 +417,7 @@ std::unique_ptr<PreparedJob> Prepare(const JobSpec& job, const RunOptions& optio
     options.note(fmt::format("building the finger workspaces of {} at {} mm (not in the cache yet; once per hand and "
                              "parameters, 10-60 s)", hand.name(), job.workspace.resolution * 1e3));
   auto ws = hands::LoadOrBuildWorkspace(hand, job.workspace, cache).workspace;
+  for (const auto& warning : hand.warnings()) std::fprintf(stderr, "graspmap: warning: %s\n", warning.c_str());
   for (const auto& warning : hands::ConvergenceWarnings(hand, ws)) std::fprintf(stderr, "graspmap: warning: %s\n", warning.c_str());
   auto p = std::make_unique<PreparedJob>(job, std::move(hand), std::move(object), std::move(ws));
   p->computation = std::make_unique<pipeline::MapComputation>(p->hand, p->workspace, p->object, job.map);

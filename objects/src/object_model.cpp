@@ -14,6 +14,7 @@
 #include "graspmap/core/error.h"
 #include "graspmap/core/inscribed_cylinder.h"
 #include "graspmap/core/hash.h"
+#include "graspmap/core/names.h"
 #include "graspmap/core/paths.h"
 
 namespace graspmap::objects {
@@ -217,7 +218,8 @@ Sidecar ReadObjectSidecar(const std::filesystem::path& path) {
   constexpr std::array<std::string_view, 5> kKnown = {"format", "name", "mesh", "mass", "com"};
   for (const auto& [key, value] : t)
     if (std::find(kKnown.begin(), kKnown.end(), key.str()) == kKnown.end())
-      Fail("{}: unknown key \"{}\" in the object sidecar; known: {}", path.string(), key.str(), fmt::join(kKnown, ", "));
+      Fail("{}: unknown key \"{}\" in the object sidecar; known: {}{}", path.string(), key.str(), fmt::join(kKnown, ", "),
+           DidYouMean(key.str(), std::vector<std::string>(kKnown.begin(), kKnown.end())));
   if (const toml::node* f = t.get("format")) {
     const auto v = f->value<std::int64_t>();
     if (!v || *v != 1) Fail("format in {} must be 1 (the only object sidecar format so far)", file);
@@ -225,7 +227,10 @@ Sidecar ReadObjectSidecar(const std::filesystem::path& path) {
   Sidecar s;
   const auto mesh = t["mesh"].value<std::string>();
   if (!mesh) Fail("{}: missing string field mesh", path.string());
-  s.mesh = path.parent_path() / *mesh;
+  s.mesh = (path.parent_path() / *mesh).lexically_normal();
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(s.mesh, ec))
+    Fail("{}: mesh = \"{}\": {} not found (the mesh is relative to the sidecar's folder)", path.string(), *mesh, s.mesh.string());
   s.name = t["name"].value_or(path.stem().string());
   if (const toml::node* m = t.get("mass")) {
     const auto v = m->value<double>();

@@ -17,6 +17,7 @@
 #include "graspmap/core/inscribed_cylinder.h"
 #include "graspmap/core/mesh.h"
 #include "graspmap/core/mesh_file.h"
+#include "graspmap/core/names.h"
 #include "graspmap/core/process.h"
 #include "graspmap/core/segment_box.h"
 #include "graspmap/core/splitmix.h"
@@ -259,6 +260,27 @@ TEST(SplitMix, ReferenceSequenceFromZero) {
   EXPECT_EQ(SplitMix64(state), 0x06C45D188009454Full);
   EXPECT_EQ(state, 3 * kSplitMixGamma);
   static_assert(Mix64(0) == 0);
+}
+
+}  // namespace
+}  // namespace graspmap
+
+namespace graspmap {
+namespace {
+
+// Did-you-mean (issue 24): typos within 2 edits find their name; unrelated words do not.
+TEST(Names, EditDistanceAndClosestName) {
+  EXPECT_EQ(EditDistance("kitten", "sitting"), 3);
+  EXPECT_EQ(EditDistance("", "abc"), 3);
+  EXPECT_EQ(EditDistance("Tip", "tip"), 0);  // case-insensitive
+  const std::vector<std::string> links{"palm", "fingertip_1", "fingertip_2", "fingertip_3"};
+  EXPECT_EQ(ClosestName("fingertip2", links), "fingertip_2");
+  EXPECT_EQ(ClosestName("fingertip_4", links), "fingertip_1");  // one edit from each: the first
+  EXPECT_EQ(ClosestName("thumb", links), "");
+  EXPECT_EQ(ClosestName("x", {"y"}), "");  // 1 edit is too many for a 1-letter name
+  EXPECT_EQ(ClosestName("kz", {"resolution", "k_z", "k_xy"}), "k_z");
+  EXPECT_EQ(DidYouMean("torque_limit", {"torque_limits", "fingers"}), "; did you mean \"torque_limits\"?");
+  EXPECT_EQ(DidYouMean("palm", {"palm"}), "");  // never itself
 }
 
 }  // namespace

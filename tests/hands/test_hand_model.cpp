@@ -14,6 +14,8 @@
 namespace graspmap::hands {
 namespace {
 
+using ::testing::AllOf;
+using ::testing::EndsWith;
 using ::testing::HasSubstr;
 using test::ErrorOf;
 
@@ -286,6 +288,26 @@ TEST(LoadHandErrors, TipLinkThatDoesNotExist) {
   side.replace(side.find("tip_link = \"tip\""), 16, "tip_link = \"nolink\"");
   test::WritePlanarHand(dir, test::PlanarUrdf(), side);
   EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), HasSubstr("tip_link = \"nolink\" in planar.toml [fingers.f]: no such link"));
+  // A near miss gets the closest link name (issue 24).
+  side = test::PlanarSidecar();
+  side.replace(side.find("tip_link = \"tip\""), 16, "tip_link = \"l_2\"");
+  test::WritePlanarHand(dir, test::PlanarUrdf(), side);
+  EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), EndsWith("no such link in " + (dir / "planar.urdf").string() + "; did you mean \"l2\"?"));
+}
+
+// A torque limit on a mimic joint is not used (only independent joints are limited):
+// the model says so, naming the joint that carries the limit (issue 24).
+TEST(LoadHand, MimicTorqueLimitIsAWarning) {
+  const auto dir = test::FreshDir("hand_mimic_limit");
+  test::WriteMixedHand(dir);
+  EXPECT_TRUE(LoadHand(dir / "mixed.toml").warnings().empty());
+  std::string side = test::ReadFile(dir / "mixed.toml");
+  test::WriteFile(dir / "mixed.toml", side.replace(side.find("[[fingers]]"), 11, "[torque_limits]\nd = 0.7\nt = 1.0\n[[fingers]]"));
+  const HandModel m = LoadHand(dir / "mixed.toml");
+  ASSERT_EQ(m.warnings().size(), 2u);
+  EXPECT_EQ(m.warnings()[0], "d = 0.7 in mixed.toml [torque_limits] is not used: d mimics a, and the limit is the independent joint's; "
+                             "set a = <Nm> instead");
+  EXPECT_EQ(m.warnings()[1], "t = 1 in mixed.toml [torque_limits] is not used: t is a fixed joint");
 }
 
 TEST(LoadHandErrors, NanInSidecar) {
@@ -321,6 +343,11 @@ TEST(LoadHandErrors, SidecarSyntaxAndRanges) {
   test::WritePlanarHand(dir, test::PlanarUrdf(), test::PlanarSidecar("sphere_radiuss = 0.02\n"));
   EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }),
               HasSubstr("planar.toml: unknown key \"sphere_radiuss\" in [[fingers]] entry 0; known: name, tip_link"));
+  EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }), EndsWith("; did you mean \"sphere_radius\"?"));
+  // The misspelt table of issue 24: it fell back to the URDF efforts.
+  test::WritePlanarHand(dir, test::PlanarUrdf(), test::PlanarSidecar("", "[torque_limit]\nj1 = 1.0\n"));
+  EXPECT_THAT(ErrorOf([&] { LoadHand(dir / "planar.toml"); }),
+              AllOf(HasSubstr("planar.toml: unknown key \"torque_limit\" in the top level"), EndsWith("; did you mean \"torque_limits\"?")));
 }
 
 TEST(LoadHandErrors, ZeroEffortNeedsAnOverride) {

@@ -71,7 +71,10 @@ TEST(JobFile, ErrorsNameTheFileTableKeyAndValue) {
   EXPECT_EQ(error(head + "[map]\nk_z = 60\n"), "k_z = 60 in job.toml [map]; need 12 * rings + 2 (14, 26, ..., 62, ..., 122)");
   EXPECT_EQ(error(head + "[map]\nresolution = -1.0\n"), "resolution = -1 in job.toml [map]; need 0.0001..1");
   EXPECT_EQ(error(head + "[map]\nresoluton = 0.02\n"),
-            "job.toml: unknown key \"resoluton\" in [map]; known: resolution, k_z, k_xy, l_hand, seed, cull");
+            "job.toml: unknown key \"resoluton\" in [map]; known: resolution, k_z, k_xy, l_hand, seed, cull; did you mean \"resolution\"?");
+  EXPECT_EQ(error(head + "[map]\nkz = 62\n"),
+            "job.toml: unknown key \"kz\" in [map]; known: resolution, k_z, k_xy, l_hand, seed, cull; did you mean \"k_z\"?");
+  EXPECT_EQ(error(head + "[map]\nzz = 62\n"), "job.toml: unknown key \"zz\" in [map]; known: resolution, k_z, k_xy, l_hand, seed, cull");
   EXPECT_EQ(error(head + "[grasp]\nmu = \"high\"\n"), "mu in job.toml [grasp] must be a number");
   EXPECT_EQ(error("object = \"cylinder\"\n"), "job.toml: hand is missing in the top level");
   EXPECT_THAT(error(head + "[map\n"), HasSubstr("job.toml:3:"));

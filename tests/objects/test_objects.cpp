@@ -450,7 +450,11 @@ TEST(MeshErrors, OpenEmptyAndMissing) {
   test::WriteFile(dir / "cube.obj", CubeObj(0.1));
   test::WriteFile(dir / "cube.toml", "format = 1\nmesh = \"cube.obj\"\nmas = 5.0\n");
   EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec((dir / "cube.toml").string())); }),
-              HasSubstr("cube.toml: unknown key \"mas\" in the object sidecar; known: format, name, mesh, mass, com"));
+              HasSubstr("cube.toml: unknown key \"mas\" in the object sidecar; known: format, name, mesh, mass, com; did you mean \"mass\"?"));
+  // A missing mesh names the sidecar, the mesh as written and where it was looked for.
+  test::WriteFile(dir / "sugar.toml", "mesh = \"sugar.obj\"\n");
+  EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec((dir / "sugar.toml").string())); }),
+              HasSubstr((dir / "sugar.toml").string() + ": mesh = \"sugar.obj\": " + (dir / "sugar.obj").string() + " not found"));
   test::WriteFile(dir / "cube.toml", "format = 9\nmesh = \"cube.obj\"\n");
   EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec((dir / "cube.toml").string())); }), HasSubstr("format in cube.toml must be 1"));
   test::WriteFile(dir / "cube.toml", "format = 1\nmesh = \"cube.obj\"\nmass = 5.0\n");

@@ -114,6 +114,10 @@ class HandModel {
   Eigen::VectorXd q_lower() const;
   Eigen::VectorXd q_upper() const;
 
+  // What loading noticed but accepted, e.g. a torque limit given for a mimic joint (the
+  // CLI prints these as warnings).
+  const std::vector<std::string>& warnings() const { return warnings_; }
+
   int FindLink(std::string_view name) const;   // -1 if absent
   int FindJoint(std::string_view name) const;  // -1 if absent
   int FindFinger(std::string_view name) const;  // -1 if absent
@@ -128,6 +132,7 @@ class HandModel {
   std::vector<Joint> joints_;
   std::vector<Finger> fingers_;
   std::vector<int> link_order_;
+  std::vector<std::string> warnings_;
   int palm_link_ = -1;
   Eigen::Vector3d approach_axis_P_ = Eigen::Vector3d::UnitZ();
   std::vector<int> dof_joints_;

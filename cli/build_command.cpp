@@ -49,6 +49,8 @@ struct BuildFlags {
   int k_z = pipeline::MapParams{}.k_z, k_xy = pipeline::MapParams{}.k_xy;
   double mu = pipeline::GraspParams{}.mu, alpha = pipeline::IcrParams{}.alpha;
   double friction_safety = pipeline::PlannerParams{}.friction_safety;
+  double scale = 1.0;
+  std::string object_name;
   std::string inclusion{pipeline::InclusionTestName(pipeline::IcrParams{}.inclusion)};
   int cone_edges = pipeline::GraspParams{}.cone_edges, max_tries = pipeline::PlannerParams{}.max_tries;
   std::uint64_t seed = 1;
@@ -148,6 +150,8 @@ jobs::JobSpec JobFromFlags(const BuildFlags& f) {
   job.map.planner.max_tries = f.max_tries;
   job.workspace.resolution = f.workspace_resolution;
   job.object_params.point_spacing = f.spacing;
+  job.object_params.scale = f.scale;
+  job.object_name = f.object_name;
   job.chunk_voxels = f.chunk_voxels;
   pipeline::Validate(job.map, "flags");
   hands::Validate(job.workspace);
@@ -504,6 +508,8 @@ void RegisterBuildCommands(CLI::App& app) {
   cmd->add_option("job", f->job, "Job file or job list (TOML): hand, object, output, [map], [grasp], ... (jobs/README.md)");
   cmd->add_option("--hand", f->hand, "Without a job file: bundled hand name or sidecar path");
   cmd->add_option("--object", f->object, "Without a job file: object spec (cylinder, ycb:NAME, a mesh, ...)");
+  cmd->add_option("--scale", f->scale, "Without a job file: the mesh's unit in metres (0.001: millimetres)")->capture_default_str();
+  cmd->add_option("--name", f->object_name, "Without a job file: the object's name in the map (default: from the file)");
   cmd->add_option("--resolution", f->resolution, "Voxel size r (m)")->capture_default_str();
   cmd->add_option("--k-z", f->k_z, "Approach directions (12 * rings + 2)")->capture_default_str();
   cmd->add_option("--k-xy", f->k_xy, "Rolls per direction")->capture_default_str();
@@ -527,7 +533,7 @@ void RegisterBuildCommands(CLI::App& app) {
   cmd->add_option("--shard", f->shard, "I/N: compute shard I of N and write a shard file for graspmap merge");
   cmd->callback([f, cmd] {
     for (const char* name : {"--resolution", "--k-z", "--k-xy", "--mu", "--cone-edges", "--friction-safety", "--alpha", "--inclusion", "--max-tries",
-                             "--seed", "--workspace-resolution", "--spacing", "--chunk-voxels"})
+                             "--seed", "--workspace-resolution", "--spacing", "--chunk-voxels", "--scale", "--name"})
       if (cmd->count(name) > 0) f->job_flags_given.emplace_back(name);
     Build(*f);
   });

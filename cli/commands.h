@@ -15,7 +15,8 @@ namespace graspmap::cli {
 // Object flags shared by every command that loads an object.
 struct ObjectFlags {
   std::string spec;
-  std::string radius, height, size, radii, mass, com, gravity;
+  std::string radius, height, size, radii, mass, com, gravity, name;
+  double scale = 1.0;
   double spacing = objects::ObjectParams{}.point_spacing;
   std::uint64_t seed = 1;
   int decimate = 0;

@@ -122,6 +122,8 @@ void AddObjectOptions(CLI::App* cmd, ObjectFlags& f, bool positional) {
   cmd->add_option("--gravity", f.gravity, "Gravity direction in the object frame (default 0,0,-1)");
   cmd->add_option("--spacing", f.spacing, "Point shell spacing (m)")->capture_default_str();
   cmd->add_option("--seed", f.seed, "Seed of the point shell sampling")->capture_default_str();
+  cmd->add_option("--scale", f.scale, "Mesh unit in metres (0.001: a mesh in millimetres)")->capture_default_str();
+  cmd->add_option("--name", f.name, "Object name (default: the file's stem, or its folder for textured.obj and the like)");
   cmd->add_option("--decimate", f.decimate, "Simplify the mesh to about this many triangles first (0: off)")
       ->capture_default_str();
 }
@@ -151,6 +153,8 @@ ObjectModel LoadFromFlags(const ObjectFlags& f) {
   params.point_spacing = f.spacing;
   params.seed = f.seed;
   params.decimate_triangles = f.decimate;
+  params.scale = f.scale;
+  if (!f.name.empty()) source.name = f.name;
   if (!f.mass.empty()) params.mass = NumberFlag(f.mass, "--mass");
   if (!f.com.empty()) params.com_O = Vec3Flag(f.com, "--com");
   if (!f.gravity.empty()) params.gravity_O = Vec3Flag(f.gravity, "--gravity");

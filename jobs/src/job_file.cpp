@@ -119,22 +119,24 @@ std::string FileNamePart(const std::string& s) {
 JobSpec ParseJobTable(const toml::table& root, const std::filesystem::path& file, const std::string& label,
                       const std::string& default_output) {
   const JobReader r(root, file, label);
-  r.Keys(root, "", {"hand", "object", "output", "object_params", "workspace", "map", "grasp", "run"});
+  r.Keys(root, "", {"hand", "object", "object_name", "output", "object_params", "workspace", "map", "grasp", "run"});
   JobSpec job;
   job.file = file;
   job.hand = MaybeRelative(r, r.String(root, "", "hand", true));
   job.object = MaybeRelative(r, r.String(root, "", "object", true));
+  job.object_name = r.String(root, "", "object_name", false);
   const std::string output = r.String(root, "", "output", false);
   job.output = r.Path(output.empty() ? default_output : output);
 
   if (const auto* t = r.Table("object_params")) {
-    r.Keys(*t, "object_params", {"point_spacing", "seed", "mass", "decimate_triangles"});
+    r.Keys(*t, "object_params", {"point_spacing", "seed", "mass", "decimate_triangles", "scale"});
     auto& p = job.object_params;
     p.point_spacing = r.Number(*t, "object_params", "point_spacing", p.point_spacing, 1e-4, 0.1);
     p.seed = static_cast<std::uint64_t>(r.Integer(*t, "object_params", "seed", static_cast<std::int64_t>(p.seed), 0,
                                                   std::numeric_limits<std::int64_t>::max()));
     if (t->get("mass")) p.mass = r.Number(*t, "object_params", "mass", 0.0, 1e-6, 1e6);
     p.decimate_triangles = static_cast<int>(r.Integer(*t, "object_params", "decimate_triangles", 0, 0, 10'000'000));
+    p.scale = r.Number(*t, "object_params", "scale", p.scale, 1e-6, 1e3);
   }
   if (const auto* t = r.Table("workspace")) {
     r.Keys(*t, "workspace", {"resolution", "max_samples", "max_refine_rounds"});

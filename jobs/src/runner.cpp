@@ -411,7 +411,9 @@ std::unique_ptr<PreparedJob> Prepare(const JobSpec& job, const RunOptions& optio
   auto hand = hands::LoadHand(hands::ResolveHandPath(job.hand));
   objects::ObjectParams op = job.object_params;
   op.gravity_O = job.map.planner.gravity_O;
-  auto object = objects::LoadObject(objects::ParseObjectSpec(job.object), op);
+  objects::ObjectSource source = objects::ParseObjectSpec(job.object);
+  if (!job.object_name.empty()) source.name = job.object_name;
+  auto object = objects::LoadObject(source, op);
   const auto cache = options.cache_dir.empty() ? CacheDir() : options.cache_dir;
   if (options.note && !std::filesystem::exists(hands::WorkspaceCachePath(hand, job.workspace, cache)))
     options.note(fmt::format("building the finger workspaces of {} at {} mm (not in the cache yet; once per hand and "

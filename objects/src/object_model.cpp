@@ -1,9 +1,11 @@
 #include "graspmap/objects/object_model.h"
 
 #include <algorithm>
+#include <cctype>
 #include <charconv>
 #include <cmath>
 #include <map>
+#include <set>
 
 #include <fcl/fcl.h>
 #include <toml++/toml.h>
@@ -40,6 +42,7 @@ void Validate(const ObjectParams& p) {
   Require(!p.mass || (std::isfinite(*p.mass) && *p.mass > 0.0), "mass = {}; need a finite mass > 0 kg", p.mass.value_or(0.0));
   Require(!p.com_O || p.com_O->allFinite(), "com has a non-finite coordinate");
   Require(std::isfinite(p.density) && p.density > 0.0, "density = {}; need > 0 kg/m^3", p.density);
+  Require(std::isfinite(p.scale) && p.scale >= 1e-6 && p.scale <= 1e3, "scale = {}; need 1e-06..1000", p.scale);
 }
 
 namespace {
@@ -50,6 +53,23 @@ double ParseSpecNumber(std::string_view spec, std::string_view key, std::string_
   const auto [ptr, ec] = std::from_chars(text.data(), end, v);
   if (ec != std::errc() || ptr != end || !std::isfinite(v)) Fail("object spec {}: {} = {} is not a finite number", spec, key, text);
   return v;
+}
+
+// Scanned-object datasets name every file alike (YCB: NAME/google_16k/textured.obj), so
+// that two maps would share a name and a server id.
+std::string NameOfMeshPath(const std::filesystem::path& path) {
+  static const std::set<std::string> kGeneric{"textured", "nontextured", "textured_simple", "model", "model_normalized",
+                                              "mesh", "meshes", "google_16k", "google_64k", "google_512k", "tsdf",
+                                              "poisson", "scan", "object"};
+  auto generic = [&](std::string n) {
+    std::transform(n.begin(), n.end(), n.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+    return kGeneric.count(n) > 0;
+  };
+  std::string name = path.stem().string();
+  if (!generic(name)) return name;
+  for (auto dir = std::filesystem::absolute(path).parent_path(); dir.has_filename(); dir = dir.parent_path())
+    if (!generic(dir.filename().string())) return dir.filename().string();
+  return name;
 }
 
 }  // namespace
@@ -77,7 +97,7 @@ ObjectSource ParseObjectSpec(std::string_view spec) {
   const auto kind = kinds.find(head);
   if (kind == kinds.end()) {
     s.path = std::filesystem::path(spec);
-    s.name = s.path.stem().string();
+    s.name = NameOfMeshPath(s.path);
     return s;
   }
   s.primitive = kind->second;
@@ -203,6 +223,7 @@ struct Sidecar {
   std::optional<double> mass;
   std::optional<Eigen::Vector3d> com;
   std::string name;
+  double scale = 1.0;
 };
 
 Sidecar ReadObjectSidecar(const std::filesystem::path& path) {
@@ -215,7 +236,7 @@ Sidecar ReadObjectSidecar(const std::filesystem::path& path) {
   const std::string file = path.filename().string();
   // Unknown keys are refused, as in job files: a typo (`mas = 5.0`) must not fall back to
   // the default silently.
-  constexpr std::array<std::string_view, 5> kKnown = {"format", "name", "mesh", "mass", "com"};
+  constexpr std::array<std::string_view, 6> kKnown = {"format", "name", "mesh", "mass", "com", "scale"};
   for (const auto& [key, value] : t)
     if (std::find(kKnown.begin(), kKnown.end(), key.str()) == kKnown.end())
       Fail("{}: unknown key \"{}\" in the object sidecar; known: {}{}", path.string(), key.str(), fmt::join(kKnown, ", "),
@@ -236,6 +257,13 @@ Sidecar ReadObjectSidecar(const std::filesystem::path& path) {
     const auto v = m->value<double>();
     if (!v || !std::isfinite(*v) || *v <= 0.0) Fail("mass = {} in {}; need a finite mass > 0 kg", v ? fmt::format("{}", *v) : "(not a number)", file);
     s.mass = *v;
+  }
+  if (const toml::node* c = t.get("scale")) {
+    const auto v = c->value<double>();
+    if (!v || !std::isfinite(*v) || *v < 1e-6 || *v > 1e3)
+      Fail("scale = {} in {}; need 1e-06..1000 (the mesh's unit in metres: 0.001 for millimetres)",
+           v ? fmt::format("{}", *v) : "(not a number)", file);
+    s.scale = *v;
   }
   if (const toml::node* c = t.get("com")) {
     const auto* arr = c->as_array();
@@ -265,7 +293,10 @@ ObjectModel LoadObject(const ObjectSource& source, const ObjectParams& params) {
   bool has_com = params.com_O.has_value();
   Eigen::Vector3d com = params.com_O.value_or(Eigen::Vector3d::Zero());
   Hasher hasher;
+  double scale = 1.0;  // the sidecar's, times params.scale
   if (source.primitive != PrimitiveKind::kNone) {
+    Require(params.scale == 1.0, "scale = {} applies to mesh files; object {} is a primitive, sized by its spec", params.scale,
+            source.name);
     input = MakePrimitiveMesh(source);
     file = source.name;
   } else {
@@ -276,6 +307,7 @@ ObjectModel LoadObject(const ObjectSource& source, const ObjectParams& params) {
       const Sidecar side = ReadObjectSidecar(source.path);
       hasher.UpdateFile(source.path);
       mesh_path = side.mesh;
+      scale = side.scale;
       if (!mass) mass = side.mass;
       if (!has_com && side.com) {
         has_com = true;
@@ -286,6 +318,21 @@ ObjectModel LoadObject(const ObjectSource& source, const ObjectParams& params) {
     model.source_path_ = mesh_path;
     file = mesh_path.string();
     input = LoadMeshFile(mesh_path);
+    scale *= params.scale;
+    if (scale != 1.0)
+      for (auto& v : input.vertices) v *= scale;
+    // A graspable object fits in a few metres; larger means the file is in other units.
+    constexpr double kMaxObjectSize = 3.0;  // m
+    Eigen::AlignedBox3d box;
+    for (const auto& v : input.vertices) box.extend(v);
+    if (!box.isEmpty() && box.sizes().maxCoeff() > kMaxObjectSize) {
+      const double size = box.sizes().maxCoeff();
+      const double hint = size / 1000.0 <= kMaxObjectSize ? 0.001 : std::pow(10.0, -std::ceil(std::log10(size / kMaxObjectSize)));
+      Fail("{}: the mesh's bounding box is {:.4g} x {:.4g} x {:.4g} m{}; meshes are read in metres and a graspable object is "
+           "at most {} m: give its unit, e.g. --scale {} (scale = {} in an object sidecar or [object_params])",
+           file, box.sizes().x(), box.sizes().y(), box.sizes().z(), scale != 1.0 ? fmt::format(" after scale {}", scale) : "",
+           kMaxObjectSize, hint, hint);
+    }
   }
   model.mesh_ = RepairClosedMesh(input, file, model.report_);
   if (params.decimate_triangles > 0 && static_cast<int>(model.mesh_.triangles.size()) > params.decimate_triangles) {

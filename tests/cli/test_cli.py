@@ -329,6 +329,24 @@ check("map info", r.returncode == 0 and j["hand"] == "dlr_hit2_like" and j["grid
       and len(j["hand_sha256"]) == 64 and j["schema_version"] == 6, r.stdout[:300] + r.stderr)
 
 
+# Issue 24: a YCB-style scan (NAME/google_16k/textured.obj) is named after NAME; --name
+# overrides; a mesh in millimetres is refused with its size and the --scale that reads it.
+scan = tmp / "ycb" / "004_sugar_box" / "google_16k"
+scan.mkdir(parents=True)
+(scan / "textured.obj").write_text("".join(f"v {x} {y} {z}\n" for x in (0, 0.05) for y in (0, 0.05) for z in (0, 0.05)) +
+    "f 1 3 4 2\nf 5 6 8 7\nf 1 2 6 5\nf 3 7 8 4\nf 1 5 7 3\nf 2 4 8 6\n")
+r = run("object", "info", str(scan / "textured.obj"), "--json", env=env)
+check("scan named by its folder", r.returncode == 0 and json.loads(r.stdout)["name"] == "004_sugar_box", r.stdout[:200] + r.stderr)
+r = run("object", "info", str(scan / "textured.obj"), "--name", "sugar", "--json", env=env)
+check("object --name", r.returncode == 0 and json.loads(r.stdout)["name"] == "sugar", r.stdout[:200] + r.stderr)
+(tmp / "mm.obj").write_text("".join(f"v {x} {y} {z}\n" for x in (0, 50) for y in (0, 50) for z in (0, 50)) +
+    "f 1 3 4 2\nf 5 6 8 7\nf 1 2 6 5\nf 3 7 8 4\nf 1 5 7 3\nf 2 4 8 6\n")
+r = run("object", "info", str(tmp / "mm.obj"), env=env)
+check("mesh in mm refused with its size", r.returncode == 1 and "bounding box is 50 x 50 x 50 m; meshes are read in metres" in r.stderr
+      and "--scale 0.001" in r.stderr, r.stderr)
+r = run("object", "info", str(tmp / "mm.obj"), "--scale", "0.001", "--json", env=env)
+check("mesh in mm with --scale", r.returncode == 0 and abs(json.loads(r.stdout)["volume"] - 1.25e-4) < 1e-9, r.stdout[:300] + r.stderr)
+
 # Stored goal contacts re-evaluated with graspmap quality are force closure.
 fc = 0
 valid = json.loads(run("stats", str(jobdir / "whole.h5"), "--json", env=env).stdout)["table_4_1"]["valid_fc_poses"]

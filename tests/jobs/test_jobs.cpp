@@ -27,7 +27,10 @@ TEST(JobFile, DefaultsPathsAndValues) {
   const JobSpec j = ParseJobText(R"(
 hand = "dlr_hit2_like"
 object = "meshes/thing.stl"
+object_name = "thing_in_mm"
 output = "out/map.h5"
+[object_params]
+scale = 0.001
 [map]
 resolution = 0.03
 k_z = 62
@@ -44,6 +47,8 @@ compression = "deflate"
 )", dir / "job.toml");
   EXPECT_EQ(j.hand, "dlr_hit2_like");
   EXPECT_EQ(j.object, (dir / "meshes/thing.stl").string());
+  EXPECT_EQ(j.object_name, "thing_in_mm");
+  EXPECT_EQ(j.object_params.scale, 0.001);
   EXPECT_EQ(j.output, dir / "out/map.h5");
   EXPECT_EQ(j.map.resolution, 0.03);
   EXPECT_EQ(j.map.k_z, 62);
@@ -146,7 +151,7 @@ TEST(JobList, ErrorsNameTheJob) {
   EXPECT_EQ(error(head + "job = 3\n"),
             "study.toml: job must be a list of tables ([[job]] ... [[job]]), one per hand-object pair");
   EXPECT_EQ(error(head + "[[job]]\nhand = \"dlr_hit2_like\"\nk_z = 62\n"),
-            "study.toml [[job]] 1: unknown key \"k_z\" in the top level; known: hand, object, output, object_params, "
+            "study.toml [[job]] 1: unknown key \"k_z\" in the top level; known: hand, object, object_name, output, object_params, "
             "workspace, map, grasp, run");
   EXPECT_EQ(test::ErrorOf([&] { ParseJobText(head + "[[job]]\nhand = \"dlr_hit2_like\"\n", f); }),
             "study.toml: a job list ([[job]] tables); run it with graspmap build, which takes lists");

@@ -450,7 +450,7 @@ TEST(MeshErrors, OpenEmptyAndMissing) {
   test::WriteFile(dir / "cube.obj", CubeObj(0.1));
   test::WriteFile(dir / "cube.toml", "format = 1\nmesh = \"cube.obj\"\nmas = 5.0\n");
   EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec((dir / "cube.toml").string())); }),
-              HasSubstr("cube.toml: unknown key \"mas\" in the object sidecar; known: format, name, mesh, mass, com; did you mean \"mass\"?"));
+              HasSubstr("cube.toml: unknown key \"mas\" in the object sidecar; known: format, name, mesh, mass, com, scale; did you mean \"mass\"?"));
   // A missing mesh names the sidecar, the mesh as written and where it was looked for.
   test::WriteFile(dir / "sugar.toml", "mesh = \"sugar.obj\"\n");
   EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec((dir / "sugar.toml").string())); }),
@@ -473,6 +473,39 @@ TEST(ObjectSpec, ParsingAndErrors) {
   ObjectParams p;
   p.point_spacing = 0.0;
   EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec("cylinder"), p); }), HasSubstr("point_spacing = 0; need 0.0001..0.1 m"));
+}
+
+// Mesh names (issue 24): a generic file name takes the first non-generic folder's.
+TEST(ObjectSpec, MeshNamesSkipGenericFileAndFolderNames) {
+  EXPECT_EQ(Spec("/data/ycb/004_sugar_box/google_16k/textured.obj").name, "004_sugar_box");
+  EXPECT_EQ(Spec("scans/mug/model.ply").name, "mug");
+  EXPECT_EQ(Spec("scans/mug/Mesh.STL").name, "mug");
+  EXPECT_EQ(Spec("/data/sugar.obj").name, "sugar");
+  EXPECT_EQ(Spec("/textured.obj").name, "textured");  // nothing better above it
+}
+
+// A mesh in millimetres is refused with its size in metres and the fix; --scale reads it.
+TEST(ObjectModel, MillimetreMeshNeedsItsScale) {
+  const auto dir = test::FreshDir("objects_scale");
+  test::WriteFile(dir / "cube_mm.obj", CubeObj(60.0));  // a 6 cm cube written in mm
+  EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec((dir / "cube_mm.obj").string())); }),
+              HasSubstr("cube_mm.obj: the mesh's bounding box is 60 x 60 x 60 m; meshes are read in metres and a graspable "
+                        "object is at most 3 m: give its unit, e.g. --scale 0.001"));
+  ObjectParams p;
+  p.scale = 0.001;
+  const ObjectModel m = LoadObject(Spec((dir / "cube_mm.obj").string()), p);
+  EXPECT_NEAR(m.bbox_O().sizes().x(), 0.06, 1e-12);
+  EXPECT_NEAR(m.mass().volume, 0.06 * 0.06 * 0.06, 1e-12);
+  test::WriteFile(dir / "cube.toml", "mesh = \"cube_mm.obj\"\nscale = 0.001\n");  // or in its sidecar
+  EXPECT_NEAR(LoadObject(Spec((dir / "cube.toml").string())).bbox_O().sizes().y(), 0.06, 1e-12);
+  ObjectParams twice;
+  twice.scale = 0.002;
+  EXPECT_NE(LoadObject(Spec((dir / "cube.toml").string())).content_hash(),
+            LoadObject(Spec((dir / "cube_mm.obj").string()), twice).content_hash());
+  p.scale = 0.0;
+  EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec("cylinder"), p); }), HasSubstr("scale = 0; need 1e-06..1000"));
+  p.scale = 2.0;
+  EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec("cylinder"), p); }), HasSubstr("scale = 2 applies to mesh files"));
 }
 
 }  // namespace

@@ -20,6 +20,7 @@ struct JobSpec {
   std::filesystem::path file;      // the job file, for messages ("" when built in code)
   std::string hand;                // bundled name or sidecar path
   std::string object;              // object spec (objects::ParseObjectSpec)
+  std::string object_name;         // overrides the spec's name (the map's object name); empty: keep it
   std::filesystem::path output;    // map file
   objects::ObjectParams object_params;
   hands::WorkspaceParams workspace;

@@ -41,7 +41,11 @@ struct ObjectSource {
   Eigen::Vector3d box_size{0.05, 0.05, 0.1245};
   Eigen::Vector3d semi_axes{0.03, 0.025, 0.06};
   int tessellation = 256;  // segments around a cylinder; sphere subdivision is derived
-  std::string name;        // display name
+  // Display name and the map's object name. For a mesh path: its stem, or the first
+  // parent folder that is not a generic name when the stem is one (`textured`, `model`,
+  // `mesh`, `nontextured`, YCB's `google_16k`, ...): ycb/004_sugar_box/google_16k/textured.obj
+  // is "004_sugar_box".
+  std::string name;
 };
 
 // "cylinder", "cylinder:r=0.03,h=0.1", "box:x=0.05,y=0.06,z=0.1", "sphere:r=0.04",
@@ -61,6 +65,9 @@ struct ObjectParams {
   // > 0: simplify the repaired mesh to about this many triangles (CGAL edge collapse)
   // before anything else is computed from it. 0 keeps the mesh as it is.
   int decimate_triangles = 0;
+  // Mesh files are read in metres; a mesh in millimetres needs 0.001 (times a sidecar's
+  // own scale). Primitives are not scaled.
+  double scale = 1.0;
 };
 void Validate(const ObjectParams& params);
 

@@ -145,6 +145,7 @@ void Plan(const PlanFlags& f) {
            {"friction_safety", f.friction_safety},
            {"liftable", ok ? json(res.weight_safe >= weight_needed) : json()},
            {"suggestion", nullptr},
+           {"suggestion_status", std::string(SuggestionStatusName(res.suggestion_status))},
            {"timing_ms",
             {{"collision", 1e3 * res.collision_seconds},
              {"reachability", 1e3 * res.reach_seconds},
@@ -200,6 +201,11 @@ void Plan(const PlanFlags& f) {
     fmt::print("  suggestion: a force-closure grasp {:.4f} m away for the thumb; move its tip from ({:.4f}, {:.4f}, {:.4f}) to ({:.4f}, {:.4f}, {:.4f})\n",
                (a.thumb_to_O - a.thumb_from_O).norm(), a.thumb_from_O.x(), a.thumb_from_O.y(), a.thumb_from_O.z(),
                a.thumb_to_O.x(), a.thumb_to_O.y(), a.thumb_to_O.z());
+  } else if (res.suggestion_status == SuggestionStatus::kTooFewFingers) {
+    fmt::print("  no suggestion: it needs 2 allowed fingers and a point shell\n");
+  } else if (res.suggestion_status == SuggestionStatus::kNoForceClosure) {
+    fmt::print("  no suggestion: no force-closure grasp in {} picks that move one contact at a time away from the points "
+               "closest to the open fingertips (thesis 5.2.2)\n", res.suggestion.tries);
   }
   if (!ok) return;
   fmt::print("  epsilon {:.5g}, epsilon_min {:.5g}\n", res.icr.epsilon, res.icr.epsilon_min);

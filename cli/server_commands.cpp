@@ -302,6 +302,17 @@ void Query(const QueryFlags& f) {
                response.grasp().max_weight_n(), response.grasp().region_size_sum(), response.grasp().voxel(),
                response.grasp().orientation());
   }
+  // The ranked list of --candidates N (eq. 4.13's lambda, highest first).
+  if (response.candidates_size() > 0) {
+    fmt::print("  {:>4} {:>9} {:>7} {:>8} {:>8} {:>8} {:>8} {:>7} {:>11}  {}\n", "rank", "lambda", "f1", "f2", "f3", "epsilon",
+               "weight", "voxel", "orientation", "X_WT p");
+    for (const auto& c : response.candidates()) {
+      const auto& p = c.x_wt().p();
+      fmt::print("  {:>4} {:>9.4g} {:>7.3f} {:>8.3f} {:>8.3f} {:>8.4f} {:>8.2f} {:>7} {:>11}  ({:.4f}, {:.4f}, {:.4f})\n", c.rank(),
+                 c.lambda(), c.terms().f1(), c.terms().f2(), c.terms().f3(), c.grasp().epsilon(), c.grasp().weight_n(),
+                 c.grasp().voxel(), c.grasp().orientation(), p.x(), p.y(), p.z());
+    }
+  }
 }
 
 struct SimFlags {

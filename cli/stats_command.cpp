@@ -192,10 +192,17 @@ void Compare(const CompareFlags& f) {
   if (!same_directions) {
     fmt::print("  (approach directions differ: k_z {} vs {}; no per-direction comparison)\n", sa.k_z, sb.k_z);
   } else {
-    fmt::print("  approach directions (object frame) where {} has more valid poses:\n", la);
-    for (int d : top_a) fmt::print("    {}: {} vs {}\n", DirectionText(sa.directions[static_cast<std::size_t>(d)]), valid(sa, d), valid(sb, d));
-    fmt::print("  approach directions where {} has more valid poses:\n", lb);
-    for (int d : top_b) fmt::print("    {}: {} vs {}\n", DirectionText(sa.directions[static_cast<std::size_t>(d)]), valid(sa, d), valid(sb, d));
+    // A heading with nothing under it read as a bug: say "none" instead.
+    auto list = [&](const std::string& who, const std::vector<int>& top, const char* heading) {
+      if (top.empty()) {
+        fmt::print("  {} has more valid poses in no approach direction\n", who);
+        return;
+      }
+      fmt::print(fmt::runtime(heading), who);
+      for (int d : top) fmt::print("    {}: {} vs {}\n", DirectionText(sa.directions[static_cast<std::size_t>(d)]), valid(sa, d), valid(sb, d));
+    };
+    list(la, top_a, "  approach directions (object frame) where {} has more valid poses:\n");
+    list(lb, top_b, "  approach directions where {} has more valid poses:\n");
   }
   if (!f.html.empty()) fmt::print("wrote {}\n", f.html);
 }

@@ -26,6 +26,16 @@ std::string_view PlanStatusName(PlanStatus status) {
   return "?";
 }
 
+std::string_view SuggestionStatusName(SuggestionStatus status) {
+  switch (status) {
+    case SuggestionStatus::kNotAsked: return "not_asked";
+    case SuggestionStatus::kFound: return "found";
+    case SuggestionStatus::kTooFewFingers: return "too_few_fingers";
+    case SuggestionStatus::kNoForceClosure: return "no_force_closure";
+  }
+  return "?";
+}
+
 void Validate(const PlannerParams& p, std::string_view where) {
   Validate(p.grasp, where);
   Validate(p.icr, where);
@@ -230,7 +240,10 @@ void Suggest(const hands::HandModel& hand, const hands::HandWorkspace& ws, const
       used.push_back(static_cast<int>(f));
       if (thumb < 0 && hand.fingers()[f].name == "thumb") thumb = static_cast<int>(f);
     }
-  if (used.size() < 2 || shell.size() == 0) return;
+  if (used.size() < 2 || shell.size() == 0) {
+    out.suggestion_status = SuggestionStatus::kTooFewFingers;
+    return;
+  }
   if (thumb < 0) thumb = used.front();
   std::stable_partition(used.begin(), used.end(), [&](int f) { return f == thumb; });
   const std::size_t nu = used.size();
@@ -257,7 +270,10 @@ void Suggest(const hands::HandModel& hand, const hands::HandWorkspace& ws, const
   const bool found = RelocateUntilForceClosure(points, sc.order, sequence, params.max_tries, s.tries, [&] {
     return TipsApartAndForceClosure(hand, used, points, pts, gp, sc);
   });
-  if (!found) return;
+  if (!found) {
+    out.suggestion_status = SuggestionStatus::kNoForceClosure;
+    return;
+  }
   s.points.assign(nf, -1);
   s.reachable.assign(nf, 0);
   for (std::size_t i = 0; i < nu; ++i) {
@@ -270,6 +286,7 @@ void Suggest(const hands::HandModel& hand, const hands::HandWorkspace& ws, const
   s.thumb_to_O = shell.p_O[static_cast<std::size_t>(s.points[t])] -
                  hand.fingers()[t].radius * shell.n_O[static_cast<std::size_t>(s.points[t])];
   out.has_suggestion = true;
+  out.suggestion_status = SuggestionStatus::kFound;
 }
 
 }  // namespace

@@ -286,6 +286,13 @@ for pose in ("-0.04 -0.17 0 0.70710678 -0.70710678 0 0", "-0.05 -0.15 0 0.707106
         check("plan suggestion", len(sg["points"]) == 5 and sg["thumb"] == "thumb" and len(sg["thumb_arrow"]["to"]) == 3, str(sg)[:200])
         suggested += 1
 check("plan every failing pose has a suggestion", suggested == 3, f"{suggested} of 3")
+# Two point contacts are never force closure, so no suggestion exists: plan says why (issue 24).
+r = run(*plan, "--pose", "-0.04 -0.17 0 0.70710678 -0.70710678 0 0", "--fingers", "thumb,index", "--json", env=env)
+j = json.loads(r.stdout) if r.returncode == 0 else {}
+check("plan no suggestion status", j.get("status") == "one_finger" and j.get("suggestion") is None
+      and j.get("suggestion_status") == "no_force_closure", r.stdout[-300:] + r.stderr)
+r = run(*plan, "--pose", "-0.04 -0.17 0 0.70710678 -0.70710678 0 0", "--fingers", "thumb,index", env=env)
+check("plan says why no suggestion", r.returncode == 0 and "no suggestion: no force-closure grasp in" in r.stdout, r.stdout[-300:] + r.stderr)
 r = run(*plan, "--pose", "1 0 0 1 0 0 0", "--json", env=env)
 j = json.loads(r.stdout) if r.returncode == 0 else {}
 check("plan far", r.returncode == 0 and j["status"] == "no_reachable_points" and j["max_weight_N"]["torque_limited"] is None, r.stdout[:200] + r.stderr)
@@ -431,6 +438,12 @@ check("compare", r.returncode == 0 and j["a"]["table_4_1"]["k_xy"] == 6 and j["b
       and len(j["directions"]) == 26, r.stdout[:300] + r.stderr)
 r = run("compare", str(jobdir / "whole.h5"), str(jobdir / "other.h5"), env=env)
 check("compare text", r.returncode == 0 and "approach directions" in r.stdout and "valid FC poses" in r.stdout, r.stdout[:500])
+# No heading without lines under it (issue 24): a map compared with itself is better nowhere.
+lines = r.stdout.splitlines()
+check("compare headings have rows", all(lines[i + 1].startswith("    ") for i, l in enumerate(lines) if l.endswith("more valid poses:")),
+      r.stdout[-500:])
+r = run("compare", str(jobdir / "whole.h5"), str(jobdir / "whole.h5"), env=env)
+check("compare with itself", r.returncode == 0 and r.stdout.count("has more valid poses in no approach direction") == 2, r.stdout[-500:])
 (jobdir / "bad.toml").write_text('hand = "dlr_hit2_like"\nobject = "cylinder"\n[grasp]\ncone_edges = 2\n')
 r = run("build", str(jobdir / "bad.toml"), env=env)
 check("build bad job", r.returncode == 1 and "cone_edges = 2 in bad.toml [grasp]; need 3..64" in r.stderr, r.stderr)

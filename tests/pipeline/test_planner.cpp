@@ -322,10 +322,17 @@ TEST(Planner, SuggestionWhenNoReachableForceClosure) {
     PlanPose(Hand(), Workspace(), Cylinder(), Index(), GraspReadyPose(rng), {}, 1, sc, res);
     if (res.status != PlanStatus::kNoInitialFc && res.status != PlanStatus::kOneFinger) {
       EXPECT_FALSE(res.has_suggestion);
+      if (res.status != PlanStatus::kGoalCollision) {
+        EXPECT_EQ(res.suggestion_status, SuggestionStatus::kNotAsked);
+      }
       continue;
     }
     ++failed;
-    if (!res.has_suggestion) continue;
+    EXPECT_EQ(res.has_suggestion, res.suggestion_status == SuggestionStatus::kFound);
+    if (!res.has_suggestion) {
+      EXPECT_EQ(res.suggestion_status, SuggestionStatus::kNoForceClosure);
+      continue;
+    }
     ++suggested;
     const auto& s = res.suggestion;
     ASSERT_EQ(s.points.size(), Hand().fingers().size());

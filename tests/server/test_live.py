@@ -82,6 +82,15 @@ q = subprocess.run([EXE, "query", "--server", address, "--map", MAP, "--hand-pos
 qj = json.loads(q.stdout) if q.returncode == 0 else {}
 check("graspmap query agrees", qj.get("target", {}).get("voxel") == res.grasp.voxel
       and abs(qj["target"]["lambda"] - getattr(res, "lambda")) < 1e-12, q.stdout[:300] + q.stderr)
+# --candidates N lists them in text too (issue 24), one row each, ranked.
+q = subprocess.run([EXE, "query", "--server", address, "--map", MAP, "--hand-pose",
+                    f"0 0.4 0 {math.sqrt(0.5)} {-math.sqrt(0.5)} 0 0", "--velocity", "0,-0.1,0", "--candidates", "3"],
+                   capture_output=True, text=True, timeout=30)
+rows = [l.split() for l in q.stdout.splitlines() if l.strip()[:1].isdigit()]
+count = int(q.stdout.split()[1]) if q.returncode == 0 else -1
+check("graspmap query --candidates text", q.returncode == 0 and "rank" in q.stdout and count >= 1
+      and [r[0] for r in rows] == [str(k) for k in range(1, min(3, count) + 1)] and rows[0][7] == str(qj["target"]["voxel"]),
+      q.stdout[-600:] + q.stderr)
 
 # f3 under another gravity (issue 21): the server's weight along the request's gravity,
 # recomputed from the map's /hand, against `graspmap plan --gravity` at the same pose with

@@ -98,6 +98,16 @@ struct Suggestion {
   int tries = 0;
 };
 
+// Why a plan has a suggestion or not (thesis 5.2.2): one is looked for only when the pose
+// has no reachable force-closure grasp (one finger, no initial grasp, no clear goal).
+enum class SuggestionStatus {
+  kNotAsked,         // the plan is ok, nothing is reachable, the hand collides, or suggest is off
+  kFound,
+  kTooFewFingers,    // fewer than 2 fingers allowed (PlannerParams::fingers), or no shell points
+  kNoForceClosure,   // no force-closure grasp over the whole object within max_tries relocations
+};
+std::string_view SuggestionStatusName(SuggestionStatus status);  // "not_asked", "found", ...
+
 struct PlanResult {
   PlanStatus status = PlanStatus::kNoReachablePoints;
   std::vector<int> reachable;  // |psi_i| per finger
@@ -115,6 +125,7 @@ struct PlanResult {
   // With PlannerParams::optimal: Alg. 7's contacts (shell points, per grasp finger) and
   // the weight they hold (N); brute-force checked in the tests.
   bool has_suggestion = false;
+  SuggestionStatus suggestion_status = SuggestionStatus::kNotAsked;
   Suggestion suggestion;
   bool optimal_computed = false;
   std::vector<int> optimal_points;

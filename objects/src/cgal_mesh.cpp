@@ -108,29 +108,64 @@ TriangleMesh RepairClosedMesh(const TriangleMesh& input, const std::string& file
     report.notes.push_back(fmt::format("collapsed {} zero-area triangles", removed));
   }
   const std::size_t split = PMP::duplicate_non_manifold_vertices(mesh);
-  // Tiny holes (a welded pinch in a scan, perimeter under 1 % of the bbox diagonal) are
-  // safe to fill; larger ones mean the mesh is really open and it is refused below.
+  // Holes up to kMaxHoleShare of the bbox diagonal in perimeter (a missing triangle or a
+  // patch a scanner did not see) are filled as CGAL fills them: triangulated, refined to
+  // the surrounding density and faired (Liepa 2003), so the patch follows the surface;
+  // plain triangulation if fairing fails. Larger holes mean the mesh is really open.
+  constexpr double kMaxHoleShare = 0.1;
+  double largest_open = 0.0;
+  std::size_t largest_open_edges = 0;
+  int open_holes = 0;
   if (!CGAL::is_closed(mesh)) {
     const auto box = CGAL::Polygon_mesh_processing::bbox(mesh);
     const double diag = std::sqrt(std::pow(box.xmax() - box.xmin(), 2) + std::pow(box.ymax() - box.ymin(), 2) + std::pow(box.zmax() - box.zmin(), 2));
-    std::vector<Mesh::Halfedge_index> holes;
+    struct Hole {
+      Mesh::Halfedge_index h;
+      double perimeter;
+      std::size_t edges;
+    };
+    std::vector<Hole> holes;
     std::set<Mesh::Halfedge_index> seen;
     for (auto h : mesh.halfedges()) {
       if (!mesh.is_border(h) || seen.count(h)) continue;
-      double perimeter = 0.0;
+      Hole hole{h, 0.0, 0};
       for (auto b : CGAL::halfedges_around_face(h, mesh)) {
         seen.insert(b);
-        perimeter += std::sqrt(CGAL::squared_distance(mesh.point(mesh.source(b)), mesh.point(mesh.target(b))));
+        hole.perimeter += std::sqrt(CGAL::squared_distance(mesh.point(mesh.source(b)), mesh.point(mesh.target(b))));
+        ++hole.edges;
       }
-      if (perimeter <= 0.01 * diag) holes.push_back(h);
+      holes.push_back(hole);
     }
-    int filled = 0;
-    for (auto h : holes) {
-      std::vector<Mesh::Face_index> faces_out;
-      PMP::triangulate_hole(mesh, h, std::back_inserter(faces_out));
+    int filled = 0, faired = 0, added = 0;
+    double largest_filled = 0.0;
+    for (const auto& hole : holes) {
+      if (hole.perimeter > kMaxHoleShare * diag) {
+        ++open_holes;
+        if (hole.perimeter > largest_open) {
+          largest_open = hole.perimeter;
+          largest_open_edges = hole.edges;
+        }
+        continue;
+      }
+      std::vector<Mesh::Face_index> faces;
+      std::vector<Mesh::Vertex_index> vertices;
+      const bool fair = std::get<0>(PMP::triangulate_refine_and_fair_hole(mesh, hole.h, std::back_inserter(faces),
+                                                                          std::back_inserter(vertices)));
+      if (faces.empty()) PMP::triangulate_hole(mesh, hole.h, std::back_inserter(faces));
       ++filled;
+      faired += fair;
+      added += static_cast<int>(faces.size());
+      largest_filled = std::max(largest_filled, hole.perimeter);
     }
-    if (filled > 0) report.notes.push_back(fmt::format("filled {} tiny holes (perimeter <= 1% of the bbox diagonal)", filled));
+    if (filled > 0)
+      report.notes.push_back(fmt::format("filled {} holes with {} triangles ({} faired; the largest {:.3g} mm around, within the "
+                                         "limit of {:.0f} % of the bbox diagonal, {:.3g} mm)",
+                                         filled, added, faired, 1e3 * largest_filled, 100 * kMaxHoleShare, 1e3 * kMaxHoleShare * diag));
+    report.filled_holes = filled;
+    if (open_holes > 0)
+      Fail("{}: open mesh: {} holes larger than {:.0f} % of the bbox diagonal ({:.3g} mm around) cannot be filled; the largest is "
+           "{:.3g} mm around ({} border edges); graspmap needs a closed surface",
+           file, open_holes, 100 * kMaxHoleShare, 1e3 * kMaxHoleShare * diag, 1e3 * largest_open, largest_open_edges);
   }
   if (split > 0) {
     report.non_manifold_vertices += static_cast<int>(split);

@@ -9,6 +9,7 @@
 
 #include <fcl/fcl.h>
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <nanoflann.hpp>
 
 #include "graspmap/objects/object_model.h"
@@ -439,8 +440,10 @@ TEST(FileVertexOrder, ObjWithDuplicatedVerticesKeepsTheFileIds) {
 TEST(MeshErrors, OpenEmptyAndMissing) {
   const auto dir = test::FreshDir("obj_errors");
   test::WriteFile(dir / "open.obj", CubeObj(0.1, 3));
+  // A cube missing half a face: a hole of 341 mm around, over the 10 % limit (17.3 mm).
   EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec((dir / "open.obj").string())); }),
-              HasSubstr("open.obj: open mesh: 3 border edges remain"));
+              HasSubstr("open.obj: open mesh: 1 holes larger than 10 % of the bbox diagonal (17.3 mm around) cannot be filled; "
+                        "the largest is 341 mm around (3 border edges)"));
   test::WriteFile(dir / "points.obj", kCube);
   EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec((dir / "points.obj").string())); }), HasSubstr("points.obj"));
   EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec((dir / "none.stl").string())); }), HasSubstr("none.stl: object file not found"));
@@ -473,6 +476,29 @@ TEST(ObjectSpec, ParsingAndErrors) {
   ObjectParams p;
   p.point_spacing = 0.0;
   EXPECT_THAT(test::ErrorOf([&] { LoadObject(Spec("cylinder"), p); }), HasSubstr("point_spacing = 0; need 0.0001..0.1 m"));
+}
+
+// A scan with a missing triangle (issue 24) is closed by CGAL's hole filling: the patch
+// is reported, and volume and area come back to the whole sphere's within the area of
+// the missing triangles.
+TEST(MeshRepair, SmallHolesAreFilledAndReported) {
+  const auto dir = test::FreshDir("objects_holes");
+  const TriangleMesh sphere = MakePrimitiveMesh(Spec("sphere"));
+  ASSERT_GT(sphere.triangles.size(), 1000u);
+  std::string obj;
+  for (const auto& v : sphere.vertices) obj += fmt::format("v {:.17g} {:.17g} {:.17g}\n", v.x(), v.y(), v.z());
+  for (std::size_t t = 0; t < sphere.triangles.size(); ++t)
+    if (t != 10 && t != 500)  // two holes of one triangle each
+      obj += fmt::format("f {} {} {}\n", sphere.triangles[t][0] + 1, sphere.triangles[t][1] + 1, sphere.triangles[t][2] + 1);
+  test::WriteFile(dir / "scan.obj", obj);
+  const ObjectModel whole = LoadObject(Spec("sphere"));
+  const ObjectModel m = LoadObject(Spec((dir / "scan.obj").string()));
+  EXPECT_EQ(m.report().filled_holes, 2);
+  EXPECT_TRUE(m.report().watertight);
+  EXPECT_THAT(fmt::format("{}", fmt::join(m.report().notes, "; ")), HasSubstr("filled 2 holes with"));
+  constexpr double kPatchTolerance = 1e-3;  // relative: a faired patch of one triangle's size
+  EXPECT_NEAR(m.mass().volume, whole.mass().volume, kPatchTolerance * whole.mass().volume);
+  EXPECT_NEAR(m.surface_area(), whole.surface_area(), kPatchTolerance * whole.surface_area());
 }
 
 // Mesh names (issue 24): a generic file name takes the first non-generic folder's.

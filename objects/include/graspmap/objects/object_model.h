@@ -79,6 +79,7 @@ struct MeshReport {
   int removed_triangles = 0;      // degenerate or duplicate
   int non_manifold_vertices = 0;  // split by the repair
   int stitched_edges = 0;
+  int filled_holes = 0;           // small holes closed (triangulated, refined, faired)
   bool reoriented = false;        // face orientation made outward
   bool self_intersecting = false;  // reported, not repaired
   int components = 0;

@@ -126,7 +126,7 @@ class ProgressPrinter {
   double last_ = -1e9;
 };
 
-json StatsJson(const store::MapStats& s) {
+json StatsJson(const MapStats& s) {
   return {{"potential", s.potential}, {"collision", s.collision}, {"unreachable", s.unreachable},
           {"one_finger", s.one_finger}, {"no_fc", s.no_fc}, {"goal_collision", s.goal_collision}, {"valid", s.valid}};
 }
@@ -160,8 +160,7 @@ jobs::JobSpec JobFromFlags(const BuildFlags& f) {
 }
 
 json ResultJson(const jobs::RunResult& r) {
-  const store::MapStats s{r.stats.potential, r.stats.collision, r.stats.unreachable, r.stats.one_finger, r.stats.no_fc,
-                          r.stats.valid, r.stats.goal_collision};
+  const MapStats& s = r.stats;
   return {{"output", r.output.string()},
           {"stats", StatsJson(s)},
           {"chunks", r.chunks_total},

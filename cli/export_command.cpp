@@ -44,7 +44,7 @@ void WriteXdmf(const store::MapData& m, const std::string& map_file, const std::
   std::vector<float> points;
   points.reserve(m.num_poses() * 3);
   for (std::size_t i = 0; i < m.num_poses(); ++i) {
-    const auto c = store::VoxelCenter(m, m.voxel[i]);
+    const auto c = m.grid().Center(m.voxel[i]);
     points.insert(points.end(), {static_cast<float>(c[0]), static_cast<float>(c[1]), static_cast<float>(c[2])});
   }
   const store::VoxelMetrics v = store::ComputeVoxelMetrics(m);
@@ -113,7 +113,7 @@ void WritePly(const store::MapData& m, const std::string& ply, const std::string
   out << "element vertex " << shown.size() << "\nproperty float x\nproperty float y\nproperty float z\n"
       << "property uchar red\nproperty uchar green\nproperty uchar blue\nproperty float " << color << "\nend_header\n";
   for (const auto i : shown) {
-    const auto c = store::VoxelCenter(m, static_cast<std::int64_t>(i));
+    const auto c = m.grid().Center(static_cast<std::int64_t>(i));
     const double s = max > 0 ? metric[i] / max : 0.0;
     const int r = static_cast<int>(std::lround(255 * s)), b = static_cast<int>(std::lround(255 * (1 - s)));
     const int g = static_cast<int>(std::lround(255 * (1 - std::abs(2 * s - 1))));
@@ -131,7 +131,7 @@ void WriteCsv(const store::MapData& m, const std::string& csv) {
   for (const auto& f : m.attrs.finger_names) out << fmt::format(",p_{0}_x,p_{0}_y,p_{0}_z,n_{0}_x,n_{0}_y,n_{0}_z", f);
   out << "\n";
   for (std::size_t i = 0; i < m.num_poses(); ++i) {
-    const auto c = store::VoxelCenter(m, m.voxel[i]);
+    const auto c = m.grid().Center(m.voxel[i]);
     const float* q = &m.orientations[4 * static_cast<std::size_t>(m.orientation[i])];
     out << fmt::format("{},{},{},{:.6f},{:.6f},{:.6f},{},{},{},{},{},{},{}", i, m.voxel[i], m.orientation[i], c[0], c[1], c[2], q[0],
                        q[1], q[2], q[3], m.epsilon[i], m.max_weight[i], m.finger_mask[i]);

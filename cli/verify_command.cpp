@@ -122,7 +122,7 @@ void Verify(const VerifyFlags& f) {
     Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
     const float* o = &m.orientations[4 * static_cast<std::size_t>(m.orientation[row])];
     X_OP.linear() = Eigen::Quaterniond(o[0], o[1], o[2], o[3]).normalized().toRotationMatrix();
-    const auto c = store::VoxelCenter(m, m.voxel[row]);
+    const auto c = m.grid().Center(m.voxel[row]);
     X_OP.translation() = Eigen::Vector3d(c[0], c[1], c[2]);
     Eigen::VectorXd q(static_cast<Eigen::Index>(Q));
     for (std::size_t k = 0; k < Q; ++k) q[static_cast<Eigen::Index>(k)] = m.q_goal[row * Q + k];

@@ -315,7 +315,7 @@ json MapPayload(const std::string& file, const store::MapData& m, const PayloadO
     if (m.valid_count[u] == 0) continue;
     index.push_back(static_cast<std::uint32_t>(v));
     first.push_back(m.first_pose[u]);
-    const auto c = store::VoxelCenter(m, v);
+    const auto c = m.grid().Center(v);
     center.insert(center.end(), {static_cast<float>(c[0]), static_cast<float>(c[1]), static_cast<float>(c[2])});
     count.push_back(metrics.count[u]);
     icr.push_back(metrics.icr[u]);

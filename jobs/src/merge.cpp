@@ -126,13 +126,7 @@ MergeResult MergeShards(const std::vector<std::filesystem::path>& files, const s
   for (const auto& s : shards) {
     m.attrs.compute_seconds += s.attrs.compute_seconds;
     m.attrs.evaluated_poses += s.attrs.evaluated_poses;
-    m.stats.potential += s.stats.potential;
-    m.stats.collision += s.stats.collision;
-    m.stats.unreachable += s.stats.unreachable;
-    m.stats.one_finger += s.stats.one_finger;
-    m.stats.no_fc += s.stats.no_fc;
-    m.stats.valid += s.stats.valid;
-    m.stats.goal_collision += s.stats.goal_collision;
+    m.stats += s.stats;
   }
   auto append = [](auto& dst, const auto& src, std::size_t a, std::size_t b, std::size_t per) {
     dst.insert(dst.end(), src.begin() + static_cast<std::ptrdiff_t>(a * per), src.begin() + static_cast<std::ptrdiff_t>(b * per));

@@ -359,8 +359,7 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
   d.valid_count = map.valid_count;
   d.first_pose = map.first_pose;
   d.nearest_valid = map.nearest_valid;
-  const auto& s = map.stats;
-  d.stats = {s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.valid, s.goal_collision};
+  d.stats = map.stats;
   return d;
 }
 
@@ -567,10 +566,7 @@ RunResult Finish(const PreparedJob& p, std::vector<pipeline::MapChunk> done, con
     shard->chunk_voxels = p.chunk_voxels;
     std::sort(done.begin(), done.end(), [](const auto& a, const auto& b) { return a.first_voxel < b.first_voxel; });
     for (const auto& c : done)
-      shard->chunks.push_back({c.first_voxel, c.last_voxel,
-                               {c.stats.potential, c.stats.collision, c.stats.unreachable, c.stats.one_finger,
-                                c.stats.no_fc, c.stats.valid, c.stats.goal_collision},
-                               c.evaluated, c.seconds});
+      shard->chunks.push_back({c.first_voxel, c.last_voxel, c.stats, c.evaluated, c.seconds});
     for (std::int64_t c = 0; c < p.num_chunks; ++c) {
       if (c % options.shard_count == options.shard_index) continue;
       pipeline::MapChunk empty;

@@ -21,17 +21,6 @@
 
 namespace graspmap::pipeline {
 
-std::int64_t MapGrid::Find(const Eigen::Vector3d& p_O) const {
-  const Eigen::Vector3d x = (p_O - p_min) / resolution;
-  Eigen::Vector3i v;
-  for (int a = 0; a < 3; ++a) {
-    const double f = std::floor(x(a));
-    if (!(f >= 0.0 && f < n(a))) return -1;
-    v(a) = static_cast<int>(f);
-  }
-  return Index(v);
-}
-
 MapGrid MakeMapGrid(const Eigen::AlignedBox3d& bbox_O, const Eigen::Vector3d& com_O, double l_hand, double r) {
   Require(std::isfinite(r) && r > 0.0, "resolution = {}; need > 0", r);
   Require(std::isfinite(l_hand) && l_hand >= 0.0, "l_hand = {}; need >= 0", l_hand);

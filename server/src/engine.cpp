@@ -349,7 +349,7 @@ const char* ToString(RateReason r) {
 }
 
 ServedMap::ServedMap(std::string id, std::filesystem::path file, store::MapData data)
-    : id_(std::move(id)), file_(std::move(file)), data_(std::move(data)) {
+    : id_(std::move(id)), file_(std::move(file)), data_(std::move(data)), grid_(data_.grid()) {
   Require(data_.object.has_value() && data_.attrs.approach_axis_P.has_value(),
           "{}: the map has no /object group or approach_axis_P (written by an older graspmap); rebuild it with "
           "graspmap build to serve it", file_.string());
@@ -562,17 +562,9 @@ double ServedMap::WeightAlong(std::uint32_t row, const Eigen::Vector3d& gravity_
   return w;
 }
 
-Eigen::Vector3d ServedMap::VoxelCenter(std::int64_t v) const { return Vec(store::VoxelCenter(data_, v)); }
+Eigen::Vector3d ServedMap::VoxelCenter(std::int64_t v) const { return grid_.Center(v); }
 
-std::int64_t ServedMap::VoxelAt(const Eigen::Vector3d& p_O) const {
-  std::int64_t idx[3];
-  for (int a = 0; a < 3; ++a) {
-    const double c = std::floor((p_O[a] - data_.p_min[static_cast<std::size_t>(a)]) / data_.resolution);
-    if (!(c >= 0.0 && c < data_.n[static_cast<std::size_t>(a)])) return -1;
-    idx[a] = static_cast<std::int64_t>(c);
-  }
-  return (idx[0] * data_.n[1] + idx[1]) * data_.n[2] + idx[2];
-}
+std::int64_t ServedMap::VoxelAt(const Eigen::Vector3d& p_O) const { return grid_.Find(p_O); }
 
 GravityCylinder ServedMap::Cylinder(const Eigen::Vector3d& up_O) const {
   if (1.0 - up_O.dot(stored_cylinder_.up_O) < kSameDirection) return stored_cylinder_;

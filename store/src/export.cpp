@@ -45,13 +45,6 @@ TriangleMesh ObjectMesh(const ObjectGeometry& o) {
   return mesh;
 }
 
-std::array<double, 3> VoxelCenter(const MapData& m, std::int64_t v) {
-  const std::int64_t n1 = m.n[1], n2 = m.n[2];
-  const std::int64_t c[3] = {v / (n1 * n2), (v / n2) % n1, v % n2};
-  return {m.p_min[0] + (static_cast<double>(c[0]) + 0.5) * m.resolution, m.p_min[1] + (static_cast<double>(c[1]) + 0.5) * m.resolution,
-          m.p_min[2] + (static_cast<double>(c[2]) + 0.5) * m.resolution};
-}
-
 void WriteFloatArrays(const std::filesystem::path& path, const std::vector<FloatArray>& arrays) {
   for (const auto& a : arrays) {
     std::uint64_t count = 1;

@@ -1077,13 +1077,7 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
       c.stats = {s[0], s[1], s[2], s[3], s[4], s[5], ns > 6 ? s[6] : 0};
       c.evaluated = evaluated[i];
       c.seconds = seconds[i];
-      sum.potential += s[0];
-      sum.collision += s[1];
-      sum.unreachable += s[2];
-      sum.one_finger += s[3];
-      sum.no_fc += s[4];
-      sum.valid += s[5];
-      sum.goal_collision += c.stats.goal_collision;
+      sum += c.stats;
       sh.chunks.push_back(c);
     }
     Require(sum == m.stats, "{}: /shard/chunk_stats do not add up to /stats (valid {} vs {})", file, sum.valid, m.stats.valid);

@@ -215,7 +215,7 @@ TEST(Export, VoxelMetricsAreMeansOverTheVoxelsPoses) {
     EXPECT_NEAR(v.epsilon[x], n > 0 ? eps / n : 0.0, 1e-6);
     EXPECT_NEAR(v.icr[x], n > 0 ? icr / n : 0.0, 1e-4);
   }
-  const auto c = VoxelCenter(m, 0);
+  const auto c = m.grid().Center(0);
   EXPECT_DOUBLE_EQ(c[0], m.p_min[0] + 0.5 * m.resolution);
 }
 

@@ -72,7 +72,7 @@ struct RunResult {
   RunStatus status = RunStatus::kDone;
   std::filesystem::path output;
   std::filesystem::path checkpoint_dir;
-  pipeline::MapStats stats;
+  MapStats stats;
   int chunks_total = 0, chunks_resumed = 0, chunks_done = 0;
   double seconds = 0.0;          // this run
   double compute_seconds = 0.0;  // all chunks, across resumed runs
@@ -93,7 +93,7 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
 
 struct MergeResult {
   std::filesystem::path output;
-  store::MapStats stats;
+  MapStats stats;
   int shards = 0;
   store::Compression compression = store::Compression::kDeflate;
 };

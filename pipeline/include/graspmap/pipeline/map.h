@@ -13,6 +13,8 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include "graspmap/core/map_stats.h"
+#include "graspmap/core/voxel_grid.h"
 #include "graspmap/hands/hand_model.h"
 #include "graspmap/hands/workspace.h"
 #include "graspmap/objects/object_model.h"
@@ -23,25 +25,7 @@ namespace graspmap::pipeline {
 // The voxel grid of eq. 4.2-4.6. n is odd on every axis so that the object's CM is the
 // centre of the middle voxel. p_min is the lower corner of voxel 0 (object frame); eq. 4.4
 // as printed gives the centre of voxel 0 relative to the CM, which is p_min + r/2 - CM.
-struct MapGrid {
-  Eigen::Vector3i n = Eigen::Vector3i::Ones();
-  Eigen::Vector3d p_min = Eigen::Vector3d::Zero();
-  double resolution = 0.02;
-  std::int64_t num_voxels() const { return static_cast<std::int64_t>(n.x()) * n.y() * n.z(); }
-  // Eq. 4.5: row-major, v = v0 n1 n2 + v1 n2 + v2.
-  std::int64_t Index(const Eigen::Vector3i& v) const {
-    return (static_cast<std::int64_t>(v.x()) * n.y() + v.y()) * n.z() + v.z();
-  }
-  Eigen::Vector3i Cell(std::int64_t v) const {  // eq. 4.6, the inverse of Index
-    const auto n12 = static_cast<std::int64_t>(n.y()) * n.z();
-    return {static_cast<int>(v / n12), static_cast<int>((v % n12) / n.z()), static_cast<int>(v % n.z())};
-  }
-  Eigen::Vector3d Center(std::int64_t v) const {
-    return p_min + (Cell(v).cast<double>().array() + 0.5).matrix() * resolution;
-  }
-  // The voxel holding p_O, or -1 outside the grid (eq. 4.5).
-  std::int64_t Find(const Eigen::Vector3d& p_O) const;
-};
+using MapGrid = graspmap::VoxelGrid;  // core/voxel_grid.h (eq. 4.5-4.6)
 
 // Eq. 4.2-4.4: l_map = bbox extent + 2 l_hand, n = ceil(l_map / r) + 1, made odd.
 MapGrid MakeMapGrid(const Eigen::AlignedBox3d& object_bbox_O, const Eigen::Vector3d& com_O, double l_hand,
@@ -86,22 +70,7 @@ struct MapPose {
   std::vector<std::array<float, 3>> contact_p, contact_n;  // F
 };
 
-// Counts per status over all potential poses (Alg. 9): culled poses count as unreachable.
-struct MapStats {
-  // goal_collision: the planner found no goal whose links are clear (finger_collision.h).
-  std::int64_t potential = 0, collision = 0, unreachable = 0, one_finger = 0, no_fc = 0, valid = 0, goal_collision = 0;
-  bool operator==(const MapStats&) const = default;
-  MapStats& operator+=(const MapStats& o) {
-    goal_collision += o.goal_collision;
-    potential += o.potential;
-    collision += o.collision;
-    unreachable += o.unreachable;
-    one_finger += o.one_finger;
-    no_fc += o.no_fc;
-    valid += o.valid;
-    return *this;
-  }
-};
+using graspmap::MapStats;  // core/map_stats.h
 
 struct GraspMap {
   MapGrid grid;

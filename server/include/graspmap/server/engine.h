@@ -154,6 +154,7 @@ class ServedMap {
   std::string id_;
   std::filesystem::path file_;
   store::MapData data_;
+  VoxelGrid grid_;  // data_.grid(), once
   store::MapSummary summary_;
   Eigen::AlignedBox3d box_O_;
   Eigen::Vector3d com_O_, approach_axis_P_;

@@ -23,9 +23,6 @@ VoxelMetrics ComputeVoxelMetrics(const MapData& map);
 // The stored object mesh (/object) as a core mesh.
 TriangleMesh ObjectMesh(const ObjectGeometry& object);
 
-// The centre of voxel v and of the voxel of pose row i, in the object frame.
-std::array<double, 3> VoxelCenter(const MapData& map, std::int64_t v);
-
 struct FloatArray {
   std::string name;                  // dataset path, e.g. "/voxels/mean_epsilon"
   std::vector<std::uint64_t> dims;

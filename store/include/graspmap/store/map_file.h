@@ -1,6 +1,6 @@
 #pragma once
 // One graspability map per HDF5 file (schema: store/SCHEMA.md). Plain column data, with
-// no dependency on the pipeline, so that the server links this and HDF5 only.
+// no dependency on the pipeline, so that the server links this, core and HDF5 only.
 #include <array>
 #include <limits>
 #include <cstdint>
@@ -8,6 +8,9 @@
 #include <optional>
 #include <string>
 #include <vector>
+
+#include "graspmap/core/map_stats.h"
+#include "graspmap/core/voxel_grid.h"
 
 namespace graspmap::store {
 
@@ -90,11 +93,7 @@ struct HandGeometry {
   std::size_t num_links() const { return link_names.size(); }
 };
 
-struct MapStats {
-  // goal_collision: absent (0) in maps written before schema 8.
-  std::int64_t potential = 0, collision = 0, unreachable = 0, one_finger = 0, no_fc = 0, valid = 0, goal_collision = 0;
-  bool operator==(const MapStats&) const = default;
-};
+using graspmap::MapStats;  // core/map_stats.h; /stats and each shard chunk's row
 
 // One computed chunk of a sharded build: voxels [first_voxel, last_voxel).
 struct ShardChunk {
@@ -145,6 +144,9 @@ struct MapData {
   std::optional<ShardInfo> shard;  // /shard: set in shard files only
 
   std::int64_t num_voxels() const { return static_cast<std::int64_t>(n[0]) * n[1] * n[2]; }
+  VoxelGrid grid() const {  // /grid as the one voxel rule (core/voxel_grid.h)
+    return {Eigen::Vector3i(n[0], n[1], n[2]), Eigen::Vector3d(p_min[0], p_min[1], p_min[2]), resolution};
+  }
   std::size_t num_poses() const { return voxel.size(); }
   std::size_t num_orientations() const { return orientations.size() / 4; }
   bool has_safe_weight() const { return attrs.friction_safety > 0.0; }

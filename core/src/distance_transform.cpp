@@ -7,9 +7,16 @@
 
 namespace graspmap {
 
-void SquaredDistanceTransform1d(std::span<const double> f, std::span<double> out, DistanceTransformScratch& sc) {
+namespace {
+
+// The lower envelope of the parabolas (i - q)^2 + f(q), then each output from its parabola;
+// with sites, each output also takes the site of the input that minimises it.
+void Transform1d(std::span<const double> f, std::span<double> out, DistanceTransformScratch& sc,
+                 std::span<const std::int32_t> sites_in, std::span<std::int32_t> sites_out) {
   const int n = static_cast<int>(f.size());
   Require(out.size() == f.size(), "distance transform: {} inputs, {} outputs", f.size(), out.size());
+  Require(sites_in.size() == sites_out.size() && (sites_in.empty() || sites_in.size() == f.size()),
+          "distance transform: {} sites in, {} out, for {} values", sites_in.size(), sites_out.size(), f.size());
   constexpr double kInf = std::numeric_limits<double>::infinity();
   sc.v.resize(static_cast<std::size_t>(n));
   sc.z.resize(static_cast<std::size_t>(n) + 1);
@@ -31,6 +38,7 @@ void SquaredDistanceTransform1d(std::span<const double> f, std::span<double> out
   }
   if (k < 0) {
     for (auto& x : out) x = kInf;
+    for (std::size_t i = 0; i < sites_out.size(); ++i) sites_out[i] = sites_in[i];  // no site reaches this line
     return;
   }
   int j = 0;
@@ -38,7 +46,19 @@ void SquaredDistanceTransform1d(std::span<const double> f, std::span<double> out
     while (sc.z[static_cast<std::size_t>(j) + 1] < q) ++j;
     const int p = sc.v[static_cast<std::size_t>(j)];
     out[static_cast<std::size_t>(q)] = static_cast<double>(q - p) * (q - p) + f[static_cast<std::size_t>(p)];
+    if (!sites_out.empty()) sites_out[static_cast<std::size_t>(q)] = sites_in[static_cast<std::size_t>(p)];
   }
+}
+
+}  // namespace
+
+void SquaredDistanceTransform1d(std::span<const double> f, std::span<double> out, DistanceTransformScratch& sc) {
+  Transform1d(f, out, sc, {}, {});
+}
+
+void SquaredDistanceTransform1d(std::span<const double> f, std::span<const std::int32_t> sites_in, std::span<double> out,
+                                std::span<std::int32_t> sites_out, DistanceTransformScratch& sc) {
+  Transform1d(f, out, sc, sites_in, sites_out);
 }
 
 void SquaredDistanceTransform3d(std::span<double> grid, const int n[3], DistanceTransformScratch& sc) {

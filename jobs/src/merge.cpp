@@ -145,15 +145,8 @@ MergeResult MergeShards(const std::vector<std::filesystem::path>& files, const s
     append(m.safe_weight, s.safe_weight, a, b, 1);
     append(m.finger_mask, s.finger_mask, a, b, 1);
   }
-  // The voxel index as the pipeline builds it (IndexGraspMap).
-  m.valid_count.assign(static_cast<std::size_t>(nc), 0);
-  m.first_pose.assign(static_cast<std::size_t>(nc) + 1, 0);
-  for (const auto v : m.voxel) {
-    auto& c = m.valid_count[v];
-    c = static_cast<std::uint16_t>(std::min(65535, c + 1));
-    ++m.first_pose[static_cast<std::size_t>(v) + 1];
-  }
-  for (std::size_t v = 0; v < static_cast<std::size_t>(nc); ++v) m.first_pose[v + 1] += m.first_pose[v];
+  // The voxel index as the pipeline builds it (IndexGraspMap): the same two functions.
+  IndexPosesByVoxel(m.voxel, nc, m.valid_count, m.first_pose);
   m.nearest_valid = pipeline::NearestValidVoxels(Eigen::Vector3i(m.n[0], m.n[1], m.n[2]), m.valid_count);
   store::WriteOptions wo;
   wo.compression = compression;

@@ -1,3 +1,4 @@
+#include "graspmap/core/distance_transform.h"
 #include "graspmap/pipeline/map.h"
 
 #include <algorithm>
@@ -452,8 +453,7 @@ GraspMap BuildGraspMap(const hands::HandModel& hand, const hands::HandWorkspace&
 
 void IndexGraspMap(GraspMap& map) {
   const std::int64_t n_c = map.grid.num_voxels();
-  map.valid_count.assign(static_cast<std::size_t>(n_c), 0);
-  map.first_pose.assign(static_cast<std::size_t>(n_c) + 1, 0);
+  std::vector<std::uint32_t> voxels(map.poses.size());
   for (std::size_t i = 0; i < map.poses.size(); ++i) {
     const auto v = map.poses[i].voxel;
     Require(v < n_c, "pose {} has voxel {}; the grid has {}", i, v, n_c);
@@ -462,11 +462,9 @@ void IndexGraspMap(GraspMap& map) {
       Require(a.voxel < v || (a.voxel == v && a.orientation < map.poses[i].orientation),
               "poses not sorted by (voxel, orientation) at pose {}", i);
     }
-    auto& c = map.valid_count[v];
-    c = static_cast<std::uint16_t>(std::min(65535, c + 1));
-    ++map.first_pose[static_cast<std::size_t>(v) + 1];
+    voxels[i] = v;
   }
-  for (std::int64_t v = 0; v < n_c; ++v) map.first_pose[static_cast<std::size_t>(v) + 1] += map.first_pose[static_cast<std::size_t>(v)];
+  IndexPosesByVoxel(voxels, n_c, map.valid_count, map.first_pose);
   map.nearest_valid = NearestValidVoxels(map.grid.n, map.valid_count);
 }
 
@@ -483,58 +481,30 @@ std::vector<std::int32_t> NearestValidVoxels(const Eigen::Vector3i& n, const std
       site[static_cast<std::size_t>(v)] = static_cast<std::int32_t>(v);
     }
   const std::array<std::int64_t, 3> stride = {static_cast<std::int64_t>(n.y()) * n.z(), n.z(), 1};
-  const int max_len = n.maxCoeff();
-  std::vector<double> f(static_cast<std::size_t>(max_len)), z(static_cast<std::size_t>(max_len) + 1);
-  std::vector<int> hull(static_cast<std::size_t>(max_len));
-  std::vector<double> out_d(static_cast<std::size_t>(max_len));
-  std::vector<std::int32_t> fs(static_cast<std::size_t>(max_len)), out_s(static_cast<std::size_t>(max_len));
-  // One 1D pass per axis: d'(i) = min_j (i - j)^2 + d(j), the lower envelope of parabolas
-  // (Felzenszwalb & Huttenlocher 2012), carrying the site of the minimising j.
+  const auto max_len = static_cast<std::size_t>(n.maxCoeff());
+  std::vector<double> f(max_len), out_d(max_len);
+  std::vector<std::int32_t> fs(max_len), out_s(max_len);
+  DistanceTransformScratch scratch;
+  // One pass per axis (z, y, x) of core's squared distance transform, carrying the site
+  // of the minimising voxel.
   for (int axis = 2; axis >= 0; --axis) {
-    const int len = n(axis);
+    const auto len = static_cast<std::size_t>(n(axis));
     const std::int64_t s = stride[static_cast<std::size_t>(axis)];
     for (std::int64_t base = 0; base < total; ++base) {
       // Line starts: index with coordinate 0 along `axis`.
       const Eigen::Vector3i c((int)(base / stride[0]), (int)((base % stride[0]) / n.z()), (int)(base % n.z()));
       if (c(axis) != 0) continue;
-      int k = -1;
-      for (int q = 0; q < len; ++q) {
-        const auto idx = static_cast<std::size_t>(base + q * s);
-        f[static_cast<std::size_t>(q)] = d[idx];
-        fs[static_cast<std::size_t>(q)] = site[idx];
-        if (!std::isfinite(d[idx])) continue;
-        const double fq = d[idx] + static_cast<double>(q) * q;
-        while (k >= 0) {
-          const int p = hull[static_cast<std::size_t>(k)];
-          const double sq = (fq - (f[static_cast<std::size_t>(p)] + static_cast<double>(p) * p)) / (2.0 * (q - p));
-          if (sq <= z[static_cast<std::size_t>(k)]) {
-            --k;
-          } else {
-            ++k;
-            hull[static_cast<std::size_t>(k)] = q;
-            z[static_cast<std::size_t>(k)] = sq;
-            break;
-          }
-        }
-        if (k < 0) {
-          k = 0;
-          hull[0] = q;
-          z[0] = -kInf;
-        }
+      for (std::size_t q = 0; q < len; ++q) {
+        const auto idx = static_cast<std::size_t>(base + static_cast<std::int64_t>(q) * s);
+        f[q] = d[idx];
+        fs[q] = site[idx];
       }
-      if (k < 0) continue;  // no site on this line: stays infinite
-      z[static_cast<std::size_t>(k) + 1] = kInf;
-      int j = 0;
-      for (int q = 0; q < len; ++q) {
-        while (z[static_cast<std::size_t>(j) + 1] < q) ++j;
-        const int p = hull[static_cast<std::size_t>(j)];
-        out_d[static_cast<std::size_t>(q)] = static_cast<double>(q - p) * (q - p) + f[static_cast<std::size_t>(p)];
-        out_s[static_cast<std::size_t>(q)] = fs[static_cast<std::size_t>(p)];
-      }
-      for (int q = 0; q < len; ++q) {
-        const auto idx = static_cast<std::size_t>(base + q * s);
-        d[idx] = out_d[static_cast<std::size_t>(q)];
-        site[idx] = out_s[static_cast<std::size_t>(q)];
+      SquaredDistanceTransform1d(std::span<const double>(f.data(), len), std::span<const std::int32_t>(fs.data(), len),
+                                 std::span<double>(out_d.data(), len), std::span<std::int32_t>(out_s.data(), len), scratch);
+      for (std::size_t q = 0; q < len; ++q) {
+        const auto idx = static_cast<std::size_t>(base + static_cast<std::int64_t>(q) * s);
+        d[idx] = out_d[q];
+        site[idx] = out_s[q];
       }
     }
   }

@@ -30,6 +30,35 @@ using ::testing::HasSubstr;
 
 // The separable transform against brute force: the squared distance in grid steps to the
 // nearest seed, on random seed sets of a 9 x 7 x 5 grid; no seed: +inf everywhere.
+// The site-carrying 1-D pass: each output's site is the input that attains its minimum.
+TEST(DistanceTransform, SitesAttainTheMinimum) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  std::mt19937_64 rng(8);
+  DistanceTransformScratch scratch;
+  for (int trial = 0; trial < 50; ++trial) {
+    const std::size_t n = 1 + rng() % 30;
+    std::vector<double> f(n), out(n);
+    std::vector<std::int32_t> sites(n), got(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      f[i] = rng() % 3 == 0 ? static_cast<double>(rng() % 20) : kInf;
+      sites[i] = std::isfinite(f[i]) ? static_cast<std::int32_t>(100 + i) : -1;
+    }
+    SquaredDistanceTransform1d(f, sites, out, got, scratch);
+    for (std::size_t i = 0; i < n; ++i) {
+      double best = kInf;
+      for (std::size_t j = 0; j < n; ++j) best = std::min(best, (double(i) - double(j)) * (double(i) - double(j)) + f[j]);
+      ASSERT_EQ(out[i], best) << trial << " " << i;
+      if (!std::isfinite(best)) {
+        EXPECT_EQ(got[i], -1);
+        continue;
+      }
+      ASSERT_GE(got[i], 100);
+      const auto j = static_cast<std::size_t>(got[i] - 100);
+      EXPECT_EQ((double(i) - double(j)) * (double(i) - double(j)) + f[j], best) << trial << " " << i;
+    }
+  }
+}
+
 TEST(DistanceTransform, EqualsBruteForce) {
   constexpr double kInf = std::numeric_limits<double>::infinity();
   const int n[3] = {9, 7, 5};

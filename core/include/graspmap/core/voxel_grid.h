@@ -2,8 +2,11 @@
 // The map's voxel grid (thesis eq. 4.5-4.6): the one home of its index, cell, centre and
 // point-location rule, for the pipeline that builds maps, the store's readers and the
 // server that serves them.
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <span>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -37,5 +40,20 @@ struct VoxelGrid {
     return Index(v);
   }
 };
+
+// The per-voxel pose index of a map (its /voxels): valid_count[v] poses in voxel v
+// (saturating at 65535) and the CSR offsets, voxel v's poses being rows
+// first_pose[v] .. first_pose[v + 1] of poses sorted by voxel. Callers check the voxels.
+inline void IndexPosesByVoxel(std::span<const std::uint32_t> voxel_of_pose, std::int64_t num_voxels,
+                              std::vector<std::uint16_t>& valid_count, std::vector<std::uint32_t>& first_pose) {
+  valid_count.assign(static_cast<std::size_t>(num_voxels), 0);
+  first_pose.assign(static_cast<std::size_t>(num_voxels) + 1, 0);
+  for (const std::uint32_t v : voxel_of_pose) {
+    auto& c = valid_count[v];
+    c = static_cast<std::uint16_t>(std::min(65535, c + 1));
+    ++first_pose[static_cast<std::size_t>(v) + 1];
+  }
+  for (std::size_t v = 0; v < static_cast<std::size_t>(num_voxels); ++v) first_pose[v + 1] += first_pose[v];
+}
 
 }  // namespace graspmap

@@ -7,10 +7,10 @@
 
 namespace graspmap {
 
-CylinderAlongAxis InscribedCylinder(std::span<const Eigen::Vector3d> points, const Eigen::Vector3d& com,
+GravityCylinder InscribedCylinder(std::span<const Eigen::Vector3d> points, const Eigen::Vector3d& com,
                                     const Eigen::Vector3d& up_in) {
-  CylinderAlongAxis cyl;
-  cyl.up = up_in.normalized();
+  GravityCylinder cyl;
+  cyl.up_O = up_in.normalized();
   struct Blocker {
     double rho, h;  // distance from the axis, height along it
   };
@@ -19,8 +19,8 @@ CylinderAlongAxis InscribedCylinder(std::span<const Eigen::Vector3d> points, con
   double top = 0.0, bottom = 0.0;
   for (const auto& p : points) {
     const Eigen::Vector3d d = p - com;
-    const double h = d.dot(cyl.up);
-    blockers.push_back({(d - h * cyl.up).norm(), h});
+    const double h = d.dot(cyl.up_O);
+    blockers.push_back({(d - h * cyl.up_O).norm(), h});
     top = std::max(top, h);
     bottom = std::max(bottom, -h);
   }

@@ -179,18 +179,12 @@ TriangleMesh DisplayMesh(const ObjectModel& object, int max_triangles) {
   return mesh;
 }
 
-InscribedCylinder ComputeInscribedCylinder(const TriangleMesh& mesh, const PointShell& shell, const Eigen::Vector3d& com_O,
+GravityCylinder ComputeInscribedCylinder(const TriangleMesh& mesh, const PointShell& shell, const Eigen::Vector3d& com_O,
                                            const Eigen::Vector3d& gravity_O) {
   // Surface samples (mesh vertices and shell points) are the obstacles.
   std::vector<Eigen::Vector3d> points(mesh.vertices.begin(), mesh.vertices.end());
   points.insert(points.end(), shell.p_O.begin(), shell.p_O.end());
-  const CylinderAlongAxis c = graspmap::InscribedCylinder(points, com_O, -gravity_O);
-  InscribedCylinder cyl;
-  cyl.up_O = c.up;
-  cyl.r_c = c.r_c;
-  cyl.h_t = c.h_t;
-  cyl.h_b = c.h_b;
-  return cyl;
+  return graspmap::InscribedCylinder(points, com_O, -gravity_O);
 }
 
 namespace {

@@ -571,12 +571,7 @@ GravityCylinder ServedMap::Cylinder(const Eigen::Vector3d& up_O) const {
   std::shared_ptr<const CylinderCache> seen = cylinders_.load();
   for (const auto& c : *seen)
     if (1.0 - up_O.dot(c.up_O) < kSameDirection) return c;
-  const CylinderAlongAxis c = InscribedCylinder(surface_O_, com_O_, up_O);
-  GravityCylinder g;
-  g.up_O = c.up;
-  g.r_c = c.r_c;
-  g.h_t = c.h_t;
-  g.h_b = c.h_b;
+  const GravityCylinder g = InscribedCylinder(surface_O_, com_O_, up_O);
   // Publish it unless another request changed the cache meanwhile (then that one's
   // snapshot stands and this cylinder is simply recomputed when asked again).
   auto next = std::make_shared<CylinderCache>(seen->begin() + (seen->size() >= kCylinderCache ? 1 : 0), seen->end());

@@ -11,15 +11,17 @@
 
 namespace graspmap {
 
-struct CylinderAlongAxis {
-  Eigen::Vector3d up = Eigen::Vector3d::UnitZ();  // unit, against gravity
+// The one cylinder type: the object model's (its map's gravity), the server's (any
+// gravity) and what the store's /object holds.
+struct GravityCylinder {
+  Eigen::Vector3d up_O = Eigen::Vector3d::UnitZ();  // unit, against gravity, object frame
   double r_c = 0.0;  // radius
   double h_t = 0.0;  // from the CM up to the top face
   double h_b = 0.0;  // from the CM down to the bottom face
 };
 
 // Surface samples are the obstacles: the result is exact up to their spacing.
-CylinderAlongAxis InscribedCylinder(std::span<const Eigen::Vector3d> surface_points, const Eigen::Vector3d& com,
+GravityCylinder InscribedCylinder(std::span<const Eigen::Vector3d> surface_points, const Eigen::Vector3d& com,
                                     const Eigen::Vector3d& up);
 
 // The mesh's vertices plus points on each triangle at about `spacing` (a barycentric

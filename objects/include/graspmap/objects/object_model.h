@@ -14,6 +14,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include "graspmap/core/inscribed_cylinder.h"
 #include "graspmap/core/mesh.h"
 #include "graspmap/core/mesh_file.h"
 
@@ -109,14 +110,6 @@ struct PointShell {
   std::size_t size() const { return p_O.size(); }
 };
 
-// Largest cylinder coaxial with the gravity line through the CM that stays clear of the
-// surface (max volume), r_c, h_t, h_b of eq. 4.8. h_t is measured against gravity (up).
-struct InscribedCylinder {
-  Eigen::Vector3d up_O = Eigen::Vector3d::UnitZ();  // -gravity, unit
-  double r_c = 0.0;
-  double h_t = 0.0;
-  double h_b = 0.0;
-};
 
 class InsideTester;
 
@@ -135,7 +128,9 @@ class ObjectModel {
   const MassProperties& mass() const { return mass_; }
   const Eigen::AlignedBox3d& bbox_O() const { return bbox_O_; }
   const PointShell& shell() const { return shell_; }
-  const InscribedCylinder& inscribed_cylinder() const { return cylinder_; }
+  // Largest cylinder coaxial with the gravity line through the CM that stays clear of the
+  // surface (max volume), r_c, h_t, h_b of eq. 4.8 (core/inscribed_cylinder.h).
+  const GravityCylinder& inscribed_cylinder() const { return cylinder_; }
   const ObjectParams& params() const { return params_; }
   double surface_area() const { return area_; }
   std::shared_ptr<fcl::CollisionGeometry<double>> collision_geometry() const { return bvh_; }
@@ -160,7 +155,7 @@ class ObjectModel {
   MassProperties mass_;
   Eigen::AlignedBox3d bbox_O_;
   PointShell shell_;
-  InscribedCylinder cylinder_;
+  GravityCylinder cylinder_;
   ObjectParams params_;
   double area_ = 0.0;
   std::shared_ptr<fcl::CollisionGeometry<double>> bvh_;
@@ -207,7 +202,7 @@ std::vector<int> FileVertexPoints(const ObjectModel& object, const PointShell& v
 // The object's mesh with at most max_triangles triangles (edge-collapse decimation), for
 // map files and viewers; the mesh itself when it is small enough or cannot be decimated.
 TriangleMesh DisplayMesh(const ObjectModel& object, int max_triangles);
-InscribedCylinder ComputeInscribedCylinder(const TriangleMesh& mesh, const PointShell& shell,
+GravityCylinder ComputeInscribedCylinder(const TriangleMesh& mesh, const PointShell& shell,
                                            const Eigen::Vector3d& com_O, const Eigen::Vector3d& gravity_O);
 
 }  // namespace graspmap::objects

@@ -16,6 +16,7 @@
 
 #include "graspmap/core/error.h"
 #include "graspmap/core/hand_tree.h"
+#include "graspmap/core/inscribed_cylinder.h"
 #include "graspmap/pipeline/ray_shooting.h"
 #include "graspmap/store/map_file.h"
 #include "graspmap/store/map_stats.h"
@@ -24,11 +25,6 @@ namespace graspmap::server {
 
 // The inscribed cylinder of eq. 4.8: coaxial with the gravity line through the CM, radius
 // r_c, reaching h_t up (against gravity) and h_b down from the CM.
-struct GravityCylinder {
-  Eigen::Vector3d up_O = Eigen::Vector3d::UnitZ();
-  double r_c = 0.0, h_t = 0.0, h_b = 0.0;
-};
-
 // A request's own mistake (a field out of range, not finite, not a unit quaternion):
 // INVALID_ARGUMENT. Any other Error on a call is the map's or ours: INTERNAL.
 class RequestError : public Error {

@@ -313,6 +313,7 @@ ObjectModel LoadObject(const ObjectSource& source, const ObjectParams& params) {
     file = mesh_path.string();
     input = LoadMeshFile(mesh_path);
     scale *= params.scale;
+    model.mesh_scale_ = scale;
     if (scale != 1.0)
       for (auto& v : input.vertices) v *= scale;
     // A graspable object fits in a few metres; larger means the file is in other units.
@@ -386,6 +387,7 @@ ObjectModel TransformObject(const ObjectModel& model, const Eigen::Isometry3d& X
   ObjectModel out;
   out.name_ = model.name_;
   out.source_path_ = model.source_path_;
+  out.mesh_scale_ = model.mesh_scale_;
   out.report_ = model.report_;
   out.params_ = model.params_;
   out.params_.gravity_O = R * model.params_.gravity_O;

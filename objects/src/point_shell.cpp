@@ -243,7 +243,8 @@ Eigen::Vector3d ShellTangent(const Eigen::Vector3d& n) {
 
 std::vector<int> FileVertexPoints(const ObjectModel& object, const PointShell& vertex_points) {
   Require(!object.source_path().empty(), "object {} is a primitive: its vertices have no file order", object.name());
-  const std::vector<Eigen::Vector3d> file = ReadFileVertices(object.source_path());
+  std::vector<Eigen::Vector3d> file = ReadFileVertices(object.source_path());
+  for (auto& v : file) v *= object.mesh_scale();  // as LoadObject read them
   const double tol = kFileVertexTolerance * object.bbox_O().diagonal().norm();
   Cloud cloud{&vertex_points.p_O};
   KdTree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(16));

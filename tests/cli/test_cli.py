@@ -214,6 +214,14 @@ check("icr vertices in file order", rv.returncode == 0 and jv["points"]["ids"] =
       and [reg["initial"] for reg in jv["regions"]] == want
       and all(abs(a - b) < 1e-6 for reg, i in zip(jv["regions"], ids) for a, b in zip(reg["points"][0]["p"], corners[order[i % 8]])),
       rv.stdout[:400] + rv.stderr)
+# The same cube written in millimetres, read with --scale 0.001: file ids still resolve.
+mm_cube = tmp / "dup_cube_mm.obj"
+mm_cube.write_text("\n".join(l if not l.startswith("v ") else "v " + " ".join(f"{1000 * float(x):g}" for x in l.split()[1:])
+                             for l in obj_lines) + "\n")
+rm = run("icr", "--object", str(mm_cube), "--scale", "0.001", "--points", "vertices", "--contacts", ",".join(map(str, ids)),
+         "--mu", "0.8", "--json")
+jm = json.loads(rm.stdout) if rm.returncode == 0 else {}
+check("icr vertices of a scaled mesh", rm.returncode == 0 and [reg["initial"] for reg in jm["regions"]] == want, rm.stdout[:300] + rm.stderr)
 rv = run("icr", "--object", str(cube_obj), "--points", "vertices", "--contacts", "0,1,2,16")
 check("icr vertices out of range", rv.returncode == 1 and "--contacts item 3 = 16 is out of range 0..15 for the 16 vertices of" in rv.stderr,
       rv.stderr)

@@ -122,6 +122,9 @@ class ObjectModel {
 
   const std::string& name() const { return name_; }
   const std::filesystem::path& source_path() const { return source_path_; }
+  // The factor the mesh file's coordinates were multiplied by (ObjectParams::scale times a
+  // sidecar's scale); 1 for primitives.
+  double mesh_scale() const { return mesh_scale_; }
   const std::string& content_hash() const { return content_hash_; }
   const TriangleMesh& mesh() const { return mesh_; }
   const MeshReport& report() const { return report_; }
@@ -149,6 +152,7 @@ class ObjectModel {
   friend ObjectModel TransformObject(const ObjectModel&, const Eigen::Isometry3d&);
   std::string name_;
   std::filesystem::path source_path_;
+  double mesh_scale_ = 1.0;
   std::string content_hash_;
   TriangleMesh mesh_;
   MeshReport report_;

@@ -78,6 +78,9 @@ void Verify(const VerifyFlags& f) {
     notes.push_back(fmt::format("hand {} differs from the files the map was built with (hand_sha256)", hand.name()));
   if (jobs::ObjectSha256(object, spec) != m.attrs.object_sha256)
     notes.push_back(fmt::format("object {} differs from the one the map was built with (object_sha256)", spec));
+  // What the map promises as liftable, named once for the summary, the text and the JSON.
+  const std::string promise =
+      m.has_safe_weight() ? fmt::format("safe_weight, mu / {}", m.attrs.friction_safety) : std::string("max_weight");
   if (!m.has_safe_weight())
     notes.push_back("the map has no safe_weight (schema < 6): liftable means max_weight >= the object's weight, at the "
                     "friction's edge; rebuild it for a friction margin");
@@ -195,8 +198,8 @@ void Verify(const VerifyFlags& f) {
       {"object_weight_N", weight_N},
       {"map_mu", m.attrs.mu},
       {"simulated_mu", pp.mu},
-      {"liftable_by", !m.has_safe_weight() ? "max_weight" : "safe_weight"},
-      {"friction_safety", !m.has_safe_weight() ? json() : json(m.attrs.friction_safety)},
+      {"liftable_by", m.has_safe_weight() ? "safe_weight" : "max_weight"},
+      {"friction_safety", m.has_safe_weight() ? json(m.attrs.friction_safety) : json()},
       {"hull_excess", hull_excess},
       {"collision_pieces", sim.object_collision().pieces},
       {"collision_excess", sim.object_collision().excess},
@@ -227,9 +230,7 @@ void Verify(const VerifyFlags& f) {
              std::max(0.0, 100.0 * sim.object_collision().excess), std::max(0.0, 100.0 * hull_excess));
   for (const auto& note : notes) fmt::print("  note: {}\n", note);
   fmt::print("  held for {} s: {} of {} ({:.1f} %); the map says liftable ({}): {} of {} held; not liftable: {} of {} held\n",
-             pp.hold_seconds, held, total, 100.0 * held / total,
-             !m.has_safe_weight() ? std::string("max_weight") : fmt::format("safe_weight, mu / {}", m.attrs.friction_safety),
-             held_liftable, liftable, held_not, not_liftable);
+             pp.hold_seconds, held, total, 100.0 * held / total, promise, held_liftable, liftable, held_not, not_liftable);
   if (!quartile_text.empty()) fmt::print("  liftable ones held, by epsilon quartile: {}\n", quartile_text);
   fmt::print("  simulated load / max_weight: median {:.2f} (p10 {:.2f}, p90 {:.2f}) over {} held grasps\n", Median(ratio),
              Quantile(ratio, 0.1), Quantile(ratio, 0.9), ratio.size());

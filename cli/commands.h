@@ -1,6 +1,8 @@
 #pragma once
 // graspmap CLI: one executable, git-style subcommands. Each module's commands live in
 // their own file and register themselves on the root app.
+#include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -8,7 +10,12 @@
 #include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
+#include "graspmap/hands/hand_model.h"
+#include "graspmap/hands/workspace.h"
 #include "graspmap/objects/object_model.h"
+#include "graspmap/pipeline/grasp.h"
+#include "graspmap/pipeline/icr.h"
+#include "graspmap/pipeline/planner.h"
 
 namespace graspmap::cli {
 
@@ -27,6 +34,51 @@ struct ObjectFlags {
 // Adds OBJ (positional, or --object) and the size, mass, shell and decimation flags.
 void AddObjectOptions(CLI::App* cmd, ObjectFlags& flags, bool positional);
 objects::ObjectModel LoadFromFlags(const ObjectFlags& flags);
+
+// An object to load, as the CLI's flags or Python's keyword arguments give it; errors name
+// an option as prefix + name ("--radius" for the CLI, "radius" for Python).
+struct ObjectOptions {
+  std::string spec;
+  std::optional<double> radius, height, mass;
+  std::optional<Eigen::Vector3d> size, radii, com, gravity;
+  std::string name;
+  double scale = 1.0;
+  double spacing = objects::ObjectParams{}.point_spacing;
+  std::uint64_t seed = 1;
+  int decimate = 0;
+};
+objects::ObjectModel LoadObjectWith(const ObjectOptions& options, const std::string& prefix);
+
+// What `--json` prints, as functions of loaded models: the CLI and the Python module
+// (python/) share them, so that both give the same fields.
+nlohmann::json HandInfoJson(const hands::HandModel& hand);
+// q: the independent joints (empty: the open configuration); errors name it as `what`.
+nlohmann::json HandFkJson(const hands::HandModel& hand, const std::vector<double>& q, const std::string& what);
+nlohmann::json ObjectInfoJson(const objects::ObjectModel& object);
+
+// `graspmap icr` options besides the object and the prototype grasp.
+struct IcrOptions {
+  std::string points = "shell";  // or "vertices"
+  double mu = pipeline::GraspParams{}.mu;
+  int cone_edges = pipeline::GraspParams{}.cone_edges;
+  std::string contact_model = "point";
+  double alpha = pipeline::IcrParams{}.alpha;
+  std::string torque_reference = "com";  // com, origin or "x,y,z"
+  std::string torque_scale = "1";        // auto or a length (m)
+  std::string growth = "bfs";
+  std::string inclusion{pipeline::InclusionTestName(pipeline::IcrParams{}.inclusion)};
+  int repeat = 1;
+};
+// Alg. 1-2 for the prototype grasp `contacts` (point ids); throws Error when it is not
+// force closure.
+nlohmann::json IcrJson(const objects::ObjectModel& object, const std::vector<double>& contacts, const IcrOptions& options);
+
+// "thumb,index,middle" -> a bit per finger of the hand; errors name the option `what`.
+std::uint32_t ParseFingerMask(const std::string& text, const hands::HandModel& hand, const std::string& what);
+// `graspmap plan` for one palm pose X_OP (thesis 3.5-3.6); res is the planner's result.
+nlohmann::json PlanJson(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::ObjectModel& object,
+                        const Eigen::Isometry3d& X_OP, const pipeline::PlannerParams& params, std::uint64_t seed,
+                        pipeline::PlanResult& res);
 
 // `graspmap quality` on contacts JSON text: what --json prints. Error naming `file` for bad
 // input (also the fuzz target's entry).
@@ -51,5 +103,8 @@ void PrintJson(const nlohmann::json& j);
 Eigen::Isometry3d ParsePose(const std::string& text, const std::string& flag);
 // Parses "a,b,c" into numbers; throws Error naming the flag and the bad item.
 std::vector<double> ParseNumberList(const std::string& text, const std::string& flag);
+// Exactly 3 or exactly 1 of them.
+Eigen::Vector3d Vec3Flag(const std::string& text, const std::string& flag);
+double NumberFlag(const std::string& text, const std::string& flag);
 
 }  // namespace graspmap::cli

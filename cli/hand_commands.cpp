@@ -30,8 +30,9 @@ HandModel LoadHandArg(const std::string& hand) {
   return model;
 }
 
-void HandInfo(const std::string& hand_arg, bool json) {
-  const HandModel model = LoadHandArg(hand_arg);
+}  // namespace
+
+nlohmann::json HandInfoJson(const HandModel& model) {
   nlohmann::json j;
   j["name"] = model.name();
   j["sidecar"] = model.sidecar_path().string();
@@ -72,6 +73,14 @@ void HandInfo(const std::string& hand_arg, bool json) {
   j["fingers"] = fingers;
   std::vector<double> q_open(model.q_open().data(), model.q_open().data() + model.q_open().size());
   j["q_open"] = q_open;
+  return j;
+}
+
+namespace {
+
+void HandInfo(const std::string& hand_arg, bool json) {
+  const HandModel model = LoadHandArg(hand_arg);
+  const nlohmann::json j = HandInfoJson(model);
   if (json) {
     PrintJson(j);
     return;
@@ -92,17 +101,17 @@ void HandInfo(const std::string& hand_arg, bool json) {
   }
 }
 
-void HandFk(const std::string& hand_arg, const std::string& q_text, bool json) {
-  const HandModel model = LoadHandArg(hand_arg);
+}  // namespace
+
+nlohmann::json HandFkJson(const HandModel& model, const std::vector<double>& values, const std::string& what) {
   Eigen::VectorXd q = model.q_open();
-  if (!q_text.empty()) {
-    const auto values = ParseNumberList(q_text, "--q");
-    Require(static_cast<int>(values.size()) == model.num_dofs(), "--q has {} values; hand {} has {} independent joints (see hand info)",
-            values.size(), model.name(), model.num_dofs());
+  if (!values.empty()) {
+    Require(static_cast<int>(values.size()) == model.num_dofs(), "{} has {} values; hand {} has {} independent joints (see hand info)",
+            what, values.size(), model.name(), model.num_dofs());
     for (int i = 0; i < model.num_dofs(); ++i) {
       const auto& joint = model.joints()[static_cast<std::size_t>(model.dof_joints()[static_cast<std::size_t>(i)])];
       Require(values[static_cast<std::size_t>(i)] >= joint.lower && values[static_cast<std::size_t>(i)] <= joint.upper,
-              "--q[{}] = {} for joint {}; need {}..{}", i, values[static_cast<std::size_t>(i)], joint.name, joint.lower, joint.upper);
+              "{}[{}] = {} for joint {}; need {}..{}", what, i, values[static_cast<std::size_t>(i)], joint.name, joint.lower, joint.upper);
       q[i] = values[static_cast<std::size_t>(i)];
     }
   }
@@ -125,20 +134,28 @@ void HandFk(const std::string& hand_arg, const std::string& q_text, bool json) {
                        {"mimic_within_limits", state.mimic_within_limits}};
   }
   std::vector<double> qv(q.data(), q.data() + q.size());
-  nlohmann::json j{{"hand", model.name()}, {"frame", model.links()[static_cast<std::size_t>(model.palm_link())].name},
-                   {"q", qv}, {"links", links}, {"fingers", fingers}};
+  return {{"hand", model.name()}, {"frame", model.links()[static_cast<std::size_t>(model.palm_link())].name},
+          {"q", qv}, {"links", links}, {"fingers", fingers}};
+}
+
+namespace {
+
+void HandFk(const std::string& hand_arg, const std::string& q_text, bool json) {
+  const HandModel model = LoadHandArg(hand_arg);
+  const nlohmann::json j = HandFkJson(model, q_text.empty() ? std::vector<double>{} : ParseNumberList(q_text, "--q"), "--q");
   if (json) {
     PrintJson(j);
     return;
   }
-  fmt::print("hand {} at q = [{}] (palm frame, pose = x y z qw qx qy qz)\n", model.name(), fmt::join(qv, ", "));
-  for (std::size_t l = 0; l < model.links().size(); ++l) {
-    const auto p = PoseJson(data.X_PL[l]);
-    fmt::print("  {:<22} {:9.5f} {:9.5f} {:9.5f}  {:7.4f} {:7.4f} {:7.4f} {:7.4f}\n", model.links()[l].name, p[0].get<double>(),
+  fmt::print("hand {} at q = [{}] (palm frame, pose = x y z qw qx qy qz)\n", model.name(),
+             fmt::join(j["q"].get<std::vector<double>>(), ", "));
+  for (const auto& link : model.links()) {
+    const auto& p = j["links"][link.name];
+    fmt::print("  {:<22} {:9.5f} {:9.5f} {:9.5f}  {:7.4f} {:7.4f} {:7.4f} {:7.4f}\n", link.name, p[0].get<double>(),
                p[1].get<double>(), p[2].get<double>(), p[3].get<double>(), p[4].get<double>(), p[5].get<double>(), p[6].get<double>());
   }
   for (const auto& f : model.fingers()) {
-    const auto& fj = fingers[f.name];
+    const auto& fj = j["fingers"][f.name];
     fmt::print("  finger {:<8} tip centre ({:.5f}, {:.5f}, {:.5f})\n", f.name, fj["tip_center"][0].get<double>(),
                fj["tip_center"][1].get<double>(), fj["tip_center"][2].get<double>());
   }

@@ -17,15 +17,7 @@ using nlohmann::json;
 struct IcrFlags {
   ObjectFlags object;
   std::string contacts;
-  double mu = GraspParams{}.mu;
-  int cone_edges = GraspParams{}.cone_edges;
-  std::string contact_model = "point";
-  double alpha = IcrParams{}.alpha;
-  std::string torque_reference = "com";
-  std::string torque_scale = "1";
-  std::string growth = "bfs";
-  std::string inclusion{InclusionTestName(IcrParams{}.inclusion)};
-  int repeat = 1;
+  IcrOptions icr;
 };
 
 struct Quantiles {
@@ -42,23 +34,21 @@ json QuantilesJson(const std::vector<double>& seconds) {
 }
 json Vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
-void RunIcr(const IcrFlags& f) {
-  Require(f.object.points == "shell" || f.object.points == "vertices", "--points = {}; need shell or vertices",
-          f.object.points);
+}  // namespace
+
+nlohmann::json IcrJson(const objects::ObjectModel& obj, const std::vector<double>& values, const IcrOptions& f) {
+  Require(f.points == "shell" || f.points == "vertices", "--points = {}; need shell or vertices", f.points);
   Require(f.growth == "bfs" || f.growth == "all", "--growth = {}; need bfs or all", f.growth);
   Require(f.repeat >= 1 && f.repeat <= 100000, "--repeat = {}; need 1..100000", f.repeat);
-  const auto values = ParseNumberList(f.contacts, "--contacts");
   Require(values.size() >= 2 && values.size() <= static_cast<std::size_t>(kMaxContacts),
-          "--contacts = {}: {} indices; need 2..{}", f.contacts, values.size(), kMaxContacts);
-
-  const objects::ObjectModel obj = LoadFromFlags(f.object);
-  const bool use_vertices = f.object.points == "vertices";
+          "--contacts = {}: {} indices; need 2..{}", fmt::join(values, ","), values.size(), kMaxContacts);
+  const bool use_vertices = f.points == "vertices";
   const objects::PointShell vertices = use_vertices ? objects::VertexPoints(obj.mesh()) : objects::PointShell{};
   const objects::PointShell& set = use_vertices ? vertices : obj.shell();
   const ContactPoints pts = PointsOf(set);
   // Vertex ids are the mesh file's own (its k-th vertex record) unless the mesh was
   // decimated or is a primitive: then they follow the loaded mesh's vertex order.
-  const bool file_order = use_vertices && f.object.decimate == 0 && !obj.source_path().empty();
+  const bool file_order = use_vertices && obj.params().decimate_triangles == 0 && !obj.source_path().empty();
   const std::vector<int> file_to_point = file_order ? objects::FileVertexPoints(obj, vertices) : std::vector<int>{};
   std::vector<int> point_to_file;  // the smallest file id of each point
   if (file_order) {
@@ -82,7 +72,7 @@ void RunIcr(const IcrFlags& f) {
     }
     Require(v == std::floor(v) && v >= 0 && v < static_cast<double>(pts.size()),
             "--contacts item {} = {} is out of range 0..{} for the {} {} points of {}", i, v, pts.size() - 1,
-            pts.size(), f.object.points, obj.name());
+            pts.size(), f.points, obj.name());
     initial.push_back(static_cast<int>(v));
   }
 
@@ -129,7 +119,7 @@ void RunIcr(const IcrFlags& f) {
   Require(res.status == IcrStatus::kOk,
           "the prototype grasp --contacts {} on {} is not force closure (mu {}, {} cone edges, {} contacts); "
           "choose other points",
-          f.contacts, obj.name(), gp.mu, gp.cone_edges, ContactModelName(gp.contact_model));
+          fmt::join(values, ","), obj.name(), gp.mu, gp.cone_edges, ContactModelName(gp.contact_model));
 
   json regions = json::array();
   for (std::size_t i = 0; i < res.regions.size(); ++i) {
@@ -142,7 +132,7 @@ void RunIcr(const IcrFlags& f) {
   }
   json out{{"object", obj.name()},
            {"points",
-            {{"kind", f.object.points},
+            {{"kind", f.points},
              {"count", pts.size()},
              {"spacing", set.spacing},
              {"ids", !use_vertices ? "shell" : file_order ? "file vertex order" : "loaded mesh vertex order"}}},
@@ -167,17 +157,27 @@ void RunIcr(const IcrFlags& f) {
              {"setup", QuantilesJson(setup_s)},
              {"growth", QuantilesJson(growth_s)},
              {"total", QuantilesJson(total_s)}}}};
+  return out;
+}
+
+namespace {
+
+void RunIcr(const IcrFlags& f) {
+  const auto values = ParseNumberList(f.contacts, "--contacts");
+  const objects::ObjectModel obj = LoadFromFlags(f.object);
+  const json out = IcrJson(obj, values, f.icr);
   if (f.object.json) {
     PrintJson(out);
     return;
   }
-  fmt::print("ICRs on {} ({} {} points): epsilon {:.6g}, epsilon_min {:.6g}, {} hull facets\n", obj.name(), pts.size(),
-             f.object.points, res.epsilon, res.epsilon_min, res.facets);
-  for (std::size_t i = 0; i < res.regions.size(); ++i)
-    fmt::print("  finger {}: {} points around point {}\n", i, res.regions[i].size(), id_of(initial[i]));
-  const Quantiles h = QuantilesOf(hull_s), s = QuantilesOf(setup_s), g = QuantilesOf(growth_s);
-  fmt::print("  time (median of {}): hull {:.1f} us, setup {:.1f} us, growth {:.1f} us\n", f.repeat, h.median * 1e6,
-             s.median * 1e6, g.median * 1e6);
+  const auto& t = out["timings_us"];
+  fmt::print("ICRs on {} ({} {} points): epsilon {:.6g}, epsilon_min {:.6g}, {} hull facets\n", obj.name(),
+             out["points"]["count"].get<std::size_t>(), f.icr.points, out["epsilon"].get<double>(), out["epsilon_min"].get<double>(),
+             out["facets"].get<int>());
+  for (const auto& r : out["regions"])
+    fmt::print("  finger {}: {} points around point {}\n", r["finger"].get<int>(), r["size"].get<std::size_t>(), r["initial"].get<int>());
+  fmt::print("  time (median of {}): hull {:.1f} us, setup {:.1f} us, growth {:.1f} us\n", f.icr.repeat,
+             t["hull"]["median"].get<double>(), t["setup"]["median"].get<double>(), t["growth"]["median"].get<double>());
 }
 
 }  // namespace
@@ -187,23 +187,23 @@ void RegisterIcrCommand(CLI::App& app) {
   auto* cmd = app.add_subcommand("icr", "Independent contact regions for a force-closure prototype grasp (Alg. 1-2)");
   AddObjectOptions(cmd, f->object, false);
   cmd->add_option("--contacts", f->contacts, "Prototype grasp: point indices i,j,k[,l,...]")->required();
-  cmd->add_option("--points", f->object.points,
+  cmd->add_option("--points", f->icr.points,
                   "Candidate points: shell (the point shell) or vertices (the mesh's vertices and edges; ids are the mesh "
                   "file's vertex order, or the loaded mesh's after --decimate)")
       ->capture_default_str();
-  cmd->add_option("--mu", f->mu, "Friction coefficient")->capture_default_str();
-  cmd->add_option("--cone-edges", f->cone_edges, "Edges of the linearised friction cone")->capture_default_str();
-  cmd->add_option("--contact-model", f->contact_model, "point, soft or frictionless")->capture_default_str();
-  cmd->add_option("--alpha", f->alpha, "eps_min = alpha * eps of the prototype")->capture_default_str();
-  cmd->add_option("--torque-reference", f->torque_reference, "com, origin or x,y,z (object frame)")
+  cmd->add_option("--mu", f->icr.mu, "Friction coefficient")->capture_default_str();
+  cmd->add_option("--cone-edges", f->icr.cone_edges, "Edges of the linearised friction cone")->capture_default_str();
+  cmd->add_option("--contact-model", f->icr.contact_model, "point, soft or frictionless")->capture_default_str();
+  cmd->add_option("--alpha", f->icr.alpha, "eps_min = alpha * eps of the prototype")->capture_default_str();
+  cmd->add_option("--torque-reference", f->icr.torque_reference, "com, origin or x,y,z (object frame)")
       ->capture_default_str();
-  cmd->add_option("--torque-scale", f->torque_scale, "auto (largest point distance) or a length in m")
+  cmd->add_option("--torque-scale", f->icr.torque_scale, "auto (largest point distance) or a length in m")
       ->capture_default_str();
-  cmd->add_option("--growth", f->growth, "bfs (breadth-first over neighbours) or all (every point)")
+  cmd->add_option("--growth", f->icr.growth, "bfs (breadth-first over neighbours) or all (every point)")
       ->capture_default_str();
-  cmd->add_option("--inclusion", f->inclusion, "search-zone (Roa and Suarez 2009), thesis (Alg. 2) or strict (one wrench beyond all planes)")
+  cmd->add_option("--inclusion", f->icr.inclusion, "search-zone (Roa and Suarez 2009), thesis (Alg. 2) or strict (one wrench beyond all planes)")
       ->capture_default_str();
-  cmd->add_option("--repeat", f->repeat, "Run N times; timings are median, p10, p90")->capture_default_str();
+  cmd->add_option("--repeat", f->icr.repeat, "Run N times; timings are median, p10, p90")->capture_default_str();
   cmd->add_flag("--json", f->object.json, "Print JSON");
   cmd->callback([f] { RunIcr(*f); });
 }

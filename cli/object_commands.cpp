@@ -17,13 +17,14 @@ using objects::ObjectModel;
 nlohmann::json VecJson(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
 
-void Info(const ObjectFlags& f) {
-  const ObjectModel obj = LoadFromFlags(f);
+}  // namespace
+
+nlohmann::json ObjectInfoJson(const ObjectModel& obj) {
   const auto& m = obj.mass();
   const auto& r = obj.report();
   const auto& c = obj.inscribed_cylinder();
   const Eigen::Matrix3d& I = m.inertia_com;
-  nlohmann::json j{
+  return {
       {"name", obj.name()},
       {"source", obj.source_path().string()},
       {"hash", obj.content_hash()},
@@ -42,8 +43,17 @@ void Info(const ObjectFlags& f) {
       {"point_spacing", obj.shell().spacing},
       {"point_count", obj.shell().size()},
       {"vertex_count", obj.mesh().vertices.size()}};
+}
+
+namespace {
+
+void Info(const ObjectFlags& f) {
+  const ObjectModel obj = LoadFromFlags(f);
+  const auto& m = obj.mass();
+  const auto& r = obj.report();
+  const auto& c = obj.inscribed_cylinder();
   if (f.json) {
-    PrintJson(j);
+    PrintJson(ObjectInfoJson(obj));
     return;
   }
   fmt::print("object {}\n  volume {:.6g} m^3, mass {:.4g} kg{}, com ({:.5f}, {:.5f}, {:.5f}){}\n", obj.name(), m.volume, m.mass,
@@ -100,7 +110,7 @@ void Sample(const ObjectFlags& f) {
 
 Eigen::Vector3d Vec3Flag(const std::string& text, const std::string& flag) {
   const auto v = ParseNumberList(text, flag);
-  Require(v.size() == 3, "{} = {}: need 3 comma-separated numbers", flag, text);
+  Require(v.size() == 3, "{} = {}: {} numbers; need 3 (comma-separated)", flag, text, v.size());
   return {v[0], v[1], v[2]};
 }
 double NumberFlag(const std::string& text, const std::string& flag) {
@@ -128,37 +138,56 @@ void AddObjectOptions(CLI::App* cmd, ObjectFlags& f, bool positional) {
       ->capture_default_str();
 }
 
-ObjectModel LoadFromFlags(const ObjectFlags& f) {
-  objects::ObjectSource source = objects::ParseObjectSpec(f.spec);
-  auto need_prim = [&](const std::string& flag, bool ok) {
-    Require(ok, "{} does not apply to object {}", flag, f.spec);
+ObjectModel LoadObjectWith(const ObjectOptions& o, const std::string& prefix) {
+  objects::ObjectSource source = objects::ParseObjectSpec(o.spec);
+  auto need_prim = [&](const char* option, bool ok) {
+    Require(ok, "{}{} does not apply to object {}", prefix, option, o.spec);
   };
-  if (!f.radius.empty()) {
-    need_prim("--radius", source.primitive == objects::PrimitiveKind::kCylinder || source.primitive == objects::PrimitiveKind::kSphere);
-    source.radius = NumberFlag(f.radius, "--radius");
+  using objects::PrimitiveKind;
+  if (o.radius) {
+    need_prim("radius", source.primitive == PrimitiveKind::kCylinder || source.primitive == PrimitiveKind::kSphere);
+    source.radius = *o.radius;
   }
-  if (!f.height.empty()) {
-    need_prim("--height", source.primitive == objects::PrimitiveKind::kCylinder);
-    source.height = NumberFlag(f.height, "--height");
+  if (o.height) {
+    need_prim("height", source.primitive == PrimitiveKind::kCylinder);
+    source.height = *o.height;
   }
-  if (!f.size.empty()) {
-    need_prim("--size", source.primitive == objects::PrimitiveKind::kBox);
-    source.box_size = Vec3Flag(f.size, "--size");
+  if (o.size) {
+    need_prim("size", source.primitive == PrimitiveKind::kBox);
+    source.box_size = *o.size;
   }
-  if (!f.radii.empty()) {
-    need_prim("--radii", source.primitive == objects::PrimitiveKind::kEllipsoid);
-    source.semi_axes = Vec3Flag(f.radii, "--radii");
+  if (o.radii) {
+    need_prim("radii", source.primitive == PrimitiveKind::kEllipsoid);
+    source.semi_axes = *o.radii;
   }
   objects::ObjectParams params;
-  params.point_spacing = f.spacing;
-  params.seed = f.seed;
-  params.decimate_triangles = f.decimate;
-  params.scale = f.scale;
-  if (!f.name.empty()) source.name = f.name;
-  if (!f.mass.empty()) params.mass = NumberFlag(f.mass, "--mass");
-  if (!f.com.empty()) params.com_O = Vec3Flag(f.com, "--com");
-  if (!f.gravity.empty()) params.gravity_O = Vec3Flag(f.gravity, "--gravity");
+  params.point_spacing = o.spacing;
+  params.seed = o.seed;
+  params.decimate_triangles = o.decimate;
+  params.scale = o.scale;
+  if (!o.name.empty()) source.name = o.name;
+  params.mass = o.mass;
+  params.com_O = o.com;
+  if (o.gravity) params.gravity_O = *o.gravity;
   return objects::LoadObject(source, params);
+}
+
+ObjectModel LoadFromFlags(const ObjectFlags& f) {
+  ObjectOptions o;
+  o.spec = f.spec;
+  if (!f.radius.empty()) o.radius = NumberFlag(f.radius, "--radius");
+  if (!f.height.empty()) o.height = NumberFlag(f.height, "--height");
+  if (!f.size.empty()) o.size = Vec3Flag(f.size, "--size");
+  if (!f.radii.empty()) o.radii = Vec3Flag(f.radii, "--radii");
+  if (!f.mass.empty()) o.mass = NumberFlag(f.mass, "--mass");
+  if (!f.com.empty()) o.com = Vec3Flag(f.com, "--com");
+  if (!f.gravity.empty()) o.gravity = Vec3Flag(f.gravity, "--gravity");
+  o.name = f.name;
+  o.scale = f.scale;
+  o.spacing = f.spacing;
+  o.seed = f.seed;
+  o.decimate = f.decimate;
+  return LoadObjectWith(o, "--");
 }
 
 void RegisterObjectCommands(CLI::App& app) {

@@ -12,10 +12,10 @@
 #include "graspmap/pipeline/planner.h"
 
 namespace graspmap::cli {
-namespace {
-
 using namespace graspmap::pipeline;
 using nlohmann::json;
+
+namespace {
 
 struct PlanFlags {
   std::string hand;
@@ -34,8 +34,11 @@ struct PlanFlags {
   std::string fingers;  // comma-separated finger names; empty: all
 };
 
-// "thumb,index,middle" -> a bit per finger of the hand.
-std::uint32_t ParseFingerMask(const std::string& text, const hands::HandModel& hand) {
+json Vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
+
+}  // namespace
+
+std::uint32_t ParseFingerMask(const std::string& text, const hands::HandModel& hand, const std::string& what) {
   if (text.empty()) return kAllFingers;
   std::uint32_t mask = 0;
   std::size_t start = 0;
@@ -48,57 +51,22 @@ std::uint32_t ParseFingerMask(const std::string& text, const hands::HandModel& h
       known += (i ? ", " : "") + hand.fingers()[i].name;
       if (hand.fingers()[i].name == name) found = static_cast<int>(i);
     }
-    Require(found >= 0, "--fingers = {}: hand {} has no finger \"{}\" (it has {})", text, hand.name(), name, known);
+    Require(found >= 0, "{} = {}: hand {} has no finger \"{}\" (it has {})", what, text, hand.name(), name, known);
     mask |= 1u << found;
     start = end + 1;
   }
-  Require(std::popcount(mask) >= 2, "--fingers = {}: need at least 2 fingers", text);
+  Require(std::popcount(mask) >= 2, "{} = {}: need at least 2 fingers", what, text);
   return mask;
 }
 
-json Vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
-
-void Plan(const PlanFlags& f) {
-  const Eigen::Isometry3d X_OP = ParsePose(f.pose, "--pose");
-  // Wall time of each loading step, reported with the planner's own steps.
-  using Clock = std::chrono::steady_clock;
-  auto since = [](Clock::time_point t) { return 1e3 * std::chrono::duration<double>(Clock::now() - t).count(); };
-  auto t = Clock::now();
-  const auto hand = hands::LoadHand(hands::ResolveHandPath(f.hand));
-  const double hand_ms = since(t);
-  t = Clock::now();
-  const objects::ObjectModel obj = LoadFromFlags(f.object);
-  const double object_ms = since(t);
-  hands::WorkspaceParams wp;
-  wp.resolution = f.resolution;
-  const auto dir = f.cache_dir.empty() ? CacheDir() : std::filesystem::path(f.cache_dir);
-  t = Clock::now();
-  const auto cached = hands::LoadOrBuildWorkspace(hand, wp, dir);
-  const auto& ws = cached.workspace;
-  const double workspace_ms = since(t);
-  for (const auto& warning : hand.warnings()) fmt::print(stderr, "graspmap: warning: {}\n", warning);
-  for (const auto& warning : hands::ConvergenceWarnings(hand, ws)) fmt::print(stderr, "graspmap: warning: {}\n", warning);
-  t = Clock::now();
+nlohmann::json PlanJson(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::ObjectModel& obj,
+                        const Eigen::Isometry3d& X_OP, const PlannerParams& params, std::uint64_t seed, PlanResult& res) {
+  const auto t = std::chrono::steady_clock::now();
   // One pose: the direct test of every shell point costs far less than the culling tables.
   const ReachabilityIndex index = DirectReachabilityIndex(hand);
-  const double index_ms = since(t);
-
-  PlannerParams params;
-  params.grasp.mu = f.mu;
-  params.friction_safety = f.friction_safety;
-  params.grasp.cone_edges = f.cone_edges;
-  params.icr.alpha = f.alpha;
-  params.icr.inclusion = ParseInclusionTest(f.inclusion, "flags (--inclusion)");
-  params.gravity_O = obj.params().gravity_O;
-  params.optimal = f.optimal;
-  params.fingers = ParseFingerMask(f.fingers, hand);
-  Require(f.init == "random" || f.init == "closest", "--init = {}; need random (Alg. 10) or closest (Alg. 3)", f.init);
-  params.init = f.init == "closest" ? InitialGrasp::kClosest : InitialGrasp::kRandom;
-  Validate(params, "flags");
+  const double index_ms = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
   PlannerScratch scratch;
-  PlanResult res;
-  PlanPose(hand, ws, obj, index, X_OP, params, f.plan_seed, scratch, res);
-
+  PlanPose(hand, ws, obj, index, X_OP, params, seed, scratch, res);
   const auto& shell = obj.shell();
   json reachable = json::object();
   for (std::size_t i = 0; i < hand.fingers().size(); ++i) reachable[hand.fingers()[i].name] = res.reachable[i];
@@ -142,7 +110,7 @@ void Plan(const PlanFlags& f) {
              {"safe", ok ? json(res.weight_safe) : json()},
              {"optimal", ok && res.optimal_computed ? json(res.weight_optimal) : json()}}},
            {"object_weight_N", weight_needed},
-           {"friction_safety", f.friction_safety},
+           {"friction_safety", params.friction_safety},
            {"liftable", ok ? json(res.weight_safe >= weight_needed) : json()},
            {"suggestion", nullptr},
            {"suggestion_status", std::string(SuggestionStatusName(res.suggestion_status))},
@@ -153,12 +121,7 @@ void Plan(const PlanFlags& f) {
              {"ricr", 1e3 * res.icr_seconds},
              {"goal", 1e3 * res.goal_seconds},
              {"weight", 1e3 * res.weight_seconds}}},
-           {"load_ms",
-            {{"hand", hand_ms},
-             {"object", object_ms},
-             {"workspace", workspace_ms},
-             {"workspace_cache", cached.outcome == hands::CacheOutcome::kHit ? "hit" : "built"},
-             {"reachability_index", index_ms}}}};
+           {"load_ms", {{"reachability_index", index_ms}}}};
   if (res.has_suggestion) {
     const auto& sg = res.suggestion;
     json points = json::array();
@@ -186,6 +149,51 @@ void Plan(const PlanFlags& f) {
     }
     out["optimal"] = contacts;
   }
+  return out;
+}
+
+namespace {
+
+void Plan(const PlanFlags& f) {
+  const Eigen::Isometry3d X_OP = ParsePose(f.pose, "--pose");
+  // Wall time of each loading step, reported with the planner's own steps.
+  using Clock = std::chrono::steady_clock;
+  auto since = [](Clock::time_point t) { return 1e3 * std::chrono::duration<double>(Clock::now() - t).count(); };
+  auto t = Clock::now();
+  const auto hand = hands::LoadHand(hands::ResolveHandPath(f.hand));
+  const double hand_ms = since(t);
+  t = Clock::now();
+  const objects::ObjectModel obj = LoadFromFlags(f.object);
+  const double object_ms = since(t);
+  hands::WorkspaceParams wp;
+  wp.resolution = f.resolution;
+  const auto dir = f.cache_dir.empty() ? CacheDir() : std::filesystem::path(f.cache_dir);
+  t = Clock::now();
+  const auto cached = hands::LoadOrBuildWorkspace(hand, wp, dir);
+  const auto& ws = cached.workspace;
+  const double workspace_ms = since(t);
+  for (const auto& warning : hand.warnings()) fmt::print(stderr, "graspmap: warning: {}\n", warning);
+  for (const auto& warning : hands::ConvergenceWarnings(hand, ws)) fmt::print(stderr, "graspmap: warning: {}\n", warning);
+  PlannerParams params;
+  params.grasp.mu = f.mu;
+  params.friction_safety = f.friction_safety;
+  params.grasp.cone_edges = f.cone_edges;
+  params.icr.alpha = f.alpha;
+  params.icr.inclusion = ParseInclusionTest(f.inclusion, "flags (--inclusion)");
+  params.gravity_O = obj.params().gravity_O;
+  params.optimal = f.optimal;
+  params.fingers = ParseFingerMask(f.fingers, hand, "--fingers");
+  Require(f.init == "random" || f.init == "closest", "--init = {}; need random (Alg. 10) or closest (Alg. 3)", f.init);
+  params.init = f.init == "closest" ? InitialGrasp::kClosest : InitialGrasp::kRandom;
+  Validate(params, "flags");
+  PlanResult res;
+  json out = PlanJson(hand, ws, obj, X_OP, params, f.plan_seed, res);
+  out["load_ms"].update({{"hand", hand_ms},
+                         {"object", object_ms},
+                         {"workspace", workspace_ms},
+                         {"workspace_cache", cached.outcome == hands::CacheOutcome::kHit ? "hit" : "built"}});
+  const bool ok = res.status == PlanStatus::kOk;
+  const double weight_needed = obj.mass().mass * objects::kStandardGravity;
   if (f.object.json) {
     PrintJson(out);
     return;

@@ -115,13 +115,6 @@ struct QueryFlags {
   ClientAccess access;
 };
 
-Eigen::Vector3d Vec3Flag(const std::string& text, const std::string& flag) {
-  const auto v = ParseNumberList(text, flag);
-  Require(v.size() == 3, "{} = {}: {} numbers; need 3", flag, text, v.size());
-  return {v[0], v[1], v[2]};
-}
-
-
 void Set(const Eigen::Vector3d& v, pb::Vec3* out) {
   out->set_x(v.x());
   out->set_y(v.y());

@@ -44,6 +44,14 @@ find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)  # needs protobuf-compiler-grpc installed
 find_package(mujoco REQUIRED)  # libmujoco-dev: physics verification (issue 20)
+# The Python module (python/) is built for Debian's python3, which has NumPy, grpcio and
+# protobuf from apt; a pyenv or virtualenv python3 earlier on PATH may lack them.
+if(NOT DEFINED Python_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python_EXECUTABLE /usr/bin/python3)
+endif()
+find_package(Python 3 REQUIRED COMPONENTS Interpreter Development.Module)
+set(PYBIND11_FINDPYTHON ON)
+find_package(pybind11 CONFIG REQUIRED)  # pybind11-dev
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
 
@@ -60,6 +68,7 @@ add_subdirectory(jobs)
 add_subdirectory(server)
 add_subdirectory(viewer)
 add_subdirectory(cli)
+add_subdirectory(python)
 
 if(GRASPMAP_BUILD_TESTS)
   find_package(GTest REQUIRED)

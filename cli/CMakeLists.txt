@@ -3,7 +3,7 @@
 # too, so that both give the same fields.
 add_library(graspmap_cli_common STATIC common.cpp hand_commands.cpp object_commands.cpp quality_command.cpp
   icr_command.cpp plan_command.cpp)
-target_link_libraries(graspmap_cli_common PUBLIC graspmap::hands graspmap::objects graspmap::pipeline graspmap::server
+target_link_libraries(graspmap_cli_common PUBLIC graspmap::hands graspmap::objects graspmap::pipeline graspmap::store graspmap::server
   CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
 target_include_directories(graspmap_cli_common PUBLIC ${PROJECT_SOURCE_DIR})
 graspmap_warnings(graspmap_cli_common)

@@ -126,11 +126,6 @@ class ProgressPrinter {
   double last_ = -1e9;
 };
 
-json StatsJson(const MapStats& s) {
-  return {{"potential", s.potential}, {"collision", s.collision}, {"unreachable", s.unreachable},
-          {"one_finger", s.one_finger}, {"no_fc", s.no_fc}, {"goal_collision", s.goal_collision}, {"valid", s.valid}};
-}
-
 jobs::JobSpec JobFromFlags(const BuildFlags& f) {
   Require(!f.hand.empty() && !f.object.empty(), "graspmap build: give a job file, or --hand and --object");
   Require(!f.output.empty(), "graspmap build --hand {} --object {}: give the map file with -o", f.hand, f.object);
@@ -316,37 +311,13 @@ void Info(const InfoFlags& f) {
   ro.allow_shard = true;  // says so below
   const store::MapData m = store::ReadMap(f.map, ro);
   const auto& a = m.attrs;
-  int voxels_valid = 0, max_per_voxel = 0;
-  for (const auto c : m.valid_count) {
-    voxels_valid += c > 0;
-    max_per_voxel = std::max<int>(max_per_voxel, c);
-  }
-  const double mean = voxels_valid > 0 ? static_cast<double>(m.num_poses()) / voxels_valid : 0.0;
+  const json info = MapInfoJson(m, f.map);
   if (f.json) {
-    PrintJson({{"file", f.map},
-               {"schema_version", m.schema_version},
-               {"hand", a.hand_name},
-               {"hand_sha256", a.hand_sha256},
-               {"object", a.object_name},
-               {"object_sha256", a.object_sha256},
-               {"fingers", a.finger_names},
-               {"joints", a.joint_names},
-               {"parameters",
-                {{"mu", a.mu}, {"cone_edges", a.cone_edges}, {"alpha", a.alpha}, {"inclusion", a.inclusion},
-                 {"contact_tolerance", a.contact_tolerance}, {"resolution", a.resolution},
-                 {"k_z", a.k_z}, {"k_xy", a.k_xy}, {"max_tries", a.max_tries}, {"seed", a.seed}, {"l_hand", a.l_hand}}},
-               {"grid", {{"n", m.n}, {"p_min", m.p_min}, {"resolution", m.resolution}, {"voxels", m.num_voxels()}}},
-               {"stats", StatsJson(m.stats)},
-               {"shard", m.shard ? json{{"index", m.shard->index}, {"count", m.shard->count}, {"chunks", m.shard->chunks.size()}}
-                                 : json(nullptr)},
-               {"voxels_with_valid_poses", voxels_valid},
-               {"max_valid_per_voxel", max_per_voxel},
-               {"mean_valid_per_voxel", mean},
-               {"provenance",
-                {{"software_version", a.software_version}, {"git_commit", a.git_commit}, {"created_utc", a.created_utc},
-                 {"compute_seconds", a.compute_seconds}, {"evaluated_poses", a.evaluated_poses}}}});
+    PrintJson(info);
     return;
   }
+  const int voxels_valid = info["voxels_with_valid_poses"].get<int>(), max_per_voxel = info["max_valid_per_voxel"].get<int>();
+  const double mean = info["mean_valid_per_voxel"].get<double>();
   fmt::print("map {}: {} on {}\n", f.map, a.hand_name, a.object_name);
   fmt::print("  grid {} x {} x {} = {} voxels at {} m (l_hand {:.4f} m); {} x {} orientations\n", m.n[0], m.n[1], m.n[2],
              m.num_voxels(), m.resolution, a.l_hand, a.k_z, a.k_xy);

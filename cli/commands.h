@@ -16,6 +16,7 @@
 #include "graspmap/pipeline/grasp.h"
 #include "graspmap/pipeline/icr.h"
 #include "graspmap/pipeline/planner.h"
+#include "graspmap/store/map_file.h"
 
 namespace graspmap::cli {
 
@@ -48,6 +49,10 @@ struct ObjectOptions {
   int decimate = 0;
 };
 objects::ObjectModel LoadObjectWith(const ObjectOptions& options, const std::string& prefix);
+
+// `map info --json` of a map read from `file`, and /stats as JSON.
+nlohmann::json MapInfoJson(const store::MapData& map, const std::string& file);
+nlohmann::json StatsJson(const MapStats& stats);
 
 // What `--json` prints, as functions of loaded models: the CLI and the Python module
 // (python/) share them, so that both give the same fields.

@@ -6,6 +6,7 @@
 #include "commands.h"
 #include "graspmap/core/error.h"
 #include "graspmap/server/engine.h"
+#include "graspmap/store/map_file.h"
 
 namespace graspmap::cli {
 
@@ -64,6 +65,47 @@ Eigen::Isometry3d ParsePose(const std::string& text, const std::string& flag) {
           "{} = {}: the 4x4 matrix is not a rigid transform", flag, text);
   X.matrix() = M;
   return X;
+}
+
+nlohmann::json StatsJson(const MapStats& s) {
+  return {{"potential", s.potential}, {"collision", s.collision}, {"unreachable", s.unreachable},
+          {"one_finger", s.one_finger}, {"no_fc", s.no_fc}, {"goal_collision", s.goal_collision}, {"valid", s.valid}};
+}
+
+nlohmann::json MapInfoJson(const store::MapData& m, const std::string& file) {
+  using nlohmann::json;
+  const auto& a = m.attrs;
+  int voxels_valid = 0, max_per_voxel = 0;
+  for (const auto c : m.valid_count) {
+    voxels_valid += c > 0;
+    max_per_voxel = std::max<int>(max_per_voxel, c);
+  }
+  const double mean = voxels_valid > 0 ? static_cast<double>(m.num_poses()) / voxels_valid : 0.0;
+  return {{"file", file},
+          {"schema_version", m.schema_version},
+          {"hand", a.hand_name},
+          {"hand_sha256", a.hand_sha256},
+          {"object", a.object_name},
+          {"object_sha256", a.object_sha256},
+          {"fingers", a.finger_names},
+          {"joints", a.joint_names},
+          {"parameters",
+           {{"mu", a.mu}, {"cone_edges", a.cone_edges}, {"alpha", a.alpha}, {"inclusion", a.inclusion},
+            {"contact_tolerance", a.contact_tolerance}, {"resolution", a.resolution},
+            {"k_z", a.k_z}, {"k_xy", a.k_xy}, {"max_tries", a.max_tries}, {"seed", a.seed}, {"l_hand", a.l_hand},
+            {"friction_safety", m.has_safe_weight() ? json(a.friction_safety) : json()}, {"gravity_O", a.gravity_O},
+            {"com_O", a.com_O}, {"object_mass", a.object_mass},
+            {"approach_axis_P", a.approach_axis_P ? json(*a.approach_axis_P) : json()}}},
+          {"grid", {{"n", m.n}, {"p_min", m.p_min}, {"resolution", m.resolution}, {"voxels", m.num_voxels()}}},
+          {"stats", StatsJson(m.stats)},
+          {"shard", m.shard ? json{{"index", m.shard->index}, {"count", m.shard->count}, {"chunks", m.shard->chunks.size()}}
+                            : json(nullptr)},
+          {"voxels_with_valid_poses", voxels_valid},
+          {"max_valid_per_voxel", max_per_voxel},
+          {"mean_valid_per_voxel", mean},
+          {"provenance",
+           {{"software_version", a.software_version}, {"git_commit", a.git_commit}, {"created_utc", a.created_utc},
+            {"compute_seconds", a.compute_seconds}, {"evaluated_poses", a.evaluated_poses}}}};
 }
 
 }  // namespace graspmap::cli

@@ -35,6 +35,10 @@ target_compile_definitions(jobs_tests PRIVATE GRASPMAP_SOURCE_DIR="${PROJECT_SOU
 add_test(NAME cluster_tests COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/jobs/test_cluster.py $<TARGET_FILE:graspmap> ${PROJECT_SOURCE_DIR})
 set_tests_properties(cluster_tests PROPERTIES TIMEOUT 900)
 graspmap_test(server_tests SOURCES server/test_engine.cpp server/test_service.cpp LIBS graspmap::server graspmap_proto gRPC::grpc++)
+# import graspmap (python/), from the build tree's package.
+add_test(NAME python_tests COMMAND ${Python_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_python.py)
+set_tests_properties(python_tests PROPERTIES TIMEOUT 900
+  ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;GRASPMAP_EXE=$<TARGET_FILE:graspmap>")
 # The server, live, through Python stubs (Debian's python3 has grpcio).
 add_test(NAME server_live_tests COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/server/test_live.py $<TARGET_FILE:graspmap> ${PROJECT_SOURCE_DIR})
 set_tests_properties(server_live_tests PROPERTIES TIMEOUT 600)
@@ -79,7 +83,6 @@ endfunction()
 graspmap_fuzz(fuzz_urdf LIBS graspmap::hands)
 graspmap_fuzz(fuzz_mesh LIBS graspmap::mesh_io)
 graspmap_fuzz(fuzz_job LIBS graspmap::jobs)
-graspmap_fuzz(fuzz_contacts SOURCES ${PROJECT_SOURCE_DIR}/cli/quality_command.cpp
-  LIBS graspmap::pipeline CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)
+graspmap_fuzz(fuzz_contacts LIBS graspmap_cli_common)
 graspmap_fuzz(fuzz_map LIBS graspmap::store)
 graspmap_fuzz(fuzz_request LIBS graspmap::server)

@@ -14,7 +14,7 @@ packages=(build-essential cmake ninja-build pkg-config python3
   libxxhash-dev libgtest-dev libgmock-dev libbenchmark-dev libqhull-dev libglpk-dev libssl-dev openssl
   libhdf5-dev hdf5-tools hdf5-filter-plugin hdf5-filter-plugin-blosc-serial libopenmpi-dev openmpi-bin
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler python3-grpcio python3-protobuf
-  libmujoco-dev chromium fonts-dejavu-core)
+  libmujoco-dev pybind11-dev python3-dev python3-numpy chromium fonts-dejavu-core)
 # The viewer's three.js and esbuild come from the npm registry (viewer/package-lock.json);
 # Node.js and npm from Debian when the machine has none.
 command -v npm >/dev/null 2>&1 || packages+=(nodejs npm)

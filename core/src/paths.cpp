@@ -1,5 +1,7 @@
 #include "graspmap/core/paths.h"
 
+#include <dlfcn.h>
+
 #include <cstdlib>
 #include <vector>
 
@@ -13,6 +15,16 @@ namespace graspmap {
 namespace {
 
 std::filesystem::path ExecutableDir() { return ExecutablePath().parent_path(); }
+
+// The directory of this library (libgraspmap_core.so): for programs that are not ours, such
+// as python3 importing the graspmap module, <lib>/../share/graspmap is the installed data.
+std::filesystem::path LibraryDir() {
+  Dl_info info{};
+  if (dladdr(reinterpret_cast<void*>(&LibraryDir), &info) == 0 || info.dli_fname == nullptr) return {};
+  std::error_code ec;
+  const auto path = std::filesystem::canonical(info.dli_fname, ec);
+  return ec ? std::filesystem::path() : path.parent_path();
+}
 
 }  // namespace
 
@@ -29,6 +41,9 @@ std::filesystem::path BundledDataDir(std::string_view kind) {
   }
   if (const auto exe_dir = ExecutableDir(); !exe_dir.empty()) {
     tried.push_back(exe_dir / ".." / "share" / "graspmap" / kind);
+  }
+  if (const auto lib_dir = LibraryDir(); !lib_dir.empty()) {
+    tried.push_back(lib_dir / ".." / "share" / "graspmap" / kind);
   }
   tried.push_back(std::filesystem::path(GRASPMAP_SOURCE_DIR) / kind / "data");
   std::vector<std::string> names;

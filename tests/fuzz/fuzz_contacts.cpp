@@ -12,6 +12,3 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   }
   return 0;
 }
-
-// The CLI's printer (main.cpp), which the command's file refers to; never called here.
-void graspmap::cli::PrintJson(const nlohmann::json& j) { (void)j; }

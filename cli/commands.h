@@ -96,6 +96,7 @@ void RegisterIcrCommand(CLI::App& app);
 void RegisterPlanCommand(CLI::App& app);
 void RegisterBuildCommands(CLI::App& app);
 void RegisterStatsCommands(CLI::App& app);
+void RegisterReportCommand(CLI::App& app);
 void RegisterVerifyCommand(CLI::App& app);
 void RegisterServerCommands(CLI::App& app);
 void RegisterExportCommand(CLI::App& app);

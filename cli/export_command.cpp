@@ -82,8 +82,9 @@ void WriteXdmf(const store::MapData& m, const std::string& map_file, const std::
   out << fmt::format("  <Grid Name=\"poses\" GridType=\"Uniform\">\n   <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"{}\"/>\n", P);
   out << "   <Geometry GeometryType=\"XYZ\">" << item(sf, "/poses/position", fmt::format("{} 3", P), "Float", 4) << "</Geometry>\n";
   for (const auto& [a, type, precision] : {std::tuple{"epsilon", "Float", 4}, std::tuple{"max_weight", "Float", 4},
-                                           std::tuple{"orientation", "UInt", 2}, std::tuple{"finger_mask", "UInt", 2}})
-    out << fmt::format("   <Attribute Name=\"{}\" AttributeType=\"Scalar\" Center=\"Node\">", a)
+                                           std::tuple{"safe_weight", "Float", 4}, std::tuple{"orientation", "UInt", 2},
+                                           std::tuple{"finger_mask", "UInt", 2}})
+    if (std::string_view(a) != "safe_weight" || m.has_safe_weight()) out << fmt::format("   <Attribute Name=\"{}\" AttributeType=\"Scalar\" Center=\"Node\">", a)
         << item(mf, fmt::format("/poses/{}", a), std::to_string(P), type, precision) << "</Attribute>\n";
   out << "  </Grid>\n </Domain>\n</Xdmf>\n";
   Require(static_cast<bool>(out), "{}: writing failed", xdmf);
@@ -125,7 +126,8 @@ void WritePly(const store::MapData& m, const std::string& ply, const std::string
 void WriteCsv(const store::MapData& m, const std::string& csv) {
   std::ofstream out = Open(csv);
   const auto F = static_cast<std::size_t>(m.num_fingers), Q = static_cast<std::size_t>(m.num_joints);
-  out << "row,voxel,orientation,x,y,z,qw,qx,qy,qz,epsilon,max_weight_N,finger_mask";
+  // safe_weight_N (Alg. 6 at mu / friction_safety) is empty for maps before schema 6.
+  out << "row,voxel,orientation,x,y,z,qw,qx,qy,qz,epsilon,max_weight_N,safe_weight_N,finger_mask";
   for (const auto& f : m.attrs.finger_names) out << ",region_" << f;
   for (const auto& j : m.attrs.joint_names) out << ",q_" << j;
   for (const auto& f : m.attrs.finger_names) out << fmt::format(",p_{0}_x,p_{0}_y,p_{0}_z,n_{0}_x,n_{0}_y,n_{0}_z", f);
@@ -133,8 +135,9 @@ void WriteCsv(const store::MapData& m, const std::string& csv) {
   for (std::size_t i = 0; i < m.num_poses(); ++i) {
     const auto c = m.grid().Center(m.voxel[i]);
     const float* q = &m.orientations[4 * static_cast<std::size_t>(m.orientation[i])];
-    out << fmt::format("{},{},{},{:.6f},{:.6f},{:.6f},{},{},{},{},{},{},{}", i, m.voxel[i], m.orientation[i], c[0], c[1], c[2], q[0],
-                       q[1], q[2], q[3], m.epsilon[i], m.max_weight[i], m.finger_mask[i]);
+    out << fmt::format("{},{},{},{:.6f},{:.6f},{:.6f},{},{},{},{},{},{},{},{}", i, m.voxel[i], m.orientation[i], c[0], c[1], c[2],
+                       q[0], q[1], q[2], q[3], m.epsilon[i], m.max_weight[i],
+                       m.has_safe_weight() ? fmt::format("{}", m.safe_weight[i]) : std::string(), m.finger_mask[i]);
     for (std::size_t f = 0; f < F; ++f) out << "," << m.region_size[i * F + f];
     for (std::size_t j = 0; j < Q; ++j) out << "," << m.q_goal[i * Q + j];
     for (std::size_t f = 0; f < F; ++f)

@@ -21,6 +21,7 @@ int main(int argc, char** argv) {
   graspmap::cli::RegisterPlanCommand(app);
   graspmap::cli::RegisterBuildCommands(app);
   graspmap::cli::RegisterStatsCommands(app);
+  graspmap::cli::RegisterReportCommand(app);
   graspmap::cli::RegisterVerifyCommand(app);
   graspmap::cli::RegisterServerCommands(app);
   graspmap::cli::RegisterExportCommand(app);

@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
 """End-to-end tests of the graspmap CLI: help, version, JSON output, errors and exit codes."""
+import csv
 import json
 import os
 import pathlib
@@ -23,7 +24,7 @@ env = dict(os.environ, GRASPMAP_CACHE_DIR=str(tmp / "cache"))
 
 r = run("--version")
 check("version", r.returncode == 0 and r.stdout.startswith("graspmap 0."), r.stdout + r.stderr)
-for cmd in ([], ["hand"], ["hand", "info"], ["hand", "fk"], ["workspace"], ["object"], ["object", "info"], ["object", "sample"], ["quality"], ["icr"], ["plan"], ["build"], ["map"], ["map", "info"], ["map", "diff"], ["map", "pose"], ["map", "repack"], ["map", "check"], ["stats"], ["compare"], ["merge"], ["serve"], ["query"], ["fixture-sim"], ["bench", "server"], ["verify"]):
+for cmd in ([], ["hand"], ["hand", "info"], ["hand", "fk"], ["workspace"], ["object"], ["object", "info"], ["object", "sample"], ["quality"], ["icr"], ["plan"], ["build"], ["map"], ["map", "info"], ["map", "diff"], ["map", "pose"], ["map", "repack"], ["map", "check"], ["stats"], ["compare"], ["report"], ["merge"], ["serve"], ["query"], ["fixture-sim"], ["bench", "server"], ["verify"]):
     r = run(*cmd, "--help")
     check("help " + " ".join(cmd), r.returncode == 0 and "Usage" in r.stdout or "usage" in r.stdout.lower(), r.stderr)
 
@@ -452,6 +453,47 @@ check("compare headings have rows", all(lines[i + 1].startswith("    ") for i, l
       r.stdout[-500:])
 r = run("compare", str(jobdir / "whole.h5"), str(jobdir / "whole.h5"), env=env)
 check("compare with itself", r.returncode == 0 and r.stdout.count("has more valid poses in no approach direction") == 2, r.stdout[-500:])
+# report: hands x objects. The matrix against stats --json, and the poses that hold the
+# object's weight counted here from the exported CSV (safe_weight_N >= m g).
+r = run("build", "--hand", "dlr2_like", "--object", "cylinder", "--resolution", "0.03", "--k-z", "26", "--k-xy", "6",
+        "--workspace-resolution", "0.002", "-o", str(jobdir / "dlr2.h5"), "--quiet", env=env)
+r = run("build", "--hand", "dlr_hit2_like", "--object", "sphere", "--resolution", "0.03", "--k-z", "26", "--k-xy", "6",
+        "--workspace-resolution", "0.002", "-o", str(jobdir / "sphere.h5"), "--quiet", env=env)
+maps3 = [str(jobdir / f) for f in ("whole.h5", "dlr2.h5", "sphere.h5")]
+r = run("report", *maps3, "--json", env=env)
+j = json.loads(r.stdout) if r.returncode == 0 else {}
+
+
+def holding(m):
+    run("export", m, "--csv", str(tmp / "hold.csv"), env=env)
+    info_m = json.loads(run("map", "info", m, "--json", env=env).stdout)
+    weight = info_m["parameters"]["object_mass"] * 9.80665
+    with open(tmp / "hold.csv") as fh:
+        rows_h = list(csv.DictReader(fh))
+    return sum(float(x["safe_weight_N"]) >= weight for x in rows_h), len(rows_h)
+
+
+valid3 = [json.loads(run("stats", m, "--json", env=env).stdout)["table_4_1"]["valid_fc_poses"] for m in maps3]
+hold3 = [holding(m) for m in maps3]
+check("report matrix", r.returncode == 0 and j["hands"] == ["dlr_hit2_like", "dlr2_like"] and j["objects"] == ["cylinder", "sphere"]
+      and j["matrix"]["valid"]["values"] == [[valid3[0], valid3[2]], [valid3[1], None]]
+      and j["matrix"]["holding"]["values"] == [[hold3[0][0], hold3[2][0]], [hold3[1][0], None]]
+      and all(h[1] == v for h, v in zip(hold3, valid3)), r.stdout[:600] + r.stderr)
+check("report rankings and totals", r.returncode == 0 and set(j["rankings"]["cylinder"]) == {"dlr_hit2_like", "dlr2_like"}
+      and j["rankings"]["sphere"] == ["dlr_hit2_like"]
+      and [t["valid"] for t in j["hand_totals"]] == [valid3[0] + valid3[2], valid3[1]]
+      and all(0 <= c["hold_share"] <= 1 and 0 < c["direction_share"] <= 1 for c in j["maps"]), r.stdout[-600:])
+r = run("report", *maps3, env=env)
+check("report text", r.returncode == 0 and "2 hands x 2 objects" in r.stdout and "per object, hands by valid poses that hold the weight"
+      in r.stdout and f"{valid3[1]} (" in r.stdout, r.stdout + r.stderr)
+r = run("report", maps3[0], str(jobdir / "other.h5"), env=env)
+check("report refuses two maps of one pair", r.returncode == 1 and f"{maps3[0]} and {jobdir / 'other.h5'} are both maps of dlr_hit2_like on "
+      "cylinder" in r.stderr, r.stderr)
+r = run("report", maps3[1], str(jobdir / "other.h5"), "--json", env=env)
+check("report notes other parameters", r.returncode == 0 and "built with different parameters" in r.stderr
+      and any("r 0.03 m, 26 x 4 orientations" in n for n in json.loads(r.stdout)["notes"]), r.stderr)
+r = run("report", maps3[0], str(tmp / "missing.h5"), env=env)
+check("report names a missing map", r.returncode == 1 and "missing.h5" in r.stderr, r.stderr)
 (jobdir / "bad.toml").write_text('hand = "dlr_hit2_like"\nobject = "cylinder"\n[grasp]\ncone_edges = 2\n')
 r = run("build", str(jobdir / "bad.toml"), env=env)
 check("build bad job", r.returncode == 1 and "cone_edges = 2 in bad.toml [grasp]; need 3..64" in r.stderr, r.stderr)
@@ -482,11 +524,13 @@ for it in items:
     dims = it.get("Dimensions").split()
     shape = ls.stdout.split("{")[1].split("}")[0].replace("/Inf", "").split(", ") if ls.returncode == 0 and "{" in ls.stdout else []
     named += ls.returncode == 0 and shape == dims
-check("xdmf names existing datasets", len(items) == 10 and named == len(items), f"{named} of {len(items)} ok")
+# the voxel grid's 5 items and the poses' 6 (with safe_weight, schema 6)
+check("xdmf names existing datasets", len(items) == 11 and named == len(items), f"{named} of {len(items)} ok")
 info = json.loads(run("map", "info", str(jobdir / "whole.h5"), "--json", env=env).stdout)
 with open(exp / "map.csv") as fcsv:
     rows = fcsv.read().splitlines()
-check("csv one row per valid pose", len(rows) == 1 + info["stats"]["valid"] and rows[0].startswith("row,voxel,orientation,x,y,z"), rows[0][:80])
+check("csv one row per valid pose", len(rows) == 1 + info["stats"]["valid"] and rows[0].startswith("row,voxel,orientation,x,y,z")
+      and ",max_weight_N,safe_weight_N," in rows[0], rows[0][:120])
 ply = (exp / "map.ply").read_text().splitlines()
 n_ply = int(next(l for l in ply if l.startswith("element vertex")).split()[2])
 m = info["max_valid_per_voxel"]

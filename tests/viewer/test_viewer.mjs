@@ -331,6 +331,35 @@ async function main() {
     notBlank('the report screenshot', pngStats(await page.screenshot({ fullPage: true })));
     check('report page has no errors', errors.length === 0, errors.join('; '));
     await page.close();
+
+    // report --html: hands x objects, the matrix against stats --json, 3-D maps on demand.
+    const mapC = path.join(work, 'c.h5'), mapD = path.join(work, 'd.h5');
+    mustRun(['build', '--hand', 'dlr_hit2_like', '--object', 'sphere', '--resolution', '0.04', '--k-z', '26', '--k-xy', '6', '-o', mapC]);
+    mustRun(['build', '--hand', 'dlr2_like', '--object', 'sphere', '--resolution', '0.04', '--k-z', '26', '--k-xy', '6', '-o', mapD]);
+    const grid = path.join(work, 'grid.html');
+    r = run(['report', mapA, mapB, mapC, mapD, '--html', grid, '--min-share', '0.3']);
+    check('report --html writes the page', r.code === 0 && r.out.includes(`wrote ${grid}`), r.err);
+    check('report notes maps built with other parameters', r.err.includes('built with different parameters'), r.err);
+    ({ page, errors } = await load(context, grid));
+    const valid = (m) => JSON.parse(mustRun(['stats', m, '--json']).out).table_4_1.valid_fc_poses;
+    const cells = await page.$$eval('#matrix table tr', (rows) => rows.map((tr) => Array.from(tr.children).map((td) => td.textContent)));
+    check('the matrix is hands x objects with the maps\' valid poses',
+      JSON.stringify(cells) === JSON.stringify([['hand / object', 'cylinder', 'sphere'], ['dlr_hit2_like', String(valid(mapA)), String(valid(mapC))],
+        ['dlr2_like', String(valid(mapB)), String(valid(mapD))]]), JSON.stringify(cells));
+    await page.selectOption('#measure', 'median_epsilon');
+    check('the measure select redraws the matrix', (await page.$eval('#matrix table', (t) => t.dataset.measure)) === 'median_epsilon');
+    check('report has three histograms of the object', (await page.$$('#report-histograms svg.histogram')).length === 3);
+    check('no 3-D map before it is asked for', (await page.evaluate(() => window.graspmap.views.length)) === 0);
+    await page.selectOption('#object', 'sphere');
+    await page.click('#show-3d');
+    const drawn3d = await page.evaluate(() => document.body.dataset.drawnVoxels);
+    const above = (k) => page.evaluate((i) => window.graspmap.voxelsAbove(i, 'count', 0.3), k);
+    check('show the 3-D maps draws both sphere maps above 30 %', drawn3d === `${await above(2)},${await above(3)}`, drawn3d);
+    await page.selectOption('#object', 'cylinder');
+    check('another object drops the 3-D maps', (await page.$$('#report-views canvas')).length === 0);
+    notBlank('the hands x objects report', pngStats(await page.screenshot({ fullPage: true })));
+    check('hands x objects page has no errors', errors.length === 0, errors.join('; '));
+    await page.close();
     check('no network requests from any page', requests.length === 0, requests.join(' '));
   } finally {
     await context.close();

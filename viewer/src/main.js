@@ -1,4 +1,4 @@
-// The page graspmap view and graspmap compare --html write: it reads the data embedded in
+// The page graspmap view, graspmap compare --html and graspmap report --html write: it reads the data embedded in
 // the file (script#graspmap-data), needs no network, and exposes its state as
 // window.graspmap for tests and scripts (tests/viewer/test_viewer.mjs).
 import { colormapNames, drawLegend, formatValue, metrics } from './colors.js';
@@ -148,25 +148,33 @@ function mapPage(data) {
   return [view];
 }
 
-// Histograms of one per-pose quantity for two maps over shared bins, as shares of each
+// Histograms of one per-pose quantity for several maps over shared bins, as shares of each
 // map's valid poses (the hands' pose counts differ by orders of magnitude, Fig. 4.5/4.6).
-function histogram(title, a, b, labels, digits) {
-  const bins = 20;
+const kBins = 20;
+function histogram(title, series, labels, digits) {
   let lo = Infinity, hi = -Infinity;
-  for (const x of [a, b]) for (const v of x) {
+  for (const x of series) for (const v of x) {
     lo = Math.min(lo, v);
     hi = Math.max(hi, v);
   }
   if (!Number.isFinite(lo)) lo = hi = 0;
-  const width = hi > lo ? (hi - lo) / bins : 1;
+  const width = hi > lo ? (hi - lo) / kBins : 1;
   const share = (x) => {
-    const h = new Array(bins).fill(0);
-    for (const v of x) h[Math.min(bins - 1, Math.floor((v - lo) / width))] += 1;
+    const h = new Array(kBins).fill(0);
+    for (const v of x) h[Math.min(kBins - 1, Math.floor((v - lo) / width))] += 1;
     return h.map((c) => (x.length ? c / x.length : 0));
   };
-  const ha = share(a), hb = share(b);
-  const top = Math.max(1e-9, ...ha, ...hb);
-  const W = 420, H = 200, L = 44, B = 34, T = 24;
+  return drawHistogram(title, lo, hi, series.map(share), labels, digits);
+}
+
+const kSeriesColors = ['#3b6fb6', '#e08a2c', '#3a9b4a', '#c43c3c', '#8a5cb8', '#7a6a55', '#d06bb0', '#666666'];
+
+// Bars of shares[s][k] (series s, bin k of [lo, hi]), the series side by side in each bin.
+function drawHistogram(title, lo, hi, shares, labels, digits) {
+  const bins = shares.length ? shares[0].length : kBins;
+  const top = Math.max(1e-9, ...shares.flat());
+  const legendRows = Math.ceil(labels.length / 3);
+  const W = 420, B = 28 + 14 * legendRows, H = 166 + B, L = 44, T = 24;
   const ns = 'http://www.w3.org/2000/svg';
   const svg = document.createElementNS(ns, 'svg');
   svg.setAttribute('width', W);
@@ -180,11 +188,10 @@ function histogram(title, a, b, labels, digits) {
     return e;
   };
   add('text', { x: L, y: 15, 'font-size': 13 }, title);
-  const bw = (W - L - 10) / bins;
-  const colors = ['#3b6fb6', '#e08a2c'];
-  [ha, hb].forEach((h, s) => h.forEach((v, k) => {
+  const bw = (W - L - 10) / bins, n = Math.max(1, shares.length);
+  shares.forEach((h, s) => h.forEach((v, k) => {
     const y = T + (H - T - B) * (1 - v / top);
-    add('rect', { x: L + k * bw + (s * bw) / 2, y, width: bw / 2 - 0.5, height: H - B - y, fill: colors[s] });
+    add('rect', { x: L + k * bw + (s * bw) / n, y, width: bw / n - 0.5, height: H - B - y, fill: kSeriesColors[s % kSeriesColors.length] });
   }));
   add('line', { x1: L, y1: H - B, x2: W - 10, y2: H - B, stroke: '#333' });
   add('text', { x: L, y: H - B + 14, 'font-size': 11 }, lo.toFixed(digits));
@@ -192,8 +199,9 @@ function histogram(title, a, b, labels, digits) {
   add('text', { x: 4, y: T + 8, 'font-size': 11 }, `${(top * 100).toFixed(0)} %`);
   add('text', { x: 4, y: H - B, 'font-size': 11 }, '0');
   labels.forEach((l, s) => {
-    add('rect', { x: L + s * 160, y: H - 14, width: 10, height: 10, fill: colors[s] });
-    add('text', { x: L + s * 160 + 14, y: H - 5, 'font-size': 11 }, l);
+    const x = L + (s % 3) * 125, y = H - B + 30 + 14 * Math.floor(s / 3);
+    add('rect', { x, y: y - 9, width: 10, height: 10, fill: kSeriesColors[s % kSeriesColors.length] });
+    add('text', { x: x + 14, y, 'font-size': 11 }, l);
   });
   return svg;
 }
@@ -208,28 +216,24 @@ function perPose(map, what) {
   return out;
 }
 
-function comparePage(data) {
-  const o = data.options;
-  const cmp = data.compare;
-  document.body.classList.add('compare-page');
+const kHistograms = [['epsilon', 'epsilon of the initial grasp', 4], ['icr', 'rICR size (points, all fingers)', 0],
+  ['weight', 'max liftable weight [N]', 1]];
+
+// Maps side by side in `cols`, one column each, with one colour range and one camera
+// distance for all, so that equal colours mean equal values and sizes compare (Fig. 4.5/4.6).
+function sideBySide(cols, maps, labels, o) {
   const views = [];
-  const cols = el('div', { class: 'columns' });
-  document.body.append(el('h1', {}, cmp.title), el('p', { class: 'sub' }, cmp.subtitle));
-  const ctrlSlot = el('div');
-  document.body.append(ctrlSlot, cols);
-  for (const [k, map] of data.maps.entries()) {
+  for (const [k, map] of maps.entries()) {
     const box = el('div', { class: 'compare-view', id: `view-${k}` });
-    const col = el('div', { class: 'column' }, el('h2', {}, cmp.labels[k]), el('div', { class: 'sub' }, `${map.stats.valid} valid poses in ${map.voxels.index.length} voxels`), box);
+    const col = el('div', { class: 'column' }, el('h2', {}, labels[k]), el('div', { class: 'sub' }, `${map.stats.valid} valid poses in ${map.voxels.index.length} voxels`), box);
     cols.append(col);
     const view = new MapView(box, map, o);
     views.push(view);
     col.append(legendBox(view));
   }
-  // One colour range for both maps, so that equal colours mean equal values.
-  const ranges = data.maps.map(metricRanges);
+  const ranges = maps.map(metricRanges);
   const shared = {};
   for (const m of Object.keys(metrics)) shared[m] = { min: Math.min(...ranges.map((r) => r[m].min)), max: Math.max(...ranges.map((r) => r[m].max)) };
-  // One camera distance for both, so that the maps' sizes compare (thesis Fig. 4.5/4.6).
   const extent = Math.max(...views.map((v) => v.extent));
   for (const v of views) {
     v.sharedRanges = shared;
@@ -237,6 +241,18 @@ function comparePage(data) {
     v.setCamera(o.camera || {});
     v.update();
   }
+  return views;
+}
+
+function comparePage(data) {
+  const o = data.options;
+  const cmp = data.compare;
+  document.body.classList.add('compare-page');
+  const cols = el('div', { class: 'columns' });
+  document.body.append(el('h1', {}, cmp.title), el('p', { class: 'sub' }, cmp.subtitle));
+  const ctrlSlot = el('div');
+  document.body.append(ctrlSlot, cols);
+  const views = sideBySide(cols, data.maps, cmp.labels, o);
   const setCount = () => {
     document.body.dataset.drawnVoxels = views.map((v) => v.drawnVoxels).join(',');
   };
@@ -246,9 +262,8 @@ function comparePage(data) {
   for (const row of cmp.rows) table.append(el('tr', {}, el('td', {}, row[0]), el('td', {}, row[1]), el('td', {}, row[2])));
   document.body.append(el('h2', {}, 'Statistics (thesis Table 4.1)'), table);
   const hist = el('div', { class: 'histograms' });
-  hist.append(histogram('epsilon of the initial grasp', perPose(data.maps[0], 'epsilon'), perPose(data.maps[1], 'epsilon'), cmp.labels, 4));
-  hist.append(histogram('rICR size (points, all fingers)', perPose(data.maps[0], 'icr'), perPose(data.maps[1], 'icr'), cmp.labels, 0));
-  hist.append(histogram('max liftable weight [N]', perPose(data.maps[0], 'weight'), perPose(data.maps[1], 'weight'), cmp.labels, 1));
+  for (const [what, title, digits] of kHistograms)
+    hist.append(histogram(title, data.maps.map((m) => perPose(m, what)), cmp.labels, digits));
   document.body.append(el('h2', {}, 'Distributions over valid poses (share of each map\'s poses)'), hist);
   if (cmp.directions && cmp.directions.some((g) => g.rows.length)) {
     const dt = el('table', { class: 'stats', id: 'directions' }, el('tr', {}, el('th', {}, 'approach direction (object frame)'), ...cmp.labels.map((l) => el('th', {}, `valid poses, ${l}`))));
@@ -264,16 +279,101 @@ function comparePage(data) {
   return views;
 }
 
+// graspmap report --html: hands x objects. The matrix of one measure at a time (cells
+// shaded by their share of the object's best), per-object rankings, per-hand totals, the
+// histograms of one object's maps, and its 3-D maps side by side when asked for.
+function reportPage(data) {
+  const o = data.options;
+  const r = data.report;
+  document.body.classList.add('compare-page', 'report-page');
+  document.body.append(el('h1', {}, `graspmap report: ${r.title}`));
+  for (const n of r.notes || []) document.body.append(el('p', { class: 'note' }, n));
+  const fmt = (v, digits) => (v === null || v === undefined ? '-' : Number(v).toFixed(digits));
+
+  const matrixSlot = el('div', { id: 'matrix' });
+  const drawMatrix = (key) => {
+    const m = r.matrix[key];
+    const digits = r.measures.find((x) => x.key === key).digits;
+    const table = el('table', { class: 'stats matrix', 'data-measure': key },
+      el('tr', {}, el('th', {}, 'hand / object'), ...r.objects.map((ob) => el('th', {}, ob))));
+    const best = r.objects.map((_, j) => Math.max(0, ...m.values.map((row) => row[j] ?? 0)));
+    r.hands.forEach((h, i) => {
+      const tr = el('tr', {}, el('td', {}, h));
+      r.objects.forEach((_, j) => {
+        const v = m.values[i][j];
+        const share = v !== null && best[j] > 0 ? v / best[j] : 0;
+        tr.append(el('td', { style: `background: rgba(59, 111, 182, ${(0.45 * share).toFixed(3)})` }, fmt(v, digits)));
+      });
+      table.append(tr);
+    });
+    matrixSlot.replaceChildren(el('p', { class: 'sub' }, m.label), table);
+  };
+  const measure = el('select', { id: 'measure' });
+  for (const m of r.measures) measure.append(el('option', { value: m.key }, m.label));
+  measure.addEventListener('change', () => drawMatrix(measure.value));
+  document.body.append(el('h2', {}, 'Hands x objects'), el('label', {}, 'measure ', measure), matrixSlot);
+  drawMatrix(r.measures[0].key);
+
+  const cellOf = (h, ob) => r.cells.find((c) => c.hand === h && c.object === ob);
+  const rank = el('table', { class: 'stats', id: 'rankings' },
+    el('tr', {}, el('th', {}, 'object'), el('th', {}, 'hands by valid poses that hold the object\'s weight (valid poses)')));
+  for (const ob of r.objects) {
+    const items = r.rankings[ob].map((h, k) => `${k + 1}. ${h} ${cellOf(h, ob).holding} (${cellOf(h, ob).valid})`);
+    rank.append(el('tr', {}, el('td', {}, ob), el('td', { style: 'text-align: left' }, items.join('   '))));
+  }
+  document.body.append(el('h2', {}, 'Per object'), rank);
+
+  const totals = el('table', { class: 'stats', id: 'totals' }, el('tr', {}, ...['hand', 'objects', 'valid poses', 'poses that hold the weight',
+    'mean share of directions', 'mean share that holds', 'first places'].map((t) => el('th', {}, t))));
+  for (const t of r.hand_totals)
+    totals.append(el('tr', {}, el('td', {}, t.hand), el('td', {}, String(t.objects)), el('td', {}, String(t.valid)), el('td', {}, String(t.holding)),
+      el('td', {}, fmt(t.mean_direction_share, 2)), el('td', {}, fmt(t.mean_hold_share, 2)), el('td', {}, String(t.first_places))));
+  document.body.append(el('h2', {}, 'Per hand'), totals);
+
+  // One object at a time: its histograms, and its 3-D maps on demand.
+  const views = [];
+  const objectSelect = el('select', { id: 'object' });
+  for (const ob of r.objects) objectSelect.append(el('option', { value: ob }, ob));
+  const histSlot = el('div', { class: 'histograms', id: 'report-histograms' });
+  const viewSlot = el('div', { class: 'columns', id: 'report-views' });
+  const show3d = el('button', { id: 'show-3d' }, 'show the 3-D maps');
+  const drawObject = () => {
+    const h = r.histograms[objectSelect.value];
+    histSlot.replaceChildren(
+      drawHistogram('epsilon of the initial grasp', h.epsilon.min, h.epsilon.max, h.epsilon.shares, h.hands, 4),
+      drawHistogram('rICR size (points, all fingers)', h.icr.min, h.icr.max, h.icr.shares, h.hands, 0),
+      drawHistogram('liftable weight [N]', h.liftable.min, h.liftable.max, h.liftable.shares, h.hands, 1));
+    for (const v of views.splice(0)) v.dispose();
+    viewSlot.replaceChildren();
+    show3d.disabled = !data.maps.length;
+  };
+  show3d.addEventListener('click', () => {
+    const maps = data.maps.filter((m) => m.object === objectSelect.value);
+    viewSlot.replaceChildren();
+    views.splice(0, views.length, ...sideBySide(viewSlot, maps, maps.map((m) => m.hand), o));
+    document.body.dataset.drawnVoxels = views.map((v) => v.drawnVoxels).join(',');
+    show3d.disabled = true;
+  });
+  objectSelect.addEventListener('change', drawObject);
+  document.body.append(el('h2', {}, 'One object'), el('label', {}, 'object ', objectSelect), ' ',
+    data.maps.length ? show3d : el('span', { class: 'sub' }, '(written with --no-3d: no 3-D maps)'),
+    el('h3', {}, 'Distributions over valid poses (share of each map\'s poses)'), histSlot, viewSlot);
+  drawObject();
+  window.addEventListener('resize', () => views.forEach((v) => v.resize()));
+  return views;
+}
+
 function main() {
   document.head.append(el('style', {}, css));
   const node = document.getElementById('graspmap-data');
   const data = decodeTree(JSON.parse(node.textContent));
-  const views = data.mode === 'compare' ? comparePage(data) : mapPage(data);
+  const pages = { compare: comparePage, report: reportPage, map: mapPage };
+  const views = (pages[data.mode] || mapPage)(data);
   window.graspmap = {
     data,
     views,
     get drawnVoxels() {
-      return views[0].drawnVoxels;
+      return views.length ? views[0].drawnVoxels : 0;
     },
     // The map's count of voxels over the threshold, computed from the data alone.
     voxelsAbove: (k, metric, share) => voxelsAbove(data.maps[k], metric, share).length,

@@ -418,6 +418,15 @@ export class MapView {
     this.render();
   }
 
+  // Frees the WebGL context (browsers keep only a few), for pages that replace their views.
+  dispose() {
+    this.controls.dispose();
+    this.controls = null;
+    this.renderer.dispose();
+    this.renderer.forceContextLoss();
+    this.renderer.domElement.remove();
+  }
+
   render() {
     if (!this.controls) return;
     this.sun.position.copy(this.camera.position).add(this.camera.up.clone().multiplyScalar(this.extent));

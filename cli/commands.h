@@ -35,6 +35,8 @@ struct ObjectFlags {
 // Adds OBJ (positional, or --object) and the size, mass, shell and decimation flags.
 void AddObjectOptions(CLI::App* cmd, ObjectFlags& flags, bool positional);
 objects::ObjectModel LoadFromFlags(const ObjectFlags& flags);
+// The mesh of the flags as a surface that may stay open (objects::LoadSurfaceMesh).
+objects::SurfaceMesh LoadSurfaceFromFlags(const ObjectFlags& flags);
 
 // An object to load, as the CLI's flags or Python's keyword arguments give it; errors name
 // an option as prefix + name ("--radius" for the CLI, "radius" for Python).
@@ -77,6 +79,10 @@ struct IcrOptions {
 // Alg. 1-2 for the prototype grasp `contacts` (point ids); throws Error when it is not
 // force closure.
 nlohmann::json IcrJson(const objects::ObjectModel& object, const std::vector<double>& contacts, const IcrOptions& options);
+// The same on an open surface (points = vertices); com_O: the given CM, else the surface
+// centroid stands for it.
+nlohmann::json IcrJson(const objects::SurfaceMesh& surface, const std::optional<Eigen::Vector3d>& com_O,
+                       const std::vector<double>& contacts, const IcrOptions& options);
 
 // "thumb,index,middle" -> a bit per finger of the hand; errors name the option `what`.
 std::uint32_t ParseFingerMask(const std::string& text, const hands::HandModel& hand, const std::string& what);

@@ -36,20 +36,29 @@ json Vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
 }  // namespace
 
-nlohmann::json IcrJson(const objects::ObjectModel& obj, const std::vector<double>& values, const IcrOptions& f) {
-  Require(f.points == "shell" || f.points == "vertices", "--points = {}; need shell or vertices", f.points);
+namespace {
+
+// The candidate points of an ICR run and how their ids read.
+struct IcrPoints {
+  std::string object;
+  objects::PointShell set;
+  bool file_order = false;       // ids are the mesh file's vertex records
+  std::vector<int> file_to_point;  // when file_order
+  std::string source;              // the mesh file, for messages
+  Eigen::Vector3d com_O = Eigen::Vector3d::Zero();  // what --torque-reference com means
+  std::string com_from;            // ... and where it comes from
+};
+
+json IcrOnPoints(const IcrPoints& in, const std::vector<double>& values, const IcrOptions& f) {
   Require(f.growth == "bfs" || f.growth == "all", "--growth = {}; need bfs or all", f.growth);
   Require(f.repeat >= 1 && f.repeat <= 100000, "--repeat = {}; need 1..100000", f.repeat);
   Require(values.size() >= 2 && values.size() <= static_cast<std::size_t>(kMaxContacts),
           "--contacts = {}: {} indices; need 2..{}", fmt::join(values, ","), values.size(), kMaxContacts);
   const bool use_vertices = f.points == "vertices";
-  const objects::PointShell vertices = use_vertices ? objects::VertexPoints(obj.mesh()) : objects::PointShell{};
-  const objects::PointShell& set = use_vertices ? vertices : obj.shell();
+  const objects::PointShell& set = in.set;
   const ContactPoints pts = PointsOf(set);
-  // Vertex ids are the mesh file's own (its k-th vertex record) unless the mesh was
-  // decimated or is a primitive: then they follow the loaded mesh's vertex order.
-  const bool file_order = use_vertices && obj.params().decimate_triangles == 0 && !obj.source_path().empty();
-  const std::vector<int> file_to_point = file_order ? objects::FileVertexPoints(obj, vertices) : std::vector<int>{};
+  const bool file_order = in.file_order;
+  const std::vector<int>& file_to_point = in.file_to_point;
   std::vector<int> point_to_file;  // the smallest file id of each point
   if (file_order) {
     point_to_file.assign(pts.size(), -1);
@@ -63,16 +72,15 @@ nlohmann::json IcrJson(const objects::ObjectModel& obj, const std::vector<double
     if (file_order) {
       Require(v == std::floor(v) && v >= 0 && v < static_cast<double>(file_to_point.size()),
               "--contacts item {} = {} is out of range 0..{} for the {} vertices of {}", i, v,
-              file_to_point.size() - 1, file_to_point.size(), obj.source_path().string());
+              file_to_point.size() - 1, file_to_point.size(), in.source);
       const int p = file_to_point[static_cast<std::size_t>(v)];
-      Require(p >= 0, "--contacts item {} = {}: vertex {} of {} is on no face of the loaded mesh", i, v, v,
-              obj.source_path().string());
+      Require(p >= 0, "--contacts item {} = {}: vertex {} of {} is on no face of the loaded mesh", i, v, v, in.source);
       initial.push_back(p);
       continue;
     }
     Require(v == std::floor(v) && v >= 0 && v < static_cast<double>(pts.size()),
             "--contacts item {} = {} is out of range 0..{} for the {} {} points of {}", i, v, pts.size() - 1,
-            pts.size(), f.points, obj.name());
+            pts.size(), f.points, in.object);
     initial.push_back(static_cast<int>(v));
   }
 
@@ -81,7 +89,7 @@ nlohmann::json IcrJson(const objects::ObjectModel& obj, const std::vector<double
   gp.cone_edges = f.cone_edges;
   gp.contact_model = ParseContactModel(f.contact_model);
   if (f.torque_reference == "com") {
-    gp.torque_reference_O = obj.mass().com_O;
+    gp.torque_reference_O = in.com_O;
   } else if (f.torque_reference == "origin") {
     gp.torque_reference_O.setZero();
   } else {
@@ -119,7 +127,7 @@ nlohmann::json IcrJson(const objects::ObjectModel& obj, const std::vector<double
   Require(res.status == IcrStatus::kOk,
           "the prototype grasp --contacts {} on {} is not force closure (mu {}, {} cone edges, {} contacts); "
           "choose other points",
-          fmt::join(values, ","), obj.name(), gp.mu, gp.cone_edges, ContactModelName(gp.contact_model));
+          fmt::join(values, ","), in.object, gp.mu, gp.cone_edges, ContactModelName(gp.contact_model));
 
   json regions = json::array();
   for (std::size_t i = 0; i < res.regions.size(); ++i) {
@@ -130,12 +138,13 @@ nlohmann::json IcrJson(const objects::ObjectModel& obj, const std::vector<double
     }
     regions.push_back({{"finger", i}, {"initial", id_of(initial[i])}, {"size", res.regions[i].size()}, {"points", points}});
   }
-  json out{{"object", obj.name()},
+  json out{{"object", in.object},
            {"points",
             {{"kind", f.points},
              {"count", pts.size()},
              {"spacing", set.spacing},
              {"ids", !use_vertices ? "shell" : file_order ? "file vertex order" : "loaded mesh vertex order"}}},
+           {"torque_reference_from", f.torque_reference == "com" ? json(in.com_from) : json(f.torque_reference)},
            {"params",
             {{"mu", gp.mu},
              {"cone_edges", gp.cone_edges},
@@ -160,22 +169,71 @@ nlohmann::json IcrJson(const objects::ObjectModel& obj, const std::vector<double
   return out;
 }
 
+}  // namespace
+
+nlohmann::json IcrJson(const objects::ObjectModel& obj, const std::vector<double>& values, const IcrOptions& f) {
+  Require(f.points == "shell" || f.points == "vertices", "--points = {}; need shell or vertices", f.points);
+  IcrPoints in;
+  in.object = obj.name();
+  in.set = f.points == "vertices" ? objects::VertexPoints(obj.mesh()) : obj.shell();
+  // Vertex ids are the mesh file's own (its k-th vertex record) unless the mesh was
+  // decimated or is a primitive: then they follow the loaded mesh's vertex order.
+  in.file_order = f.points == "vertices" && obj.params().decimate_triangles == 0 && !obj.source_path().empty();
+  if (in.file_order) in.file_to_point = objects::FileVertexPoints(obj, in.set);
+  in.source = obj.source_path().string();
+  in.com_O = obj.mass().com_O;
+  in.com_from = obj.mass().com_overridden ? "the given centre of mass" : "the centre of mass";
+  return IcrOnPoints(in, values, f);
+}
+
+nlohmann::json IcrJson(const objects::SurfaceMesh& surface, const std::optional<Eigen::Vector3d>& com_O,
+                       const std::vector<double>& values, const IcrOptions& f) {
+  Require(f.points == "vertices", "--points = {}: an open mesh has vertices only (no point shell)", f.points);
+  IcrPoints in;
+  in.object = surface.name;
+  in.set = objects::VertexPoints(surface.mesh);
+  in.file_order = !surface.source.empty();
+  if (in.file_order)
+    in.file_to_point = objects::FileVertexPoints(surface.source, surface.scale, surface.bbox_O.diagonal().norm(), in.set);
+  in.source = surface.source.string();
+  // An open surface bounds no volume: its CM is unknown, so "com" is the given one or the
+  // area-weighted surface centroid, and the output says which.
+  in.com_O = com_O.value_or(surface.centroid_O);
+  in.com_from = com_O ? "the given centre of mass" : "the surface centroid (open mesh: no volume, no centre of mass)";
+  json out = IcrOnPoints(in, values, f);
+  out["mesh"] = {{"watertight", surface.report.watertight}, {"repairs", surface.report.notes}};
+  return out;
+}
+
 namespace {
 
 void RunIcr(const IcrFlags& f) {
   const auto values = ParseNumberList(f.contacts, "--contacts");
-  const objects::ObjectModel obj = LoadFromFlags(f.object);
-  const json out = IcrJson(obj, values, f.icr);
+  // Vertices need no volume: a mesh that cannot be closed is read as an open surface.
+  const objects::ObjectSource source = objects::ParseObjectSpec(f.object.spec);
+  std::optional<objects::SurfaceMesh> open;
+  if (f.icr.points == "vertices" && source.primitive == objects::PrimitiveKind::kNone) {
+    objects::SurfaceMesh surface = LoadSurfaceFromFlags(f.object);
+    if (!surface.report.watertight) {
+      Require(f.object.decimate == 0, "--decimate = {}: {} is an open mesh; decimation needs a closed one", f.object.decimate,
+              f.object.spec);
+      open = std::move(surface);
+    }
+  }
+  const json out = open ? IcrJson(*open, f.object.com.empty() ? std::optional<Eigen::Vector3d>() : Vec3Flag(f.object.com, "--com"),
+                                  values, f.icr)
+                        : IcrJson(LoadFromFlags(f.object), values, f.icr);
   if (f.object.json) {
     PrintJson(out);
     return;
   }
   const auto& t = out["timings_us"];
-  fmt::print("ICRs on {} ({} {} points): epsilon {:.6g}, epsilon_min {:.6g}, {} hull facets\n", obj.name(),
+  fmt::print("ICRs on {} ({} {} points): epsilon {:.6g}, epsilon_min {:.6g}, {} hull facets\n", out["object"].get<std::string>(),
              out["points"]["count"].get<std::size_t>(), f.icr.points, out["epsilon"].get<double>(), out["epsilon_min"].get<double>(),
              out["facets"].get<int>());
   for (const auto& r : out["regions"])
     fmt::print("  finger {}: {} points around point {}\n", r["finger"].get<int>(), r["size"].get<std::size_t>(), r["initial"].get<int>());
+  if (open) fmt::print("  open mesh: torque reference com is {}\n", out["torque_reference_from"].get<std::string>());
   fmt::print("  time (median of {}): hull {:.1f} us, setup {:.1f} us, growth {:.1f} us\n", f.icr.repeat,
              t["hull"]["median"].get<double>(), t["setup"]["median"].get<double>(), t["growth"]["median"].get<double>());
 }

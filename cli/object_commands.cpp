@@ -138,7 +138,9 @@ void AddObjectOptions(CLI::App* cmd, ObjectFlags& f, bool positional) {
       ->capture_default_str();
 }
 
-ObjectModel LoadObjectWith(const ObjectOptions& o, const std::string& prefix) {
+namespace {
+
+std::pair<objects::ObjectSource, objects::ObjectParams> SourceAndParams(const ObjectOptions& o, const std::string& prefix) {
   objects::ObjectSource source = objects::ParseObjectSpec(o.spec);
   auto need_prim = [&](const char* option, bool ok) {
     Require(ok, "{}{} does not apply to object {}", prefix, option, o.spec);
@@ -169,10 +171,10 @@ ObjectModel LoadObjectWith(const ObjectOptions& o, const std::string& prefix) {
   params.mass = o.mass;
   params.com_O = o.com;
   if (o.gravity) params.gravity_O = *o.gravity;
-  return objects::LoadObject(source, params);
+  return {source, params};
 }
 
-ObjectModel LoadFromFlags(const ObjectFlags& f) {
+ObjectOptions OptionsOfFlags(const ObjectFlags& f) {
   ObjectOptions o;
   o.spec = f.spec;
   if (!f.radius.empty()) o.radius = NumberFlag(f.radius, "--radius");
@@ -187,7 +189,21 @@ ObjectModel LoadFromFlags(const ObjectFlags& f) {
   o.spacing = f.spacing;
   o.seed = f.seed;
   o.decimate = f.decimate;
-  return LoadObjectWith(o, "--");
+  return o;
+}
+
+}  // namespace
+
+ObjectModel LoadObjectWith(const ObjectOptions& o, const std::string& prefix) {
+  const auto [source, params] = SourceAndParams(o, prefix);
+  return objects::LoadObject(source, params);
+}
+
+ObjectModel LoadFromFlags(const ObjectFlags& f) { return LoadObjectWith(OptionsOfFlags(f), "--"); }
+
+objects::SurfaceMesh LoadSurfaceFromFlags(const ObjectFlags& f) {
+  const auto [source, params] = SourceAndParams(OptionsOfFlags(f), "--");
+  return objects::LoadSurfaceMesh(source, params);
 }
 
 void RegisterObjectCommands(CLI::App& app) {

@@ -65,7 +65,7 @@ TriangleMesh FromSurfaceMesh(const Mesh& mesh) {
 
 }  // namespace
 
-TriangleMesh RepairClosedMesh(const TriangleMesh& input, const std::string& file, MeshReport& report) {
+TriangleMesh RepairMesh(const TriangleMesh& input, const std::string& file, MeshReport& report, bool allow_open) {
   report.input_vertices = static_cast<int>(input.vertices.size());
   report.input_triangles = static_cast<int>(input.triangles.size());
   if (input.triangles.empty()) Fail("{}: mesh has no triangles", file);
@@ -162,22 +162,48 @@ TriangleMesh RepairClosedMesh(const TriangleMesh& input, const std::string& file
                                          "limit of {:.0f} % of the bbox diagonal, {:.3g} mm)",
                                          filled, added, faired, 1e3 * largest_filled, 100 * kMaxHoleShare, 1e3 * kMaxHoleShare * diag));
     report.filled_holes = filled;
-    if (open_holes > 0)
+    if (open_holes > 0 && allow_open)
+      report.notes.push_back(fmt::format("left open: {} holes larger than {:.0f} % of the bbox diagonal; the largest is {:.3g} mm "
+                                         "around ({} border edges)", open_holes, 100 * kMaxHoleShare, 1e3 * largest_open,
+                                         largest_open_edges));
+    if (open_holes > 0 && !allow_open)
       Fail("{}: open mesh: {} holes larger than {:.0f} % of the bbox diagonal ({:.3g} mm around) cannot be filled; the largest is "
-           "{:.3g} mm around ({} border edges); graspmap needs a closed surface",
+           "{:.3g} mm around ({} border edges); graspmap needs a closed surface (only `icr --points vertices` takes an open one)",
            file, open_holes, 100 * kMaxHoleShare, 1e3 * kMaxHoleShare * diag, 1e3 * largest_open, largest_open_edges);
   }
   if (split > 0) {
     report.non_manifold_vertices += static_cast<int>(split);
     report.notes.push_back(fmt::format("split {} non-manifold vertices", split));
   }
+  auto fcc = mesh.add_property_map<Mesh::Face_index, std::size_t>("f:cc").first;
+  report.components = static_cast<int>(PMP::connected_components(mesh, fcc));
   if (!CGAL::is_closed(mesh)) {
     std::size_t border = 0;
     for (auto h : mesh.halfedges()) border += mesh.is_border(h) ? 1 : 0;
-    Fail("{}: open mesh: {} border edges remain after stitching; graspmap needs a closed surface", file, border);
+    if (!allow_open) Fail("{}: open mesh: {} border edges remain after stitching; graspmap needs a closed surface (only `icr --points vertices` takes an open one)", file, border);
+    // Outward has no meaning for an open surface: orient it so that the volume it bounds
+    // about its centroid is positive (outward for a scan with holes, a bowl's outside for a
+    // shell), consistently over the components that orient_polygon_soup joined.
+    Kernel::Vector_3 c(0, 0, 0);
+    for (auto v : mesh.vertices()) c += mesh.point(v) - CGAL::ORIGIN;
+    const Point centroid = CGAL::ORIGIN + c / static_cast<double>(mesh.number_of_vertices());
+    double signed_volume = 0.0;
+    for (auto f : mesh.faces()) {
+      std::array<Point, 3> p;
+      int k = 0;
+      for (auto v : CGAL::vertices_around_face(mesh.halfedge(f), mesh)) p[static_cast<std::size_t>(k++ % 3)] = mesh.point(v);
+      signed_volume += CGAL::scalar_product(p[0] - centroid, CGAL::cross_product(p[1] - centroid, p[2] - centroid)) / 6.0;
+    }
+    if (signed_volume < 0.0) {
+      PMP::reverse_face_orientations(mesh);
+      report.reoriented = true;
+    }
+    report.notes.push_back(fmt::format("open surface: {} border edges; no volume, mass or inside", border));
+    report.watertight = false;
+    TriangleMesh out = FromSurfaceMesh(mesh);
+    report.triangles = static_cast<int>(out.triangles.size());
+    return out;
   }
-  auto fcc = mesh.add_property_map<Mesh::Face_index, std::size_t>("f:cc").first;
-  report.components = static_cast<int>(PMP::connected_components(mesh, fcc));
   if (!PMP::is_outward_oriented(mesh)) {
     PMP::reverse_face_orientations(mesh);
     report.reoriented = true;

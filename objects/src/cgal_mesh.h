@@ -10,9 +10,10 @@
 namespace graspmap::objects {
 
 // Merges duplicate points, drops degenerate and duplicate triangles, orients the soup,
-// stitches borders, splits non-manifold vertices and orients faces outward. Throws Error
-// naming `file` when the result is still open or encloses no volume.
-TriangleMesh RepairClosedMesh(const TriangleMesh& input, const std::string& file, MeshReport& report);
+// stitches borders, fills small holes, splits non-manifold vertices and orients faces
+// outward. Throws Error naming `file` when the result is still open (unless allow_open:
+// then it is returned open, report.watertight false) or encloses no volume.
+TriangleMesh RepairMesh(const TriangleMesh& input, const std::string& file, MeshReport& report, bool allow_open = false);
 
 // Simplifies a closed mesh to about target_triangles by edge collapse (no-op when it has
 // fewer already).

@@ -275,61 +275,110 @@ Sidecar ReadObjectSidecar(const std::filesystem::path& path) {
 
 }  // namespace
 
+namespace {
+
+// The mesh an object is made of, as read: a primitive's, or a mesh file's (through its
+// sidecar), scaled to metres; the sidecar's mass, CM and name.
+struct InputMesh {
+  TriangleMesh mesh;
+  std::string file;                  // for messages: the mesh path, or the primitive's name
+  std::filesystem::path mesh_path;   // empty for primitives
+  double scale = 1.0;                // the sidecar's, times params.scale
+  std::optional<double> mass;
+  // Plain flag + value: GCC 12 warns spuriously on std::optional<Eigen::Vector3d> here.
+  bool has_com = false;
+  Eigen::Vector3d com = Eigen::Vector3d::Zero();
+  std::string name;
+};
+
+InputMesh ReadInputMesh(const ObjectSource& source, const ObjectParams& params, Hasher& hasher) {
+  InputMesh in;
+  in.name = source.name;
+  in.mass = params.mass;
+  in.has_com = params.com_O.has_value();
+  in.com = params.com_O.value_or(Eigen::Vector3d::Zero());
+  if (source.primitive != PrimitiveKind::kNone) {
+    Require(params.scale == 1.0, "scale = {} applies to mesh files; object {} is a primitive, sized by its spec", params.scale,
+            source.name);
+    in.mesh = MakePrimitiveMesh(source);
+    in.file = source.name;
+    return in;
+  }
+  std::filesystem::path mesh_path = source.path;
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(source.path, ec)) Fail("{}: object file not found", source.path.string());
+  if (source.path.extension() == ".toml") {
+    const Sidecar side = ReadObjectSidecar(source.path);
+    hasher.UpdateFile(source.path);
+    mesh_path = side.mesh;
+    in.scale = side.scale;
+    if (!in.mass) in.mass = side.mass;
+    if (!in.has_com && side.com) {
+      in.has_com = true;
+      in.com = *side.com;
+    }
+    if (in.name.rfind("ycb:", 0) != 0) in.name = side.name;
+  }
+  in.mesh_path = mesh_path;
+  in.file = mesh_path.string();
+  in.mesh = LoadMeshFile(mesh_path);
+  in.scale *= params.scale;
+  if (in.scale != 1.0)
+    for (auto& v : in.mesh.vertices) v *= in.scale;
+  // A graspable object fits in a few metres; larger means the file is in other units.
+  constexpr double kMaxObjectSize = 3.0;  // m
+  Eigen::AlignedBox3d box;
+  for (const auto& v : in.mesh.vertices) box.extend(v);
+  if (!box.isEmpty() && box.sizes().maxCoeff() > kMaxObjectSize) {
+    const double size = box.sizes().maxCoeff();
+    const double hint = size / 1000.0 <= kMaxObjectSize ? 0.001 : std::pow(10.0, -std::ceil(std::log10(size / kMaxObjectSize)));
+    Fail("{}: the mesh's bounding box is {:.4g} x {:.4g} x {:.4g} m{}; meshes are read in metres and a graspable object is "
+         "at most {} m: give its unit, e.g. --scale {} (scale = {} in an object sidecar or [object_params])",
+         in.file, box.sizes().x(), box.sizes().y(), box.sizes().z(), in.scale != 1.0 ? fmt::format(" after scale {}", in.scale) : "",
+         kMaxObjectSize, hint, hint);
+  }
+  return in;
+}
+
+}  // namespace
+
+SurfaceMesh LoadSurfaceMesh(const ObjectSource& source, const ObjectParams& params) {
+  Validate(params);
+  Hasher hasher;
+  InputMesh in = ReadInputMesh(source, params, hasher);
+  SurfaceMesh out;
+  out.name = in.name;
+  out.source = in.mesh_path;
+  out.scale = in.scale;
+  out.mesh = RepairMesh(in.mesh, in.file, out.report, /*allow_open=*/true);
+  out.bbox_O = Bounds(out.mesh);
+  double area = 0.0;
+  Eigen::Vector3d moment = Eigen::Vector3d::Zero();
+  for (const auto& t : out.mesh.triangles) {
+    const auto& a = out.mesh.vertices[static_cast<std::size_t>(t[0])];
+    const auto& b = out.mesh.vertices[static_cast<std::size_t>(t[1])];
+    const auto& c = out.mesh.vertices[static_cast<std::size_t>(t[2])];
+    const double A = 0.5 * (b - a).cross(c - a).norm();
+    area += A;
+    moment += A * (a + b + c) / 3.0;
+  }
+  out.centroid_O = area > 0.0 ? Eigen::Vector3d(moment / area) : out.bbox_O.center();
+  return out;
+}
+
 ObjectModel LoadObject(const ObjectSource& source, const ObjectParams& params) {
   Validate(params);
   ObjectModel model;
   model.params_ = params;
-  model.name_ = source.name;
-  TriangleMesh input;
-  std::string file;
-  std::optional<double> mass = params.mass;
-  // Plain flag + value: GCC 12 warns spuriously on std::optional<Eigen::Vector3d> here.
-  bool has_com = params.com_O.has_value();
-  Eigen::Vector3d com = params.com_O.value_or(Eigen::Vector3d::Zero());
   Hasher hasher;
-  double scale = 1.0;  // the sidecar's, times params.scale
-  if (source.primitive != PrimitiveKind::kNone) {
-    Require(params.scale == 1.0, "scale = {} applies to mesh files; object {} is a primitive, sized by its spec", params.scale,
-            source.name);
-    input = MakePrimitiveMesh(source);
-    file = source.name;
-  } else {
-    std::filesystem::path mesh_path = source.path;
-    std::error_code ec;
-    if (!std::filesystem::is_regular_file(source.path, ec)) Fail("{}: object file not found", source.path.string());
-    if (source.path.extension() == ".toml") {
-      const Sidecar side = ReadObjectSidecar(source.path);
-      hasher.UpdateFile(source.path);
-      mesh_path = side.mesh;
-      scale = side.scale;
-      if (!mass) mass = side.mass;
-      if (!has_com && side.com) {
-        has_com = true;
-        com = *side.com;
-      }
-      if (model.name_.rfind("ycb:", 0) != 0) model.name_ = side.name;
-    }
-    model.source_path_ = mesh_path;
-    file = mesh_path.string();
-    input = LoadMeshFile(mesh_path);
-    scale *= params.scale;
-    model.mesh_scale_ = scale;
-    if (scale != 1.0)
-      for (auto& v : input.vertices) v *= scale;
-    // A graspable object fits in a few metres; larger means the file is in other units.
-    constexpr double kMaxObjectSize = 3.0;  // m
-    Eigen::AlignedBox3d box;
-    for (const auto& v : input.vertices) box.extend(v);
-    if (!box.isEmpty() && box.sizes().maxCoeff() > kMaxObjectSize) {
-      const double size = box.sizes().maxCoeff();
-      const double hint = size / 1000.0 <= kMaxObjectSize ? 0.001 : std::pow(10.0, -std::ceil(std::log10(size / kMaxObjectSize)));
-      Fail("{}: the mesh's bounding box is {:.4g} x {:.4g} x {:.4g} m{}; meshes are read in metres and a graspable object is "
-           "at most {} m: give its unit, e.g. --scale {} (scale = {} in an object sidecar or [object_params])",
-           file, box.sizes().x(), box.sizes().y(), box.sizes().z(), scale != 1.0 ? fmt::format(" after scale {}", scale) : "",
-           kMaxObjectSize, hint, hint);
-    }
-  }
-  model.mesh_ = RepairClosedMesh(input, file, model.report_);
+  InputMesh in = ReadInputMesh(source, params, hasher);
+  model.name_ = in.name;
+  model.source_path_ = in.mesh_path;
+  model.mesh_scale_ = in.scale;
+  const std::optional<double> mass = in.mass;
+  const bool has_com = in.has_com;
+  const Eigen::Vector3d com = in.com;
+  model.mesh_ = RepairMesh(in.mesh, in.file, model.report_);
   if (params.decimate_triangles > 0 && static_cast<int>(model.mesh_.triangles.size()) > params.decimate_triangles) {
     model.report_.decimated_from = static_cast<int>(model.mesh_.triangles.size());
     model.mesh_ = DecimateMesh(model.mesh_, params.decimate_triangles);

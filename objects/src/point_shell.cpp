@@ -243,9 +243,14 @@ Eigen::Vector3d ShellTangent(const Eigen::Vector3d& n) {
 
 std::vector<int> FileVertexPoints(const ObjectModel& object, const PointShell& vertex_points) {
   Require(!object.source_path().empty(), "object {} is a primitive: its vertices have no file order", object.name());
-  std::vector<Eigen::Vector3d> file = ReadFileVertices(object.source_path());
-  for (auto& v : file) v *= object.mesh_scale();  // as LoadObject read them
-  const double tol = kFileVertexTolerance * object.bbox_O().diagonal().norm();
+  return FileVertexPoints(object.source_path(), object.mesh_scale(), object.bbox_O().diagonal().norm(), vertex_points);
+}
+
+std::vector<int> FileVertexPoints(const std::filesystem::path& mesh_file, double scale, double size,
+                                  const PointShell& vertex_points) {
+  std::vector<Eigen::Vector3d> file = ReadFileVertices(mesh_file);
+  for (auto& v : file) v *= scale;  // as LoadObject read them
+  const double tol = kFileVertexTolerance * size;
   Cloud cloud{&vertex_points.p_O};
   KdTree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(16));
   tree.buildIndex();

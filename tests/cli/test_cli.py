@@ -223,6 +223,28 @@ rm = run("icr", "--object", str(mm_cube), "--scale", "0.001", "--points", "verti
          "--mu", "0.8", "--json")
 jm = json.loads(rm.stdout) if rm.returncode == 0 else {}
 check("icr vertices of a scaled mesh", rm.returncode == 0 and [reg["initial"] for reg in jm["regions"]] == want, rm.stdout[:300] + rm.stderr)
+# An open mesh (the cube without its top face, issue 24): --points vertices needs no volume,
+# so it runs; "com" is the area-weighted surface centroid, which for this cube is analytic
+# (bottom 1 unit at z = 0, four sides at z = 3 cm: 0.12 / 5 = 2.4 cm up). --points shell
+# needs a closed mesh and says so.
+open_lines = [l for l in obj_lines if not l.startswith("f ")]
+for a, b, c, d in faces[:1] + faces[2:]:
+    open_lines += [f"f {rec[a] + 1} {rec[b] + 1} {rec[c] + 1}", f"f {rec[a] + 1} {rec[c] + 1} {rec[d] + 1}"]
+open_obj = tmp / "open_cube.obj"
+open_obj.write_text("\n".join(open_lines) + "\n")
+ro = run("icr", "--object", str(open_obj), "--points", "vertices", "--contacts", ",".join(map(str, ids)), "--mu", "1.0", "--json")
+jo = json.loads(ro.stdout) if ro.returncode == 0 else {}
+check("icr vertices on an open mesh", ro.returncode == 0 and jo["force_closure"] and not jo["mesh"]["watertight"]
+      and jo["points"]["ids"] == "file vertex order" and [reg["initial"] for reg in jo["regions"]] == want
+      and jo["torque_reference_from"].startswith("the surface centroid")
+      and all(abs(a - b) < 1e-9 for a, b in zip(jo["params"]["torque_reference"], [0.03, 0.03, 0.024])), ro.stdout[:400] + ro.stderr)
+ro = run("icr", "--object", str(open_obj), "--points", "vertices", "--contacts", ",".join(map(str, ids)), "--mu", "1.0",
+         "--com", "0.03,0.03,0.03", "--json")
+check("icr on an open mesh takes --com", ro.returncode == 0 and json.loads(ro.stdout)["params"]["torque_reference"] == [0.03, 0.03, 0.03],
+      ro.stdout[-300:] + ro.stderr)
+ro = run("icr", "--object", str(open_obj), "--contacts", "0,1")
+check("icr shell on an open mesh refused", ro.returncode == 1 and "open_cube.obj: open mesh: 1 holes larger than 10 % of the bbox diagonal"
+      in ro.stderr and "only `icr --points vertices` takes an open one" in ro.stderr, ro.stderr)
 rv = run("icr", "--object", str(cube_obj), "--points", "vertices", "--contacts", "0,1,2,16")
 check("icr vertices out of range", rv.returncode == 1 and "--contacts item 3 = 16 is out of range 0..15 for the 16 vertices of" in rv.stderr,
       rv.stderr)

@@ -203,6 +203,25 @@ std::shared_ptr<fcl::CollisionGeometry<double>> MakeObbBvh(const TriangleMesh& m
 // map to the same point. Throws Error for primitives and for unsupported formats.
 inline constexpr double kFileVertexTolerance = 1e-6;
 std::vector<int> FileVertexPoints(const ObjectModel& object, const PointShell& vertex_points);
+// The same for a mesh file read at `scale`; `size` is the loaded mesh's bbox diagonal.
+std::vector<int> FileVertexPoints(const std::filesystem::path& mesh_file, double scale, double size,
+                                  const PointShell& vertex_points);
+
+// A mesh read for its surface only (`graspmap icr --points vertices`, where no volume is
+// needed): repaired and its holes filled as LoadObject does, but left open where it cannot
+// be closed, with no mass, shell or inside test. A closed surface is oriented outward; an
+// open one so that the volume it bounds about its centroid is positive (report.notes says
+// so, report.watertight is false).
+struct SurfaceMesh {
+  std::string name;
+  std::filesystem::path source;  // the mesh file; empty for primitives
+  double scale = 1.0;            // as ObjectModel::mesh_scale
+  TriangleMesh mesh;
+  MeshReport report;
+  Eigen::Vector3d centroid_O = Eigen::Vector3d::Zero();  // area-weighted, of the surface
+  Eigen::AlignedBox3d bbox_O;
+};
+SurfaceMesh LoadSurfaceMesh(const ObjectSource& source, const ObjectParams& params = {});
 // The object's mesh with at most max_triangles triangles (edge-collapse decimation), for
 // map files and viewers; the mesh itself when it is small enough or cannot be decimated.
 TriangleMesh DisplayMesh(const ObjectModel& object, int max_triangles);

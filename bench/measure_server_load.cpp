@@ -87,8 +87,8 @@ graspmap::store::MapData Synthetic(std::size_t P) {
   store::ObjectGeometry og;
   og.vertices = {0, 0, 0, 0.01f, 0, 0, 0, 0.01f, 0};
   og.triangles = {0, 1, 2};
-  og.r_c = 0.02;
-  og.h_t = og.h_b = 0.05;
+  og.cylinder.r_c = 0.02;
+  og.cylinder.h_t = og.cylinder.h_b = 0.05;
   m.object = og;
   return m;
 }

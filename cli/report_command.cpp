@@ -4,6 +4,7 @@
 // 3-D maps of one object side by side on demand.
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <numeric>
 
@@ -116,14 +117,16 @@ void Report(const ReportFlags& f) {
     c.valid = s.valid;
     c.voxels_with_valid = s.voxels_with_valid;
     c.potential = s.potential;
-    c.median_epsilon = s.epsilon.p50;
-    c.median_liftable = m.has_safe_weight() ? s.safe_weight.p50 : s.max_weight.p50;
+    // A map without valid poses has no median and no share (null in JSON, "-" printed).
+    constexpr double kNone = std::numeric_limits<double>::quiet_NaN();
+    c.median_epsilon = s.valid > 0 ? s.epsilon.p50 : kNone;
+    c.median_liftable = s.valid > 0 ? (m.has_safe_weight() ? s.safe_weight.p50 : s.max_weight.p50) : kNone;
     std::int64_t directions = 0;
     for (const auto n : s.valid_per_direction) directions += n > 0;
     c.direction_share = s.k_z > 0 ? static_cast<double>(directions) / s.k_z : 0.0;
     c.object_weight = m.attrs.object_mass * objects::kStandardGravity;
     for (std::size_t r = 0; r < m.num_poses(); ++r) c.holding += m.liftable_weight(r) >= c.object_weight;
-    c.hold_share = c.valid > 0 ? static_cast<double>(c.holding) / static_cast<double>(c.valid) : 0.0;
+    c.hold_share = c.valid > 0 ? static_cast<double>(c.holding) / static_cast<double>(c.valid) : kNone;
     c.parameters = fmt::format("r {} m, {} x {} orientations, mu {}, friction_safety {}", m.resolution, m.attrs.k_z, m.attrs.k_xy,
                                m.attrs.mu, m.has_safe_weight() ? fmt::format("{}", m.attrs.friction_safety) : "none (max_weight)");
     if (!m.has_safe_weight())
@@ -156,9 +159,10 @@ void Report(const ReportFlags& f) {
     });
   }
   struct Total {
-    int objects = 0, first = 0;
+    int objects = 0, first = 0, with_poses = 0;
     std::int64_t valid = 0, holding = 0;
-    double direction_share = 0.0, hold_share = 0.0;  // means over the hand's objects
+    double direction_share = 0.0;  // mean over the hand's objects
+    double hold_share = 0.0;       // mean over those where it has valid poses
   };
   std::map<std::string, Total> totals;
   for (const auto& h : hands) {
@@ -170,11 +174,14 @@ void Report(const ReportFlags& f) {
       t.valid += c->valid;
       t.holding += c->holding;
       t.direction_share += c->direction_share;
-      t.hold_share += c->hold_share;
+      if (c->valid > 0) {
+        t.hold_share += c->hold_share;
+        ++t.with_poses;
+      }
       t.first += ranking[o].front() == h;
     }
     t.direction_share /= std::max(1, t.objects);
-    t.hold_share /= std::max(1, t.objects);
+    t.hold_share = t.with_poses > 0 ? t.hold_share / t.with_poses : std::numeric_limits<double>::quiet_NaN();
   }
 
   json matrix = json::object();
@@ -258,18 +265,21 @@ void Report(const ReportFlags& f) {
                {"hand_totals", hand_totals}, {"notes", notes}, {"html", f.html.empty() ? json() : json(f.html)}});
     return;
   }
-  // Text: the headline matrix (valid poses, and the share that holds the weight), rankings, totals.
-  std::size_t w = 4;
-  for (const auto& h : hands) w = std::max(w, h.size());
+  // Text: the headline matrix (valid poses, and the share that holds the weight), objects
+  // down and hands across, so that long object names stay whole; rankings; totals.
+  std::size_t wo = 6;
+  for (const auto& o : objects) wo = std::max(wo, o.size());
+  std::vector<std::size_t> wh;
+  for (const auto& h : hands) wh.push_back(std::max<std::size_t>(h.size(), 13));
   fmt::print("{} hands x {} objects: valid poses (share that holds the object's weight)\n", hands.size(), objects.size());
-  fmt::print("  {:<{}}", "", w);
-  for (const auto& o : objects) fmt::print(" {:>20}", o.substr(0, 20));
+  fmt::print("  {:<{}}", "", wo);
+  for (std::size_t i = 0; i < hands.size(); ++i) fmt::print(" {:>{}}", hands[i], wh[i]);
   fmt::print("\n");
-  for (const auto& h : hands) {
-    fmt::print("  {:<{}}", h, w);
-    for (const auto& o : objects) {
-      const Cell* c = cell(h, o);
-      fmt::print(" {:>20}", c ? fmt::format("{} ({:.2f})", c->valid, c->hold_share) : "-");
+  for (const auto& o : objects) {
+    fmt::print("  {:<{}}", o, wo);
+    for (std::size_t i = 0; i < hands.size(); ++i) {
+      const Cell* c = cell(hands[i], o);
+      fmt::print(" {:>{}}", !c ? "-" : c->valid > 0 ? fmt::format("{} ({:.2f})", c->valid, c->hold_share) : "0", wh[i]);
     }
     fmt::print("\n");
   }
@@ -279,11 +289,13 @@ void Report(const ReportFlags& f) {
     for (const auto& h : ranking[o]) items.push_back(fmt::format("{} {}", h, cell(h, o)->holding));
     fmt::print("  {}: {}\n", o, fmt::join(items, " > "));
   }
+  std::size_t w = 4;
+  for (const auto& h : hands) w = std::max(w, h.size());
   fmt::print("per hand: objects, valid poses, poses that hold, mean direction share, mean hold share, first places\n");
   for (const auto& h : hands) {
     const Total& t = totals[h];
-    fmt::print("  {:<{}} {:>3} {:>9} {:>9} {:>6.2f} {:>6.2f} {:>3}\n", h, w, t.objects, t.valid, t.holding, t.direction_share,
-               t.hold_share, t.first);
+    fmt::print("  {:<{}} {:>3} {:>9} {:>9} {:>6.2f} {:>6} {:>3}\n", h, w, t.objects, t.valid, t.holding, t.direction_share,
+               std::isnan(t.hold_share) ? "-" : fmt::format("{:.2f}", t.hold_share), t.first);
   }
   if (!f.html.empty()) fmt::print("wrote {}\n", f.html);
 }

@@ -73,8 +73,7 @@ MergeResult MergeShards(const std::vector<std::filesystem::path>& files, const s
     const auto& o = shards[i].object;
     const auto& o0 = shards[0].object;
     const bool same_object = o.has_value() == o0.has_value() &&
-                             (!o || (o->vertices == o0->vertices && o->triangles == o0->triangles && o->r_c == o0->r_c &&
-                                     o->h_t == o0->h_t && o->h_b == o0->h_b));
+                             (!o || (o->vertices == o0->vertices && o->triangles == o0->triangles && o->cylinder == o0->cylinder));
     Require(shards[i].orientations == shards[0].orientations && shards[i].attrs.finger_names == shards[0].attrs.finger_names &&
                 shards[i].attrs.joint_names == shards[0].attrs.joint_names && same_object &&
                 shards[i].attrs.approach_axis_P == shards[0].attrs.approach_axis_P,

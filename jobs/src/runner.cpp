@@ -324,11 +324,7 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
   const auto& box = object.bbox_O();
   og.bbox_min = {box.min().x(), box.min().y(), box.min().z()};
   og.bbox_max = {box.max().x(), box.max().y(), box.max().z()};
-  const auto& cyl = object.inscribed_cylinder();
-  og.cylinder_up = {cyl.up_O.x(), cyl.up_O.y(), cyl.up_O.z()};
-  og.r_c = cyl.r_c;
-  og.h_t = cyl.h_t;
-  og.h_b = cyl.h_b;
+  og.cylinder = object.inscribed_cylinder();
   d.object = std::move(og);
   d.hand = ToHandGeometry(hand, p);
   d.n = {map.grid.n.x(), map.grid.n.y(), map.grid.n.z()};

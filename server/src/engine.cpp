@@ -370,10 +370,8 @@ ServedMap::ServedMap(std::string id, std::filesystem::path file, store::MapData 
     R_OP_.push_back(Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized());
   }
   const auto& og = *data_.object;
-  stored_cylinder_.up_O = Vec(og.cylinder_up).normalized();
-  stored_cylinder_.r_c = og.r_c;
-  stored_cylinder_.h_t = og.h_t;
-  stored_cylinder_.h_b = og.h_b;
+  stored_cylinder_ = og.cylinder;
+  stored_cylinder_.up_O.normalize();
   // Another gravity direction than the map's (the object placed otherwise) takes the
   // cylinder from the stored display mesh, sampled at 3 mm: approximate where the mesh
   // was decimated; eq. 4.8 only uses it to tell top, side and bottom approaches apart.

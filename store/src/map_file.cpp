@@ -783,10 +783,11 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
       w.Attribute<std::int64_t>(g, "decimated_from", o.decimated_from);
       w.Attribute<double>(g, "bbox_min", std::vector<double>(o.bbox_min.begin(), o.bbox_min.end()));
       w.Attribute<double>(g, "bbox_max", std::vector<double>(o.bbox_max.begin(), o.bbox_max.end()));
-      w.Attribute<double>(g, "cylinder_up", std::vector<double>(o.cylinder_up.begin(), o.cylinder_up.end()));
-      w.Attribute<double>(g, "r_c", o.r_c);
-      w.Attribute<double>(g, "h_t", o.h_t);
-      w.Attribute<double>(g, "h_b", o.h_b);
+      const GravityCylinder& c = o.cylinder;
+      w.Attribute<double>(g, "cylinder_up", std::vector<double>(c.up_O.data(), c.up_O.data() + 3));
+      w.Attribute<double>(g, "r_c", c.r_c);
+      w.Attribute<double>(g, "h_t", c.h_t);
+      w.Attribute<double>(g, "h_b", c.h_b);
     }
     if (m.hand) {
       const HandGeometry& h = *m.hand;
@@ -990,12 +991,14 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
     };
     vec3("bbox_min", o.bbox_min);
     vec3("bbox_max", o.bbox_max);
-    vec3("cylinder_up", o.cylinder_up);
-    o.r_c = r.Scalar<double>(g, "/object", "r_c");
-    o.h_t = r.Scalar<double>(g, "/object", "h_t");
-    o.h_b = r.Scalar<double>(g, "/object", "h_b");
-    Require(o.r_c >= 0.0 && o.h_t >= 0.0 && o.h_b >= 0.0 && std::isfinite(o.r_c + o.h_t + o.h_b),
-            "{}: /object inscribed cylinder r_c = {}, h_t = {}, h_b = {}; need finite values >= 0", file, o.r_c, o.h_t, o.h_b);
+    GravityCylinder& c = o.cylinder;
+    const auto up = r.Attribute<double>(g, "/object", "cylinder_up", 3);
+    c.up_O = Eigen::Vector3d(up[0], up[1], up[2]);
+    c.r_c = r.Scalar<double>(g, "/object", "r_c");
+    c.h_t = r.Scalar<double>(g, "/object", "h_t");
+    c.h_b = r.Scalar<double>(g, "/object", "h_b");
+    Require(c.r_c >= 0.0 && c.h_t >= 0.0 && c.h_b >= 0.0 && std::isfinite(c.r_c + c.h_t + c.h_b),
+            "{}: /object inscribed cylinder r_c = {}, h_t = {}, h_b = {}; need finite values >= 0", file, c.r_c, c.h_t, c.h_b);
     m.object = std::move(o);
   }
   if (m.schema_version >= 5 && r.HasLink(root, "hand")) {

@@ -77,10 +77,7 @@ inline store::MapData SyntheticMap() {
   store::ObjectGeometry o;
   o.vertices = {0, 0, 0, 0.01f, 0, 0, 0, 0.01f, 0};
   o.triangles = {0, 1, 2};
-  o.cylinder_up = {0, 0, 1};
-  o.r_c = 0.02;
-  o.h_t = 0.05;
-  o.h_b = 0.05;
+  o.cylinder = {Eigen::Vector3d::UnitZ(), 0.02, 0.05, 0.05};
   m.object = o;
   return m;
 }

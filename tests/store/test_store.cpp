@@ -173,10 +173,7 @@ TEST(MapFile, ObjectGeometryRoundTrips) {
   o.decimated_from = 100;
   o.bbox_min = {0, 0, 0};
   o.bbox_max = {1, 1, 1};
-  o.cylinder_up = {0, 0, 1};
-  o.r_c = 0.1;
-  o.h_t = 0.2;
-  o.h_b = 0.3;
+  o.cylinder = {Eigen::Vector3d::UnitZ(), 0.1, 0.2, 0.3};
   m.object = o;
   m.attrs.approach_axis_P = std::array<double, 3>{1.0, 0.0, 0.0};
   WriteMap(m, dir / "o.h5");
@@ -185,7 +182,7 @@ TEST(MapFile, ObjectGeometryRoundTrips) {
   EXPECT_EQ(r.object->vertices, o.vertices);
   EXPECT_EQ(r.object->triangles, o.triangles);
   EXPECT_EQ(r.object->decimated_from, 100);
-  EXPECT_EQ(r.object->h_b, 0.3);
+  EXPECT_EQ(r.object->cylinder, (GravityCylinder{Eigen::Vector3d::UnitZ(), 0.1, 0.2, 0.3}));
   EXPECT_EQ(r.attrs.approach_axis_P, m.attrs.approach_axis_P);
   EXPECT_FALSE(ReadMap([&] {
                  WriteMap(Synthetic(), dir / "plain.h5");

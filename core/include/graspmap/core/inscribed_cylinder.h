@@ -18,6 +18,9 @@ struct GravityCylinder {
   double r_c = 0.0;  // radius
   double h_t = 0.0;  // from the CM up to the top face
   double h_b = 0.0;  // from the CM down to the bottom face
+  bool operator==(const GravityCylinder& o) const {
+    return up_O == o.up_O && r_c == o.r_c && h_t == o.h_t && h_b == o.h_b;
+  }
 };
 
 // Surface samples are the obstacles: the result is exact up to their spacing.

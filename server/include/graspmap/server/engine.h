@@ -4,7 +4,6 @@
 // (service.h) is a thin adapter over these functions. Depends on store/ (and core) only.
 #include <cstdint>
 #include <filesystem>
-#include <memory>
 #include <atomic>
 #include <memory>
 #include <mutex>
@@ -23,8 +22,6 @@
 
 namespace graspmap::server {
 
-// The inscribed cylinder of eq. 4.8: coaxial with the gravity line through the CM, radius
-// r_c, reaching h_t up (against gravity) and h_b down from the CM.
 // A request's own mistake (a field out of range, not finite, not a unit quaternion):
 // INVALID_ARGUMENT. Any other Error on a call is the map's or ours: INTERNAL.
 class RequestError : public Error {

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "graspmap/core/inscribed_cylinder.h"
 #include "graspmap/core/map_stats.h"
 #include "graspmap/core/voxel_grid.h"
 
@@ -54,8 +55,7 @@ struct ObjectGeometry {
   std::int64_t decimated_from = 0;        // triangles of the analysed mesh when decimated for display; 0: not
   std::array<double, 3> bbox_min{0.0, 0.0, 0.0}, bbox_max{0.0, 0.0, 0.0};
   // Inscribed cylinder along the map's gravity (eq. 4.8), from the full mesh and shell.
-  std::array<double, 3> cylinder_up{0.0, 0.0, 1.0};
-  double r_c = 0.0, h_t = 0.0, h_b = 0.0;
+  GravityCylinder cylinder;
 };
 
 // /hand (schema 5): what the server needs of the hand without the hands library: the

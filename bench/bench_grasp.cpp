@@ -344,11 +344,12 @@ void BM_ReachableSets(benchmark::State& state) {
     X.translation() = object.mass().com_O + (0.05 + 0.10 * u01(rng)) * u;
     poses.push_back(X);
   }
+  ReachabilityScratch scratch;
   ReachabilityResult res;
   std::size_t i = 0;
   double reachable = 0, tested = 0;
   for (auto _ : state) {
-    ComputeReachableSets(hand, ws, object, index, poses[i++ % poses.size()], 0.5, res);
+    ComputeReachableSets(hand, ws, object, index, poses[i++ % poses.size()], 0.5, scratch, res);
     for (const auto& f : res.fingers) reachable += static_cast<double>(f.points.size());
     tested += res.candidates_tested;
   }

@@ -312,7 +312,7 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
     return;
   }
   // 3.5.2: reachable sets.
-  ComputeReachableSets(hand, ws, object, index, X_OP, gp.mu, sc.reach);
+  ComputeReachableSets(hand, ws, object, index, X_OP, gp.mu, sc.reach_scratch, sc.reach);
   for (int f = 0; f < nf; ++f) {
     out.reachable[static_cast<std::size_t>(f)] = static_cast<int>(sc.reach.fingers[static_cast<std::size_t>(f)].points.size());
     if (out.reachable[static_cast<std::size_t>(f)] > 0 && (params.fingers >> f & 1u)) out.fingers.push_back(f);

@@ -1,5 +1,7 @@
 #include "graspmap/pipeline/reachability.h"
 
+#include "reachability_tables.h"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -411,32 +413,32 @@ ReachabilityIndex BuildReachabilityIndex(const hands::HandModel& hand, const han
   Require(std::isfinite(mu) && mu >= 0.0, "reachability index mu = {}; need a finite value >= 0", mu);
   Require(ws.fingers.size() == hand.fingers().size(), "workspace has {} fingers but hand {} has {}", ws.fingers.size(),
           hand.name(), hand.fingers().size());
-  ReachabilityIndex index;
+  auto index = std::make_shared<ReachabilityIndex::Tables>();
   const auto& shell = object.shell();
   for (std::size_t f = 0; f < ws.fingers.size(); ++f) {
     const double r = hand.fingers()[f].radius;
     int grid = -1;
-    for (std::size_t g = 0; g < index.radii.size(); ++g)
-      if (index.radii[g] == r) grid = static_cast<int>(g);
+    for (std::size_t g = 0; g < index->radii.size(); ++g)
+      if (index->radii[g] == r) grid = static_cast<int>(g);
     if (grid < 0) {
       std::vector<Eigen::Vector3d> centres(shell.size());
       for (std::size_t k = 0; k < shell.size(); ++k) centres[k] = shell.p_O[k] - r * shell.n_O[k];
-      grid = static_cast<int>(index.radii.size());
-      index.radii.push_back(r);
-      index.centres.emplace_back(centres, shell.n_O, cell_size);
+      grid = static_cast<int>(index->radii.size());
+      index->radii.push_back(r);
+      index->tip_centre_grids.emplace_back(centres, shell.n_O, cell_size);
     }
-    index.finger_grid.push_back(grid);
+    index->finger_grid.push_back(grid);
   }
   // The per-finger tables are independent (and deterministic): one task per finger.
-  index.fingers.resize(ws.fingers.size());
-  index.voxels.resize(ws.fingers.size());
+  index->coarse.resize(ws.fingers.size());
+  index->bits.resize(ws.fingers.size());
   tbb::parallel_for(std::size_t{0}, ws.fingers.size(), [&](std::size_t f) {
     const double L = DirectionalLimit(mu, hand.fingers()[f].pad_half_angle);
     // Every tip centre of a grid cell lies within the grid's largest radius of the cell centre.
-    index.fingers[f] = CoarseReach(ws.fingers[f], index.centres[static_cast<std::size_t>(index.finger_grid[f])].max_radius(), L);
-    index.voxels[f] = ReachBits(ws.fingers[f], mu, L);
+    index->coarse[f] = CoarseReach(ws.fingers[f], index->tip_centre_grids[static_cast<std::size_t>(index->finger_grid[f])].max_radius(), L);
+    index->bits[f] = ReachBits(ws.fingers[f], mu, L);
   });
-  return index;
+  return ReachabilityIndex(std::move(index));
 }
 
 namespace {
@@ -485,21 +487,31 @@ int BestPose(const hands::Finger& finger, const hands::FingerWorkspace& fw, int 
 
 }  // namespace
 
+ReachabilityIndex::ReachabilityIndex() : tables_(std::make_shared<const Tables>()) {}
+ReachabilityIndex::ReachabilityIndex(std::shared_ptr<const Tables> tables) : tables_(std::move(tables)) {}
+bool ReachabilityIndex::direct() const { return tables_->direct; }
+
+ReachabilityScratch::ReachabilityScratch() : impl_(std::make_unique<Impl>()) {}
+ReachabilityScratch::~ReachabilityScratch() = default;
+ReachabilityScratch::ReachabilityScratch(ReachabilityScratch&&) noexcept = default;
+ReachabilityScratch& ReachabilityScratch::operator=(ReachabilityScratch&&) noexcept = default;
+
 ReachabilityIndex DirectReachabilityIndex(const hands::HandModel& hand) {
-  ReachabilityIndex index;
-  index.direct = true;
-  index.finger_grid.assign(hand.fingers().size(), -1);
-  return index;
+  auto index = std::make_shared<ReachabilityIndex::Tables>();
+  index->direct = true;
+  index->finger_grid.assign(hand.fingers().size(), -1);
+  return ReachabilityIndex(std::move(index));
 }
 
 void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::ObjectModel& object,
-                          const ReachabilityIndex& index, const Eigen::Isometry3d& X_OP, double mu,
-                          ReachabilityResult& out) {
+                          const ReachabilityIndex& handle, const Eigen::Isometry3d& X_OP, double mu,
+                          ReachabilityScratch& scratch, ReachabilityResult& out) {
+  const ReachabilityIndex::Tables& index = handle.tables();
   const auto& shell = object.shell();
   const int nf = static_cast<int>(hand.fingers().size());
-  Require(static_cast<int>(ws.fingers.size()) == nf && (index.direct || static_cast<int>(index.fingers.size()) == nf),
+  Require(static_cast<int>(ws.fingers.size()) == nf && (index.direct || static_cast<int>(index.coarse.size()) == nf),
           "workspace has {} fingers and the reachability index {}, but hand {} has {}", ws.fingers.size(),
-          index.fingers.size(), hand.name(), nf);
+          index.coarse.size(), hand.name(), nf);
   out.fingers.resize(static_cast<std::size_t>(nf));
   out.candidates_tested = 0;
   out.exact_direction_tests = 0;
@@ -547,10 +559,10 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
       continue;
     }
     int tested = 0;
-    const auto& coarse = index.fingers[static_cast<std::size_t>(f)];
-    const auto& bits = index.voxels[static_cast<std::size_t>(f)];
+    const auto& coarse = index.coarse[static_cast<std::size_t>(f)];
+    const auto& bits = index.bits[static_cast<std::size_t>(f)];
     const bool use_cones = bits.mu() == mu;
-    const ShellIndex& grid = index.centres[static_cast<std::size_t>(index.finger_grid[static_cast<std::size_t>(f)])];
+    const ShellIndex& grid = index.tip_centre_grids[static_cast<std::size_t>(index.finger_grid[static_cast<std::size_t>(f)])];
     const auto& point_quads = grid.point_quads();
     auto test_direction = [&](int e, int rank, const Eigen::Vector3f& n_P) {
       const ReachBits::Entry& entry = bits.entry(rank);
@@ -568,7 +580,7 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
     // the next one reads: the planner calls this with a cold cache, and with one memory
     // round trip (about 0.3 us here) per stage and cell the misses would be serialised.
     // 1. Cells in the grown workspace grid: their blocks' distance bounds are fetched.
-    auto& sc = out.scratch;
+    auto& sc = scratch.impl();
     sc.cells.clear();
     const Eigen::Matrix<float, 3, 4> M_BO = (coarse.block_from_P() * X_PO).matrix().topRows<3>().cast<float>();
     // The float cell test holds while its rounding stays within the index's budget
@@ -654,14 +666,14 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
     // are fetched.
     kept = 0;
     for (const auto& pt : sc.points) {
-      const int rank = bits.RankAt(pt.key);
-      if (rank < 0 || (use_cones && !bits.MayPassDirection(pt.key, pt.n_P))) continue;
+      const int rank = bits.RankAt(pt.voxel_key_or_rank);
+      if (rank < 0 || (use_cones && !bits.MayPassDirection(pt.voxel_key_or_rank, pt.n_P))) continue;
       bits.PrefetchEntry(rank);
-      sc.points[kept++] = {pt.n_P, pt.e, static_cast<std::size_t>(rank)};
+      sc.points[kept++] = {pt.n_P, pt.slot, static_cast<std::size_t>(rank)};
     }
     // 6. The exact directional check.
     for (std::size_t k = 0; k < kept; ++k)
-      test_direction(sc.points[k].e, static_cast<int>(sc.points[k].key), sc.points[k].n_P);
+      test_direction(sc.points[k].slot, static_cast<int>(sc.points[k].voxel_key_or_rank), sc.points[k].n_P);
     out.candidates_tested += tested;
     // Ascending point order, independent of the grid's visiting order.
     std::sort(reach.points.begin(), reach.points.end(),

@@ -9,6 +9,7 @@
 #include "graspmap/hands/kinematics.h"
 #include "hand_cases.h"
 #include "graspmap/pipeline/reachability.h"
+#include "reachability_tables.h"  // the private tables, tested directly
 #include "object_cases.h"
 
 namespace graspmap::pipeline {
@@ -42,12 +43,13 @@ std::vector<Eigen::Isometry3d> PosesAround(int count, std::uint64_t seed) {
 
 TEST(Reachability, EveryReachablePointIsReachedByItsStoredPose) {
   const ReachabilityIndex index = BuildReachabilityIndex(Hand(), Workspace(), Cylinder());
+  ReachabilityScratch scratch;
   ReachabilityResult res;
   int poses_with_points = 0;
   long checked = 0;
   const auto& shell = Cylinder().shell();
   for (const auto& X_OP : PosesAround(60, 1)) {
-    ComputeReachableSets(Hand(), Workspace(), Cylinder(), index, X_OP, kMu, res);
+    ComputeReachableSets(Hand(), Workspace(), Cylinder(), index, X_OP, kMu, scratch, res);
     bool any = false;
     for (std::size_t f = 0; f < res.fingers.size(); ++f) {
       const auto& finger = Hand().fingers()[f];
@@ -117,11 +119,12 @@ TEST_P(CullingChangesNothing, AgainstBruteForce) {
   const auto [index_mu, mu] = GetParam();
   const ReachabilityIndex index = BuildReachabilityIndex(Hand(), Workspace(), Cylinder(), kReachCellSize, index_mu);
   const ReachabilityIndex direct = DirectReachabilityIndex(Hand());
+  ReachabilityScratch scratch;
   ReachabilityResult res, res_direct;
   long reachable = 0;
   for (const auto& X_OP : PosesAround(40, 2)) {
-    ComputeReachableSets(Hand(), Workspace(), Cylinder(), index, X_OP, mu, res);
-    ComputeReachableSets(Hand(), Workspace(), Cylinder(), direct, X_OP, mu, res_direct);
+    ComputeReachableSets(Hand(), Workspace(), Cylinder(), index, X_OP, mu, scratch, res);
+    ComputeReachableSets(Hand(), Workspace(), Cylinder(), direct, X_OP, mu, scratch, res_direct);
     const auto ref = BruteForce(X_OP, mu);
     EXPECT_LT(res.candidates_tested, static_cast<int>(Cylinder().shell().size() * ref.size()));
     for (std::size_t f = 0; f < ref.size(); ++f) {
@@ -154,11 +157,12 @@ TEST(Reachability, RoundedAxesGiveTheExactAxesSets) {
   const hands::HandWorkspace ws = hands::BuildWorkspace(hand, p);
   const ReachabilityIndex index = BuildReachabilityIndex(hand, ws, Cylinder(), kReachCellSize, kMu);
   const ReachabilityIndex direct = DirectReachabilityIndex(hand);
+  ReachabilityScratch scratch;
   ReachabilityResult res, res_direct;
   long reachable = 0, exact = 0, several = 0;
   for (const auto& X_OP : PosesAround(200, 3)) {
-    ComputeReachableSets(hand, ws, Cylinder(), index, X_OP, kMu, res);
-    ComputeReachableSets(hand, ws, Cylinder(), direct, X_OP, kMu, res_direct);
+    ComputeReachableSets(hand, ws, Cylinder(), index, X_OP, kMu, scratch, res);
+    ComputeReachableSets(hand, ws, Cylinder(), direct, X_OP, kMu, scratch, res_direct);
     const auto ref = BruteForce(X_OP, kMu, hand, ws);
     for (std::size_t f = 0; f < ref.size(); ++f) {
       ASSERT_EQ(res.fingers[f].points.size(), ref[f].size()) << "finger " << f;
@@ -193,11 +197,12 @@ TEST(Reachability, FarFromTheOriginGivesTheSameSets) {
   const objects::ObjectModel moved = objects::TransformObject(Cylinder(), T);
   const ReachabilityIndex index = BuildReachabilityIndex(Hand(), Workspace(), Cylinder());
   const ReachabilityIndex moved_index = BuildReachabilityIndex(Hand(), Workspace(), moved);
+  ReachabilityScratch scratch;
   ReachabilityResult a, b;
   long reachable = 0;
   for (const auto& X_OP : PosesAround(20, 4)) {
-    ComputeReachableSets(Hand(), Workspace(), Cylinder(), index, X_OP, kMu, a);
-    ComputeReachableSets(Hand(), Workspace(), moved, moved_index, T * X_OP, kMu, b);
+    ComputeReachableSets(Hand(), Workspace(), Cylinder(), index, X_OP, kMu, scratch, a);
+    ComputeReachableSets(Hand(), Workspace(), moved, moved_index, T * X_OP, kMu, scratch, b);
     for (std::size_t f = 0; f < a.fingers.size(); ++f) {
       ASSERT_EQ(a.fingers[f].points.size(), b.fingers[f].points.size()) << "finger " << f;
       for (std::size_t k = 0; k < a.fingers[f].points.size(); ++k) {
@@ -213,11 +218,12 @@ TEST(Reachability, FarFromTheOriginGivesTheSameSets) {
 
 TEST(Reachability, FarPoseReachesNothingAndMasksReset) {
   const ReachabilityIndex index = BuildReachabilityIndex(Hand(), Workspace(), Cylinder());
+  ReachabilityScratch scratch;
   ReachabilityResult res;
-  ComputeReachableSets(Hand(), Workspace(), Cylinder(), index, PosesAround(1, 3)[0], kMu, res);
+  ComputeReachableSets(Hand(), Workspace(), Cylinder(), index, PosesAround(1, 3)[0], kMu, scratch, res);
   Eigen::Isometry3d far = Eigen::Isometry3d::Identity();
   far.translation() = Eigen::Vector3d(1.0, 0.0, 0.0);
-  ComputeReachableSets(Hand(), Workspace(), Cylinder(), index, far, kMu, res);
+  ComputeReachableSets(Hand(), Workspace(), Cylinder(), index, far, kMu, scratch, res);
   for (const auto& f : res.fingers) {
     EXPECT_TRUE(f.points.empty());
     EXPECT_EQ(std::count(f.mask.begin(), f.mask.end(), 1), 0);

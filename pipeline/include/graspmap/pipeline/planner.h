@@ -147,6 +147,7 @@ struct PointGoal {
 
 // Per-thread buffers.
 struct PlannerScratch {
+  ReachabilityScratch reach_scratch;
   ReachabilityResult reach;
   ForceClosureScratch fc;
   IcrScratch icr;

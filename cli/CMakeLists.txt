@@ -10,7 +10,7 @@ graspmap_warnings(graspmap_cli_common)
 
 add_executable(graspmap main.cpp build_command.cpp stats_command.cpp report_command.cpp server_commands.cpp export_command.cpp view_command.cpp
   viewer_page.cpp verify_command.cpp $<TARGET_OBJECTS:graspmap_viewer_assets>)
-target_link_libraries(graspmap PRIVATE graspmap_cli_common graspmap::hands graspmap::objects graspmap::pipeline graspmap::jobs graspmap::jobs_mpi graspmap::store graspmap::server graspmap::physics graspmap_proto gRPC::grpc++ CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt OpenSSL::Crypto)
+target_link_libraries(graspmap PRIVATE graspmap_cli_common graspmap::hands graspmap::objects graspmap::pipeline graspmap::jobs graspmap::jobs_mpi graspmap::store graspmap::server graspmap_server_tools graspmap::physics graspmap_proto gRPC::grpc++ CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt OpenSSL::Crypto)
 target_include_directories(graspmap PRIVATE ${PROJECT_SOURCE_DIR})
 graspmap_warnings(graspmap)
 install(TARGETS graspmap EXPORT graspmapTargets RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -25,10 +25,17 @@ set_target_properties(graspmap_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_include_directories(graspmap_proto PUBLIC $<BUILD_INTERFACE:${GRASPMAP_PROTO_OUT}>)
 target_link_libraries(graspmap_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 
-graspmap_library(server SOURCES src/engine.cpp src/service.cpp src/fixture.cpp src/fixture_sim.cpp)
+graspmap_library(server SOURCES src/engine.cpp src/service.cpp src/fixture.cpp)
 target_link_libraries(graspmap_server
   PUBLIC graspmap::store graspmap::core graspmap::grasp Eigen3::Eigen
   PRIVATE graspmap_proto gRPC::grpc++ gRPC::grpc++_reflection fmt::fmt)
+
+# Evaluation tools, not the serving path: the simulated Study 3 operator (RunStudy), for
+# `graspmap fixture-sim` and the tests. Not installed.
+add_library(graspmap_server_tools STATIC tools/fixture_sim.cpp)
+target_include_directories(graspmap_server_tools PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tools/include)
+target_link_libraries(graspmap_server_tools PUBLIC graspmap::server graspmap::store PRIVATE fmt::fmt)
+graspmap_warnings(graspmap_server_tools)
 
 # graspmap-serve: the server as its own lean executable (`graspmap serve` runs it). Built
 # next to `graspmap` so that each finds the other in the build tree as when installed.

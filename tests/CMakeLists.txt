@@ -46,7 +46,7 @@ add_test(NAME server_live_tests COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_
 set_tests_properties(server_live_tests PROPERTIES TIMEOUT 600)
 graspmap_test(fixture_tests SOURCES server/test_fixture.cpp LIBS graspmap::server)
 # Scene queries against FCL on the full hand geometry (links the pipeline, unlike the server).
-graspmap_test(scene_tests SOURCES server/test_scene.cpp LIBS graspmap::server graspmap::jobs fcl)
+graspmap_test(scene_tests SOURCES server/test_scene.cpp LIBS graspmap::server graspmap_server_tools graspmap::jobs fcl)
 # The server links store, core and gRPC only: no geometry library, no mesh reader, no MPI
 # (issues 7 and 21); graspmap-serve, the executable, likewise.
 set(GRASPMAP_SERVER_FORBIDDEN "libfcl|libccd|liboctomap|libqhull|libglpk|libtbb|libassimp|libmpi|libopen-pal|libmpfr|graspmap_(pipeline|objects|hands|jobs|mesh_io)")

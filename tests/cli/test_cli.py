@@ -489,7 +489,7 @@ j = json.loads(r.stdout) if r.returncode == 0 else {}
 def holding(m):
     run("export", m, "--csv", str(tmp / "hold.csv"), env=env)
     info_m = json.loads(run("map", "info", m, "--json", env=env).stdout)
-    weight = info_m["parameters"]["object_mass"] * 9.80665
+    weight = info_m["parameters"]["object_mass"] * 9.81  # objects::kStandardGravity
     with open(tmp / "hold.csv") as fh:
         rows_h = list(csv.DictReader(fh))
     return sum(float(x["safe_weight_N"]) >= weight for x in rows_h), len(rows_h)

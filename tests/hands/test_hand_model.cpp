@@ -19,6 +19,10 @@ using ::testing::EndsWith;
 using ::testing::HasSubstr;
 using test::ErrorOf;
 
+constexpr double kRoundoff = 1e-12;        // m: sums of a few exact decimals
+constexpr double kAccumulated = 1e-9;      // values summed or converted through many steps (degrees, long chains)
+constexpr double kUlp = 1e-15;             // one division or a normalisation of exact inputs
+
 TEST(LoadHand, PlanarFeaturesAndPackageMesh) {
   const auto dir = test::FreshDir("hand_planar");
   const HandModel m = LoadHand(test::WritePlanarHand(dir));
@@ -33,7 +37,7 @@ TEST(LoadHand, PlanarFeaturesAndPackageMesh) {
   ASSERT_EQ(l2.collisions.size(), 1u);
   EXPECT_EQ(l2.collisions[0].kind, CollisionShape::Kind::kMesh);
   const auto box = Bounds(*l2.collisions[0].mesh);
-  EXPECT_NEAR(box.sizes().x(), 0.02, 1e-12);
+  EXPECT_NEAR(box.sizes().x(), 0.02, kRoundoff);
   EXPECT_TRUE(l2.collisions[0].fcl_geometry != nullptr);
   EXPECT_EQ(m.links()[static_cast<std::size_t>(m.FindLink("l1"))].collisions[0].kind, CollisionShape::Kind::kCylinder);
   EXPECT_EQ(m.content_hash().size(), 32u);
@@ -120,7 +124,7 @@ TEST(LoadHand, LongMimicChainsComposeAndBadOnesAreRefused) {
   const Joint& last = m.joints()[static_cast<std::size_t>(m.FindJoint("j1999"))];
   EXPECT_EQ(last.dof, 0);
   EXPECT_EQ(last.coeff, 1.0);
-  EXPECT_NEAR(last.offset, 1999 * 0.001, 1e-9);
+  EXPECT_NEAR(last.offset, 1999 * 0.001, kAccumulated);
   // j1 = 1e200 q + ..., j2 = 1e200 j1 + ...: the product overflows at j2.
   test::WriteFile(dir / "chain.urdf", chain(2000, "1e200", false));
   EXPECT_THAT(test::ErrorOf([&] { LoadHand(dir / "chain.toml"); }),
@@ -177,15 +181,15 @@ TEST(LoadHand, DlrHit2LikeFollowsThePublishedFacts) {
     const auto& prox = m.joints()[static_cast<std::size_t>(m.FindJoint(f.name + "_prox"))];
     const auto& med = m.joints()[static_cast<std::size_t>(m.FindJoint(f.name + "_med"))];
     const auto& dist = m.joints()[static_cast<std::size_t>(m.FindJoint(f.name + "_dist"))];
-    EXPECT_NEAR(abd.lower, -15 * deg, 1e-9);
-    EXPECT_NEAR(abd.upper, 15 * deg, 1e-9);
-    EXPECT_NEAR(prox.upper, 85 * deg, 1e-9);
-    EXPECT_NEAR(med.upper, 65 * deg, 1e-9);
+    EXPECT_NEAR(abd.lower, -15 * deg, kAccumulated);
+    EXPECT_NEAR(abd.upper, 15 * deg, kAccumulated);
+    EXPECT_NEAR(prox.upper, 85 * deg, kAccumulated);
+    EXPECT_NEAR(med.upper, 65 * deg, kAccumulated);
     EXPECT_EQ(dist.mimic_of, med.name);
     EXPECT_DOUBLE_EQ(dist.coeff, 1.0);
-    EXPECT_NEAR(med.X_PJ.translation().norm(), 0.055, 1e-12);
-    EXPECT_NEAR(dist.X_PJ.translation().norm(), 0.025, 1e-12);
-    EXPECT_NEAR(f.p_LC.norm(), 0.025, 1e-12);
+    EXPECT_NEAR(med.X_PJ.translation().norm(), 0.055, kRoundoff);
+    EXPECT_NEAR(dist.X_PJ.translation().norm(), 0.025, kRoundoff);
+    EXPECT_NEAR(f.p_LC.norm(), 0.025, kRoundoff);
     for (const auto* j : {&abd, &prox, &med}) EXPECT_DOUBLE_EQ(j->effort, 1.0);
   }
   EXPECT_TRUE(m.joints()[static_cast<std::size_t>(m.FindJoint("index_abd"))].X_PJ.translation().isApprox(Eigen::Vector3d(-0.0025, 0.0368, 0.1078)));
@@ -200,7 +204,7 @@ TEST(LoadHand, QOrderIsUrdfFileOrderAndMimicsAreCoupled) {
   EXPECT_EQ(names, (std::vector<std::string>{"bh_j32_joint", "bh_j11_joint", "bh_j12_joint", "bh_j22_joint"}));
   const Joint& j21 = m.joints()[static_cast<std::size_t>(m.FindJoint("bh_j21_joint"))];
   EXPECT_EQ(j21.dof, 1);
-  EXPECT_NEAR(m.joints()[static_cast<std::size_t>(m.FindJoint("bh_j13_joint"))].coeff, 0.3442622950819672, 1e-15);
+  EXPECT_NEAR(m.joints()[static_cast<std::size_t>(m.FindJoint("bh_j13_joint"))].coeff, 0.3442622950819672, kUlp);
   // Finger f2 depends on the shared spread joint.
   EXPECT_EQ(m.fingers()[static_cast<std::size_t>(m.FindFinger("f2"))].dofs, (std::vector<int>{1, 3}));
 }
@@ -334,7 +338,7 @@ TEST(LoadHandErrors, SidecarSyntaxAndRanges) {
   std::string huge = test::PlanarSidecar();
   huge.replace(huge.find("approach_axis = [1, 0, 0]"), 25, "approach_axis = [1e308, 1e308, 0]");
   test::WritePlanarHand(dir, test::PlanarUrdf(), huge);
-  EXPECT_NEAR(LoadHand(dir / "planar.toml").approach_axis_P().x(), std::sqrt(0.5), 1e-15);
+  EXPECT_NEAR(LoadHand(dir / "planar.toml").approach_axis_P().x(), std::sqrt(0.5), kUlp);
   // Unknown keys (issue 22, item 12): a misspelt table or finger field is refused.
   std::string typo = test::PlanarSidecar();
   typo.replace(typo.find("[[fingers]]"), 11, "[[fingersx]]");

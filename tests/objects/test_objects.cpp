@@ -25,6 +25,14 @@ constexpr double kExactTol = 1e-10;  // relative, exact polyhedral formulas
 // circle's area; the level-5 icosphere about 1.6e-3 of the sphere's volume.
 constexpr double kCylinderTessTol = 1.1e-4;
 constexpr double kSphereTessTol = 2.5e-3;
+constexpr double kRoundoff = 1e-12;      // m, m^3 or kg m^2: double arithmetic on exact values
+constexpr double kStoredDecimal = 1e-9;  // a value given as a decimal (the primitive's 0.1245 / 2)
+constexpr double kAssimpFloat = 1e-9;    // m^3: assimp reads vertices in single precision
+constexpr double kSpacingShare = 0.2;    // the shell spacing rule: within +-20 % of d
+constexpr double kPackingShare = 0.01;   // the point count against hexagonal packing
+constexpr double kTessellationRadius = 1e-4;  // m: the cylinder's inscribed radius on its 64-gon
+constexpr double kYcbVolume = 0.1;       // cm^3: SOURCE.md gives one decimal
+constexpr double kYcbCom = 1e-5;         // m: SOURCE.md gives five decimals
 
 ObjectSource Spec(const std::string& s) { return ParseObjectSpec(s); }
 
@@ -36,11 +44,11 @@ TEST(MassProperties, CylinderAgainstPolygonPrismAndClosedForm) {
   const double prism = 0.5 * n * r * r * std::sin(2 * kPi / n) * h;
   EXPECT_NEAR(m.volume / prism, 1.0, kExactTol);
   EXPECT_NEAR(m.volume / (kPi * r * r * h), 1.0, kCylinderTessTol);
-  EXPECT_NEAR(m.com_O.norm(), 0.0, 1e-12);
+  EXPECT_NEAR(m.com_O.norm(), 0.0, kRoundoff);
   const double mass = m.mass;
   EXPECT_NEAR(m.inertia_com(2, 2) / (0.5 * mass * r * r), 1.0, 2 * kCylinderTessTol);
   EXPECT_NEAR(m.inertia_com(0, 0) / (mass * (3 * r * r + h * h) / 12), 1.0, 2 * kCylinderTessTol);
-  EXPECT_NEAR(m.inertia_com(0, 1), 0.0, 1e-12);
+  EXPECT_NEAR(m.inertia_com(0, 1), 0.0, kRoundoff);
 }
 
 TEST(MassProperties, BoxIsExact) {
@@ -58,8 +66,8 @@ TEST(MassProperties, OffsetBoxMovesTheCmNotTheInertia) {
   TriangleMesh mesh = MakePrimitiveMesh(Spec("box:x=0.05,y=0.08,z=0.12"));
   for (auto& v : mesh.vertices) v += Eigen::Vector3d(0.3, -0.2, 0.1);
   const MassProperties m = ComputeMassProperties(mesh, 500.0);
-  EXPECT_NEAR((m.com_O - Eigen::Vector3d(0.3, -0.2, 0.1)).norm(), 0.0, 1e-12);
-  EXPECT_NEAR(m.inertia_com(2, 2) / (m.mass * (0.05 * 0.05 + 0.08 * 0.08) / 12), 1.0, 1e-9);
+  EXPECT_NEAR((m.com_O - Eigen::Vector3d(0.3, -0.2, 0.1)).norm(), 0.0, kRoundoff);
+  EXPECT_NEAR(m.inertia_com(2, 2) / (m.mass * (0.05 * 0.05 + 0.08 * 0.08) / 12), 1.0, kExactTol);
 }
 
 TEST(MassProperties, SphereAndEllipsoid) {
@@ -103,12 +111,12 @@ void CheckShell(const ObjectModel& obj) {
   // at least 90 % of the points.
   const auto nn = NearestNeighbourDistances(shell.p_O);
   const double median = nn[nn.size() / 2];
-  EXPECT_NEAR(median / d, 1.0, 0.2);
-  const auto within = std::count_if(nn.begin(), nn.end(), [&](double x) { return std::abs(x / d - 1.0) <= 0.2; });
+  EXPECT_NEAR(median / d, 1.0, kSpacingShare);
+  const auto within = std::count_if(nn.begin(), nn.end(), [&](double x) { return std::abs(x / d - 1.0) <= kSpacingShare; });
   EXPECT_GE(static_cast<double>(within) / nn.size(), 0.9) << "median " << median / d << " p5 " << nn[nn.size() / 20] / d
                                                            << " p95 " << nn[nn.size() * 19 / 20] / d;
   // The count is that of hexagonal packing at d / 0.733 (see SamplePointShell).
-  EXPECT_NEAR(shell.size() / (obj.surface_area() / (std::sqrt(3.0) / 2 * std::pow(d / 0.733, 2))), 1.0, 0.01);
+  EXPECT_NEAR(shell.size() / (obj.surface_area() / (std::sqrt(3.0) / 2 * std::pow(d / 0.733, 2))), 1.0, kPackingShare);
   int bad_inside = 0, isolated = 0;
   for (std::size_t i = 0; i < shell.size(); ++i) {
     const auto &n = shell.n_O[i], &s = shell.s_O[i], &t = shell.t_O[i];
@@ -156,13 +164,13 @@ TEST(PointShell, SeededAndReproducible) {
 TEST(InscribedCylinder, CylinderBoxAndSphere) {
   const auto cyl = LoadObject(Spec("cylinder"));
   const double d = cyl.shell().spacing;
-  EXPECT_NEAR(cyl.inscribed_cylinder().r_c, 0.025, 1e-4);
-  EXPECT_NEAR(cyl.inscribed_cylinder().h_t, 0.1245 / 2, 1e-9);
-  EXPECT_NEAR(cyl.inscribed_cylinder().h_b, 0.1245 / 2, 1e-9);
-  EXPECT_TRUE(cyl.bbox_O().sizes().isApprox(Eigen::Vector3d(0.05, 0.05, 0.1245), 1e-9));
+  EXPECT_NEAR(cyl.inscribed_cylinder().r_c, 0.025, kTessellationRadius);
+  EXPECT_NEAR(cyl.inscribed_cylinder().h_t, 0.1245 / 2, kStoredDecimal);
+  EXPECT_NEAR(cyl.inscribed_cylinder().h_b, 0.1245 / 2, kStoredDecimal);
+  EXPECT_TRUE(cyl.bbox_O().sizes().isApprox(Eigen::Vector3d(0.05, 0.05, 0.1245), kStoredDecimal));
   const auto box = LoadObject(Spec("box:x=0.04,y=0.06,z=0.1"));
   EXPECT_NEAR(box.inscribed_cylinder().r_c, 0.02, d);
-  EXPECT_NEAR(box.inscribed_cylinder().h_t + box.inscribed_cylinder().h_b, 0.1, 1e-9);
+  EXPECT_NEAR(box.inscribed_cylinder().h_t + box.inscribed_cylinder().h_b, 0.1, kStoredDecimal);
   // Max-volume cylinder in a sphere of radius R: r = R sqrt(2/3), half height R / sqrt(3).
   const auto sph = LoadObject(Spec("sphere:r=0.04"));
   EXPECT_NEAR(sph.inscribed_cylinder().r_c, 0.04 * std::sqrt(2.0 / 3.0), d);
@@ -181,8 +189,8 @@ TEST(InscribedCylinder, CylinderBoxAndSphere) {
 TEST(ObjectModel, YcbMustardMatchesItsSource) {
   const auto obj = LoadObject(Spec("ycb:006_mustard_bottle"));
   // SOURCE.md: 612.0 cm^3, CM (-0.01505, -0.02311, 0.07504), YCB mass 0.603 kg.
-  EXPECT_NEAR(obj.mass().volume * 1e6, 612.0, 0.1);
-  EXPECT_NEAR((obj.mass().com_O - Eigen::Vector3d(-0.01505, -0.02311, 0.07504)).norm(), 0.0, 1e-5);
+  EXPECT_NEAR(obj.mass().volume * 1e6, 612.0, kYcbVolume);
+  EXPECT_NEAR((obj.mass().com_O - Eigen::Vector3d(-0.01505, -0.02311, 0.07504)).norm(), 0.0, kYcbCom);
   EXPECT_DOUBLE_EQ(obj.mass().mass, 0.603);
   EXPECT_TRUE(obj.mass().mass_overridden);
   EXPECT_TRUE(obj.report().watertight);
@@ -200,7 +208,7 @@ TEST(ObjectModel, MassAndComOverrides) {
   ObjectParams mass_only;
   mass_only.mass = 2.0;
   const auto base = LoadObject(Spec("cylinder"), mass_only);
-  EXPECT_NEAR(base.mass().inertia_com(0, 0) - obj.mass().inertia_com(0, 0), 2.0 * 0.01 * 0.01, 1e-12);
+  EXPECT_NEAR(base.mass().inertia_com(0, 0) - obj.mass().inertia_com(0, 0), 2.0 * 0.01 * 0.01, kRoundoff);
 }
 
 TEST(ObjectModel, CollisionBvhAndInsideTest) {
@@ -290,7 +298,7 @@ TEST(MeshRepair, FlippedFaceAndInsideOutAreOriented) {
   const auto dir = test::FreshDir("obj_repair");
   test::WriteFile(dir / "flip.obj", CubeObj(0.1, -1, 4));
   const auto a = LoadObject(Spec((dir / "flip.obj").string()));
-  EXPECT_NEAR(a.mass().volume, 1e-3, 1e-9);  // assimp reads single precision
+  EXPECT_NEAR(a.mass().volume, 1e-3, kAssimpFloat);
   // All faces reversed: the whole mesh is inside out.
   std::string all = CubeObj(0.1);
   std::string out;
@@ -303,7 +311,7 @@ TEST(MeshRepair, FlippedFaceAndInsideOutAreOriented) {
   test::WriteFile(dir / "inside_out.obj", out);
   const auto b = LoadObject(Spec((dir / "inside_out.obj").string()));
   EXPECT_TRUE(b.report().reoriented);
-  EXPECT_NEAR(b.mass().volume, 1e-3, 1e-9);
+  EXPECT_NEAR(b.mass().volume, 1e-3, kAssimpFloat);
   EXPECT_TRUE(b.IsInside(Eigen::Vector3d(0.05, 0.05, 0.05)));
 }
 
@@ -332,7 +340,7 @@ TEST(MeshRepair, FormatsAgree) {
   test::WriteFile(dir / "c.stl", stl);
   for (const char* f : {"c.off", "c.ply", "c.stl"}) {
     const auto obj = LoadObject(Spec((dir / f).string()));
-    EXPECT_NEAR(obj.mass().volume, 1e-3, 1e-9) << f;  // assimp reads single precision
+    EXPECT_NEAR(obj.mass().volume, 1e-3, kAssimpFloat) << f;
     EXPECT_EQ(obj.report().triangles, 12) << f;
   }
 }
@@ -520,10 +528,10 @@ TEST(ObjectModel, MillimetreMeshNeedsItsScale) {
   ObjectParams p;
   p.scale = 0.001;
   const ObjectModel m = LoadObject(Spec((dir / "cube_mm.obj").string()), p);
-  EXPECT_NEAR(m.bbox_O().sizes().x(), 0.06, 1e-12);
-  EXPECT_NEAR(m.mass().volume, 0.06 * 0.06 * 0.06, 1e-12);
+  EXPECT_NEAR(m.bbox_O().sizes().x(), 0.06, kRoundoff);
+  EXPECT_NEAR(m.mass().volume, 0.06 * 0.06 * 0.06, kRoundoff);
   test::WriteFile(dir / "cube.toml", "mesh = \"cube_mm.obj\"\nscale = 0.001\n");  // or in its sidecar
-  EXPECT_NEAR(LoadObject(Spec((dir / "cube.toml").string())).bbox_O().sizes().y(), 0.06, 1e-12);
+  EXPECT_NEAR(LoadObject(Spec((dir / "cube.toml").string())).bbox_O().sizes().y(), 0.06, kRoundoff);
   ObjectParams twice;
   twice.scale = 0.002;
   EXPECT_NE(LoadObject(Spec((dir / "cube.toml").string())).content_hash(),

@@ -21,6 +21,9 @@ namespace {
 using ::testing::HasSubstr;
 
 constexpr double kTol = 1e-9;  // lambda and angles are closed-form here
+constexpr double kFloatWeight = 1e-6;      // terms computed from float32 stored weights
+constexpr double kCylinderSampling = 0.003;  // m: the 3 mm surface samples of another gravity's cylinder
+constexpr double kCylinderRadius = 0.004;    // m: ... and their reach into the radius
 
 
 ServedMap Map() { return ServedMap("test", "synthetic.h5", SyntheticMap()); }
@@ -57,15 +60,15 @@ TEST(Engine, HandComputedLambdasOnTheApproachLine) {
   EXPECT_EQ(r.target.rank, 1);
   EXPECT_NEAR(r.target.lambda, l1, kTol);
   EXPECT_NEAR(r.target.terms.f2, 2 * std::numbers::pi / 3, kTol);
-  EXPECT_NEAR(r.target.terms.f3, std::numbers::pi, 1e-6);  // float weights
+  EXPECT_NEAR(r.target.terms.f3, std::numbers::pi, kFloatWeight);
   EXPECT_EQ(r.ranked[1].row, 2u);  // l2 = e^(-2.5 pi) > l3 = e^(-19 pi / 6)
   EXPECT_EQ(r.ranked[1].rank, 2);
-  EXPECT_NEAR(r.ranked[1].lambda, l2, 1e-9);
+  EXPECT_NEAR(r.ranked[1].lambda, l2, kTol);
   EXPECT_NEAR(r.ranked[1].terms.theta_align, std::numbers::pi / 2, kTol);
   EXPECT_NEAR(r.ranked[1].terms.theta_roll, 0.0, kTol);
-  EXPECT_NEAR(r.ranked[1].terms.f1, std::numbers::pi, 1e-6);
+  EXPECT_NEAR(r.ranked[1].terms.f1, std::numbers::pi, kFloatWeight);
   EXPECT_EQ(r.ranked[2].row, 3u);
-  EXPECT_NEAR(r.ranked[2].lambda, l3, 1e-9);
+  EXPECT_NEAR(r.ranked[2].lambda, l3, kTol);
   EXPECT_NEAR(r.ranked[2].terms.theta_roll, std::numbers::pi / 2, kTol);
   EXPECT_NEAR(r.ranked[2].terms.theta_tot, std::numbers::pi / 2, kTol);
   // The target pose: voxel 16's centre with orientation 0.
@@ -81,7 +84,7 @@ TEST(Engine, WeightsAndTheCurrentTargetsRank) {
   q.current = std::pair<std::uint32_t, std::uint32_t>{16, 0};
   const RateResult r = RateTargetPose(map, q, scratch);
   EXPECT_EQ(r.target.row, 2u);
-  EXPECT_NEAR(r.target.lambda, std::exp(-std::numbers::pi), 1e-6);
+  EXPECT_NEAR(r.target.lambda, std::exp(-std::numbers::pi), kFloatWeight);
   ASSERT_TRUE(r.current.has_value());
   EXPECT_EQ(r.current->row, 1u);
   EXPECT_EQ(r.current->rank, 2);  // rows 1 and 3 tie (no rotation terms): the lower row ranks first
@@ -132,7 +135,7 @@ TEST(Engine, InvariantUnderARigidMotionOfTheScene) {
   ASSERT_EQ(a.ranked.size(), b.ranked.size());
   for (std::size_t i = 0; i < a.ranked.size(); ++i) {
     EXPECT_EQ(a.ranked[i].row, b.ranked[i].row);
-    EXPECT_NEAR(a.ranked[i].lambda, b.ranked[i].lambda, 1e-9);
+    EXPECT_NEAR(a.ranked[i].lambda, b.ranked[i].lambda, kTol);
   }
   EXPECT_TRUE((X * a.X_WT).isApprox(b.X_WT, 1e-9));
   EXPECT_LT((X * a.p_o_W - b.p_o_W).norm(), 1e-9);
@@ -189,9 +192,9 @@ TEST(Engine, CylinderForAnotherGravityFromTheStoredMesh) {
   const ServedMap map("box", "box.h5", d);
   EXPECT_NEAR(map.Cylinder(Eigen::Vector3d::UnitZ()).h_t, 0.05, kTol);  // the stored one
   const GravityCylinder x = map.Cylinder(Eigen::Vector3d::UnitX());     // lying on its side
-  EXPECT_NEAR(x.h_t, 0.05, 0.003);
-  EXPECT_NEAR(x.h_b, 0.05, 0.003);
-  EXPECT_NEAR(x.r_c, 0.05, 0.004);
+  EXPECT_NEAR(x.h_t, 0.05, kCylinderSampling);
+  EXPECT_NEAR(x.h_b, 0.05, kCylinderSampling);
+  EXPECT_NEAR(x.r_c, 0.05, kCylinderRadius);
 }
 
 // Issue 22 items 11 and 17: a huge gravity vector is its direction; cylinders of other

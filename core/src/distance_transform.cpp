@@ -9,12 +9,12 @@ namespace graspmap {
 
 namespace {
 
-// The lower envelope of the parabolas (i - q)^2 + f(q), then each output from its parabola;
-// with sites, each output also takes the site of the input that minimises it.
-void Transform1d(std::span<const double> f, std::span<double> out, DistanceTransformScratch& sc,
+// The lower envelope of the parabolas (x - q)^2 + f(q), then output j from the parabola
+// lowest at x = q0 + j step; with sites, each output also takes the site of the input
+// that minimises it.
+void Transform1d(std::span<const double> f, int q0, int step, std::span<double> out, DistanceTransformScratch& sc,
                  std::span<const std::int32_t> sites_in, std::span<std::int32_t> sites_out) {
   const int n = static_cast<int>(f.size());
-  Require(out.size() == f.size(), "distance transform: {} inputs, {} outputs", f.size(), out.size());
   Require(sites_in.size() == sites_out.size() && (sites_in.empty() || sites_in.size() == f.size()),
           "distance transform: {} sites in, {} out, for {} values", sites_in.size(), sites_out.size(), f.size());
   constexpr double kInf = std::numeric_limits<double>::infinity();
@@ -42,23 +42,31 @@ void Transform1d(std::span<const double> f, std::span<double> out, DistanceTrans
     return;
   }
   int j = 0;
-  for (int q = 0; q < n; ++q) {
-    while (sc.z[static_cast<std::size_t>(j) + 1] < q) ++j;
+  for (std::size_t i = 0; i < out.size(); ++i) {
+    const double x = q0 + static_cast<double>(i) * step;
+    while (sc.z[static_cast<std::size_t>(j) + 1] < x) ++j;
     const int p = sc.v[static_cast<std::size_t>(j)];
-    out[static_cast<std::size_t>(q)] = static_cast<double>(q - p) * (q - p) + f[static_cast<std::size_t>(p)];
-    if (!sites_out.empty()) sites_out[static_cast<std::size_t>(q)] = sites_in[static_cast<std::size_t>(p)];
+    out[i] = (x - p) * (x - p) + f[static_cast<std::size_t>(p)];
+    if (!sites_out.empty()) sites_out[i] = sites_in[static_cast<std::size_t>(p)];
   }
 }
 
 }  // namespace
 
 void SquaredDistanceTransform1d(std::span<const double> f, std::span<double> out, DistanceTransformScratch& sc) {
-  Transform1d(f, out, sc, {}, {});
+  Require(out.size() == f.size(), "distance transform: {} inputs, {} outputs", f.size(), out.size());
+  Transform1d(f, 0, 1, out, sc, {}, {});
+}
+
+void SquaredDistanceTransform1d(std::span<const double> f, int q0, int step, std::span<double> out, DistanceTransformScratch& sc) {
+  Require(step >= 1, "distance transform: output step {}; need >= 1", step);
+  Transform1d(f, q0, step, out, sc, {}, {});
 }
 
 void SquaredDistanceTransform1d(std::span<const double> f, std::span<const std::int32_t> sites_in, std::span<double> out,
                                 std::span<std::int32_t> sites_out, DistanceTransformScratch& sc) {
-  Transform1d(f, out, sc, sites_in, sites_out);
+  Require(out.size() == f.size(), "distance transform: {} inputs, {} outputs", f.size(), out.size());
+  Transform1d(f, 0, 1, out, sc, sites_in, sites_out);
 }
 
 void SquaredDistanceTransform3d(std::span<double> grid, const int n[3], DistanceTransformScratch& sc) {

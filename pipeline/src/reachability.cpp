@@ -9,6 +9,7 @@
 
 #include <oneapi/tbb/parallel_for.h>
 
+#include "graspmap/core/distance_transform.h"
 #include "graspmap/core/error.h"
 
 namespace graspmap::pipeline {
@@ -103,45 +104,6 @@ ShellIndex::ShellIndex(const std::vector<Eigen::Vector3d>& pts, const std::vecto
   }
 }
 
-namespace {
-// One pass of the separable squared Euclidean distance transform (Felzenszwalb and
-// Huttenlocher, "Distance transforms of sampled functions", 2012): out[j] = min over s
-// of (q0 + j * step - s)^2 + f[s], f infinite where no site is. v, z: scratch. Float
-// holds the squared distances exactly (integers below 2^24).
-void DistanceTransform1d(std::span<const float> f, int q0, int step, std::span<float> out, std::vector<int>& v,
-                         std::vector<double>& z) {
-  constexpr float kInf = std::numeric_limits<float>::infinity();
-  v.clear();
-  z.clear();
-  for (int s = 0; s < static_cast<int>(f.size()); ++s) {
-    if (f[static_cast<std::size_t>(s)] == kInf) continue;
-    // Intersection of parabola s with the envelope's last one; drop those it hides.
-    while (!v.empty()) {
-      const int t = v.back();
-      const double x = ((double(f[static_cast<std::size_t>(s)]) + double(s) * s) - (double(f[static_cast<std::size_t>(t)]) + double(t) * t)) / (2.0 * (s - t));
-      if (x > z.back()) {
-        z.push_back(x);
-        break;
-      }
-      v.pop_back();
-      z.pop_back();
-    }
-    if (v.empty()) z.assign(1, -std::numeric_limits<double>::infinity());
-    v.push_back(s);
-  }
-  std::size_t k = 0;
-  for (std::size_t j = 0; j < out.size(); ++j) {
-    if (v.empty()) {
-      out[j] = kInf;
-      continue;
-    }
-    const double q = q0 + static_cast<double>(j) * step;
-    while (k + 1 < v.size() && z[k + 1] < q) ++k;
-    const double d = q - v[k];
-    out[j] = static_cast<float>(d * d + f[static_cast<std::size_t>(v[k])]);
-  }
-}
-}  // namespace
 
 CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double margin, double L) {
   Require(std::isfinite(margin) && margin >= 0.0, "coarse workspace margin = {}; need a finite value >= 0", margin);
@@ -182,16 +144,18 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double margin, double
     f0[(static_cast<std::size_t>(v.x()) * ny + static_cast<std::size_t>(v.y())) * nz + static_cast<std::size_t>(v.z())] = 0.0f;
   }
   const int q0 = 1 - G;  // block 0's centre voxel, in workspace voxel coordinates
-  std::vector<int> v;
-  std::vector<double> z;
-  std::vector<float> line, out, g1(nx * ny * bz), g2(nx * by * bz), g3(blocks);
-  // One line: n values from `in` every in_stride, m block centres to `to` every to_stride.
+  DistanceTransformScratch scratch;
+  std::vector<double> line, out;
+  std::vector<float> g1(nx * ny * bz), g2(nx * by * bz), g3(blocks);
+  // One line (core's Felzenszwalb-Huttenlocher pass): n values from `in` every in_stride,
+  // sampled at m block centres (every third voxel from q0) to `to` every to_stride. Float
+  // holds the squared distances exactly (integers below 2^24).
   auto transform = [&](const float* in, std::size_t in_stride, std::size_t n, float* to, std::size_t to_stride, std::size_t m) {
     line.resize(n);
     out.resize(m);
     for (std::size_t t = 0; t < n; ++t) line[t] = in[t * in_stride];
-    DistanceTransform1d(line, q0, 3, out, v, z);
-    for (std::size_t t = 0; t < m; ++t) to[t * to_stride] = out[t];
+    SquaredDistanceTransform1d(line, q0, 3, out, scratch);
+    for (std::size_t t = 0; t < m; ++t) to[t * to_stride] = static_cast<float>(out[t]);
   };
   for (std::size_t i = 0; i < nx * ny; ++i) transform(f0.data() + i * nz, 1, nz, g1.data() + i * bz, 1, bz);
   for (std::size_t i = 0; i < nx; ++i)

@@ -59,6 +59,30 @@ TEST(DistanceTransform, SitesAttainTheMinimum) {
   }
 }
 
+// Sampled at another grid's positions (q0 + j step, as the coarse reachability blocks
+// sample the voxel lines): each output is the brute-force minimum there, exactly.
+TEST(DistanceTransform, SampledElsewhereEqualsBruteForce) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  std::mt19937_64 rng(9);
+  DistanceTransformScratch scratch;
+  for (int trial = 0; trial < 50; ++trial) {
+    const std::size_t n = 1 + rng() % 30, m = 1 + rng() % 15;
+    const int q0 = static_cast<int>(rng() % 9) - 4, step = 1 + static_cast<int>(rng() % 3);
+    std::vector<double> f(n), out(m);
+    for (auto& x : f) x = rng() % 3 == 0 ? static_cast<double>(rng() % 20) : kInf;
+    SquaredDistanceTransform1d(f, q0, step, out, scratch);
+    for (std::size_t i = 0; i < m; ++i) {
+      const double x = q0 + static_cast<double>(i) * step;
+      double best = kInf;
+      for (std::size_t j = 0; j < n; ++j) best = std::min(best, (x - double(j)) * (x - double(j)) + f[j]);
+      ASSERT_EQ(out[i], best) << trial << " " << i;
+    }
+  }
+  std::vector<double> out(2);
+  EXPECT_THAT(test::ErrorOf([&] { SquaredDistanceTransform1d(std::vector<double>{0.0}, 0, 0, out, scratch); }),
+              HasSubstr("distance transform: output step 0; need >= 1"));
+}
+
 TEST(DistanceTransform, EqualsBruteForce) {
   constexpr double kInf = std::numeric_limits<double>::infinity();
   const int n[3] = {9, 7, 5};

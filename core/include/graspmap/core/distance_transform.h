@@ -18,6 +18,11 @@ struct DistanceTransformScratch {
 
 // f and out have the same size and may not overlap; +inf entries of f are never sites.
 void SquaredDistanceTransform1d(std::span<const double> f, std::span<double> out, DistanceTransformScratch& scratch);
+// The same sampled elsewhere: out[j] = min_q (q0 + j step - q)^2 + f(q) for any out.size()
+// (a coarser grid's centres, q0 may be negative); exact for integer squared distances
+// below 2^53.
+void SquaredDistanceTransform1d(std::span<const double> f, int q0, int step, std::span<double> out,
+                                DistanceTransformScratch& scratch);
 // The same, carrying sites: sites_out[i] = sites_in[j] of the j that minimises out(i) (the
 // nearest seed's id, for a nearest-seed map); where no value is finite, sites_out =
 // sites_in. Ties go to the parabola that stays on the envelope (the later one).

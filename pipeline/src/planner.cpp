@@ -289,6 +289,103 @@ void Suggest(const hands::HandModel& hand, const hands::HandWorkspace& ws, const
   out.suggestion_status = SuggestionStatus::kFound;
 }
 
+// The regions made disjoint (end of 3.5.1): a point in several regions goes to the region
+// whose initial contact is nearest (our choice; the thesis only asks for disjoint sets).
+// sc.own[i] gets region i's own points; sc.owner_of is left all -1 for the next call.
+void OwnRegions(const objects::PointShell& shell, std::span<const int> initial, const std::vector<std::vector<int>>& regions,
+                PlannerScratch& sc) {
+  const std::size_t n = initial.size();
+  if (sc.owner_of.size() != shell.size()) sc.owner_of.assign(shell.size(), -1);
+  auto dist2 = [&](int p, std::size_t i) {
+    return (shell.p_O[static_cast<std::size_t>(p)] - shell.p_O[static_cast<std::size_t>(initial[i])]).squaredNorm();
+  };
+  for (std::size_t i = 0; i < n; ++i)
+    for (const int p : regions[i]) {
+      int& o = sc.owner_of[static_cast<std::size_t>(p)];
+      if (o < 0 || DistanceKey(dist2(p, i)) < DistanceKey(dist2(p, static_cast<std::size_t>(o)))) o = static_cast<int>(i);
+    }
+  sc.own.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    sc.own[i].clear();
+    for (const int p : regions[i])
+      if (sc.owner_of[static_cast<std::size_t>(p)] == static_cast<int>(i)) sc.own[i].push_back(p);
+  }
+  for (std::size_t i = 0; i < n; ++i)
+    for (const int p : regions[i]) sc.owner_of[static_cast<std::size_t>(p)] = -1;
+}
+
+// Alg. 6 at the goal grasp (contact Jacobians in O, the joint torque limits, gravity
+// along params.gravity_O): the torque-limited weight, again at mu / friction_safety (the
+// safe weight), with unit normal forces, and with params.optimal Alg. 7 over the own
+// regions sc.own.
+void GoalWeights(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::ObjectModel& object,
+                 const Eigen::Isometry3d& X_OP, const GraspParams& gp, const PlannerParams& params, std::uint64_t seed,
+                 PlannerScratch& sc, PlanResult& out) {
+  const auto& shell = object.shell();
+  const ContactPoints pts = PointsOf(shell);
+  const Eigen::Isometry3d X_PO = X_OP.inverse();
+  const std::size_t n = out.goal.size();
+  const Wrench d = GravityDirection(params.gravity_O);
+  sc.finger_contacts.resize(n);
+  sc.contacts.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto& g = out.goal[i];
+    const auto& finger = hand.fingers()[static_cast<std::size_t>(g.finger)];
+    FingerContact& fc = sc.finger_contacts[i];
+    fc.contact = pts.contact(g.point);
+    sc.contacts[i] = fc.contact;
+    fc.J_O = X_OP.linear() * TipPointJacobian(finger, g.q, X_PO * g.p_O);
+    fc.tau_max.resize(static_cast<int>(finger.dofs.size()));
+    for (std::size_t k = 0; k < finger.dofs.size(); ++k) {
+      const int joint = hand.dof_joints()[static_cast<std::size_t>(finger.dofs[k])];
+      fc.tau_max[static_cast<int>(k)] = hand.joints()[static_cast<std::size_t>(joint)].effort;
+    }
+  }
+  ShootRayTorqueLimited(sc.finger_contacts, gp, d, params.ray, sc.ray, sc.ray_result);
+  out.weight_torque_limited = sc.ray_result.status == RayStatus::kNotForceClosure ? 0.0 : sc.ray_result.t;
+  out.weight_safe = out.weight_torque_limited;
+  if (params.friction_safety > 1.0) {
+    GraspParams safe = gp;
+    safe.mu = gp.mu / params.friction_safety;
+    ShootRayTorqueLimited(sc.finger_contacts, safe, d, params.ray, sc.ray, sc.ray_result);
+    out.weight_safe = sc.ray_result.status == RayStatus::kNotForceClosure ? 0.0 : sc.ray_result.t;
+  }
+  ShootRayUnitNormal(sc.contacts, gp, d, params.ray, sc.ray, sc.ray_result);
+  out.weight_unit_normal = sc.ray_result.status == RayStatus::kNotForceClosure ? 0.0 : sc.ray_result.t;
+  if (params.optimal) {
+    // Alg. 7 over the regions: every point of each (disjoint) region as a candidate with
+    // its refined configuration, contact Jacobian and the finger's torque limits.
+    sc.candidates.resize(n);
+    sc.candidate_views.clear();
+    for (std::size_t i = 0; i < n; ++i) {
+      const int f = out.fingers[i];
+      const auto& finger = hand.fingers()[static_cast<std::size_t>(f)];
+      auto& cand = sc.candidates[i];
+      cand.clear();
+      for (const int point : sc.own[i]) {
+        const ReachablePoint* rp = FindReachable(sc.reach.fingers[static_cast<std::size_t>(f)], point);
+        hands::FingerQ q = ws.fingers[static_cast<std::size_t>(f)].PoseQ(rp->cell, rp->pose);
+        const Eigen::Vector3d& p_O = shell.p_O[static_cast<std::size_t>(point)];
+        RefineTipCenter(hand, f, X_PO * (p_O - finger.radius * shell.n_O[static_cast<std::size_t>(point)]), params, q);
+        FingerContact fc;
+        fc.contact = pts.contact(point);
+        fc.J_O = X_OP.linear() * TipPointJacobian(finger, q, X_PO * p_O);
+        fc.tau_max = sc.finger_contacts[i].tau_max;
+        cand.push_back(fc);
+      }
+      sc.candidate_views.emplace_back(cand);
+    }
+    OptimalGraspParams op = params.optimal_params;
+    op.seed = seed ^ 0x5851F42D4C957F2Dull;  // a stream of its own, from the plan's seed
+    FindOptimalGrasp(sc.candidate_views, gp, d, params.ray, op, sc.optimal, sc.optimal_result);
+    out.optimal_computed = true;
+    out.weight_optimal = sc.optimal_result.status == RayStatus::kOk ? sc.optimal_result.t : 0.0;
+    out.optimal_points.clear();
+    for (std::size_t i = 0; i < n; ++i)
+      out.optimal_points.push_back(sc.own[i][static_cast<std::size_t>(sc.optimal_result.choice[i])]);
+  }
+}
+
 }  // namespace
 
 void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::ObjectModel& object,
@@ -484,28 +581,8 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
     return;
   }
 
-  // Goal grasp (end of 3.5.1). Overlaps: a point in several regions goes to the region
-  // whose initial contact is nearest (our choice; the thesis only asks for disjoint
-  // sets). Then, per region, the point nearest the region's centroid, its stored
-  // configuration, refined by damped least squares onto c = p - r n.
-  out.goal.clear();
-  if (sc.owner_of.size() != shell.size()) sc.owner_of.assign(shell.size(), -1);
-  auto dist2 = [&](int p, std::size_t i) {
-    return (shell.p_O[static_cast<std::size_t>(p)] - shell.p_O[static_cast<std::size_t>(out.initial[i])]).squaredNorm();
-  };
-  for (std::size_t i = 0; i < n; ++i)
-    for (const int p : out.icr.regions[i]) {
-      int& o = sc.owner_of[static_cast<std::size_t>(p)];
-      if (o < 0 || DistanceKey(dist2(p, i)) < DistanceKey(dist2(p, static_cast<std::size_t>(o)))) o = static_cast<int>(i);
-    }
-  sc.own.resize(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    sc.own[i].clear();
-    for (const int p : out.icr.regions[i])
-      if (sc.owner_of[static_cast<std::size_t>(p)] == static_cast<int>(i)) sc.own[i].push_back(p);
-  }
-  for (std::size_t i = 0; i < n; ++i)  // leave owner_of all -1 for the next call
-    for (const int p : out.icr.regions[i]) sc.owner_of[static_cast<std::size_t>(p)] = -1;
+  // Goal grasp (end of 3.5.1), from each finger's own part of its region.
+  OwnRegions(shell, out.initial, out.icr.regions, sc);
   // The goal is checked for force closure. The search-zone test (the default) guarantees
   // it up to Qhull's roundoff; Alg. 2's test (InclusionTest::kThesis) does not: in a map of dlr_hit2_like on the cylinder, 6 of 60 goals of
   // points nearest the centroids were not force closure (the strict test had none). Such
@@ -611,66 +688,7 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
   }
   const auto t4 = Clock::now();
 
-  // Alg. 6 at the goal: contact Jacobians in O and the joint torque limits; gravity.
-  const Wrench d = GravityDirection(params.gravity_O);
-  sc.finger_contacts.resize(n);
-  sc.contacts.resize(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    const auto& g = out.goal[i];
-    const auto& finger = hand.fingers()[static_cast<std::size_t>(g.finger)];
-    FingerContact& fc = sc.finger_contacts[i];
-    fc.contact = pts.contact(g.point);
-    sc.contacts[i] = fc.contact;
-    fc.J_O = X_OP.linear() * TipPointJacobian(finger, g.q, X_PO * g.p_O);
-    fc.tau_max.resize(static_cast<int>(finger.dofs.size()));
-    for (std::size_t k = 0; k < finger.dofs.size(); ++k) {
-      const int joint = hand.dof_joints()[static_cast<std::size_t>(finger.dofs[k])];
-      fc.tau_max[static_cast<int>(k)] = hand.joints()[static_cast<std::size_t>(joint)].effort;
-    }
-  }
-  ShootRayTorqueLimited(sc.finger_contacts, gp, d, params.ray, sc.ray, sc.ray_result);
-  out.weight_torque_limited = sc.ray_result.status == RayStatus::kNotForceClosure ? 0.0 : sc.ray_result.t;
-  out.weight_safe = out.weight_torque_limited;
-  if (params.friction_safety > 1.0) {
-    GraspParams safe = gp;
-    safe.mu = gp.mu / params.friction_safety;
-    ShootRayTorqueLimited(sc.finger_contacts, safe, d, params.ray, sc.ray, sc.ray_result);
-    out.weight_safe = sc.ray_result.status == RayStatus::kNotForceClosure ? 0.0 : sc.ray_result.t;
-  }
-  ShootRayUnitNormal(sc.contacts, gp, d, params.ray, sc.ray, sc.ray_result);
-  out.weight_unit_normal = sc.ray_result.status == RayStatus::kNotForceClosure ? 0.0 : sc.ray_result.t;
-  if (params.optimal) {
-    // Alg. 7 over the regions: every point of each (disjoint) region as a candidate with
-    // its refined configuration, contact Jacobian and the finger's torque limits.
-    sc.candidates.resize(n);
-    sc.candidate_views.clear();
-    for (std::size_t i = 0; i < n; ++i) {
-      const int f = out.fingers[i];
-      const auto& finger = hand.fingers()[static_cast<std::size_t>(f)];
-      auto& cand = sc.candidates[i];
-      cand.clear();
-      for (const int point : sc.own[i]) {
-        const ReachablePoint* rp = FindReachable(sc.reach.fingers[static_cast<std::size_t>(f)], point);
-        hands::FingerQ q = ws.fingers[static_cast<std::size_t>(f)].PoseQ(rp->cell, rp->pose);
-        const Eigen::Vector3d& p_O = shell.p_O[static_cast<std::size_t>(point)];
-        RefineTipCenter(hand, f, X_PO * (p_O - finger.radius * shell.n_O[static_cast<std::size_t>(point)]), params, q);
-        FingerContact fc;
-        fc.contact = pts.contact(point);
-        fc.J_O = X_OP.linear() * TipPointJacobian(finger, q, X_PO * p_O);
-        fc.tau_max = sc.finger_contacts[i].tau_max;
-        cand.push_back(fc);
-      }
-      sc.candidate_views.emplace_back(cand);
-    }
-    OptimalGraspParams op = params.optimal_params;
-    op.seed = seed ^ 0x5851F42D4C957F2Dull;  // a stream of its own, from the plan's seed
-    FindOptimalGrasp(sc.candidate_views, gp, d, params.ray, op, sc.optimal, sc.optimal_result);
-    out.optimal_computed = true;
-    out.weight_optimal = sc.optimal_result.status == RayStatus::kOk ? sc.optimal_result.t : 0.0;
-    out.optimal_points.clear();
-    for (std::size_t i = 0; i < n; ++i)
-      out.optimal_points.push_back(sc.own[i][static_cast<std::size_t>(sc.optimal_result.choice[i])]);
-  }
+  GoalWeights(hand, ws, object, X_OP, gp, params, seed, sc, out);
   out.weight_seconds = Seconds(t4, Clock::now());
   out.status = PlanStatus::kOk;
 }

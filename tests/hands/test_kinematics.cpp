@@ -20,6 +20,7 @@ namespace {
 constexpr double kFdStep = 1e-6;
 constexpr double kJacobianTol = 1e-7;  // central differences at h = 1e-6 on ~0.1 m chains
 constexpr double kExactTol = 1e-12;
+constexpr double kUrdfDecimals = 1e-9;  // m: link lengths the URDF gives as decimals, summed
 
 Eigen::VectorXd RandomQ(const HandModel& m, std::mt19937_64& rng) {
   Eigen::VectorXd q(m.num_dofs());
@@ -66,7 +67,7 @@ void CheckFiniteDifferences(const HandModel& m, int samples) {
       FingertipKinematics(f, qf, s, &J);
       // Whole-hand FK and the finger chain agree.
       const Eigen::Vector3d p_from_links = data.X_PL[static_cast<std::size_t>(f.tip_link)] * f.p_LC;
-      EXPECT_NEAR((p_from_links - s.p_PC).norm(), 0.0, 1e-12);
+      EXPECT_NEAR((p_from_links - s.p_PC).norm(), 0.0, kExactTol);
       ASSERT_EQ(J.cols(), static_cast<Eigen::Index>(f.dofs.size()));
       for (Eigen::Index k = 0; k < qf.size(); ++k) {
         FingerQ plus = qf, minus = qf;
@@ -101,7 +102,7 @@ TEST(Kinematics, MimicJointFollowsItsSource) {
   // Medial and distal links relative rotation equals the coupled angle.
   const Eigen::Isometry3d X_md = data.X_PL[static_cast<std::size_t>(m.FindLink("index_medial"))].inverse() *
                                  data.X_PL[static_cast<std::size_t>(m.FindLink("index_distal"))];
-  EXPECT_NEAR(Eigen::AngleAxisd(X_md.linear()).angle(), 0.5, 1e-12);
+  EXPECT_NEAR(Eigen::AngleAxisd(X_md.linear()).angle(), 0.5, kExactTol);
 }
 
 TEST(Kinematics, OpenDlrHandPointsAlongApproachAxis) {
@@ -114,7 +115,7 @@ TEST(Kinematics, OpenDlrHandPointsAlongApproachAxis) {
     // 20 deg about y, away from the fingers (tools/make_dlr_hands.py).
     const double tilt = f.name == "thumb" ? 20.0 * std::numbers::pi / 180.0 : 0.0;
     const Eigen::Vector3d along(std::sin(tilt), 0.0, std::cos(tilt));
-    EXPECT_NEAR((s.p_PC - base - 0.105 * along).norm(), 0.0, 1e-9) << f.name;
+    EXPECT_NEAR((s.p_PC - base - 0.105 * along).norm(), 0.0, kUrdfDecimals) << f.name;
   }
 }
 

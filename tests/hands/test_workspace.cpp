@@ -22,6 +22,8 @@ using ::testing::HasSubstr;
 // A voxel holds every point within half a diagonal of its centre; float storage of q adds
 // far less than this slack.
 constexpr double kVoxelSlack = 1e-6;
+constexpr double kFloatAxis = 1e-5;  // a pad axis from float joint values against the double one
+constexpr float kFloatUnit = 1e-6f;  // |decoded unit vector| - 1 in float
 
 TEST(Workspace, Planar2RCoversTheAnnulus) {
   const auto dir = test::FreshDir("ws_planar");
@@ -75,7 +77,7 @@ TEST(Workspace, StoredPosesReproduceTheirVoxelAndPadAxis) {
         // The exact axis is the float joint values' to float rounding of q; the stored one
         // is within kPadAxisError of it.
         const Eigen::Vector3f exact = ws.ExactPoseAxis(f, c, j);
-        EXPECT_NEAR((s.pad_axis_P - exact.cast<double>()).norm(), 0.0, 1e-5);
+        EXPECT_NEAR((s.pad_axis_P - exact.cast<double>()).norm(), 0.0, kFloatAxis);
         EXPECT_LE((ws.PoseAxis(c, j) - exact).norm(), kPadAxisError);
       }
     }
@@ -137,7 +139,7 @@ TEST(Workspace, TipDistanceFieldMatchesSphereAndLinkGeometry) {
     EXPECT_NEAR(field.Distance(probe), d, 0.6 * p.distance_field_resolution) << d;
   }
   // Beside the distal capsule (radius 9 mm about the link z axis, 0..25 mm).
-  EXPECT_NEAR(field.Distance(Eigen::Vector3d(0.019, 0.0, 0.008)), 0.010, 0.6e-3);
+  EXPECT_NEAR(field.Distance(Eigen::Vector3d(0.019, 0.0, 0.008)), 0.010, 0.6 * p.distance_field_resolution);
   EXPECT_EQ(field.Distance(f.p_LC), 0.0);
 }
 
@@ -198,7 +200,7 @@ TEST(UnitVectorCodec, DecodesWithinTheStatedError) {
   auto check = [&](const Eigen::Vector3f& v) {
     const Eigen::Vector3f u = v.normalized();
     const Eigen::Vector3f d = DecodeUnitVector(EncodeUnitVector(u));
-    EXPECT_NEAR(d.norm(), 1.0f, 1e-6f);
+    EXPECT_NEAR(d.norm(), 1.0f, kFloatUnit);
     worst = std::max(worst, (d - u).norm());
   };
   for (int n = 0; n < 1'000'000; ++n) check(Eigen::Vector3f(g(rng), g(rng), g(rng)));

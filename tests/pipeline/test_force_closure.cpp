@@ -18,6 +18,9 @@ using testing::RandomGrasp;
 using testing::SphereContact;
 
 constexpr double kTight = 1e-12;
+constexpr double kScaledTorque = 1e-10;  // torques divided by the torque scale (0.05 m): 20x the rounding
+constexpr double kLpStrictness = 1e-9;   // the LP's optimum, to its own tolerance
+constexpr double kHullRotation = 1e-9;   // relative: Qhull's epsilon of a rotated wrench set
 
 // Both verdicts on one grasp: the LP test (with its strictness) and the hull.
 struct Verdicts {
@@ -68,7 +71,7 @@ TEST(Grasp, GraspMatrixMapsContactForcesToWrenches) {
   const Eigen::Vector3d torque = (c.p_O - p.torque_reference_O).cross(force) + 0.01 * c.n_O;
   const Wrench w = G * f;
   EXPECT_NEAR((w.head<3>() - force).norm(), 0.0, kTight);
-  EXPECT_NEAR((w.tail<3>() - torque / 0.05).norm(), 0.0, 1e-10);
+  EXPECT_NEAR((w.tail<3>() - torque / 0.05).norm(), 0.0, kScaledTorque);
 }
 
 TEST(Grasp, BadParametersAndContactsAreNamed) {
@@ -117,7 +120,7 @@ TEST(ForceClosure, PlanarThreeFingerGraspIsNotForceClosureIn6D) {
   p.contact_model = ContactModel::kPointWithFriction;
   v = Analyse(tri, p);
   EXPECT_EQ(v.lp, ForceClosure::kForceClosure);
-  EXPECT_NEAR(v.strictness, 1.0, 1e-9);
+  EXPECT_NEAR(v.strictness, 1.0, kLpStrictness);
   EXPECT_EQ(v.hull.status, HullStatus::kOk);
 }
 
@@ -178,7 +181,7 @@ TEST(ForceClosure, RegularTetrahedronIsForceClosureAndRotationInvariant) {
     L1WrenchSet(rot, p, w, owner);
     ComputeHull(w, owner, hs, rotated_hull);
     ASSERT_EQ(rotated_hull.status, HullStatus::kOk);
-    EXPECT_NEAR(rotated_hull.epsilon, hull.epsilon, 1e-9 * hull.epsilon);
+    EXPECT_NEAR(rotated_hull.epsilon, hull.epsilon, kHullRotation * hull.epsilon);
     EXPECT_EQ(rotated_hull.facets.size(), hull.facets.size());
   }
   // Every contact spans some facet.

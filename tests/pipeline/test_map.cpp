@@ -50,6 +50,7 @@ TEST(MapOrientations, LatitudeLongitudeGridWithPolesAndRolls) {
   const auto R = MapOrientations(approach, 122, 12);
   ASSERT_EQ(R.size(), 122u * 12u);
   constexpr double kTol = 1e-12;
+  constexpr double kRollAngle = 1e-9;  // rad: AngleAxis of a product of rotations (acos near 0 and pi)
   for (const auto& r : R) {
     EXPECT_LT((r.transpose() * r - Eigen::Matrix3d::Identity()).norm(), kTol);
     EXPECT_NEAR(r.determinant(), 1.0, kTol);
@@ -64,7 +65,7 @@ TEST(MapOrientations, LatitudeLongitudeGridWithPolesAndRolls) {
   for (int k = 1; k < 12; ++k) {
     EXPECT_LT((R[static_cast<std::size_t>(40 * 12 + k)] * approach - R[40 * 12] * approach).norm(), kTol);
     const Eigen::Matrix3d rel = R[40 * 12].transpose() * R[static_cast<std::size_t>(40 * 12 + k)];
-    EXPECT_NEAR(Eigen::AngleAxisd(rel).angle(), std::min(2 * std::numbers::pi * k / 12, 2 * std::numbers::pi - 2 * std::numbers::pi * k / 12), 1e-9);
+    EXPECT_NEAR(Eigen::AngleAxisd(rel).angle(), std::min(2 * std::numbers::pi * k / 12, 2 * std::numbers::pi - 2 * std::numbers::pi * k / 12), kRollAngle);
   }
   // 62 = 5 x 12 + 2; a hand whose approach axis is x is turned the same way.
   EXPECT_EQ(MapOrientations(approach, 62, 6).size(), 62u * 6u);

@@ -20,6 +20,7 @@ namespace {
 
 constexpr double kPadForce = 5.0;  // N, each pad's force limit (prismatic effort)
 constexpr double kLoadTolerance = 0.15;  // relative, simulated load against 2 mu F (soft contacts, 5 % load steps)
+constexpr double kMeshVolume = 1e-9;  // m^3: a mesh read through assimp in single precision
 
 // Two spherical tips (radius 1 cm) on prismatic joints along +-y, 5 cm from the centre
 // when open: the antipodal two-finger grasp of the box of 4 cm, touched at q = 0.02 each.
@@ -107,6 +108,7 @@ TEST(Physics, EveryBundledHandCompiles) {
 // a third larger than it; the decomposition's pieces cover it within a few percent.
 TEST(Physics, DecompositionOfAnLShapeCoversItClosely) {
   constexpr double kMaxExcess = 0.05, kMaxMissing = 0.01;
+  constexpr double kHullShare = 0.01;  // of the prism volume: the hull excess against 1/6
   const auto dir = test::FreshDir("physics_l_shape");
   // The L polygon counter-clockwise in xy, extruded along z.
   const std::vector<Eigen::Vector2d> poly = {{0, 0}, {0.04, 0}, {0.04, 0.02}, {0.02, 0.02}, {0.02, 0.04}, {0, 0.04}};
@@ -126,8 +128,8 @@ TEST(Physics, DecompositionOfAnLShapeCoversItClosely) {
   test::WriteFile(dir / "l.obj", obj);
   objects::ObjectParams op;
   const objects::ObjectModel l = objects::LoadObject(objects::ParseObjectSpec((dir / "l.obj").string()), op);
-  ASSERT_NEAR(l.mass().volume, 3 * 0.02 * 0.02 * 0.02, 1e-9);
-  EXPECT_NEAR(HullExcess(l), 1.0 / 6.0, 0.01);  // the hull cuts the missing quadrant in half
+  ASSERT_NEAR(l.mass().volume, 3 * 0.02 * 0.02 * 0.02, kMeshVolume);
+  EXPECT_NEAR(HullExcess(l), 1.0 / 6.0, kHullShare);  // the hull cuts the missing quadrant in half
   const ConvexDecomposition d = DecomposeConvex(l);
   EXPECT_GE(d.pieces.size(), 2u);
   EXPECT_LE(d.pieces.size(), 8u);

@@ -23,6 +23,7 @@ const objects::ObjectModel& Cylinder() {
 }
 
 constexpr double kIkTolerance = 2e-4;  // the planner's default: 0.2 mm
+constexpr double kRecomputed = 1e-9;   // m: a distance the planner reports, recomputed here
 
 const hands::HandModel& Hand() { return testing::DlrHand(); }
 const hands::HandWorkspace& Workspace() { return testing::DlrWorkspace(); }
@@ -117,7 +118,7 @@ TEST(Planner, GoalGraspIsReachableWithinLimitsAndHoldsWeight) {
       // Within the voxel always; within 0.2 mm unless c lies in the unreachable part of a
       // boundary voxel (counted below).
       EXPECT_LE((g.tip_center_O - c_O).norm(), std::sqrt(3.0) * Workspace().params.resolution) << "finger " << g.finger;
-      EXPECT_NEAR(g.ik_error, (g.tip_center_O - c_O).norm(), 1e-9);
+      EXPECT_NEAR(g.ik_error, (g.tip_center_O - c_O).norm(), kRecomputed);
       ++goals;
       goals_converged += g.ik_error <= kIkTolerance;
       if (g.ik_error > kIkTolerance) misses.push_back(g.ik_error);

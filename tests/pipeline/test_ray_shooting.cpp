@@ -24,6 +24,9 @@ constexpr double kResidualTolerance = 1e-6;  // |sum G f + t d|, from the issue
 constexpr double kExceedTolerance = 1e-6;    // ring result over exact, relative
 constexpr double kBracketTolerance = 0.005;  // Alg. 5 within 0.5 % of the m = 64 LPs
 constexpr double kMinStrictness = 0.1;       // force-closure LP strictness of the sampled grasps
+constexpr double kStopGap = 1e-6;   // the iterations stop at a gap of 1e-6 (RayShootingParams::tolerance)
+constexpr double kTorsionGap = 1e-8;  // N m: the same gap on the small torsion answer (0.02)
+constexpr double kLimitsOff = 1e-5;   // relative: Alg. 6 with limits of 1e9 against unit normal forces
 
 Wrench Unit(int axis) {
   Wrench d = Wrench::Zero();
@@ -44,20 +47,20 @@ TEST(RayShooting, AntipodalSoftFingersMatchClosedForm) {
   RayShootingResult res;
   ShootRayUnitNormal(pair, p, Unit(0), {}, sc, res);
   ASSERT_EQ(res.status, RayStatus::kOk);
-  EXPECT_NEAR(res.t, 1.0, 1e-6);
+  EXPECT_NEAR(res.t, 1.0, kStopGap);
   ShootRayUnitNormal(pair, p, Unit(1), {}, sc, res);
   ASSERT_EQ(res.status, RayStatus::kOk);
-  EXPECT_NEAR(res.t, 0.8, 1e-6);
+  EXPECT_NEAR(res.t, 0.8, kStopGap);
   EXPECT_LT(res.residual, kResidualTolerance);
   ShootRayUnitNormal(pair, p, Unit(3), {}, sc, res);
   ASSERT_EQ(res.status, RayStatus::kOk);
-  EXPECT_NEAR(res.t, 0.02, 1e-8);
+  EXPECT_NEAR(res.t, 0.02, kTorsionGap);
   // Point contacts are not force closure (no twist about the axis), yet a push along the
   // axis is still resisted: the ray needs no interior. A twist is not.
   p.contact_model = ContactModel::kPointWithFriction;
   ShootRayUnitNormal(pair, p, Unit(0), {}, sc, res);
   EXPECT_EQ(res.status, RayStatus::kOk);
-  EXPECT_NEAR(res.t, 1.0, 1e-6);
+  EXPECT_NEAR(res.t, 1.0, kStopGap);
   ShootRayUnitNormal(pair, p, Unit(3), {}, sc, res);
   EXPECT_EQ(res.status, RayStatus::kNotForceClosure);
   EXPECT_EQ(res.t, 0.0);
@@ -82,7 +85,7 @@ TEST(RayShooting, TetrahedronSymmetry) {
     Qd << R * d.head<3>(), R * d.tail<3>();
     ShootRayUnitNormal(tet, p, Qd, {}, sc, b);
     ASSERT_EQ(b.status, RayStatus::kOk);
-    EXPECT_NEAR(b.t, a.t, 1e-6 * a.t);
+    EXPECT_NEAR(b.t, a.t, kStopGap * a.t);
   }
   EXPECT_LT(a.residual, kResidualTolerance);
 }
@@ -309,7 +312,7 @@ TEST(RayShooting, UnlimitedTorquesReduceToUnitNormalScaled) {
     }
     ShootRayUnitNormal(c, p, tc.d, rp, sc, a5);
     ShootRayTorqueLimited(tc.fingers, p, tc.d, rp, sc, a6);
-    EXPECT_NEAR(a6.t, a5.t, 1e-5 * a5.t);
+    EXPECT_NEAR(a6.t, a5.t, kLimitsOff * a5.t);
   }
 }
 

@@ -29,6 +29,8 @@ namespace graspmap::server {
 namespace {
 
 constexpr double kTol = 1e-12;
+constexpr double kAlphaDigits = 1e-4;  // alpha = 0.3775 as written, four digits
+constexpr double kDrawShare = 0.04;     // 2000 seeded draws: 3.7 sigma of a binomial share near 0.62
 
 FixtureParams Params() {
   FixtureParams p;
@@ -149,9 +151,9 @@ TEST(Fixture, DampedTargetUpdates) {
     OfferTarget(p, a, -1.0, v, t);
     const double alpha = StepAt(p, t, 0.25).alpha;
     taken += OfferTarget(p, d, 0.5, v, t);  // as good as the current one: only the random draw
-    EXPECT_NEAR(alpha, 0.3775, 1e-4);
+    EXPECT_NEAR(alpha, 0.3775, kAlphaDigits);
   }
-  EXPECT_NEAR(taken / 2000.0, 1.0 - 0.3775, 0.04);
+  EXPECT_NEAR(taken / 2000.0, 1.0 - 0.3775, kDrawShare);
 }
 
 // The operator pushes straight at the object's centre from 0.5 m away; the fixture bends

@@ -22,6 +22,8 @@
 namespace graspmap::server {
 namespace {
 
+constexpr double kVoxelCentre = 1e-12;  // m: a voxel centre computed from the grid, exact up to rounding
+
 namespace pb = graspmap::v1;
 
 struct LiveServer {
@@ -109,7 +111,7 @@ TEST(Service, AnswersWhatTheEngineComputes) {
   EXPECT_EQ(res.candidate_count(), e.candidate_count);
   ASSERT_EQ(res.candidates_size(), 3);
   for (int i = 0; i < 3; ++i) EXPECT_DOUBLE_EQ(res.candidates(i).lambda(), e.ranked[static_cast<std::size_t>(i)].lambda);
-  EXPECT_NEAR(res.x_wt().p().y(), 0.1, 1e-12);
+  EXPECT_NEAR(res.x_wt().p().y(), 0.1, kVoxelCentre);
 }
 
 TEST(Service, StatusesNameTheField) {

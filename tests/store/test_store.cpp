@@ -209,8 +209,10 @@ TEST(Export, VoxelMetricsAreMeansOverTheVoxelsPoses) {
       for (std::size_t f = 0; f < F; ++f) icr += m.region_size[r * F + f];
     }
     const double n = m.valid_count[x];
-    EXPECT_NEAR(v.epsilon[x], n > 0 ? eps / n : 0.0, 1e-6);
-    EXPECT_NEAR(v.icr[x], n > 0 ? icr / n : 0.0, 1e-4);
+    // The metrics are float32 means: epsilon (~1e-3) and region sizes (~10) to float rounding.
+    constexpr double kFloatEpsilonMean = 1e-6, kFloatIcrMean = 1e-4;
+    EXPECT_NEAR(v.epsilon[x], n > 0 ? eps / n : 0.0, kFloatEpsilonMean);
+    EXPECT_NEAR(v.icr[x], n > 0 ? icr / n : 0.0, kFloatIcrMean);
   }
   const auto c = m.grid().Center(0);
   EXPECT_DOUBLE_EQ(c[0], m.p_min[0] + 0.5 * m.resolution);

@@ -122,7 +122,7 @@ nlohmann::json PlanJson(const hands::HandModel& hand, const hands::HandWorkspace
              {"goal", 1e3 * res.goal_seconds},
              {"weight", 1e3 * res.weight_seconds}}},
            {"load_ms", {{"reachability_index", index_ms}}}};
-  if (res.has_suggestion) {
+  if (res.has_suggestion()) {
     const auto& sg = res.suggestion;
     json points = json::array();
     for (std::size_t i = 0; i < sg.points.size(); ++i) {
@@ -204,7 +204,7 @@ void Plan(const PlanFlags& f) {
                res.goal_rejections);
   for (std::size_t i = 0; i < hand.fingers().size(); ++i)
     fmt::print("  {}: {} reachable points\n", hand.fingers()[i].name, res.reachable[i]);
-  if (res.has_suggestion) {
+  if (res.has_suggestion()) {
     const auto& a = res.suggestion;
     fmt::print("  suggestion: a force-closure grasp {:.4f} m away for the thumb; move its tip from ({:.4f}, {:.4f}, {:.4f}) to ({:.4f}, {:.4f}, {:.4f})\n",
                (a.thumb_to_O - a.thumb_from_O).norm(), a.thumb_from_O.x(), a.thumb_from_O.y(), a.thumb_from_O.z(),

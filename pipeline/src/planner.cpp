@@ -285,7 +285,6 @@ void Suggest(const hands::HandModel& hand, const hands::HandWorkspace& ws, const
   const auto t = static_cast<std::size_t>(s.thumb);
   s.thumb_to_O = shell.p_O[static_cast<std::size_t>(s.points[t])] -
                  hand.fingers()[t].radius * shell.n_O[static_cast<std::size_t>(s.points[t])];
-  out.has_suggestion = true;
   out.suggestion_status = SuggestionStatus::kFound;
 }
 

@@ -322,15 +322,14 @@ TEST(Planner, SuggestionWhenNoReachableForceClosure) {
   for (int k = 0; k < 300 && suggested < 5; ++k) {
     PlanPose(Hand(), Workspace(), Cylinder(), Index(), GraspReadyPose(rng), {}, 1, sc, res);
     if (res.status != PlanStatus::kNoInitialFc && res.status != PlanStatus::kOneFinger) {
-      EXPECT_FALSE(res.has_suggestion);
+      EXPECT_FALSE(res.has_suggestion());
       if (res.status != PlanStatus::kGoalCollision) {
         EXPECT_EQ(res.suggestion_status, SuggestionStatus::kNotAsked);
       }
       continue;
     }
     ++failed;
-    EXPECT_EQ(res.has_suggestion, res.suggestion_status == SuggestionStatus::kFound);
-    if (!res.has_suggestion) {
+    if (!res.has_suggestion()) {
       EXPECT_EQ(res.suggestion_status, SuggestionStatus::kNoForceClosure);
       continue;
     }

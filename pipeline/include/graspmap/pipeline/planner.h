@@ -124,9 +124,9 @@ struct PlanResult {
   FingerCollision goal_failure = FingerCollision::kClear;  // with kGoalCollision: the last reason
   // With PlannerParams::optimal: Alg. 7's contacts (shell points, per grasp finger) and
   // the weight they hold (N); brute-force checked in the tests.
-  bool has_suggestion = false;
   SuggestionStatus suggestion_status = SuggestionStatus::kNotAsked;
-  Suggestion suggestion;
+  Suggestion suggestion;  // set when suggestion_status is kFound
+  bool has_suggestion() const { return suggestion_status == SuggestionStatus::kFound; }
   bool optimal_computed = false;
   std::vector<int> optimal_points;
   double weight_optimal = 0.0;

@@ -274,16 +274,6 @@ json CandidateJson(const server::ServedMap& map, const Eigen::Isometry3d& X_WO, 
                      {"theta_roll", t.theta_roll}}}};
 }
 
-const char* ReasonName(server::RateReason r) {
-  switch (r) {
-    case server::RateReason::kTargetFound: return "target_found";
-    case server::RateReason::kOutsideMovingAway: return "outside_moving_away";
-    case server::RateReason::kOutsideNotMoving: return "outside_not_moving";
-    case server::RateReason::kNoValidPoses: return "no_valid_poses";
-  }
-  return "unspecified";
-}
-
 // The scene of `graspmap query --scene` as a dict: planes [{n_W, offset}], boxes
 // [{X_WB: {p, q_wxyz}, half_extents}], approach_distance.
 server::Scene SceneArg(const py::dict& scene) {
@@ -542,7 +532,7 @@ PYBIND11_MODULE(_graspmap, m) {
           server::RateScratch scratch;
           const server::RateResult res = server::RateTargetPose(served, r, scratch);
           json ranked = json::array();
-          out = {{"reason", ReasonName(res.reason)},
+          out = {{"reason", server::ToString(res.reason)},
                  {"candidate_count", res.candidate_count},
                  {"scene_skipped", res.scene_skipped},
                  {"p_o_W", {res.p_o_W.x(), res.p_o_W.y(), res.p_o_W.z()}},

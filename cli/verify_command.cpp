@@ -23,7 +23,7 @@ namespace {
 using nlohmann::json;
 
 struct VerifyFlags {
-  std::string map, hand, object, csv;
+  std::string map, hand, object, csv, mjcf;
   std::vector<std::uint32_t> rows;  // these rows instead of a sample
   int samples = 200;
   pipeline::PhysicsParams physics;
@@ -102,6 +102,7 @@ void Verify(const VerifyFlags& f) {
     rows = f.rows;
   }
   pipeline::GraspSim sim(hand, object, pp);
+  if (!f.mjcf.empty()) WriteFileAtomically(f.mjcf, sim.mjcf());
   // The map's Alg. 6 parameters (its /hand group; the defaults for older maps).
   pipeline::GraspParams grasp;
   grasp.mu = m.attrs.mu;
@@ -201,6 +202,7 @@ void Verify(const VerifyFlags& f) {
       {"liftable_by", m.has_safe_weight() ? "safe_weight" : "max_weight"},
       {"friction_safety", m.has_safe_weight() ? json(m.attrs.friction_safety) : json()},
       {"hull_excess", hull_excess},
+      {"collision_shape", pipeline::Describe(sim.object_collision())},
       {"collision_pieces", sim.object_collision().pieces},
       {"collision_excess", sim.object_collision().excess},
       {"samples", total},
@@ -225,8 +227,10 @@ void Verify(const VerifyFlags& f) {
   fmt::print("graspmap verify {}: {} on {} ({:.3f} N), {} grasps simulated in MuJoCo (seed {}), mu {}{}\n", f.map, hand.name(),
              object.name(), weight_N, total, f.seed, pp.mu, pp.mu == m.attrs.mu ? std::string(" as planned") : fmt::format(" (planned at {})", m.attrs.mu));
   fmt::print("  object collides as {}: {:.1f} % of its volume outside it (its own hull: {:.1f} %)\n",
-             sim.object_collision().pieces == 1 ? std::string("its mesh's convex hull")
-                                                : fmt::format("{} convex pieces", sim.object_collision().pieces),
+             sim.object_collision().primitive != objects::PrimitiveKind::kNone
+                 ? "its exact " + pipeline::Describe(sim.object_collision())
+             : sim.object_collision().pieces == 1 ? std::string("its mesh's convex hull")
+                                                  : fmt::format("{} convex pieces", sim.object_collision().pieces),
              std::max(0.0, 100.0 * sim.object_collision().excess), std::max(0.0, 100.0 * hull_excess));
   for (const auto& note : notes) fmt::print("  note: {}\n", note);
   fmt::print("  held for {} s: {} of {} ({:.1f} %); the map says liftable ({}): {} of {} held; not liftable: {} of {} held\n",
@@ -252,6 +256,7 @@ void RegisterVerifyCommand(CLI::App& app) {
   cmd->add_option("--object", f->object, "Object spec (default: the map's object name)");
   cmd->add_option("--rows", f->rows, "Simulate these pose rows instead of a sample")->delimiter(',');
   cmd->add_option("--csv", f->csv, "Write one row per simulated grasp to this CSV file");
+  cmd->add_option("--mjcf", f->mjcf, "Write the generated MuJoCo model (palm at the object's origin; each grasp moves it) to this file");
   cmd->add_option("--squeeze", f->physics.squeeze, "Fingertip targets past the contact along the inward normal (m)")->capture_default_str();
   cmd->add_option("--press-weight", f->physics.press_weight_factor, "Internal forces' largest contact force at most this x the weight (0: off)")
       ->capture_default_str();

@@ -391,6 +391,16 @@ ObjectModel LoadObject(const ObjectSource& source, const ObjectParams& params) {
   }
   for (const auto& t : model.mesh_.triangles) hasher.Update(t.data(), sizeof(int) * 3);
 
+  if (source.primitive != PrimitiveKind::kNone && !model.report_.decimated_from) {
+    model.primitive_.kind = source.primitive;
+    switch (source.primitive) {
+      case PrimitiveKind::kCylinder: model.primitive_.semi_extents = {source.radius, source.radius, 0.5 * source.height}; break;
+      case PrimitiveKind::kBox: model.primitive_.semi_extents = 0.5 * source.box_size; break;
+      case PrimitiveKind::kSphere: model.primitive_.semi_extents.setConstant(source.radius); break;
+      case PrimitiveKind::kEllipsoid: model.primitive_.semi_extents = source.semi_axes; break;
+      case PrimitiveKind::kNone: break;
+    }
+  }
   model.mass_ = ComputeMassProperties(model.mesh_, params.density);
   if (mass) {
     model.mass_.inertia_com *= *mass / model.mass_.mass;
@@ -444,6 +454,8 @@ ObjectModel TransformObject(const ObjectModel& model, const Eigen::Isometry3d& X
   out.mesh_ = model.mesh_;
   for (auto& v : out.mesh_.vertices) v = X_NO * v;
   out.mass_ = model.mass_;
+  out.primitive_ = model.primitive_;
+  out.primitive_.X_OS = X_NO * model.primitive_.X_OS;
   out.mass_.com_O = X_NO * model.mass_.com_O;
   out.mass_.uniform_com_O = X_NO * model.mass_.uniform_com_O;
   out.mass_.inertia_com = R * model.mass_.inertia_com * R.transpose();

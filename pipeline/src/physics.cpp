@@ -269,6 +269,17 @@ void Validate(const PhysicsParams& p, const std::string& where) {
   positive(p.gravity, "gravity");
 }
 
+std::string Describe(const ObjectCollision& collision) {
+  switch (collision.primitive) {
+    case objects::PrimitiveKind::kCylinder: return "cylinder";
+    case objects::PrimitiveKind::kBox: return "box";
+    case objects::PrimitiveKind::kSphere: return "sphere";
+    case objects::PrimitiveKind::kEllipsoid: return "ellipsoid";
+    case objects::PrimitiveKind::kNone: break;
+  }
+  return collision.pieces == 1 ? "mesh hull" : "convex pieces";
+}
+
 std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectModel& object, const Eigen::Isometry3d& X_OP,
                            const PhysicsParams& params, ObjectCollision* collision) {
   Validate(params, "physics parameters");
@@ -288,8 +299,29 @@ std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectMo
   // the convex pieces of its decomposition.
   std::string object_geoms;
   ObjectCollision used;
-  used.excess = HullExcess(object);
-  if (used.excess <= params.max_hull_excess) {
+  const objects::PrimitiveShape& shape = object.primitive();
+  if (shape.kind != objects::PrimitiveKind::kNone) {
+    // The exact shape the mesh tessellates (the mesh lies within 3 um of it for the
+    // default cylinder); MuJoCo's sizes are these semi-extents.
+    const Eigen::Vector3d& e = shape.semi_extents;
+    used.primitive = shape.kind;
+    used.excess = 0.0;
+    const std::string pose = PoseAttributes(shape.X_OS);
+    switch (shape.kind) {
+      case objects::PrimitiveKind::kCylinder:
+        object_geoms = fmt::format("      <geom class=\"object\" type=\"cylinder\" size=\"{:.17g} {:.17g}\" {}/>\n", e.x(), e.z(), pose);
+        break;
+      case objects::PrimitiveKind::kSphere:
+        object_geoms = fmt::format("      <geom class=\"object\" type=\"sphere\" size=\"{:.17g}\" {}/>\n", e.x(), pose);
+        break;
+      case objects::PrimitiveKind::kBox:
+      case objects::PrimitiveKind::kEllipsoid:
+        object_geoms = fmt::format("      <geom class=\"object\" type=\"{}\" size=\"{:.17g} {:.17g} {:.17g}\" {}/>\n",
+                                   shape.kind == objects::PrimitiveKind::kBox ? "box" : "ellipsoid", e.x(), e.y(), e.z(), pose);
+        break;
+      case objects::PrimitiveKind::kNone: break;
+    }
+  } else if ((used.excess = HullExcess(object)) <= params.max_hull_excess) {
     AppendMesh(b.assets, "object", fmt::format("object {}", object.name()), object.mesh().vertices, Eigen::Isometry3d::Identity(),
                params.hull_tolerance);
     object_geoms = "      <geom class=\"object\" type=\"mesh\" mesh=\"object\"/>\n";

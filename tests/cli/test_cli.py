@@ -585,6 +585,13 @@ check("verify liftable is safe_weight >= weight", v.get("liftable_by") == "safe_
 r2 = run("verify", str(jobdir / "whole.h5"), "--samples", "3", "--seed", "4", "--json", env=env)
 check("verify is deterministic", r2.returncode == 0 and json.loads(r2.stdout)["held"] == v.get("held") and
       json.loads(r2.stdout)["load_ratio"] == v.get("load_ratio"), r2.stderr)
+# The model it simulates, written out; the primitive cylinder collides as its exact shape.
+r = run("verify", str(jobdir / "whole.h5"), "--samples", "1", "--json", "--mjcf", str(exp / "model.xml"), env=env)
+xml = (exp / "model.xml").read_text() if (exp / "model.xml").exists() else ""
+shape = json.loads(r.stdout).get("collision_shape") if r.returncode == 0 else None
+check("verify writes its MJCF", r.returncode == 0 and xml.startswith("<mujoco model=") and "</mujoco>" in xml and
+      shape == "cylinder" and v.get("collision_shape") == "cylinder" and '<geom class="object" type="cylinder"' in xml,
+      str(shape) + r.stderr + xml[-300:])
 r = run("verify", str(jobdir / "whole.h5"), "--samples", "1", "--mu", "-1", env=env)
 check("verify bad mu", r.returncode == 1 and "--mu = -1; need 0..10 (or leave it out for the map's 0.5)" in r.stderr, r.stderr)
 r = run("verify", str(jobdir / "whole.h5"), "--samples", "1", "--mu", "0.75", "--json", env=env)

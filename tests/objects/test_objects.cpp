@@ -231,6 +231,35 @@ TEST(ObjectModel, CollisionBvhAndInsideTest) {
 
 // TransformObject moves every part of the model rigidly: points, frames, mass properties,
 // the inscribed cylinder, the BVH and the inside test.
+// A primitive keeps the exact shape its mesh tessellates, which moves with the object; a
+// mesh object, or a decimated primitive, has none.
+TEST(ObjectModel, PrimitivesKeepTheirExactShape) {
+  constexpr double kTol = 1e-12;
+  const auto cyl = LoadObject(Spec("cylinder:r=0.03,h=0.1"));
+  EXPECT_EQ(cyl.primitive().kind, PrimitiveKind::kCylinder);
+  EXPECT_LT((cyl.primitive().semi_extents - Eigen::Vector3d(0.03, 0.03, 0.05)).norm(), kTol);
+  EXPECT_TRUE(cyl.primitive().X_OS.isApprox(Eigen::Isometry3d::Identity()));
+  // Every mesh vertex lies on the exact surface: on the side or on a cap.
+  for (const auto& v : cyl.mesh().vertices) {
+    const double side = std::abs(std::hypot(v.x(), v.y()) - 0.03), cap = std::abs(std::abs(v.z()) - 0.05);
+    EXPECT_LT(std::min(side, cap), kTol) << v.transpose();
+  }
+  EXPECT_LT((LoadObject(Spec("box:x=0.02,y=0.04,z=0.06")).primitive().semi_extents - Eigen::Vector3d(0.01, 0.02, 0.03)).norm(), kTol);
+  EXPECT_LT((LoadObject(Spec("sphere:r=0.05")).primitive().semi_extents - Eigen::Vector3d::Constant(0.05)).norm(), kTol);
+  EXPECT_EQ(LoadObject(Spec("ellipsoid:a=0.03,b=0.02,c=0.05")).primitive().kind, PrimitiveKind::kEllipsoid);
+  EXPECT_EQ(LoadObject(Spec("ycb:006_mustard_bottle")).primitive().kind, PrimitiveKind::kNone);
+  ObjectParams decimated;
+  decimated.decimate_triangles = 100;
+  EXPECT_EQ(LoadObject(Spec("cylinder"), decimated).primitive().kind, PrimitiveKind::kNone);
+  Eigen::Isometry3d X_NO = Eigen::Isometry3d::Identity();
+  X_NO.linear() = Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, -1).normalized()).toRotationMatrix();
+  X_NO.translation() = Eigen::Vector3d(0.1, -0.2, 0.3);
+  const auto moved = TransformObject(cyl, X_NO);
+  EXPECT_EQ(moved.primitive().kind, PrimitiveKind::kCylinder);
+  EXPECT_TRUE(moved.primitive().X_OS.isApprox(X_NO, kTol));
+  EXPECT_TRUE(TransformObject(moved, X_NO.inverse()).primitive().X_OS.isApprox(Eigen::Isometry3d::Identity(), kTol));
+}
+
 TEST(ObjectModel, TransformObjectMovesEverything) {
   constexpr double kTol = 1e-12;
   const auto obj = LoadObject(Spec("ycb:006_mustard_bottle"));

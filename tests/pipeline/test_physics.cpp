@@ -6,9 +6,11 @@
 
 #include <array>
 #include <cmath>
+#include <numbers>
 #include <random>
 
 #include "graspmap/core/error.h"
+#include "graspmap/core/mesh.h"
 #include "graspmap/hands/hand_model.h"
 #include "graspmap/objects/object_model.h"
 #include "graspmap/pipeline/grasp.h"
@@ -57,6 +59,19 @@ GripperCase Gripper(double mass) {
   return c;
 }
 
+// The same box as a mesh file: it collides by its hull instead of as MuJoCo's box.
+objects::ObjectModel BoxFromMeshFile(double mass) {
+  const auto dir = test::FreshDir("physics_box_mesh");
+  const TriangleMesh box = BoxMesh(Eigen::Vector3d::Constant(0.04));
+  std::string obj;
+  for (const auto& v : box.vertices) obj += fmt::format("v {:.17g} {:.17g} {:.17g}\n", v.x(), v.y(), v.z());
+  for (const auto& t : box.triangles) obj += fmt::format("f {} {} {}\n", t[0] + 1, t[1] + 1, t[2] + 1);
+  test::WriteFile(dir / "box.obj", obj);
+  objects::ObjectParams op;
+  op.mass = mass;
+  return objects::LoadObject(objects::ParseObjectSpec((dir / "box.obj").string()), op);
+}
+
 GraspSimResult Squeeze(const GripperCase& c, double mu, double predicted_N) {
   PhysicsParams p;
   p.mu = mu;
@@ -86,6 +101,27 @@ TEST(Physics, ParallelGripperHoldsUpToTwoMuF) {
   EXPECT_NEAR(r.load_N, 2.0 * 0.5 * kPadForce, kLoadTolerance * 2.0 * 0.5 * kPadForce);
 }
 
+// Two ways to collide the same box, MuJoCo's exact box and the hull of its mesh: the
+// same held load within the step, and the primitive's geom in the model.
+TEST(Physics, ABoxHoldsTheSameAsItsMesh) {
+  GripperCase exact = Gripper(0.2);
+  ASSERT_EQ(exact.box.primitive().kind, objects::PrimitiveKind::kBox);
+  GripperCase mesh{hands::LoadHand(WriteGripper(test::FreshDir("physics_gripper_mesh"))), BoxFromMeshFile(0.2)};
+  ASSERT_EQ(mesh.box.primitive().kind, objects::PrimitiveKind::kNone);
+  const GraspSimResult a = Squeeze(exact, 0.5, 2.0 * 0.5 * kPadForce), b = Squeeze(mesh, 0.5, 2.0 * 0.5 * kPadForce);
+  ASSERT_EQ(a.outcome, SimOutcome::kHeld);
+  ASSERT_EQ(b.outcome, SimOutcome::kHeld);
+  constexpr double kOneStep = 0.05 * 2.0 * 0.5 * kPadForce;  // Squeeze's load step
+  EXPECT_LE(std::abs(a.load_N - b.load_N), kOneStep + 1e-9) << a.load_N << " against " << b.load_N;
+  PhysicsParams p;
+  ObjectCollision used;
+  const std::string xml = BuildGraspMjcf(exact.hand, exact.box, Eigen::Isometry3d::Identity(), p, &used);
+  EXPECT_EQ(Describe(used), "box");
+  EXPECT_THAT(xml, testing::HasSubstr("<geom class=\"object\" type=\"box\" size=\"0.02 0.02 0.02\""));
+  BuildGraspMjcf(mesh.hand, mesh.box, Eigen::Isometry3d::Identity(), p, &used);
+  EXPECT_EQ(Describe(used), "mesh hull");
+}
+
 TEST(Physics, NoFrictionOrTooHeavyDrops) {
   const GripperCase light = Gripper(0.2);
   EXPECT_EQ(Squeeze(light, 0.0, 1.0).outcome, SimOutcome::kDropped);
@@ -97,6 +133,15 @@ TEST(Physics, EveryBundledHandCompiles) {
   objects::ObjectParams op;
   const objects::ObjectModel cylinder = objects::LoadObject(objects::ParseObjectSpec("cylinder"), op);
   EXPECT_LT(HullExcess(cylinder), 0.01);
+  // A moved primitive collides where its mesh went.
+  Eigen::Isometry3d X_NO = Eigen::Isometry3d::Identity();
+  X_NO.linear() = Eigen::AngleAxisd(0.5 * std::numbers::pi, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  X_NO.translation() = Eigen::Vector3d(0.0, 0.0, 0.25);
+  ObjectCollision used;
+  const std::string xml =
+      BuildGraspMjcf(hands::LoadHand(hands::ResolveHandPath("dlr_hit2_like")), objects::TransformObject(cylinder, X_NO), Eigen::Isometry3d::Identity(), PhysicsParams{}, &used);
+  EXPECT_EQ(Describe(used), "cylinder");
+  EXPECT_THAT(xml, testing::HasSubstr("type=\"cylinder\" size=\"0.025000000000000001 0.06225\" pos=\"0 0 0.25\""));
   for (const auto& name : hands::BundledHandNames()) {
     const hands::HandModel hand = hands::LoadHand(hands::ResolveHandPath(name));
     PhysicsParams p;

@@ -111,6 +111,16 @@ struct PointShell {
 };
 
 
+// The exact shape a primitive object's mesh tessellates. Semi-extents along the shape's
+// axes: cylinder (r, r, h / 2) about z, box half sizes, sphere (r, r, r), ellipsoid
+// semi-axes; X_OS places its centre and axes in the object frame (identity unless moved by
+// TransformObject). Physics collides it exactly instead of by its mesh's hull.
+struct PrimitiveShape {
+  PrimitiveKind kind = PrimitiveKind::kNone;  // kNone: a mesh object (or a decimated primitive)
+  Eigen::Vector3d semi_extents = Eigen::Vector3d::Zero();
+  Eigen::Isometry3d X_OS = Eigen::Isometry3d::Identity();
+};
+
 class InsideTester;
 
 class ObjectModel {
@@ -129,6 +139,7 @@ class ObjectModel {
   const TriangleMesh& mesh() const { return mesh_; }
   const MeshReport& report() const { return report_; }
   const MassProperties& mass() const { return mass_; }
+  const PrimitiveShape& primitive() const { return primitive_; }
   const Eigen::AlignedBox3d& bbox_O() const { return bbox_O_; }
   const PointShell& shell() const { return shell_; }
   // Largest cylinder coaxial with the gravity line through the CM that stays clear of the
@@ -157,6 +168,7 @@ class ObjectModel {
   TriangleMesh mesh_;
   MeshReport report_;
   MassProperties mass_;
+  PrimitiveShape primitive_;
   Eigen::AlignedBox3d bbox_O_;
   PointShell shell_;
   GravityCylinder cylinder_;

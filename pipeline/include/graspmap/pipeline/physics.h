@@ -40,7 +40,8 @@
 //   another, to check a map planned with a friction safety factor), elliptic cones, a
 //   20 ms time constant; MuJoCo collides a mesh by its convex hull, so an object whose hull
 //   volume exceeds its mesh volume by more than max_hull_excess is split into convex
-//   pieces (DecomposeConvex), and refused when their hulls still exceed it.
+//   pieces (DecomposeConvex), and refused when their hulls still exceed it. A primitive
+//   object collides as MuJoCo's exact cylinder, box, sphere or ellipsoid.
 #include <optional>
 #include <span>
 #include <string>
@@ -127,12 +128,17 @@ struct PhysicsParams {
 // Throws Error naming the field and value.
 void Validate(const PhysicsParams& params, const std::string& where);
 
-// How the object collides in the model: its mesh's hull (1 piece) or convex pieces, and
-// the grid volume outside the object they cover, over its volume.
+// How the object collides in the model: a primitive object as its exact shape (MuJoCo's
+// cylinder, box, sphere or ellipsoid: analytic support points, a sixth less time per step
+// than the 256-sided cylinder's hull on the default map), else its mesh's hull (1 piece)
+// or convex pieces, and the grid volume outside the object they cover, over its volume.
 struct ObjectCollision {
+  objects::PrimitiveKind primitive = objects::PrimitiveKind::kNone;
   int pieces = 1;
   double excess = 0.0;
 };
+// "cylinder", "box", "sphere", "ellipsoid"; "mesh hull" or "convex pieces" otherwise.
+std::string Describe(const ObjectCollision& collision);
 // The MJCF text of the hand at palm pose X_OP (object frame = world) and the object free
 // at rest. Throws Error naming the hand or object when a shape cannot be expressed.
 std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectModel& object, const Eigen::Isometry3d& X_OP,

@@ -84,6 +84,8 @@ void Verify(const VerifyFlags& f) {
   if (!m.has_safe_weight())
     notes.push_back("the map has no safe_weight (schema < 6): liftable means max_weight >= the object's weight, at the "
                     "friction's edge; rebuild it for a friction margin");
+  if (!f.physics.joint_limits)
+    notes.push_back("--no-joint-limits: a diagnostic model without joint limits, not the protocol (docs/RESULTS.md)");
   pipeline::PhysicsParams pp = f.physics;
   Require(!f.mu || (std::isfinite(*f.mu) && *f.mu >= 0.0 && *f.mu <= 10.0), "--mu = {}; need 0..10 (or leave it out for the map's {})",
           f.mu.value_or(0.0), m.attrs.mu);
@@ -199,6 +201,7 @@ void Verify(const VerifyFlags& f) {
       {"object_weight_N", weight_N},
       {"map_mu", m.attrs.mu},
       {"simulated_mu", pp.mu},
+      {"joint_limits", pp.joint_limits},
       {"liftable_by", m.has_safe_weight() ? "safe_weight" : "max_weight"},
       {"friction_safety", m.has_safe_weight() ? json(m.attrs.friction_safety) : json()},
       {"hull_excess", hull_excess},
@@ -272,6 +275,8 @@ void RegisterVerifyCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_flag("!--no-feed-forward", f->physics.feed_forward,
                 "Fingers only press and yield: no servo torques for the load from the map's Alg. 6 contact forces");
+  cmd->add_flag("!--no-joint-limits", f->physics.joint_limits,
+                "Diagnostic: no joint limits in the model, so that a finger at its limit holds only by its servo's torque, as Alg. 6 assumes");
   cmd->add_flag("--json", f->json, "Print JSON");
   cmd->callback([f] { Verify(*f); });
 }

@@ -158,7 +158,7 @@ struct Builder {
       const Eigen::Vector3d a = joint.axis_J.normalized();
       const bool slide = joint.type == hands::JointType::kPrismatic;
       std::string range;
-      if (joint.type != hands::JointType::kContinuous) range = fmt::format(" range=\"{:.17g} {:.17g}\"", joint.lower, joint.upper);
+      if (joint.type != hands::JointType::kContinuous && params.joint_limits) range = fmt::format(" range=\"{:.17g} {:.17g}\"", joint.lower, joint.upper);
       bodies += fmt::format("{}  <joint name=\"J_{}\" type=\"{}\" axis=\"{:.17g} {:.17g} {:.17g}\"{} armature=\"{:.17g}\" "
                             "damping=\"{:.17g}\"/>\n",
                             indent, EscapeMarkup(joint.name), slide ? "slide" : "hinge", a.x(), a.y(), a.z(), range, params.armature,

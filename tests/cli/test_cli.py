@@ -592,6 +592,11 @@ shape = json.loads(r.stdout).get("collision_shape") if r.returncode == 0 else No
 check("verify writes its MJCF", r.returncode == 0 and xml.startswith("<mujoco model=") and "</mujoco>" in xml and
       shape == "cylinder" and v.get("collision_shape") == "cylinder" and '<geom class="object" type="cylinder"' in xml,
       str(shape) + r.stderr + xml[-300:])
+r = run("verify", str(jobdir / "whole.h5"), "--samples", "1", "--json", "--no-joint-limits", "--mjcf", str(exp / "free.xml"), env=env)
+free = (exp / "free.xml").read_text() if (exp / "free.xml").exists() else ""
+check("verify --no-joint-limits", r.returncode == 0 and json.loads(r.stdout).get("joint_limits") is False and v.get("joint_limits") is True and
+      ' range="' in xml and ' range="' not in free and "forcerange=" in free and
+      any("--no-joint-limits" in n for n in json.loads(r.stdout).get("notes", [])), r.stdout[-300:] + r.stderr)
 r = run("verify", str(jobdir / "whole.h5"), "--samples", "1", "--mu", "-1", env=env)
 check("verify bad mu", r.returncode == 1 and "--mu = -1; need 0..10 (or leave it out for the map's 0.5)" in r.stderr, r.stderr)
 r = run("verify", str(jobdir / "whole.h5"), "--samples", "1", "--mu", "0.75", "--json", env=env)

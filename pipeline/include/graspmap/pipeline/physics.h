@@ -106,6 +106,9 @@ struct PhysicsParams {
   // Halfway through the settle, each servo's target becomes where its joint stopped plus
   // the intended torques, as a grasp controller switches from closing to pressing.
   bool grasp_on_contact = true;
+  // The joints' limits as MuJoCo limits. Off is a diagnostic: a finger pressed against its
+  // limit then holds only by its servo's torque, as Alg. 6 assumes.
+  bool joint_limits = true;
   double close_seconds = 0.4;       // open -> goal + squeeze, linearly
   double settle_seconds = 0.2;      // at the target, gravity off (the object held where it rests)
   double release_seconds = 0.1;     // the object released between the fingers, gravity off

@@ -313,10 +313,26 @@ struct SimFlags {
   int repetitions = server::StudyParams{}.repetitions;
   double position_noise = server::OperatorModel{}.position_noise;
   double direction_noise = server::OperatorModel{}.direction_noise_deg;
+  double speed = server::OperatorModel{}.speed;
   std::uint64_t seed = 1;
   bool table = false;
+  bool calibrate = false;
   bool json = false;
 };
+
+json CalibrationJson(const server::Calibration& c) {
+  auto point = [](const server::CalibrationPoint& p) {
+    auto summary = [](const server::ConditionSummary& s) {
+      return json{{"trials", s.trials}, {"successes", s.successes}, {"mean_time_s", s.mean_time}, {"mean_path_m", s.mean_path}};
+    };
+    return json{{"position_noise", p.position_noise}, {"speed", p.speed}, {"error", p.error},
+                {"manual_undistorted", summary(p.undistorted)}, {"manual_distorted", summary(p.distorted)}};
+  };
+  json grid = json::array();
+  for (const auto& p : c.grid) grid.push_back(point(p));
+  return {{"targets", "thesis Table 5.6, manual: 99.1 % in 8.8 s undistorted, 100 % in 9.4 s distorted (paths 0.80 and 0.87 m, not fitted)"},
+          {"best", point(c.grid[c.best])}, {"grid", grid}};
+}
 
 // The row of (voxel, orientation) in the map, to match a server's reply to local data.
 std::uint32_t RowOf(const store::MapData& d, std::uint32_t voxel, std::uint32_t orientation) {
@@ -336,8 +352,10 @@ void FixtureSim(const SimFlags& f) {
   Require(f.position_noise >= 0.0 && f.position_noise <= 0.5, "--position-noise = {}; need 0..0.5 m", f.position_noise);
   Require(f.direction_noise >= 0.0 && f.direction_noise <= 90.0, "--direction-noise = {}; need 0..90 degrees",
           f.direction_noise);
+  Require(f.speed > 0.0 && f.speed <= 2.0, "--speed = {}; need 0..2 m/s", f.speed);
   sp.op.position_noise = f.position_noise;
   sp.op.direction_noise_deg = f.direction_noise;
+  sp.op.speed = f.speed;
   sp.table = f.table;
   Require(!f.table || map.has_hand(), "--table: {} has no /hand group (written before schema 5), so hands cannot be kept out "
           "of the table; rebuild it with graspmap build", f.map);
@@ -393,6 +411,13 @@ void FixtureSim(const SimFlags& f) {
       return out;
     };
   }
+  std::optional<server::Calibration> calibration;
+  if (f.calibrate) {
+    // Thesis 5.6.2: manual first, so that the assisted conditions are compared with an
+    // operator who grasps manually as its participants did.
+    calibration = server::CalibrateOperator(map, sp, server::CalibrationParams{});
+    sp.op = calibration->op;
+  }
   const server::StudyResult r = server::RunStudy(map, rate, sp);
   if (f.json) {
     json trials = json::array(), summary = json::array();
@@ -406,9 +431,20 @@ void FixtureSim(const SimFlags& f) {
                          {"mean_time_s", s.mean_time}, {"mean_path_m", s.mean_path}});
     PrintJson({{"map", f.map}, {"seed", f.seed}, {"repetitions", f.repetitions},
                {"aim_O", {r.aim_O.x(), r.aim_O.y(), r.aim_O.z()}}, {"aim_graspable", r.aim_graspable},
-               {"tcp_offset_m", r.tcp_offset}, {"table", f.table}, {"through_table", r.through_table}, {"summary", summary},
+               {"tcp_offset_m", r.tcp_offset}, {"table", f.table}, {"through_table", r.through_table},
+               {"operator", {{"position_noise", sp.op.position_noise}, {"speed", sp.op.speed}, {"direction_noise_deg", sp.op.direction_noise_deg}}},
+               {"calibration", calibration ? CalibrationJson(*calibration) : json(nullptr)}, {"summary", summary},
                {"trials", trials}});
     return;
+  }
+  if (calibration) {
+    const auto& b = calibration->grid[calibration->best];
+    fmt::print("Operator calibrated to the thesis's manual condition (Table 5.6: 99.1 % in 8.8 s undistorted, 100 % in 9.4 s "
+               "distorted; its paths, 0.80 and 0.87 m, are not fitted) over {} grid points: position noise {} m, speed {} m/s; manual {}/{} in "
+               "{:.2f} s over {:.3f} m undistorted, {}/{} in {:.2f} s over {:.3f} m distorted\n",
+               calibration->grid.size(), b.position_noise, b.speed, b.undistorted.successes, b.undistorted.trials,
+               b.undistorted.mean_time, b.undistorted.mean_path, b.distorted.successes, b.distorted.trials, b.distorted.mean_time,
+               b.distorted.mean_path);
   }
   fmt::print("Study 3 (thesis 5.6.1), simulated operator, {} on {}{}; {} trials per condition (3 starts x {})\n",
              map.data().attrs.hand_name, map.data().attrs.object_name,
@@ -644,6 +680,9 @@ void RegisterServerCommands(CLI::App& app) {
       ->capture_default_str();
   sim->add_option("--direction-noise", fsim->direction_noise, "Operator's command direction error, std (degrees)")
       ->capture_default_str();
+  sim->add_option("--speed", fsim->speed, "Operator's commanded speed far from his aim (m/s)")->capture_default_str();
+  sim->add_flag("--calibrate", fsim->calibrate,
+                "First fit the operator's position noise and speed to the thesis's manual results (Table 5.6), then run the study with them");
   sim->add_flag("--table", fsim->table, "The object on a table (the plane under its box): hands kept out of it");
   sim->add_flag("--json", fsim->json, "Print JSON (summary and every trial)");
   sim->callback([fsim] { FixtureSim(*fsim); });

@@ -3,6 +3,8 @@
 #include "graspmap/server/fixture_sim.h"
 
 #include <algorithm>
+#include <array>
+#include <optional>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -107,206 +109,276 @@ const char* ToString(StartPosition s) {
   return "?";
 }
 
+Calibration CalibrateOperator(const ServedMap& map, const StudyParams& base, const CalibrationParams& cp) {
+  Require(!cp.position_noise.empty() && !cp.speed.empty(), "calibration grid: {} position noises x {} speeds; need at least one of each",
+          cp.position_noise.size(), cp.speed.size());
+  for (const double n : cp.position_noise)
+    Require(std::isfinite(n) && n >= 0.0 && n <= 0.5, "calibration position noise = {}; need 0..0.5 m", n);
+  Require(cp.success_scale > 0.0 && cp.time_scale > 0.0 && cp.path_scale >= 0.0, "calibration scales = {}, {}, {}; need > 0, > 0, >= 0",
+          cp.success_scale, cp.time_scale, cp.path_scale);
+  StudyParams sp = base;
+  sp.conditions = {Condition::kManual};
+  // Manual trials never rate a target.
+  const Rater no_rating = [](const RateRequest&) -> RateResult { Fail("CalibrateOperator: a manual trial asked for a rating"); };
+  Calibration out;
+  for (const double noise : cp.position_noise)
+    for (const double speed : cp.speed) {
+      sp.op.position_noise = noise;
+      sp.op.speed = speed;
+      const StudyResult r = RunStudy(map, no_rating, sp);
+      CalibrationPoint c;
+      c.position_noise = noise;
+      c.speed = speed;
+      for (const auto& s : r.summary) (s.distorted ? c.distorted : c.undistorted) = s;
+      auto term = [&](const ConditionSummary& s, double success, double time, double path) {
+        const double share = s.trials ? static_cast<double>(s.successes) / s.trials : 0.0;
+        // No success has no mean time or path: count them as the time limit and no path.
+        const double t = s.successes ? s.mean_time : sp.time_limit;
+        return std::pow((share - success) / cp.success_scale, 2) + std::pow((t - time) / cp.time_scale, 2) +
+               (cp.path_scale > 0.0 ? std::pow((s.mean_path - path) / cp.path_scale, 2) : 0.0);
+      };
+      c.error = term(c.undistorted, cp.success_undistorted, cp.time_undistorted, cp.path_undistorted) +
+                term(c.distorted, cp.success_distorted, cp.time_distorted, cp.path_distorted);
+      if (out.grid.empty() || c.error < out.grid[out.best].error) out.best = out.grid.size();
+      out.grid.push_back(c);
+    }
+  out.op = base.op;
+  out.op.position_noise = out.grid[out.best].position_noise;
+  out.op.speed = out.grid[out.best].speed;
+  return out;
+}
+
 double SurfaceDistance(const ServedMap& map, const Eigen::Vector3d& p_O) { return Distance(Triangles(map), p_O); }
 
-StudyResult RunStudy(const ServedMap& map, const Rater& rate, const StudyParams& sp) {
+namespace {
+
+// What every trial of a study shares: the scene, the operator's aim and start orientation,
+// the fixture's parameters and the step counts.
+struct StudySetup {
+  Geometry geometry;
+  Eigen::Vector3d cm = Eigen::Vector3d::Zero();
+  Eigen::Vector3d aim = Eigen::Vector3d::Zero();
+  Eigen::Quaterniond R_init = Eigen::Quaterniond::Identity();
+  double tcp = 0.0;
+  double grasp_angle = 0.0;
+  double table_z = 0.0;
+  std::optional<Scene> scene;
+  std::optional<LocalScene> local;
+  FixtureParams fp;
+  int delay_steps = 0, update_steps = 1, rate_steps = 1;
+};
+
+// The grasp centre's distance ahead of the palm: the median over the map's grasps of how
+// far ahead of the palm, along the approach axis, their contacts' centroid lies.
+double GraspCentreOffset(const ServedMap& map) {
+  const auto& d = map.data();
+  std::vector<double> ahead;
+  const auto F = static_cast<std::size_t>(d.num_fingers);
+  for (std::size_t row = 0; row < d.num_poses(); ++row) {
+    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+    int n = 0;
+    for (std::size_t f = 0; f < F; ++f)
+      if (d.finger_mask[row] >> f & 1u) {
+        const float* c = &d.contact_p[(row * F + f) * 3];
+        centroid += Eigen::Vector3d(c[0], c[1], c[2]);
+        ++n;
+      }
+    if (n == 0) continue;
+    const Eigen::Vector3d a = map.R_OP(d.orientation[row]) * map.approach_axis_P();
+    ahead.push_back((centroid / n - map.VoxelCenter(d.voxel[row])).dot(a));
+  }
+  if (ahead.empty()) return 0.0;
+  std::nth_element(ahead.begin(), ahead.begin() + static_cast<std::ptrdiff_t>(ahead.size() / 2), ahead.end());
+  return std::max(0.0, ahead[ahead.size() / 2]);
+}
+
+StudySetup PrepareStudy(const ServedMap& map, const StudyParams& sp, StudyResult& result) {
   Require(sp.repetitions >= 1 && sp.repetitions <= 100, "repetitions = {}; need 1..100", sp.repetitions);
   Require(sp.time_limit > 0.0 && sp.time_limit <= 600.0, "time_limit = {}; need 0..600 s", sp.time_limit);
-  const Geometry geometry = Triangles(map);
+  Require(sp.op.speed > 0.0 && sp.op.speed <= 2.0, "operator speed = {}; need 0..2 m/s", sp.op.speed);
   const auto& d = map.data();
-  const Eigen::Vector3d cm = map.com_O();
-  const Eigen::Vector3d right = Eigen::Vector3d::UnitY();
-  const double grasp_angle = sp.grasp_angle_deg * std::numbers::pi / 180.0;
-  StudyResult result;
+  StudySetup st;
+  st.geometry = Triangles(map);
+  st.cm = map.com_O();
+  st.grasp_angle = sp.grasp_angle_deg * std::numbers::pi / 180.0;
   // The table: the object frame is the world here (the object at the origin).
-  const double table_z = d.object->bbox_min[2];
-  std::optional<Scene> scene;
+  st.table_z = d.object->bbox_min[2];
   if (sp.table) {
-    scene = Scene{};
-    scene->planes.push_back({Eigen::Vector3d::UnitZ(), table_z});
+    st.scene = Scene{};
+    st.scene->planes.push_back({Eigen::Vector3d::UnitZ(), st.table_z});
+    st.local = ToObjectFrame(*st.scene, Eigen::Isometry3d::Identity());
   }
-  const std::optional<LocalScene> local = scene ? std::optional(ToObjectFrame(*scene, Eigen::Isometry3d::Identity())) : std::nullopt;
-  WeightScratch scratch;
-  {
-    std::vector<double> ahead;
-    const auto F = static_cast<std::size_t>(d.num_fingers);
-    for (std::size_t row = 0; row < d.num_poses(); ++row) {
-      Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-      int n = 0;
-      for (std::size_t f = 0; f < F; ++f)
-        if (d.finger_mask[row] >> f & 1u) {
-          const float* c = &d.contact_p[(row * F + f) * 3];
-          centroid += Eigen::Vector3d(c[0], c[1], c[2]);
-          ++n;
-        }
-      if (n == 0) continue;
-      const Eigen::Vector3d a = map.R_OP(d.orientation[row]) * map.approach_axis_P();
-      ahead.push_back((centroid / n - map.VoxelCenter(d.voxel[row])).dot(a));
-    }
-    if (!ahead.empty()) {
-      std::nth_element(ahead.begin(), ahead.begin() + static_cast<std::ptrdiff_t>(ahead.size() / 2), ahead.end());
-      result.tcp_offset = std::max(0.0, ahead[ahead.size() / 2]);
-    }
-  }
-  const double tcp = result.tcp_offset;
+  st.tcp = result.tcp_offset = GraspCentreOffset(map);
   // The operator grasps from the right (+y). His aim and the hand's start orientation are
   // those of the map's side grasp from the right: a valid pose with its approach axis
   // within grasp_angle of -y, on the right of the CM, whose voxel is closest to the line
   // through the CM along +y. Without one, a hand facing -y aims 3 cm right of the object's
   // box; manual grasps then cannot succeed (aim_graspable = false).
-  Eigen::Quaterniond R_init = Eigen::Quaterniond::FromTwoVectors(map.approach_axis_P(), -right);
-  Eigen::Vector3d aim = cm + right * (d.object->bbox_max[1] - cm.y() + 0.03);
+  const Eigen::Vector3d right = Eigen::Vector3d::UnitY();
+  st.R_init = Eigen::Quaterniond::FromTwoVectors(map.approach_axis_P(), -right);
+  st.aim = st.cm + right * (d.object->bbox_max[1] - st.cm.y() + 0.03);
   double best = std::numeric_limits<double>::infinity();
   for (std::size_t row = 0; row < d.num_poses(); ++row) {
     const Eigen::Vector3d c = map.VoxelCenter(d.voxel[row]);
     const Eigen::Vector3d a = map.R_OP(d.orientation[row]) * map.approach_axis_P();
-    if ((c - cm).dot(right) <= 0.0 || a.dot(-right) < std::cos(grasp_angle)) continue;
-    const Eigen::Vector3d off = (c - cm) - (c - cm).dot(right) * right;
+    if ((c - st.cm).dot(right) <= 0.0 || a.dot(-right) < std::cos(st.grasp_angle)) continue;
+    const Eigen::Vector3d off = (c - st.cm) - (c - st.cm).dot(right) * right;
     const double score = off.norm() - 1e-3 * a.dot(-right);  // ties: the straighter approach
     if (score >= best) continue;
     best = score;
-    aim = c;
-    R_init = map.R_OP(d.orientation[row]);
+    st.aim = c;
+    st.R_init = map.R_OP(d.orientation[row]);
     result.aim_graspable = true;
   }
-  result.aim_O = aim;
-  FixtureParams fp;
-  fp.d1 = map.d1();
-  fp.d2 = map.d2();
-  fp.d3 = sp.d3 > 0.0 ? sp.d3 : std::max(d.attrs.l_hand, 0.05);
-  fp.seed = sp.seed;
-  Validate(fp);
-  const double dt = fp.dt;
-  const std::array<Eigen::Vector3d, 3> starts = {Eigen::Vector3d(0.0, 0.7, 0.0), Eigen::Vector3d(0.4, 0.6, 0.0),
-                                                 Eigen::Vector3d(0.4, 0.6, 0.35)};
-  const int delay_steps = static_cast<int>(std::lround(sp.op.reaction / dt));
-  const int update_steps = std::max(1, static_cast<int>(std::lround(sp.op.update_period / dt)));
-  const int rate_steps = std::max(1, static_cast<int>(std::lround(sp.rate_period / dt)));
+  result.aim_O = st.aim;
+  st.fp.d1 = map.d1();
+  st.fp.d2 = map.d2();
+  st.fp.d3 = sp.d3 > 0.0 ? sp.d3 : std::max(d.attrs.l_hand, 0.05);
+  st.fp.seed = sp.seed;
+  Validate(st.fp);
+  st.delay_steps = static_cast<int>(std::lround(sp.op.reaction / st.fp.dt));
+  st.update_steps = std::max(1, static_cast<int>(std::lround(sp.op.update_period / st.fp.dt)));
+  st.rate_steps = std::max(1, static_cast<int>(std::lround(sp.rate_period / st.fp.dt)));
+  return st;
+}
+
+// The target the engine rated, offered to the fixture.
+void OfferRated(const ServedMap& map, const RateResult& rr, const FixtureParams& fp, const Eigen::Vector3d& v_user, FixtureState& fs) {
+  const auto& d = map.data();
+  FixtureTarget offer;
+  offer.valid = true;
+  offer.voxel = d.voxel[rr.target.row];
+  offer.orientation = d.orientation[rr.target.row];
+  offer.p_W = rr.X_WT.translation();
+  offer.q_W = Eigen::Quaterniond(rr.X_WT.linear());
+  offer.lambda = rr.target.lambda;
+  OfferTarget(fp, offer, rr.current ? rr.current->lambda : -1.0, v_user, fs);
+}
+
+// One trial: the operator drives the hand from the start towards his aim (eq. 5.1 when
+// distorted), assisted by the fixture unless manual, until he triggers, collides or runs
+// out of time. `trial_index` seeds its noise.
+TrialResult RunTrial(const ServedMap& map, const Rater& rate, const StudyParams& sp, const StudySetup& st, Condition cond,
+                     bool distorted, int si, std::uint64_t trial_index, WeightScratch& scratch, int& through_table) {
+  static const std::array<Eigen::Vector3d, 3> kStarts = {Eigen::Vector3d(0.0, 0.7, 0.0), Eigen::Vector3d(0.4, 0.6, 0.0),
+                                                         Eigen::Vector3d(0.4, 0.6, 0.35)};
   constexpr int kDistanceSteps = 10;  // surface distance every 10 ms
-  std::uint64_t trial_index = 0;
+  const auto& d = map.data();
+  const double dt = st.fp.dt;
+  TrialResult tr;
+  tr.condition = cond;
+  tr.start = static_cast<StartPosition>(si);
+  tr.distorted = distorted;
+  std::mt19937_64 rng(sp.seed * 0x9e3779b97f4a7c15ULL + trial_index);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  const Eigen::Vector3d start = st.cm + kStarts[static_cast<std::size_t>(si)];
+  const Eigen::Matrix3d S = distorted ? Distortion(start - st.cm, sp.distortion) : Eigen::Matrix3d::Identity();
+  FixtureParams trial_fp = st.fp;
+  trial_fp.seed = sp.seed + trial_index;
+  FixtureState fs = StartFixture(trial_fp, st.R_init);
+  std::vector<Eigen::Vector3d> history(static_cast<std::size_t>(st.delay_steps + 1), start);
+  Eigen::Vector3d p = start, v_cmd = Eigen::Vector3d::Zero();
+  Eigen::Quaterniond q = st.R_init;
+  const double trigger = cond == Condition::kTriggerFar ? sp.trigger_far : sp.trigger_near;
+  auto tcp_surface = [&] { return Distance(st.geometry, p + q * map.approach_axis_P() * st.tcp); };
+  double surface = Distance(st.geometry, p), tcp_distance = tcp_surface(), allowed_since = -1.0;
+  bool near_aim = false, at_target = false;
+  const int steps = static_cast<int>(std::lround(sp.time_limit / dt));
+  tr.outcome = "timeout";
+  tr.time = sp.time_limit;
+  for (int k = 0; k < steps; ++k) {
+    const double t = k * dt;
+    history[static_cast<std::size_t>(k % (st.delay_steps + 1))] = p;
+    if (k % st.update_steps == 0) {
+      // The operator sees the hand as it was `reaction` ago, misjudged by noise.
+      const Eigen::Vector3d seen = history[static_cast<std::size_t>((k + 1) % (st.delay_steps + 1))] +
+                                   sp.op.position_noise * Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng));
+      // Assisted, once the fixture has taken over (within d1 + d2), the operator pushes
+      // towards the object and leaves the final placement to it.
+      const bool push = cond != Condition::kManual && (seen - st.cm).norm() <= st.fp.d1 + st.fp.d2;
+      const Eigen::Vector3d to_aim = (push ? st.cm : st.aim) - seen;
+      near_aim = (st.aim - seen).norm() <= sp.op.aim_tolerance;
+      Eigen::Vector3d dir = to_aim.normalized();
+      Eigen::Vector3d axis = dir.cross(Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng)));
+      if (axis.norm() > 1e-9)
+        dir = Eigen::AngleAxisd(sp.op.direction_noise_deg * std::numbers::pi / 180.0 * gauss(rng), axis.normalized()) * dir;
+      const double share = std::clamp(to_aim.norm() / sp.op.slow_radius, sp.op.min_speed_share, 1.0);
+      v_cmd = sp.op.speed * share * dir;
+    }
+    const Eigen::Vector3d v_user = S * v_cmd;  // eq. 5.1
+    Eigen::Vector3d v = v_user;
+    if (cond != Condition::kManual) {
+      if (k % st.rate_steps == 0) {
+        RateRequest rq;
+        rq.X_WE.translation() = p;
+        rq.X_WE.linear() = q.toRotationMatrix();
+        rq.v_user_W = v_user;
+        rq.R_init_W = st.R_init;
+        if (fs.target.valid) rq.current = std::pair{fs.target.voxel, fs.target.orientation};
+        rq.scene = st.scene;
+        const RateResult rr = rate(rq);
+        ++tr.rate_calls;
+        if (rr.reason == RateReason::kTargetFound) OfferRated(map, rr, trial_fp, v_user, fs);
+      }
+      FixtureInput in;
+      in.p_msr_W = p;
+      in.v_user_W = v_user;
+      in.p_obj_W = st.cm;
+      FixtureOutput out;
+      FixtureStep(trial_fp, in, fs, out);
+      at_target = out.at_target;
+      v = out.v_res_W;
+      q = out.q_cmd_W;
+    }
+    p += v * dt;
+    tr.path += v.norm() * dt;
+    if (k % kDistanceSteps == 0) {
+      surface = Distance(st.geometry, p);
+      tcp_distance = tcp_surface();
+    }
+    if (surface < sp.collision || (sp.table && p.z() - st.table_z < sp.collision)) {
+      tr.outcome = "collision";
+      tr.time = t;
+      return tr;
+    }
+    // The trigger is authorised (the object turns green) with the grasp centre within the
+    // trigger distance, and a target when assisted. The operator presses once it has been
+    // green for a reaction time; manually, also only once he sees the hand at his aim. At
+    // the target (the fixture stops there) the grasp is enabled too, wherever its grasp
+    // centre lies.
+    const bool allowed = cond == Condition::kManual ? tcp_distance <= trigger && near_aim
+                                                    : fs.target.valid && (tcp_distance <= trigger || at_target);
+    if (!allowed) {
+      allowed_since = -1.0;
+    } else if (allowed_since < 0.0) {
+      allowed_since = t;
+    } else if (t - allowed_since >= sp.op.reaction) {
+      tr.time = t;
+      // Assisted: the hand moves to the planned target, a valid force-closure pose.
+      // Manual: the predefined closing grasps only if the map has a valid pose here with
+      // the hand's orientation.
+      tr.success = cond != Condition::kManual ||
+                   GraspableHere(map, p, q, st.grasp_angle, st.local ? &*st.local : nullptr, scratch);
+      tr.outcome = tr.success ? "grasped" : "no graspable pose";
+      if (tr.success && st.local && cond != Condition::kManual) {
+        const std::int64_t row = FindRow(d, fs.target.voxel, fs.target.orientation);
+        if (row < 0 || map.CollidesWithScene(static_cast<std::uint32_t>(row), *st.local, scratch)) ++through_table;
+      }
+      return tr;
+    }
+  }
+  return tr;
+}
+
+// Per (mapping, condition) run: success count, and mean time and path over the successes.
+std::vector<ConditionSummary> Summarize(const StudyParams& sp, const std::vector<TrialResult>& trials) {
+  std::vector<ConditionSummary> out;
   for (const bool distorted : {false, true})
-    for (const Condition cond : {Condition::kManual, Condition::kTriggerNear, Condition::kTriggerFar})
-      for (int rep = 0; rep < sp.repetitions; ++rep)
-        for (int si = 0; si < 3; ++si) {
-          TrialResult tr;
-          tr.condition = cond;
-          tr.start = static_cast<StartPosition>(si);
-          tr.distorted = distorted;
-          std::mt19937_64 rng(sp.seed * 0x9e3779b97f4a7c15ULL + ++trial_index);
-          std::normal_distribution<double> gauss(0.0, 1.0);
-          const Eigen::Vector3d start = cm + starts[static_cast<std::size_t>(si)];
-          const Eigen::Matrix3d S = distorted ? Distortion(start - cm, sp.distortion) : Eigen::Matrix3d::Identity();
-          FixtureParams trial_fp = fp;
-          trial_fp.seed = sp.seed + trial_index;
-          FixtureState fs = StartFixture(trial_fp, R_init);
-          std::vector<Eigen::Vector3d> history(static_cast<std::size_t>(delay_steps + 1), start);
-          Eigen::Vector3d p = start, v_cmd = Eigen::Vector3d::Zero();
-          Eigen::Quaterniond q = R_init;
-          const double trigger = cond == Condition::kTriggerFar ? sp.trigger_far : sp.trigger_near;
-          auto tcp_surface = [&] { return Distance(geometry, p + q * map.approach_axis_P() * tcp); };
-          double surface = Distance(geometry, p), tcp_distance = tcp_surface(), allowed_since = -1.0;
-          bool near_aim = false, at_target = false;
-          const int steps = static_cast<int>(std::lround(sp.time_limit / dt));
-          tr.outcome = "timeout";
-          for (int k = 0; k < steps; ++k) {
-            const double t = k * dt;
-            history[static_cast<std::size_t>(k % (delay_steps + 1))] = p;
-            if (k % update_steps == 0) {
-              // The operator sees the hand as it was `reaction` ago, misjudged by noise.
-              const Eigen::Vector3d seen = history[static_cast<std::size_t>((k + 1) % (delay_steps + 1))] +
-                                           sp.op.position_noise * Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng));
-              // Assisted, once the fixture has taken over (within d1 + d2), the operator
-              // pushes towards the object and leaves the final placement to it.
-              const bool push = cond != Condition::kManual && (seen - cm).norm() <= fp.d1 + fp.d2;
-              const Eigen::Vector3d to_aim = (push ? cm : aim) - seen;
-              near_aim = (aim - seen).norm() <= sp.op.aim_tolerance;
-              Eigen::Vector3d dir = to_aim.normalized();
-              Eigen::Vector3d axis = dir.cross(Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng)));
-              if (axis.norm() > 1e-9)
-                dir = Eigen::AngleAxisd(sp.op.direction_noise_deg * std::numbers::pi / 180.0 * gauss(rng), axis.normalized()) * dir;
-              const double share = std::clamp(to_aim.norm() / sp.op.slow_radius, sp.op.min_speed_share, 1.0);
-              v_cmd = sp.op.speed * share * dir;
-            }
-            const Eigen::Vector3d v_user = S * v_cmd;  // eq. 5.1
-            Eigen::Vector3d v = v_user;
-            if (cond != Condition::kManual) {
-              if (k % rate_steps == 0) {
-                RateRequest rq;
-                rq.X_WE.translation() = p;
-                rq.X_WE.linear() = q.toRotationMatrix();
-                rq.v_user_W = v_user;
-                rq.R_init_W = R_init;
-                if (fs.target.valid) rq.current = std::pair{fs.target.voxel, fs.target.orientation};
-                rq.scene = scene;
-                const RateResult rr = rate(rq);
-                ++tr.rate_calls;
-                if (rr.reason == RateReason::kTargetFound) {
-                  FixtureTarget offer;
-                  offer.valid = true;
-                  offer.voxel = d.voxel[rr.target.row];
-                  offer.orientation = d.orientation[rr.target.row];
-                  offer.p_W = rr.X_WT.translation();
-                  offer.q_W = Eigen::Quaterniond(rr.X_WT.linear());
-                  offer.lambda = rr.target.lambda;
-                  OfferTarget(trial_fp, offer, rr.current ? rr.current->lambda : -1.0, v_user, fs);
-                }
-              }
-              FixtureInput in;
-              in.p_msr_W = p;
-              in.v_user_W = v_user;
-              in.p_obj_W = cm;
-              FixtureOutput out;
-              FixtureStep(trial_fp, in, fs, out);
-              at_target = out.at_target;
-              v = out.v_res_W;
-              q = out.q_cmd_W;
-            }
-            p += v * dt;
-            tr.path += v.norm() * dt;
-            if (k % kDistanceSteps == 0) {
-              surface = Distance(geometry, p);
-              tcp_distance = tcp_surface();
-            }
-            if (surface < sp.collision || (sp.table && p.z() - table_z < sp.collision)) {
-              tr.outcome = "collision";
-              tr.time = t;
-              break;
-            }
-            // The trigger is authorised (the object turns green) with the grasp centre within
-            // the trigger distance, and a target when assisted. The operator presses once it
-            // has been green for a reaction time; manually, also only once he sees the hand
-            // at his aim.
-            // At the target (the fixture stops there) the grasp is enabled too, wherever its
-            // grasp centre lies.
-            const bool allowed = cond == Condition::kManual ? tcp_distance <= trigger && near_aim
-                                                            : fs.target.valid && (tcp_distance <= trigger || at_target);
-            if (!allowed) {
-              allowed_since = -1.0;
-            } else if (allowed_since < 0.0) {
-              allowed_since = t;
-            } else if (t - allowed_since >= sp.op.reaction) {
-              tr.time = t;
-              // Assisted: the hand moves to the planned target, a valid force-closure pose.
-              // Manual: the predefined closing grasps only if the map has a valid pose here
-              // with the hand's orientation.
-              tr.success = cond != Condition::kManual || GraspableHere(map, p, q, grasp_angle, local ? &*local : nullptr, scratch);
-              tr.outcome = tr.success ? "grasped" : "no graspable pose";
-              if (tr.success && local && cond != Condition::kManual) {
-                const std::int64_t row = FindRow(d, fs.target.voxel, fs.target.orientation);
-                if (row < 0 || map.CollidesWithScene(static_cast<std::uint32_t>(row), *local, scratch)) ++result.through_table;
-              }
-              break;
-            }
-          }
-          if (tr.outcome == "timeout") tr.time = sp.time_limit;
-          result.trials.push_back(tr);
-        }
-  for (const bool distorted : {false, true})
-    for (const Condition cond : {Condition::kManual, Condition::kTriggerNear, Condition::kTriggerFar}) {
+    for (const Condition cond : sp.conditions) {
       ConditionSummary s;
       s.condition = cond;
       s.distorted = distorted;
-      for (const auto& t : result.trials) {
+      for (const auto& t : trials) {
         if (t.condition != cond || t.distorted != distorted) continue;
         ++s.trials;
         if (!t.success) continue;
@@ -318,8 +390,30 @@ StudyResult RunStudy(const ServedMap& map, const Rater& rate, const StudyParams&
         s.mean_time /= s.successes;
         s.mean_path /= s.successes;
       }
-      result.summary.push_back(s);
+      out.push_back(s);
     }
+  return out;
+}
+
+}  // namespace
+
+StudyResult RunStudy(const ServedMap& map, const Rater& rate, const StudyParams& sp) {
+  Require(!sp.conditions.empty(), "a study needs at least one condition");
+  StudyResult result;
+  const StudySetup st = PrepareStudy(map, sp, result);
+  WeightScratch scratch;
+  for (const bool distorted : {false, true})
+    for (const Condition cond : sp.conditions)
+      for (int rep = 0; rep < sp.repetitions; ++rep)
+        for (int si = 0; si < 3; ++si) {
+          // Each trial's seed depends on its place in the full study only, so that a study
+          // of some conditions runs the same trials as the full one.
+          const std::uint64_t index =
+              ((static_cast<std::uint64_t>(distorted) * 3 + static_cast<std::uint64_t>(cond)) * static_cast<std::uint64_t>(sp.repetitions) +
+               static_cast<std::uint64_t>(rep)) * 3 + static_cast<std::uint64_t>(si) + 1;
+          result.trials.push_back(RunTrial(map, rate, sp, st, cond, distorted, si, index, scratch, result.through_table));
+        }
+  result.summary = Summarize(sp, result.trials);
   return result;
 }
 

@@ -311,6 +311,13 @@ check("fixture-sim over gRPC = in process", b.returncode == 0 and jb.get("trials
 check("fixture-sim is seeded", c.stdout == a.stdout, "")
 assisted = [t for t in ja.get("trials", []) if t["condition"] != "manual"]
 check("fixture-sim assisted trials ask the server", all(t["rate_calls"] > 0 for t in assisted) and len(assisted) == 12, "")
+# --speed sets the operator; a bad one is named.
+d = subprocess.run(sim + ["--speed", "0.3"], capture_output=True, text=True, timeout=120)
+jd = json.loads(d.stdout) if d.returncode == 0 else {}
+check("fixture-sim --speed", d.returncode == 0 and jd.get("operator", {}).get("speed") == 0.3 and ja.get("operator", {}).get("speed") == 0.15
+      and jd.get("calibration") is None and jd.get("trials") != ja.get("trials"), d.stderr[-300:])
+e = subprocess.run(sim + ["--speed", "0"], capture_output=True, text=True, timeout=60)
+check("fixture-sim bad --speed", e.returncode == 1 and "--speed = 0; need 0..2 m/s" in e.stderr, e.stderr[-300:])
 
 server.send_signal(signal.SIGTERM)
 out, err = server.communicate(timeout=20)

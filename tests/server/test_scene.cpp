@@ -359,5 +359,84 @@ TEST(Scene, StudyOnATableNeverGraspsThroughIt) {
   std::printf("Study 3 on the small map: %d of %zu trials grasp on the table\n", successes, table.trials.size());
 }
 
+// A study of some conditions runs the same trials as the full study (each trial is seeded
+// by its place in it), so a calibration on manual trials sees the full study's.
+TEST(Scene, AStudyOfOneConditionRunsTheFullStudysTrials) {
+  const Fixture& f = Built();
+  const ServedMap map("m", f.dir / "map.h5", f.data);
+  RateScratch scratch;
+  const Rater rate = [&](const RateRequest& q) { return RateTargetPose(map, q, scratch); };
+  StudyParams sp;
+  sp.repetitions = 1;
+  const StudyResult full = RunStudy(map, rate, sp);
+  sp.conditions = {Condition::kTriggerFar};
+  const StudyResult far = RunStudy(map, rate, sp);
+  std::vector<TrialResult> expected;
+  for (const auto& t : full.trials)
+    if (t.condition == Condition::kTriggerFar) expected.push_back(t);
+  ASSERT_EQ(far.trials.size(), expected.size());
+  for (std::size_t i = 0; i < expected.size(); ++i) {
+    EXPECT_EQ(far.trials[i].outcome, expected[i].outcome) << i;
+    EXPECT_EQ(far.trials[i].time, expected[i].time) << i;
+    EXPECT_EQ(far.trials[i].path, expected[i].path) << i;
+  }
+  ASSERT_EQ(far.summary.size(), 2u);  // undistorted, distorted
+  sp.conditions.clear();
+  EXPECT_THAT(test::ErrorOf([&] { RunStudy(map, rate, sp); }), HasSubstr("at least one condition"));
+}
+
+// The calibration's errors are the stated sum over its grid's own manual results, and it
+// keeps the grid point with the least; targets set to one point's results pick that point.
+TEST(Scene, CalibrationPicksTheGridPointNearestTheTargets) {
+  constexpr double kExact = 1e-12;
+  const Fixture& f = Built();
+  const ServedMap map("m", f.dir / "map.h5", f.data);
+  StudyParams sp;
+  sp.repetitions = 1;
+  sp.grasp_angle_deg = 90.0;  // the small map (26 x 6 orientations) has few side grasps near 30 degrees
+  CalibrationParams cp;
+  cp.position_noise = {0.0, 0.03};
+  cp.speed = {0.08, 0.15};
+  const Calibration c = CalibrateOperator(map, sp, cp);
+  ASSERT_EQ(c.grid.size(), 4u);
+  auto term = [&](const ConditionSummary& s, double success, double time) {
+    const double share = static_cast<double>(s.successes) / s.trials;
+    const double t = s.successes ? s.mean_time : sp.time_limit;
+    return std::pow((share - success) / cp.success_scale, 2) + std::pow((t - time) / cp.time_scale, 2);
+  };
+  for (const auto& p : c.grid) {
+    EXPECT_EQ(p.undistorted.trials, 3);
+    EXPECT_EQ(p.distorted.trials, 3);
+    EXPECT_NEAR(p.error, term(p.undistorted, cp.success_undistorted, cp.time_undistorted) + term(p.distorted, cp.success_distorted, cp.time_distorted), kExact);
+    EXPECT_LE(c.grid[c.best].error, p.error);
+  }
+  EXPECT_EQ(c.op.position_noise, c.grid[c.best].position_noise);
+  EXPECT_EQ(c.op.speed, c.grid[c.best].speed);
+  // The slower operator takes longer (same noise): the grid really varies the speed.
+  EXPECT_GT(c.grid[0].undistorted.mean_time, c.grid[1].undistorted.mean_time);
+  // Targets equal to the second point's results (no noise, the faster speed): it alone
+  // has error 0.
+  const CalibrationPoint& second = c.grid[1];
+  ASSERT_GT(second.undistorted.successes, 0);
+  ASSERT_GT(second.distorted.successes, 0);
+  CalibrationParams to_second = cp;
+  to_second.success_undistorted = static_cast<double>(second.undistorted.successes) / second.undistorted.trials;
+  to_second.time_undistorted = second.undistorted.mean_time;
+  to_second.success_distorted = static_cast<double>(second.distorted.successes) / second.distorted.trials;
+  to_second.time_distorted = second.distorted.mean_time;
+  const Calibration d = CalibrateOperator(map, sp, to_second);
+  EXPECT_EQ(d.best, 1u);
+  EXPECT_NEAR(d.grid[1].error, 0.0, kExact);
+  CalibrationParams bad = cp;
+  bad.speed.clear();
+  EXPECT_THAT(test::ErrorOf([&] { CalibrateOperator(map, sp, bad); }), HasSubstr("2 position noises x 0 speeds; need at least one of each"));
+  bad = cp;
+  bad.position_noise = {-0.01};
+  EXPECT_THAT(test::ErrorOf([&] { CalibrateOperator(map, sp, bad); }), HasSubstr("calibration position noise = -0.01; need 0..0.5 m"));
+  bad = cp;
+  bad.speed = {3.0};
+  EXPECT_THAT(test::ErrorOf([&] { CalibrateOperator(map, sp, bad); }), HasSubstr("operator speed = 3; need 0..2 m/s"));
+}
+
 }  // namespace
 }  // namespace graspmap::server

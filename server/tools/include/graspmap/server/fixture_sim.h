@@ -47,6 +47,9 @@ struct StudyParams {
   // rating skips poses whose hand meets it (a map with /hand), the hand's palm centre
   // within `collision` of it is a collision, and a manual grasp needs a pose clear of it.
   bool table = false;
+  // The conditions run (all three by default); each trial is seeded by its place in the
+  // full study, so a subset runs the same trials.
+  std::vector<Condition> conditions = {Condition::kManual, Condition::kTriggerNear, Condition::kTriggerFar};
 };
 
 struct TrialResult {
@@ -85,6 +88,38 @@ using Rater = std::function<RateResult(const RateRequest&)>;
 // the world origin in its map frame, gravity -z; the operator grasps from +y ("the right
 // side"). `map` gives the geometry (mesh, box, valid poses); `rate` the targets.
 StudyResult RunStudy(const ServedMap& map, const Rater& rate, const StudyParams& params);
+
+// Calibration of the operator to the thesis's manual condition (Table 5.6 and 5.6.2:
+// success 99.1 % in 8.8 s over 0.80 m undistorted, 100 % in 9.4 s over 0.87 m distorted),
+// before the assisted conditions are compared: a grid over the operator's position
+// misjudgement and speed, manual trials of both mappings only. The error of a grid point
+// is the sum over the two mappings of the squared differences from the targets, each over
+// its scale: success share and mean time, and the mean path when path_scale > 0. The path
+// is off by default: no grid point reaches the thesis's paths with 29-30 successes of 30
+// (the longest, 0.68-0.71 m at 1.5 cm and 0.13 m/s, then takes 8.1-8.4 s; docs/RESULTS.md).
+struct CalibrationParams {
+  double success_undistorted = 0.991, time_undistorted = 8.8, path_undistorted = 0.80;  // share, s, m
+  double success_distorted = 1.0, time_distorted = 9.4, path_distorted = 0.87;          // share, s, m
+  double success_scale = 0.05, time_scale = 1.0, path_scale = 0.0;                      // share, s, m (0: path off)
+  std::vector<double> position_noise = {0.0, 0.0025, 0.005, 0.0075, 0.01, 0.0125, 0.015, 0.02};  // m
+  std::vector<double> speed = {0.05, 0.06, 0.07, 0.08, 0.09, 0.10, 0.11, 0.12, 0.13, 0.15};   // m/s
+};
+
+struct CalibrationPoint {
+  double position_noise = 0.0, speed = 0.0;
+  ConditionSummary undistorted, distorted;  // manual
+  double error = 0.0;
+};
+
+struct Calibration {
+  OperatorModel op;                     // the base model with the best grid point's noise and speed
+  std::vector<CalibrationPoint> grid;   // every point, in grid order
+  std::size_t best = 0;                 // index into grid (the first of equal errors)
+};
+
+// Throws Error for an empty grid or a value out of range. `base` gives everything else
+// (seed, repetitions, table, the rest of the operator model).
+Calibration CalibrateOperator(const ServedMap& map, const StudyParams& base, const CalibrationParams& params);
 
 // Distance from p to the map's stored mesh (brute force over its triangles).
 double SurfaceDistance(const ServedMap& map, const Eigen::Vector3d& p_O);

@@ -2,6 +2,7 @@
 // (Alg. 9), culling, determinism across thread counts, and the exact nearest valid voxel.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <numbers>
 #include <random>
 
@@ -72,6 +73,30 @@ TEST(MapOrientations, LatitudeLongitudeGridWithPolesAndRolls) {
   const auto Rx = MapOrientations(Eigen::Vector3d::UnitX(), 62, 1);
   EXPECT_LT((Rx[0] * Eigen::Vector3d::UnitX() - Eigen::Vector3d::UnitZ()).norm(), kTol);
   EXPECT_THROW(MapOrientations(approach, 60, 12), Error);
+}
+
+// The premise of `tools/table41.py --causes` (docs/RESULTS.md, Table 4.1): the 122 x 6
+// orientations are the even rolls of the 122 x 12 ones, but of the 62 directions only the
+// two poles are among the 122; every other longitude of the 122's rings gives a nested set
+// of 62 directions.
+TEST(MapOrientations, HalvedRollsAreNestedHalvedDirectionsAreNot) {
+  constexpr double kSame = 1e-12;
+  const Eigen::Vector3d approach(0.0, 0.0, 1.0);
+  const auto R12 = MapOrientations(approach, 122, 12), R6 = MapOrientations(approach, 122, 6);
+  for (std::size_t o = 0; o < R6.size(); ++o) EXPECT_LT((R6[o] - R12[(o / 6) * 12 + 2 * (o % 6)]).norm(), kSame) << o;
+  const auto D122 = MapOrientations(approach, 122, 1), D62 = MapOrientations(approach, 62, 1);
+  auto among = [&](const Eigen::Matrix3d& r, const std::vector<Eigen::Matrix3d>& set) {
+    return std::any_of(set.begin(), set.end(), [&](const Eigen::Matrix3d& q) { return ((q - r) * approach).norm() < kSame; });
+  };
+  int shared = 0;
+  for (const auto& r : D62) shared += among(r, D122);
+  EXPECT_EQ(shared, 2);
+  std::vector<Eigen::Matrix3d> nested;
+  for (std::size_t d = 0; d < D122.size(); ++d)
+    if (d == 0 || d == 121 || (d - 1) % 12 % 2 == 0) nested.push_back(D122[d]);
+  EXPECT_EQ(nested.size(), 62u);
+  for (std::size_t a = 0; a < nested.size(); ++a)
+    for (std::size_t b = a + 1; b < nested.size(); ++b) EXPECT_GT(((nested[a] - nested[b]) * approach).norm(), 0.1);
 }
 
 TEST(MapOrientations, BadCountsAreNamed) {

@@ -143,6 +143,17 @@ double RefineTipCenter(const hands::HandModel& hand, int f, const Eigen::Vector3
 
 namespace {
 
+// The seed-plus-IK step of the goal grasp: the workspace pose stored for reachable point
+// rp of finger f, refined by IK so that its tip centre lies on the point's inward offset
+// (c = p - r n). Returns the IK error; q gets the configuration.
+double SeededIk(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::PointShell& shell,
+                const Eigen::Isometry3d& X_PO, int f, const ReachablePoint& rp, const PlannerParams& params, hands::FingerQ& q) {
+  const auto& finger = hand.fingers()[static_cast<std::size_t>(f)];
+  q = ws.fingers[static_cast<std::size_t>(f)].PoseQ(rp.cell, rp.pose);
+  const auto point = static_cast<std::size_t>(rp.point);
+  return RefineTipCenter(hand, f, X_PO * (shell.p_O[point] - finger.radius * shell.n_O[point]), params, q);
+}
+
 using Clock = std::chrono::steady_clock;
 double Seconds(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); }
 
@@ -362,10 +373,9 @@ void GoalWeights(const hands::HandModel& hand, const hands::HandWorkspace& ws, c
       auto& cand = sc.candidates[i];
       cand.clear();
       for (const int point : sc.own[i]) {
-        const ReachablePoint* rp = FindReachable(sc.reach.fingers[static_cast<std::size_t>(f)], point);
-        hands::FingerQ q = ws.fingers[static_cast<std::size_t>(f)].PoseQ(rp->cell, rp->pose);
+        hands::FingerQ q;
+        SeededIk(hand, ws, shell, X_PO, f, *FindReachable(sc.reach.fingers[static_cast<std::size_t>(f)], point), params, q);
         const Eigen::Vector3d& p_O = shell.p_O[static_cast<std::size_t>(point)];
-        RefineTipCenter(hand, f, X_PO * (p_O - finger.radius * shell.n_O[static_cast<std::size_t>(point)]), params, q);
         FingerContact fc;
         fc.contact = pts.contact(point);
         fc.J_O = X_OP.linear() * TipPointJacobian(finger, q, X_PO * p_O);
@@ -387,307 +397,354 @@ void GoalWeights(const hands::HandModel& hand, const hands::HandWorkspace& ws, c
 
 }  // namespace
 
-void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::ObjectModel& object,
-              const ReachabilityIndex& index, const Eigen::Isometry3d& X_OP, const PlannerParams& params,
-              std::uint64_t seed, PlannerScratch& sc, PlanResult& out) {
-  const auto& shell = object.shell();
-  const ContactPoints pts = PointsOf(shell);
-  GraspParams gp = params.grasp;
-  gp.torque_reference_O = object.mass().com_O;  // thesis 3.2: torques about the CM
-  out = PlanResult{};
-  const int nf = static_cast<int>(hand.fingers().size());
-  out.reachable.assign(static_cast<std::size_t>(nf), 0);
+namespace {
 
-  // Alg. 9 line 1: the hand at its open configuration must be clear of the object.
-  auto t0 = Clock::now();
-  const bool collides = params.check_collision && HandCollides(hand, hand.q_open(), object, X_OP, sc.hand_data);
-  const auto tc = Clock::now();
-  out.collision_seconds = Seconds(t0, tc);
-  if (collides) {
-    out.status = PlanStatus::kCollision;
-    return;
+// One pose's plan (Alg. 9 for one pose, 3.5): the steps of PlanPose, sharing the pose's
+// inputs, its scratch and its result.
+class PosePlan {
+ public:
+  PosePlan(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::ObjectModel& object,
+           const Eigen::Isometry3d& X_OP, const PlannerParams& params, std::uint64_t seed, PlannerScratch& sc, PlanResult& out)
+      : hand_(hand), ws_(ws), object_(object), shell_(object.shell()), pts_(PointsOf(shell_)), X_OP_(X_OP), X_PO_(X_OP.inverse()),
+        params_(params), seed_(seed), sc_(sc), out_(out), rng_(seed) {
+    gp_ = params.grasp;
+    gp_.torque_reference_O = object.mass().com_O;  // thesis 3.2: torques about the CM
   }
-  // 3.5.2: reachable sets.
-  ComputeReachableSets(hand, ws, object, index, X_OP, gp.mu, sc.reach_scratch, sc.reach);
-  for (int f = 0; f < nf; ++f) {
-    out.reachable[static_cast<std::size_t>(f)] = static_cast<int>(sc.reach.fingers[static_cast<std::size_t>(f)].points.size());
-    if (out.reachable[static_cast<std::size_t>(f)] > 0 && (params.fingers >> f & 1u)) out.fingers.push_back(f);
-  }
-  auto t1 = Clock::now();
-  out.reach_seconds = Seconds(tc, t1);
-  if (out.fingers.empty()) {
-    out.status = PlanStatus::kNoReachablePoints;
-    return;
-  }
-  if (out.fingers.size() == 1) {
-    out.status = PlanStatus::kOneFinger;
-    if (params.suggest) Suggest(hand, ws, object, X_OP, gp, params, sc, out);
-    return;
-  }
-  const std::size_t n = out.fingers.size();
 
-  sc.contacts.resize(n);
-  out.initial.assign(n, -1);
-  const Eigen::Isometry3d X_PO = X_OP.inverse();
+  // Alg. 9 line 1 and 3.5.2: the open hand clear of the object, then the reachable sets
+  // and the grasp fingers. False with out.status set when the pose ends here.
+  bool CollisionAndReach(const ReachabilityIndex& index);
+  // The initial grasp (Alg. 10 or Alg. 3). False with out.status set when none is found.
+  bool FindInitialGrasp();
+  // Alg. 4 and the goal grasp, once per initial pick, until a pick has a sound goal (the
+  // next clear force-closure pick with kRandom). False with out.status set when none has.
+  bool RegionsAndGoal();
+  void Weights() { GoalWeights(hand_, ws_, object_, X_OP_, gp_, params_, seed_, sc_, out_); }
 
-  // Per grasp finger and reachable point (index into its reachable set), computed once
-  // per pose: the stored configuration refined by IK onto the point, and with link
-  // checks, whether the finger's closing motion to it is clear of the object.
-  const FingerCollider* links = params.check_goal_collision ? &EnsureFingerCollider(hand, params.goal_collision, sc) : nullptr;
-  sc.point_goals.resize(n);
-  if (++sc.pose_stamp == 0) {  // wrapped: forget every entry once
-    for (auto& v : sc.point_goals) v.clear();
-    sc.pose_stamp = 1;
+ private:
+  void Suggestion() {
+    if (params_.suggest) Suggest(hand_, ws_, object_, X_OP_, gp_, params_, sc_, out_);
   }
-  for (std::size_t i = 0; i < n; ++i) {
-    const std::size_t points = sc.reach.fingers[static_cast<std::size_t>(out.fingers[i])].points.size();
-    if (sc.point_goals[i].size() < points) sc.point_goals[i].resize(points);
+  // Per grasp finger i and reachable point k: the stored configuration refined by IK onto
+  // it and, with link checks, whether its closing motion is clear; computed once per pose.
+  const PointGoal& Goal(std::size_t i, std::size_t k);
+  const PointGoal& GoalAt(std::size_t i, int point) {
+    const auto& reach = sc_.reach.fingers[static_cast<std::size_t>(out_.fingers[i])];
+    return Goal(i, static_cast<std::size_t>(FindReachable(reach, point) - reach.points.data()));
   }
-  auto point_goal = [&](std::size_t i, std::size_t k) -> const PointGoal& {
-    PointGoal& pg = sc.point_goals[i][k];
-    if (pg.pose_stamp == sc.pose_stamp) return pg;
-    pg.pose_stamp = sc.pose_stamp;
-    const int f = out.fingers[i];
-    const auto& finger = hand.fingers()[static_cast<std::size_t>(f)];
-    const ReachablePoint& rp = sc.reach.fingers[static_cast<std::size_t>(f)].points[k];
-    pg.q = ws.fingers[static_cast<std::size_t>(f)].PoseQ(rp.cell, rp.pose);
-    const auto point = static_cast<std::size_t>(rp.point);
-    pg.ik_error = RefineTipCenter(hand, f, X_PO * (shell.p_O[point] - finger.radius * shell.n_O[point]), params, pg.q);
-    hands::FingertipState st;
-    hands::FingertipKinematics(finger, pg.q, st);
-    pg.tip_center_O = X_OP * st.p_PC;
-    pg.collision = links ? CheckClosingMotion(*links, hand, object, X_OP, f, pg.q, sc.finger_scratch) : FingerCollision::kClear;
-    pg.state = pg.collision == FingerCollision::kClear ? PointGoal::kClear : PointGoal::kCollides;
-    return pg;
-  };
-  auto reach_index = [&](std::size_t i, int point) {
-    const auto& reach = sc.reach.fingers[static_cast<std::size_t>(out.fingers[i])];
-    return static_cast<std::size_t>(FindReachable(reach, point) - reach.points.data());
-  };
   // Finger fingers[i] at goal a against finger fingers[j] at goal b.
-  auto fingers_touch = [&](std::size_t i, const hands::FingerQ& a, std::size_t j, const hands::FingerQ& b) {
-    return links && FingersTouch(*links, hand, out.fingers[i], a, out.fingers[j], b, sc.finger_scratch);
-  };
-  auto is_force_closure = [&]() { return TipsApartAndForceClosure(hand, out.fingers, out.initial, pts, gp, sc); };
+  bool FingersTouchAt(std::size_t i, const hands::FingerQ& a, std::size_t j, const hands::FingerQ& b) {
+    return links_ && FingersTouch(*links_, hand_, out_.fingers[i], a, out_.fingers[j], b, sc_.finger_scratch);
+  }
+  bool IsForceClosure() { return TipsApartAndForceClosure(hand_, out_.fingers, out_.initial, pts_, gp_, sc_); }
   // A pick whose own configurations are clear: each finger's closing motion clear of the
   // object, no two fingers touching. Its initial grasp is then always a sound goal.
-  auto pick_is_clear = [&]() {
-    for (std::size_t i = 0; i < n; ++i)
-      if (point_goal(i, reach_index(i, out.initial[i])).state != PointGoal::kClear) return false;
-    for (std::size_t i = 0; i < n; ++i)
-      for (std::size_t j = 0; j < i; ++j)
-        if (fingers_touch(i, point_goal(i, reach_index(i, out.initial[i])).q, j, point_goal(j, reach_index(j, out.initial[j])).q))
-          return false;
-    return true;
-  };
-  bool found = false;
-  // Alg. 10: random picks, one reachable point per finger, until one is force closure;
-  // at most min(max_tries, prod |psi_i|) picks. With link checks the picks go on (same
-  // stream, same cap) while a pick leads to no clear goal (below).
+  bool PickIsClear();
+  // Alg. 10's next random pick that is force closure (and clear when asked), within
+  // min(max_tries, prod |psi_i|) picks over the whole pose.
+  bool NextRandomPick(bool clear);
+  // Alg. 3: the closest (clear) force-closure grasp by relocation.
+  bool ClosestPick(bool& pick_collided);
+  // The goal of grasp finger i from its own region sc.own[i]: of its points nearest the
+  // centroid, the first with a clear, converged configuration. False if none is clear.
+  bool FingerGoal(std::size_t i, GoalContact& g);
+
+  const hands::HandModel& hand_;
+  const hands::HandWorkspace& ws_;
+  const objects::ObjectModel& object_;
+  const objects::PointShell& shell_;
+  const ContactPoints pts_;
+  const Eigen::Isometry3d X_OP_, X_PO_;
+  const PlannerParams& params_;
+  const std::uint64_t seed_;
+  PlannerScratch& sc_;
+  PlanResult& out_;
+  GraspParams gp_;
+  const FingerCollider* links_ = nullptr;
+  std::size_t n_ = 0;  // grasp fingers
+  std::mt19937_64 rng_;
+  int cap_ = 0;        // Alg. 10's picks: min(max_tries, prod |psi_i|)
+  bool union_checked_ = false;
+};
+
+bool PosePlan::CollisionAndReach(const ReachabilityIndex& index) {
+  const int nf = static_cast<int>(hand_.fingers().size());
+  out_.reachable.assign(static_cast<std::size_t>(nf), 0);
+  const auto t0 = Clock::now();
+  const bool collides = params_.check_collision && HandCollides(hand_, hand_.q_open(), object_, X_OP_, sc_.hand_data);
+  const auto tc = Clock::now();
+  out_.collision_seconds = Seconds(t0, tc);
+  if (collides) {
+    out_.status = PlanStatus::kCollision;
+    return false;
+  }
+  ComputeReachableSets(hand_, ws_, object_, index, X_OP_, gp_.mu, sc_.reach_scratch, sc_.reach);
+  for (int f = 0; f < nf; ++f) {
+    out_.reachable[static_cast<std::size_t>(f)] = static_cast<int>(sc_.reach.fingers[static_cast<std::size_t>(f)].points.size());
+    if (out_.reachable[static_cast<std::size_t>(f)] > 0 && (params_.fingers >> f & 1u)) out_.fingers.push_back(f);
+  }
+  out_.reach_seconds = Seconds(tc, Clock::now());
+  if (out_.fingers.empty()) {
+    out_.status = PlanStatus::kNoReachablePoints;
+    return false;
+  }
+  if (out_.fingers.size() == 1) {
+    out_.status = PlanStatus::kOneFinger;
+    Suggestion();
+    return false;
+  }
+  n_ = out_.fingers.size();
+  sc_.contacts.resize(n_);
+  out_.initial.assign(n_, -1);
+  links_ = params_.check_goal_collision ? &EnsureFingerCollider(hand_, params_.goal_collision, sc_) : nullptr;
+  sc_.point_goals.resize(n_);
+  if (++sc_.pose_stamp == 0) {  // wrapped: forget every entry once
+    for (auto& v : sc_.point_goals) v.clear();
+    sc_.pose_stamp = 1;
+  }
+  for (std::size_t i = 0; i < n_; ++i) {
+    const std::size_t points = sc_.reach.fingers[static_cast<std::size_t>(out_.fingers[i])].points.size();
+    if (sc_.point_goals[i].size() < points) sc_.point_goals[i].resize(points);
+  }
   double combos = 1.0;
-  for (const int f : out.fingers) combos *= out.reachable[static_cast<std::size_t>(f)];
-  const int cap = static_cast<int>(std::min<double>(params.max_tries, combos));
-  std::mt19937_64 rng(seed);
+  for (const int f : out_.fingers) combos *= out_.reachable[static_cast<std::size_t>(f)];
+  cap_ = static_cast<int>(std::min<double>(params_.max_tries, combos));
+  return true;
+}
+
+const PointGoal& PosePlan::Goal(std::size_t i, std::size_t k) {
+  PointGoal& pg = sc_.point_goals[i][k];
+  if (pg.pose_stamp == sc_.pose_stamp) return pg;
+  pg.pose_stamp = sc_.pose_stamp;
+  const int f = out_.fingers[i];
+  const ReachablePoint& rp = sc_.reach.fingers[static_cast<std::size_t>(f)].points[k];
+  pg.ik_error = SeededIk(hand_, ws_, shell_, X_PO_, f, rp, params_, pg.q);
+  hands::FingertipState st;
+  hands::FingertipKinematics(hand_.fingers()[static_cast<std::size_t>(f)], pg.q, st);
+  pg.tip_center_O = X_OP_ * st.p_PC;
+  pg.collision = links_ ? CheckClosingMotion(*links_, hand_, object_, X_OP_, f, pg.q, sc_.finger_scratch) : FingerCollision::kClear;
+  pg.state = pg.collision == FingerCollision::kClear ? PointGoal::kClear : PointGoal::kCollides;
+  return pg;
+}
+
+bool PosePlan::PickIsClear() {
+  for (std::size_t i = 0; i < n_; ++i)
+    if (GoalAt(i, out_.initial[i]).state != PointGoal::kClear) return false;
+  for (std::size_t i = 0; i < n_; ++i)
+    for (std::size_t j = 0; j < i; ++j)
+      if (FingersTouchAt(i, GoalAt(i, out_.initial[i]).q, j, GoalAt(j, out_.initial[j]).q)) return false;
+  return true;
+}
+
+bool PosePlan::NextRandomPick(bool clear) {
   // Once per pose, after kUnionCheckAfter failed picks: when the direction that separated
   // the last one separates every reachable point's wrenches, every later pick fails too,
   // so the picks stop as if all were tried (the same result; most poses without a
   // force-closure pick end here instead of after max_tries tests).
   constexpr int kUnionCheckAfter = 8;
-  bool union_checked = false;
-  auto next_random_pick = [&](bool clear) {
-    while (out.tries < cap) {
-      for (std::size_t i = 0; i < n; ++i) {
-        const auto& reach = sc.reach.fingers[static_cast<std::size_t>(out.fingers[i])];
-        out.initial[i] = reach.points[rng() % reach.points.size()].point;
+  while (out_.tries < cap_) {
+    for (std::size_t i = 0; i < n_; ++i) {
+      const auto& reach = sc_.reach.fingers[static_cast<std::size_t>(out_.fingers[i])];
+      out_.initial[i] = reach.points[rng_() % reach.points.size()].point;
+    }
+    ++out_.tries;
+    sc_.separation.setZero();
+    if (IsForceClosure()) {
+      if (!clear || PickIsClear()) return true;
+    } else if (!union_checked_ && out_.tries >= kUnionCheckAfter && !sc_.separation.isZero()) {
+      union_checked_ = true;
+      if (SeparatesEveryPick(out_.fingers, sc_.reach, pts_, gp_, sc_)) {
+        out_.tries = cap_;
+        return false;
       }
-      ++out.tries;
-      sc.separation.setZero();
-      if (is_force_closure()) {
-        if (!clear || pick_is_clear()) return true;
-      } else if (!union_checked && out.tries >= kUnionCheckAfter && !sc.separation.isZero()) {
-        union_checked = true;
-        if (SeparatesEveryPick(out.fingers, sc.reach, pts, gp, sc)) {
-          out.tries = cap;
-          return false;
-        }
-      }
+    }
+  }
+  return false;
+}
+
+bool PosePlan::ClosestPick(bool& pick_collided) {
+  // Alg. 3: per finger, its reachable points by distance from the open hand's tip link
+  // (the workspace's distance field, 3.5.2); the closest ones form C_init. While it is
+  // not force closure, one contact at a time is changed to its next-closest points (our
+  // simplification of the relocation of [172]), within max_tries tests.
+  sc_.order.resize(n_);
+  for (std::size_t i = 0; i < n_; ++i) {
+    const int f = out_.fingers[i];
+    const auto& finger = hand_.fingers()[static_cast<std::size_t>(f)];
+    hands::FingertipState st;
+    hands::FingertipKinematics(finger, hands::FingerJointValues(finger, hand_.q_open()), st);
+    const Eigen::Isometry3d X_TO = (X_OP_ * st.X_PT).inverse();
+    const auto& field = ws_.tip_fields[static_cast<std::size_t>(f)];
+    auto& order = sc_.order[i];
+    order.clear();
+    for (const auto& rp : sc_.reach.fingers[static_cast<std::size_t>(f)].points)
+      order.push_back({field.Distance(X_TO * shell_.p_O[static_cast<std::size_t>(rp.point)]), rp.point});
+    std::sort(order.begin(), order.end());
+  }
+  sc_.sequence.resize(n_);
+  for (std::size_t i = 0; i < n_; ++i) sc_.sequence[i] = i;
+  // With link checks the relocation also asks the pick's own configurations to be clear
+  // (so its initial grasp is a sound goal): the closest clear force-closure grasp.
+  return RelocateUntilForceClosure(out_.initial, sc_.order, sc_.sequence, params_.max_tries, out_.tries, [&] {
+    if (!IsForceClosure()) return false;
+    if (!links_ || PickIsClear()) return true;
+    pick_collided = true;
+    return false;
+  });
+}
+
+bool PosePlan::FindInitialGrasp() {
+  const auto t1 = Clock::now();
+  bool pick_collided = false;
+  // Alg. 10 (random picks, one reachable point per finger, until one is force closure)
+  // or Alg. 3.
+  const bool found = params_.init == InitialGrasp::kRandom ? NextRandomPick(false) : ClosestPick(pick_collided);
+  out_.init_seconds = Seconds(t1, Clock::now());
+  if (found) return true;
+  out_.status = pick_collided ? PlanStatus::kGoalCollision : PlanStatus::kNoInitialFc;
+  out_.initial.clear();
+  Suggestion();
+  return false;
+}
+
+bool PosePlan::FingerGoal(std::size_t i, GoalContact& g) {
+  const int f = out_.fingers[i];
+  const auto& finger = hand_.fingers()[static_cast<std::size_t>(f)];
+  std::vector<int>& own = sc_.own[i];
+  if (own.empty()) own.push_back(out_.initial[i]);
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (const int p : own) centroid += shell_.p_O[static_cast<std::size_t>(p)];
+  centroid /= static_cast<double>(own.size());
+  // Candidates by distance to the centroid. A voxel can be reachable in part only, so the
+  // nearest point's tip centre may lie just outside the finger's reach: then the next
+  // candidates are tried (up to 32), and the first that IK brings within ik_tolerance
+  // wins, else the one with the smallest error.
+  std::sort(own.begin(), own.end(), [&](int a, int b) {
+    const auto da = DistanceKey((shell_.p_O[static_cast<std::size_t>(a)] - centroid).squaredNorm());
+    const auto db = DistanceKey((shell_.p_O[static_cast<std::size_t>(b)] - centroid).squaredNorm());
+    return da < db || (da == db && a < b);
+  });
+  constexpr std::size_t kGoalCandidates = 32;
+  // Fingertip-fingertip collisions: a candidate whose tip sphere would overlap a goal
+  // already placed (earlier fingers) is passed over; only if every candidate collides is
+  // the best one kept, and flagged. A candidate whose links collide (with the object on
+  // the way or at the goal, or with an earlier finger at its goal) is never kept; it is
+  // checked only when it would win.
+  auto tips_overlap = [&](const Eigen::Vector3d& tip_O) {
+    for (const auto& other : out_.goal) {
+      const double rr = finger.radius + hand_.fingers()[static_cast<std::size_t>(other.finger)].radius;
+      if ((other.tip_center_O - tip_O).squaredNorm() < rr * rr) return true;
     }
     return false;
   };
-  if (params.init == InitialGrasp::kRandom) {
-    found = next_random_pick(false);
-  } else {
-    // Alg. 3: per finger, its reachable points by distance from the open hand's tip link
-    // (the workspace's distance field, 3.5.2); the closest ones form C_init. While it is
-    // not force closure, one contact at a time is changed to its next-closest points
-    // (our simplification of the relocation of [172]), within max_tries tests.
-    sc.order.resize(n);
-    for (std::size_t i = 0; i < n; ++i) {
-      const int f = out.fingers[i];
-      const auto& finger = hand.fingers()[static_cast<std::size_t>(f)];
-      hands::FingertipState st;
-      hands::FingertipKinematics(finger, hands::FingerJointValues(finger, hand.q_open()), st);
-      const Eigen::Isometry3d X_TO = (X_OP * st.X_PT).inverse();
-      const auto& field = ws.tip_fields[static_cast<std::size_t>(f)];
-      auto& order = sc.order[i];
-      order.clear();
-      for (const auto& rp : sc.reach.fingers[static_cast<std::size_t>(f)].points)
-        order.push_back({field.Distance(X_TO * shell.p_O[static_cast<std::size_t>(rp.point)]), rp.point});
-      std::sort(order.begin(), order.end());
+  auto links_collide = [&](const PointGoal& pg) {
+    if (!links_) return false;
+    if (pg.state != PointGoal::kClear) {
+      ++out_.goal_rejections;
+      return true;
     }
-    sc.sequence.resize(n);
-    for (std::size_t i = 0; i < n; ++i) sc.sequence[i] = i;
-    // With link checks the relocation also asks the pick's own configurations to be clear
-    // (so its initial grasp is a sound goal): the closest clear force-closure grasp.
-    bool pick_collided = false;
-    found = RelocateUntilForceClosure(out.initial, sc.order, sc.sequence, params.max_tries, out.tries, [&] {
-      if (!is_force_closure()) return false;
-      if (!links || pick_is_clear()) return true;
-      pick_collided = true;
-      return false;
-    });
-    if (!found && pick_collided) {
-      out.status = PlanStatus::kGoalCollision;
-      out.initial.clear();
-      out.init_seconds = Seconds(t1, Clock::now());
-      if (params.suggest) Suggest(hand, ws, object, X_OP, gp, params, sc, out);
-      return;
-    }
-  }
-  auto t2 = Clock::now();
-  out.init_seconds = Seconds(t1, t2);
-  if (!found) {
-    out.status = PlanStatus::kNoInitialFc;
-    out.initial.clear();
-    if (params.suggest) Suggest(hand, ws, object, X_OP, gp, params, sc, out);
-    return;
-  }
-
-  // From the rICRs to the goal, once per initial pick: a pick whose centroid goals and
-  // initial grasp both have a finger without a clear configuration gives way to the
-  // next force-closure pick whose initial grasp is clear (kRandom; with kClosest the
-  // pose fails).
-  auto t3 = t2;
-  for (;;) {
-  // Alg. 4: ICRs restricted to the reachable sets.
-  sc.mask_views.clear();
-  for (const int f : out.fingers) sc.mask_views.emplace_back(sc.reach.fingers[static_cast<std::size_t>(f)].mask);
-  ComputeIcr(pts, out.initial, gp, params.icr, sc.icr, out.icr, sc.mask_views);
-  t3 = Clock::now();
-  out.icr_seconds += Seconds(t2, t3);
-  if (out.icr.status != IcrStatus::kOk) {  // cannot happen for a force-closure pick; kept exact
-    out.status = PlanStatus::kNoInitialFc;
-    return;
-  }
-
-  // Goal grasp (end of 3.5.1), from each finger's own part of its region.
-  OwnRegions(shell, out.initial, out.icr.regions, sc);
-  // The goal is checked for force closure. The search-zone test (the default) guarantees
-  // it up to Qhull's roundoff; Alg. 2's test (InclusionTest::kThesis) does not: in a map of dlr_hit2_like on the cylinder, 6 of 60 goals of
-  // points nearest the centroids were not force closure (the strict test had none). Such
-  // a goal is replaced by the initial grasp, which is force closure and reachable. So is
-  // a goal with a finger that has no clear candidate near its centroid.
-  bool goal_found = false;
-  for (int attempt = 0; attempt < 2 && !goal_found; ++attempt) {
-    if (attempt == 1) {
-      out.goal_is_initial = true;
-      for (std::size_t i = 0; i < n; ++i) sc.own[i].assign(1, out.initial[i]);
-    }
-    out.goal.clear();
-    bool every_finger = true;
-    for (std::size_t i = 0; i < n && every_finger; ++i) {
-      const int f = out.fingers[i];
-      const auto& finger = hand.fingers()[static_cast<std::size_t>(f)];
-      std::vector<int>& own = sc.own[i];
-      if (own.empty()) own.push_back(out.initial[i]);
-      Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-      for (const int p : own) centroid += shell.p_O[static_cast<std::size_t>(p)];
-      centroid /= static_cast<double>(own.size());
-      // Candidates by distance to the centroid. A voxel can be reachable in part only, so
-      // the nearest point's tip centre may lie just outside the finger's reach: then the
-      // next candidates are tried (up to 32), and the first that IK brings
-      // within ik_tolerance wins, else the one with the smallest error.
-      std::sort(own.begin(), own.end(), [&](int a, int b) {
-        const auto da = DistanceKey((shell.p_O[static_cast<std::size_t>(a)] - centroid).squaredNorm());
-        const auto db = DistanceKey((shell.p_O[static_cast<std::size_t>(b)] - centroid).squaredNorm());
-        return da < db || (da == db && a < b);
-      });
-      constexpr std::size_t kGoalCandidates = 32;
-      // Fingertip-fingertip collisions: a candidate whose tip sphere would overlap a goal
-      // already placed (earlier fingers) is passed over; only if every candidate collides
-      // is the best one kept, and flagged. A candidate whose links collide (with the
-      // object on the way or at the goal, or with an earlier finger at its goal) is never
-      // kept; it is checked only when it would win.
-      auto collides = [&](const Eigen::Vector3d& tip_O) {
-        for (const auto& other : out.goal) {
-          const double rr = finger.radius + hand.fingers()[static_cast<std::size_t>(other.finger)].radius;
-          if ((other.tip_center_O - tip_O).squaredNorm() < rr * rr) return true;
-        }
-        return false;
-      };
-      auto links_collide = [&](const PointGoal& pg) {
-        if (!links) return false;
-        if (pg.state != PointGoal::kClear) {
-          ++out.goal_rejections;
-          return true;
-        }
-        for (std::size_t j = 0; j < out.goal.size(); ++j)
-          if (fingers_touch(i, pg.q, j, out.goal[j].q)) {
-            ++out.goal_rejections;
-            return true;
-          }
-        return false;
-      };
-      GoalContact g;
-      g.ik_error = std::numeric_limits<double>::infinity();
-      bool g_collides = true, have = false;
-      for (std::size_t c = 0; c < std::min(kGoalCandidates, own.size()); ++c) {
-        const int point = own[c];
-        const PointGoal& pg = point_goal(i, reach_index(i, point));
-        const bool hit = collides(pg.tip_center_O);
-        // Prefer: no collision, then the smaller IK error.
-        if (!((g_collides && !hit) || (hit == g_collides && pg.ik_error < g.ik_error))) continue;
-        if (links_collide(pg)) {
-          out.goal_failure = pg.state != PointGoal::kClear ? pg.collision : FingerCollision::kTouchesFinger;
-          continue;
-        }
-        g.finger = f;
-        g.point = point;
-        g.p_O = shell.p_O[static_cast<std::size_t>(point)];
-        g.n_O = shell.n_O[static_cast<std::size_t>(point)];
-        g.q = pg.q;
-        g.ik_error = pg.ik_error;
-        g.tip_center_O = pg.tip_center_O;
-        g_collides = hit;
-        have = true;
-        if (!g_collides && g.ik_error <= params.ik_tolerance) break;
+    for (std::size_t j = 0; j < out_.goal.size(); ++j)
+      if (FingersTouchAt(i, pg.q, j, out_.goal[j].q)) {
+        ++out_.goal_rejections;
+        return true;
       }
-      g.tip_collision = g_collides;
-      every_finger = have;
-      if (have) out.goal.push_back(g);
+    return false;
+  };
+  g.ik_error = std::numeric_limits<double>::infinity();
+  bool g_overlaps = true, have = false;
+  for (std::size_t c = 0; c < std::min(kGoalCandidates, own.size()); ++c) {
+    const int point = own[c];
+    const PointGoal& pg = GoalAt(i, point);
+    const bool hit = tips_overlap(pg.tip_center_O);
+    // Prefer: no overlap, then the smaller IK error.
+    if (!((g_overlaps && !hit) || (hit == g_overlaps && pg.ik_error < g.ik_error))) continue;
+    if (links_collide(pg)) {
+      out_.goal_failure = pg.state != PointGoal::kClear ? pg.collision : FingerCollision::kTouchesFinger;
+      continue;
     }
-    if (!every_finger) continue;  // the initial grasp next, or the next pick
-    sc.goal_points.clear();
-    for (const auto& g : out.goal) sc.goal_points.push_back(g.point);
-    goal_found = attempt == 1 || TipsApartAndForceClosure(hand, out.fingers, sc.goal_points, pts, gp, sc);
+    g.finger = f;
+    g.point = point;
+    g.p_O = shell_.p_O[static_cast<std::size_t>(point)];
+    g.n_O = shell_.n_O[static_cast<std::size_t>(point)];
+    g.q = pg.q;
+    g.ik_error = pg.ik_error;
+    g.tip_center_O = pg.tip_center_O;
+    g_overlaps = hit;
+    have = true;
+    if (!g_overlaps && g.ik_error <= params_.ik_tolerance) break;
   }
-  t2 = Clock::now();
-  out.goal_seconds += Seconds(t3, t2);
-  if (goal_found) break;
-  out.goal.clear();
-  out.goal_is_initial = false;
-  // The next pick must be clear itself, so that at most two rICRs are computed per pose.
-  if (params.init != InitialGrasp::kRandom || !next_random_pick(true)) {
-    out.status = PlanStatus::kGoalCollision;
-    return;
-  }
-  const auto t_pick = Clock::now();
-  out.init_seconds += Seconds(t2, t_pick);
-  t2 = t_pick;
-  }
-  const auto t4 = Clock::now();
+  g.tip_collision = g_overlaps;
+  return have;
+}
 
-  GoalWeights(hand, ws, object, X_OP, gp, params, seed, sc, out);
+bool PosePlan::RegionsAndGoal() {
+  auto t2 = Clock::now();
+  for (;;) {
+    // Alg. 4: ICRs restricted to the reachable sets.
+    sc_.mask_views.clear();
+    for (const int f : out_.fingers) sc_.mask_views.emplace_back(sc_.reach.fingers[static_cast<std::size_t>(f)].mask);
+    ComputeIcr(pts_, out_.initial, gp_, params_.icr, sc_.icr, out_.icr, sc_.mask_views);
+    const auto t3 = Clock::now();
+    out_.icr_seconds += Seconds(t2, t3);
+    if (out_.icr.status != IcrStatus::kOk) {  // cannot happen for a force-closure pick; kept exact
+      out_.status = PlanStatus::kNoInitialFc;
+      return false;
+    }
+    // Goal grasp (end of 3.5.1), from each finger's own part of its region. The goal is
+    // checked for force closure. The search-zone test (the default) guarantees it up to
+    // Qhull's roundoff; Alg. 2's test (InclusionTest::kThesis) does not: in a map of
+    // dlr_hit2_like on the cylinder, 6 of 60 goals of points nearest the centroids were
+    // not force closure (the strict test had none). Such a goal is replaced by the
+    // initial grasp, which is force closure and reachable. So is a goal with a finger
+    // that has no clear candidate near its centroid.
+    OwnRegions(shell_, out_.initial, out_.icr.regions, sc_);
+    bool goal_found = false;
+    for (int attempt = 0; attempt < 2 && !goal_found; ++attempt) {
+      if (attempt == 1) {
+        out_.goal_is_initial = true;
+        for (std::size_t i = 0; i < n_; ++i) sc_.own[i].assign(1, out_.initial[i]);
+      }
+      out_.goal.clear();
+      bool every_finger = true;
+      for (std::size_t i = 0; i < n_ && every_finger; ++i) {
+        GoalContact g;
+        every_finger = FingerGoal(i, g);
+        if (every_finger) out_.goal.push_back(g);
+      }
+      if (!every_finger) continue;  // the initial grasp next, or the next pick
+      sc_.goal_points.clear();
+      for (const auto& g : out_.goal) sc_.goal_points.push_back(g.point);
+      goal_found = attempt == 1 || TipsApartAndForceClosure(hand_, out_.fingers, sc_.goal_points, pts_, gp_, sc_);
+    }
+    t2 = Clock::now();
+    out_.goal_seconds += Seconds(t3, t2);
+    if (goal_found) return true;
+    // Neither the centroid goals nor the initial grasp: the next pick, which must be clear
+    // itself, so that at most two rICRs are computed per pose (kRandom; with kClosest the
+    // pose fails).
+    out_.goal.clear();
+    out_.goal_is_initial = false;
+    if (params_.init != InitialGrasp::kRandom || !NextRandomPick(true)) {
+      out_.status = PlanStatus::kGoalCollision;
+      return false;
+    }
+    const auto t_pick = Clock::now();
+    out_.init_seconds += Seconds(t2, t_pick);
+    t2 = t_pick;
+  }
+}
+
+}  // namespace
+
+// Alg. 9 for one pose: collision, reachable sets, initial grasp, rICRs and goal, weight.
+void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::ObjectModel& object,
+              const ReachabilityIndex& index, const Eigen::Isometry3d& X_OP, const PlannerParams& params,
+              std::uint64_t seed, PlannerScratch& sc, PlanResult& out) {
+  out = PlanResult{};
+  PosePlan plan(hand, ws, object, X_OP, params, seed, sc, out);
+  if (!plan.CollisionAndReach(index) || !plan.FindInitialGrasp() || !plan.RegionsAndGoal()) return;
+  const auto t4 = Clock::now();
+  plan.Weights();
   out.weight_seconds = Seconds(t4, Clock::now());
   out.status = PlanStatus::kOk;
 }

@@ -258,7 +258,7 @@ json Evaluate(const QualityInput& in) {
       // The LP over circumscribed 64-edge cones bounds the circular-cone optimum from above;
       // the inscribed one from below. A solver failure is null.
       auto lp_value = [](const LpDisturbanceResult& r) {
-        return r.status == RayStatus::kNoConvergence ? json() : json(r.t);
+        return r.status == RayStatus::kSolverFailed ? json() : json(r.t);
       };
       md["torque_limited_exact"] = lp_value(exact);
       md["torque_limited_exact_inscribed"] = lp_value(inner);

@@ -100,7 +100,7 @@ LpDisturbanceResult SolveDisturbanceLp(std::span<const Contact> contacts, std::s
   LpDisturbanceResult out;
   const double t = problem.SolveSimplex();
   if (std::isnan(t) || t == GlpkProblem::kUnbounded) {
-    out.status = RayStatus::kNoConvergence;
+    out.status = RayStatus::kSolverFailed;
     return out;
   }
   out.forces_O.assign(static_cast<std::size_t>(n), Eigen::Vector3d::Zero());

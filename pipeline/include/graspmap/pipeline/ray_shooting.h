@@ -50,7 +50,8 @@ void Validate(const RayShootingParams& params, std::string_view where = "ray sho
 enum class RayStatus {
   kOk,
   kNotForceClosure,  // the origin is not inside W: no facet encloses it along the ray
-  kNoConvergence,    // max_iterations reached; t is a valid lower bound
+  kNoConvergence,    // Zheng's iteration hit max_iterations; t is a valid lower bound
+  kSolverFailed,     // the LP reference's solver failed (MaxDisturbanceLp); t = 0, no bound
 };
 
 struct RayShootingResult {

@@ -16,7 +16,7 @@ namespace graspmap::pipeline {
 // Jacobians) applies |J^T f| <= tau_max and the max_normal_force cap.
 enum class ConeLinearization { kInscribed, kCircumscribed };
 struct LpDisturbanceResult {
-  RayStatus status = RayStatus::kNotForceClosure;  // kNoConvergence: the solver failed
+  RayStatus status = RayStatus::kNotForceClosure;  // kOk, kNotForceClosure (t = 0) or kSolverFailed
   double t = 0.0;
   std::vector<Eigen::Vector3d> forces_O;
 };

@@ -244,31 +244,23 @@ json PoseJson(const Eigen::Isometry3d& X) {
 
 // A rated pose as `graspmap query --json` prints a candidate.
 json CandidateJson(const server::ServedMap& map, const Eigen::Isometry3d& X_WO, const server::RatedPose& rp) {
-  const auto& d = map.data();
-  const std::size_t row = rp.row, F = static_cast<std::size_t>(d.num_fingers), Q = static_cast<std::size_t>(d.num_joints);
+  const server::GraspView v = server::ViewGrasp(map, rp.row);
   json contacts = json::array();
-  std::uint32_t sum = 0;
-  for (std::size_t f = 0; f < F; ++f) {
-    sum += d.region_size[row * F + f];
-    if (!(d.finger_mask[row] >> f & 1u)) continue;
-    const float* p = &d.contact_p[(row * F + f) * 3];
-    const float* n = &d.contact_n[(row * F + f) * 3];
-    contacts.push_back({{"finger", d.attrs.finger_names[f]}, {"p_O", {p[0], p[1], p[2]}}, {"n_O", {n[0], n[1], n[2]}},
-                        {"region_size", d.region_size[row * F + f]}});
-  }
+  for (const auto& c : v.contacts)
+    contacts.push_back({{"finger", map.data().attrs.finger_names[c.finger]}, {"p_O", {c.p_O.x(), c.p_O.y(), c.p_O.z()}},
+                        {"n_O", {c.n_O.x(), c.n_O.y(), c.n_O.z()}}, {"region_size", c.region_size}});
   const auto& t = rp.terms;
   return {{"rank", rp.rank},
           {"lambda", rp.lambda},
           {"row", rp.row},
           {"X_WT", PoseJson(server::PoseOfRow(map, X_WO, rp.row))},
-          {"voxel", d.voxel[row]},
-          {"orientation", d.orientation[row]},
-          {"epsilon", d.epsilon[row]},
-          {"max_weight_N", d.max_weight[row]},
+          {"voxel", v.voxel},
+          {"orientation", v.orientation},
+          {"epsilon", v.epsilon},
+          {"max_weight_N", v.max_weight},
           {"weight_N", rp.weight},
-          {"region_size_sum", sum},
-          {"q_goal", std::vector<double>(d.q_goal.begin() + static_cast<std::ptrdiff_t>(row * Q),
-                                         d.q_goal.begin() + static_cast<std::ptrdiff_t>((row + 1) * Q))},
+          {"region_size_sum", v.region_size_sum},
+          {"q_goal", std::vector<double>(v.q_goal.begin(), v.q_goal.end())},
           {"contacts", contacts},
           {"terms", {{"f1", t.f1}, {"f2", t.f2}, {"f3", t.f3}, {"theta_align", t.theta_align}, {"theta_tot", t.theta_tot},
                      {"theta_roll", t.theta_roll}}}};

@@ -696,6 +696,27 @@ Eigen::Isometry3d PoseOfRow(const ServedMap& map, const Eigen::Isometry3d& X_WO,
   return X_WO * X_OT;
 }
 
+GraspView ViewGrasp(const ServedMap& map, std::uint32_t row) {
+  const auto& d = map.data();
+  const auto F = static_cast<std::size_t>(d.num_fingers), Q = static_cast<std::size_t>(d.num_joints);
+  GraspView g;
+  g.row = row;
+  g.voxel = d.voxel[row];
+  g.orientation = d.orientation[row];
+  g.epsilon = d.epsilon[row];
+  g.max_weight = d.max_weight[row];
+  for (std::size_t f = 0; f < F; ++f) {
+    const std::size_t k = row * F + f;
+    g.region_size_sum += d.region_size[k];
+    if (!(d.finger_mask[row] >> f & 1u)) continue;
+    const float* p = &d.contact_p[k * 3];
+    const float* n = &d.contact_n[k * 3];
+    g.contacts.push_back({f, Eigen::Vector3d(p[0], p[1], p[2]), Eigen::Vector3d(n[0], n[1], n[2]), d.region_size[k]});
+  }
+  g.q_goal = std::span<const float>(d.q_goal).subspan(row * Q, Q);
+  return g;
+}
+
 RateResult RateTargetPose(const ServedMap& map, const RateRequest& request, RateScratch& scratch) {
   Validate(request);
   RateResult result;

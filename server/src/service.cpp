@@ -236,30 +236,23 @@ RateRequest FromProto(const pb::RateTargetPoseRequest& r) {
 
 // The stored grasp of a rated pose (its weight along the request's gravity).
 void ToProto(const ServedMap& map, const RatedPose& rp, pb::GraspRecord* g) {
-  const auto& d = map.data();
-  const std::uint32_t row = rp.row;
-  g->set_voxel(d.voxel[row]);
-  g->set_orientation(d.orientation[row]);
-  ToProto(PoseOfRow(map, Eigen::Isometry3d::Identity(), row), g->mutable_x_ot());
-  g->set_epsilon(d.epsilon[row]);
-  g->set_max_weight_n(d.max_weight[row]);
-  const auto F = static_cast<std::size_t>(d.num_fingers), Q = static_cast<std::size_t>(d.num_joints);
-  std::uint32_t sum = 0;
-  for (std::size_t f = 0; f < F; ++f) {
-    sum += d.region_size[row * F + f];
-    if (!(d.finger_mask[row] >> f & 1u)) continue;
-    auto* c = g->add_contacts();
-    c->set_finger(d.attrs.finger_names[f]);
-    const float* p = &d.contact_p[(row * F + f) * 3];
-    const float* n = &d.contact_n[(row * F + f) * 3];
-    ToProto(Eigen::Vector3d(p[0], p[1], p[2]), c->mutable_p_o());
-    ToProto(Eigen::Vector3d(n[0], n[1], n[2]), c->mutable_n_o());
-    c->set_region_size(d.region_size[row * F + f]);
+  const GraspView v = ViewGrasp(map, rp.row);
+  g->set_voxel(v.voxel);
+  g->set_orientation(v.orientation);
+  ToProto(PoseOfRow(map, Eigen::Isometry3d::Identity(), v.row), g->mutable_x_ot());
+  g->set_epsilon(v.epsilon);
+  g->set_max_weight_n(v.max_weight);
+  for (const auto& c : v.contacts) {
+    auto* out = g->add_contacts();
+    out->set_finger(map.data().attrs.finger_names[c.finger]);
+    ToProto(c.p_O, out->mutable_p_o());
+    ToProto(c.n_O, out->mutable_n_o());
+    out->set_region_size(c.region_size);
   }
-  g->set_region_size_sum(sum);
+  g->set_region_size_sum(v.region_size_sum);
   g->set_weight_n(rp.weight);
-  g->mutable_q_goal()->Reserve(static_cast<int>(Q));
-  for (std::size_t j = 0; j < Q; ++j) g->add_q_goal(d.q_goal[row * Q + j]);
+  g->mutable_q_goal()->Reserve(static_cast<int>(v.q_goal.size()));
+  for (const float q : v.q_goal) g->add_q_goal(q);
 }
 
 void ToProto(const RatingTerms& terms, pb::RatingTerms* t) {

@@ -8,6 +8,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -273,6 +274,23 @@ std::int64_t FindRow(const store::MapData& d, std::uint32_t voxel, std::uint32_t
 
 // The target pose of a map row: X_WO * (voxel centre, R_OP).
 Eigen::Isometry3d PoseOfRow(const ServedMap& map, const Eigen::Isometry3d& X_WO, std::uint32_t row);
+
+// A stored grasp as replies show it (the gRPC GraspRecord, Python's and the CLI's JSON):
+// one place for the fields, so that the adapters only spell them. Built per reply, not in
+// the rating's loops.
+struct GraspContactView {
+  std::size_t finger = 0;  // index into the map's finger names
+  Eigen::Vector3d p_O = Eigen::Vector3d::Zero(), n_O = Eigen::Vector3d::Zero();
+  std::uint32_t region_size = 0;
+};
+struct GraspView {
+  std::uint32_t row = 0, voxel = 0, orientation = 0;
+  double epsilon = 0.0, max_weight = 0.0;   // N along the map's gravity
+  std::uint32_t region_size_sum = 0;        // over every finger, grasp or not
+  std::vector<GraspContactView> contacts;   // the grasp fingers, in finger order
+  std::span<const float> q_goal;            // the map's joints (into the map's data)
+};
+GraspView ViewGrasp(const ServedMap& map, std::uint32_t row);
 
 // The maps a server holds. Reload rereads every file and swaps the set at once; calls
 // holding the old set (a shared_ptr) finish on it.

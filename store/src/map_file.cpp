@@ -678,6 +678,198 @@ void CheckConsistent(const MapData& m, const std::string& where) {
 
 float RoundJoint(float q) { return std::isfinite(q) ? std::ldexp(std::nearbyint(std::ldexp(q, 16)), -16) : q; }
 
+namespace {
+
+// WriteMap's parts, in the order it writes them (the content digest covers that order).
+// The root's attributes: schema, provenance, the grasp and map parameters.
+void WriteRootAttributes(Writer& w, const MapData& m) {
+  const hid_t root = w.file();
+  const auto& a = m.attrs;
+  w.StringAttribute(root, "schema", "graspmap");
+  w.Attribute<std::int32_t>(root, "schema_version", kSchemaVersion);  // the layout this writer writes
+  w.StringAttribute(root, "hand", a.hand_name);
+  w.StringAttribute(root, "hand_sha256", a.hand_sha256);
+  w.StringAttribute(root, "object", a.object_name);
+  w.StringAttribute(root, "object_sha256", a.object_sha256);
+  w.StringListAttribute(root, "finger_names", a.finger_names);
+  w.StringListAttribute(root, "joint_names", a.joint_names);
+  w.Attribute<double>(root, "mu", a.mu);
+  w.Attribute<std::int32_t>(root, "cone_edges", a.cone_edges);
+  w.Attribute<double>(root, "alpha", a.alpha);
+  w.Attribute<double>(root, "contact_tolerance", a.contact_tolerance);
+  w.StringAttribute(root, "inclusion", a.inclusion);
+  w.Attribute<double>(root, "resolution", a.resolution);
+  w.Attribute<std::int32_t>(root, "k_z", a.k_z);
+  w.Attribute<std::int32_t>(root, "k_xy", a.k_xy);
+  w.Attribute<std::int32_t>(root, "max_tries", a.max_tries);
+  w.Attribute<std::uint64_t>(root, "seed", a.seed);
+  w.Attribute<double>(root, "l_hand", a.l_hand);
+  w.Attribute<double>(root, "object_mass", a.object_mass);
+  w.Attribute<double>(root, "gravity_O", std::vector<double>(a.gravity_O.begin(), a.gravity_O.end()));
+  w.Attribute<double>(root, "com_O", std::vector<double>(a.com_O.begin(), a.com_O.end()));
+  w.StringAttribute(root, "software_version", a.software_version);
+  w.StringAttribute(root, "git_commit", a.git_commit);
+  w.StringAttribute(root, "created_utc", a.created_utc);
+  w.Attribute<double>(root, "compute_seconds", a.compute_seconds);
+  w.Attribute<std::int64_t>(root, "evaluated_poses", a.evaluated_poses);
+  if (a.approach_axis_P)
+    w.Attribute<double>(root, "approach_axis_P", std::vector<double>(a.approach_axis_P->begin(), a.approach_axis_P->end()));
+}
+
+// /grid and /orientations.
+void WriteGrid(Writer& w, const MapData& m) {
+  const hid_t root = w.file();
+  {
+    Id grid = w.Group(root, "grid");
+    w.Attribute<std::int32_t>(grid.get(), "n", std::vector<std::int32_t>(m.n.begin(), m.n.end()));
+    w.Attribute<double>(grid.get(), "p_min", std::vector<double>(m.p_min.begin(), m.p_min.end()));
+    w.Attribute<double>(grid.get(), "resolution", m.resolution);
+  }
+  const hsize_t O = m.num_orientations();
+  w.Dataset<float>(root, "orientations", {O, 4}, m.orientations);
+}
+
+// /poses and /voxels.
+void WritePosesAndVoxels(Writer& w, const MapData& m) {
+  const hid_t root = w.file();
+  const hsize_t P = m.num_poses(), F = static_cast<hsize_t>(m.num_fingers), Q = static_cast<hsize_t>(m.num_joints);
+  {
+    Id poses = w.Group(root, "poses");
+    const hid_t g = poses.get();
+    w.Dataset(g, "voxel", {P}, m.voxel);
+    w.Dataset(g, "orientation", {P}, m.orientation);
+    w.Dataset(g, "epsilon", {P}, m.epsilon);
+    w.Dataset(g, "region_size", {P, F}, m.region_size);
+    // q_goal to 2^-16 rad (15 urad; at most about 5 um at a 10 cm fingertip, 40x below
+    // the planner's 0.2 mm IK tolerance): the lower mantissa bits are IK noise, and
+    // clearing them takes the thesis cylinder map from 73 to 63 bytes per valid pose.
+    std::vector<float> q = m.q_goal;
+    for (float& v : q) v = RoundJoint(v);
+    w.Dataset(g, "q_goal", {P, Q}, q);
+    w.Dataset(g, "contact_p", {P, F, 3}, m.contact_p, false);
+    w.Dataset(g, "contact_n", {P, F, 3}, m.contact_n, false);
+    w.Dataset(g, "max_weight", {P}, m.max_weight);
+    if (m.has_safe_weight()) {
+      w.Dataset(g, "safe_weight", {P}, m.safe_weight);
+      w.Attribute<double>(g, "friction_safety", m.attrs.friction_safety);
+    }
+    w.Dataset(g, "finger_mask", {P}, m.finger_mask);
+  }
+  {
+    Id voxels = w.Group(root, "voxels");
+    const hid_t g = voxels.get();
+    const auto nc = static_cast<hsize_t>(m.num_voxels());
+    w.Dataset(g, "valid_count", {static_cast<hsize_t>(m.n[0]), static_cast<hsize_t>(m.n[1]), static_cast<hsize_t>(m.n[2])},
+              m.valid_count);
+    w.Dataset(g, "first_pose", {nc + 1}, m.first_pose);
+    w.Dataset(g, "nearest_valid", {nc}, m.nearest_valid);
+  }
+}
+
+void WriteStats(Writer& w, const MapData& m) {
+  const hid_t root = w.file();
+  {
+    Id stats = w.Group(root, "stats");
+    const hid_t g = stats.get();
+    w.Attribute<std::int64_t>(g, "potential", m.stats.potential);
+    w.Attribute<std::int64_t>(g, "collision", m.stats.collision);
+    w.Attribute<std::int64_t>(g, "unreachable", m.stats.unreachable);
+    w.Attribute<std::int64_t>(g, "one_finger", m.stats.one_finger);
+    w.Attribute<std::int64_t>(g, "no_fc", m.stats.no_fc);
+    w.Attribute<std::int64_t>(g, "valid", m.stats.valid);
+    w.Attribute<std::int64_t>(g, "goal_collision", m.stats.goal_collision);
+  }
+}
+
+// /object, /hand and /shard, each when the map has it.
+void WriteObject(Writer& w, const MapData& m) {
+  const hid_t root = w.file();
+  if (m.object) {
+    const ObjectGeometry& o = *m.object;
+    Id object = w.Group(root, "object");
+    const hid_t g = object.get();
+    w.Dataset(g, "vertices", {o.vertices.size() / 3, 3}, o.vertices);
+    w.Dataset(g, "triangles", {o.triangles.size() / 3, 3}, o.triangles);
+    w.Attribute<std::int64_t>(g, "decimated_from", o.decimated_from);
+    w.Attribute<double>(g, "bbox_min", std::vector<double>(o.bbox_min.begin(), o.bbox_min.end()));
+    w.Attribute<double>(g, "bbox_max", std::vector<double>(o.bbox_max.begin(), o.bbox_max.end()));
+    const GravityCylinder& c = o.cylinder;
+    w.Attribute<double>(g, "cylinder_up", std::vector<double>(c.up_O.data(), c.up_O.data() + 3));
+    w.Attribute<double>(g, "r_c", c.r_c);
+    w.Attribute<double>(g, "h_t", c.h_t);
+    w.Attribute<double>(g, "h_b", c.h_b);
+  }
+}
+
+void WriteHand(Writer& w, const MapData& m, const std::filesystem::path& path) {
+  const hid_t root = w.file();
+  if (m.hand) {
+    const HandGeometry& h = *m.hand;
+    for (const auto& name : h.link_names)
+      Require(name.find(',') == std::string::npos, "{}: /hand link name \"{}\" has a comma; link names are stored "
+              "comma-separated", path.string(), name);
+    Id hand = w.Group(root, "hand");
+    const hid_t g = hand.get();
+    w.StringListAttribute(g, "link_names", h.link_names);
+    w.Attribute<std::int32_t>(g, "link_parent", h.link_parent);
+    w.Attribute<double>(g, "joint_origin", h.joint_origin);
+    w.Attribute<double>(g, "joint_axis", h.joint_axis);
+    w.Attribute<std::int32_t>(g, "joint_kind", h.joint_kind);
+    w.Attribute<std::int32_t>(g, "joint_dof", h.joint_dof);
+    w.Attribute<double>(g, "joint_coeff", h.joint_coeff);
+    w.Attribute<double>(g, "joint_offset", h.joint_offset);
+    w.Attribute<std::int32_t>(g, "palm_link", h.palm_link);
+    w.Attribute<double>(g, "dof_lower", h.dof_lower);
+    w.Attribute<double>(g, "dof_upper", h.dof_upper);
+    w.Attribute<double>(g, "dof_effort", h.dof_effort);
+    w.Attribute<double>(g, "q_open", h.q_open);
+    w.Attribute<std::int32_t>(g, "tip_link", h.tip_link);
+    w.Attribute<double>(g, "tip_center", h.tip_center);
+    w.Attribute<double>(g, "tip_radius", h.tip_radius);
+    w.Attribute<std::uint16_t>(g, "finger_dofs", h.finger_dofs);
+    w.StringAttribute(g, "contact_model", h.contact_model);
+    w.Attribute<double>(g, "torsion_coefficient", h.torsion_coefficient);
+    w.Attribute<double>(g, "torque_scale", h.torque_scale);
+    w.Attribute<std::int32_t>(g, "ray_rings", h.ray_rings);
+    w.Attribute<std::int32_t>(g, "ray_max_iterations", h.ray_max_iterations);
+    w.Attribute<double>(g, "ray_tolerance", h.ray_tolerance);
+    w.Attribute<double>(g, "ray_max_normal_force", h.ray_max_normal_force);
+    w.Attribute<double>(g, "cover_overshoot", h.cover_overshoot);
+    w.Dataset(g, "sphere_link", {h.sphere_link.size()}, h.sphere_link);
+    w.Dataset(g, "sphere_center", {h.sphere_radius.size(), 3}, h.sphere_center);
+    w.Dataset(g, "sphere_radius", {h.sphere_radius.size()}, h.sphere_radius);
+  }
+}
+
+void WriteShard(Writer& w, const MapData& m) {
+  const hid_t root = w.file();
+  if (m.shard) {
+    const ShardInfo& sh = *m.shard;
+    Id shard = w.Group(root, "shard");
+    const hid_t g = shard.get();
+    w.Attribute<std::int32_t>(g, "index", sh.index);
+    w.Attribute<std::int32_t>(g, "count", sh.count);
+    w.StringAttribute(g, "job_fingerprint", sh.job_fingerprint);
+    w.Attribute<std::int64_t>(g, "chunk_voxels", sh.chunk_voxels);
+    const hsize_t K = sh.chunks.size();
+    std::vector<std::int64_t> range, stats, evaluated;
+    std::vector<double> seconds;
+    for (const auto& c : sh.chunks) {
+      range.insert(range.end(), {c.first_voxel, c.last_voxel});
+      stats.insert(stats.end(), {c.stats.potential, c.stats.collision, c.stats.unreachable, c.stats.one_finger,
+                                 c.stats.no_fc, c.stats.valid, c.stats.goal_collision});
+      evaluated.push_back(c.evaluated);
+      seconds.push_back(c.seconds);
+    }
+    w.Dataset(g, "chunk_ranges", {K, 2}, range);
+    w.Dataset(g, "chunk_stats", {K, 7}, stats);
+    w.Dataset(g, "chunk_evaluated", {K}, evaluated);
+    w.Dataset(g, "chunk_seconds", {K}, seconds);
+  }
+}
+
+}  // namespace
+
 Compression WriteMap(const MapData& m, const std::filesystem::path& path, const WriteOptions& options) {
   Require(options.level >= 1 && options.level <= 9, "compression level = {}; need 1..9", options.level);
   CheckConsistent(m, path.string());
@@ -693,161 +885,13 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
     tmp.CheckStillOurs();
     Writer w(tmp.path(), options, c);
     const hid_t root = w.file();
-    const auto& a = m.attrs;
-    w.StringAttribute(root, "schema", "graspmap");
-    w.Attribute<std::int32_t>(root, "schema_version", kSchemaVersion);  // the layout this writer writes
-    w.StringAttribute(root, "hand", a.hand_name);
-    w.StringAttribute(root, "hand_sha256", a.hand_sha256);
-    w.StringAttribute(root, "object", a.object_name);
-    w.StringAttribute(root, "object_sha256", a.object_sha256);
-    w.StringListAttribute(root, "finger_names", a.finger_names);
-    w.StringListAttribute(root, "joint_names", a.joint_names);
-    w.Attribute<double>(root, "mu", a.mu);
-    w.Attribute<std::int32_t>(root, "cone_edges", a.cone_edges);
-    w.Attribute<double>(root, "alpha", a.alpha);
-    w.Attribute<double>(root, "contact_tolerance", a.contact_tolerance);
-    w.StringAttribute(root, "inclusion", a.inclusion);
-    w.Attribute<double>(root, "resolution", a.resolution);
-    w.Attribute<std::int32_t>(root, "k_z", a.k_z);
-    w.Attribute<std::int32_t>(root, "k_xy", a.k_xy);
-    w.Attribute<std::int32_t>(root, "max_tries", a.max_tries);
-    w.Attribute<std::uint64_t>(root, "seed", a.seed);
-    w.Attribute<double>(root, "l_hand", a.l_hand);
-    w.Attribute<double>(root, "object_mass", a.object_mass);
-    w.Attribute<double>(root, "gravity_O", std::vector<double>(a.gravity_O.begin(), a.gravity_O.end()));
-    w.Attribute<double>(root, "com_O", std::vector<double>(a.com_O.begin(), a.com_O.end()));
-    w.StringAttribute(root, "software_version", a.software_version);
-    w.StringAttribute(root, "git_commit", a.git_commit);
-    w.StringAttribute(root, "created_utc", a.created_utc);
-    w.Attribute<double>(root, "compute_seconds", a.compute_seconds);
-    w.Attribute<std::int64_t>(root, "evaluated_poses", a.evaluated_poses);
-    if (a.approach_axis_P)
-      w.Attribute<double>(root, "approach_axis_P", std::vector<double>(a.approach_axis_P->begin(), a.approach_axis_P->end()));
-    {
-      Id grid = w.Group(root, "grid");
-      w.Attribute<std::int32_t>(grid.get(), "n", std::vector<std::int32_t>(m.n.begin(), m.n.end()));
-      w.Attribute<double>(grid.get(), "p_min", std::vector<double>(m.p_min.begin(), m.p_min.end()));
-      w.Attribute<double>(grid.get(), "resolution", m.resolution);
-    }
-    const hsize_t O = m.num_orientations(), P = m.num_poses(), F = static_cast<hsize_t>(m.num_fingers),
-                  Q = static_cast<hsize_t>(m.num_joints);
-    w.Dataset<float>(root, "orientations", {O, 4}, m.orientations);
-    {
-      Id poses = w.Group(root, "poses");
-      const hid_t g = poses.get();
-      w.Dataset(g, "voxel", {P}, m.voxel);
-      w.Dataset(g, "orientation", {P}, m.orientation);
-      w.Dataset(g, "epsilon", {P}, m.epsilon);
-      w.Dataset(g, "region_size", {P, F}, m.region_size);
-      // q_goal to 2^-16 rad (15 urad; at most about 5 um at a 10 cm fingertip, 40x below
-      // the planner's 0.2 mm IK tolerance): the lower mantissa bits are IK noise, and
-      // clearing them takes the thesis cylinder map from 73 to 63 bytes per valid pose.
-      std::vector<float> q = m.q_goal;
-      for (float& v : q) v = RoundJoint(v);
-      w.Dataset(g, "q_goal", {P, Q}, q);
-      w.Dataset(g, "contact_p", {P, F, 3}, m.contact_p, false);
-      w.Dataset(g, "contact_n", {P, F, 3}, m.contact_n, false);
-      w.Dataset(g, "max_weight", {P}, m.max_weight);
-      if (m.has_safe_weight()) {
-        w.Dataset(g, "safe_weight", {P}, m.safe_weight);
-        w.Attribute<double>(g, "friction_safety", m.attrs.friction_safety);
-      }
-      w.Dataset(g, "finger_mask", {P}, m.finger_mask);
-    }
-    {
-      Id voxels = w.Group(root, "voxels");
-      const hid_t g = voxels.get();
-      const auto nc = static_cast<hsize_t>(m.num_voxels());
-      w.Dataset(g, "valid_count", {static_cast<hsize_t>(m.n[0]), static_cast<hsize_t>(m.n[1]), static_cast<hsize_t>(m.n[2])},
-                m.valid_count);
-      w.Dataset(g, "first_pose", {nc + 1}, m.first_pose);
-      w.Dataset(g, "nearest_valid", {nc}, m.nearest_valid);
-    }
-    {
-      Id stats = w.Group(root, "stats");
-      const hid_t g = stats.get();
-      w.Attribute<std::int64_t>(g, "potential", m.stats.potential);
-      w.Attribute<std::int64_t>(g, "collision", m.stats.collision);
-      w.Attribute<std::int64_t>(g, "unreachable", m.stats.unreachable);
-      w.Attribute<std::int64_t>(g, "one_finger", m.stats.one_finger);
-      w.Attribute<std::int64_t>(g, "no_fc", m.stats.no_fc);
-      w.Attribute<std::int64_t>(g, "valid", m.stats.valid);
-      w.Attribute<std::int64_t>(g, "goal_collision", m.stats.goal_collision);
-    }
-    if (m.object) {
-      const ObjectGeometry& o = *m.object;
-      Id object = w.Group(root, "object");
-      const hid_t g = object.get();
-      w.Dataset(g, "vertices", {o.vertices.size() / 3, 3}, o.vertices);
-      w.Dataset(g, "triangles", {o.triangles.size() / 3, 3}, o.triangles);
-      w.Attribute<std::int64_t>(g, "decimated_from", o.decimated_from);
-      w.Attribute<double>(g, "bbox_min", std::vector<double>(o.bbox_min.begin(), o.bbox_min.end()));
-      w.Attribute<double>(g, "bbox_max", std::vector<double>(o.bbox_max.begin(), o.bbox_max.end()));
-      const GravityCylinder& c = o.cylinder;
-      w.Attribute<double>(g, "cylinder_up", std::vector<double>(c.up_O.data(), c.up_O.data() + 3));
-      w.Attribute<double>(g, "r_c", c.r_c);
-      w.Attribute<double>(g, "h_t", c.h_t);
-      w.Attribute<double>(g, "h_b", c.h_b);
-    }
-    if (m.hand) {
-      const HandGeometry& h = *m.hand;
-      for (const auto& name : h.link_names)
-        Require(name.find(',') == std::string::npos, "{}: /hand link name \"{}\" has a comma; link names are stored "
-                "comma-separated", path.string(), name);
-      Id hand = w.Group(root, "hand");
-      const hid_t g = hand.get();
-      w.StringListAttribute(g, "link_names", h.link_names);
-      w.Attribute<std::int32_t>(g, "link_parent", h.link_parent);
-      w.Attribute<double>(g, "joint_origin", h.joint_origin);
-      w.Attribute<double>(g, "joint_axis", h.joint_axis);
-      w.Attribute<std::int32_t>(g, "joint_kind", h.joint_kind);
-      w.Attribute<std::int32_t>(g, "joint_dof", h.joint_dof);
-      w.Attribute<double>(g, "joint_coeff", h.joint_coeff);
-      w.Attribute<double>(g, "joint_offset", h.joint_offset);
-      w.Attribute<std::int32_t>(g, "palm_link", h.palm_link);
-      w.Attribute<double>(g, "dof_lower", h.dof_lower);
-      w.Attribute<double>(g, "dof_upper", h.dof_upper);
-      w.Attribute<double>(g, "dof_effort", h.dof_effort);
-      w.Attribute<double>(g, "q_open", h.q_open);
-      w.Attribute<std::int32_t>(g, "tip_link", h.tip_link);
-      w.Attribute<double>(g, "tip_center", h.tip_center);
-      w.Attribute<double>(g, "tip_radius", h.tip_radius);
-      w.Attribute<std::uint16_t>(g, "finger_dofs", h.finger_dofs);
-      w.StringAttribute(g, "contact_model", h.contact_model);
-      w.Attribute<double>(g, "torsion_coefficient", h.torsion_coefficient);
-      w.Attribute<double>(g, "torque_scale", h.torque_scale);
-      w.Attribute<std::int32_t>(g, "ray_rings", h.ray_rings);
-      w.Attribute<std::int32_t>(g, "ray_max_iterations", h.ray_max_iterations);
-      w.Attribute<double>(g, "ray_tolerance", h.ray_tolerance);
-      w.Attribute<double>(g, "ray_max_normal_force", h.ray_max_normal_force);
-      w.Attribute<double>(g, "cover_overshoot", h.cover_overshoot);
-      w.Dataset(g, "sphere_link", {h.sphere_link.size()}, h.sphere_link);
-      w.Dataset(g, "sphere_center", {h.sphere_radius.size(), 3}, h.sphere_center);
-      w.Dataset(g, "sphere_radius", {h.sphere_radius.size()}, h.sphere_radius);
-    }
-    if (m.shard) {
-      const ShardInfo& sh = *m.shard;
-      Id shard = w.Group(root, "shard");
-      const hid_t g = shard.get();
-      w.Attribute<std::int32_t>(g, "index", sh.index);
-      w.Attribute<std::int32_t>(g, "count", sh.count);
-      w.StringAttribute(g, "job_fingerprint", sh.job_fingerprint);
-      w.Attribute<std::int64_t>(g, "chunk_voxels", sh.chunk_voxels);
-      const hsize_t K = sh.chunks.size();
-      std::vector<std::int64_t> range, stats, evaluated;
-      std::vector<double> seconds;
-      for (const auto& c : sh.chunks) {
-        range.insert(range.end(), {c.first_voxel, c.last_voxel});
-        stats.insert(stats.end(), {c.stats.potential, c.stats.collision, c.stats.unreachable, c.stats.one_finger,
-                                   c.stats.no_fc, c.stats.valid, c.stats.goal_collision});
-        evaluated.push_back(c.evaluated);
-        seconds.push_back(c.seconds);
-      }
-      w.Dataset(g, "chunk_ranges", {K, 2}, range);
-      w.Dataset(g, "chunk_stats", {K, 7}, stats);
-      w.Dataset(g, "chunk_evaluated", {K}, evaluated);
-      w.Dataset(g, "chunk_seconds", {K}, seconds);
-    }
+    WriteRootAttributes(w, m);
+    WriteGrid(w, m);
+    WritePosesAndVoxels(w, m);
+    WriteStats(w, m);
+    WriteObject(w, m);
+    WriteHand(w, m, path);
+    WriteShard(w, m);
     // Last: the digest of everything above (not of itself).
     w.StringAttribute(root, kDigestAttribute, w.digest().Finish(), false);
     w.Close();
@@ -856,15 +900,15 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
   return c;
 }
 
-MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
-  QuietErrors quiet;
-  Reader r(path, options.max_bytes);
-  const std::string file = path.string();
+namespace {
+
+// ReadMap's parts, in the order it reads them (the content digest covers that order).
+// The root's attributes: schema, provenance, the grasp and map parameters.
+void ReadRootAttributes(Reader& r, const std::string& file, MapData& m) {
   const hid_t root = r.file();
   Require(r.HasAttribute(root, "schema"), "{}: not a graspmap map (no schema attribute)", file);
   const std::string schema = r.String(root, "/", "schema");
   Require(schema == "graspmap", "{}: schema = \"{}\"; expected \"graspmap\"", file, schema);
-  MapData m;
   m.schema_version = r.Scalar<std::int32_t>(root, "/", "schema_version");
   Require(m.schema_version >= 1 && m.schema_version <= kSchemaVersion,
           "{}: schema_version = {}; this graspmap reads 1..{}", file, m.schema_version, kSchemaVersion);
@@ -912,6 +956,12 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
     const double norm = std::sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]);
     Require(std::abs(norm - 1.0) < 1e-6, "{}: approach_axis_P has length {}; need a unit vector", file, norm);
   }
+}
+
+// /grid, /orientations and /stats.
+void ReadGridAndStats(Reader& r, const std::string& file, MapData& m) {
+  const hid_t root = r.file();
+  auto& a = m.attrs;
   {
     Id grid = r.Open(root, "", "grid");
     const auto n = r.Attribute<std::int32_t>(grid.get(), "/grid", "n", 3);
@@ -930,7 +980,6 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
   m.orientations = r.Dataset<float>(root, "", "orientations", {O, 4});
   m.num_fingers = static_cast<int>(a.finger_names.size());
   m.num_joints = static_cast<int>(a.joint_names.size());
-  const hsize_t F = static_cast<hsize_t>(m.num_fingers), Q = static_cast<hsize_t>(m.num_joints);
   {
     Id stats = r.Open(root, "", "stats");
     const hid_t s = stats.get();
@@ -944,7 +993,14 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
   }
   Require(m.stats.valid >= 0 && m.stats.valid <= (std::int64_t{1} << 32), "{}: /stats valid = {}; out of range", file,
           m.stats.valid);
+}
+
+// /poses and /voxels.
+void ReadPosesAndVoxels(Reader& r, MapData& m) {
+  const hid_t root = r.file();
+  auto& a = m.attrs;
   const auto P = static_cast<hsize_t>(m.stats.valid);
+  const hsize_t F = static_cast<hsize_t>(m.num_fingers), Q = static_cast<hsize_t>(m.num_joints);
   {
     Id poses = r.Open(root, "", "poses");
     const hid_t p = poses.get();
@@ -972,6 +1028,11 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
     m.first_pose = r.Dataset<std::uint32_t>(v, "/voxels", "first_pose", {nc + 1});
     m.nearest_valid = r.Dataset<std::int32_t>(v, "/voxels", "nearest_valid", {nc});
   }
+}
+
+// /object: the display mesh, its box and the eq. 4.8 cylinder (optional).
+void ReadObject(Reader& r, const std::string& file, MapData& m) {
+  const hid_t root = r.file();
   if (r.HasLink(root, "object")) {
     Id object = r.Open(root, "", "object");
     const hid_t g = object.get();
@@ -1001,6 +1062,11 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
             "{}: /object inscribed cylinder r_c = {}, h_t = {}, h_b = {}; need finite values >= 0", file, c.r_c, c.h_t, c.h_b);
     m.object = std::move(o);
   }
+}
+
+// /hand: the kinematic tree and sphere cover of schema 5 and later (optional).
+void ReadHand(Reader& r, const std::string& file, MapData& m) {
+  const hid_t root = r.file();
   if (m.schema_version >= 5 && r.HasLink(root, "hand")) {
     Id hand = r.Open(root, "", "hand");
     const hid_t g = hand.get();
@@ -1041,6 +1107,11 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
     h.sphere_radius = r.Dataset<float>(g, "/hand", "sphere_radius", {S});
     m.hand = std::move(h);
   }
+}
+
+// /shard: one shard's chunks of a sharded build (refused unless allowed).
+void ReadShard(Reader& r, const std::string& file, const ReadOptions& options, MapData& m) {
+  const hid_t root = r.file();
   if (r.HasLink(root, "shard")) {
     Id shard = r.Open(root, "", "shard");
     const hid_t g = shard.get();
@@ -1086,6 +1157,11 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
     Require(sum == m.stats, "{}: /shard/chunk_stats do not add up to /stats (valid {} vs {})", file, sum.valid, m.stats.valid);
     m.shard = std::move(sh);
   }
+}
+
+// Schema 4 and later: the stored content digest against the one of what was read.
+void CheckDigest(Reader& r, const std::string& file, const MapData& m) {
+  const hid_t root = r.file();
   if (m.schema_version >= 4) {
     Require(r.HasAttribute(root, kDigestAttribute), "{}: attribute {} of / is missing (schema {} maps carry one)", file,
             kDigestAttribute, m.schema_version);
@@ -1094,6 +1170,22 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
     Require(stored == computed, "{}: content digest mismatch (stored {}, computed {}): the file was modified or damaged",
             file, stored.substr(0, 32), computed);
   }
+}
+
+}  // namespace
+
+MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
+  QuietErrors quiet;
+  Reader r(path, options.max_bytes);
+  const std::string file = path.string();
+  MapData m;
+  ReadRootAttributes(r, file, m);
+  ReadGridAndStats(r, file, m);
+  ReadPosesAndVoxels(r, m);
+  ReadObject(r, file, m);
+  ReadHand(r, file, m);
+  ReadShard(r, file, options, m);
+  CheckDigest(r, file, m);
   CheckConsistent(m, file);
   return m;
 }

@@ -467,85 +467,56 @@ ReachabilityIndex DirectReachabilityIndex(const hands::HandModel& hand) {
   return ReachabilityIndex(std::move(index));
 }
 
-void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::ObjectModel& object,
-                          const ReachabilityIndex& handle, const Eigen::Isometry3d& X_OP, double mu,
-                          ReachabilityScratch& scratch, ReachabilityResult& out) {
-  const ReachabilityIndex::Tables& index = handle.tables();
-  const auto& shell = object.shell();
-  const int nf = static_cast<int>(hand.fingers().size());
-  Require(static_cast<int>(ws.fingers.size()) == nf && (index.direct || static_cast<int>(index.coarse.size()) == nf),
-          "workspace has {} fingers and the reachability index {}, but hand {} has {}", ws.fingers.size(),
-          index.coarse.size(), hand.name(), nf);
-  out.fingers.resize(static_cast<std::size_t>(nf));
-  out.candidates_tested = 0;
-  out.exact_direction_tests = 0;
-  const Eigen::Isometry3d X_PO = X_OP.inverse();
-  const Eigen::Matrix3d R_PO = X_PO.linear();
-  for (int f = 0; f < nf; ++f) {
-    const auto& finger = hand.fingers()[static_cast<std::size_t>(f)];
-    const auto& fw = ws.fingers[static_cast<std::size_t>(f)];
-    auto& reach = out.fingers[static_cast<std::size_t>(f)];
-    if (reach.mask.size() != shell.size()) {
-      reach.mask.assign(shell.size(), 0);
-    } else {
-      for (const auto& r : reach.points) reach.mask[static_cast<std::size_t>(r.point)] = 0;
+namespace {
+
+// Every shell point of finger f, with the indexed path's arithmetic: the tip centre located
+// by X_VO (LocateScaled's rule), the normal turned in float (DirectReachabilityIndex).
+void DirectReach(const hands::Finger& finger, const hands::FingerWorkspace& fw, const objects::PointShell& shell,
+                 const Eigen::Isometry3d& X_PO, const Eigen::Matrix3f& R_PO_f, float cos_limit, FingerReach& reach,
+                 ReachabilityResult& out) {
+  const Eigen::Affine3d X_VO = Eigen::Scaling(1.0 / fw.resolution()) * X_PO;
+  const double r = finger.radius;
+  for (std::size_t k = 0; k < shell.size(); ++k) {
+    const Eigen::Vector3d c_O = shell.p_O[k] - r * shell.n_O[k];
+    const int cell = fw.CellOfVoxel(FloorToInt((X_VO * c_O).eval()) - fw.min_index());
+    if (cell < 0) continue;
+    const Eigen::Vector3f n = shell.n_O[k].cast<float>();
+    Eigen::Vector3f n_P;
+    for (int i = 0; i < 3; ++i) n_P[i] = R_PO_f(i, 0) * n[0] + R_PO_f(i, 1) * n[1] + R_PO_f(i, 2) * n[2];
+    std::array<float, 3> stored[hands::kMaxPosesPerVoxel];
+    const int count = std::min(fw.NumPoses(cell), hands::kMaxPosesPerVoxel);
+    for (int j = 0; j < count; ++j) {
+      const Eigen::Vector3f a = fw.PoseAxis(cell, j);
+      stored[j] = {a.x(), a.y(), a.z()};
     }
-    reach.points.clear();
-    if (fw.num_reachable() == 0) continue;
-    // Directional check (3.5.2): angle(n, pad axis) <= min(2 atan(mu), pad half-angle).
-    const float cos_limit = static_cast<float>(std::cos(DirectionalLimit(mu, finger.pad_half_angle)));
-    const Eigen::Matrix3f R_PO_f = R_PO.cast<float>();
-    if (index.direct) {
-      // Every shell point, with the indexed path's arithmetic: the tip centre located by
-      // X_VO (LocateScaled's rule), the normal turned in float.
-      const Eigen::Affine3d X_VO = Eigen::Scaling(1.0 / fw.resolution()) * X_PO;
-      const double r = finger.radius;
-      for (std::size_t k = 0; k < shell.size(); ++k) {
-        const Eigen::Vector3d c_O = shell.p_O[k] - r * shell.n_O[k];
-        const int cell = fw.CellOfVoxel(FloorToInt((X_VO * c_O).eval()) - fw.min_index());
-        if (cell < 0) continue;
-        const Eigen::Vector3f n = shell.n_O[k].cast<float>();
-        Eigen::Vector3f n_P;
-        for (int i = 0; i < 3; ++i) n_P[i] = R_PO_f(i, 0) * n[0] + R_PO_f(i, 1) * n[1] + R_PO_f(i, 2) * n[2];
-        std::array<float, 3> stored[hands::kMaxPosesPerVoxel];
-        const int count = std::min(fw.NumPoses(cell), hands::kMaxPosesPerVoxel);
-        for (int j = 0; j < count; ++j) {
-          const Eigen::Vector3f a = fw.PoseAxis(cell, j);
-          stored[j] = {a.x(), a.y(), a.z()};
-        }
-        const int best_pose = BestPose(finger, fw, cell, count, [&](int j) -> const std::array<float, 3>& { return stored[j]; }, n_P,
-                                       cos_limit, out.exact_direction_tests);
-        if (best_pose < 0) continue;
-        reach.points.push_back({static_cast<int>(k), cell, best_pose});
-        reach.mask[k] = 1;
-      }
-      out.candidates_tested += static_cast<int>(shell.size());
-      continue;
-    }
-    int tested = 0;
-    const auto& coarse = index.coarse[static_cast<std::size_t>(f)];
-    const auto& bits = index.bits[static_cast<std::size_t>(f)];
-    const bool use_cones = bits.mu() == mu;
-    const ShellIndex& grid = index.tip_centre_grids[static_cast<std::size_t>(index.finger_grid[static_cast<std::size_t>(f)])];
-    const auto& point_quads = grid.point_quads();
-    auto test_direction = [&](int e, int rank, const Eigen::Vector3f& n_P) {
-      const ReachBits::Entry& entry = bits.entry(rank);
-      const auto more = bits.more_axes(rank);
-      const int cell = bits.cell(rank);
-      const int best_pose = BestPose(finger, fw, cell, static_cast<int>(more.size()) + 1,
-                                     [&](int j) -> const std::array<float, 3>& { return j == 0 ? entry.axis : more[static_cast<std::size_t>(j) - 1]; },
-                                     n_P, cos_limit, out.exact_direction_tests);
-      if (best_pose < 0) return;
-      const int k = grid.slot_point(e);
-      reach.points.push_back({k, cell, best_pose});
-      reach.mask[static_cast<std::size_t>(k)] = 1;
-    };
-    // The test runs in waves over all of the finger's candidates, each wave fetching what
-    // the next one reads: the planner calls this with a cold cache, and with one memory
-    // round trip (about 0.3 us here) per stage and cell the misses would be serialised.
-    // 1. Cells in the grown workspace grid: their blocks' distance bounds are fetched.
-    auto& sc = scratch.impl();
-    sc.cells.clear();
+    const int best_pose = BestPose(finger, fw, cell, count, [&](int j) -> const std::array<float, 3>& { return stored[j]; }, n_P,
+                                   cos_limit, out.exact_direction_tests);
+    if (best_pose < 0) continue;
+    reach.points.push_back({static_cast<int>(k), cell, best_pose});
+    reach.mask[k] = 1;
+  }
+  out.candidates_tested += static_cast<int>(shell.size());
+}
+
+// One finger's indexed test (3.5.2 with the tables of reachability_tables.h). It runs in
+// waves over all of the finger's candidates, each wave fetching what the next one reads:
+// the planner calls this with a cold cache, and with one memory round trip (about 0.3 us
+// here) per stage and cell the misses would be serialised.
+struct IndexedReach {
+  const hands::Finger& finger;
+  const hands::FingerWorkspace& fw;
+  const CoarseReach& coarse;
+  const ReachBits& bits;
+  const ShellIndex& grid;
+  const Eigen::Isometry3d& X_PO;
+  const Eigen::Matrix3f& R_PO_f;
+  float cos_limit;
+  bool use_cones;  // the tables' cones are for the index's mu only
+  ReachabilityScratch::Impl& sc;
+  FingerReach& reach;
+  ReachabilityResult& out;
+
+  void Run() {
     const Eigen::Matrix<float, 3, 4> M_BO = (coarse.block_from_P() * X_PO).matrix().topRows<3>().cast<float>();
     // The float cell test holds while its rounding stays within the index's budget
     // (coordinates within about 10 m). Beyond that only its in-grid test is kept, which
@@ -556,10 +527,24 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
             grid.max_abs().maxCoeff());
     const bool exact_cells = cell_error <= CoarseReach::kFloatBudget;
     const bool cones = use_cones && exact_cells;
+    LocateCells(M_BO);
+    FilterCells(exact_cells, cones);
+    const int tested = LocatePoints(cones);
+    const std::size_t kept = FilterPoints();
+    // 6. The exact directional check.
+    for (std::size_t k = 0; k < kept; ++k) TestDirection(sc.points[k].slot, static_cast<int>(sc.points[k].voxel_key_or_rank), sc.points[k].n_P);
+    out.candidates_tested += tested;
+    // Ascending point order, independent of the grid's visiting order.
+    std::sort(reach.points.begin(), reach.points.end(),
+              [](const ReachablePoint& a, const ReachablePoint& b) { return a.point < b.point; });
+  }
+
+  // 1. Cells in the grown workspace grid: their blocks' distance bounds are fetched. A run
+  // of records is skipped when the box of its cell centres lies outside the grid along an
+  // axis, with a margin of the float test's rounding (Locate4 then locates none of them).
+  void LocateCells(const Eigen::Matrix<float, 3, 4>& M_BO) {
+    sc.cells.clear();
     const auto& quads = grid.cell_quads();
-    // A run of records is skipped when the box of its cell centres lies outside the grid
-    // along an axis, with a margin of the float test's rounding (Locate4 then locates
-    // none of them).
     const Eigen::Matrix3d A_BO = M_BO.leftCols<3>().cast<double>();
     const Eigen::Vector3d t_BO = M_BO.col(3).cast<double>();
     const Eigen::Array3d grid_end = coarse.dims().cast<double>().array();
@@ -576,7 +561,12 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
         });
       }
     }
-    // 2. Cells that may hold a reachable point by distance; their blocks' cones are fetched.
+  }
+
+  // 2. Cells that may hold a reachable point by distance; their blocks' cones are fetched.
+  // 3. Cells whose block cone admits their normals; their points' normals and tip centres
+  // are fetched.
+  void FilterCells(bool exact_cells, bool cones) {
     std::size_t kept = 0;
     for (const auto& c : sc.cells) {
       if (exact_cells && !coarse.MayReachAt(c.query)) continue;
@@ -584,9 +574,8 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
       coarse.PrefetchCone(c.query.block);
     }
     sc.cells.resize(kept);
-    // 3. Cells whose block cone admits their normals (the cones are for the index's mu
-    // only); their points' normals and tip centres are fetched.
     kept = 0;
+    const auto& point_quads = grid.point_quads();
     for (const auto& c : sc.cells) {
       const NormalCone& nc = grid.cell_cone(c.cell);
       if (cones && !coarse.MayPassDirection(c.query.block, R_PO_f * Eigen::Vector3f(nc.x, nc.y, nc.z), nc)) continue;
@@ -594,15 +583,20 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
       PrefetchLines(point_quads.data() + grid.cell_first(c.cell) / 4, point_quads.data() + grid.cell_last(c.cell) / 4);
     }
     sc.cells.resize(kept);
-    // 4. Their points, four at a time: culled by their own normal against the block's
-    // cone (in cache), then located in the voxel grid (c = p - r n, in voxel units by one
-    // affine map; in float, and in double only within the float error of a voxel face);
-    // the bit words are fetched.
+  }
+
+  // 4. The cells' points, four at a time: culled by their own normal against the block's
+  // cone (in cache), then located in the voxel grid (c = p - r n, in voxel units by one
+  // affine map; in float, and in double only within the float error of a voxel face); the
+  // bit words are fetched. Returns the points tested.
+  int LocatePoints(bool cones) {
+    const auto& point_quads = grid.point_quads();
     const Eigen::Affine3d X_VO = Eigen::Scaling(1.0 / bits.resolution()) * X_PO;
     const Eigen::Matrix<float, 3, 4> M_VO =
         (Eigen::Translation3d(-bits.min_index().cast<double>()) * X_VO).matrix().topRows<3>().cast<float>();
     const Eigen::Vector3f eps = FloatAffineError(M_VO, grid.max_abs());
     sc.points.clear();
+    int tested = 0;
     for (const auto& c : sc.cells) {
       const std::uint32_t block_cone = cones ? coarse.ConeAt(c.query.block) : 0u;
       const Eigen::Vector3f cone_axis = PackedCone::Axis(block_cone).normalized();
@@ -626,22 +620,74 @@ void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspa
         });
       }
     }
-    // 5. Points on a reachable voxel whose brick cone admits the normal; their entries
-    // are fetched.
-    kept = 0;
+    return tested;
+  }
+
+  // 5. Points on a reachable voxel whose brick cone admits the normal, their voxel keys
+  // replaced by ranks; their entries are fetched. Returns how many are kept (in front).
+  std::size_t FilterPoints() {
+    std::size_t kept = 0;
     for (const auto& pt : sc.points) {
       const int rank = bits.RankAt(pt.voxel_key_or_rank);
       if (rank < 0 || (use_cones && !bits.MayPassDirection(pt.voxel_key_or_rank, pt.n_P))) continue;
       bits.PrefetchEntry(rank);
       sc.points[kept++] = {pt.n_P, pt.slot, static_cast<std::size_t>(rank)};
     }
-    // 6. The exact directional check.
-    for (std::size_t k = 0; k < kept; ++k)
-      test_direction(sc.points[k].slot, static_cast<int>(sc.points[k].voxel_key_or_rank), sc.points[k].n_P);
-    out.candidates_tested += tested;
-    // Ascending point order, independent of the grid's visiting order.
-    std::sort(reach.points.begin(), reach.points.end(),
-              [](const ReachablePoint& a, const ReachablePoint& b) { return a.point < b.point; });
+    return kept;
+  }
+
+  void TestDirection(int slot, int rank, const Eigen::Vector3f& n_P) {
+    const ReachBits::Entry& entry = bits.entry(rank);
+    const auto more = bits.more_axes(rank);
+    const int cell = bits.cell(rank);
+    const int best_pose = BestPose(finger, fw, cell, static_cast<int>(more.size()) + 1,
+                                   [&](int j) -> const std::array<float, 3>& { return j == 0 ? entry.axis : more[static_cast<std::size_t>(j) - 1]; },
+                                   n_P, cos_limit, out.exact_direction_tests);
+    if (best_pose < 0) return;
+    const int k = grid.slot_point(slot);
+    reach.points.push_back({k, cell, best_pose});
+    reach.mask[static_cast<std::size_t>(k)] = 1;
+  }
+};
+
+}  // namespace
+
+void ComputeReachableSets(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::ObjectModel& object,
+                          const ReachabilityIndex& handle, const Eigen::Isometry3d& X_OP, double mu,
+                          ReachabilityScratch& scratch, ReachabilityResult& out) {
+  const ReachabilityIndex::Tables& index = handle.tables();
+  const auto& shell = object.shell();
+  const int nf = static_cast<int>(hand.fingers().size());
+  Require(static_cast<int>(ws.fingers.size()) == nf && (index.direct || static_cast<int>(index.coarse.size()) == nf),
+          "workspace has {} fingers and the reachability index {}, but hand {} has {}", ws.fingers.size(),
+          index.coarse.size(), hand.name(), nf);
+  out.fingers.resize(static_cast<std::size_t>(nf));
+  out.candidates_tested = 0;
+  out.exact_direction_tests = 0;
+  const Eigen::Isometry3d X_PO = X_OP.inverse();
+  const Eigen::Matrix3f R_PO_f = X_PO.linear().cast<float>();
+  for (int f = 0; f < nf; ++f) {
+    const auto& finger = hand.fingers()[static_cast<std::size_t>(f)];
+    const auto& fw = ws.fingers[static_cast<std::size_t>(f)];
+    auto& reach = out.fingers[static_cast<std::size_t>(f)];
+    if (reach.mask.size() != shell.size()) {
+      reach.mask.assign(shell.size(), 0);
+    } else {
+      for (const auto& r : reach.points) reach.mask[static_cast<std::size_t>(r.point)] = 0;
+    }
+    reach.points.clear();
+    if (fw.num_reachable() == 0) continue;
+    // Directional check (3.5.2): angle(n, pad axis) <= min(2 atan(mu), pad half-angle).
+    const float cos_limit = static_cast<float>(std::cos(DirectionalLimit(mu, finger.pad_half_angle)));
+    if (index.direct) {
+      DirectReach(finger, fw, shell, X_PO, R_PO_f, cos_limit, reach, out);
+      continue;
+    }
+    const auto fi = static_cast<std::size_t>(f);
+    IndexedReach{finger, fw, index.coarse[fi], index.bits[fi],
+                 index.tip_centre_grids[static_cast<std::size_t>(index.finger_grid[fi])], X_PO, R_PO_f, cos_limit,
+                 index.bits[fi].mu() == mu, scratch.impl(), reach, out}
+        .Run();
   }
 }
 

@@ -105,6 +105,107 @@ ShellIndex::ShellIndex(const std::vector<Eigen::Vector3d>& pts, const std::vecto
 }
 
 
+namespace {
+
+// Linear block order of a block grid, (i dims.y + j) dims.z + k: how the constructor
+// below builds its tables before storing them in brick order.
+struct LinearBlocks {
+  Eigen::Vector3i dims;
+  std::size_t operator()(int i, int j, int k) const { return static_cast<std::size_t>((i * dims.y() + j) * dims.z() + k); }
+  std::size_t operator()(const Eigen::Vector3i& b) const { return (*this)(b.x(), b.y(), b.z()); }
+  std::size_t size() const { return static_cast<std::size_t>(dims.cast<std::int64_t>().prod()); }
+};
+
+// The distance bytes: per block, the distance from its centre (voxel lo + 3i + 1, with
+// lo = min_index - G) to the nearest reachable voxel centre, in units_per_metre, rounded
+// down and one unit less for the rounding of the root. Squared distances in voxel units
+// by one Felzenszwalb-Huttenlocher pass per axis (core), z first, each sampled at the
+// block centres on the axes already done.
+std::vector<std::uint8_t> BlockDistanceBytes(const hands::FingerWorkspace& fw, const std::vector<Eigen::Vector3i>& voxel, int G,
+                                             const LinearBlocks& blocks, double units_per_metre) {
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  const Eigen::Vector3i n = fw.dims();
+  const auto nx = static_cast<std::size_t>(n.x()), ny = static_cast<std::size_t>(n.y()), nz = static_cast<std::size_t>(n.z());
+  const auto bx = static_cast<std::size_t>(blocks.dims.x()), by = static_cast<std::size_t>(blocks.dims.y()),
+             bz = static_cast<std::size_t>(blocks.dims.z());
+  std::vector<float> f0(nx * ny * nz, kInf);
+  for (const Eigen::Vector3i& v : voxel)
+    f0[(static_cast<std::size_t>(v.x()) * ny + static_cast<std::size_t>(v.y())) * nz + static_cast<std::size_t>(v.z())] = 0.0f;
+  const int q0 = 1 - G;  // block 0's centre voxel, in workspace voxel coordinates
+  DistanceTransformScratch scratch;
+  std::vector<double> line, out;
+  std::vector<float> g1(nx * ny * bz), g2(nx * by * bz), g3(blocks.size());
+  // One line: n values from `in` every in_stride, sampled at m block centres (every third
+  // voxel from q0) to `to` every to_stride. Float holds the squared distances exactly
+  // (integers below 2^24).
+  auto transform = [&](const float* in, std::size_t in_stride, std::size_t n, float* to, std::size_t to_stride, std::size_t m) {
+    line.resize(n);
+    out.resize(m);
+    for (std::size_t t = 0; t < n; ++t) line[t] = in[t * in_stride];
+    SquaredDistanceTransform1d(line, q0, 3, out, scratch);
+    for (std::size_t t = 0; t < m; ++t) to[t * to_stride] = static_cast<float>(out[t]);
+  };
+  for (std::size_t i = 0; i < nx * ny; ++i) transform(f0.data() + i * nz, 1, nz, g1.data() + i * bz, 1, bz);
+  for (std::size_t i = 0; i < nx; ++i)
+    for (std::size_t k = 0; k < bz; ++k) transform(g1.data() + i * ny * bz + k, bz, ny, g2.data() + i * by * bz + k, bz, by);
+  for (std::size_t j = 0; j < by; ++j)
+    for (std::size_t k = 0; k < bz; ++k) transform(g2.data() + j * bz + k, by * bz, nx, g3.data() + j * bz + k, by * bz, bx);
+  std::vector<std::uint8_t> distance(blocks.size());
+  for (std::size_t b = 0; b < blocks.size(); ++b) {
+    const double units = std::sqrt(g3[b]) * fw.resolution() * units_per_metre;
+    distance[b] = static_cast<std::uint8_t>(std::clamp(std::floor(units) - 1.0, 0.0, 255.0));
+  }
+  return distance;
+}
+
+// Per block: the sum of its voxels' pad axes, their mean direction, and the largest
+// angle h from the mean to one (-1 for a block without voxels).
+struct BlockAxes {
+  std::vector<Eigen::Vector3d> sum, axis;
+  std::vector<double> h;
+};
+
+BlockAxes BlockPadAxes(const hands::FingerWorkspace& fw, const std::vector<Eigen::Vector3i>& voxel, int G, const LinearBlocks& blocks) {
+  const std::size_t B = blocks.size();
+  BlockAxes out{std::vector<Eigen::Vector3d>(B, Eigen::Vector3d::Zero()), std::vector<Eigen::Vector3d>(B, Eigen::Vector3d::UnitZ()),
+                std::vector<double>(B, -1.0)};
+  std::vector<std::size_t> cell_block(voxel.size());
+  for (std::size_t cell = 0; cell < voxel.size(); ++cell) cell_block[cell] = blocks((voxel[cell] + Eigen::Vector3i::Constant(G)) / 3);
+  // The stored axes as decoded (unit to float rounding, 1e-7; kFloatAxisAngle below
+  // covers the angle that costs).
+  auto axis_of = [&](int cell, int j) -> Eigen::Vector3d { return fw.PoseAxis(cell, j).cast<double>(); };
+  for (int cell = 0; cell < fw.num_reachable(); ++cell)
+    for (int j = 0; j < fw.NumPoses(cell); ++j) out.sum[cell_block[static_cast<std::size_t>(cell)]] += axis_of(cell, j);
+  for (std::size_t b = 0; b < B; ++b)
+    if (out.sum[b].norm() > 1e-9) out.axis[b] = out.sum[b].normalized();
+  std::vector<double> least(B, 2.0);
+  for (int cell = 0; cell < fw.num_reachable(); ++cell) {
+    const std::size_t b = cell_block[static_cast<std::size_t>(cell)];
+    for (int j = 0; j < fw.NumPoses(cell); ++j) least[b] = std::min(least[b], axis_of(cell, j).dot(out.axis[b]));
+  }
+  // An axis of length 1 + 1e-7 shrinks an angle by at most sqrt(2e-7) < 5e-4 rad.
+  constexpr double kFloatAxisAngle = 5e-4;
+  for (std::size_t b = 0; b < B; ++b)
+    if (least[b] <= 1.5)
+      out.h[b] = out.sum[b].norm() > 1e-9 ? std::acos(std::clamp(least[b], -1.0, 1.0)) + kFloatAxisAngle : std::numbers::pi;
+  return out;
+}
+
+// Block offsets with a voxel centre within T voxels of a block's centre voxel: per axis,
+// the nearest voxel centre of a block d away is 3|d| - 1 voxels from it.
+std::vector<Eigen::Vector3i> NearBlockOffsets(double T) {
+  const int R = static_cast<int>(std::ceil((T + 1.0) / 3.0));
+  auto gap = [](int t) { return std::max(0, 3 * std::abs(t) - 1); };
+  std::vector<Eigen::Vector3i> offsets;
+  for (int a = -R; a <= R; ++a)
+    for (int c = -R; c <= R; ++c)
+      for (int d = -R; d <= R; ++d)
+        if (double(gap(a)) * gap(a) + double(gap(c)) * gap(c) + double(gap(d)) * gap(d) <= T * T) offsets.emplace_back(a, c, d);
+  return offsets;
+}
+
+}  // namespace
+
 CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double margin, double L) {
   Require(std::isfinite(margin) && margin >= 0.0, "coarse workspace margin = {}; need a finite value >= 0", margin);
   const double res = fw.resolution();
@@ -117,96 +218,24 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double margin, double
   // Grow the voxel grid by G voxels, G res >= margin + slack: a point outside is further
   // than that from every reachable voxel centre. Block i spans voxels [lo + 3i, lo + 3i + 3).
   const int G = static_cast<int>(std::ceil((margin + slack_) / res)) + 1;
-  const Eigen::Vector3i n = fw.dims();
   const Eigen::Vector3i lo = fw.min_index() - Eigen::Vector3i::Constant(G);
   // Blocks cover the grown grid, ceil((n + 2 G) / 3), rounded up to whole bricks.
-  dims_ = ((n.array() + 2 * G + 2) / 3 + 3) / 4 * 4;
+  dims_ = ((fw.dims().array() + 2 * G + 2) / 3 + 3) / 4 * 4;
   origin_ = lo.cast<double>() * res;
-  const auto blocks = static_cast<std::size_t>(dims_.cast<std::int64_t>().prod());
+  const LinearBlocks linear{dims_};
+  const std::size_t blocks = linear.size();
   distance_.assign(blocks, 255);
   cones_.assign(blocks, 0u);
   if (fw.num_reachable() == 0) return;
-  // Built in linear block order, (i dims.y + j) dims.z + k, and stored in brick order.
-  auto linear = [&](int i, int j, int k) { return static_cast<std::size_t>((i * dims_.y() + j) * dims_.z() + k); };
-  std::vector<std::uint8_t> distance(blocks);
-  // Squared distances (voxel units) from every block centre, voxel lo + 3i + 1, to the
-  // nearest reachable voxel centre: one pass per axis, z first, sampled at the block
-  // centres on the axes already done.
-  constexpr float kInf = std::numeric_limits<float>::infinity();
-  const auto nx = static_cast<std::size_t>(n.x()), ny = static_cast<std::size_t>(n.y()), nz = static_cast<std::size_t>(n.z());
-  const auto bx = static_cast<std::size_t>(dims_.x()), by = static_cast<std::size_t>(dims_.y()), bz = static_cast<std::size_t>(dims_.z());
-  std::vector<float> f0(nx * ny * nz, kInf);
   std::vector<Eigen::Vector3i> voxel(static_cast<std::size_t>(fw.num_reachable()));
   fw.ForEachCell([&](int cell, const Eigen::Vector3i& v) { voxel[static_cast<std::size_t>(cell)] = v; });
-  auto voxel_of = [&](int cell) -> const Eigen::Vector3i& { return voxel[static_cast<std::size_t>(cell)]; };
-  for (int cell = 0; cell < fw.num_reachable(); ++cell) {
-    const Eigen::Vector3i& v = voxel_of(cell);
-    f0[(static_cast<std::size_t>(v.x()) * ny + static_cast<std::size_t>(v.y())) * nz + static_cast<std::size_t>(v.z())] = 0.0f;
-  }
-  const int q0 = 1 - G;  // block 0's centre voxel, in workspace voxel coordinates
-  DistanceTransformScratch scratch;
-  std::vector<double> line, out;
-  std::vector<float> g1(nx * ny * bz), g2(nx * by * bz), g3(blocks);
-  // One line (core's Felzenszwalb-Huttenlocher pass): n values from `in` every in_stride,
-  // sampled at m block centres (every third voxel from q0) to `to` every to_stride. Float
-  // holds the squared distances exactly (integers below 2^24).
-  auto transform = [&](const float* in, std::size_t in_stride, std::size_t n, float* to, std::size_t to_stride, std::size_t m) {
-    line.resize(n);
-    out.resize(m);
-    for (std::size_t t = 0; t < n; ++t) line[t] = in[t * in_stride];
-    SquaredDistanceTransform1d(line, q0, 3, out, scratch);
-    for (std::size_t t = 0; t < m; ++t) to[t * to_stride] = static_cast<float>(out[t]);
-  };
-  for (std::size_t i = 0; i < nx * ny; ++i) transform(f0.data() + i * nz, 1, nz, g1.data() + i * bz, 1, bz);
-  for (std::size_t i = 0; i < nx; ++i)
-    for (std::size_t k = 0; k < bz; ++k) transform(g1.data() + i * ny * bz + k, bz, ny, g2.data() + i * by * bz + k, bz, by);
-  for (std::size_t j = 0; j < by; ++j)
-    for (std::size_t k = 0; k < bz; ++k)
-      transform(g2.data() + j * bz + k, by * bz, nx, g3.data() + j * bz + k, by * bz, bx);
-  for (std::size_t b = 0; b < blocks; ++b) {
-    // Rounded down, and one unit less for the rounding of the root.
-    const double units = std::sqrt(g3[b]) * res * units_per_metre_;
-    distance[b] = static_cast<std::uint8_t>(std::clamp(std::floor(units) - 1.0, 0.0, 255.0));
-  }
+  const std::vector<std::uint8_t> distance = BlockDistanceBytes(fw, voxel, G, linear, units_per_metre_);
   // Cones: per block the mean of its voxels' pad axes and the largest angle to one; then
   // per block a test may read, a cone covering the blocks with a voxel centre within
   // T = margin + slack + |x - c_b| (at most half the block diagonal) of its centre: the
   // voxels a point of an admitted cell may lie in.
-  std::vector<Eigen::Vector3d> sum(blocks, Eigen::Vector3d::Zero());
-  std::vector<std::size_t> cell_block(static_cast<std::size_t>(fw.num_reachable()));
-  for (int cell = 0; cell < fw.num_reachable(); ++cell) {
-    const Eigen::Vector3i b = (voxel_of(cell) + Eigen::Vector3i::Constant(G)) / 3;
-    cell_block[static_cast<std::size_t>(cell)] = linear(b.x(), b.y(), b.z());
-  }
-  // The stored axes as decoded (unit to float rounding, 1e-7; kFloatAxisAngle below
-  // covers the angle that costs).
-  auto axis_of = [&](int cell, int j) -> Eigen::Vector3d { return fw.PoseAxis(cell, j).cast<double>(); };
-  for (int cell = 0; cell < fw.num_reachable(); ++cell)
-    for (int j = 0; j < fw.NumPoses(cell); ++j) sum[cell_block[static_cast<std::size_t>(cell)]] += axis_of(cell, j);
-  std::vector<Eigen::Vector3d> axis(blocks, Eigen::Vector3d::UnitZ());
-  std::vector<double> h(blocks, -1.0);  // -1: no voxel
-  for (std::size_t b = 0; b < blocks; ++b)
-    if (sum[b].norm() > 1e-9) axis[b] = sum[b].normalized();
-  std::vector<double> least(blocks, 2.0);
-  for (int cell = 0; cell < fw.num_reachable(); ++cell) {
-    const std::size_t b = cell_block[static_cast<std::size_t>(cell)];
-    for (int j = 0; j < fw.NumPoses(cell); ++j) least[b] = std::min(least[b], axis_of(cell, j).dot(axis[b]));
-  }
-  // An axis of length 1 + 1e-7 shrinks an angle by at most sqrt(2e-7) < 5e-4 rad.
-  constexpr double kFloatAxisAngle = 5e-4;
-  for (std::size_t b = 0; b < blocks; ++b)
-    if (least[b] <= 1.5) h[b] = sum[b].norm() > 1e-9 ? std::acos(std::clamp(least[b], -1.0, 1.0)) + kFloatAxisAngle : std::numbers::pi;
-  // Block offsets with a voxel centre within T (voxel units): per axis, the nearest voxel
-  // centre of a block d away is 3|d| - 1 voxels from the centre voxel.
-  const double T = (0.5 * std::sqrt(3.0) * block_ + margin + slack_) / res;
-  const int R = static_cast<int>(std::ceil((T + 1.0) / 3.0));
-  std::vector<Eigen::Vector3i> offsets;
-  for (int a = -R; a <= R; ++a)
-    for (int c = -R; c <= R; ++c)
-      for (int d = -R; d <= R; ++d) {
-        auto gap = [](int t) { return std::max(0, 3 * std::abs(t) - 1); };
-        if (double(gap(a)) * gap(a) + double(gap(c)) * gap(c) + double(gap(d)) * gap(d) <= T * T) offsets.emplace_back(a, c, d);
-      }
+  const BlockAxes ax = BlockPadAxes(fw, voxel, G, linear);
+  const std::vector<Eigen::Vector3i> offsets = NearBlockOffsets((0.5 * std::sqrt(3.0) * block_ + margin + slack_) / res);
   const double read_limit = 0.5 * std::sqrt(3.0) * units_per_block_ + (margin + slack_) * units_per_metre_;
   std::vector<std::uint8_t> readable(blocks, 0);  // a query may admit the block
   for (int i = 0; i < dims_.x(); ++i)
@@ -223,24 +252,24 @@ CoarseReach::CoarseReach(const hands::FingerWorkspace& fw, double margin, double
   for (int i = 0; i < dims_.x(); ++i)
     for (int j = 0; j < dims_.y(); ++j)
       for (int k = 0; k < dims_.z(); ++k)
-        if (h[linear(i, j, k)] >= 0.0) filled.emplace_back(i, j, k);
+        if (ax.h[linear(i, j, k)] >= 0.0) filled.emplace_back(i, j, k);
   auto each_pair = [&](auto&& f) {  // f(b, m) for readable b and non-empty m within T
     for (const auto& at : filled)
       for (const auto& o : offsets) {
         const Eigen::Vector3i t = at - o;
         if ((t.array() < 0).any() || (t.array() >= dims_.array()).any()) continue;
-        const std::size_t b = linear(t.x(), t.y(), t.z());
-        if (readable[b]) f(b, linear(at.x(), at.y(), at.z()));
+        const std::size_t b = linear(t);
+        if (readable[b]) f(b, linear(at));
       }
   };
   std::vector<Eigen::Vector3d> mean(blocks, Eigen::Vector3d::Zero());
-  each_pair([&](std::size_t b, std::size_t m) { mean[b] += sum[m]; });
+  each_pair([&](std::size_t b, std::size_t m) { mean[b] += ax.sum[m]; });
   for (auto& a : mean)
     if (a.norm() > 1e-9) a.normalize();
   std::vector<double> min_dot(blocks, 1.0), max_h(blocks, 0.0);
   each_pair([&](std::size_t b, std::size_t m) {
-    min_dot[b] = std::min(min_dot[b], mean[b].dot(axis[m]));
-    max_h[b] = std::max(max_h[b], h[m]);
+    min_dot[b] = std::min(min_dot[b], mean[b].dot(ax.axis[m]));
+    max_h[b] = std::max(max_h[b], ax.h[m]);
   });
   for (int i = 0; i < dims_.x(); ++i)
     for (int j = 0; j < dims_.y(); ++j)

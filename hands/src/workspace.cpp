@@ -184,6 +184,272 @@ class WorkspaceBuilder {
   static constexpr int kRefineSteps = 2;
   static constexpr double kRefineDamping = 1e-3;
 
+  // The build of one finger's workspace (BuildFinger): the build grid around the finger's
+  // reach, the slabs of kept poses, and the refined configurations. Sampling rounds and
+  // boundary refinement add to them; BuildFinger then packs them into the workspace.
+  class FingerBuild {
+   public:
+    using CellList = std::vector<std::pair<std::int32_t, std::pair<int, std::int32_t>>>;
+
+    FingerBuild(const Finger& finger, const WorkspaceParams& params, const FingerWorkspace& ws)
+        : finger_(finger), k_(ws.dofs_), res_(params.resolution), max_slots_(params.max_poses_per_voxel),
+          merge_cos_(static_cast<float>(std::cos(params.pose_merge_angle_deg * std::numbers::pi / 180.0))), alpha_(ws.alpha_),
+          lower_(ws.lower_), range_(ws.range_), slabs_(kSlabs) {
+      // The ball that bounds the tip around the first moving joint, whose origin does not
+      // depend on q.
+      Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
+      std::size_t first = 0;
+      for (; first < finger.chain.size(); ++first) {
+        X = X * finger.chain[first].X_PJ;
+        if (finger.chain[first].type != JointType::kFixed) break;
+      }
+      double reach = finger.p_LC.norm();
+      for (std::size_t i = first + 1; i < finger.chain.size(); ++i) reach += finger.chain[i].X_PJ.translation().norm();
+      for (std::size_t i = first; i < finger.chain.size(); ++i) {
+        if (finger.chain[i].type == JointType::kPrismatic) reach += std::max(std::abs(finger.chain[i].lower), std::abs(finger.chain[i].upper));
+      }
+      const Eigen::Vector3d centre = X.translation();
+      g_lo_ = ((centre.array() - reach) / res_).floor().cast<int>() - 1;
+      const Eigen::Vector3i g_hi = ((centre.array() + reach) / res_).floor().cast<int>() + 1;
+      g_dims_ = g_hi - g_lo_ + Eigen::Vector3i::Ones();
+      const std::int64_t g_cells = g_dims_.cast<std::int64_t>().prod();
+      Require(g_cells <= kMaxGridCells, "finger {}: workspace build grid of {} voxels at resolution {} m is too large; need <= {} (use a coarser resolution)",
+              finger.name, g_cells, res_, kMaxGridCells);
+      grid_.assign(static_cast<std::size_t>(g_cells), -1);
+      slab_width_ = std::max(1, (g_dims_.x() + kSlabs - 1) / kSlabs);
+      yz_ = static_cast<std::int64_t>(g_dims_.y()) * g_dims_.z();
+      bucket_begin_.resize(kSlabs + 1);
+    }
+
+    // R-sequence samples [begin, end), merged into the slabs.
+    void Sample(std::uint64_t begin, std::uint64_t end) {
+      records_.resize(end - begin);
+      const std::uint64_t chunks = (end - begin + kChunk - 1) / kChunk;
+      tbb::parallel_for(tbb::blocked_range<std::uint64_t>(0, chunks), [&](const tbb::blocked_range<std::uint64_t>& r) {
+        FingertipState state;
+        for (std::uint64_t c = r.begin(); c != r.end(); ++c) {
+          const std::uint64_t lo = begin + c * kChunk, hi = std::min(end, lo + kChunk);
+          for (std::uint64_t n = lo; n < hi; ++n) Record(SampleQ(k_, alpha_, lower_, range_, n), state, records_[n - begin]);
+        }
+      });
+      Merge([&](std::uint32_t i) { return begin + i; });
+    }
+    // Samples in rounds that double until a round adds less than the tolerance or the cap.
+    void SampleUntilConverged(const WorkspaceParams& params, FingerWorkspace& ws) {
+      std::uint64_t done = 0;
+      std::uint64_t target = std::min(params.initial_samples, params.max_samples);
+      std::size_t before = 0;
+      while (true) {
+        for (std::uint64_t b = done; b < target; b += kBatch) Sample(b, std::min(target, b + kBatch));
+        ++ws.rounds;
+        const std::size_t now = NumCells();
+        ws.last_round_growth = now == 0 ? 1.0 : static_cast<double>(now - before) / static_cast<double>(now);
+        done = target;
+        // Round 1 only seeds the comparison.
+        ws.converged = ws.rounds > 1 && ws.last_round_growth < params.convergence_tolerance;
+        if (ws.converged || target >= params.max_samples) break;
+        before = now;
+        target = std::min(params.max_samples, target * 2);
+      }
+      ws.samples = done;
+    }
+    // Boundary refinement (the cap came first): uniform joint samples reach voxels near the
+    // workspace boundary, where the tip's joint-space preimage is thin, slowly. Each round
+    // takes every reached voxel with an unreached face neighbour in the grid and steps each
+    // of its poses toward that neighbour's centre (damped least squares, in the joint
+    // limits); the configurations are merged like samples. Rounds stop by the same rule.
+    void RefineBoundary(const WorkspaceParams& params, FingerWorkspace& ws) {
+      while (!ws.converged && ws.refine_rounds < params.max_refine_rounds) {
+        // Cells in build-voxel order, with their open faces and offsets of their tasks.
+        const CellList cells = SortedCells(slabs_);
+        std::vector<int> open(cells.size());
+        tbb::parallel_for(std::size_t{0}, cells.size(), [&](std::size_t c) { open[c] = EmptyFaces(cells[c].first); });
+        std::vector<std::uint64_t> task_begin(cells.size() + 1, 0);
+        for (std::size_t c = 0; c < cells.size(); ++c) {
+          const Slab& slab = slabs_[static_cast<std::size_t>(cells[c].second.first)];
+          task_begin[c + 1] = task_begin[c] + static_cast<std::uint64_t>(std::popcount(static_cast<unsigned>(open[c]))) *
+                                                  slab.count[static_cast<std::size_t>(cells[c].second.second)];
+        }
+        const std::uint64_t tasks = task_begin.back();
+        if (tasks == 0) {
+          ws.converged = true;
+          break;
+        }
+        Require(refined_.size() / static_cast<std::size_t>(k_) + tasks < PackedPose::kRefined,
+                "finger {}: workspace refinement needs more than 2^31 configurations", finger_.name);
+        const std::size_t base = refined_.size() / static_cast<std::size_t>(k_);
+        refined_.resize(refined_.size() + tasks * static_cast<std::uint64_t>(k_));
+        records_.resize(tasks);
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
+          FingertipState state;
+          FingerJacobian J;
+          for (std::size_t c = r.begin(); c != r.end(); ++c) StepTowardsOpenFaces(cells[c], open[c], base + task_begin[c], task_begin[c], state, J);
+        });
+        const std::size_t was = NumCells();
+        Merge([&](std::uint32_t i) { return kRefinedSource | (base + i); });
+        ws.refine_samples += tasks;
+        ++ws.rounds;
+        ++ws.refine_rounds;
+        const std::size_t now = NumCells();
+        ws.last_round_growth = static_cast<double>(now - was) / static_cast<double>(now);
+        ws.converged = ws.last_round_growth < params.convergence_tolerance;
+        CompactRefined(slabs_, max_slots_, k_, refined_);
+      }
+    }
+    void FreeRecords() { records_ = {}; }
+
+    // Build-grid voxel (i, j, k) of a linear index.
+    Eigen::Vector3i Unpack(std::int64_t v) const {
+      return Eigen::Vector3i(static_cast<int>(v / yz_), static_cast<int>((v % yz_) / g_dims_.z()), static_cast<int>(v % g_dims_.z()));
+    }
+    const Eigen::Vector3i& g_lo() const { return g_lo_; }
+    const std::vector<Slab>& slabs() const { return slabs_; }
+    const std::vector<float>& refined() const { return refined_; }
+    int max_slots() const { return max_slots_; }
+
+   private:
+    // One sample's record: its voxel in the build grid, distance to the voxel centre, axis.
+    void Record(const FingerQ& q, FingertipState& state, SampleRecord& rec) const {
+      FingertipKinematics(finger_, q, state);
+      const Eigen::Vector3d g = state.p_PC / res_;
+      const Eigen::Vector3i v = g.array().floor().cast<int>();
+      const Eigen::Vector3i local = v - g_lo_;
+      if (!state.mimic_within_limits || (local.array() < 0).any() || (local.array() >= g_dims_.array()).any()) {
+        rec.voxel = -1;
+        return;
+      }
+      rec.voxel = static_cast<std::int32_t>((static_cast<std::int64_t>(local.x()) * g_dims_.y() + local.y()) * g_dims_.z() + local.z());
+      rec.d2 = static_cast<float>((g - v.cast<double>() - Eigen::Vector3d::Constant(0.5)).squaredNorm());
+      const Eigen::Vector3f a = state.pad_axis_P.cast<float>();
+      rec.axis = {a.x(), a.y(), a.z()};
+    }
+
+    // Merges the records (sample source_of(i) for record i) into the slabs: per voxel, one
+    // slot per cluster of pad axes, each keeping its sample nearest the voxel centre.
+    template <class SourceOf>
+    void Merge(SourceOf&& source_of) {
+      // Stable bucketing of the batch by slab.
+      auto slab_of = [&](const SampleRecord& rec) { return static_cast<int>(rec.voxel / yz_) / slab_width_; };
+      std::fill(bucket_begin_.begin(), bucket_begin_.end(), 0u);
+      for (const auto& rec : records_) {
+        if (rec.voxel >= 0) ++bucket_begin_[static_cast<std::size_t>(slab_of(rec)) + 1];
+      }
+      for (int b = 0; b < kSlabs; ++b) bucket_begin_[static_cast<std::size_t>(b) + 1] += bucket_begin_[static_cast<std::size_t>(b)];
+      order_.resize(bucket_begin_[kSlabs]);
+      std::vector<std::uint32_t> fill(bucket_begin_.begin(), bucket_begin_.end() - 1);
+      for (std::uint32_t i = 0; i < records_.size(); ++i) {
+        if (records_[i].voxel >= 0) order_[fill[static_cast<std::size_t>(slab_of(records_[i]))]++] = i;
+      }
+      tbb::parallel_for(0, kSlabs, [&](int b) {
+        Slab& slab = slabs_[static_cast<std::size_t>(b)];
+        for (std::uint32_t o = bucket_begin_[static_cast<std::size_t>(b)]; o < bucket_begin_[static_cast<std::size_t>(b) + 1]; ++o) {
+          const std::uint32_t i = order_[o];
+          const SampleRecord& rec = records_[i];
+          std::int32_t& cell = grid_[static_cast<std::size_t>(rec.voxel)];
+          if (cell < 0) {
+            cell = static_cast<std::int32_t>(slab.voxel.size());
+            slab.voxel.push_back(rec.voxel);
+            slab.count.push_back(0);
+            slab.slots.resize(slab.slots.size() + static_cast<std::size_t>(max_slots_));
+          }
+          Slot* slots = slab.slots.data() + static_cast<std::size_t>(cell) * static_cast<std::size_t>(max_slots_);
+          std::uint8_t& count = slab.count[static_cast<std::size_t>(cell)];
+          const std::uint64_t n = source_of(i);
+          int match = -1;
+          for (int s = 0; s < count; ++s) {
+            const auto& a = slots[s].axis;
+            if (a[0] * rec.axis[0] + a[1] * rec.axis[1] + a[2] * rec.axis[2] >= merge_cos_) {
+              match = s;
+              break;
+            }
+          }
+          if (match >= 0) {
+            if (rec.d2 < slots[match].d2) slots[match] = Slot{n, rec.d2, rec.axis};
+          } else if (count < max_slots_) {
+            slots[count++] = Slot{n, rec.d2, rec.axis};
+          }
+        }
+      });
+    }
+
+    std::size_t NumCells() const {
+      std::size_t total = 0;
+      for (const auto& slab : slabs_) total += slab.voxel.size();
+      return total;
+    }
+    FingerQ SlotQ(const Slot& slot) const {
+      if (slot.sample & kRefinedSource) {
+        FingerQ q(k_);
+        const float* v = refined_.data() + static_cast<std::size_t>(slot.sample & ~kRefinedSource) * static_cast<std::size_t>(k_);
+        for (int d = 0; d < k_; ++d) q[d] = v[d];
+        return q;
+      }
+      return SampleQ(k_, alpha_, lower_, range_, slot.sample);
+    }
+    // The build voxel's faces (bits, kFaces order) whose neighbour in the grid is unreached.
+    int EmptyFaces(std::int32_t voxel) const {
+      const Eigen::Vector3i v = Unpack(voxel);
+      int mask = 0;
+      for (int f = 0; f < 6; ++f) {
+        const Eigen::Vector3i nb = v + kFaces[static_cast<std::size_t>(f)];
+        if ((nb.array() < 0).any() || (nb.array() >= g_dims_.array()).any()) continue;
+        if (grid_[static_cast<std::size_t>((static_cast<std::int64_t>(nb.x()) * g_dims_.y() + nb.y()) * g_dims_.z() + nb.z())] < 0) mask |= 1 << f;
+      }
+      return mask;
+    }
+    // Each pose of a cell stepped toward each open face neighbour's centre: configurations
+    // base + t.. into refined_, records t.. into records_.
+    void StepTowardsOpenFaces(const CellList::value_type& cell, int open, std::size_t refined_at, std::uint64_t t, FingertipState& state,
+                              FingerJacobian& J) {
+      const Slab& slab = slabs_[static_cast<std::size_t>(cell.second.first)];
+      const auto local = static_cast<std::size_t>(cell.second.second);
+      const Slot* slots = slab.slots.data() + local * static_cast<std::size_t>(max_slots_);
+      const Eigen::Vector3i v = Unpack(cell.first);
+      for (int s = 0; s < slab.count[local]; ++s) {
+        for (int f = 0; f < 6; ++f) {
+          if (!(open & (1 << f))) continue;
+          const Eigen::Vector3d target = ((v + kFaces[static_cast<std::size_t>(f)] + g_lo_).cast<double>().array() + 0.5).matrix() * res_;
+          FingerQ q = SlotQ(slots[s]);
+          for (int step = 0; step < kRefineSteps; ++step) {
+            FingertipKinematics(finger_, q, state, &J);
+            const Eigen::Matrix3d A = J * J.transpose() + kRefineDamping * kRefineDamping * Eigen::Matrix3d::Identity();
+            const FingerQ dq = J.transpose() * A.ldlt().solve(target - state.p_PC);
+            for (int d = 0; d < k_; ++d) {
+              const auto du = static_cast<std::size_t>(d);
+              q[d] = std::clamp(q[d] + dq[d], lower_[du], lower_[du] + range_[du]);
+            }
+          }
+          // Stored as float: the record is made from the float values.
+          float* out = refined_.data() + refined_at * static_cast<std::size_t>(k_);
+          for (int d = 0; d < k_; ++d) {
+            out[d] = static_cast<float>(q[d]);
+            q[d] = out[d];
+          }
+          Record(q, state, records_[t]);
+          ++refined_at;
+          ++t;
+        }
+      }
+    }
+
+    static inline const std::array<Eigen::Vector3i, 6> kFaces = {Eigen::Vector3i(1, 0, 0), Eigen::Vector3i(-1, 0, 0), Eigen::Vector3i(0, 1, 0),
+                                                                Eigen::Vector3i(0, -1, 0), Eigen::Vector3i(0, 0, 1), Eigen::Vector3i(0, 0, -1)};
+    const Finger& finger_;
+    const int k_;
+    const double res_;
+    const int max_slots_;
+    const float merge_cos_;
+    const std::array<double, kMaxFingerDofs> alpha_, lower_, range_;
+    Eigen::Vector3i g_lo_, g_dims_;
+    std::vector<std::int32_t> grid_;  // slab-local cell index per build voxel, -1 if unreached
+    int slab_width_ = 1;
+    std::int64_t yz_ = 1;
+    std::vector<Slab> slabs_;
+    std::vector<float> refined_;  // k values per refined configuration, while building
+    std::vector<SampleRecord> records_;
+    std::vector<std::uint32_t> bucket_begin_, order_;
+  };
+
   static FingerWorkspace BuildFinger(const HandModel& model, const Finger& finger, const WorkspaceParams& params) {
     const int k = static_cast<int>(finger.dofs.size());
     FingerWorkspace ws;
@@ -198,246 +464,30 @@ class WorkspaceBuilder {
       ws.lower_[static_cast<std::size_t>(d)] = joint.lower;
       ws.range_[static_cast<std::size_t>(d)] = joint.upper - joint.lower;
     }
-    const double res = params.resolution;
-    const int max_slots = params.max_poses_per_voxel;
-    const float merge_cos = static_cast<float>(std::cos(params.pose_merge_angle_deg * std::numbers::pi / 180.0));
-
-    // Build grid: the ball that bounds the tip around the first moving joint, whose origin
-    // does not depend on q.
-    Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
-    std::size_t first = 0;
-    for (; first < finger.chain.size(); ++first) {
-      X = X * finger.chain[first].X_PJ;
-      if (finger.chain[first].type != JointType::kFixed) break;
-    }
-    double reach = finger.p_LC.norm();
-    for (std::size_t i = first + 1; i < finger.chain.size(); ++i) reach += finger.chain[i].X_PJ.translation().norm();
-    for (std::size_t i = first; i < finger.chain.size(); ++i) {
-      if (finger.chain[i].type == JointType::kPrismatic) reach += std::max(std::abs(finger.chain[i].lower), std::abs(finger.chain[i].upper));
-    }
-    const Eigen::Vector3d centre = X.translation();
-    const Eigen::Vector3i g_lo = ((centre.array() - reach) / res).floor().cast<int>() - 1;
-    const Eigen::Vector3i g_hi = ((centre.array() + reach) / res).floor().cast<int>() + 1;
-    const Eigen::Vector3i g_dims = g_hi - g_lo + Eigen::Vector3i::Ones();
-    const std::int64_t g_cells = g_dims.cast<std::int64_t>().prod();
-    Require(g_cells <= kMaxGridCells, "finger {}: workspace build grid of {} voxels at resolution {} m is too large; need <= {} (use a coarser resolution)",
-            finger.name, g_cells, res, kMaxGridCells);
-    std::vector<std::int32_t> grid(static_cast<std::size_t>(g_cells), -1);  // slab-local cell index
-    const int slab_width = std::max(1, (g_dims.x() + kSlabs - 1) / kSlabs);
-    const std::int64_t yz = static_cast<std::int64_t>(g_dims.y()) * g_dims.z();
-    // Build-grid voxel (i, j, k) of a linear index.
-    auto unpack = [&](std::int64_t v) {
-      return Eigen::Vector3i(static_cast<int>(v / yz), static_cast<int>((v % yz) / g_dims.z()), static_cast<int>(v % g_dims.z()));
-    };
-    std::vector<Slab> slabs(kSlabs);
-    std::vector<float> refined;  // k values per refined configuration, while building
-
-    // One sample's record: its voxel in the build grid, distance to the voxel centre, axis.
-    auto record = [&](const FingerQ& q, FingertipState& state, SampleRecord& rec) {
-      FingertipKinematics(finger, q, state);
-      const Eigen::Vector3d g = state.p_PC / res;
-      const Eigen::Vector3i v = g.array().floor().cast<int>();
-      const Eigen::Vector3i local = v - g_lo;
-      if (!state.mimic_within_limits || (local.array() < 0).any() || (local.array() >= g_dims.array()).any()) {
-        rec.voxel = -1;
-        return;
-      }
-      rec.voxel = static_cast<std::int32_t>((static_cast<std::int64_t>(local.x()) * g_dims.y() + local.y()) * g_dims.z() + local.z());
-      rec.d2 = static_cast<float>((g - v.cast<double>() - Eigen::Vector3d::Constant(0.5)).squaredNorm());
-      const Eigen::Vector3f a = state.pad_axis_P.cast<float>();
-      rec.axis = {a.x(), a.y(), a.z()};
-    };
-
-    std::vector<SampleRecord> records;
-    std::vector<std::uint32_t> bucket_begin(kSlabs + 1);
-    std::vector<std::uint32_t> order;
-    // Merges records (sample source_of(i) for record i) into the slabs: per voxel, one
-    // slot per cluster of pad axes, each keeping its sample nearest the voxel centre.
-    auto merge = [&](auto&& source_of) {
-      // Stable bucketing of the batch by slab.
-      auto slab_of = [&](const SampleRecord& rec) { return static_cast<int>(rec.voxel / yz) / slab_width; };
-      std::fill(bucket_begin.begin(), bucket_begin.end(), 0u);
-      for (const auto& rec : records) {
-        if (rec.voxel >= 0) ++bucket_begin[static_cast<std::size_t>(slab_of(rec)) + 1];
-      }
-      for (int b = 0; b < kSlabs; ++b) bucket_begin[static_cast<std::size_t>(b) + 1] += bucket_begin[static_cast<std::size_t>(b)];
-      order.resize(bucket_begin[kSlabs]);
-      std::vector<std::uint32_t> fill(bucket_begin.begin(), bucket_begin.end() - 1);
-      for (std::uint32_t i = 0; i < records.size(); ++i) {
-        if (records[i].voxel >= 0) order[fill[static_cast<std::size_t>(slab_of(records[i]))]++] = i;
-      }
-      tbb::parallel_for(0, kSlabs, [&](int b) {
-        Slab& slab = slabs[static_cast<std::size_t>(b)];
-        for (std::uint32_t o = bucket_begin[static_cast<std::size_t>(b)]; o < bucket_begin[static_cast<std::size_t>(b) + 1]; ++o) {
-          const std::uint32_t i = order[o];
-          const SampleRecord& rec = records[i];
-          std::int32_t& cell = grid[static_cast<std::size_t>(rec.voxel)];
-          if (cell < 0) {
-            cell = static_cast<std::int32_t>(slab.voxel.size());
-            slab.voxel.push_back(rec.voxel);
-            slab.count.push_back(0);
-            slab.slots.resize(slab.slots.size() + static_cast<std::size_t>(max_slots));
-          }
-          Slot* slots = slab.slots.data() + static_cast<std::size_t>(cell) * static_cast<std::size_t>(max_slots);
-          std::uint8_t& count = slab.count[static_cast<std::size_t>(cell)];
-          const std::uint64_t n = source_of(i);
-          int match = -1;
-          for (int s = 0; s < count; ++s) {
-            const auto& a = slots[s].axis;
-            if (a[0] * rec.axis[0] + a[1] * rec.axis[1] + a[2] * rec.axis[2] >= merge_cos) {
-              match = s;
-              break;
-            }
-          }
-          if (match >= 0) {
-            if (rec.d2 < slots[match].d2) slots[match] = Slot{n, rec.d2, rec.axis};
-          } else if (count < max_slots) {
-            slots[count++] = Slot{n, rec.d2, rec.axis};
-          }
-        }
-      });
-    };
-    // R-sequence samples [begin, end).
-    auto run = [&](std::uint64_t begin, std::uint64_t end) {
-      records.resize(end - begin);
-      const std::uint64_t chunks = (end - begin + kChunk - 1) / kChunk;
-      tbb::parallel_for(tbb::blocked_range<std::uint64_t>(0, chunks), [&](const tbb::blocked_range<std::uint64_t>& r) {
-        FingertipState state;
-        for (std::uint64_t c = r.begin(); c != r.end(); ++c) {
-          const std::uint64_t lo = begin + c * kChunk, hi = std::min(end, lo + kChunk);
-          for (std::uint64_t n = lo; n < hi; ++n) record(SampleQ(k, ws.alpha_, ws.lower_, ws.range_, n), state, records[n - begin]);
-        }
-      });
-      merge([&](std::uint32_t i) { return begin + i; });
-    };
-    auto num_cells = [&] {
-      std::size_t total = 0;
-      for (const auto& slab : slabs) total += slab.voxel.size();
-      return total;
-    };
-    auto slot_q = [&](const Slot& slot) {
-      if (slot.sample & kRefinedSource) {
-        FingerQ q(k);
-        const float* v = refined.data() + static_cast<std::size_t>(slot.sample & ~kRefinedSource) * static_cast<std::size_t>(k);
-        for (int d = 0; d < k; ++d) q[d] = v[d];
-        return q;
-      }
-      return SampleQ(k, ws.alpha_, ws.lower_, ws.range_, slot.sample);
-    };
-
+    FingerBuild b(finger, params, ws);
     if (params.fixed_samples > 0) {
-      for (std::uint64_t b = 0; b < params.fixed_samples; b += kBatch) run(b, std::min(params.fixed_samples, b + kBatch));
+      for (std::uint64_t s = 0; s < params.fixed_samples; s += kBatch) b.Sample(s, std::min(params.fixed_samples, s + kBatch));
       ws.samples = params.fixed_samples;
       ws.rounds = 1;
     } else {
-      std::uint64_t done = 0;
-      std::uint64_t target = std::min(params.initial_samples, params.max_samples);
-      std::size_t before = 0;
-      while (true) {
-        for (std::uint64_t b = done; b < target; b += kBatch) run(b, std::min(target, b + kBatch));
-        ++ws.rounds;
-        const std::size_t now = num_cells();
-        ws.last_round_growth = now == 0 ? 1.0 : static_cast<double>(now - before) / static_cast<double>(now);
-        done = target;
-        // Round 1 only seeds the comparison.
-        ws.converged = ws.rounds > 1 && ws.last_round_growth < params.convergence_tolerance;
-        if (ws.converged || target >= params.max_samples) break;
-        before = now;
-        target = std::min(params.max_samples, target * 2);
-      }
-      ws.samples = done;
-      // Boundary refinement (the cap came first): uniform joint samples reach voxels near
-      // the workspace boundary, where the tip's joint-space preimage is thin, slowly. Each
-      // round takes every reached voxel with an unreached face neighbour in the grid and
-      // steps each of its poses toward that neighbour's centre (damped least squares, in
-      // the joint limits); the configurations are merged like samples. Rounds stop by the
-      // same rule.
-      const std::array<Eigen::Vector3i, 6> faces = {Eigen::Vector3i(1, 0, 0), Eigen::Vector3i(-1, 0, 0), Eigen::Vector3i(0, 1, 0),
-                                                    Eigen::Vector3i(0, -1, 0), Eigen::Vector3i(0, 0, 1), Eigen::Vector3i(0, 0, -1)};
-      auto empty_faces = [&](std::int32_t voxel) {
-        const Eigen::Vector3i v = unpack(voxel);
-        int mask = 0;
-        for (int f = 0; f < 6; ++f) {
-          const Eigen::Vector3i nb = v + faces[static_cast<std::size_t>(f)];
-          if ((nb.array() < 0).any() || (nb.array() >= g_dims.array()).any()) continue;
-          if (grid[static_cast<std::size_t>((static_cast<std::int64_t>(nb.x()) * g_dims.y() + nb.y()) * g_dims.z() + nb.z())] < 0) mask |= 1 << f;
-        }
-        return mask;
-      };
-      while (!ws.converged && ws.refine_rounds < params.max_refine_rounds) {
-        // Cells in build-voxel order, with their open faces and offsets of their tasks.
-        std::vector<std::pair<std::int32_t, std::pair<int, std::int32_t>>> cells = SortedCells(slabs);
-        std::vector<int> open(cells.size());
-        tbb::parallel_for(std::size_t{0}, cells.size(), [&](std::size_t c) { open[c] = empty_faces(cells[c].first); });
-        std::vector<std::uint64_t> task_begin(cells.size() + 1, 0);
-        for (std::size_t c = 0; c < cells.size(); ++c) {
-          const Slab& slab = slabs[static_cast<std::size_t>(cells[c].second.first)];
-          task_begin[c + 1] = task_begin[c] + static_cast<std::uint64_t>(std::popcount(static_cast<unsigned>(open[c]))) *
-                                                  slab.count[static_cast<std::size_t>(cells[c].second.second)];
-        }
-        const std::uint64_t tasks = task_begin.back();
-        if (tasks == 0) {
-          ws.converged = true;
-          break;
-        }
-        Require(refined.size() / static_cast<std::size_t>(k) + tasks < PackedPose::kRefined,
-                "finger {}: workspace refinement needs more than 2^31 configurations", finger.name);
-        const std::size_t base = refined.size() / static_cast<std::size_t>(k);
-        refined.resize(refined.size() + tasks * static_cast<std::uint64_t>(k));
-        records.resize(tasks);
-        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
-          FingertipState state;
-          FingerJacobian J;
-          for (std::size_t c = r.begin(); c != r.end(); ++c) {
-            const Slab& slab = slabs[static_cast<std::size_t>(cells[c].second.first)];
-            const auto local = static_cast<std::size_t>(cells[c].second.second);
-            const Slot* slots = slab.slots.data() + local * static_cast<std::size_t>(max_slots);
-            const Eigen::Vector3i v = unpack(cells[c].first);
-            std::uint64_t t = task_begin[c];
-            for (int s = 0; s < slab.count[local]; ++s) {
-              for (int f = 0; f < 6; ++f) {
-                if (!(open[c] & (1 << f))) continue;
-                const Eigen::Vector3d target = ((v + faces[static_cast<std::size_t>(f)] + g_lo).cast<double>().array() + 0.5).matrix() * res;
-                FingerQ q = slot_q(slots[s]);
-                for (int step = 0; step < kRefineSteps; ++step) {
-                  FingertipKinematics(finger, q, state, &J);
-                  const Eigen::Matrix3d A = J * J.transpose() + kRefineDamping * kRefineDamping * Eigen::Matrix3d::Identity();
-                  const FingerQ dq = J.transpose() * A.ldlt().solve(target - state.p_PC);
-                  for (int d = 0; d < k; ++d) {
-                    const auto du = static_cast<std::size_t>(d);
-                    q[d] = std::clamp(q[d] + dq[d], ws.lower_[du], ws.lower_[du] + ws.range_[du]);
-                  }
-                }
-                // Stored as float: the record is made from the float values.
-                float* out = refined.data() + (base + t) * static_cast<std::size_t>(k);
-                for (int d = 0; d < k; ++d) {
-                  out[d] = static_cast<float>(q[d]);
-                  q[d] = out[d];
-                }
-                record(q, state, records[t]);
-                ++t;
-              }
-            }
-          }
-        });
-        const std::size_t was = num_cells();
-        merge([&](std::uint32_t i) { return kRefinedSource | (base + i); });
-        ws.refine_samples += tasks;
-        ++ws.rounds;
-        ++ws.refine_rounds;
-        const std::size_t now = num_cells();
-        ws.last_round_growth = static_cast<double>(now - was) / static_cast<double>(now);
-        ws.converged = ws.last_round_growth < params.convergence_tolerance;
-        CompactRefined(slabs, max_slots, k, refined);
-      }
+      b.SampleUntilConverged(params, ws);
+      b.RefineBoundary(params, ws);
     }
-    records = {};
+    b.FreeRecords();
+    Pack(b, k, ws);
+    return ws;
+  }
 
-    // The compact grid over the reachable voxels' bounds; cells in brick order.
-    std::vector<std::pair<std::int32_t, std::pair<int, std::int32_t>>> cells = SortedCells(slabs);
+  // The compact grid over the reachable voxels' bounds, cells in brick order, and their
+  // poses nearest the voxel centre first.
+  static void Pack(const FingerBuild& b, int k, FingerWorkspace& ws) {
+    const std::vector<Slab>& slabs = b.slabs();
+    const int max_slots = b.max_slots();
+    const std::vector<float>& refined = b.refined();
+    const FingerBuild::CellList cells = SortedCells(slabs);
     Eigen::Vector3i lo = Eigen::Vector3i::Constant(INT32_MAX), hi = Eigen::Vector3i::Constant(INT32_MIN);
     for (const auto& c : cells) {
-      const Eigen::Vector3i v = unpack(c.first);
+      const Eigen::Vector3i v = b.Unpack(c.first);
       lo = lo.cwiseMin(v);
       hi = hi.cwiseMax(v);
     }
@@ -445,12 +495,12 @@ class WorkspaceBuilder {
       lo.setZero();
       hi = Eigen::Vector3i::Constant(-1);
     }
-    ws.min_index_ = lo + g_lo;
+    ws.min_index_ = lo + b.g_lo();
     ws.dims_ = hi - lo + Eigen::Vector3i::Ones();
     ws.bricks_ = (ws.dims_.array() + 3) / 4;
     std::vector<FingerWorkspace::Word> words(static_cast<std::size_t>(ws.bricks_.cast<std::int64_t>().prod()));
     std::vector<std::pair<std::size_t, std::size_t>> keyed(cells.size());  // brick key, index into cells
-    for (std::size_t c = 0; c < cells.size(); ++c) keyed[c] = {ws.BrickKey(unpack(cells[c].first) - lo), c};
+    for (std::size_t c = 0; c < cells.size(); ++c) keyed[c] = {ws.BrickKey(b.Unpack(cells[c].first) - lo), c};
     std::sort(keyed.begin(), keyed.end());
     for (const auto& [key, c] : keyed) words[key >> 6].bits |= std::uint64_t{1} << (key & 63);
     std::uint32_t rank = 0;
@@ -492,7 +542,6 @@ class WorkspaceBuilder {
     ws.pose_begin_ = SharedArray<std::uint32_t>(std::move(pose_begin));
     ws.poses_ = SharedArray<PackedPose>(std::move(poses));
     ws.refined_q_ = SharedArray<float>(std::move(refined_q));
-    return ws;
   }
 
   // Every cell of the slabs as (build voxel, (slab, local index)), by build voxel.

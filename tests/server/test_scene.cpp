@@ -338,13 +338,19 @@ TEST(Scene, GraspsNearFilters) {
   EXPECT_THAT(test::ErrorOf([&] { GraspsNear(map, bad, scratch); }), HasSubstr("approach_cone.axis_W = (0, 0, 0); need a non-zero vector"));
 }
 
+// The small map served in process, and a rater over it, for the Study 3 tests.
+struct StudyCase {
+  ServedMap map{"m", Built().dir / "map.h5", Built().data};
+  RateScratch scratch;
+  Rater rate = [this](const RateRequest& q) { return RateTargetPose(map, q, scratch); };
+};
+
 // Study 3 on a table (fixture-sim --table): no successful trial ends at a pose whose hand
 // goes through the table, and a study without the table on the same map is unchanged by it.
 TEST(Scene, StudyOnATableNeverGraspsThroughIt) {
-  const Fixture& f = Built();
-  const ServedMap map("m", f.dir / "map.h5", f.data);
-  RateScratch scratch;
-  const Rater rate = [&](const RateRequest& q) { return RateTargetPose(map, q, scratch); };
+  StudyCase c;
+  const ServedMap& map = c.map;
+  const Rater& rate = c.rate;
   StudyParams sp;
   sp.repetitions = 1;
   const StudyResult plain = RunStudy(map, rate, sp);
@@ -362,10 +368,9 @@ TEST(Scene, StudyOnATableNeverGraspsThroughIt) {
 // A study of some conditions runs the same trials as the full study (each trial is seeded
 // by its place in it), so a calibration on manual trials sees the full study's.
 TEST(Scene, AStudyOfOneConditionRunsTheFullStudysTrials) {
-  const Fixture& f = Built();
-  const ServedMap map("m", f.dir / "map.h5", f.data);
-  RateScratch scratch;
-  const Rater rate = [&](const RateRequest& q) { return RateTargetPose(map, q, scratch); };
+  StudyCase c;
+  const ServedMap& map = c.map;
+  const Rater& rate = c.rate;
   StudyParams sp;
   sp.repetitions = 1;
   const StudyResult full = RunStudy(map, rate, sp);

@@ -11,6 +11,7 @@
 #include <random>
 
 #include "graspmap/core/error.h"
+#include "graspmap/core/splitmix.h"
 #include "graspmap/store/export.h"
 
 namespace graspmap::server {
@@ -269,7 +270,7 @@ TrialResult RunTrial(const ServedMap& map, const Rater& rate, const StudyParams&
   tr.condition = cond;
   tr.start = static_cast<StartPosition>(si);
   tr.distorted = distorted;
-  std::mt19937_64 rng(sp.seed * 0x9e3779b97f4a7c15ULL + trial_index);
+  std::mt19937_64 rng(sp.seed * kSplitMixGamma + trial_index);
   std::normal_distribution<double> gauss(0.0, 1.0);
   const Eigen::Vector3d start = st.cm + kStarts[static_cast<std::size_t>(si)];
   const Eigen::Matrix3d S = distorted ? Distortion(start - st.cm, sp.distortion) : Eigen::Matrix3d::Identity();

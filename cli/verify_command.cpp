@@ -52,6 +52,102 @@ double Quantile(std::vector<double> v, double q) {
   return v[std::min(v.size() - 1, static_cast<std::size_t>(q * static_cast<double>(v.size())))];
 }
 
+// The rows: a seeded sample without replacement (all when there are fewer), or --rows.
+std::vector<std::uint32_t> SampleRows(const VerifyFlags& f, const store::MapData& m) {
+  std::vector<std::uint32_t> rows(m.num_poses());
+  std::iota(rows.begin(), rows.end(), 0u);
+  std::mt19937_64 rng(f.seed);
+  const std::size_t n = std::min<std::size_t>(rows.size(), static_cast<std::size_t>(f.samples));
+  for (std::size_t i = 0; i < n; ++i) std::swap(rows[i], rows[i + std::uniform_int_distribution<std::size_t>(0, rows.size() - 1 - i)(rng)]);
+  rows.resize(n);
+  std::sort(rows.begin(), rows.end());
+  if (!f.rows.empty()) {
+    for (const auto r : f.rows) Require(r < m.num_poses(), "--rows: row {} of {}; the map has rows 0..{}", r, f.map, m.num_poses() - 1);
+    rows = f.rows;
+  }
+  return rows;
+}
+
+// The map's Alg. 6 parameters (its /hand group; the defaults for older maps).
+void MapAlg6Params(const store::MapData& m, const Eigen::Vector3d& com_O, pipeline::GraspParams& grasp, pipeline::RayShootingParams& ray) {
+  grasp.mu = m.attrs.mu;
+  grasp.cone_edges = m.attrs.cone_edges;
+  grasp.torque_reference_O = com_O;
+  if (m.hand) {
+    grasp.contact_model = pipeline::ParseContactModel(m.hand->contact_model);
+    grasp.torsion_coefficient = m.hand->torsion_coefficient;
+    grasp.torque_scale = m.hand->torque_scale;
+    ray.rings = m.hand->ray_rings;
+    ray.max_iterations = m.hand->ray_max_iterations;
+    ray.tolerance = m.hand->ray_tolerance;
+    ray.max_normal_force = m.hand->ray_max_normal_force;
+  }
+}
+
+// Each row's stored grasp simulated: the palm at its pose, the fingers from open to q_goal.
+std::vector<Row> SimulateRows(const store::MapData& m, const hands::HandModel& hand, pipeline::GraspSim& sim,
+                              const std::vector<std::uint32_t>& rows, const pipeline::GraspParams& grasp,
+                              const pipeline::RayShootingParams& ray, double weight_N) {
+  const Eigen::Vector3d g(m.attrs.gravity_O[0], m.attrs.gravity_O[1], m.attrs.gravity_O[2]);
+  const auto Q = static_cast<std::size_t>(m.num_joints);
+  std::vector<Row> out;
+  for (const std::uint32_t row : rows) {
+    Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
+    const float* o = &m.orientations[4 * static_cast<std::size_t>(m.orientation[row])];
+    X_OP.linear() = Eigen::Quaterniond(o[0], o[1], o[2], o[3]).normalized().toRotationMatrix();
+    const auto c = m.grid().Center(m.voxel[row]);
+    X_OP.translation() = Eigen::Vector3d(c[0], c[1], c[2]);
+    Eigen::VectorXd q(static_cast<Eigen::Index>(Q));
+    for (std::size_t k = 0; k < Q; ++k) q[static_cast<Eigen::Index>(k)] = m.q_goal[row * Q + k];
+    std::vector<pipeline::SimContact> contacts;
+    for (std::size_t fi = 0; fi < hand.fingers().size(); ++fi)
+      if (m.finger_mask[row] >> fi & 1u) {
+        const float* cp = &m.contact_p[(row * hand.fingers().size() + fi) * 3];
+        const float* cn = &m.contact_n[(row * hand.fingers().size() + fi) * 3];
+        contacts.push_back({static_cast<int>(fi), Eigen::Vector3d(cp[0], cp[1], cp[2]), Eigen::Vector3d(cn[0], cn[1], cn[2])});
+      }
+    Row r;
+    r.row = row;
+    r.predicted_N = m.max_weight[row];
+    // The map's promise: safe_weight (Alg. 6 at mu / friction_safety); max_weight in maps
+    // before schema 6. The load test still compares with max_weight, Alg. 6 at mu.
+    r.liftable = m.liftable_weight(row) >= weight_N;
+    r.sim = sim.Run(X_OP, hand.q_open(), q, contacts, grasp, ray, g, r.predicted_N);
+    out.push_back(r);
+  }
+  return out;
+}
+
+// The liftable grasps by quartile of epsilon (the map's quality): barely force-closure
+// grasps are the ones physics drops.
+void EpsilonQuartiles(const store::MapData& m, const std::vector<Row>& out, json& quartiles, std::string& quartile_text) {
+  std::vector<const Row*> by_eps;
+  for (const auto& r : out)
+    if (r.liftable) by_eps.push_back(&r);
+  std::sort(by_eps.begin(), by_eps.end(), [&](const Row* a, const Row* b) { return m.epsilon[a->row] < m.epsilon[b->row]; });
+  for (std::size_t q = 0; q < 4 && !by_eps.empty(); ++q) {
+    const std::size_t b = q * by_eps.size() / 4, e = (q + 1) * by_eps.size() / 4;
+    if (b == e) continue;
+    int h = 0;
+    for (std::size_t i = b; i < e; ++i) h += by_eps[i]->sim.outcome == pipeline::SimOutcome::kHeld;
+    const double lo = m.epsilon[by_eps[b]->row], hi = m.epsilon[by_eps[e - 1]->row];
+    quartiles.push_back({{"epsilon_min", lo}, {"epsilon_max", hi}, {"grasps", e - b}, {"held", h}});
+    quartile_text += fmt::format("{}{:.4f}-{:.4f}: {} of {}", quartile_text.empty() ? "" : "; ", lo, hi, h, e - b);
+  }
+}
+
+void WriteCsv(const std::string& path, const store::MapData& m, const std::vector<Row>& out) {
+  std::string csv = "row,voxel,orientation,predicted_N,liftable,outcome,close_translation_m,translation_m,rotation_deg,contacts,"
+                    "load_N,load_capped,load_ratio,seconds,safe_weight_N\n";
+  for (const auto& r : out)
+    csv += fmt::format("{},{},{},{:.6g},{},{},{:.6g},{:.6g},{:.6g},{},{:.6g},{},{:.6g},{:.6g},{:.6g}\n", r.row, m.voxel[r.row],
+                       m.orientation[r.row], r.predicted_N, r.liftable ? 1 : 0, pipeline::ToString(r.sim.outcome),
+                       r.sim.close_translation, r.sim.translation, r.sim.rotation_deg, r.sim.contacts, r.sim.load_N,
+                       r.sim.load_capped ? 1 : 0, r.predicted_N > 0.0 ? r.sim.load_N / r.predicted_N : std::nan(""), r.sim.seconds,
+                       m.has_safe_weight() ? static_cast<double>(m.safe_weight[r.row]) : std::nan(""));
+  WriteFileAtomically(path, csv);
+}
+
 void Verify(const VerifyFlags& f) {
   Require(f.samples >= 1 && f.samples <= 1000000, "--samples = {}; need 1..1000000", f.samples);
   const store::MapData m = store::ReadMap(f.map);
@@ -91,63 +187,14 @@ void Verify(const VerifyFlags& f) {
           f.mu.value_or(0.0), m.attrs.mu);
   pp.mu = f.mu.value_or(m.attrs.mu);
   const double hull_excess = pipeline::HullExcess(object);
-  // The rows: a seeded sample without replacement (all when there are fewer).
-  std::vector<std::uint32_t> rows(m.num_poses());
-  std::iota(rows.begin(), rows.end(), 0u);
-  std::mt19937_64 rng(f.seed);
-  const std::size_t n = std::min<std::size_t>(rows.size(), static_cast<std::size_t>(f.samples));
-  for (std::size_t i = 0; i < n; ++i) std::swap(rows[i], rows[i + std::uniform_int_distribution<std::size_t>(0, rows.size() - 1 - i)(rng)]);
-  rows.resize(n);
-  std::sort(rows.begin(), rows.end());
-  if (!f.rows.empty()) {
-    for (const auto r : f.rows) Require(r < m.num_poses(), "--rows: row {} of {}; the map has rows 0..{}", r, f.map, m.num_poses() - 1);
-    rows = f.rows;
-  }
+  const std::vector<std::uint32_t> rows = SampleRows(f, m);
   pipeline::GraspSim sim(hand, object, pp);
   if (!f.mjcf.empty()) WriteFileAtomically(f.mjcf, sim.mjcf());
-  // The map's Alg. 6 parameters (its /hand group; the defaults for older maps).
   pipeline::GraspParams grasp;
-  grasp.mu = m.attrs.mu;
-  grasp.cone_edges = m.attrs.cone_edges;
-  grasp.torque_reference_O = op.com_O.value();
   pipeline::RayShootingParams ray;
-  if (m.hand) {
-    grasp.contact_model = pipeline::ParseContactModel(m.hand->contact_model);
-    grasp.torsion_coefficient = m.hand->torsion_coefficient;
-    grasp.torque_scale = m.hand->torque_scale;
-    ray.rings = m.hand->ray_rings;
-    ray.max_iterations = m.hand->ray_max_iterations;
-    ray.tolerance = m.hand->ray_tolerance;
-    ray.max_normal_force = m.hand->ray_max_normal_force;
-  }
+  MapAlg6Params(m, op.com_O.value(), grasp, ray);
   const double weight_N = object.mass().mass * pp.gravity;
-  const Eigen::Vector3d g(m.attrs.gravity_O[0], m.attrs.gravity_O[1], m.attrs.gravity_O[2]);
-  const auto Q = static_cast<std::size_t>(m.num_joints);
-  std::vector<Row> out;
-  for (const std::uint32_t row : rows) {
-    Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
-    const float* o = &m.orientations[4 * static_cast<std::size_t>(m.orientation[row])];
-    X_OP.linear() = Eigen::Quaterniond(o[0], o[1], o[2], o[3]).normalized().toRotationMatrix();
-    const auto c = m.grid().Center(m.voxel[row]);
-    X_OP.translation() = Eigen::Vector3d(c[0], c[1], c[2]);
-    Eigen::VectorXd q(static_cast<Eigen::Index>(Q));
-    for (std::size_t k = 0; k < Q; ++k) q[static_cast<Eigen::Index>(k)] = m.q_goal[row * Q + k];
-    std::vector<pipeline::SimContact> contacts;
-    for (std::size_t fi = 0; fi < hand.fingers().size(); ++fi)
-      if (m.finger_mask[row] >> fi & 1u) {
-        const float* cp = &m.contact_p[(row * hand.fingers().size() + fi) * 3];
-        const float* cn = &m.contact_n[(row * hand.fingers().size() + fi) * 3];
-        contacts.push_back({static_cast<int>(fi), Eigen::Vector3d(cp[0], cp[1], cp[2]), Eigen::Vector3d(cn[0], cn[1], cn[2])});
-      }
-    Row r;
-    r.row = row;
-    r.predicted_N = m.max_weight[row];
-    // The map's promise: safe_weight (Alg. 6 at mu / friction_safety); max_weight in maps
-    // before schema 6. The load test still compares with max_weight, Alg. 6 at mu.
-    r.liftable = m.liftable_weight(row) >= weight_N;
-    r.sim = sim.Run(X_OP, hand.q_open(), q, contacts, grasp, ray, g, r.predicted_N);
-    out.push_back(r);
-  }
+  const std::vector<Row> out = SimulateRows(m, hand, sim, rows, grasp, ray, weight_N);
   // The summary: success overall and by the map's liftable flag, the confusion matrix,
   // the simulated load over the prediction.
   int held = 0, held_liftable = 0, liftable = 0, held_not = 0, unstable = 0;
@@ -166,34 +213,10 @@ void Verify(const VerifyFlags& f) {
   }
   const int total = static_cast<int>(out.size());
   const int not_liftable = total - liftable;
-  // The liftable grasps by quartile of epsilon (the map's quality): barely force-closure
-  // grasps are the ones physics drops.
-  std::vector<const Row*> by_eps;
-  for (const auto& r : out)
-    if (r.liftable) by_eps.push_back(&r);
-  std::sort(by_eps.begin(), by_eps.end(), [&](const Row* a, const Row* b) { return m.epsilon[a->row] < m.epsilon[b->row]; });
   json quartiles = json::array();
   std::string quartile_text;
-  for (std::size_t q = 0; q < 4 && !by_eps.empty(); ++q) {
-    const std::size_t b = q * by_eps.size() / 4, e = (q + 1) * by_eps.size() / 4;
-    if (b == e) continue;
-    int h = 0;
-    for (std::size_t i = b; i < e; ++i) h += by_eps[i]->sim.outcome == pipeline::SimOutcome::kHeld;
-    const double lo = m.epsilon[by_eps[b]->row], hi = m.epsilon[by_eps[e - 1]->row];
-    quartiles.push_back({{"epsilon_min", lo}, {"epsilon_max", hi}, {"grasps", e - b}, {"held", h}});
-    quartile_text += fmt::format("{}{:.4f}-{:.4f}: {} of {}", quartile_text.empty() ? "" : "; ", lo, hi, h, e - b);
-  }
-  if (!f.csv.empty()) {
-    std::string csv = "row,voxel,orientation,predicted_N,liftable,outcome,close_translation_m,translation_m,rotation_deg,contacts,"
-                      "load_N,load_capped,load_ratio,seconds,safe_weight_N\n";
-    for (const auto& r : out)
-      csv += fmt::format("{},{},{},{:.6g},{},{},{:.6g},{:.6g},{:.6g},{},{:.6g},{},{:.6g},{:.6g},{:.6g}\n", r.row, m.voxel[r.row],
-                         m.orientation[r.row], r.predicted_N, r.liftable ? 1 : 0, pipeline::ToString(r.sim.outcome),
-                         r.sim.close_translation, r.sim.translation, r.sim.rotation_deg, r.sim.contacts, r.sim.load_N,
-                         r.sim.load_capped ? 1 : 0, r.predicted_N > 0.0 ? r.sim.load_N / r.predicted_N : std::nan(""), r.sim.seconds,
-                         m.has_safe_weight() ? static_cast<double>(m.safe_weight[r.row]) : std::nan(""));
-    WriteFileAtomically(f.csv, csv);
-  }
+  EpsilonQuartiles(m, out, quartiles, quartile_text);
+  if (!f.csv.empty()) WriteCsv(f.csv, m, out);
   const json summary = {
       {"map", f.map},
       {"hand", hand.name()},

@@ -349,13 +349,11 @@ struct StudyCase {
 // goes through the table, and a study without the table on the same map is unchanged by it.
 TEST(Scene, StudyOnATableNeverGraspsThroughIt) {
   StudyCase c;
-  const ServedMap& map = c.map;
-  const Rater& rate = c.rate;
   StudyParams sp;
   sp.repetitions = 1;
-  const StudyResult plain = RunStudy(map, rate, sp);
+  const StudyResult plain = RunStudy(c.map, c.rate, sp);
   sp.table = true;
-  const StudyResult table = RunStudy(map, rate, sp);
+  const StudyResult table = RunStudy(c.map, c.rate, sp);
   EXPECT_EQ(plain.through_table, 0);
   EXPECT_EQ(table.through_table, 0);
   ASSERT_EQ(plain.trials.size(), table.trials.size());
@@ -369,13 +367,11 @@ TEST(Scene, StudyOnATableNeverGraspsThroughIt) {
 // by its place in it), so a calibration on manual trials sees the full study's.
 TEST(Scene, AStudyOfOneConditionRunsTheFullStudysTrials) {
   StudyCase c;
-  const ServedMap& map = c.map;
-  const Rater& rate = c.rate;
   StudyParams sp;
   sp.repetitions = 1;
-  const StudyResult full = RunStudy(map, rate, sp);
+  const StudyResult full = RunStudy(c.map, c.rate, sp);
   sp.conditions = {Condition::kTriggerFar};
-  const StudyResult far = RunStudy(map, rate, sp);
+  const StudyResult far = RunStudy(c.map, c.rate, sp);
   std::vector<TrialResult> expected;
   for (const auto& t : full.trials)
     if (t.condition == Condition::kTriggerFar) expected.push_back(t);
@@ -387,7 +383,7 @@ TEST(Scene, AStudyOfOneConditionRunsTheFullStudysTrials) {
   }
   ASSERT_EQ(far.summary.size(), 2u);  // undistorted, distorted
   sp.conditions.clear();
-  EXPECT_THAT(test::ErrorOf([&] { RunStudy(map, rate, sp); }), HasSubstr("at least one condition"));
+  EXPECT_THAT(test::ErrorOf([&] { RunStudy(c.map, c.rate, sp); }), HasSubstr("at least one condition"));
 }
 
 // The calibration's errors are the stated sum over its grid's own manual results, and it

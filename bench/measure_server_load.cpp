@@ -90,6 +90,7 @@ graspmap::store::MapData Synthetic(std::size_t P) {
   og.cylinder.r_c = 0.02;
   og.cylinder.h_t = og.cylinder.h_b = 0.05;
   m.object = og;
+  store::FillSingleContactColumns(m);
   return m;
 }
 

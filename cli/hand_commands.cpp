@@ -68,9 +68,17 @@ nlohmann::json HandInfoJson(const HandModel& model) {
                        {"pad_axis", VecJson(f.pad_axis_L)},
                        {"pad_half_angle_deg", f.pad_half_angle * 180.0 / std::numbers::pi},
                        {"dof", f.dofs.size()},
-                       {"joints", dofs}});
+                       {"joints", dofs},
+                       {"method", std::string(hands::GraspMethodName(f.method))},
+                       {"method_reason", f.method_reason},
+                       {"reach_dimension", f.reach_dimension},
+                       {"closing", f.closing}});
   }
   j["fingers"] = fingers;
+  nlohmann::json preshapes = nlohmann::json::array();
+  for (const auto& p : model.preshapes())
+    preshapes.push_back({{"name", p.name}, {"q", std::vector<double>(p.q.data(), p.q.data() + p.q.size())}});
+  j["preshapes"] = preshapes;
   std::vector<double> q_open(model.q_open().data(), model.q_open().data() + model.q_open().size());
   j["q_open"] = q_open;
   return j;
@@ -97,7 +105,27 @@ void HandInfo(const std::string& hand_arg, bool json) {
   }
   fmt::print("  fingers:\n");
   for (const auto& f : model.fingers()) {
-    fmt::print("    {:<8} tip {:<20} radius {:.4f} m, {} dof\n", f.name, model.links()[static_cast<std::size_t>(f.tip_link)].name, f.radius, f.dofs.size());
+    fmt::print("    {:<8} tip {:<20} radius {:.4f} m, {} dof, method {} ({})\n", f.name,
+               model.links()[static_cast<std::size_t>(f.tip_link)].name, f.radius, f.dofs.size(),
+               hands::GraspMethodName(f.method), f.method_reason);
+    if (f.method != hands::GraspMethod::kClose) continue;
+    std::vector<std::string> closing;
+    for (std::size_t k = 0; k < f.dofs.size(); ++k)
+      closing.push_back(fmt::format(
+          "{} {}", model.joints()[static_cast<std::size_t>(model.dof_joints()[static_cast<std::size_t>(f.dofs[k])])].name,
+          f.closing[k] > 0 ? "closes +" : f.closing[k] < 0 ? "closes -" : "held"));
+    fmt::print("             {}\n", fmt::join(closing, ", "));
+  }
+  if (model.has_closing_fingers()) {
+    fmt::print("  preshapes (closing fingers start from these):\n");
+    for (const auto& p : model.preshapes()) {
+      std::vector<std::string> held;
+      for (int d = 0; d < model.num_dofs(); ++d)
+        if (p.q[d] != model.q_open()[d])
+          held.push_back(fmt::format(
+              "{} = {:.4f}", model.joints()[static_cast<std::size_t>(model.dof_joints()[static_cast<std::size_t>(d)])].name, p.q[d]));
+      fmt::print("    {:<12} {}\n", p.name, held.empty() ? std::string("(the open configuration)") : fmt::format("{}", fmt::join(held, ", ")));
+    }
   }
 }
 

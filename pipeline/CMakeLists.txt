@@ -8,7 +8,7 @@ find_library(GLPK_LIBRARY glpk REQUIRED)
 graspmap_library(grasp SOURCES src/grasp.cpp src/ray_shooting.cpp)
 target_link_libraries(graspmap_grasp PUBLIC graspmap::core Eigen3::Eigen)
 
-graspmap_library(pipeline SOURCES src/force_closure.cpp src/hull.cpp src/icr.cpp src/ray_shooting_lp.cpp src/optimal_grasp.cpp src/reachability.cpp src/planner.cpp src/finger_collision.cpp src/map.cpp)
+graspmap_library(pipeline SOURCES src/force_closure.cpp src/hull.cpp src/icr.cpp src/ray_shooting_lp.cpp src/optimal_grasp.cpp src/reachability.cpp src/planner.cpp src/finger_collision.cpp src/closing.cpp src/swept_times.cpp src/map.cpp)
 target_include_directories(graspmap_pipeline PRIVATE ${GLPK_INCLUDE_DIR})
 target_link_libraries(graspmap_pipeline
   PUBLIC graspmap::grasp graspmap::core graspmap::hands graspmap::objects Eigen3::Eigen

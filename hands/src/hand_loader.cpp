@@ -7,6 +7,7 @@
 #include <set>
 #include <sstream>
 
+#include <Eigen/SVD>
 #include <console_bridge/console.h>
 #include <tinyxml2.h>
 #include <toml++/toml.h>
@@ -19,8 +20,21 @@
 #include "graspmap/core/names.h"
 #include "graspmap/core/paths.h"
 #include "graspmap/hands/hand_model.h"
+#include "graspmap/hands/kinematics.h"
 
 namespace graspmap::hands {
+
+std::string_view GraspMethodName(GraspMethod method) {
+  switch (method) {
+    case GraspMethod::kIcr: return "icr";
+    case GraspMethod::kClose: return "close";
+  }
+  return "?";
+}
+
+bool HandModel::has_closing_fingers() const {
+  return std::any_of(fingers_.begin(), fingers_.end(), [](const Finger& f) { return f.method == GraspMethod::kClose; });
+}
 
 std::string_view JointTypeName(JointType type) {
   switch (type) {
@@ -188,7 +202,8 @@ class HandLoader {
     hasher_.UpdateFile(sidecar_.path());
     const toml::table& t = sidecar_.table();
     sidecar_.Keys(t, "the top level",
-                  {"format", "name", "urdf", "palm_link", "approach_axis", "package_path", "torque_limits", "fingers", "open"});
+                  {"format", "name", "urdf", "palm_link", "approach_axis", "package_path", "torque_limits", "fingers", "open",
+                   "closing", "preshapes"});
     if (const toml::node* f = t.get("format")) {
       const auto* i = f->as_integer();
       if (i == nullptr || i->get() != 1) Fail("format in {} must be 1 (the only sidecar format so far)", sidecar_.file());
@@ -209,6 +224,9 @@ class HandLoader {
     model_.approach_axis_P_ = sidecar_.UnitVector3(t, "approach_axis", "top level");
     ReadFingers();
     ReadOpenConfiguration();
+    ChooseMethods();
+    ReadClosing();
+    ReadPreshapes();
     model_.content_hash_ = hasher_.HexDigest();
     return std::move(model_);
   }
@@ -565,7 +583,7 @@ class HandLoader {
       const auto* t = fingers->get(f)->as_table();
       if (t == nullptr) Fail("{}: [[fingers]] entry {} is not a table", sidecar_.path().string(), f);
       sidecar_.Keys(*t, fmt::format("[[fingers]] entry {}", f),
-                    {"name", "tip_link", "sphere_center", "sphere_radius", "pad_axis", "pad_half_angle_deg"});
+                    {"name", "tip_link", "sphere_center", "sphere_radius", "pad_axis", "pad_half_angle_deg", "method"});
       Finger finger;
       finger.name = sidecar_.String(*t, "name", fmt::format("[[fingers]] entry {}", f));
       const std::string where = "fingers." + finger.name;
@@ -582,6 +600,13 @@ class HandLoader {
       const double half_deg = sidecar_.Number(*t, "pad_half_angle_deg", where);
       if (half_deg <= 0.0 || half_deg > 180.0) Fail("pad_half_angle_deg = {} in {} [{}]; need 0 < angle <= 180", half_deg, sidecar_.file(), where);
       finger.pad_half_angle = half_deg * std::numbers::pi / 180.0;
+      const std::string method = t->get("method") ? sidecar_.String(*t, "method", where) : "auto";
+      if (method == "icr" || method == "close") {
+        finger.method = method == "icr" ? GraspMethod::kIcr : GraspMethod::kClose;
+        finger.method_given = true;
+      } else if (method != "auto") {
+        Fail("method = \"{}\" in {} [{}]; need \"icr\", \"close\" or \"auto\"", method, sidecar_.file(), where);
+      }
       BuildChain(finger, tip);
       model_.fingers_.push_back(std::move(finger));
     }
@@ -644,6 +669,227 @@ class HandLoader {
       if (!joint.independent()) Fail("{} in {} [open]: not an independent joint (fixed or mimic)", key.str(), sidecar_.file());
       if (v < joint.lower || v > joint.upper) Fail("{} = {} in {} [open]; need {}..{}", key.str(), v, sidecar_.file(), joint.lower, joint.upper);
       model_.q_open_[joint.dof] = v;
+    }
+  }
+
+  // How many fingers each independent joint moves.
+  std::vector<int> DofUsers() const {
+    std::vector<int> users(static_cast<std::size_t>(model_.num_dofs()), 0);
+    for (const auto& f : model_.fingers_)
+      for (const int d : f.dofs) ++users[static_cast<std::size_t>(d)];
+    return users;
+  }
+
+  // The dimension of the fingertip centre's reachable set under the joints `own` (local
+  // indices): the largest rank, over 32 configurations spread over their limits (Halton
+  // points; the other joints open), of the Jacobian with unit columns, counting singular
+  // values above kRankShare of the largest. A planar finger has 2, a 1-DoF finger 1.
+  int ReachDimension(const Finger& finger, const std::vector<int>& own) const {
+    if (own.empty()) return 0;
+    constexpr int kConfigurations = 32;
+    constexpr double kRankShare = 0.1;
+    constexpr std::array<int, 8> kPrimes = {2, 3, 5, 7, 11, 13, 17, 19};
+    auto radical_inverse = [](int i, int base) {
+      double f = 1.0, r = 0.0;
+      for (; i > 0; i /= base) {
+        f /= base;
+        r += f * (i % base);
+      }
+      return r;
+    };
+    int best = 0;
+    FingerQ q = FingerJointValues(finger, model_.q_open_);
+    for (int c = 1; c <= kConfigurations; ++c) {
+      for (std::size_t k = 0; k < own.size(); ++k) {
+        const int dof = finger.dofs[static_cast<std::size_t>(own[k])];
+        const Joint& joint = model_.joints_[static_cast<std::size_t>(model_.dof_joints_[static_cast<std::size_t>(dof)])];
+        q[own[k]] = joint.lower + radical_inverse(c, kPrimes[k % kPrimes.size()]) * (joint.upper - joint.lower);
+      }
+      FingertipState st;
+      FingerJacobian J;
+      FingertipKinematics(finger, q, st, &J);
+      Eigen::Matrix<double, 3, Eigen::Dynamic, 0, 3, kMaxFingerDofs> A(3, static_cast<Eigen::Index>(own.size()));
+      int cols = 0;
+      for (const int k : own)
+        if (J.col(k).norm() > 1e-9) A.col(cols++) = J.col(k).normalized();
+      if (cols == 0) continue;
+      const Eigen::JacobiSVD<Eigen::MatrixXd> svd(A.leftCols(cols));
+      const auto& sv = svd.singularValues();
+      int rank = 0;
+      for (Eigen::Index i = 0; i < sv.size(); ++i) rank += sv[i] > kRankShare * sv[0] ? 1 : 0;
+      best = std::max(best, rank);
+    }
+    return best;
+  }
+
+  // hands/README.md "Grasp methods": a finger whose fingertip centre moves in fewer than
+  // three dimensions under its own joints (those no other finger shares) closes until
+  // contact; one that shares a joint with a closing finger closes too, so that the
+  // preshape holds the shared joint for both.
+  void ChooseMethods() {
+    const std::vector<int> users = DofUsers();
+    for (auto& f : model_.fingers_) {
+      std::vector<int> own;
+      for (std::size_t k = 0; k < f.dofs.size(); ++k)
+        if (users[static_cast<std::size_t>(f.dofs[k])] == 1) own.push_back(static_cast<int>(k));
+      f.reach_dimension = ReachDimension(f, own);
+      if (f.method_given) {
+        f.method_reason = fmt::format("method = \"{}\" in the sidecar", GraspMethodName(f.method));
+        continue;
+      }
+      f.method = f.reach_dimension >= 3 ? GraspMethod::kIcr : GraspMethod::kClose;
+      f.method_reason = fmt::format("its {} own joint{} move{} the fingertip in {} dimension{}", own.size(),
+                                    own.size() == 1 ? "" : "s", own.size() == 1 ? "s" : "", f.reach_dimension,
+                                    f.reach_dimension == 1 ? "" : "s");
+    }
+    for (bool changed = true; changed;) {
+      changed = false;
+      for (int d = 0; d < model_.num_dofs(); ++d) {
+        if (users[static_cast<std::size_t>(d)] < 2) continue;
+        const Finger* closer = nullptr;
+        for (const auto& f : model_.fingers_)
+          if (f.method == GraspMethod::kClose && std::find(f.dofs.begin(), f.dofs.end(), d) != f.dofs.end()) closer = &f;
+        if (closer == nullptr) continue;
+        const std::string& joint = model_.joints_[static_cast<std::size_t>(model_.dof_joints_[static_cast<std::size_t>(d)])].name;
+        for (auto& f : model_.fingers_) {
+          if (f.method != GraspMethod::kIcr || std::find(f.dofs.begin(), f.dofs.end(), d) == f.dofs.end()) continue;
+          if (f.method_given)
+            Fail("method = \"icr\" in {} [fingers.{}], but joint {} also moves closing finger {}, which holds it at the "
+                 "preshape; give both fingers the same method", sidecar_.file(), f.name, joint, closer->name);
+          f.method = GraspMethod::kClose;
+          f.method_reason = fmt::format("it shares joint {} with closing finger {}", joint, closer->name);
+          changed = true;
+        }
+      }
+    }
+  }
+
+  // Closing directions (hands/README.md "Grasp methods"): per joint of a closing finger,
+  // +1 or -1 when it moves the fingertip centre within 60 degrees of the pad axis (or
+  // against it) at the open configuration, else 0 (held at the preshape's value, as are
+  // joints shared by fingers); [closing] overrides by joint name.
+  void ReadClosing() {
+    std::map<int, int> given;
+    if (const toml::node* node = sidecar_.table().get("closing")) {
+      const auto* table = node->as_table();
+      if (table == nullptr) Fail("{}: [closing] must be a table of joint = -1, 0 or 1", sidecar_.path().string());
+      for (const auto& [key, value] : *table) {
+        const int j = model_.FindJoint(key.str());
+        if (j < 0) {
+          std::vector<std::string> names;
+          for (const auto& jt : model_.joints_) names.push_back(jt.name);
+          Fail("{} in {} [closing]: no such joint in {}{}", key.str(), sidecar_.file(), model_.urdf_path_.string(),
+               DidYouMean(key.str(), names));
+        }
+        const Joint& joint = model_.joints_[static_cast<std::size_t>(j)];
+        if (!joint.independent()) Fail("{} in {} [closing]: not an independent joint (fixed or mimic)", key.str(), sidecar_.file());
+        const auto* i = value.as_integer();
+        if (i == nullptr || i->get() < -1 || i->get() > 1)
+          Fail("{} = {} in {} [closing]; need -1, 0 or 1 (close towards the lower or upper limit, or hold)", key.str(),
+               value.as_integer() ? std::to_string(value.as_integer()->get()) : std::string("a non-integer"), sidecar_.file());
+        const bool closes = std::any_of(model_.fingers_.begin(), model_.fingers_.end(), [&](const Finger& f) {
+          return f.method == GraspMethod::kClose && std::find(f.dofs.begin(), f.dofs.end(), joint.dof) != f.dofs.end();
+        });
+        if (!closes) Fail("{} in {} [closing]: the joint moves no closing finger (method icr)", key.str(), sidecar_.file());
+        given[joint.dof] = static_cast<int>(i->get());
+      }
+    }
+    constexpr double kPadCos = 0.5;  // cos 60 degrees
+    const std::vector<int> users = DofUsers();
+    for (auto& f : model_.fingers_) {
+      if (f.method != GraspMethod::kClose) continue;
+      FingertipState st;
+      FingerJacobian J;
+      FingertipKinematics(f, FingerJointValues(f, model_.q_open_), st, &J);
+      f.closing.assign(f.dofs.size(), 0);
+      for (std::size_t k = 0; k < f.dofs.size(); ++k) {
+        const int dof = f.dofs[k];
+        if (const auto it = given.find(dof); it != given.end()) {
+          f.closing[k] = it->second;
+        } else if (users[static_cast<std::size_t>(dof)] == 1) {
+          const Eigen::Vector3d v = J.col(static_cast<Eigen::Index>(k));
+          const double c = v.norm() > 1e-9 ? v.dot(st.pad_axis_P) / v.norm() : 0.0;
+          f.closing[k] = c >= kPadCos ? 1 : c <= -kPadCos ? -1 : 0;
+        }
+      }
+      if (std::all_of(f.closing.begin(), f.closing.end(), [](int c) { return c == 0; })) {
+        if (f.method_given)
+          Fail("finger {} in {} closes until contact (method close: {}), but none of its joints moves its fingertip along "
+               "its pad axis; name the closing joints in [closing] (joint = 1 or -1) or check pad_axis",
+               f.name, sidecar_.file(), f.method_reason);
+        // The rule's choice cannot close onto anything with its pad: it aims instead.
+        f.method = GraspMethod::kIcr;
+        f.closing.clear();
+        f.method_reason += ", but none of its joints moves it along its pad axis, so it aims (method icr)";
+        model_.warnings_.push_back(fmt::format(
+            "finger {} in {}: {}; set method = \"close\" and name the closing joints in [closing] to close it", f.name,
+            sidecar_.file(), f.method_reason));
+      }
+    }
+  }
+
+  // Preshapes: [[preshapes]] (name, joints = {held joint = value}), else the held joints
+  // at their lower limits, midway and at their upper limits (hands/README.md).
+  void ReadPreshapes() {
+    std::set<int> held;
+    for (const auto& f : model_.fingers_)
+      for (std::size_t k = 0; k < f.closing.size(); ++k)
+        if (f.closing[k] == 0) held.insert(f.dofs[k]);
+    auto joint_of = [&](int dof) -> const Joint& {
+      return model_.joints_[static_cast<std::size_t>(model_.dof_joints_[static_cast<std::size_t>(dof)])];
+    };
+    const toml::node* node = sidecar_.table().get("preshapes");
+    if (node == nullptr) {
+      if (held.empty()) {
+        model_.preshapes_.push_back({"open", model_.q_open_});
+        return;
+      }
+      for (const auto& [name, t] : {std::pair<const char*, double>{"lower", 0.0}, {"middle", 0.5}, {"upper", 1.0}}) {
+        Preshape p{name, model_.q_open_};
+        for (const int d : held) p.q[d] = joint_of(d).lower + t * (joint_of(d).upper - joint_of(d).lower);
+        model_.preshapes_.push_back(std::move(p));
+      }
+      return;
+    }
+    const auto* list = node->as_array();
+    if (list == nullptr || list->empty()) Fail("{}: preshapes must be a non-empty array of tables ([[preshapes]])", sidecar_.path().string());
+    if (!model_.has_closing_fingers())
+      Fail("{}: [[preshapes]] given, but no finger closes until contact (every finger has method icr); preshapes set the "
+           "joints closing fingers hold", sidecar_.path().string());
+    if (list->size() > static_cast<std::size_t>(kMaxPreshapes))
+      Fail("{}: {} [[preshapes]]; at most {}", sidecar_.path().string(), list->size(), kMaxPreshapes);
+    for (std::size_t i = 0; i < list->size(); ++i) {
+      const auto* t = list->get(i)->as_table();
+      if (t == nullptr) Fail("{}: [[preshapes]] entry {} is not a table", sidecar_.path().string(), i);
+      const std::string at = fmt::format("[[preshapes]] entry {}", i);
+      sidecar_.Keys(*t, at, {"name", "joints"});
+      Preshape p{sidecar_.String(*t, "name", at), model_.q_open_};
+      for (const auto& other : model_.preshapes_)
+        if (other.name == p.name) Fail("{}: duplicate preshape name {}", sidecar_.path().string(), p.name);
+      if (const toml::node* jn = t->get("joints")) {
+        const auto* joints = jn->as_table();
+        if (joints == nullptr) Fail("{}: joints in [preshapes.{}] must be a table of joint = value", sidecar_.path().string(), p.name);
+        const std::string where = "preshapes." + p.name;
+        for (const auto& [key, value] : *joints) {
+          const double v = sidecar_.Number(value, key.str(), where);
+          const int j = model_.FindJoint(key.str());
+          if (j < 0) Fail("{} in {} [{}]: no such joint in {}", key.str(), sidecar_.file(), where, model_.urdf_path_.string());
+          const Joint& joint = model_.joints_[static_cast<std::size_t>(j)];
+          if (!joint.independent() || !held.count(joint.dof))
+            Fail("{} in {} [{}]: not a held joint; a preshape sets only the joints closing fingers hold ({})", key.str(),
+                 sidecar_.file(), where,
+                 held.empty() ? std::string("none")
+                              : fmt::format("{}", fmt::join([&] {
+                                  std::vector<std::string> n;
+                                  for (const int d : held) n.push_back(joint_of(d).name);
+                                  return n;
+                                }(), ", ")));
+          if (v < joint.lower || v > joint.upper)
+            Fail("{} = {} in {} [{}]; need {}..{}", key.str(), v, sidecar_.file(), where, joint.lower, joint.upper);
+          p.q[joint.dof] = v;
+        }
+      }
+      model_.preshapes_.push_back(std::move(p));
     }
   }
 

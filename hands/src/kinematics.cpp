@@ -104,6 +104,38 @@ void ForwardKinematics(const HandModel& model, const Eigen::VectorXd& q, std::sp
   for (const int l : subset) data.X_PL[static_cast<std::size_t>(l)] = X_PR * data.X_PL[static_cast<std::size_t>(l)];
 }
 
+namespace {
+
+// One step of the chain walk of FingertipKinematics, FingerChainPoses and
+// ChainPointJacobian: X = X X_PJ M(q) with the products that cannot change a bit left out.
+inline void ChainStepMotion(const ChainStep& step, bool first, const FingerQ& q_finger, Eigen::Matrix3d& R,
+                            Eigen::Vector3d& t, Eigen::Vector3d* origin, Eigen::Vector3d* axis) {
+  if (first) {
+    R = step.X_PJ.linear();
+    t = step.X_PJ.translation();
+  } else {
+    t = R * step.X_PJ.translation() + t;
+    if (!step.rotation_identity) R = (R * step.X_PJ.linear()).eval();
+  }
+  const double value = step.local_dof >= 0 ? step.coeff * q_finger[step.local_dof] + step.offset : 0.0;
+  if (origin != nullptr) *origin = t;
+  if (axis != nullptr) *axis = R * step.axis_J;
+  switch (step.type) {
+    case JointType::kRevolute:
+    case JointType::kContinuous:
+      if (step.unit_axis >= 0) {
+        RotateAboutUnitAxis(R, step.unit_axis, value);
+      } else {
+        R = (R * Eigen::AngleAxisd(value, step.axis_J).toRotationMatrix()).eval();
+      }
+      break;
+    case JointType::kPrismatic: t = R * (value * step.axis_J) + t; break;
+    case JointType::kFixed: break;
+  }
+}
+
+}  // namespace
+
 void FingertipKinematics(const Finger& finger, const FingerQ& q_finger, FingertipState& state, FingerJacobian* J) {
   // Joint origins and axes in P, for the Jacobian columns (fixed capacity: no allocation).
   // The arithmetic is that of composing Eigen isometries step by step, X = X X_PJ M(q),
@@ -119,36 +151,13 @@ void FingertipKinematics(const Finger& finger, const FingerQ& q_finger, Fingerti
   const int n = static_cast<int>(finger.chain.size());
   for (int i = 0; i < n; ++i) {
     const ChainStep& step = finger.chain[static_cast<std::size_t>(i)];
-    if (i == 0) {
-      R = step.X_PJ.linear();
-      t = step.X_PJ.translation();
-    } else {
-      t = R * step.X_PJ.translation() + t;
-      if (!step.rotation_identity) R = (R * step.X_PJ.linear()).eval();
+    if (step.local_dof >= 0 && (step.coeff != 1.0 || step.offset != 0.0)) {
+      const double value = step.coeff * q_finger[step.local_dof] + step.offset;
+      within = within && value >= step.lower - 1e-12 && value <= step.upper + 1e-12;
     }
-    double value = 0.0;
-    if (step.local_dof >= 0) {
-      value = step.coeff * q_finger[step.local_dof] + step.offset;
-      if (step.coeff != 1.0 || step.offset != 0.0) {
-        within = within && value >= step.lower - 1e-12 && value <= step.upper + 1e-12;
-      }
-    }
-    if (J != nullptr && i < kMaxChain) {
-      origin[static_cast<std::size_t>(i)] = t;
-      axis[static_cast<std::size_t>(i)] = R * step.axis_J;
-    }
-    switch (step.type) {
-      case JointType::kRevolute:
-      case JointType::kContinuous:
-        if (step.unit_axis >= 0) {
-          RotateAboutUnitAxis(R, step.unit_axis, value);
-        } else {
-          R = (R * Eigen::AngleAxisd(value, step.axis_J).toRotationMatrix()).eval();
-        }
-        break;
-      case JointType::kPrismatic: t = R * (value * step.axis_J) + t; break;
-      case JointType::kFixed: break;
-    }
+    const bool keep = J != nullptr && i < kMaxChain;
+    ChainStepMotion(step, i == 0, q_finger, R, t, keep ? &origin[static_cast<std::size_t>(i)] : nullptr,
+                    keep ? &axis[static_cast<std::size_t>(i)] : nullptr);
   }
   state.X_PT.linear() = R;
   state.X_PT.translation() = t;
@@ -168,6 +177,43 @@ void FingertipKinematics(const Finger& finger, const FingerQ& q_finger, Fingerti
       }
     }
   }
+}
+
+void FingerChainPoses(const Finger& finger, const FingerQ& q_finger, std::span<Eigen::Isometry3d> X_PL) {
+  Require(X_PL.size() >= finger.chain.size(), "finger {}: {} poses for a chain of {} steps", finger.name, X_PL.size(),
+          finger.chain.size());
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+  for (std::size_t i = 0; i < finger.chain.size(); ++i) {
+    ChainStepMotion(finger.chain[i], i == 0, q_finger, R, t, nullptr, nullptr);
+    X_PL[i].linear() = R;
+    X_PL[i].translation() = t;
+  }
+}
+
+FingerJacobian ChainPointJacobian(const Finger& finger, const FingerQ& q_finger, int step, const Eigen::Vector3d& p_P) {
+  Require(step >= 0 && static_cast<std::size_t>(step) < finger.chain.size(), "finger {}: chain step {} out of range 0..{}",
+          finger.name, step, finger.chain.size() - 1);
+  FingerJacobian J = FingerJacobian::Zero(3, static_cast<Eigen::Index>(finger.dofs.size()));
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero(), origin, axis;
+  for (int i = 0; i <= step; ++i) {
+    const ChainStep& s = finger.chain[static_cast<std::size_t>(i)];
+    ChainStepMotion(s, i == 0, q_finger, R, t, &origin, &axis);
+    if (s.local_dof < 0) continue;
+    if (s.type == JointType::kPrismatic) {
+      J.col(s.local_dof) += s.coeff * axis;
+    } else {
+      J.col(s.local_dof) += s.coeff * axis.cross(p_P - origin);
+    }
+  }
+  return J;
+}
+
+int ChainStepOfLink(const HandModel& model, const Finger& finger, int link) {
+  for (std::size_t i = 0; i < finger.chain.size(); ++i)
+    if (model.joints()[static_cast<std::size_t>(finger.chain[i].joint)].child_link == link) return static_cast<int>(i);
+  return -1;
 }
 
 FingerQ FingerJointValues(const Finger& finger, const Eigen::VectorXd& q) {

@@ -143,6 +143,11 @@ MergeResult MergeShards(const std::vector<std::filesystem::path>& files, const s
     append(m.max_weight, s.max_weight, a, b, 1);
     append(m.safe_weight, s.safe_weight, a, b, 1);
     append(m.finger_mask, s.finger_mask, a, b, 1);
+    append(m.preshape, s.preshape, a, b, 1);
+    append(m.contact_link, s.contact_link, a, b, F);
+    append(m.patch_p, s.patch_p, a, b, 3 * store::kPatchContacts * F);
+    append(m.patch_n, s.patch_n, a, b, 3 * store::kPatchContacts * F);
+    append(m.patch_link, s.patch_link, a, b, store::kPatchContacts * F);
   }
   // The voxel index as the pipeline builds it (IndexGraspMap): the same two functions.
   IndexPosesByVoxel(m.voxel, nc, m.valid_count, m.first_pose);

@@ -29,7 +29,8 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 constexpr std::uint32_t kCheckpointMagic = 0x4b434d47;  // "GMCK"
-constexpr std::uint32_t kCheckpointVersion = 4;  // 3: goal_collision count; 4: safe_weight
+constexpr std::uint32_t kCheckpointVersion = 5;  // 3: goal_collision count; 4: safe_weight; 5: preshapes, links, patches
+static_assert(pipeline::kMapPatchContacts == store::kPatchContacts, "the map and the store keep as many further contacts");
 
 // Every input that can change a pose's result, so that checkpoints of another job, other
 // parameters or another build are never mixed in.
@@ -84,6 +85,8 @@ std::string Fingerprint(const JobSpec& job, const hands::HandModel& hand, const 
 
 namespace detail {
 
+constexpr std::size_t kPatch = pipeline::kMapPatchContacts;
+
 std::string SerializeChunk(const PreparedJob& pj, const pipeline::MapChunk& c) {
   const int F = pj.F, Q = pj.Q;
   std::string buf;
@@ -114,6 +117,11 @@ std::string SerializeChunk(const PreparedJob& pj, const pipeline::MapChunk& c) {
     put(p.q_goal.data(), sizeof(float) * static_cast<std::size_t>(Q));
     put(p.contact_p.data(), sizeof(float) * 3 * static_cast<std::size_t>(F));
     put(p.contact_n.data(), sizeof(float) * 3 * static_cast<std::size_t>(F));
+    put_value(p.preshape);
+    put(p.contact_link.data(), sizeof(std::int16_t) * static_cast<std::size_t>(F));
+    put(p.patch_p.data(), sizeof(float) * 3 * kPatch * static_cast<std::size_t>(F));
+    put(p.patch_n.data(), sizeof(float) * 3 * kPatch * static_cast<std::size_t>(F));
+    put(p.patch_link.data(), sizeof(std::int16_t) * kPatch * static_cast<std::size_t>(F));
   }
   Hasher h;
   h.Update(buf.data(), buf.size());
@@ -175,6 +183,15 @@ std::optional<pipeline::MapChunk> ParseChunk(const PreparedJob& pj, std::string_
     get(p.q_goal.data(), sizeof(float) * static_cast<std::size_t>(Q));
     get(p.contact_p.data(), sizeof(float) * 3 * static_cast<std::size_t>(F));
     get(p.contact_n.data(), sizeof(float) * 3 * static_cast<std::size_t>(F));
+    get_value(p.preshape);
+    p.contact_link.resize(static_cast<std::size_t>(F));
+    p.patch_p.resize(kPatch * static_cast<std::size_t>(F));
+    p.patch_n.resize(kPatch * static_cast<std::size_t>(F));
+    p.patch_link.resize(kPatch * static_cast<std::size_t>(F));
+    get(p.contact_link.data(), sizeof(std::int16_t) * static_cast<std::size_t>(F));
+    get(p.patch_p.data(), sizeof(float) * 3 * kPatch * static_cast<std::size_t>(F));
+    get(p.patch_n.data(), sizeof(float) * 3 * kPatch * static_cast<std::size_t>(F));
+    get(p.patch_link.data(), sizeof(std::int16_t) * kPatch * static_cast<std::size_t>(F));
   }
   if (!ok || at != buf.size() - 32) return std::nullopt;
   c.complete = true;
@@ -251,6 +268,11 @@ store::HandGeometry ToHandGeometry(const hands::HandModel& hand, const pipeline:
     std::vector<std::uint16_t> mask(static_cast<std::size_t>(hand.num_dofs()), 0);
     for (const int k : f.dofs) mask[static_cast<std::size_t>(k)] = 1;
     h.finger_dofs.insert(h.finger_dofs.end(), mask.begin(), mask.end());
+    h.finger_method.push_back(f.method == hands::GraspMethod::kClose ? 1 : 0);
+  }
+  for (const auto& preshape : hand.preshapes()) {
+    h.preshape_names.push_back(preshape.name);
+    h.preshape_q.insert(h.preshape_q.end(), preshape.q.data(), preshape.q.data() + preshape.q.size());
   }
   // The sphere cover for scene queries. Radii go up by 1 um before rounding to f32, more
   // than the rounding of any centre within 10 m of its link (2^-24 relative).
@@ -340,7 +362,15 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
   d.num_joints = map.num_joints;
   const std::size_t P = map.poses.size();
   d.voxel.reserve(P);
+  std::vector<int> tree_index;
+  hands::KinematicTree(hand, &tree_index);
+  auto tree_link = [&](std::int16_t l) { return static_cast<std::int16_t>(l < 0 ? -1 : tree_index[static_cast<std::size_t>(l)]); };
   for (const auto& mp : map.poses) {
+    d.preshape.push_back(mp.preshape);
+    for (const auto l : mp.contact_link) d.contact_link.push_back(tree_link(l));
+    for (const auto& c : mp.patch_p) d.patch_p.insert(d.patch_p.end(), c.begin(), c.end());
+    for (const auto& c : mp.patch_n) d.patch_n.insert(d.patch_n.end(), c.begin(), c.end());
+    for (const auto l : mp.patch_link) d.patch_link.push_back(tree_link(l));
     d.voxel.push_back(mp.voxel);
     d.orientation.push_back(mp.orientation);
     d.epsilon.push_back(mp.epsilon);

@@ -477,10 +477,13 @@ bool PassesInclusionTest(const Contact& contact, std::span<const Plane> planes, 
 }
 
 void ComputeIcr(const ContactPoints& pts, std::span<const int> initial, const GraspParams& gp, const IcrParams& params,
-                IcrScratch& sc, IcrResult& out, std::span<const std::span<const std::uint8_t>> allowed) {
+                IcrScratch& sc, IcrResult& out, std::span<const std::span<const std::uint8_t>> allowed,
+                std::span<const Contact> fixed) {
   const int n = static_cast<int>(initial.size());
+  const int nfix = static_cast<int>(fixed.size());
   const int num_points = static_cast<int>(pts.size());
-  Require(n >= 1 && n <= kMaxContacts, "{} initial contacts; need 1..{}", n, kMaxContacts);
+  Require(n + nfix >= 1 && n + nfix <= kMaxContacts, "{} initial and {} fixed contacts; need 1..{} in all", n, nfix,
+          kMaxContacts);
   Require(allowed.empty() || static_cast<int>(allowed.size()) == n, "{} reachability masks for {} fingers",
           allowed.size(), n);
   for (int i = 0; i < n; ++i) {
@@ -499,10 +502,10 @@ void ComputeIcr(const ContactPoints& pts, std::span<const int> initial, const Gr
   // Alg. 1 lines 1-2: W_init and its hull.
   const auto t0 = Clock::now();
   const int k = PrimitiveWrenchCount(gp);
-  sc.wrenches.resize(static_cast<std::size_t>(n * k));
+  sc.wrenches.resize(static_cast<std::size_t>((n + nfix) * k));
   sc.owner.resize(sc.wrenches.size());
-  for (int i = 0; i < n; ++i) {
-    PrimitiveWrenches(pts.contact(initial[static_cast<std::size_t>(i)]), gp,
+  for (int i = 0; i < n + nfix; ++i) {
+    PrimitiveWrenches(i < n ? pts.contact(initial[static_cast<std::size_t>(i)]) : fixed[static_cast<std::size_t>(i - n)], gp,
                       std::span<Wrench>(sc.wrenches).subspan(static_cast<std::size_t>(i * k), static_cast<std::size_t>(k)));
     for (int j = 0; j < k; ++j) sc.owner[static_cast<std::size_t>(i * k + j)] = i;
   }
@@ -523,9 +526,10 @@ void ComputeIcr(const ContactPoints& pts, std::span<const int> initial, const Gr
     sc.stamp = 0;
   }
 
+  if (n == 0) return;
   if (params.inclusion == InclusionTest::kSearchZone) {
     const auto tv = Clock::now();
-    BuildVertexFacets(sc.hull, n * k, sc);
+    BuildVertexFacets(sc.hull, (n + nfix) * k, sc);
     out.setup_seconds += Seconds(tv, Clock::now());
   }
   for (int i = 0; i < n; ++i) {

@@ -122,9 +122,9 @@ struct OpenHandCollider {
   std::vector<Shape> shapes;
   double extent = 0.0;  // max |center_P| + radius
 
-  OpenHandCollider(const hands::HandModel& hand) {
+  OpenHandCollider(const hands::HandModel& hand, const Eigen::VectorXd& q_open) {
     hands::HandData data;
-    hands::ForwardKinematics(hand, hand.q_open(), data);
+    hands::ForwardKinematics(hand, q_open, data);
     for (std::size_t l = 0; l < hand.links().size(); ++l)
       for (const auto& s : hand.links()[l].collisions) {
         if (!s.fcl_geometry) continue;
@@ -181,7 +181,7 @@ struct VoxelOutput {
 };
 
 struct ThreadScratch {
-  OpenHandCollider::Scratch collider;
+  std::vector<OpenHandCollider::Scratch> colliders;  // per preshape
   PlannerScratch planner;
   PlanResult result;
 };
@@ -197,16 +197,20 @@ struct MapComputation::Impl {
   MapGrid grid;
   std::vector<Eigen::Matrix3d> R_OP;
   ReachabilityIndex index;
-  OpenHandCollider collider;
+  std::vector<OpenHandCollider> colliders;  // per preshape
   double cull_radius = 0.0;
   std::vector<Eigen::AlignedBox3d> orientation_box;  // relative to p_v, O axes
-  PlannerParams planner;
-  // One finger collider for all chunks and threads: its cut-out tip meshes are built once.
+  std::vector<PlannerParams> planners;  // per preshape
+  // One finger collider for all chunks and threads: its cut-out tip meshes are built once;
+  // so are the closing fingers' models (hands with closing fingers only).
   std::shared_ptr<const FingerCollider> finger_collider;
+  std::shared_ptr<const ClosingHand> closing_hand;
+  std::shared_ptr<const ClosingObject> closing_object;
 
   Impl(const hands::HandModel& h, const hands::HandWorkspace& w, const objects::ObjectModel& o, const MapParams& p)
-      : hand(h), ws(w), object(o), params(p), collider(h) {
+      : hand(h), ws(w), object(o), params(p) {
     Validate(params);
+    for (const auto& preshape : hand.preshapes()) colliders.emplace_back(hand, preshape.q);
     const int nf = static_cast<int>(hand.fingers().size());
     Require(nf <= 16, "hand {} has {} fingers; the map's finger mask holds 16", hand.name(), nf);
     Require(ws.fingers.size() == hand.fingers().size(), "workspace has {} fingers but hand {} has {}", ws.fingers.size(),
@@ -233,89 +237,134 @@ struct MapComputation::Impl {
       for (int corner = 0; corner < 8; ++corner)
         reach = std::max(reach, b.corner(static_cast<Eigen::AlignedBox3d::CornerType>(corner)).norm());
     }
-    for (const auto& s : collider.shapes)
-      boxes_P.emplace_back(s.center_P - Eigen::Vector3d::Constant(s.radius), s.center_P + Eigen::Vector3d::Constant(s.radius));
-    cull_radius = std::max(reach, collider.extent);
+    double extent = 0.0;
+    for (const auto& collider : colliders) {
+      for (const auto& s : collider.shapes)
+        boxes_P.emplace_back(s.center_P - Eigen::Vector3d::Constant(s.radius), s.center_P + Eigen::Vector3d::Constant(s.radius));
+      extent = std::max(extent, collider.extent);
+    }
+    if (hand.has_closing_fingers()) {
+      closing_hand = std::make_shared<const ClosingHand>(hand, params.planner.closing);
+      closing_object = std::make_shared<const ClosingObject>(object, params.planner.closing);
+      // A closing finger's links stay within its reach of the palm origin (closing.h).
+      for (std::size_t f = 0; f < hand.fingers().size(); ++f) {
+        const double r = ClosingReach(*closing_hand, static_cast<int>(f));
+        if (r <= 0.0) continue;
+        boxes_P.emplace_back(Eigen::Vector3d::Constant(-r), Eigen::Vector3d::Constant(r));
+        reach = std::max(reach, r);
+      }
+    }
+    cull_radius = std::max(reach, extent);
     orientation_box.resize(R_OP.size());
     for (std::size_t o = 0; o < R_OP.size(); ++o)
       for (const auto& b : boxes_P)
         for (int corner = 0; corner < 8; ++corner)
           orientation_box[o].extend(R_OP[o] * b.corner(static_cast<Eigen::AlignedBox3d::CornerType>(corner)));
-    planner = params.planner;
+    PlannerParams planner = params.planner;
     planner.check_collision = false;  // done by the open-hand collider
     planner.suggest = false;
     planner.optimal = false;
     planner.init = InitialGrasp::kRandom;  // Alg. 10
+    for (std::size_t preshape = 0; preshape < hand.preshapes().size(); ++preshape) {
+      planner.preshape = static_cast<int>(preshape);
+      planners.push_back(planner);
+    }
     if (planner.check_goal_collision) finger_collider = std::make_shared<const FingerCollider>(hand, planner.goal_collision);
   }
 
-  // Alg. 9 for the poses of voxel v.
+  // Alg. 9 for the poses of voxel v: every orientation, and every preshape of it.
   void Voxel(std::int64_t v, ThreadScratch& sc, VoxelOutput& vo) const {
     const int n_o = static_cast<int>(R_OP.size());
-    const int nf = static_cast<int>(hand.fingers().size());
-    vo.stats.potential = n_o;
+    const int n_s = static_cast<int>(planners.size());
+    vo.stats.potential = static_cast<std::int64_t>(n_o) * n_s;
     const Eigen::Vector3d p_v = grid.Center(v);
     const Eigen::AlignedBox3d& obj_box = object.bbox_O();
     if (params.cull && BoxDistance(obj_box, p_v) > cull_radius) {
-      vo.stats.unreachable = n_o;
+      vo.stats.unreachable = vo.stats.potential;
       return;
     }
-    const Eigen::VectorXd& q_open = hand.q_open();
     for (int o = 0; o < n_o; ++o) {
       if (params.cull) {
         Eigen::AlignedBox3d b = orientation_box[static_cast<std::size_t>(o)];
         b.translate(p_v);
         if (!b.intersects(obj_box)) {
-          ++vo.stats.unreachable;
+          vo.stats.unreachable += n_s;
           continue;
         }
       }
-      ++vo.evaluated;
       Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
       X_OP.linear() = R_OP[static_cast<std::size_t>(o)];
       X_OP.translation() = p_v;
-      if (collider.Collides(object, X_OP, sc.collider)) {  // Alg. 9 line 3
-        ++vo.stats.collision;
-        continue;
+      for (int ps = 0; ps < n_s; ++ps) {
+        ++vo.evaluated;
+        if (colliders[static_cast<std::size_t>(ps)].Collides(object, X_OP, sc.colliders[static_cast<std::size_t>(ps)])) {
+          ++vo.stats.collision;  // Alg. 9 line 3
+          continue;
+        }
+        const std::uint64_t pose_index =
+            (static_cast<std::uint64_t>(v) * static_cast<std::uint64_t>(n_o) + static_cast<std::uint64_t>(o)) *
+                static_cast<std::uint64_t>(n_s) +
+            static_cast<std::uint64_t>(ps);
+        PlanPose(hand, ws, object, index, X_OP, planners[static_cast<std::size_t>(ps)], PoseSeed(params.seed, pose_index),
+                 sc.planner, sc.result);
+        const PlanResult& res = sc.result;
+        switch (res.status) {
+          case PlanStatus::kCollision: ++vo.stats.collision; continue;
+          case PlanStatus::kNoReachablePoints: ++vo.stats.unreachable; continue;
+          case PlanStatus::kOneFinger: ++vo.stats.one_finger; continue;
+          case PlanStatus::kNoInitialFc: ++vo.stats.no_fc; continue;
+          case PlanStatus::kGoalCollision: ++vo.stats.goal_collision; continue;
+          case PlanStatus::kOk: break;
+        }
+        ++vo.stats.valid;
+        vo.poses.push_back(ToMapPose(v, o, ps, res));
       }
-      const std::uint64_t pose_index = static_cast<std::uint64_t>(v) * static_cast<std::uint64_t>(n_o) + static_cast<std::uint64_t>(o);
-      PlanPose(hand, ws, object, index, X_OP, planner, PoseSeed(params.seed, pose_index), sc.planner, sc.result);
-      const PlanResult& res = sc.result;
-      switch (res.status) {
-        case PlanStatus::kCollision: ++vo.stats.collision; continue;
-        case PlanStatus::kNoReachablePoints: ++vo.stats.unreachable; continue;
-        case PlanStatus::kOneFinger: ++vo.stats.one_finger; continue;
-        case PlanStatus::kNoInitialFc: ++vo.stats.no_fc; continue;
-        case PlanStatus::kGoalCollision: ++vo.stats.goal_collision; continue;
-        case PlanStatus::kOk: break;
-      }
-      ++vo.stats.valid;
-      MapPose mp;
-      mp.voxel = static_cast<std::uint32_t>(v);
-      mp.orientation = static_cast<std::uint16_t>(o);
-      mp.epsilon = static_cast<float>(res.icr.epsilon);
-      mp.max_weight = static_cast<float>(res.weight_torque_limited);
-      mp.safe_weight = static_cast<float>(res.weight_safe);
-      mp.region_size.assign(static_cast<std::size_t>(nf), 0);
-      constexpr float kNan = std::numeric_limits<float>::quiet_NaN();
-      mp.contact_p.assign(static_cast<std::size_t>(nf), {kNan, kNan, kNan});
-      mp.contact_n.assign(static_cast<std::size_t>(nf), {kNan, kNan, kNan});
-      mp.q_goal.resize(static_cast<std::size_t>(q_open.size()));
-      for (int j = 0; j < q_open.size(); ++j) mp.q_goal[static_cast<std::size_t>(j)] = static_cast<float>(q_open[j]);
-      for (std::size_t i = 0; i < res.fingers.size(); ++i) {
-        const int f = res.fingers[i];
-        const auto fu = static_cast<std::size_t>(f);
-        mp.finger_mask = static_cast<std::uint16_t>(mp.finger_mask | (1u << f));
-        mp.region_size[fu] = static_cast<std::uint16_t>(std::min<std::size_t>(res.icr.regions[i].size(), 65535));
-        const auto& g = res.goal[i];
-        mp.contact_p[fu] = {static_cast<float>(g.p_O.x()), static_cast<float>(g.p_O.y()), static_cast<float>(g.p_O.z())};
-        mp.contact_n[fu] = {static_cast<float>(g.n_O.x()), static_cast<float>(g.n_O.y()), static_cast<float>(g.n_O.z())};
-        const auto& dofs = hand.fingers()[fu].dofs;
-        for (std::size_t k = 0; k < dofs.size(); ++k)
-          mp.q_goal[static_cast<std::size_t>(dofs[k])] = static_cast<float>(g.q[static_cast<int>(k)]);
-      }
-      vo.poses.push_back(std::move(mp));
     }
+  }
+
+  MapPose ToMapPose(std::int64_t v, int o, int ps, const PlanResult& res) const {
+    const int nf = static_cast<int>(hand.fingers().size());
+    const Eigen::VectorXd& q_open = hand.preshapes()[static_cast<std::size_t>(ps)].q;
+    constexpr float kNan = std::numeric_limits<float>::quiet_NaN();
+    auto f3 = [](const Eigen::Vector3d& x) {
+      return std::array<float, 3>{static_cast<float>(x.x()), static_cast<float>(x.y()), static_cast<float>(x.z())};
+    };
+    MapPose mp;
+    mp.voxel = static_cast<std::uint32_t>(v);
+    mp.orientation = static_cast<std::uint16_t>(o);
+    mp.preshape = static_cast<std::uint8_t>(ps);
+    mp.epsilon = static_cast<float>(res.icr.epsilon);
+    mp.max_weight = static_cast<float>(res.weight_torque_limited);
+    mp.safe_weight = static_cast<float>(res.weight_safe);
+    mp.region_size.assign(static_cast<std::size_t>(nf), 0);
+    mp.contact_p.assign(static_cast<std::size_t>(nf), {kNan, kNan, kNan});
+    mp.contact_n.assign(static_cast<std::size_t>(nf), {kNan, kNan, kNan});
+    mp.contact_link.assign(static_cast<std::size_t>(nf), -1);
+    mp.patch_p.assign(static_cast<std::size_t>(nf * kMapPatchContacts), {kNan, kNan, kNan});
+    mp.patch_n.assign(static_cast<std::size_t>(nf * kMapPatchContacts), {kNan, kNan, kNan});
+    mp.patch_link.assign(static_cast<std::size_t>(nf * kMapPatchContacts), -1);
+    mp.q_goal.resize(static_cast<std::size_t>(q_open.size()));
+    for (int j = 0; j < q_open.size(); ++j) mp.q_goal[static_cast<std::size_t>(j)] = static_cast<float>(q_open[j]);
+    for (std::size_t i = 0; i < res.fingers.size(); ++i) {
+      const int f = res.fingers[i];
+      const auto fu = static_cast<std::size_t>(f);
+      mp.finger_mask = static_cast<std::uint16_t>(mp.finger_mask | (1u << f));
+      mp.region_size[fu] = static_cast<std::uint16_t>(std::min<std::size_t>(res.icr.regions[i].size(), 65535));
+      const auto& g = res.goal[i];
+      mp.contact_p[fu] = f3(g.p_O);
+      mp.contact_n[fu] = f3(g.n_O);
+      mp.contact_link[fu] = static_cast<std::int16_t>(g.method == hands::GraspMethod::kIcr ? hand.fingers()[fu].tip_link : g.link);
+      for (int k = 1; k < g.num_contacts && k <= kMapPatchContacts; ++k) {
+        const std::size_t slot = fu * kMapPatchContacts + static_cast<std::size_t>(k - 1);
+        mp.patch_p[slot] = f3(g.contacts[static_cast<std::size_t>(k)].p_O);
+        mp.patch_n[slot] = f3(g.contacts[static_cast<std::size_t>(k)].n_O);
+        mp.patch_link[slot] = static_cast<std::int16_t>(g.contacts[static_cast<std::size_t>(k)].link);
+      }
+      const auto& dofs = hand.fingers()[fu].dofs;
+      for (std::size_t k = 0; k < dofs.size(); ++k)
+        mp.q_goal[static_cast<std::size_t>(dofs[k])] = static_cast<float>(g.q[static_cast<int>(k)]);
+    }
+    return mp;
   }
 };
 
@@ -334,11 +383,14 @@ MapChunk MapComputation::Compute(std::int64_t first_voxel, std::int64_t last_vox
   const std::int64_t n_c = im.grid.num_voxels();
   const std::int64_t first = std::clamp<std::int64_t>(first_voxel, 0, n_c);
   const std::int64_t last = std::clamp<std::int64_t>(last_voxel, first, n_c);
-  const int n_o = static_cast<int>(im.R_OP.size());
+  const int n_o = static_cast<int>(im.R_OP.size() * im.planners.size());
   std::vector<VoxelOutput> out(static_cast<std::size_t>(last - first));
   oneapi::tbb::enumerable_thread_specific<ThreadScratch> scratch([&] {
     ThreadScratch s;
+    s.colliders.resize(im.colliders.size());
     s.planner.finger_collider = im.finger_collider;
+    s.planner.closing_hand = im.closing_hand;
+    s.planner.closing_object = im.closing_object;
     return s;
   });
   std::atomic<std::int64_t> done{0}, valid{0};
@@ -424,6 +476,7 @@ GraspMap MapComputation::Assemble(std::vector<MapChunk> chunks) const {
   map.l_hand = im.l_hand;
   for (const auto& R : im.R_OP) map.orientations.push_back(Eigen::Quaterniond(R).cast<float>());
   map.num_fingers = static_cast<int>(im.hand.fingers().size());
+  map.num_preshapes = static_cast<int>(im.planners.size());
   map.num_joints = static_cast<int>(im.hand.q_open().size());
   std::sort(chunks.begin(), chunks.end(), [](const MapChunk& a, const MapChunk& b) { return a.first_voxel < b.first_voxel; });
   std::int64_t next = 0;
@@ -459,8 +512,10 @@ void IndexGraspMap(GraspMap& map) {
     Require(v < n_c, "pose {} has voxel {}; the grid has {}", i, v, n_c);
     if (i > 0) {
       const auto& a = map.poses[i - 1];
-      Require(a.voxel < v || (a.voxel == v && a.orientation < map.poses[i].orientation),
-              "poses not sorted by (voxel, orientation) at pose {}", i);
+      const auto& b = map.poses[i];
+      Require(a.voxel < v || (a.voxel == v && (a.orientation < b.orientation ||
+                                                (a.orientation == b.orientation && a.preshape < b.preshape))),
+              "poses not sorted by (voxel, orientation, preshape) at pose {}", i);
     }
     voxels[i] = v;
   }

@@ -47,6 +47,9 @@ void Validate(const PlannerParams& p, std::string_view where) {
   Require(p.ik_iterations >= 0, "ik_iterations = {} in {}; need >= 0", p.ik_iterations, where);
   Require(std::isfinite(p.ik_damping) && p.ik_damping >= 0.0, "ik_damping = {} in {}; need >= 0", p.ik_damping, where);
   Validate(p.goal_collision, where);
+  Validate(p.closing, where);
+  Require(p.preshape >= 0 && p.preshape < hands::kMaxPreshapes, "preshape = {} in {}; need 0..{}", p.preshape, where,
+          hands::kMaxPreshapes - 1);
   Require(std::isfinite(p.friction_safety) && p.friction_safety >= 1.0 && p.friction_safety <= 10.0,
           "friction_safety = {} in {}; need 1..10", p.friction_safety, where);
 }
@@ -59,6 +62,17 @@ const FingerCollider& EnsureFingerCollider(const hands::HandModel& hand, const F
       c->params().trim_size != params.trim_size)
     sc.finger_collider = std::make_shared<const FingerCollider>(hand, params);
   return *sc.finger_collider;
+}
+
+const ClosingHand& EnsureClosingHand(const hands::HandModel& hand, const ClosingParams& params, PlannerScratch& sc) {
+  if (!sc.closing_hand || !sc.closing_hand->BuiltFrom(hand, params)) sc.closing_hand = std::make_shared<const ClosingHand>(hand, params);
+  return *sc.closing_hand;
+}
+
+const ClosingObject& EnsureClosingObject(const objects::ObjectModel& object, const ClosingParams& params, PlannerScratch& sc) {
+  if (!sc.closing_object || !sc.closing_object->BuiltFrom(object, params.sample_spacing))
+    sc.closing_object = std::make_shared<const ClosingObject>(object, params);
+  return *sc.closing_object;
 }
 
 bool HandCollides(const hands::HandModel& hand, const Eigen::VectorXd& q, const objects::ObjectModel& object,
@@ -167,8 +181,9 @@ const ReachablePoint* FindReachable(const FingerReach& reach, int point) {
 
 namespace {
 
-// One candidate grasp: finger fingers[i] on shell point points[i]. The fingertip spheres
-// must not overlap (centres c = p - r n stay r_i + r_j apart), then the force-closure test.
+// One candidate grasp: finger fingers[i] on shell point points[i], with the closing
+// fingers' contacts sc.fixed. The fingertip spheres must not overlap (centres c = p - r n
+// stay r_i + r_j apart), then the force-closure test.
 bool TipsApartAndForceClosure(const hands::HandModel& hand, std::span<const int> fingers, std::span<const int> points,
                               const ContactPoints& pts, const GraspParams& gp, PlannerScratch& sc) {
   const std::size_t n = points.size();
@@ -176,8 +191,9 @@ bool TipsApartAndForceClosure(const hands::HandModel& hand, std::span<const int>
   // moment about the line through them, so W has rank <= 5 and TestForceClosure answers
   // kRankDeficient (after the wrenches and an eigen decomposition). Half of Alg. 10's
   // picks are such pairs on a mesh hand.
-  if (n == 2 && gp.contact_model != ContactModel::kSoftFinger) return false;
-  sc.contacts.resize(n);
+  if (n + sc.fixed.size() == 2 && gp.contact_model != ContactModel::kSoftFinger) return false;
+  sc.contacts.resize(n + sc.fixed.size());
+  for (std::size_t j = 0; j < sc.fixed.size(); ++j) sc.contacts[n + j] = sc.fixed[j];
   for (std::size_t i = 0; i < n; ++i) {
     sc.contacts[i] = pts.contact(points[i]);
     const double r_i = hand.fingers()[static_cast<std::size_t>(fingers[i])].radius;
@@ -198,6 +214,10 @@ bool SeparatesEveryPick(std::span<const int> fingers, const ReachabilityResult& 
   if (sc.separation.isZero()) return false;
   const auto k = static_cast<std::size_t>(PrimitiveWrenchCount(gp));
   sc.union_wrenches.clear();
+  for (const Contact& c : sc.fixed) {
+    sc.union_wrenches.resize(sc.union_wrenches.size() + k);
+    PrimitiveWrenches(c, gp, std::span<Wrench>(sc.union_wrenches).last(k));
+  }
   for (const int f : fingers)
     for (const auto& rp : reach.fingers[static_cast<std::size_t>(f)].points) {
       sc.union_wrenches.resize(sc.union_wrenches.size() + k);
@@ -334,23 +354,39 @@ void GoalWeights(const hands::HandModel& hand, const hands::HandWorkspace& ws, c
   const auto& shell = object.shell();
   const ContactPoints pts = PointsOf(shell);
   const Eigen::Isometry3d X_PO = X_OP.inverse();
-  const std::size_t n = out.goal.size();
   const Wrench d = GravityDirection(params.gravity_O);
-  sc.finger_contacts.resize(n);
-  sc.contacts.resize(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    const auto& g = out.goal[i];
-    const auto& finger = hand.fingers()[static_cast<std::size_t>(g.finger)];
-    FingerContact& fc = sc.finger_contacts[i];
-    fc.contact = pts.contact(g.point);
-    sc.contacts[i] = fc.contact;
-    fc.J_O = X_OP.linear() * TipPointJacobian(finger, g.q, X_PO * g.p_O);
+  // One contact per icr finger (its goal point on the tip link), every contact of a
+  // closing finger (on the links that touch), each with its own link's Jacobian; joints
+  // that carry several contacts share their limits (ShareTorqueLimits).
+  sc.finger_contacts.clear();
+  sc.contacts.clear();
+  std::array<std::span<const int>, kMaxContacts> dofs;
+  auto add = [&](const hands::Finger& finger, const Contact& contact, const ContactJacobian& J_P) {
+    Require(sc.finger_contacts.size() < static_cast<std::size_t>(kMaxContacts), "hand {}: a grasp of more than {} contacts",
+            hand.name(), kMaxContacts);
+    FingerContact fc;
+    fc.contact = contact;
+    fc.J_O = X_OP.linear() * J_P;
     fc.tau_max.resize(static_cast<int>(finger.dofs.size()));
     for (std::size_t k = 0; k < finger.dofs.size(); ++k) {
       const int joint = hand.dof_joints()[static_cast<std::size_t>(finger.dofs[k])];
       fc.tau_max[static_cast<int>(k)] = hand.joints()[static_cast<std::size_t>(joint)].effort;
     }
+    dofs[sc.finger_contacts.size()] = finger.dofs;
+    sc.finger_contacts.push_back(fc);
+    sc.contacts.push_back(contact);
+  };
+  for (const auto& g : out.goal) {
+    const auto& finger = hand.fingers()[static_cast<std::size_t>(g.finger)];
+    if (g.method == hands::GraspMethod::kIcr) {
+      add(finger, pts.contact(g.point), TipPointJacobian(finger, g.q, X_PO * g.p_O));
+      continue;
+    }
+    for (const ClosingContact& c : g.contact_span())
+      add(finger, MakeContact(c.p_O, c.n_O), hands::ChainPointJacobian(finger, g.q, c.step, X_PO * c.p_O));
   }
+  const std::size_t n = sc.finger_contacts.size();
+  ShareTorqueLimits(sc.finger_contacts, std::span<const std::span<const int>>(dofs.data(), n));
   ShootRayTorqueLimited(sc.finger_contacts, gp, d, params.ray, sc.ray, sc.ray_result);
   out.weight_torque_limited = sc.ray_result.status == RayStatus::kNotForceClosure ? 0.0 : sc.ray_result.t;
   out.weight_safe = out.weight_torque_limited;
@@ -362,7 +398,11 @@ void GoalWeights(const hands::HandModel& hand, const hands::HandWorkspace& ws, c
   }
   ShootRayUnitNormal(sc.contacts, gp, d, params.ray, sc.ray, sc.ray_result);
   out.weight_unit_normal = sc.ray_result.status == RayStatus::kNotForceClosure ? 0.0 : sc.ray_result.t;
-  if (params.optimal) {
+  // Alg. 7 chooses one point per region: for grasps of icr fingers only (a closing
+  // finger's contacts are where it stops, not a region to choose from).
+  const bool all_icr = std::all_of(out.goal.begin(), out.goal.end(),
+                                   [](const GoalContact& g) { return g.method == hands::GraspMethod::kIcr; });
+  if (params.optimal && all_icr) {
     // Alg. 7 over the regions: every point of each (disjoint) region as a candidate with
     // its refined configuration, contact Jacobian and the finger's torque limits.
     sc.candidates.resize(n);
@@ -420,10 +460,27 @@ class PosePlan {
   // next clear force-closure pick with kRandom). False with out.status set when none has.
   bool RegionsAndGoal();
   void Weights() { GoalWeights(hand_, ws_, object_, X_OP_, gp_, params_, seed_, sc_, out_); }
+  // Whether any grasp finger aims (method icr): then Alg. 10 and Alg. 4 run over those,
+  // with the closing fingers' contacts fixed; else the closing contacts are the grasp.
+  bool HasIcrFingers() const { return n_ > 0; }
+  // A grasp of closing fingers only: force closure, fingers apart, epsilon. False with
+  // out.status set when it fails.
+  bool ClosingOnly();
+  // out.fingers, initial, regions and goal over every grasp finger, ascending, from the
+  // icr part and the closing fingers (whatever stage the plan ended at).
+  void Merge(bool with_goal);
 
  private:
   void Suggestion() {
-    if (params_.suggest) Suggest(hand_, ws_, object_, X_OP_, gp_, params_, sc_, out_);
+    // The suggestion aims fingertips at shell points: hands whose fingers all aim.
+    if (params_.suggest && !hand_.has_closing_fingers()) Suggest(hand_, ws_, object_, X_OP_, gp_, params_, sc_, out_);
+  }
+  // Every closing finger of the grasp clear of icr finger fingers[i] at q (link checks).
+  bool ClearOfClosing(std::size_t i, const hands::FingerQ& q) {
+    if (!links_) return true;
+    for (const std::size_t c : sc_.close_fingers)
+      if (FingersTouch(*links_, hand_, out_.fingers[i], q, static_cast<int>(c), out_.closing[c].q, sc_.finger_scratch)) return false;
+    return true;
   }
   // Per grasp finger i and reachable point k: the stored configuration refined by IK onto
   // it and, with link checks, whether its closing motion is clear; computed once per pose.
@@ -469,34 +526,71 @@ class PosePlan {
 
 bool PosePlan::CollisionAndReach(const ReachabilityIndex& index) {
   const int nf = static_cast<int>(hand_.fingers().size());
+  Require(params_.preshape < static_cast<int>(hand_.preshapes().size()), "preshape = {} for hand {}; it has {} (0..{})",
+          params_.preshape, hand_.name(), hand_.preshapes().size(), hand_.preshapes().size() - 1);
+  out_.preshape = params_.preshape;
   out_.reachable.assign(static_cast<std::size_t>(nf), 0);
+  out_.closing.assign(static_cast<std::size_t>(nf), FingerClosing{});
+  sc_.fixed.clear();
+  sc_.fixed_finger.clear();
+  sc_.close_fingers.clear();
   const auto t0 = Clock::now();
-  const bool collides = params_.check_collision && HandCollides(hand_, hand_.q_open(), object_, X_OP_, sc_.hand_data);
+  const Eigen::VectorXd& q_open = hand_.preshapes()[static_cast<std::size_t>(params_.preshape)].q;
+  const bool collides = params_.check_collision && HandCollides(hand_, q_open, object_, X_OP_, sc_.hand_data);
   const auto tc = Clock::now();
   out_.collision_seconds = Seconds(t0, tc);
   if (collides) {
     out_.status = PlanStatus::kCollision;
     return false;
   }
-  ComputeReachableSets(hand_, ws_, object_, index, X_OP_, gp_.mu, sc_.reach_scratch, sc_.reach);
+  bool any_icr = false;
+  for (int f = 0; f < nf; ++f) any_icr = any_icr || hand_.fingers()[static_cast<std::size_t>(f)].method == hands::GraspMethod::kIcr;
+  if (any_icr) ComputeReachableSets(hand_, ws_, object_, index, X_OP_, gp_.mu, sc_.reach_scratch, sc_.reach);
+  // Closing fingers (closing.h): each closes from the preshape until its links touch.
+  const ClosingHand* closing_hand = hand_.has_closing_fingers() ? &EnsureClosingHand(hand_, params_.closing, sc_) : nullptr;
+  const ClosingObject* closing_object = closing_hand ? &EnsureClosingObject(object_, params_.closing, sc_) : nullptr;
+  int grasp_fingers = 0;
   for (int f = 0; f < nf; ++f) {
-    out_.reachable[static_cast<std::size_t>(f)] = static_cast<int>(sc_.reach.fingers[static_cast<std::size_t>(f)].points.size());
-    if (out_.reachable[static_cast<std::size_t>(f)] > 0 && (params_.fingers >> f & 1u)) out_.fingers.push_back(f);
+    const auto fu = static_cast<std::size_t>(f);
+    const bool allowed = (params_.fingers >> f & 1u) != 0;
+    if (hand_.fingers()[fu].method == hands::GraspMethod::kIcr) {
+      out_.reachable[fu] = static_cast<int>(sc_.reach.fingers[fu].points.size());
+      if (out_.reachable[fu] > 0 && allowed) {
+        out_.fingers.push_back(f);
+        ++grasp_fingers;
+      }
+      continue;
+    }
+    if (!allowed) continue;
+    FingerClosing& c = out_.closing[fu];
+    CloseFinger(*closing_hand, *closing_object, hand_, X_OP_, f, params_.preshape, sc_.closing_scratch, c);
+    out_.reachable[fu] = c.num_contacts;
+    if (c.status != ClosingStatus::kContact) continue;
+    sc_.close_fingers.push_back(fu);
+    ++grasp_fingers;
+    for (const ClosingContact& k : c.contact_span()) {
+      sc_.fixed.push_back(MakeContact(k.p_O, k.n_O));
+      sc_.fixed_finger.push_back(f);
+    }
   }
   out_.reach_seconds = Seconds(tc, Clock::now());
-  if (out_.fingers.empty()) {
+  n_ = out_.fingers.size();
+  if (grasp_fingers == 0) {
     out_.status = PlanStatus::kNoReachablePoints;
     return false;
   }
-  if (out_.fingers.size() == 1) {
+  if (grasp_fingers == 1) {
     out_.status = PlanStatus::kOneFinger;
     Suggestion();
     return false;
   }
-  n_ = out_.fingers.size();
+  Require(static_cast<int>(out_.fingers.size() + sc_.fixed.size()) <= kMaxContacts,
+          "hand {}: {} contacts in one grasp; at most {} (lower [closing] max_contacts)", hand_.name(),
+          out_.fingers.size() + sc_.fixed.size(), kMaxContacts);
+  links_ = params_.check_goal_collision ? &EnsureFingerCollider(hand_, params_.goal_collision, sc_) : nullptr;
+  if (n_ == 0) return true;
   sc_.contacts.resize(n_);
   out_.initial.assign(n_, -1);
-  links_ = params_.check_goal_collision ? &EnsureFingerCollider(hand_, params_.goal_collision, sc_) : nullptr;
   sc_.point_goals.resize(n_);
   if (++sc_.pose_stamp == 0) {  // wrapped: forget every entry once
     for (auto& v : sc_.point_goals) v.clear();
@@ -510,6 +604,80 @@ bool PosePlan::CollisionAndReach(const ReachabilityIndex& index) {
   for (const int f : out_.fingers) combos *= out_.reachable[static_cast<std::size_t>(f)];
   cap_ = static_cast<int>(std::min<double>(params_.max_tries, combos));
   return true;
+}
+
+bool PosePlan::ClosingOnly() {
+  const auto t1 = Clock::now();
+  out_.tries = 1;
+  L1WrenchSet(sc_.fixed, gp_, sc_.wrenches, sc_.owner);
+  const bool fc = TestForceClosure(sc_.wrenches, sc_.fc) == ForceClosure::kForceClosure;
+  out_.init_seconds = Seconds(t1, Clock::now());
+  if (!fc) {
+    out_.status = PlanStatus::kNoInitialFc;
+    return false;
+  }
+  if (links_)
+    for (std::size_t a = 0; a < sc_.close_fingers.size(); ++a)
+      for (std::size_t b = 0; b < a; ++b) {
+        const std::size_t fa = sc_.close_fingers[a], fb = sc_.close_fingers[b];
+        if (FingersTouch(*links_, hand_, static_cast<int>(fa), out_.closing[fa].q, static_cast<int>(fb), out_.closing[fb].q,
+                         sc_.finger_scratch)) {
+          out_.status = PlanStatus::kGoalCollision;
+          out_.goal_failure = FingerCollision::kTouchesFinger;
+          ++out_.goal_rejections;
+          return false;
+        }
+      }
+  // Epsilon of the grasp (the hull of its wrenches); there are no regions to grow.
+  const auto t2 = Clock::now();
+  ComputeIcr(pts_, {}, gp_, params_.icr, sc_.icr, out_.icr, {}, sc_.fixed);
+  out_.icr_seconds = Seconds(t2, Clock::now());
+  return true;
+}
+
+void PosePlan::Merge(bool with_goal) {
+  if (sc_.close_fingers.empty()) return;  // an icr grasp as it is
+  std::vector<int> fingers;
+  std::vector<int> initial;
+  std::vector<std::vector<int>> regions;
+  std::vector<GoalContact> goal;
+  const bool have_goal = with_goal && out_.goal.size() == n_;
+  std::size_t i = 0, c = 0;
+  while (i < n_ || c < sc_.close_fingers.size()) {
+    const bool take_icr = c == sc_.close_fingers.size() ||
+                          (i < n_ && static_cast<std::size_t>(out_.fingers[i]) < sc_.close_fingers[c]);
+    if (take_icr) {
+      fingers.push_back(out_.fingers[i]);
+      initial.push_back(i < out_.initial.size() ? out_.initial[i] : -1);
+      regions.push_back(i < out_.icr.regions.size() ? std::move(out_.icr.regions[i]) : std::vector<int>{});
+      if (have_goal) goal.push_back(out_.goal[i]);
+      ++i;
+      continue;
+    }
+    const std::size_t f = sc_.close_fingers[c++];
+    const FingerClosing& cl = out_.closing[f];
+    fingers.push_back(static_cast<int>(f));
+    initial.push_back(-1);
+    regions.emplace_back();
+    if (!have_goal) continue;
+    GoalContact g;
+    g.finger = static_cast<int>(f);
+    g.method = hands::GraspMethod::kClose;
+    g.q = cl.q;
+    g.p_O = cl.contacts[0].p_O;
+    g.n_O = cl.contacts[0].n_O;
+    g.link = cl.contacts[0].link;
+    g.contacts = cl.contacts;
+    g.num_contacts = cl.num_contacts;
+    hands::FingertipState st;
+    hands::FingertipKinematics(hand_.fingers()[f], cl.q, st);
+    g.tip_center_O = X_OP_ * st.p_PC;
+    goal.push_back(g);
+  }
+  out_.fingers = std::move(fingers);
+  out_.initial = std::move(initial);
+  out_.icr.regions = std::move(regions);
+  out_.goal = std::move(goal);
 }
 
 const PointGoal& PosePlan::Goal(std::size_t i, std::size_t k) {
@@ -529,7 +697,7 @@ const PointGoal& PosePlan::Goal(std::size_t i, std::size_t k) {
 
 bool PosePlan::PickIsClear() {
   for (std::size_t i = 0; i < n_; ++i)
-    if (GoalAt(i, out_.initial[i]).state != PointGoal::kClear) return false;
+    if (GoalAt(i, out_.initial[i]).state != PointGoal::kClear || !ClearOfClosing(i, GoalAt(i, out_.initial[i]).q)) return false;
   for (std::size_t i = 0; i < n_; ++i)
     for (std::size_t j = 0; j < i; ++j)
       if (FingersTouchAt(i, GoalAt(i, out_.initial[i]).q, j, GoalAt(j, out_.initial[j]).q)) return false;
@@ -648,6 +816,10 @@ bool PosePlan::FingerGoal(std::size_t i, GoalContact& g) {
         ++out_.goal_rejections;
         return true;
       }
+    if (!ClearOfClosing(i, pg.q)) {
+      ++out_.goal_rejections;
+      return true;
+    }
     return false;
   };
   g.ik_error = std::numeric_limits<double>::infinity();
@@ -683,7 +855,7 @@ bool PosePlan::RegionsAndGoal() {
     // Alg. 4: ICRs restricted to the reachable sets.
     sc_.mask_views.clear();
     for (const int f : out_.fingers) sc_.mask_views.emplace_back(sc_.reach.fingers[static_cast<std::size_t>(f)].mask);
-    ComputeIcr(pts_, out_.initial, gp_, params_.icr, sc_.icr, out_.icr, sc_.mask_views);
+    ComputeIcr(pts_, out_.initial, gp_, params_.icr, sc_.icr, out_.icr, sc_.mask_views, sc_.fixed);
     const auto t3 = Clock::now();
     out_.icr_seconds += Seconds(t2, t3);
     if (out_.icr.status != IcrStatus::kOk) {  // cannot happen for a force-closure pick; kept exact
@@ -742,7 +914,13 @@ void PlanPose(const hands::HandModel& hand, const hands::HandWorkspace& ws, cons
               std::uint64_t seed, PlannerScratch& sc, PlanResult& out) {
   out = PlanResult{};
   PosePlan plan(hand, ws, object, X_OP, params, seed, sc, out);
-  if (!plan.CollisionAndReach(index) || !plan.FindInitialGrasp() || !plan.RegionsAndGoal()) return;
+  if (!plan.CollisionAndReach(index)) {
+    if (out.status != PlanStatus::kCollision) plan.Merge(false);
+    return;
+  }
+  const bool goal = plan.HasIcrFingers() ? plan.FindInitialGrasp() && plan.RegionsAndGoal() : plan.ClosingOnly();
+  plan.Merge(goal);
+  if (!goal) return;
   const auto t4 = Clock::now();
   plan.Weights();
   out.weight_seconds = Seconds(t4, Clock::now());

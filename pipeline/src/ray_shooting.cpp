@@ -32,6 +32,31 @@ void Validate(const FingerContact& c, std::string_view where) {
             l, c.tau_max(l));
 }
 
+void ShareTorqueLimits(std::span<FingerContact> contacts, std::span<const std::span<const int>> dofs) {
+  Require(dofs.size() == contacts.size(), "ShareTorqueLimits: {} dof lists for {} contacts", dofs.size(), contacts.size());
+  constexpr double kMovesJoint = 1e-12;  // m per rad (or m): a column that moves the contact point at all
+  std::array<std::pair<int, int>, kMaxContacts * kMaxContactJoints> counts{};  // (dof, contacts)
+  std::size_t used = 0;
+  auto slot = [&](int dof) -> int& {
+    for (std::size_t i = 0; i < used; ++i)
+      if (counts[i].first == dof) return counts[i].second;
+    Require(used < counts.size(), "ShareTorqueLimits: more than {} joints", counts.size());
+    counts[used] = {dof, 0};
+    return counts[used++].second;
+  };
+  for (std::size_t i = 0; i < contacts.size(); ++i) {
+    Require(static_cast<Eigen::Index>(dofs[i].size()) == contacts[i].J_O.cols(), "ShareTorqueLimits: contact {} has {} dofs for {} columns",
+            i, dofs[i].size(), contacts[i].J_O.cols());
+    for (std::size_t k = 0; k < dofs[i].size(); ++k)
+      if (contacts[i].J_O.col(static_cast<Eigen::Index>(k)).norm() > kMovesJoint) ++slot(dofs[i][k]);
+  }
+  for (std::size_t i = 0; i < contacts.size(); ++i)
+    for (std::size_t k = 0; k < dofs[i].size(); ++k) {
+      const int n = slot(dofs[i][k]);
+      if (n > 1) contacts[i].tau_max[static_cast<Eigen::Index>(k)] /= n;
+    }
+}
+
 Wrench GravityDirection(const Eigen::Vector3d& gravity_O) {
   Wrench d;
   d << gravity_O.normalized(), Eigen::Vector3d::Zero();

@@ -75,6 +75,8 @@ constexpr const char* kDigestAttribute = "content_digest";
 
 template <class T>
 hid_t NativeType();
+template <> hid_t NativeType<std::uint8_t>() { return H5T_NATIVE_UINT8; }
+template <> hid_t NativeType<std::int16_t>() { return H5T_NATIVE_INT16; }
 template <> hid_t NativeType<std::uint16_t>() { return H5T_NATIVE_UINT16; }
 template <> hid_t NativeType<std::uint32_t>() { return H5T_NATIVE_UINT32; }
 template <> hid_t NativeType<std::int32_t>() { return H5T_NATIVE_INT32; }
@@ -87,6 +89,8 @@ template <class T>
 constexpr const char* TypeName() {
   if constexpr (std::is_same_v<T, float>) return "f32";
   else if constexpr (std::is_same_v<T, double>) return "f64";
+  else if constexpr (std::is_same_v<T, std::uint8_t>) return "u8";
+  else if constexpr (std::is_same_v<T, std::int16_t>) return "i16";
   else if constexpr (std::is_same_v<T, std::uint16_t>) return "u16";
   else if constexpr (std::is_same_v<T, std::uint32_t>) return "u32";
   else if constexpr (std::is_same_v<T, std::int32_t>) return "i32";
@@ -96,6 +100,8 @@ constexpr const char* TypeName() {
 
 template <class T>
 hid_t FileType();
+template <> hid_t FileType<std::uint8_t>() { return H5T_STD_U8LE; }
+template <> hid_t FileType<std::int16_t>() { return H5T_STD_I16LE; }
 template <> hid_t FileType<std::uint16_t>() { return H5T_STD_U16LE; }
 template <> hid_t FileType<std::uint32_t>() { return H5T_STD_U32LE; }
 template <> hid_t FileType<std::int32_t>() { return H5T_STD_I32LE; }
@@ -383,6 +389,7 @@ class Reader {
 std::size_t MapData::data_bytes() const {
   return voxel.size() * 4 + orientation.size() * 2 + epsilon.size() * 4 + region_size.size() * 2 + q_goal.size() * 4 +
          contact_p.size() * 4 + contact_n.size() * 4 + max_weight.size() * 4 + safe_weight.size() * 4 + finger_mask.size() * 2 +
+         preshape.size() + contact_link.size() * 2 + patch_p.size() * 4 + patch_n.size() * 4 + patch_link.size() * 2 +
          valid_count.size() * 2 + first_pose.size() * 4 + nearest_valid.size() * 4 + orientations.size() * 4;
 }
 
@@ -442,6 +449,11 @@ std::vector<std::string> DiffMaps(const MapData& a, const MapData& b) {
   DiffColumn("/poses/max_weight", a.max_weight, b.max_weight, d);
   DiffColumn("/poses/safe_weight", a.safe_weight, b.safe_weight, d);
   DiffColumn("/poses/finger_mask", a.finger_mask, b.finger_mask, d);
+  DiffColumn("/poses/preshape", a.preshape, b.preshape, d);
+  DiffColumn("/poses/contact_link", a.contact_link, b.contact_link, d);
+  DiffColumn("/poses/patch_p", a.patch_p, b.patch_p, d);
+  DiffColumn("/poses/patch_n", a.patch_n, b.patch_n, d);
+  DiffColumn("/poses/patch_link", a.patch_link, b.patch_link, d);
   DiffColumn("/voxels/valid_count", a.valid_count, b.valid_count, d);
   DiffColumn("/voxels/first_pose", a.first_pose, b.first_pose, d);
   DiffColumn("/voxels/nearest_valid", a.nearest_valid, b.nearest_valid, d);
@@ -469,6 +481,10 @@ std::vector<std::string> DiffMaps(const MapData& a, const MapData& b) {
     DiffColumn("/hand tip_radius", x.tip_radius, y.tip_radius, d);
     DiffColumn("/hand finger_dofs", x.finger_dofs, y.finger_dofs, d);
     DiffValue("/hand contact_model", x.contact_model, y.contact_model, d);
+    DiffColumn("/hand finger_method", x.finger_method, y.finger_method, d);
+    DiffValue("/hand preshape_names", fmt::format("{}", fmt::join(x.preshape_names, ",")),
+              fmt::format("{}", fmt::join(y.preshape_names, ",")), d);
+    DiffColumn("/hand preshape_q", x.preshape_q, y.preshape_q, d);
     DiffColumn("/hand/sphere_link", x.sphere_link, y.sphere_link, d);
     DiffColumn("/hand/sphere_center", x.sphere_center, y.sphere_center, d);
     DiffColumn("/hand/sphere_radius", x.sphere_radius, y.sphere_radius, d);
@@ -535,6 +551,22 @@ void CheckHand(const HandGeometry& h, const MapData& m, const std::string& where
     Require(h.tip_radius[f] > 0.0, "{}: /hand tip_radius value {} = {}; need > 0", where, f, h.tip_radius[f]);
     for (std::size_t q = 0; q < Q; ++q)
       Require(h.finger_dofs[f * Q + q] <= 1, "{}: /hand finger_dofs [{}, {}] = {}; need 0 or 1", where, f, q, h.finger_dofs[f * Q + q]);
+  }
+  const std::size_t NS = h.preshape_names.size();
+  Require(h.finger_method.size() == F, "{}: /hand finger_method has {} values; need {} (the fingers)", where,
+          h.finger_method.size(), F);
+  for (std::size_t f = 0; f < F; ++f)
+    Require(h.finger_method[f] == 0 || h.finger_method[f] == 1, "{}: /hand finger_method value {} = {}; need 0 (icr) or 1 (close)",
+            where, f, h.finger_method[f]);
+  Require(NS >= 1 && NS <= 255 && h.preshape_q.size() == NS * Q, "{}: /hand has {} preshape names and {} preshape_q values; "
+          "need 1..255 names and {} values each", where, NS, h.preshape_q.size(), Q);
+  for (std::size_t i = 0; i < NS; ++i) {
+    Require(!h.preshape_names[i].empty(), "{}: /hand preshape_names entry {} is empty", where, i);
+    for (std::size_t q = 0; q < Q; ++q) {
+      const double v = h.preshape_q[i * Q + q];
+      Require(std::isfinite(v) && v >= h.dof_lower[q] - 1e-9 && v <= h.dof_upper[q] + 1e-9,
+              "{}: /hand preshape_q [{}, {}] = {}; need {}..{} (the joint's limits)", where, i, q, v, h.dof_lower[q], h.dof_upper[q]);
+    }
   }
   const std::size_t S = h.sphere_radius.size();
   Require(h.sphere_link.size() == S && h.sphere_center.size() == 3 * S, "{}: /hand sphere columns of different lengths ({} radii)",
@@ -606,7 +638,24 @@ void CheckValues(const MapData& m, const std::string& where) {
     Require(mask != 0 && (mask >> F) == 0, "{}: /poses/finger_mask[{}] = {}; need 1..{}", where, i, mask, (1u << F) - 1);
     for (std::size_t j = 0; j < Q; ++j)
       Require(std::isfinite(m.q_goal[i * Q + j]), "{}: /poses/q_goal[{}, {}] = {}; need finite", where, i, j, m.q_goal[i * Q + j]);
+    const std::int64_t L = m.hand ? static_cast<std::int64_t>(m.hand->num_links()) : 0;
+    auto link_ok = [&](std::int16_t l) { return l == -1 || (l >= 0 && l < L); };
     for (std::size_t f = 0; f < F; ++f) {
+      const std::int16_t link = m.contact_link[i * F + f];
+      Require(link_ok(link) && (((mask >> f) & 1u) || link == -1), "{}: /poses/contact_link[{}, {}] = {}; need -1{}", where, i, f,
+              link, L > 0 ? fmt::format(" or a /hand link 0..{} for a grasp finger", L - 1) : std::string());
+      for (int k = 0; k < kPatchContacts; ++k) {
+        const std::size_t at = (i * F + f) * kPatchContacts + static_cast<std::size_t>(k);
+        const std::int16_t pl = m.patch_link[at];
+        const float* p = &m.patch_p[at * 3];
+        const float* n = &m.patch_n[at * 3];
+        const double nn = std::sqrt(double(n[0]) * n[0] + double(n[1]) * n[1] + double(n[2]) * n[2]);
+        Require(link_ok(pl) && (pl == -1 || (((mask >> f) & 1u) && std::isfinite(p[0]) && std::isfinite(p[1]) &&
+                                             std::isfinite(p[2]) && std::abs(nn - 1.0) < kUnitTolerance)),
+                "{}: /poses row {} finger {} further contact {}: link {}, point ({}, {}, {}), normal ({}, {}, {}); need link -1, "
+                "or a /hand link of a grasp finger with a finite point and a unit normal", where, i, f, k, pl, p[0], p[1], p[2],
+                n[0], n[1], n[2]);
+      }
       if (!((mask >> f) & 1u)) continue;
       const float* p = &m.contact_p[(i * F + f) * 3];
       const float* n = &m.contact_n[(i * F + f) * 3];
@@ -644,18 +693,28 @@ void CheckConsistent(const MapData& m, const std::string& where) {
           "{}: friction_safety = {} at /poses; need 1..10 (or 0: no safe_weight)", where, m.attrs.friction_safety);
   rows(m.safe_weight.size(), m.has_safe_weight() ? 1 : 0, "safe_weight");
   rows(m.finger_mask.size(), 1, "finger_mask");
+  rows(m.preshape.size(), 1, "preshape");
+  rows(m.contact_link.size(), F, "contact_link");
+  rows(m.patch_p.size(), F * kPatchContacts * 3, "patch_p");
+  rows(m.patch_n.size(), F * kPatchContacts * 3, "patch_n");
+  rows(m.patch_link.size(), F * kPatchContacts, "patch_link");
   const auto nc = static_cast<std::size_t>(n_c);
   Require(m.valid_count.size() == nc, "{}: /voxels/valid_count has {} values; the grid has {} voxels", where,
           m.valid_count.size(), nc);
   Require(m.first_pose.size() == nc + 1, "{}: /voxels/first_pose has {} values; need {}", where, m.first_pose.size(), nc + 1);
   Require(m.nearest_valid.size() == nc, "{}: /voxels/nearest_valid has {} values; need {}", where, m.nearest_valid.size(), nc);
   const auto O = m.num_orientations();
+  const auto S = m.num_preshapes();
   for (std::size_t i = 0; i < P; ++i) {
     Require(m.voxel[i] < nc, "{}: /poses/voxel[{}] = {}; the grid has {} voxels", where, i, m.voxel[i], nc);
     Require(m.orientation[i] < O, "{}: /poses/orientation[{}] = {}; there are {} orientations", where, i, m.orientation[i], O);
-    if (i > 0)
-      Require(m.voxel[i - 1] < m.voxel[i] || (m.voxel[i - 1] == m.voxel[i] && m.orientation[i - 1] < m.orientation[i]),
-              "{}: /poses not sorted by (voxel, orientation) at row {}", where, i);
+    Require(m.preshape[i] < S, "{}: /poses/preshape[{}] = {}; there are {} preshapes", where, i, m.preshape[i], S);
+    if (i > 0) {
+      const bool ordered = m.voxel[i - 1] < m.voxel[i] ||
+                           (m.voxel[i - 1] == m.voxel[i] && (m.orientation[i - 1] < m.orientation[i] ||
+                                                              (m.orientation[i - 1] == m.orientation[i] && m.preshape[i - 1] < m.preshape[i])));
+      Require(ordered, "{}: /poses not sorted by (voxel, orientation, preshape) at row {}", where, i);
+    }
   }
   Require(m.first_pose[0] == 0 && m.first_pose[nc] == P, "{}: /voxels/first_pose runs {}..{}; need 0..{}", where,
           m.first_pose[0], m.first_pose[nc], P);
@@ -674,6 +733,28 @@ void CheckConsistent(const MapData& m, const std::string& where) {
   Require(s.valid == static_cast<std::int64_t>(P), "{}: /stats valid = {} but /poses has {} rows", where, s.valid, P);
   Require(s.goal_collision >= 0 && s.collision + s.unreachable + s.one_finger + s.no_fc + s.goal_collision + s.valid == s.potential,
           "{}: /stats do not add up to potential = {}", where, s.potential);
+}
+
+void FillSingleContactColumns(MapData& m) {
+  const std::size_t P = m.num_poses(), F = static_cast<std::size_t>(m.num_fingers);
+  if (m.hand) {
+    HandGeometry& h = *m.hand;
+    if (h.finger_method.empty()) h.finger_method.assign(F, 0);
+    if (h.preshape_names.empty()) {
+      h.preshape_names = {"open"};
+      h.preshape_q = h.q_open;
+    }
+  }
+  if (m.preshape.empty()) m.preshape.assign(P, 0);
+  if (m.contact_link.empty()) {
+    m.contact_link.assign(P * F, -1);
+    for (std::size_t i = 0; i < P && m.hand && m.hand->tip_link.size() == F && m.finger_mask.size() == P; ++i)
+      for (std::size_t f = 0; f < F; ++f)
+        if ((m.finger_mask[i] >> f) & 1u) m.contact_link[i * F + f] = static_cast<std::int16_t>(m.hand->tip_link[f]);
+  }
+  if (m.patch_p.empty()) m.patch_p.assign(P * F * kPatchContacts * 3, std::numeric_limits<float>::quiet_NaN());
+  if (m.patch_n.empty()) m.patch_n.assign(P * F * kPatchContacts * 3, std::numeric_limits<float>::quiet_NaN());
+  if (m.patch_link.empty()) m.patch_link.assign(P * F * kPatchContacts, -1);
 }
 
 float RoundJoint(float q) { return std::isfinite(q) ? std::ldexp(std::nearbyint(std::ldexp(q, 16)), -16) : q; }
@@ -754,6 +835,12 @@ void WritePosesAndVoxels(Writer& w, const MapData& m) {
       w.Attribute<double>(g, "friction_safety", m.attrs.friction_safety);
     }
     w.Dataset(g, "finger_mask", {P}, m.finger_mask);
+    const hsize_t K = kPatchContacts;
+    w.Dataset(g, "preshape", {P}, m.preshape);
+    w.Dataset(g, "contact_link", {P, F}, m.contact_link);
+    w.Dataset(g, "patch_p", {P, F, K, 3}, m.patch_p, false);
+    w.Dataset(g, "patch_n", {P, F, K, 3}, m.patch_n, false);
+    w.Dataset(g, "patch_link", {P, F, K}, m.patch_link);
   }
   {
     Id voxels = w.Group(root, "voxels");
@@ -827,6 +914,9 @@ void WriteHand(Writer& w, const MapData& m, const std::filesystem::path& path) {
     w.Attribute<double>(g, "tip_center", h.tip_center);
     w.Attribute<double>(g, "tip_radius", h.tip_radius);
     w.Attribute<std::uint16_t>(g, "finger_dofs", h.finger_dofs);
+    w.Attribute<std::int32_t>(g, "finger_method", h.finger_method);
+    w.StringListAttribute(g, "preshape_names", h.preshape_names);
+    w.Attribute<double>(g, "preshape_q", h.preshape_q);
     w.StringAttribute(g, "contact_model", h.contact_model);
     w.Attribute<double>(g, "torsion_coefficient", h.torsion_coefficient);
     w.Attribute<double>(g, "torque_scale", h.torque_scale);
@@ -1018,6 +1108,14 @@ void ReadPosesAndVoxels(Reader& r, MapData& m) {
       a.friction_safety = r.Scalar<double>(p, "/poses", "friction_safety");
     }
     m.finger_mask = r.Dataset<std::uint16_t>(p, "/poses", "finger_mask", {P});
+    if (m.schema_version >= 7) {
+      const hsize_t K = kPatchContacts;
+      m.preshape = r.Dataset<std::uint8_t>(p, "/poses", "preshape", {P});
+      m.contact_link = r.Dataset<std::int16_t>(p, "/poses", "contact_link", {P, F});
+      m.patch_p = r.Dataset<float>(p, "/poses", "patch_p", {P, F, K, 3});
+      m.patch_n = r.Dataset<float>(p, "/poses", "patch_n", {P, F, K, 3});
+      m.patch_link = r.Dataset<std::int16_t>(p, "/poses", "patch_link", {P, F, K});
+    }
   }
   {
     Id voxels = r.Open(root, "", "voxels");
@@ -1091,6 +1189,17 @@ void ReadHand(Reader& r, const std::string& file, MapData& m) {
     h.tip_center = r.Attribute<double>(g, "/hand", "tip_center", 3 * F);
     h.tip_radius = r.Attribute<double>(g, "/hand", "tip_radius", F);
     h.finger_dofs = r.Attribute<std::uint16_t>(g, "/hand", "finger_dofs", F * Q);
+    if (m.schema_version >= 7) {
+      h.finger_method = r.Attribute<std::int32_t>(g, "/hand", "finger_method", F);
+      h.preshape_names = r.StringList(g, "/hand", "preshape_names");
+      Require(h.preshape_names.size() >= 1 && h.preshape_names.size() <= 255, "{}: /hand has {} preshapes; need 1..255", file,
+              h.preshape_names.size());
+      h.preshape_q = r.Attribute<double>(g, "/hand", "preshape_q", h.preshape_names.size() * Q);
+    } else {
+      h.finger_method.assign(F, 0);
+      h.preshape_names = {"open"};
+      h.preshape_q = h.q_open;
+    }
     h.contact_model = r.String(g, "/hand", "contact_model");
     h.torsion_coefficient = r.Scalar<double>(g, "/hand", "torsion_coefficient");
     h.torque_scale = r.Scalar<double>(g, "/hand", "torque_scale");
@@ -1107,6 +1216,11 @@ void ReadHand(Reader& r, const std::string& file, MapData& m) {
     h.sphere_radius = r.Dataset<float>(g, "/hand", "sphere_radius", {S});
     m.hand = std::move(h);
   }
+}
+
+// Maps before schema 7 (see FillSingleContactColumns).
+void FillClosingDefaults(MapData& m) {
+  if (m.schema_version < 7) FillSingleContactColumns(m);
 }
 
 // /shard: one shard's chunks of a sharded build (refused unless allowed).
@@ -1184,6 +1298,7 @@ MapData ReadMap(const std::filesystem::path& path, const ReadOptions& options) {
   ReadPosesAndVoxels(r, m);
   ReadObject(r, file, m);
   ReadHand(r, file, m);
+  FillClosingDefaults(m);
   ReadShard(r, file, options, m);
   CheckDigest(r, file, m);
   CheckConsistent(m, file);

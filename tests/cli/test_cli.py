@@ -364,7 +364,7 @@ check("build ok", r.returncode == 0 and j["stats"]["valid"] > 0 and j["chunks"] 
 r = run("map", "info", str(jobdir / "whole.h5"), "--json", env=env)
 j = json.loads(r.stdout) if r.returncode == 0 else {}
 check("map info", r.returncode == 0 and j["hand"] == "dlr_hit2_like" and j["grid"]["n"] == [19, 19, 21] and j["parameters"]["k_z"] == 26
-      and len(j["hand_sha256"]) == 64 and j["schema_version"] == 6, r.stdout[:300] + r.stderr)
+      and len(j["hand_sha256"]) == 64 and j["schema_version"] == 7, r.stdout[:300] + r.stderr)
 
 
 # Issue 24: a YCB-style scan (NAME/google_16k/textured.obj) is named after NAME; --name
@@ -565,7 +565,7 @@ r = run("map", "info", str(jobdir / "broken.h5"), env=env)
 check("map info broken file", r.returncode == 1 and "broken.h5" in r.stderr and "internal" not in r.stderr, r.stderr)
 r = run("map", "check", str(jobdir / "whole.h5"), "--json", env=env)
 j = json.loads(r.stdout) if r.returncode == 0 else {}
-check("map check", j.get("ok") is True and j.get("schema_version") == 6 and j.get("content_digest_verified") is True, r.stdout + r.stderr)
+check("map check", j.get("ok") is True and j.get("schema_version") == 7 and j.get("content_digest_verified") is True, r.stdout + r.stderr)
 r = run("map", "check", str(jobdir / "broken.h5"), env=env)
 check("map check broken file", r.returncode == 1 and "broken.h5" in r.stderr and r.stdout == "", r.stderr)
 

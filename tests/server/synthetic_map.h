@@ -79,6 +79,7 @@ inline store::MapData SyntheticMap() {
   o.triangles = {0, 1, 2};
   o.cylinder = {Eigen::Vector3d::UnitZ(), 0.02, 0.05, 0.05};
   m.object = o;
+  store::FillSingleContactColumns(m);
   return m;
 }
 

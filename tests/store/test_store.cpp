@@ -85,6 +85,7 @@ MapData Synthetic(std::uint64_t seed = 1) {
   m.stats.valid = static_cast<std::int64_t>(m.voxel.size());
   m.stats.potential = nc * 6;
   m.stats.unreachable = m.stats.potential - m.stats.valid;
+  FillSingleContactColumns(m);
   return m;
 }
 
@@ -154,6 +155,11 @@ TEST(MapFile, EmptyMapRoundTrips) {
   m.max_weight.clear();
   m.safe_weight.clear();
   m.finger_mask.clear();
+  m.preshape.clear();
+  m.contact_link.clear();
+  m.patch_p.clear();
+  m.patch_n.clear();
+  m.patch_link.clear();
   std::fill(m.valid_count.begin(), m.valid_count.end(), 0);
   std::fill(m.first_pose.begin(), m.first_pose.end(), 0);
   std::fill(m.nearest_valid.begin(), m.nearest_valid.end(), -1);
@@ -266,7 +272,7 @@ TEST(MapFile, FailedWriteKeepsTheExistingMap) {
   bad = Synthetic(2);
   bad.voxel[1] = bad.voxel[0];
   bad.orientation[1] = bad.orientation[0];
-  EXPECT_THAT(test::ErrorOf([&] { WriteMap(bad, dir / "m.h5"); }), HasSubstr("/poses not sorted by (voxel, orientation) at row 1"));
+  EXPECT_THAT(test::ErrorOf([&] { WriteMap(bad, dir / "m.h5"); }), HasSubstr("/poses not sorted by (voxel, orientation, preshape) at row 1"));
   EXPECT_EQ(test::ReadFile(dir / "m.h5"), before);
   int files = 0;
   for (const auto& e : std::filesystem::directory_iterator(dir)) files += e.is_regular_file();
@@ -530,6 +536,9 @@ HandGeometry SyntheticHand() {
   const int first[] = {0, 2, 4, 7};
   for (int f = 0; f < 3; ++f)
     for (int q = 0; q < 7; ++q) h.finger_dofs.push_back(q >= first[f] && q < first[f + 1] ? 1 : 0);
+  h.finger_method = {0, 0, 0};
+  h.preshape_names = {"open"};
+  h.preshape_q = h.q_open;
   h.ray_rings = 4;
   h.cover_overshoot = 0.003;
   for (int l = 0; l < static_cast<int>(h.link_names.size()); ++l) {

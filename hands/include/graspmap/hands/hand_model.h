@@ -80,6 +80,12 @@ struct ChainStep {
   int unit_axis = -1;
 };
 
+// How a finger finds its contact (pipeline/README.md, "Closing fingers"): kIcr aims its
+// fingertip sphere at object points inside its workspace (thesis 3.5, reachable ICRs);
+// kClose closes its joints from the preshape until a link touches the object.
+enum class GraspMethod { kIcr, kClose };
+std::string_view GraspMethodName(GraspMethod method);  // "icr", "close"
+
 struct Finger {
   std::string name;
   int tip_link = -1;
@@ -89,7 +95,27 @@ struct Finger {
   double pad_half_angle = 0.0;                             // rad
   std::vector<int> dofs;        // hand dofs (indices into q) that move this finger, ascending
   std::vector<ChainStep> chain;  // palm -> tip link
+  // Method, and why (the sidecar's `method`, or the rule of hands/README.md "Grasp
+  // methods"): the rank of the tip centre's Jacobian over the finger's own joints (those
+  // no other finger shares), the dimension of its reachable set.
+  GraspMethod method = GraspMethod::kIcr;
+  bool method_given = false;  // set in the sidecar
+  int reach_dimension = 3;
+  std::string method_reason;
+  // Closing fingers only, per entry of `dofs`: +1 closes towards the joint's upper limit,
+  // -1 towards its lower limit, 0 holds it at the preshape's value.
+  std::vector<int> closing;
 };
+
+// A preshape: the configuration closing fingers start from (thesis outlook; Barrett
+// spreads, SDH finger arrangements). Only the held joints (closing 0) differ from q_open.
+struct Preshape {
+  std::string name;
+  Eigen::VectorXd q;  // independent joints
+};
+
+// Most preshapes a hand may list (a map stores the index in 8 bits).
+inline constexpr int kMaxPreshapes = 16;
 
 class HandModel {
  public:
@@ -111,6 +137,9 @@ class HandModel {
   int num_dofs() const { return static_cast<int>(dof_joints_.size()); }
   const std::vector<int>& dof_joints() const { return dof_joints_; }
   const Eigen::VectorXd& q_open() const { return q_open_; }
+  // At least one; a hand without closing fingers has the one preshape "open" = q_open.
+  const std::vector<Preshape>& preshapes() const { return preshapes_; }
+  bool has_closing_fingers() const;
   Eigen::VectorXd q_lower() const;
   Eigen::VectorXd q_upper() const;
 
@@ -137,6 +166,7 @@ class HandModel {
   Eigen::Vector3d approach_axis_P_ = Eigen::Vector3d::UnitZ();
   std::vector<int> dof_joints_;
   Eigen::VectorXd q_open_;
+  std::vector<Preshape> preshapes_;
 };
 
 struct HandLoadOptions {

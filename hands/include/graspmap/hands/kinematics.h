@@ -44,6 +44,17 @@ struct FingertipState {
 void FingertipKinematics(const Finger& finger, const FingerQ& q_finger, FingertipState& state,
                          FingerJacobian* J = nullptr);
 
+// Poses in P of the child link of every step of the finger's chain (X_PL[i] for
+// finger.chain[i]; X_PL needs chain.size() entries), by FingertipKinematics' arithmetic,
+// so that the last one is its X_PT bit for bit. No allocation.
+void FingerChainPoses(const Finger& finger, const FingerQ& q_finger, std::span<Eigen::Isometry3d> X_PL);
+// d p / d q of a point fixed to the child link of chain step `step`, at p_P (palm frame),
+// over the finger's dofs (3 x k, mimic chain rule included). Columns of dofs that do not
+// move that link are zero.
+FingerJacobian ChainPointJacobian(const Finger& finger, const FingerQ& q_finger, int step, const Eigen::Vector3d& p_P);
+// The chain step whose child is `link`, or -1 when the link is not on the finger's chain.
+int ChainStepOfLink(const HandModel& model, const Finger& finger, int link);
+
 // Gathers a finger's joint values out of the hand's q.
 FingerQ FingerJointValues(const Finger& finger, const Eigen::VectorXd& q);
 

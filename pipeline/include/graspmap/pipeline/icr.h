@@ -122,10 +122,13 @@ struct IcrScratch {
 };
 
 // allowed: empty (every point may join), or one mask per finger over the points, nonzero
-// for candidates. initial[i] must be allowed for finger i.
+// for candidates. initial[i] must be allowed for finger i. fixed: further contacts of the
+// grasp that are not points of the set (those of closing fingers, closing.h): they enter
+// W_init and its hull, and their regions are themselves, so regions holds one region per
+// initial contact only. With no initial contact, only the hull and epsilon are computed.
 void ComputeIcr(const ContactPoints& points, std::span<const int> initial, const GraspParams& grasp,
                 const IcrParams& params, IcrScratch& scratch, IcrResult& out,
-                std::span<const std::span<const std::uint8_t>> allowed = {});
+                std::span<const std::span<const std::uint8_t>> allowed = {}, std::span<const Contact> fixed = {});
 
 // The inclusion test of one point against a hyperplane set, exposed for tests: true when
 // the point's primitive wrenches pass (Alg. 2, or the strict variant).

@@ -55,12 +55,16 @@ struct MapParams {
 };
 void Validate(const MapParams& params, std::string_view where = "map parameters");
 
+// Further contacts a closing finger may store besides its first (its patch).
+inline constexpr int kMapPatchContacts = kMaxClosingContacts - 1;
+
 // One valid pose, fixed-size per finger (F = fingers of the hand, Q = its independent
-// joints). Fingers outside the grasp have NaN contacts, region size 0 and their open
-// joint values in q_goal.
+// joints). Fingers outside the grasp have NaN contacts, region size 0, link -1 and their
+// open joint values (the preshape's) in q_goal.
 struct MapPose {
   std::uint32_t voxel = 0;
   std::uint16_t orientation = 0;
+  std::uint8_t preshape = 0;         // index into HandModel::preshapes()
   float epsilon = 0.0f;
   float max_weight = 0.0f;           // N along object -z (Alg. 6)
   float safe_weight = 0.0f;          // the same at mu / friction_safety (PlanResult::weight_safe)
@@ -68,6 +72,10 @@ struct MapPose {
   std::vector<std::uint16_t> region_size;  // F
   std::vector<float> q_goal;               // Q
   std::vector<std::array<float, 3>> contact_p, contact_n;  // F
+  std::vector<std::int16_t> contact_link;  // F: the hand link of each contact (HandModel::links() index), -1
+  // Closing fingers' further contacts: F x kMapPatchContacts, NaN / -1 where unused.
+  std::vector<std::array<float, 3>> patch_p, patch_n;
+  std::vector<std::int16_t> patch_link;
 };
 
 using graspmap::MapStats;  // core/map_stats.h
@@ -77,7 +85,8 @@ struct GraspMap {
   int k_z = 0, k_xy = 0;
   double l_hand = 0.0;
   std::vector<Eigen::Quaternionf> orientations;  // R_OP, k_z * k_xy
-  std::vector<MapPose> poses;                    // sorted by (voxel, orientation)
+  std::vector<MapPose> poses;                    // sorted by (voxel, orientation, preshape)
+  int num_preshapes = 1;
   std::vector<std::uint16_t> valid_count;        // per voxel
   std::vector<std::uint32_t> first_pose;         // CSR over voxels, n_c + 1
   std::vector<std::int32_t> nearest_valid;       // per voxel: itself if valid, else the nearest valid voxel, -1 if none
@@ -145,7 +154,8 @@ class MapComputation {
 GraspMap BuildGraspMap(const hands::HandModel& hand, const hands::HandWorkspace& workspace,
                        const objects::ObjectModel& object, const MapParams& params, const MapBuildOptions& options = {});
 
-// The seed of pose (voxel, orientation): SplitMix64 of the job seed and the pose index.
+// The seed of pose (voxel, orientation, preshape): SplitMix64 of the job seed and the pose
+// index (v O + o) S + s, which for one preshape is v O + o.
 std::uint64_t PoseSeed(std::uint64_t seed, std::uint64_t pose_index);
 
 // Exact nearest valid voxel (Euclidean distance between voxel centres; ties go to the

@@ -15,6 +15,7 @@
 #include "graspmap/hands/kinematics.h"
 #include "graspmap/hands/workspace.h"
 #include "graspmap/objects/object_model.h"
+#include "graspmap/pipeline/closing.h"
 #include "graspmap/pipeline/finger_collision.h"
 #include "graspmap/pipeline/force_closure.h"
 #include "graspmap/pipeline/icr.h"
@@ -70,8 +71,13 @@ struct PlannerParams {
   bool optimal = false;
   OptimalGraspParams optimal_params;
   // Thesis 5.2.2: when no reachable force-closure grasp exists, suggest the closest
-  // force-closure grasp over all object points, starting with the thumb.
+  // force-closure grasp over all object points, starting with the thumb (hands whose
+  // fingers all aim, method icr, only).
   bool suggest = true;
+  // Fingers that close until contact (method close, closing.h): how, and from which of
+  // HandModel::preshapes() (its held joints; the open hand is tested for collision there).
+  ClosingParams closing;
+  int preshape = 0;
 };
 void Validate(const PlannerParams& params, std::string_view where = "planner parameters");
 
@@ -84,6 +90,15 @@ struct GoalContact {
   Eigen::Vector3d tip_center_O = Eigen::Vector3d::Zero();  // FK of q
   double ik_error = 0.0;  // |tip centre - (p - r n)| after refinement (m)
   bool tip_collision = false;  // its tip sphere overlaps an earlier finger's (no free candidate)
+  hands::GraspMethod method = hands::GraspMethod::kIcr;
+  int link = -1;  // the link the contact (p_O, n_O) is on: the tip link for icr fingers
+  // Closing fingers: every contact of the finger, the first being (p_O, n_O, link); point
+  // is -1 (contacts are where the links touch, not shell points). Icr fingers: none.
+  std::array<ClosingContact, kMaxClosingContacts> contacts{};
+  int num_contacts = 0;
+  std::span<const ClosingContact> contact_span() const {
+    return {contacts.data(), static_cast<std::size_t>(num_contacts)};
+  }
 };
 
 // Where the fingers should go when the pose has no reachable force-closure grasp: per
@@ -127,6 +142,10 @@ struct PlanResult {
   SuggestionStatus suggestion_status = SuggestionStatus::kNotAsked;
   Suggestion suggestion;  // set when suggestion_status is kFound
   bool has_suggestion() const { return suggestion_status == SuggestionStatus::kFound; }
+  // Per finger of the hand: how each closing finger ended (status kNoContact for icr
+  // fingers and fingers outside PlannerParams::fingers), and the preshape used.
+  std::vector<FingerClosing> closing;
+  int preshape = 0;
   bool optimal_computed = false;
   std::vector<int> optimal_points;
   double weight_optimal = 0.0;
@@ -178,7 +197,19 @@ struct PlannerScratch {
   // rebuilt when another hand or other goal_collision parameters are passed.
   std::shared_ptr<const FingerCollider> finger_collider;
   FingerColliderScratch finger_scratch;
+  // Closing fingers: built on first use like the finger collider (or set by the caller).
+  std::shared_ptr<const ClosingHand> closing_hand;
+  std::shared_ptr<const ClosingObject> closing_object;
+  ClosingScratch closing_scratch;
+  std::vector<Contact> fixed;        // the closing fingers' contacts of the grasp
+  std::vector<int> fixed_finger;     // the finger of each
+  std::vector<std::size_t> close_fingers;  // the grasp's closing fingers (hand indices)
 };
+
+// The scratch's closing models for this hand, object and parameters, built if needed.
+const ClosingHand& EnsureClosingHand(const hands::HandModel& hand, const ClosingParams& params, PlannerScratch& scratch);
+const ClosingObject& EnsureClosingObject(const objects::ObjectModel& object, const ClosingParams& params,
+                                         PlannerScratch& scratch);
 
 // The scratch's finger collider for this hand and these parameters, built if needed.
 const FingerCollider& EnsureFingerCollider(const hands::HandModel& hand, const FingerColliderParams& params,

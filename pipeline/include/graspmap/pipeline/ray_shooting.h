@@ -34,6 +34,15 @@ struct FingerContact {
 // not finite.
 void Validate(const FingerContact& contact, std::string_view where);
 
+// Joint torque limits of a grasp whose contacts share joints (several contacts on one
+// finger, fingers that share a joint): column k of contact i's Jacobian belongs to joint
+// dofs[i][k]; each joint's limit is divided evenly among the contacts whose column for
+// it is non-zero, so that the torques J_1^T f_1 + J_2^T f_2 + ... on a joint stay within
+// its limit for any forces Alg. 6 finds (it bounds each contact's J^T f alone, eq. 3.29):
+// a lower bound of the weight. Leaves a grasp of one contact per finger on joints of its
+// own unchanged.
+void ShareTorqueLimits(std::span<FingerContact> contacts, std::span<const std::span<const int>> dofs);
+
 struct RayShootingParams {
   int rings = 3;              // k of eq. 3.26: mu_k = mu k / rings, k = 1..rings
   // Stop when h_W(u) - 1 <= tolerance (Alg. 5 line 12). h_W(u) t bounds the true

@@ -15,10 +15,15 @@
 
 namespace graspmap::store {
 
-constexpr int kSchemaVersion = 6;  // 2: /stats goal_collision, chunk_stats [K, 7]; 3: root inclusion;
+constexpr int kSchemaVersion = 7;  // 2: /stats goal_collision, chunk_stats [K, 7]; 3: root inclusion;
                                    // 4: HDF5 1.10 format (checksummed metadata), content_digest;
                                    // 5: /hand (kinematic tree, torque limits, fingertips)
                                    // 6: /poses/safe_weight, friction_safety
+                                   // 7: closing fingers: /poses preshape, contact_link, patch_*;
+                                   //    /hand finger_method, preshape_names, preshape_q
+
+// Further contacts a closing finger stores besides its first (/poses/patch_*).
+inline constexpr int kPatchContacts = 3;
 
 struct MapAttributes {
   // Identity.
@@ -78,6 +83,12 @@ struct HandGeometry {
   std::vector<double> tip_center;             // [F, 3] fingertip sphere centre in the tip link frame
   std::vector<double> tip_radius;             // [F]
   std::vector<std::uint16_t> finger_dofs;     // [F, Q]: 1 when dof q moves finger f
+  // Schema 7 (older maps: every finger icr, the one preshape "open" = q_open): how each
+  // finger grasps (0 icr: aims its fingertip; 1 close: closes until contact), and the
+  // preshapes closing fingers start from.
+  std::vector<std::int32_t> finger_method;    // [F]
+  std::vector<std::string> preshape_names;    // [S]
+  std::vector<double> preshape_q;             // [S, Q]
   // Conservative sphere cover of every link's collision geometry (hands/sphere_cover.h):
   // the spheres of a link contain its shapes; none reaches more than cover_overshoot
   // beyond them. Radii are rounded up on write so that the f32 centres stay conservative.
@@ -121,7 +132,7 @@ struct MapData {
   double resolution = 0.0;
   std::vector<float> orientations;  // [O, 4] qw qx qy qz of R_OP
   int num_fingers = 0, num_joints = 0;
-  // /poses, P rows sorted by (voxel, orientation).
+  // /poses, P rows sorted by (voxel, orientation, preshape).
   std::vector<std::uint32_t> voxel;
   std::vector<std::uint16_t> orientation;
   std::vector<float> epsilon;
@@ -134,6 +145,14 @@ struct MapData {
   // PlannerParams::friction_safety).
   std::vector<float> safe_weight;
   std::vector<std::uint16_t> finger_mask;
+  // Schema 7 (filled on read of older maps: preshape 0, the tip link, no further contacts):
+  // the preshape of each pose (an index into hand->preshape_names), the /hand link each
+  // grasp finger's contact is on (-1 outside the grasp, and in maps without /hand), and
+  // the closing fingers' further contacts (NaN and -1 where unused).
+  std::vector<std::uint8_t> preshape;       // [P]
+  std::vector<std::int16_t> contact_link;   // [P, F]
+  std::vector<float> patch_p, patch_n;      // [P, F, kPatchContacts, 3]
+  std::vector<std::int16_t> patch_link;     // [P, F, kPatchContacts]
   // /voxels.
   std::vector<std::uint16_t> valid_count;   // [n0, n1, n2]
   std::vector<std::uint32_t> first_pose;    // n_c + 1
@@ -149,6 +168,7 @@ struct MapData {
   }
   std::size_t num_poses() const { return voxel.size(); }
   std::size_t num_orientations() const { return orientations.size() / 4; }
+  std::size_t num_preshapes() const { return hand && !hand->preshape_names.empty() ? hand->preshape_names.size() : 1; }
   bool has_safe_weight() const { return attrs.friction_safety > 0.0; }
   // The weight the map promises for row: safe_weight, or max_weight in older maps.
   float liftable_weight(std::size_t row) const { return has_safe_weight() ? safe_weight[row] : max_weight[row]; }
@@ -174,6 +194,12 @@ struct WriteOptions {
 // Checks that the arrays fit together (sizes, sorted poses, CSR); throws Error naming
 // the field and values. WriteMap calls it.
 void CheckConsistent(const MapData& map, const std::string& where);
+
+// Fills the schema-7 columns that a map assembled without closing fingers lacks, as
+// ReadMap does for older files: preshape 0, each grasp finger's contact on its tip link
+// (-1 without /hand), no further contacts, and in /hand every finger icr with the one
+// preshape "open" = q_open. Columns already filled are kept.
+void FillSingleContactColumns(MapData& map);
 
 // q_goal as stored: rounded to a multiple of 2^-16 rad (see WriteMap).
 float RoundJoint(float q);

@@ -1,0 +1,658 @@
+#include "graspmap/pipeline/closing.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <numbers>
+
+#include "graspmap/core/error.h"
+#include "graspmap/hands/link_field.h"
+#include "swept_times.h"
+
+namespace graspmap::pipeline {
+
+void Validate(const ClosingParams& p, std::string_view where) {
+  auto positive = [&](double v, const char* name, double lo, double hi) {
+    Require(std::isfinite(v) && v >= lo && v <= hi, "{} = {} in {}; need {}..{} m", name, v, where, lo, hi);
+  };
+  positive(p.stop_distance, "stop_distance", 1e-6, 0.005);
+  positive(p.patch_distance, "patch_distance", 0.0, 0.01);
+  positive(p.patch_separation, "patch_separation", 0.0, 0.1);
+  positive(p.sample_spacing, "sample_spacing", 2e-4, 0.01);
+  positive(p.field_resolution, "field_resolution", 2e-4, 0.01);
+  positive(p.swept_resolution, "swept_resolution", 5e-4, 0.02);
+  positive(p.window, "window", 1e-4, 0.1);
+  Require(std::isfinite(p.field_margin) && p.field_margin >= p.field_resolution && p.field_margin <= 0.1,
+          "field_margin = {} in {}; need field_resolution..0.1 m", p.field_margin, where);
+  Require(std::isfinite(p.patch_angle_deg) && p.patch_angle_deg >= 0.0 && p.patch_angle_deg <= 90.0,
+          "patch_angle_deg = {} in {}; need 0..90", p.patch_angle_deg, where);
+  Require(p.max_contacts >= 1 && p.max_contacts <= kMaxClosingContacts, "max_contacts = {} in {}; need 1..{}", p.max_contacts,
+          where, kMaxClosingContacts);
+  Require(p.max_steps >= 1 && p.max_steps <= 100000, "max_steps = {} in {}; need 1..100000", p.max_steps, where);
+}
+
+std::string_view ClosingStatusName(ClosingStatus status) {
+  switch (status) {
+    case ClosingStatus::kContact: return "contact";
+    case ClosingStatus::kNoContact: return "no_contact";
+    case ClosingStatus::kNoConvergence: return "no_convergence";
+  }
+  return "?";
+}
+
+// ---------------------------------------------------------------------------------------
+// The object: surface samples in a sphere tree.
+
+struct ClosingObject::Impl {
+  struct Node {
+    Eigen::Vector3d center = Eigen::Vector3d::Zero();
+    double radius = 0.0;
+    int first = 0, count = 0;  // leaf: samples [first, first + count)
+    int left = -1, right = -1;  // inner node: children
+  };
+  std::vector<Eigen::Vector3d> samples;  // in tree order
+  Eigen::AlignedBox3d box;               // of the samples
+  std::vector<Node> nodes;
+  int root = -1;
+  double spacing = 0.0;
+  std::string object_hash;
+  const void* mesh_data = nullptr;  // the object's mesh vertices, to tell moved copies apart
+};
+
+namespace {
+
+constexpr int kLeafSamples = 16;
+
+// The subtree over samples [first, last) (reordered in place); returns its node index.
+int BuildNode(ClosingObject::Impl& im, int first, int last) {
+  ClosingObject::Impl::Node n;
+  Eigen::AlignedBox3d b;
+  for (int s = first; s < last; ++s) b.extend(im.samples[static_cast<std::size_t>(s)]);
+  n.center = b.center();
+  for (int s = first; s < last; ++s) n.radius = std::max(n.radius, (im.samples[static_cast<std::size_t>(s)] - n.center).norm());
+  if (last - first <= kLeafSamples) {
+    n.first = first;
+    n.count = last - first;
+  } else {
+    int axis = 0;
+    b.sizes().maxCoeff(&axis);
+    const int mid = first + (last - first) / 2;
+    auto begin = im.samples.begin();
+    std::nth_element(begin + first, begin + mid, begin + last, [axis](const Eigen::Vector3d& x, const Eigen::Vector3d& y) {
+      return x[axis] < y[axis] || (x[axis] == y[axis] && std::lexicographical_compare(x.data(), x.data() + 3, y.data(), y.data() + 3));
+    });
+    n.left = BuildNode(im, first, mid);
+    n.right = BuildNode(im, mid, last);
+  }
+  im.nodes.push_back(n);
+  return static_cast<int>(im.nodes.size()) - 1;
+}
+
+}  // namespace
+
+ClosingObject::ClosingObject(const objects::ObjectModel& object, const ClosingParams& params)
+    : impl_(std::make_unique<Impl>()) {
+  Validate(params, "closing parameters");
+  Impl& im = *impl_;
+  im.spacing = params.sample_spacing;
+  im.object_hash = object.content_hash();
+  im.mesh_data = object.mesh().vertices.data();
+  const TriangleMesh& mesh = object.mesh();
+  Require(!mesh.empty(), "object {}: no triangles to sample for closing fingers", object.name());
+  // A lattice on every triangle: its sub-triangles' edges are at most `spacing` long, so
+  // every surface point is within spacing / sqrt(3) of a sample (acute sub-triangles).
+  constexpr int kMaxSubdivision = 256;
+  std::vector<Eigen::Vector3d> pts;
+  for (const auto& t : mesh.triangles) {
+    const Eigen::Vector3d& a = mesh.vertices[static_cast<std::size_t>(t[0])];
+    const Eigen::Vector3d& b = mesh.vertices[static_cast<std::size_t>(t[1])];
+    const Eigen::Vector3d& c = mesh.vertices[static_cast<std::size_t>(t[2])];
+    const double longest = std::max({(b - a).norm(), (c - b).norm(), (a - c).norm()});
+    const int m = std::clamp(static_cast<int>(std::ceil(longest / params.sample_spacing)), 1, kMaxSubdivision);
+    for (int i = 0; i <= m; ++i)
+      for (int j = 0; i + j <= m; ++j) {
+        const double wb = static_cast<double>(i) / m, wc = static_cast<double>(j) / m, wa = static_cast<double>(m - i - j) / m;
+        pts.push_back(wa * a + wb * b + wc * c);
+      }
+  }
+  // Exact duplicates (shared vertices) once.
+  std::sort(pts.begin(), pts.end(), [](const Eigen::Vector3d& x, const Eigen::Vector3d& y) {
+    return std::lexicographical_compare(x.data(), x.data() + 3, y.data(), y.data() + 3);
+  });
+  pts.erase(std::unique(pts.begin(), pts.end()), pts.end());
+  // A top-down tree: each node splits its samples at the median of its box's longest
+  // side, down to leaves of at most kLeafSamples; every node's ball is centred on its
+  // samples' box and holds them exactly, so balls stay tight at every level.
+  Eigen::AlignedBox3d box;
+  for (const auto& p : pts) box.extend(p);
+  im.box = box;
+  im.samples = std::move(pts);
+  im.root = BuildNode(im, 0, static_cast<int>(im.samples.size()));
+}
+
+ClosingObject::~ClosingObject() = default;
+ClosingObject::ClosingObject(ClosingObject&&) noexcept = default;
+std::size_t ClosingObject::num_samples() const { return impl_->samples.size(); }
+double ClosingObject::spacing() const { return impl_->spacing; }
+bool ClosingObject::BuiltFrom(const objects::ObjectModel& object, double spacing) const {
+  return impl_->spacing == spacing && impl_->object_hash == object.content_hash() &&
+         impl_->mesh_data == object.mesh().vertices.data();
+}
+
+// ---------------------------------------------------------------------------------------
+// The hand: per closing finger, its moving links' distance fields and motion bounds.
+
+struct ClosingHand::Impl {
+  ClosingParams params;
+  std::string hash;
+  struct Slot {
+    int link = -1, step = -1;
+    hands::LinkDistanceField field;
+  };
+  struct FingerModel {
+    bool closing = false;
+    std::vector<Slot> slots;
+    // axis_reach[j][s]: the most any point of slot s's link can be from the axis (or
+    // origin) of chain step j <= its step, over every configuration.
+    std::vector<std::vector<double>> axis_reach;
+    double reach = 0.0;  // from the palm origin
+    // Per preshape, the first phase's swept-time field (swept_times.h).
+    std::vector<SweptTimes> swept;
+  };
+  std::vector<FingerModel> fingers;
+};
+
+namespace {
+
+// The most a joint's value can be, in magnitude, over its own limits.
+double Travel(const hands::ChainStep& step) {
+  return step.type == hands::JointType::kPrismatic ? std::max(std::abs(step.lower), std::abs(step.upper)) : 0.0;
+}
+
+}  // namespace
+
+namespace {
+
+// One phase of a closing motion: the active joints from q to their closing limits, q(s) =
+// q0 + s dq for s in [0, s_end] (s_end < 1 when a coupled joint meets its own limit
+// first), and per moving link the fastest any of its points moves per unit s.
+struct Phase {
+  hands::FingerQ q0, dq;
+  double s_end = 1.0;
+  std::array<double, 64> B{};
+  bool moves = false;
+};
+
+void MakePhase(const hands::HandModel& hand, const hands::Finger& finger, const ClosingHand::Impl::FingerModel& fm,
+               const hands::FingerQ& q, const std::array<bool, hands::kMaxFingerDofs>& active, Phase& ph) {
+  const int nd = static_cast<int>(finger.dofs.size());
+  ph.q0 = q;
+  ph.dq = hands::FingerQ::Zero(nd);
+  ph.moves = false;
+  for (int k = 0; k < nd; ++k) {
+    if (!active[static_cast<std::size_t>(k)]) continue;
+    const auto& joint =
+        hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(finger.dofs[static_cast<std::size_t>(k)])])];
+    ph.dq[k] = (finger.closing[static_cast<std::size_t>(k)] > 0 ? joint.upper : joint.lower) - ph.q0[k];
+    ph.moves = ph.moves || std::abs(ph.dq[k]) > 1e-12;
+  }
+  ph.s_end = 1.0;
+  for (const auto& step : finger.chain) {
+    if (step.local_dof < 0 || !active[static_cast<std::size_t>(step.local_dof)] || (step.coeff == 1.0 && step.offset == 0.0))
+      continue;
+    const double v0 = step.coeff * ph.q0[step.local_dof] + step.offset, dv = step.coeff * ph.dq[step.local_dof];
+    if (dv > 0.0 && v0 + dv > step.upper) ph.s_end = std::min(ph.s_end, std::max(0.0, (step.upper - v0) / dv));
+    if (dv < 0.0 && v0 + dv < step.lower) ph.s_end = std::min(ph.s_end, std::max(0.0, (step.lower - v0) / dv));
+  }
+  Require(fm.slots.size() <= ph.B.size(), "closing: finger {} of hand {} has {} moving links; at most {}", finger.name,
+          hand.name(), fm.slots.size(), ph.B.size());
+  for (std::size_t s = 0; s < fm.slots.size(); ++s) {
+    ph.B[s] = 0.0;
+    for (int j = 0; j <= fm.slots[s].step; ++j) {
+      const auto& step = finger.chain[static_cast<std::size_t>(j)];
+      if (step.local_dof < 0 || !active[static_cast<std::size_t>(step.local_dof)]) continue;
+      const double rate = std::abs(step.coeff * ph.dq[step.local_dof]);
+      ph.B[s] += step.type == hands::JointType::kPrismatic ? rate : rate * fm.axis_reach[static_cast<std::size_t>(j)][s];
+    }
+  }
+}
+
+// Balls holding a link's geometry box: the box cut into up to 4 pieces along its longest
+// side (so that a long link is not one loose ball), each piece's circumscribed ball.
+std::vector<std::pair<Eigen::Vector3d, double>> LinkBalls(const hands::LinkDistanceField& field) {
+  const Eigen::AlignedBox3d& box = field.geometry_box();
+  const Eigen::Vector3d size = box.sizes();
+  int axis = 0;
+  for (int a = 1; a < 3; ++a)
+    if (size[a] > size[axis]) axis = a;
+  double second = 0.0;
+  for (int a = 0; a < 3; ++a)
+    if (a != axis) second = std::max(second, size[a]);
+  const int pieces = std::clamp(static_cast<int>(std::round(size[axis] / std::max(second, 1e-9))), 1, 4);
+  std::vector<std::pair<Eigen::Vector3d, double>> balls;
+  Eigen::Vector3d piece = size;
+  piece[axis] /= pieces;
+  for (int i = 0; i < pieces; ++i) {
+    Eigen::Vector3d c = box.min() + 0.5 * piece;
+    c[axis] += i * piece[axis];
+    balls.emplace_back(c, 0.5 * piece.norm());
+  }
+  return balls;
+}
+
+}  // namespace
+
+ClosingHand::ClosingHand(const hands::HandModel& hand, const ClosingParams& params) : impl_(std::make_unique<Impl>()) {
+  Validate(params, "closing parameters");
+  Impl& im = *impl_;
+  im.params = params;
+  im.hash = hand.content_hash();
+  im.fingers.resize(hand.fingers().size());
+  for (std::size_t f = 0; f < hand.fingers().size(); ++f) {
+    const auto& finger = hand.fingers()[f];
+    auto& fm = im.fingers[f];
+    if (finger.method != hands::GraspMethod::kClose) continue;
+    fm.closing = true;
+    // The links from the first closing joint on: those before it never move while the
+    // finger closes (the open hand's collision test covers them).
+    bool moving = false;
+    for (std::size_t i = 0; i < finger.chain.size(); ++i) {
+      const int k = finger.chain[i].local_dof;
+      moving = moving || (k >= 0 && finger.closing[static_cast<std::size_t>(k)] != 0);
+      if (!moving) continue;
+      const int link = hand.joints()[static_cast<std::size_t>(finger.chain[i].joint)].child_link;
+      hands::LinkDistanceField field =
+          hands::BuildLinkDistanceField(hand.links()[static_cast<std::size_t>(link)], params.field_resolution, params.field_margin);
+      if (field.empty()) continue;
+      fm.slots.push_back({link, static_cast<int>(i), std::move(field)});
+    }
+    fm.axis_reach.assign(finger.chain.size(), std::vector<double>(fm.slots.size(), 0.0));
+    for (std::size_t s = 0; s < fm.slots.size(); ++s) {
+      const auto& slot = fm.slots[s];
+      // Walking back from the link: the chain's translations and prismatic travels
+      // between joint j and the link, plus the link's own extent about its origin.
+      double r = slot.field.radius_about_origin();
+      for (int j = slot.step; j >= 0; --j) {
+        fm.axis_reach[static_cast<std::size_t>(j)][s] = r;
+        const auto& step = finger.chain[static_cast<std::size_t>(j)];
+        r += step.X_PJ.translation().norm() + Travel(step);
+      }
+      fm.reach = std::max(fm.reach, r);
+    }
+    // The first phase from each preshape: balls holding the moving links at samples of s
+    // no more than kSweptStep of motion apart (each ball holds them for half a step on
+    // either side), and over those the swept-time field.
+    constexpr double kSweptStep = 0.004;  // m
+    constexpr int kMaxSweptSamples = 512;
+    std::array<bool, hands::kMaxFingerDofs> active{};
+    for (std::size_t k = 0; k < finger.dofs.size(); ++k) active[k] = finger.closing[k] != 0;
+    std::vector<Eigen::Isometry3d> X_PL(finger.chain.size());
+    for (const auto& preshape : hand.preshapes()) {
+      Phase ph;
+      MakePhase(hand, finger, fm, hands::FingerJointValues(finger, preshape.q), active, ph);
+      double b_max = 0.0;
+      for (std::size_t sl = 0; sl < fm.slots.size(); ++sl) b_max = std::max(b_max, ph.B[sl]);
+      const int samples = std::clamp(static_cast<int>(std::ceil(b_max * ph.s_end / kSweptStep)) + 1, 2, kMaxSweptSamples);
+      const double step = ph.s_end / (samples - 1);
+      std::vector<std::pair<Eigen::Vector3d, double>> balls;
+      Eigen::AlignedBox3d region;
+      for (int k = 0; k < samples; ++k) {
+        const hands::FingerQ q = ph.q0 + (step * k) * ph.dq;
+        hands::FingerChainPoses(finger, q, X_PL);
+        for (std::size_t sl = 0; sl < fm.slots.size(); ++sl)
+          for (const auto& [c_L, r] : LinkBalls(fm.slots[sl].field)) {
+            const Eigen::Vector3d c = X_PL[static_cast<std::size_t>(fm.slots[sl].step)] * c_L;
+            const double radius = r + 0.5 * step * ph.B[sl];
+            balls.emplace_back(c, radius);
+            const double grow = radius + params.stop_distance + params.swept_resolution;
+            region.extend(c - Eigen::Vector3d::Constant(grow));
+            region.extend(c + Eigen::Vector3d::Constant(grow));
+          }
+      }
+      std::vector<SweptTimes::MovingLink> links;
+      for (std::size_t sl = 0; sl < fm.slots.size(); ++sl)
+        if (ph.B[sl] > 0.0) links.push_back({&fm.slots[sl].field, fm.slots[sl].step, ph.B[sl]});
+      fm.swept.emplace_back(finger, links, ph.q0, ph.dq, ph.moves ? ph.s_end : 0.0, params.stop_distance,
+                            params.swept_resolution, region, balls);
+    }
+  }
+}
+
+ClosingHand::~ClosingHand() = default;
+ClosingHand::ClosingHand(ClosingHand&&) noexcept = default;
+const ClosingParams& ClosingHand::params() const { return impl_->params; }
+const std::string& ClosingHand::hand_hash() const { return impl_->hash; }
+bool ClosingHand::BuiltFrom(const hands::HandModel& hand, const ClosingParams& params) const {
+  const ClosingParams& p = impl_->params;
+  return impl_->hash == hand.content_hash() && impl_->fingers.size() == hand.fingers().size() &&
+         p.field_resolution == params.field_resolution && p.field_margin == params.field_margin &&
+         p.stop_distance == params.stop_distance && p.patch_distance == params.patch_distance &&
+         p.patch_angle_deg == params.patch_angle_deg && p.patch_separation == params.patch_separation &&
+         p.max_contacts == params.max_contacts && p.max_steps == params.max_steps;
+}
+
+double ClosingReach(const ClosingHand& closing_hand, int f) {
+  const auto& fingers = closing_hand.impl().fingers;
+  Require(f >= 0 && static_cast<std::size_t>(f) < fingers.size(), "closing: finger {} out of range", f);
+  return fingers[static_cast<std::size_t>(f)].reach;
+}
+
+// ---------------------------------------------------------------------------------------
+// Closing.
+
+namespace {
+
+using Node = ClosingObject::Impl::Node;
+
+
+// How much shorter than the largest safe one a step may be, for a cheaper bound.
+constexpr double kStepShare = 0.25;
+
+// A lower bound of the smallest link-field distance over the samples, and the sample
+// that attains `best` (arg; -1 when none is below the cap `best`): best-first branch and
+// bound over the sphere tree, a node's bound being the field at its centre less its
+// radius. It stops once the nearest unexplored bound is within `relative` of the best
+// distance found and above `floor`: the answer is then that bound (every unexplored
+// sample is at least that far), close enough to the minimum for a step, and exact
+// wherever the answer is below `floor`.
+double MinDistance(const ClosingObject::Impl& obj, const hands::LinkDistanceField& field, const Eigen::Isometry3d& X_LO,
+                   double best, double relative, double floor, int& arg, std::vector<std::pair<int, double>>& heap) {
+  auto bound = [&](const Node& n) { return field.Distance(X_LO * n.center) - n.radius; };
+  auto later = [](const std::pair<int, double>& a, const std::pair<int, double>& b) { return a.second > b.second; };
+  heap.clear();
+  heap.emplace_back(obj.root, bound(obj.nodes[static_cast<std::size_t>(obj.root)]));
+  while (!heap.empty()) {
+    std::pop_heap(heap.begin(), heap.end(), later);
+    const auto [index, lb] = heap.back();
+    heap.pop_back();
+    if (lb >= best) return best;
+    if (lb > floor && lb >= (1.0 - relative) * best) return lb;
+    const Node& n = obj.nodes[static_cast<std::size_t>(index)];
+    if (n.left < 0) {
+      for (int s = n.first; s < n.first + n.count; ++s) {
+        const double d = field.Distance(X_LO * obj.samples[static_cast<std::size_t>(s)]);
+        if (d < best) {
+          best = d;
+          arg = s;
+        }
+      }
+      continue;
+    }
+    for (const int child : {n.left, n.right}) {
+      const double b = bound(obj.nodes[static_cast<std::size_t>(child)]);
+      if (b >= best) continue;
+      heap.emplace_back(child, b);
+      std::push_heap(heap.begin(), heap.end(), later);
+    }
+  }
+  return best;
+}
+
+// Every sample within `threshold` of the link, with its gap and the field's gradient.
+template <class Visit>
+void SamplesWithin(const ClosingObject::Impl& obj, const hands::LinkDistanceField& field, const Eigen::Isometry3d& X_LO,
+                   double threshold, std::vector<std::pair<int, double>>& stack, Visit&& visit) {
+  stack.clear();
+  stack.emplace_back(obj.root, 0.0);
+  Eigen::Vector3d g;
+  while (!stack.empty()) {
+    const Node& n = obj.nodes[static_cast<std::size_t>(stack.back().first)];
+    stack.pop_back();
+    if (field.Distance(X_LO * n.center) - n.radius > threshold) continue;
+    if (n.left < 0) {
+      for (int s = n.first; s < n.first + n.count; ++s) {
+        const double d = field.Distance(X_LO * obj.samples[static_cast<std::size_t>(s)], g);
+        if (d <= threshold) visit(s, d, g);
+      }
+      continue;
+    }
+    stack.emplace_back(n.right, 0.0);
+    stack.emplace_back(n.left, 0.0);
+  }
+}
+
+// The samples whose swept-time values lie within `window` (in s) of the least one, which
+// `lowest` gets; or, with `until` finite, those whose values are at most `until` (lowest
+// is then left as it is). Depth first over the sphere tree, a node pruned by the least
+// value of the blocks its ball meets.
+void ReachedSamples(const ClosingObject::Impl& obj, const SweptTimes& st, const Eigen::Isometry3d& X_PO, double window,
+                    std::uint16_t& lowest, std::vector<std::pair<int, double>>& stack,
+                    std::vector<std::pair<int, std::uint16_t>>& out,
+                    double until = std::numeric_limits<double>::infinity()) {
+  const bool first = !std::isfinite(until);
+  out.clear();
+  auto limit = [&] { return first ? st.ToS(lowest) + window : until; };
+  // Least bound first (a heap on the blocks' least values), so that `lowest` is found
+  // early and prunes the rest.
+  auto later = [](const std::pair<int, double>& a, const std::pair<int, double>& b) { return a.second > b.second; };
+  stack.clear();
+  auto push = [&](int index) {
+    const Node& n = obj.nodes[static_cast<std::size_t>(index)];
+    const std::uint16_t bound = st.Ball(X_PO * n.center, n.radius);
+    if (bound == SweptTimes::kNever || st.ToS(bound) > limit()) return;
+    stack.emplace_back(index, st.ToS(bound));
+    std::push_heap(stack.begin(), stack.end(), later);
+  };
+  push(obj.root);
+  while (!stack.empty()) {
+    std::pop_heap(stack.begin(), stack.end(), later);
+    const auto [index, bound] = stack.back();
+    stack.pop_back();
+    if (bound > limit()) break;  // every other node is at least as late
+    const Node& n = obj.nodes[static_cast<std::size_t>(index)];
+    if (n.left < 0) {
+      for (int k = n.first; k < n.first + n.count; ++k) {
+        const std::uint16_t v = st.Cell(X_PO * obj.samples[static_cast<std::size_t>(k)]);
+        if (v == SweptTimes::kNever) continue;
+        if (first) lowest = std::min(lowest, v);
+        if (st.ToS(v) <= limit()) out.emplace_back(k, v);
+      }
+      continue;
+    }
+    push(n.left);
+    push(n.right);
+  }
+  if (first)
+    out.erase(std::remove_if(out.begin(), out.end(), [&](const auto& e) { return st.ToS(e.second) > limit(); }), out.end());
+}
+
+}  // namespace
+
+void CloseFinger(const ClosingHand& closing_hand, const ClosingObject& closing_object, const hands::HandModel& hand,
+                 const Eigen::Isometry3d& X_OP, int f, int preshape, ClosingScratch& sc, FingerClosing& out) {
+  const auto& im = closing_hand.impl();
+  const auto& obj = closing_object.impl();
+  const ClosingParams& params = im.params;
+  Require(f >= 0 && static_cast<std::size_t>(f) < im.fingers.size() && im.fingers[static_cast<std::size_t>(f)].closing,
+          "closing: finger {} of hand {} does not close until contact", f, hand.name());
+  Require(preshape >= 0 && static_cast<std::size_t>(preshape) < hand.preshapes().size(), "closing: preshape {} out of range 0..{}",
+          preshape, hand.preshapes().size() - 1);
+  const auto& fm = im.fingers[static_cast<std::size_t>(f)];
+  const hands::Finger& finger = hand.fingers()[static_cast<std::size_t>(f)];
+  const int nd = static_cast<int>(finger.dofs.size());
+  out.status = ClosingStatus::kNoContact;
+  out.num_contacts = 0;
+  out.steps = 0;
+  out.q = hands::FingerJointValues(finger, hand.preshapes()[static_cast<std::size_t>(preshape)].q);
+  hands::FingerQ& q = out.q;
+  std::array<bool, hands::kMaxFingerDofs> active{};
+  for (int k = 0; k < nd; ++k) active[static_cast<std::size_t>(k)] = finger.closing[static_cast<std::size_t>(k)] != 0;
+  sc.X_PL.resize(finger.chain.size());
+  const double stop = params.stop_distance, target = 0.5 * params.stop_distance;
+  const std::size_t ns = fm.slots.size();
+  auto link_pose = [&](std::size_t s) {
+    return (X_OP * sc.X_PL[static_cast<std::size_t>(fm.slots[s].step)]).inverse();
+  };
+  Phase ph;
+  for (bool first = true;; first = false) {
+    MakePhase(hand, finger, fm, q, active, ph);
+    if (!ph.moves) break;
+    const hands::FingerQ& q0 = ph.q0;
+    const hands::FingerQ& dq = ph.dq;
+    const double s_end = ph.s_end;
+    const auto& B = ph.B;
+    double s = 0.0;
+    int hit = -1, hit_sample = -1;
+    double hit_gap = std::numeric_limits<double>::infinity();
+    // Conservative advancement from s to s_stop: every step shorter than the least
+    // (gap - target) / B over the moving links, where nearest(link, cap, arg) is the link's
+    // distance to the samples that can matter (arg: the nearest), or cap when none is nearer.
+    auto advance = [&](double s_stop, auto&& nearest) {
+      for (;;) {
+        if (out.steps >= params.max_steps) {
+          out.status = ClosingStatus::kNoConvergence;
+          return;
+        }
+        ++out.steps;
+        for (int k = 0; k < nd; ++k)
+          if (active[static_cast<std::size_t>(k)]) q[k] = q0[k] + s * dq[k];
+        hands::FingerChainPoses(finger, q, sc.X_PL);
+        double step = s_stop - s;
+        for (std::size_t sl = 0; sl < ns; ++sl) {
+          if (B[sl] <= 0.0) continue;
+          int arg = -1;
+          const double cap = B[sl] * (s_stop - s) + stop;
+          const double d = nearest(sl, cap, arg);
+          if (arg >= 0 && d <= stop) {
+            if (d < hit_gap) hit = static_cast<int>(sl), hit_sample = arg, hit_gap = d;
+          } else if (d < cap) {
+            step = std::min(step, (d - target) / B[sl]);
+          }
+        }
+        if (hit >= 0 || s >= s_stop) return;
+        s = std::min(s_stop, s + std::max(step, 0.0));
+      }
+    };
+    if (first && !fm.swept[static_cast<std::size_t>(preshape)].empty()) {
+      // The first phase by its swept-time field: no sample is touched before its cell's
+      // value, so advancement starts at the least value over the samples and, window by
+      // window of `window` metres of motion, tests only the samples whose values fall in
+      // the window. No sample with a value: the finger closes to its limits untouched.
+      const SweptTimes& st = fm.swept[static_cast<std::size_t>(preshape)];
+      const Eigen::Isometry3d X_PO = X_OP.inverse();
+      double b_max = 0.0;
+      for (std::size_t sl = 0; sl < ns; ++sl) b_max = std::max(b_max, B[sl]);
+      const double w = b_max > 0.0 ? params.window / b_max : s_end;
+      std::uint16_t lowest = SweptTimes::kNever;
+      ReachedSamples(obj, st, X_PO, w, lowest, sc.stack, sc.reached);
+      if (lowest == SweptTimes::kNever) {
+        for (int k = 0; k < nd; ++k)
+          if (active[static_cast<std::size_t>(k)]) q[k] = q0[k] + s_end * dq[k];
+        break;
+      }
+      s = std::min(s_end, st.ToS(lowest));
+      while (hit < 0) {
+        const double window_end = std::min(s_end, s + w);
+        sc.window.clear();
+        for (const auto& [sample, value] : sc.reached)
+          if (st.ToS(value) <= window_end) sc.window.push_back(sample);
+        advance(window_end, [&](std::size_t sl, double cap, int& arg) {
+          const Eigen::Isometry3d X_LO = link_pose(sl);
+          double d = cap;
+          for (const int sample : sc.window) {
+            const double v = fm.slots[sl].field.Distance(X_LO * obj.samples[static_cast<std::size_t>(sample)]);
+            if (v < d) d = v, arg = sample;
+          }
+          return d;
+        });
+        if (out.status == ClosingStatus::kNoConvergence || hit >= 0 || s >= s_end) break;
+        // The next window: the samples whose values fall before its end.
+        ReachedSamples(obj, st, X_PO, std::numeric_limits<double>::infinity(), lowest, sc.stack, sc.reached, s + w);
+      }
+    } else {
+      advance(s_end, [&](std::size_t sl, double cap, int& arg) {
+        return MinDistance(obj, fm.slots[sl].field, link_pose(sl), cap, kStepShare, stop, arg, sc.stack);
+      });
+    }
+    if (out.status == ClosingStatus::kNoConvergence || hit < 0) break;
+    // A contact: the joints that move this link stop; the closing joints beyond it go on.
+    const auto& slot = fm.slots[static_cast<std::size_t>(hit)];
+    if (out.num_contacts < kMaxClosingContacts) {
+      ClosingContact& c = out.contacts[static_cast<std::size_t>(out.num_contacts++)];
+      c.link = slot.link;
+      c.step = slot.step;
+      c.p_O = obj.samples[static_cast<std::size_t>(hit_sample)];
+      c.gap = hit_gap;
+      const Eigen::Isometry3d X_OL = X_OP * sc.X_PL[static_cast<std::size_t>(slot.step)];
+      Eigen::Vector3d g;
+      slot.field.Distance(X_OL.inverse() * c.p_O, g);
+      c.n_O = (X_OL.linear() * g).normalized();
+    }
+    for (int j = 0; j <= slot.step; ++j) {
+      const int k = finger.chain[static_cast<std::size_t>(j)].local_dof;
+      if (k >= 0) active[static_cast<std::size_t>(k)] = false;
+    }
+  }
+  if (out.num_contacts == 0) {
+    if (out.status != ClosingStatus::kNoConvergence) out.status = ClosingStatus::kNoContact;
+    return;
+  }
+  out.status = ClosingStatus::kContact;
+  // The patch: every link of the finger that touches (within stop_distance) gives its
+  // nearest sample; then, while there is room, the sample farthest from those taken
+  // (at least patch_separation) among the samples within patch_distance whose normal is
+  // within patch_angle of its link's nearest one.
+  hands::FingerChainPoses(finger, q, sc.X_PL);
+  sc.candidates.clear();
+  std::array<int, 64> nearest{};
+  nearest.fill(-1);
+  const double patch = std::max(params.patch_distance, stop);
+  for (std::size_t sl = 0; sl < ns; ++sl) {
+    const Eigen::Isometry3d X_OL = X_OP * sc.X_PL[static_cast<std::size_t>(fm.slots[sl].step)];
+    SamplesWithin(obj, fm.slots[sl].field, X_OL.inverse(), patch, sc.stack,
+                  [&](int sample, double d, const Eigen::Vector3d& g) {
+                    ClosingScratch::Candidate c;
+                    c.link_slot = static_cast<int>(sl);
+                    c.sample = sample;
+                    c.gap = d;
+                    c.n_O = (X_OL.linear() * g).normalized();
+                    if (nearest[sl] < 0 || d < sc.candidates[static_cast<std::size_t>(nearest[sl])].gap)
+                      nearest[sl] = static_cast<int>(sc.candidates.size());
+                    sc.candidates.push_back(c);
+                  });
+  }
+  auto taken = [&](const Eigen::Vector3d& p) {
+    double m = std::numeric_limits<double>::infinity();
+    for (int i = 0; i < out.num_contacts; ++i) m = std::min(m, (out.contacts[static_cast<std::size_t>(i)].p_O - p).norm());
+    return m;
+  };
+  auto add = [&](const ClosingScratch::Candidate& c) {
+    ClosingContact& k = out.contacts[static_cast<std::size_t>(out.num_contacts++)];
+    k.link = fm.slots[static_cast<std::size_t>(c.link_slot)].link;
+    k.step = fm.slots[static_cast<std::size_t>(c.link_slot)].step;
+    k.p_O = obj.samples[static_cast<std::size_t>(c.sample)];
+    k.n_O = c.n_O;
+    k.gap = c.gap;
+  };
+  const int cap = params.max_contacts;
+  for (std::size_t sl = 0; sl < ns && out.num_contacts < cap; ++sl) {
+    if (nearest[sl] < 0) continue;
+    const auto& c = sc.candidates[static_cast<std::size_t>(nearest[sl])];
+    const bool recorded = std::any_of(out.contacts.begin(), out.contacts.begin() + out.num_contacts,
+                                      [&](const ClosingContact& k) { return k.link == fm.slots[sl].link; });
+    if (!recorded && c.gap <= stop) add(c);
+  }
+  const double cos_angle = std::cos(params.patch_angle_deg * std::numbers::pi / 180.0);
+  while (out.num_contacts < cap) {
+    int best = -1;
+    double best_d = params.patch_separation;
+    for (std::size_t i = 0; i < sc.candidates.size(); ++i) {
+      const auto& c = sc.candidates[i];
+      const int primary = nearest[static_cast<std::size_t>(c.link_slot)];
+      const int link = fm.slots[static_cast<std::size_t>(c.link_slot)].link;
+      const bool touching = std::any_of(out.contacts.begin(), out.contacts.begin() + out.num_contacts,
+                                        [&](const ClosingContact& k) { return k.link == link; });
+      if (!touching || c.n_O.dot(sc.candidates[static_cast<std::size_t>(primary)].n_O) < cos_angle) continue;
+      const double d = taken(obj.samples[static_cast<std::size_t>(c.sample)]);
+      if (d >= best_d) {
+        best_d = d;
+        best = static_cast<int>(i);
+      }
+    }
+    if (best < 0) break;
+    add(sc.candidates[static_cast<std::size_t>(best)]);
+  }
+}
+
+}  // namespace graspmap::pipeline

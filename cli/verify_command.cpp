@@ -90,21 +90,43 @@ std::vector<Row> SimulateRows(const store::MapData& m, const hands::HandModel& h
                               const pipeline::RayShootingParams& ray, double weight_N) {
   const Eigen::Vector3d g(m.attrs.gravity_O[0], m.attrs.gravity_O[1], m.attrs.gravity_O[2]);
   const auto Q = static_cast<std::size_t>(m.num_joints);
+  // The map's /hand links as the hand's (contact_link, patch_link index them).
+  std::vector<int> model_link;
+  if (m.hand)
+    for (const auto& name : m.hand->link_names) model_link.push_back(hand.FindLink(name));
+  for (std::size_t i = 0; i < m.contact_link.size(); ++i)
+    Require(m.contact_link[i] < 0 || (static_cast<std::size_t>(m.contact_link[i]) < model_link.size() &&
+                                      model_link[static_cast<std::size_t>(m.contact_link[i])] >= 0),
+            "/poses/contact_link value {} = {} names no link of hand {}; pass --hand with the hand the map was built with", i,
+            m.contact_link[i], hand.name());
   std::vector<Row> out;
   for (const std::uint32_t row : rows) {
     Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
     const float* o = &m.orientations[4 * static_cast<std::size_t>(m.orientation[row])];
     X_OP.linear() = Eigen::Quaterniond(o[0], o[1], o[2], o[3]).normalized().toRotationMatrix();
     const auto c = m.grid().Center(m.voxel[row]);
-    X_OP.translation() = Eigen::Vector3d(c[0], c[1], c[2]);
+    X_OP.translation() = Eigen::Vector3d(c[0], c[1], c[2]) +
+                         Eigen::Vector3d(m.palm_offset[3 * row], m.palm_offset[3 * row + 1], m.palm_offset[3 * row + 2]);
     Eigen::VectorXd q(static_cast<Eigen::Index>(Q));
     for (std::size_t k = 0; k < Q; ++k) q[static_cast<Eigen::Index>(k)] = m.q_goal[row * Q + k];
     std::vector<pipeline::SimContact> contacts;
-    for (std::size_t fi = 0; fi < hand.fingers().size(); ++fi)
+    const std::size_t F = hand.fingers().size();
+    auto link = [&](std::int16_t tree_link) { return tree_link < 0 ? -1 : model_link[static_cast<std::size_t>(tree_link)]; };
+    for (std::size_t fi = 0; fi < F; ++fi)
       if (m.finger_mask[row] >> fi & 1u) {
-        const float* cp = &m.contact_p[(row * hand.fingers().size() + fi) * 3];
-        const float* cn = &m.contact_n[(row * hand.fingers().size() + fi) * 3];
-        contacts.push_back({static_cast<int>(fi), Eigen::Vector3d(cp[0], cp[1], cp[2]), Eigen::Vector3d(cn[0], cn[1], cn[2])});
+        const float* cp = &m.contact_p[(row * F + fi) * 3];
+        const float* cn = &m.contact_n[(row * F + fi) * 3];
+        contacts.push_back({static_cast<int>(fi), Eigen::Vector3d(cp[0], cp[1], cp[2]), Eigen::Vector3d(cn[0], cn[1], cn[2]),
+                            link(m.contact_link[row * F + fi])});
+        // A closing finger's further contacts (its patch).
+        for (int k = 0; k < store::kPatchContacts; ++k) {
+          const std::size_t at = (row * F + fi) * store::kPatchContacts + static_cast<std::size_t>(k);
+          if (m.patch_link[at] < 0) continue;
+          const float* pp = &m.patch_p[at * 3];
+          const float* pn = &m.patch_n[at * 3];
+          contacts.push_back({static_cast<int>(fi), Eigen::Vector3d(pp[0], pp[1], pp[2]), Eigen::Vector3d(pn[0], pn[1], pn[2]),
+                              link(m.patch_link[at])});
+        }
       }
     Row r;
     r.row = row;
@@ -112,7 +134,8 @@ std::vector<Row> SimulateRows(const store::MapData& m, const hands::HandModel& h
     // The map's promise: safe_weight (Alg. 6 at mu / friction_safety); max_weight in maps
     // before schema 6. The load test still compares with max_weight, Alg. 6 at mu.
     r.liftable = m.liftable_weight(row) >= weight_N;
-    r.sim = sim.Run(X_OP, hand.q_open(), q, contacts, grasp, ray, g, r.predicted_N);
+    // The fingers start from the pose's preshape (the open hand for icr hands).
+    r.sim = sim.Run(X_OP, hand.preshapes()[m.preshape[row]].q, q, contacts, grasp, ray, g, r.predicted_N);
     out.push_back(r);
   }
   return out;
@@ -157,6 +180,12 @@ void Verify(const VerifyFlags& f) {
   for (const int j : hand.dof_joints()) dofs.push_back(hand.joints()[static_cast<std::size_t>(j)].name);
   Require(dofs == m.attrs.joint_names, "{}: hand {} has joints [{}], the map [{}]; pass --hand with the hand it was built with",
           f.map, hand.name(), fmt::join(dofs, ","), fmt::join(m.attrs.joint_names, ","));
+  if (m.hand) {
+    std::vector<std::string> names;
+    for (const auto& p : hand.preshapes()) names.push_back(p.name);
+    Require(names == m.hand->preshape_names, "{}: hand {} has preshapes [{}], the map [{}]; pass --hand with the hand it was "
+            "built with", f.map, hand.name(), fmt::join(names, ","), fmt::join(m.hand->preshape_names, ","));
+  }
   // The object as the map had it: its mass, CM and gravity.
   const std::string spec = f.object.empty() ? m.attrs.object_name : f.object;
   objects::ObjectParams op;

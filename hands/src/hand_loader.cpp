@@ -738,9 +738,10 @@ class HandLoader {
         continue;
       }
       f.method = f.reach_dimension >= 3 ? GraspMethod::kIcr : GraspMethod::kClose;
-      f.method_reason = fmt::format("its {} own joint{} move{} the fingertip in {} dimension{}", own.size(),
-                                    own.size() == 1 ? "" : "s", own.size() == 1 ? "s" : "", f.reach_dimension,
-                                    f.reach_dimension == 1 ? "" : "s");
+      f.method_reason = own.empty() ? std::string("every joint of it moves another finger too")
+                                    : fmt::format("its {} own joint{} move{} the fingertip in {} dimension{}", own.size(),
+                                                  own.size() == 1 ? "" : "s", own.size() == 1 ? "s" : "", f.reach_dimension,
+                                                  f.reach_dimension == 1 ? "" : "s");
     }
     for (bool changed = true; changed;) {
       changed = false;
@@ -795,22 +796,32 @@ class HandLoader {
       }
     }
     constexpr double kPadCos = 0.5;  // cos 60 degrees
-    const std::vector<int> users = DofUsers();
+    // Each closing finger's own view of each of its joints, then one sign per joint: a
+    // joint that several closing fingers share closes only where they all agree on its
+    // sign (a gripper's coupled jaws), else it is held (a Barrett spread).
+    std::map<int, std::vector<int>> votes;
     for (auto& f : model_.fingers_) {
       if (f.method != GraspMethod::kClose) continue;
       FingertipState st;
       FingerJacobian J;
       FingertipKinematics(f, FingerJointValues(f, model_.q_open_), st, &J);
+      for (std::size_t k = 0; k < f.dofs.size(); ++k) {
+        const Eigen::Vector3d v = J.col(static_cast<Eigen::Index>(k));
+        const double c = v.norm() > 1e-9 ? v.dot(st.pad_axis_P) / v.norm() : 0.0;
+        votes[f.dofs[k]].push_back(c >= kPadCos ? 1 : c <= -kPadCos ? -1 : 0);
+      }
+    }
+    for (auto& f : model_.fingers_) {
+      if (f.method != GraspMethod::kClose) continue;
       f.closing.assign(f.dofs.size(), 0);
       for (std::size_t k = 0; k < f.dofs.size(); ++k) {
         const int dof = f.dofs[k];
         if (const auto it = given.find(dof); it != given.end()) {
           f.closing[k] = it->second;
-        } else if (users[static_cast<std::size_t>(dof)] == 1) {
-          const Eigen::Vector3d v = J.col(static_cast<Eigen::Index>(k));
-          const double c = v.norm() > 1e-9 ? v.dot(st.pad_axis_P) / v.norm() : 0.0;
-          f.closing[k] = c >= kPadCos ? 1 : c <= -kPadCos ? -1 : 0;
+          continue;
         }
+        const auto& v = votes[dof];
+        f.closing[k] = std::all_of(v.begin(), v.end(), [&](int x) { return x == v.front(); }) ? v.front() : 0;
       }
       if (std::all_of(f.closing.begin(), f.closing.end(), [](int c) { return c == 0; })) {
         if (f.method_given)

@@ -148,6 +148,7 @@ MergeResult MergeShards(const std::vector<std::filesystem::path>& files, const s
     append(m.patch_p, s.patch_p, a, b, 3 * store::kPatchContacts * F);
     append(m.patch_n, s.patch_n, a, b, 3 * store::kPatchContacts * F);
     append(m.patch_link, s.patch_link, a, b, store::kPatchContacts * F);
+    append(m.palm_offset, s.palm_offset, a, b, 3);
   }
   // The voxel index as the pipeline builds it (IndexGraspMap): the same two functions.
   IndexPosesByVoxel(m.voxel, nc, m.valid_count, m.first_pose);

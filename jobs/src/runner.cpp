@@ -122,6 +122,7 @@ std::string SerializeChunk(const PreparedJob& pj, const pipeline::MapChunk& c) {
     put(p.patch_p.data(), sizeof(float) * 3 * kPatch * static_cast<std::size_t>(F));
     put(p.patch_n.data(), sizeof(float) * 3 * kPatch * static_cast<std::size_t>(F));
     put(p.patch_link.data(), sizeof(std::int16_t) * kPatch * static_cast<std::size_t>(F));
+    put(p.palm_offset.data(), sizeof(float) * 3);
   }
   Hasher h;
   h.Update(buf.data(), buf.size());
@@ -192,6 +193,7 @@ std::optional<pipeline::MapChunk> ParseChunk(const PreparedJob& pj, std::string_
     get(p.patch_p.data(), sizeof(float) * 3 * kPatch * static_cast<std::size_t>(F));
     get(p.patch_n.data(), sizeof(float) * 3 * kPatch * static_cast<std::size_t>(F));
     get(p.patch_link.data(), sizeof(std::int16_t) * kPatch * static_cast<std::size_t>(F));
+    get(p.palm_offset.data(), sizeof(float) * 3);
   }
   if (!ok || at != buf.size() - 32) return std::nullopt;
   c.complete = true;
@@ -371,6 +373,7 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
     for (const auto& c : mp.patch_p) d.patch_p.insert(d.patch_p.end(), c.begin(), c.end());
     for (const auto& c : mp.patch_n) d.patch_n.insert(d.patch_n.end(), c.begin(), c.end());
     for (const auto l : mp.patch_link) d.patch_link.push_back(tree_link(l));
+    d.palm_offset.insert(d.palm_offset.end(), mp.palm_offset.begin(), mp.palm_offset.end());
     d.voxel.push_back(mp.voxel);
     d.orientation.push_back(mp.orientation);
     d.epsilon.push_back(mp.epsilon);

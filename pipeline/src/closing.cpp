@@ -8,6 +8,7 @@
 
 #include "graspmap/core/error.h"
 #include "graspmap/hands/link_field.h"
+#include "convex_hull.h"
 #include "swept_times.h"
 
 namespace graspmap::pipeline {
@@ -161,9 +162,28 @@ struct ClosingHand::Impl {
     std::vector<SweptTimes> swept;
   };
   std::vector<FingerModel> fingers;
+  std::vector<CoupledJaws> jaws;
 };
 
 namespace {
+
+// The link with each collision mesh replaced by its convex hull: MuJoCo collides meshes
+// by their hulls (physics.h), so closing onto the hulls makes the contacts the simulation
+// meets; a hull holds its mesh, so the mesh never sinks in either.
+hands::Link HullLink(const hands::HandModel& hand, int l) {
+  hands::Link link = hand.links()[static_cast<std::size_t>(l)];
+  for (auto& shape : link.collisions) {
+    if (shape.kind != hands::CollisionShape::Kind::kMesh || !shape.mesh || shape.mesh->empty()) continue;
+    const auto hull = ConvexHull3(shape.mesh->vertices);
+    Require(hull.has_value(), "hand {}: link {}: Qhull found no convex hull of its collision mesh {} ({} vertices, flat or "
+            "degenerate)", hand.name(), link.name, shape.mesh_path.string(), shape.mesh->vertices.size());
+    auto mesh = std::make_shared<TriangleMesh>();
+    mesh->vertices = hull->vertices;
+    mesh->triangles = hull->triangles;
+    shape.mesh = std::move(mesh);
+  }
+  return link;
+}
 
 // The most a joint's value can be, in magnitude, over its own limits.
 double Travel(const hands::ChainStep& step) {
@@ -263,7 +283,7 @@ ClosingHand::ClosingHand(const hands::HandModel& hand, const ClosingParams& para
       if (!moving) continue;
       const int link = hand.joints()[static_cast<std::size_t>(finger.chain[i].joint)].child_link;
       hands::LinkDistanceField field =
-          hands::BuildLinkDistanceField(hand.links()[static_cast<std::size_t>(link)], params.field_resolution, params.field_margin);
+          hands::BuildLinkDistanceField(HullLink(hand, link), params.field_resolution, params.field_margin);
       if (field.empty()) continue;
       fm.slots.push_back({link, static_cast<int>(i), std::move(field)});
     }
@@ -317,6 +337,37 @@ ClosingHand::ClosingHand(const hands::HandModel& hand, const ClosingParams& para
                             params.swept_resolution, region, balls);
     }
   }
+  // Coupled jaws: one closing joint each, the same prismatic joint, whose motions at the
+  // open configuration point against each other.
+  auto only_closing = [&](const hands::Finger& f) {
+    int k = -1;
+    for (std::size_t i = 0; i < f.closing.size(); ++i)
+      if (f.closing[i] != 0) {
+        if (k >= 0) return -1;
+        k = static_cast<int>(i);
+      }
+    return k;
+  };
+  for (std::size_t a = 0; a < hand.fingers().size(); ++a)
+    for (std::size_t b = a + 1; b < hand.fingers().size(); ++b) {
+      const auto& fa = hand.fingers()[a];
+      const auto& fb = hand.fingers()[b];
+      if (fa.method != hands::GraspMethod::kClose || fb.method != hands::GraspMethod::kClose) continue;
+      const int ka = only_closing(fa), kb = only_closing(fb);
+      if (ka < 0 || kb < 0 || fa.dofs[static_cast<std::size_t>(ka)] != fb.dofs[static_cast<std::size_t>(kb)]) continue;
+      const auto& joint =
+          hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(fa.dofs[static_cast<std::size_t>(ka)])])];
+      if (joint.type != hands::JointType::kPrismatic) continue;
+      const auto va = hands::ChainPointJacobian(fa, hands::FingerJointValues(fa, hand.q_open()),
+                                                static_cast<int>(fa.chain.size()) - 1, Eigen::Vector3d::Zero())
+                          .col(ka);
+      const auto vb = hands::ChainPointJacobian(fb, hands::FingerJointValues(fb, hand.q_open()),
+                                                static_cast<int>(fb.chain.size()) - 1, Eigen::Vector3d::Zero())
+                          .col(kb);
+      constexpr double kAntiparallel = -0.99;
+      if (va.norm() > 0.0 && vb.norm() > 0.0 && va.normalized().dot(vb.normalized()) < kAntiparallel)
+        im.jaws.push_back({static_cast<int>(a), static_cast<int>(b), ka, kb});
+    }
 }
 
 ClosingHand::~ClosingHand() = default;
@@ -331,6 +382,8 @@ bool ClosingHand::BuiltFrom(const hands::HandModel& hand, const ClosingParams& p
          p.patch_angle_deg == params.patch_angle_deg && p.patch_separation == params.patch_separation &&
          p.max_contacts == params.max_contacts && p.max_steps == params.max_steps;
 }
+
+const std::vector<CoupledJaws>& CoupledJawPairs(const ClosingHand& closing_hand) { return closing_hand.impl().jaws; }
 
 double ClosingReach(const ClosingHand& closing_hand, int f) {
   const auto& fingers = closing_hand.impl().fingers;

@@ -333,6 +333,7 @@ struct MapComputation::Impl {
     mp.voxel = static_cast<std::uint32_t>(v);
     mp.orientation = static_cast<std::uint16_t>(o);
     mp.preshape = static_cast<std::uint8_t>(ps);
+    mp.palm_offset = f3(res.palm_shift_O);
     mp.epsilon = static_cast<float>(res.icr.epsilon);
     mp.max_weight = static_cast<float>(res.weight_torque_limited);
     mp.safe_weight = static_cast<float>(res.weight_safe);

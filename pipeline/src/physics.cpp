@@ -24,6 +24,7 @@
 #include "graspmap/core/markup.h"
 #include "graspmap/hands/kinematics.h"
 #include "graspmap/pipeline/planner.h"
+#include "convex_hull.h"
 #include "glpk_util.h"
 
 namespace graspmap::pipeline {
@@ -38,41 +39,6 @@ std::string PoseAttributes(const Eigen::Isometry3d& X) {
   const Eigen::Vector3d p = X.translation();
   return fmt::format("pos=\"{:.17g} {:.17g} {:.17g}\" quat=\"{:.17g} {:.17g} {:.17g} {:.17g}\"", p.x(), p.y(), p.z(), q.w(), q.x(),
                      q.y(), q.z());
-}
-
-// A 3-D convex hull by Qhull: its volume, its vertices and its facets' planes
-// (n . x + offset <= 0 inside).
-struct Hull3 {
-  double volume = 0.0;
-  std::vector<Eigen::Vector3d> vertices;
-  std::vector<Eigen::Vector4d> planes;
-};
-
-// tolerance > 0: points within it of the hull are left out (Qhull's W option), so the
-// vertices are a subset whose hull is within about that of every point.
-std::optional<Hull3> ConvexHull3(std::span<const Eigen::Vector3d> points, double tolerance = 0.0) {
-  if (points.size() < 4) return std::nullopt;
-  std::vector<double> coords;
-  coords.reserve(3 * points.size());
-  for (const auto& p : points) coords.insert(coords.end(), {p.x(), p.y(), p.z()});
-  qhT qh;
-  FILE* devnull = std::fopen("/dev/null", "w");
-  qh_zero(&qh, devnull);
-  std::string command = tolerance > 0.0 ? fmt::format("qhull Qt FA W{:.9g}", tolerance) : std::string("qhull Qt FA");
-  const int rc = qh_new_qhull(&qh, 3, static_cast<int>(points.size()), coords.data(), False, command.data(), nullptr, devnull);
-  std::optional<Hull3> hull;
-  if (rc == 0) {
-    hull.emplace();
-    hull->volume = qh.totvol;
-    for (vertexT* v = qh.vertex_list; v && v->next; v = v->next) hull->vertices.emplace_back(v->point[0], v->point[1], v->point[2]);
-    for (facetT* f = qh.facet_list; f && f->next; f = f->next)
-      hull->planes.emplace_back(f->normal[0], f->normal[1], f->normal[2], f->offset);
-  }
-  qh_freeqhull(&qh, !qh_ALL);
-  int curlong = 0, totlong = 0;
-  qh_memfreeshort(&qh, &curlong, &totlong);
-  if (devnull) std::fclose(devnull);
-  return hull;
 }
 
 // A mesh asset for collision: the vertices of the hull of X * vertices, less those
@@ -159,16 +125,21 @@ struct Builder {
       const bool slide = joint.type == hands::JointType::kPrismatic;
       std::string range;
       if (joint.type != hands::JointType::kContinuous && params.joint_limits) range = fmt::format(" range=\"{:.17g} {:.17g}\"", joint.lower, joint.upper);
+      // A servo of stiffness kp on an armature I oscillates at sqrt(kp / I); semi-implicit
+      // Euler keeps it stable while that times the step stays below 2, so a stiff joint
+      // (a large effort) gets the armature that keeps it at 1 (physics.h).
+      const double kp = joint.effort / (slide ? params.servo_deflection_prismatic : params.servo_deflection);
+      const double armature = std::max(params.armature, kp * params.timestep * params.timestep);
       bodies += fmt::format("{}  <joint name=\"J_{}\" type=\"{}\" axis=\"{:.17g} {:.17g} {:.17g}\"{} armature=\"{:.17g}\" "
                             "damping=\"{:.17g}\"/>\n",
-                            indent, EscapeMarkup(joint.name), slide ? "slide" : "hinge", a.x(), a.y(), a.z(), range, params.armature,
+                            indent, EscapeMarkup(joint.name), slide ? "slide" : "hinge", a.x(), a.y(), a.z(), range, armature,
                             params.damping);
       if (joint.independent()) {
         Require(joint.effort > 0.0, "hand {}: joint {} has effort {}; physics needs its torque limit > 0", hand.name(), joint.name,
                 joint.effort);
         actuators += fmt::format("    <position name=\"A_{0}\" joint=\"J_{0}\" kp=\"{1:.17g}\" forcelimited=\"true\" "
                                  "forcerange=\"{2:.17g} {3:.17g}\"/>\n",
-                                 EscapeMarkup(joint.name), joint.effort / params.servo_deflection, -joint.effort, joint.effort);
+                                 EscapeMarkup(joint.name), kp, -joint.effort, joint.effort);
       } else {
         const auto& master = hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(joint.dof)])];
         equalities += fmt::format("    <joint joint1=\"J_{}\" joint2=\"J_{}\" polycoef=\"{:.17g} {:.17g} 0 0 0\"/>\n",
@@ -179,7 +150,7 @@ struct Builder {
     // The fingertip spheres the planner made its contacts with (sidecar), on their links:
     // a URDF's meshes need not reach them (the Shadow hand's distal meshes do not).
     for (const auto& finger : hand.fingers())
-      if (finger.tip_link == l)
+      if (finger.tip_link == l && finger.method == hands::GraspMethod::kIcr)
         bodies += fmt::format("{}  <geom class=\"hand\" type=\"sphere\" size=\"{:.17g}\" pos=\"{:.17g} {:.17g} {:.17g}\"/>\n", indent,
                               finger.radius, finger.p_LC.x(), finger.p_LC.y(), finger.p_LC.z());
     for (const int j : child_joints[static_cast<std::size_t>(l)]) Body(j, indent + "  ");
@@ -249,6 +220,7 @@ void Validate(const PhysicsParams& p, const std::string& where) {
   positive(p.armature, "armature");
   Require(std::isfinite(p.damping) && p.damping >= 0.0, "damping = {} in {}; need >= 0", p.damping, where);
   positive(p.servo_deflection, "servo_deflection");
+  positive(p.servo_deflection_prismatic, "servo_deflection_prismatic");
   Require(std::isfinite(p.squeeze) && p.squeeze >= 0.0, "squeeze = {} in {}; need >= 0", p.squeeze, where);
   Require(std::isfinite(p.press_torque_fraction) && p.press_torque_fraction >= 0.0 && p.press_torque_fraction <= 1.0,
           "press_torque_fraction = {} in {}; need 0..1", p.press_torque_fraction, where);
@@ -357,17 +329,18 @@ std::string BuildGraspMjcf(const hands::HandModel& hand, const objects::ObjectMo
   // pressed with 0.7 N (the servo's error used up); the analytic gripper test checks that
   // the force reaches the limit.
   const int condim = params.torsional_friction > 0.0 ? 4 : 3;
+  const int hand_condim = params.torsional_friction > 0.0 || (params.patch_torsion && hand.has_closing_fingers()) ? 4 : 3;
   std::string xml = fmt::format(
       "<mujoco model=\"graspmap {} on {}\">\n"
       "  <compiler angle=\"radian\" inertiafromgeom=\"false\" autolimits=\"true\"/>\n"
-      "  <option timestep=\"{:.17g}\" cone=\"elliptic\" impratio=\"10\" gravity=\"0 0 0\"/>\n"
+      "  <option timestep=\"{:.17g}\" cone=\"elliptic\" impratio=\"10\" noslip_iterations=\"5\" gravity=\"0 0 0\"/>\n"
       "  <default>\n"
       "    <default class=\"hand\"><geom contype=\"1\" conaffinity=\"2\" condim=\"{}\" friction=\"{:.17g} {:.17g} 0.0001\" solref=\"{:.17g} 1\" solimp=\"0.99 0.999 0.001\"/></default>\n"
       "    <default class=\"object\"><geom contype=\"2\" conaffinity=\"1\" condim=\"{}\" friction=\"{:.17g} {:.17g} 0.0001\" solref=\"{:.17g} 1\" solimp=\"0.99 0.999 0.001\"/></default>\n"
       "  </default>\n"
       "  <asset>\n{}  </asset>\n"
       "  <worldbody>\n{}{}  </worldbody>\n",
-      EscapeMarkup(hand.name()), EscapeMarkup(object.name()), params.timestep, condim, params.mu, params.torsional_friction,
+      EscapeMarkup(hand.name()), EscapeMarkup(object.name()), params.timestep, hand_condim, params.mu, params.torsional_friction,
       params.contact_time_constant, condim, params.mu, params.torsional_friction, params.contact_time_constant, b.assets, b.bodies, object_body);
   if (collision) *collision = used;
   // The support that holds the object while the fingers close (GraspSim::Run): a weld to
@@ -524,6 +497,7 @@ struct GraspSim::Impl {
   int object_body = -1, object_joint = -1, object_qpos = -1, palm_body = -1, hold = -1;
   std::vector<int> joint_qpos;     // per hand joint (HandModel order), its qpos address or -1
   std::vector<int> dof_actuator;   // per hand dof, its actuator
+  std::vector<std::vector<int>> link_geoms;  // per hand link, its geoms
   double object_weight = 0.0;      // N
 
   ~Impl() {
@@ -574,6 +548,12 @@ GraspSim::GraspSim(const hands::HandModel& hand, const objects::ObjectModel& obj
   }
   for (const int j : hand.dof_joints())
     s.dof_actuator.push_back(mj_name2id(s.m, mjOBJ_ACTUATOR, ("A_" + hand.joints()[static_cast<std::size_t>(j)].name).c_str()));
+  s.link_geoms.resize(hand.links().size());
+  for (std::size_t l = 0; l < hand.links().size(); ++l) {
+    const int body = mj_name2id(s.m, mjOBJ_BODY, ("L_" + hand.links()[l].name).c_str());
+    for (int g = 0; g < s.m->ngeom && body >= 0; ++g)
+      if (s.m->geom_bodyid[g] == body) s.link_geoms[l].push_back(g);
+  }
   s.object_weight = object.mass().mass * params.gravity;
 }
 
@@ -592,6 +572,26 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
   GraspSimResult r;
   mj_resetData(s.m, s.d);
   s.m->eq_active[s.hold] = 1;
+  if (p.patch_torsion) {
+    // Patch torsion (physics.h): per touching link of a closing finger, mu times its
+    // contacts' mean distance from their centroid.
+    for (const auto& geoms : s.link_geoms)
+      for (const int g : geoms) s.m->geom_friction[3 * g + 1] = p.torsional_friction;
+    for (std::size_t i = 0; i < contacts.size(); ++i) {
+      const auto& finger = hand.fingers()[static_cast<std::size_t>(contacts[i].finger)];
+      if (finger.method != hands::GraspMethod::kClose || contacts[i].link < 0) continue;
+      Eigen::Vector3d c = Eigen::Vector3d::Zero();
+      int n = 0;
+      for (const auto& o : contacts)
+        if (o.finger == contacts[i].finger && o.link == contacts[i].link) c += o.p_O, ++n;
+      c /= n;
+      double r = 0.0;
+      for (const auto& o : contacts)
+        if (o.finger == contacts[i].finger && o.link == contacts[i].link) r += (o.p_O - c).norm() / n;
+      for (const int g : s.link_geoms[static_cast<std::size_t>(contacts[i].link)])
+        s.m->geom_friction[3 * g + 1] = std::max(p.torsional_friction, p.mu * r);
+    }
+  }
   // The palm is a static body: its pose in the model, read by every step's kinematics.
   const Eigen::Quaterniond q_OP(X_OP.linear());
   for (int k = 0; k < 3; ++k) s.m->body_pos[3 * s.palm_body + k] = X_OP.translation()[k];
@@ -603,22 +603,35 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
   for (int k = 0; k < 7; ++k) s.d->qpos[s.object_qpos + k] = k == 3 ? 1.0 : 0.0;
   for (int k = 0; k < 3; ++k) s.m->opt.gravity[k] = 0.0;
   mj_forward(s.m, s.d);
+
   // Targets (physics.h): q_goal + J^T f / kp for internal forces f in equilibrium, plus
   // `squeeze` along each inward normal.
   const Eigen::Matrix3d R_PO = X_OP.linear().transpose();
+  // Each contact's point Jacobian on its own link (eq. 3.29), and the joints' limits shared
+  // among the contacts they carry, as the map's Alg. 6 has them (ShareTorqueLimits).
   std::vector<FingerContact> fc(contacts.size());
+  std::vector<int> steps_of(contacts.size());
+  std::vector<std::span<const int>> dofs(contacts.size());
   for (std::size_t i = 0; i < contacts.size(); ++i) {
     const auto& c = contacts[i];
     Require(c.finger >= 0 && c.finger < static_cast<int>(hand.fingers().size()), "GraspSim::Run: contact {} has finger {}", i,
             c.finger);
     const auto& finger = hand.fingers()[static_cast<std::size_t>(c.finger)];
+    const int step = c.link < 0 ? static_cast<int>(finger.chain.size()) - 1 : hands::ChainStepOfLink(hand, finger, c.link);
+    Require(step >= 0, "GraspSim::Run: contact {} is on link {}, which is not on finger {}'s chain", i, c.link, finger.name);
+    steps_of[i] = step;
     fc[i].contact = MakeContact(c.p_O, c.n_O.normalized());
-    fc[i].J_O = X_OP.linear() * TipPointJacobian(finger, hands::FingerJointValues(finger, q_goal), X_OP.inverse() * c.p_O);
+    const hands::FingerQ q_f = hands::FingerJointValues(finger, q_goal);
+    fc[i].J_O = X_OP.linear() * (finger.method == hands::GraspMethod::kIcr
+                                     ? TipPointJacobian(finger, q_f, X_OP.inverse() * c.p_O)  // as the map's Alg. 6
+                                     : ContactJacobian(hands::ChainPointJacobian(finger, q_f, step, X_OP.inverse() * c.p_O)));
     fc[i].tau_max.resize(static_cast<Eigen::Index>(finger.dofs.size()));
     for (std::size_t k = 0; k < finger.dofs.size(); ++k)
       fc[i].tau_max[static_cast<Eigen::Index>(k)] =
           hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(finger.dofs[k])])].effort;
+    dofs[i] = finger.dofs;
   }
+  ShareTorqueLimits(fc, dofs);
   const std::vector<Eigen::Vector3d> f_int = InternalGraspForces(fc, grasp);
   double peak = 0.0;  // the largest |tau| / tau_max of the internal forces
   for (std::size_t i = 0; i < fc.size(); ++i)
@@ -646,10 +659,22 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
                   tau_limit = Eigen::VectorXd::Ones(Q);
   for (std::size_t i = 0; i < fc.size(); ++i) {
     const auto& finger = hand.fingers()[static_cast<std::size_t>(contacts[i].finger)];
-    hands::FingertipState tip;
+    // The squeeze once per finger and link: a link's further contacts (its patch) do not
+    // push it further in.
+    bool squeezed = false;
+    for (std::size_t j = 0; j < i; ++j)
+      squeezed = squeezed || (contacts[j].finger == contacts[i].finger && steps_of[j] == steps_of[i]);
+    // An icr finger squeezes its fingertip sphere's centre along the normal, a closing
+    // finger its link's point at the contact.
     hands::FingerJacobian J;
-    hands::FingertipKinematics(finger, hands::FingerJointValues(finger, q_goal), tip, &J);
-    const Eigen::Vector3d dx = p.squeeze * (R_PO * fc[i].contact.n_O);
+    if (finger.method == hands::GraspMethod::kIcr) {
+      hands::FingertipState tip;
+      hands::FingertipKinematics(finger, hands::FingerJointValues(finger, q_goal), tip, &J);
+    } else {
+      J = hands::ChainPointJacobian(finger, hands::FingerJointValues(finger, q_goal), steps_of[i],
+                                    R_PO * (contacts[i].p_O - X_OP.translation()));
+    }
+    const Eigen::Vector3d dx = squeezed ? Eigen::Vector3d::Zero() : Eigen::Vector3d(p.squeeze * (R_PO * fc[i].contact.n_O));
     const Eigen::Matrix3d JJt = J * J.transpose() + kSqueezeDamping * Eigen::Matrix3d::Identity();
     const Eigen::VectorXd dq_squeeze = J.transpose() * JJt.ldlt().solve(dx);
     const Eigen::VectorXd ti = press * (fc[i].J_O.transpose() * f_int[i]);
@@ -660,13 +685,19 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
       dq_base[dof] += dq_squeeze[kk];
       tau_int[dof] += ti[kk];
       tau_load[dof] += tl[kk];
-      tau_limit[dof] = fc[i].tau_max[kk];
+      tau_limit[dof] = hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(dof)])].effort;
     }
   }
   // A servo presses with kp (target - q) = tau at q = q_goal: target = q_goal + tau / kp.
+  Eigen::VectorXd deflection(Q);
+  for (int k = 0; k < Q; ++k)
+    deflection[k] = hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(k)])].type ==
+                            hands::JointType::kPrismatic
+                        ? p.servo_deflection_prismatic
+                        : p.servo_deflection;
   Eigen::VectorXd base = q_goal + dq_base;
   auto targets = [&](double load_N, Eigen::VectorXd& target) {
-    target = base + (tau_int + load_N * tau_load).cwiseQuotient(tau_limit) * p.servo_deflection;
+    target = base + (tau_int + load_N * tau_load).cwiseQuotient(tau_limit).cwiseProduct(deflection);
     for (int k = 0; k < Q; ++k) {
       const auto& joint = hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(k)])];
       if (joint.type != hands::JointType::kContinuous) target[k] = std::clamp(target[k], joint.lower, joint.upper);

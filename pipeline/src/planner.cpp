@@ -459,7 +459,13 @@ class PosePlan {
   // Alg. 4 and the goal grasp, once per initial pick, until a pick has a sound goal (the
   // next clear force-closure pick with kRandom). False with out.status set when none has.
   bool RegionsAndGoal();
-  void Weights() { GoalWeights(hand_, ws_, object_, X_OP_, gp_, params_, seed_, sc_, out_); }
+  void Weights() { GoalWeights(hand_, ws_, object_, Shifted(), gp_, params_, seed_, sc_, out_); }
+  // The palm pose of the grasp: X_OP, moved by the jaws' centring.
+  Eigen::Isometry3d Shifted() const {
+    Eigen::Isometry3d X = X_OP_;
+    X.translation() += out_.palm_shift_O;
+    return X;
+  }
   // Whether any grasp finger aims (method icr): then Alg. 10 and Alg. 4 run over those,
   // with the closing fingers' contacts fixed; else the closing contacts are the grasp.
   bool HasIcrFingers() const { return n_ > 0; }
@@ -469,6 +475,12 @@ class PosePlan {
   // out.fingers, initial, regions and goal over every grasp finger, ascending, from the
   // icr part and the closing fingers (whatever stage the plan ended at).
   void Merge(bool with_goal);
+  // Coupled jaws that both touch centre the object (PlanResult::palm_shift_O): both at
+  // the mean of their touching values, the palm moved so that each keeps its contact.
+  void CentreCoupledJaws(const ClosingHand& closing_hand);
+  // Whether a link of no touching finger (the palm, fingers that do not close) meets the
+  // object with the palm moved by palm_shift_O (FCL, as HandCollides).
+  bool PalmCollides();
 
  private:
   void Suggestion() {
@@ -562,8 +574,13 @@ bool PosePlan::CollisionAndReach(const ReachabilityIndex& index) {
       continue;
     }
     if (!allowed) continue;
-    FingerClosing& c = out_.closing[fu];
-    CloseFinger(*closing_hand, *closing_object, hand_, X_OP_, f, params_.preshape, sc_.closing_scratch, c);
+    CloseFinger(*closing_hand, *closing_object, hand_, X_OP_, f, params_.preshape, sc_.closing_scratch, out_.closing[fu]);
+  }
+  if (closing_hand && out_.fingers.empty()) CentreCoupledJaws(*closing_hand);
+  for (int f = 0; f < nf; ++f) {
+    const auto fu = static_cast<std::size_t>(f);
+    const FingerClosing& c = out_.closing[fu];
+    if (hand_.fingers()[fu].method == hands::GraspMethod::kIcr) continue;
     out_.reachable[fu] = c.num_contacts;
     if (c.status != ClosingStatus::kContact) continue;
     sc_.close_fingers.push_back(fu);
@@ -616,6 +633,12 @@ bool PosePlan::ClosingOnly() {
     out_.status = PlanStatus::kNoInitialFc;
     return false;
   }
+  // Centred jaws: the hand has slid by palm_shift_O; its other links must stay clear.
+  if (!out_.palm_shift_O.isZero() && PalmCollides()) {
+    out_.status = PlanStatus::kGoalCollision;
+    out_.goal_failure = FingerCollision::kLinkInObject;
+    return false;
+  }
   if (links_)
     for (std::size_t a = 0; a < sc_.close_fingers.size(); ++a)
       for (std::size_t b = 0; b < a; ++b) {
@@ -633,6 +656,54 @@ bool PosePlan::ClosingOnly() {
   ComputeIcr(pts_, {}, gp_, params_.icr, sc_.icr, out_.icr, {}, sc_.fixed);
   out_.icr_seconds = Seconds(t2, Clock::now());
   return true;
+}
+
+bool PosePlan::PalmCollides() {
+  Eigen::VectorXd q = hand_.preshapes()[static_cast<std::size_t>(params_.preshape)].q;
+  std::vector<char> touching(hand_.links().size(), 0);
+  for (const std::size_t f : sc_.close_fingers) {
+    const auto& finger = hand_.fingers()[f];
+    for (std::size_t k = 0; k < finger.dofs.size(); ++k) q[finger.dofs[k]] = out_.closing[f].q[static_cast<Eigen::Index>(k)];
+    for (const auto& step : finger.chain)
+      if (step.local_dof >= 0 || touching[static_cast<std::size_t>(hand_.joints()[static_cast<std::size_t>(step.joint)].parent_link)])
+        touching[static_cast<std::size_t>(hand_.joints()[static_cast<std::size_t>(step.joint)].child_link)] = 1;
+  }
+  hands::ForwardKinematics(hand_, q, sc_.hand_data);
+  const auto geometry = object_.collision_geometry();
+  if (!geometry) return false;
+  fcl::CollisionObjectd obj(geometry, fcl::Transform3d::Identity());
+  fcl::CollisionObjectd obj_obb(object_.obb_collision_geometry(), fcl::Transform3d::Identity());
+  const Eigen::Isometry3d X_OP = Shifted();
+  fcl::CollisionRequestd request;
+  for (std::size_t l = 0; l < hand_.links().size(); ++l) {
+    if (touching[l]) continue;
+    for (const auto& shape : hand_.links()[l].collisions) {
+      if (!shape.fcl_geometry) continue;
+      fcl::CollisionObjectd link(shape.fcl_geometry, fcl::Transform3d((X_OP * sc_.hand_data.X_PL[l] * shape.X_LG).matrix()));
+      fcl::CollisionResultd result;
+      if (fcl::collide(&link, object_.collision_geometry_for(*shape.fcl_geometry) == geometry ? &obj : &obj_obb, request, result) > 0)
+        return true;
+    }
+  }
+  return false;
+}
+
+void PosePlan::CentreCoupledJaws(const ClosingHand& closing_hand) {
+  for (const CoupledJaws& jaws : CoupledJawPairs(closing_hand)) {
+    if (!(params_.fingers >> jaws.a & 1u) || !(params_.fingers >> jaws.b & 1u)) continue;
+    FingerClosing& A = out_.closing[static_cast<std::size_t>(jaws.a)];
+    FingerClosing& B = out_.closing[static_cast<std::size_t>(jaws.b)];
+    if (A.status != ClosingStatus::kContact || B.status != ClosingStatus::kContact) continue;
+    // The jaws' relative motion is a line along the joint, so each one's first touch on the
+    // object is where it meets the object pushed by the other.
+    const auto& fa = hand_.fingers()[static_cast<std::size_t>(jaws.a)];
+    const double qa = A.q[jaws.k_a], qb = B.q[jaws.k_b], mid = 0.5 * (qa + qb);
+    const Eigen::Vector3d u_P =
+        hands::ChainPointJacobian(fa, A.q, static_cast<int>(fa.chain.size()) - 1, Eigen::Vector3d::Zero()).col(jaws.k_a);
+    out_.palm_shift_O += X_OP_.linear() * (u_P * (qa - mid));
+    A.q[jaws.k_a] = mid;
+    B.q[jaws.k_b] = mid;
+  }
 }
 
 void PosePlan::Merge(bool with_goal) {
@@ -671,7 +742,7 @@ void PosePlan::Merge(bool with_goal) {
     g.num_contacts = cl.num_contacts;
     hands::FingertipState st;
     hands::FingertipKinematics(hand_.fingers()[f], cl.q, st);
-    g.tip_center_O = X_OP_ * st.p_PC;
+    g.tip_center_O = Shifted() * st.p_PC;
     goal.push_back(g);
   }
   out_.fingers = std::move(fingers);

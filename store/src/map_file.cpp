@@ -390,6 +390,7 @@ std::size_t MapData::data_bytes() const {
   return voxel.size() * 4 + orientation.size() * 2 + epsilon.size() * 4 + region_size.size() * 2 + q_goal.size() * 4 +
          contact_p.size() * 4 + contact_n.size() * 4 + max_weight.size() * 4 + safe_weight.size() * 4 + finger_mask.size() * 2 +
          preshape.size() + contact_link.size() * 2 + patch_p.size() * 4 + patch_n.size() * 4 + patch_link.size() * 2 +
+         palm_offset.size() * 4 +
          valid_count.size() * 2 + first_pose.size() * 4 + nearest_valid.size() * 4 + orientations.size() * 4;
 }
 
@@ -454,6 +455,7 @@ std::vector<std::string> DiffMaps(const MapData& a, const MapData& b) {
   DiffColumn("/poses/patch_p", a.patch_p, b.patch_p, d);
   DiffColumn("/poses/patch_n", a.patch_n, b.patch_n, d);
   DiffColumn("/poses/patch_link", a.patch_link, b.patch_link, d);
+  DiffColumn("/poses/palm_offset", a.palm_offset, b.palm_offset, d);
   DiffColumn("/voxels/valid_count", a.valid_count, b.valid_count, d);
   DiffColumn("/voxels/first_pose", a.first_pose, b.first_pose, d);
   DiffColumn("/voxels/nearest_valid", a.nearest_valid, b.nearest_valid, d);
@@ -638,6 +640,12 @@ void CheckValues(const MapData& m, const std::string& where) {
     Require(mask != 0 && (mask >> F) == 0, "{}: /poses/finger_mask[{}] = {}; need 1..{}", where, i, mask, (1u << F) - 1);
     for (std::size_t j = 0; j < Q; ++j)
       Require(std::isfinite(m.q_goal[i * Q + j]), "{}: /poses/q_goal[{}, {}] = {}; need finite", where, i, j, m.q_goal[i * Q + j]);
+    constexpr double kMaxPalmOffset = 1.0;  // m: a jaw's whole stroke is far below
+    const float* off = &m.palm_offset[3 * i];
+    Require(std::isfinite(off[0]) && std::isfinite(off[1]) && std::isfinite(off[2]) &&
+                std::sqrt(double(off[0]) * off[0] + double(off[1]) * off[1] + double(off[2]) * off[2]) <= kMaxPalmOffset,
+            "{}: /poses/palm_offset row {} = ({}, {}, {}); need finite and at most {} m", where, i, off[0], off[1], off[2],
+            kMaxPalmOffset);
     const std::int64_t L = m.hand ? static_cast<std::int64_t>(m.hand->num_links()) : 0;
     auto link_ok = [&](std::int16_t l) { return l == -1 || (l >= 0 && l < L); };
     for (std::size_t f = 0; f < F; ++f) {
@@ -698,6 +706,7 @@ void CheckConsistent(const MapData& m, const std::string& where) {
   rows(m.patch_p.size(), F * kPatchContacts * 3, "patch_p");
   rows(m.patch_n.size(), F * kPatchContacts * 3, "patch_n");
   rows(m.patch_link.size(), F * kPatchContacts, "patch_link");
+  rows(m.palm_offset.size(), 3, "palm_offset");
   const auto nc = static_cast<std::size_t>(n_c);
   Require(m.valid_count.size() == nc, "{}: /voxels/valid_count has {} values; the grid has {} voxels", where,
           m.valid_count.size(), nc);
@@ -755,6 +764,7 @@ void FillSingleContactColumns(MapData& m) {
   if (m.patch_p.empty()) m.patch_p.assign(P * F * kPatchContacts * 3, std::numeric_limits<float>::quiet_NaN());
   if (m.patch_n.empty()) m.patch_n.assign(P * F * kPatchContacts * 3, std::numeric_limits<float>::quiet_NaN());
   if (m.patch_link.empty()) m.patch_link.assign(P * F * kPatchContacts, -1);
+  if (m.palm_offset.empty()) m.palm_offset.assign(P * 3, 0.0f);
 }
 
 float RoundJoint(float q) { return std::isfinite(q) ? std::ldexp(std::nearbyint(std::ldexp(q, 16)), -16) : q; }
@@ -841,6 +851,7 @@ void WritePosesAndVoxels(Writer& w, const MapData& m) {
     w.Dataset(g, "patch_p", {P, F, K, 3}, m.patch_p, false);
     w.Dataset(g, "patch_n", {P, F, K, 3}, m.patch_n, false);
     w.Dataset(g, "patch_link", {P, F, K}, m.patch_link);
+    w.Dataset(g, "palm_offset", {P, 3}, m.palm_offset);
   }
   {
     Id voxels = w.Group(root, "voxels");
@@ -1115,6 +1126,7 @@ void ReadPosesAndVoxels(Reader& r, MapData& m) {
       m.patch_p = r.Dataset<float>(p, "/poses", "patch_p", {P, F, K, 3});
       m.patch_n = r.Dataset<float>(p, "/poses", "patch_n", {P, F, K, 3});
       m.patch_link = r.Dataset<std::int16_t>(p, "/poses", "patch_link", {P, F, K});
+      m.palm_offset = r.Dataset<float>(p, "/poses", "palm_offset", {P, 3});
     }
   }
   {

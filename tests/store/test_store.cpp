@@ -160,6 +160,7 @@ TEST(MapFile, EmptyMapRoundTrips) {
   m.patch_p.clear();
   m.patch_n.clear();
   m.patch_link.clear();
+  m.palm_offset.clear();
   std::fill(m.valid_count.begin(), m.valid_count.end(), 0);
   std::fill(m.first_pose.begin(), m.first_pose.end(), 0);
   std::fill(m.nearest_valid.begin(), m.nearest_valid.end(), -1);

@@ -133,6 +133,15 @@ struct ClosingScratch {
 void CloseFinger(const ClosingHand& closing_hand, const ClosingObject& closing_object, const hands::HandModel& hand,
                  const Eigen::Isometry3d& X_OP, int f, int preshape, ClosingScratch& scratch, FingerClosing& out);
 
+// Coupled jaws: two closing fingers whose only closing joint is one prismatic joint they
+// share, moving them against each other (a parallel gripper's jaws): (finger a, finger b,
+// the joint's index in a's and b's dofs).
+struct CoupledJaws {
+  int a = -1, b = -1;
+  int k_a = -1, k_b = -1;
+};
+const std::vector<CoupledJaws>& CoupledJawPairs(const ClosingHand& closing_hand);
+
 // The largest distance from the palm origin to a point of a closing finger's links over
 // every configuration (a bound from the chain's lengths), for culling; 0 for icr fingers.
 double ClosingReach(const ClosingHand& closing_hand, int f);

@@ -76,6 +76,8 @@ struct MapPose {
   // Closing fingers' further contacts: F x kMapPatchContacts, NaN / -1 where unused.
   std::vector<std::array<float, 3>> patch_p, patch_n;
   std::vector<std::int16_t> patch_link;
+  // Centred coupled jaws: the palm's move from the pose to the grasp (object frame).
+  std::array<float, 3> palm_offset{0.0f, 0.0f, 0.0f};
 };
 
 using graspmap::MapStats;  // core/map_stats.h

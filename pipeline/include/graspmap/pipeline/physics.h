@@ -15,7 +15,9 @@
 //   servo_deflection, force capped at the joint's torque limit (effort). 0.05 rad, about
 //   3 degrees at the full torque, is a stiff impedance controller; at 0.02 rad the Shadow
 //   map held 62 % of its liftable grasps instead of 74 % (a fingertip 0.05 mm off its
-//   contact lost 1 N there).
+//   contact lost 1 N there). Prismatic joints (grippers' jaws) use 5 mm. A stiff joint gets
+//   the armature that keeps its servo stable at the time step (kp dt^2, when above
+//   `armature`): with a 30 N m joint at 0.05 rad the default 0.002 made it oscillate.
 // - Pressing: internal forces in equilibrium (InternalGraspForces: no net wrench, as far
 //   inside the friction cones as the geometry allows), scaled so that the largest joint
 //   torque is press_torque_fraction of its limit and the largest contact force at most
@@ -34,8 +36,13 @@
 //   comes on: the first finger to arrive would otherwise push a free, weightless object
 //   away.
 // - Mimic joints are MuJoCo joint equalities (value = coeff * master + offset).
-// - Each finger's fingertip sphere (sidecar) collides too: the planner's contacts are made
-//   with it, and a URDF's meshes need not reach it (the Shadow hand's do not).
+// - Each icr finger's fingertip sphere (sidecar) collides too: the planner's contacts are
+//   made with it, and a URDF's meshes need not reach it (the Shadow hand's do not). A
+//   closing finger's contacts are made with its links' own geometry, which alone collides.
+// - Friction does not creep: 5 noslip iterations after each step's solve (MuJoCo's soft
+//   contacts otherwise let a steady tangential load slide a pinched object a few mm/s:
+//   a gripper's jaws held 33 of 46 liftable grasps on the soup can, 46 of 46 with them;
+//   the default map's 79 of 81 are unchanged).
 // - Contacts: hand against object only (no self-collision), friction mu of the map (or
 //   another, to check a map planned with a friction safety factor), elliptic cones, a
 //   20 ms time constant; MuJoCo collides a mesh by its convex hull, so an object whose hull
@@ -92,10 +99,19 @@ struct PhysicsParams {
   double contact_time_constant = 0.02;
   double mu = 0.5;                  // Coulomb friction, hand-object
   double torsional_friction = 0.0;  // > 0: soft-finger contacts (condim 4), m
+  // A closing finger's link that touches with a patch (several stored contacts) twists
+  // against the object with torsional friction mu r (condim 4), r the mean distance of its
+  // contacts from their centroid: MuJoCo 2.2 makes one contact per pair of convex shapes,
+  // so a flat pad on a mesh object would otherwise turn freely about its one contact, where
+  // the map's patch (and a real pad) resists the twist.
+  bool patch_torsion = true;
   double link_mass = 0.02;          // kg, nominal per moving link
   double armature = 0.002;          // kg m^2 (or kg) per joint
   double damping = 0.05;            // N m s / rad per joint
-  double servo_deflection = 0.05;   // rad (m for prismatic joints): kp = effort / this
+  double servo_deflection = 0.05;   // rad, revolute joints: kp = effort / this
+  // m, prismatic joints: a gripper's 0.05 m would exceed its stroke, and a target past the
+  // joint's limit is clamped, so its jaws could not press with their full force.
+  double servo_deflection_prismatic = 0.005;
   double squeeze = 0.0005;          // m: each fingertip's target past its contact, along the inward normal
   double press_torque_fraction = 0.3;  // of the torque limits, the internal forces' largest joint torque
   double press_weight_factor = 2.0;    // > 0: and their largest contact force at most this x the weight
@@ -168,10 +184,12 @@ struct GraspSimResult {
   double seconds = 0.0;            // wall time of the simulation
 };
 
-// One contact of a stored grasp: the finger and the point and inward normal (object frame).
+// One contact of a stored grasp: the finger and the point and inward normal (object frame),
+// and the hand link it is on (-1: the finger's tip link). A closing finger may have several.
 struct SimContact {
   int finger = -1;
   Eigen::Vector3d p_O = Eigen::Vector3d::Zero(), n_O = Eigen::Vector3d::UnitZ();
+  int link = -1;
 };
 
 // A compiled model of one hand and object (MuJoCo's mjModel and mjData), reused for every

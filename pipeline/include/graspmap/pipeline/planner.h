@@ -146,6 +146,11 @@ struct PlanResult {
   // fingers and fingers outside PlannerParams::fingers), and the preshape used.
   std::vector<FingerClosing> closing;
   int preshape = 0;
+  // Coupled jaws (two fingers on one prismatic closing joint, moving against each other)
+  // centre the object: the first jaw to touch pushes it until the other touches. The
+  // grasp is then the one at the palm pose moved by this (object frame), both jaws at the
+  // mean of their touching values (pipeline/README.md, "Closing fingers"). Zero otherwise.
+  Eigen::Vector3d palm_shift_O = Eigen::Vector3d::Zero();
   bool optimal_computed = false;
   std::vector<int> optimal_points;
   double weight_optimal = 0.0;

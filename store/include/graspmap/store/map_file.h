@@ -153,6 +153,9 @@ struct MapData {
   std::vector<std::int16_t> contact_link;   // [P, F]
   std::vector<float> patch_p, patch_n;      // [P, F, kPatchContacts, 3]
   std::vector<std::int16_t> patch_link;     // [P, F, kPatchContacts]
+  // Coupled jaws that centre the object: the palm's move from the pose to the grasp
+  // (object frame; the grasp's contacts and q_goal are at the moved palm). Zero otherwise.
+  std::vector<float> palm_offset;           // [P, 3]
   // /voxels.
   std::vector<std::uint16_t> valid_count;   // [n0, n1, n2]
   std::vector<std::uint32_t> first_pose;    // n_c + 1

@@ -86,6 +86,8 @@ nlohmann::json IcrJson(const objects::SurfaceMesh& surface, const std::optional<
 
 // "thumb,index,middle" -> a bit per finger of the hand; errors name the option `what`.
 std::uint32_t ParseFingerMask(const std::string& text, const hands::HandModel& hand, const std::string& what);
+// A preshape by name or index ("" for the first); throws Error naming the flag and the choices.
+int ParsePreshape(const std::string& text, const hands::HandModel& hand, const std::string& what);
 // `graspmap plan` for one palm pose X_OP (thesis 3.5-3.6); res is the planner's result.
 nlohmann::json PlanJson(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::ObjectModel& object,
                         const Eigen::Isometry3d& X_OP, const pipeline::PlannerParams& params, std::uint64_t seed,

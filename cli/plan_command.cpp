@@ -32,6 +32,7 @@ struct PlanFlags {
   bool optimal = false;
   std::string init = "random";
   std::string fingers;  // comma-separated finger names; empty: all
+  std::string preshape;  // name or index; empty: the first
 };
 
 json Vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
@@ -59,6 +60,17 @@ std::uint32_t ParseFingerMask(const std::string& text, const hands::HandModel& h
   return mask;
 }
 
+int ParsePreshape(const std::string& text, const hands::HandModel& hand, const std::string& what) {
+  if (text.empty()) return 0;
+  std::vector<std::string> names;
+  for (std::size_t i = 0; i < hand.preshapes().size(); ++i) {
+    if (hand.preshapes()[i].name == text || std::to_string(i) == text) return static_cast<int>(i);
+    names.push_back(hand.preshapes()[i].name);
+  }
+  Fail("{} = {}: hand {} has the preshapes {} (or their indices 0..{})", what, text, hand.name(), fmt::join(names, ", "),
+       names.size() - 1);
+}
+
 nlohmann::json PlanJson(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::ObjectModel& obj,
                         const Eigen::Isometry3d& X_OP, const PlannerParams& params, std::uint64_t seed, PlanResult& res) {
   const auto t = std::chrono::steady_clock::now();
@@ -79,17 +91,42 @@ nlohmann::json PlanJson(const hands::HandModel& hand, const hands::HandWorkspace
     }
     regions[hand.fingers()[static_cast<std::size_t>(res.fingers[i])].name] = pts;
   }
+  auto contacts_json = [&](std::span<const ClosingContact> contacts) {
+    json out = json::array();
+    for (const auto& c : contacts)
+      out.push_back({{"link", hand.links()[static_cast<std::size_t>(c.link)].name}, {"p", Vec(c.p_O)}, {"n", Vec(c.n_O)}, {"gap", c.gap}});
+    return out;
+  };
   json goal = json::array();
   for (const auto& g : res.goal) {
     std::vector<double> q(g.q.data(), g.q.data() + g.q.size());
-    goal.push_back({{"finger", hand.fingers()[static_cast<std::size_t>(g.finger)].name},
-                    {"index", g.point},
-                    {"p", Vec(g.p_O)},
-                    {"n", Vec(g.n_O)},
-                    {"q", q},
-                    {"tip_center", Vec(g.tip_center_O)},
-                    {"ik_error", g.ik_error},
-                    {"tip_collision", g.tip_collision}});
+    json e{{"finger", hand.fingers()[static_cast<std::size_t>(g.finger)].name},
+           {"method", std::string(hands::GraspMethodName(g.method))},
+           {"index", g.point},
+           {"p", Vec(g.p_O)},
+           {"n", Vec(g.n_O)},
+           {"q", q},
+           {"tip_center", Vec(g.tip_center_O)},
+           {"ik_error", g.ik_error},
+           {"tip_collision", g.tip_collision}};
+    if (g.method == hands::GraspMethod::kClose) e["contacts"] = contacts_json(g.contact_span());
+    goal.push_back(e);
+  }
+  // How each finger went about its contact: aiming at reachable points (icr) or closing.
+  json fingers = json::array();
+  for (std::size_t i = 0; i < hand.fingers().size(); ++i) {
+    const auto& finger = hand.fingers()[i];
+    json e{{"finger", finger.name}, {"method", std::string(hands::GraspMethodName(finger.method))}, {"reason", finger.method_reason}};
+    if (finger.method == hands::GraspMethod::kIcr) {
+      e["reachable_points"] = res.reachable[i];
+    } else if (i < res.closing.size()) {
+      const auto& c = res.closing[i];
+      e["closing"] = {{"status", std::string(ClosingStatusName(c.status))},
+                      {"steps", c.steps},
+                      {"q", std::vector<double>(c.q.data(), c.q.data() + c.q.size())},
+                      {"contacts", contacts_json(c.contact_span())}};
+    }
+    fingers.push_back(e);
   }
   const bool ok = res.status == PlanStatus::kOk;
   const double weight_needed = obj.mass().mass * objects::kStandardGravity;
@@ -97,6 +134,9 @@ nlohmann::json PlanJson(const hands::HandModel& hand, const hands::HandWorkspace
            {"hand", hand.name()},
            {"object", obj.name()},
            {"reachable", reachable},
+           {"fingers", fingers},
+           {"preshape", hand.preshapes()[static_cast<std::size_t>(params.preshape)].name},
+           {"palm_shift", Vec(res.palm_shift_O)},
            {"epsilon", ok ? json(res.icr.epsilon) : json()},
            {"epsilon_min", ok ? json(res.icr.epsilon_min) : json()},
            {"regions", regions},
@@ -185,6 +225,7 @@ void Plan(const PlanFlags& f) {
   params.fingers = ParseFingerMask(f.fingers, hand, "--fingers");
   Require(f.init == "random" || f.init == "closest", "--init = {}; need random (Alg. 10) or closest (Alg. 3)", f.init);
   params.init = f.init == "closest" ? InitialGrasp::kClosest : InitialGrasp::kRandom;
+  params.preshape = ParsePreshape(f.preshape, hand, "--preshape");
   Validate(params, "flags");
   PlanResult res;
   json out = PlanJson(hand, ws, obj, X_OP, params, f.plan_seed, res);
@@ -202,8 +243,37 @@ void Plan(const PlanFlags& f) {
   if (res.status == PlanStatus::kGoalCollision)
     fmt::print("  no goal with clear links (last reason: {}; {} candidates passed over)\n", FingerCollisionName(res.goal_failure),
                res.goal_rejections);
-  for (std::size_t i = 0; i < hand.fingers().size(); ++i)
-    fmt::print("  {}: {} reachable points\n", hand.fingers()[i].name, res.reachable[i]);
+  if (res.status == PlanStatus::kCollision) return;
+  if (hand.has_closing_fingers())
+    fmt::print("  preshape {}{}\n", hand.preshapes()[static_cast<std::size_t>(params.preshape)].name,
+               res.palm_shift_O.isZero() ? std::string()
+                                         : fmt::format("; the jaws centre the object: the palm moves {:.1f} mm",
+                                                       1e3 * res.palm_shift_O.norm()));
+  for (std::size_t i = 0; i < hand.fingers().size(); ++i) {
+    const auto& finger = hand.fingers()[i];
+    if (finger.method == hands::GraspMethod::kIcr) {
+      fmt::print("  {} (icr): {} reachable points\n", finger.name, res.reachable[i]);
+      continue;
+    }
+    if (i >= res.closing.size() || !(params.fingers >> i & 1u)) {
+      fmt::print("  {} (close): not used\n", finger.name);
+      continue;
+    }
+    const auto& c = res.closing[i];
+    if (c.status == ClosingStatus::kContact) {
+      std::vector<std::string> links;
+      for (const auto& k : c.contact_span()) {
+        const std::string& name = hand.links()[static_cast<std::size_t>(k.link)].name;
+        if (std::find(links.begin(), links.end(), name) == links.end()) links.push_back(name);
+      }
+      fmt::print("  {} (close): touches with {} contact{} on {}\n", finger.name, c.num_contacts, c.num_contacts == 1 ? "" : "s",
+                 fmt::join(links, ", "));
+    } else {
+      fmt::print("  {} (close): {}\n", finger.name,
+                 c.status == ClosingStatus::kNoContact ? "closes to its limits without touching"
+                                                       : "advancement ran out of steps before touching or its limits");
+    }
+  }
   if (res.has_suggestion()) {
     const auto& a = res.suggestion;
     fmt::print("  suggestion: a force-closure grasp {:.4f} m away for the thumb; move its tip from ({:.4f}, {:.4f}, {:.4f}) to ({:.4f}, {:.4f}, {:.4f})\n",
@@ -218,9 +288,10 @@ void Plan(const PlanFlags& f) {
   if (!ok) return;
   fmt::print("  epsilon {:.5g}, epsilon_min {:.5g}\n", res.icr.epsilon, res.icr.epsilon_min);
   for (std::size_t i = 0; i < res.goal.size(); ++i)
-    fmt::print("  {}: region of {} points, goal point {} (IK error {:.2f} mm)\n",
-               hand.fingers()[static_cast<std::size_t>(res.goal[i].finger)].name, res.icr.regions[i].size(),
-               res.goal[i].point, 1e3 * res.goal[i].ik_error);
+    if (res.goal[i].method == hands::GraspMethod::kIcr)
+      fmt::print("  {}: region of {} points, goal point {} (IK error {:.2f} mm)\n",
+                 hand.fingers()[static_cast<std::size_t>(res.goal[i].finger)].name, res.icr.regions[i].size(),
+                 res.goal[i].point, 1e3 * res.goal[i].ik_error);
   fmt::print("  max weight {:.3f} N within the torque limits ({:.3f} with unit normal forces); the object weighs {:.3f} N\n",
              res.weight_torque_limited, res.weight_unit_normal, weight_needed);
   fmt::print("  safe weight {:.3f} N (friction mu / {}): {}\n", res.weight_safe, f.friction_safety,
@@ -249,6 +320,7 @@ void RegisterPlanCommand(CLI::App& app) {
   cmd->add_option("--init", f->init, "Initial grasp: random (Alg. 10) or closest (Alg. 3)")->capture_default_str();
   cmd->add_option("--fingers", f->fingers, "Fingers the grasp may use, comma-separated (default: all)");
   cmd->add_flag("--optimal", f->optimal, "Also search the regions for the contacts that hold the most (Alg. 7)");
+  cmd->add_option("--preshape", f->preshape, "Preshape the closing fingers start from: a name (hand info lists them) or an index (default: the first)");
   cmd->add_flag("--json", f->object.json, "Print JSON");
   cmd->callback([f] { Plan(*f); });
 }

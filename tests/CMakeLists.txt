@@ -27,7 +27,7 @@ add_test(NAME package_find_package
   COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/package
           -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/package_work -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run.cmake)
 set_tests_properties(package_find_package PROPERTIES TIMEOUT 600)
-graspmap_test(pipeline_tests SOURCES pipeline/test_force_closure.cpp pipeline/test_icr.cpp pipeline/test_ray_shooting.cpp pipeline/test_optimal_grasp.cpp pipeline/test_reachability.cpp pipeline/test_planner.cpp pipeline/test_finger_collision.cpp pipeline/test_map.cpp LIBS graspmap::pipeline)
+graspmap_test(pipeline_tests SOURCES pipeline/test_force_closure.cpp pipeline/test_icr.cpp pipeline/test_ray_shooting.cpp pipeline/test_optimal_grasp.cpp pipeline/test_reachability.cpp pipeline/test_planner.cpp pipeline/test_finger_collision.cpp pipeline/test_map.cpp pipeline/test_closing.cpp LIBS graspmap::pipeline fcl)
 # The reachability tables are private to the pipeline (pipeline/src); their tests see them.
 target_include_directories(pipeline_tests PRIVATE ${PROJECT_SOURCE_DIR}/pipeline/src)
 graspmap_test(physics_tests SOURCES pipeline/test_physics.cpp LIBS graspmap::physics fmt::fmt)

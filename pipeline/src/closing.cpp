@@ -53,6 +53,9 @@ struct ClosingObject::Impl {
     int left = -1, right = -1;  // inner node: children
   };
   std::vector<Eigen::Vector3d> samples;  // in tree order
+  // Per sample, its triangle's inward unit normal where it lies inside one triangle, zero
+  // where it lies on an edge or a vertex (several faces, no one normal).
+  std::vector<Eigen::Vector3d> face_normals;
   Eigen::AlignedBox3d box;               // of the samples
   std::vector<Node> nodes;
   int root = -1;
@@ -65,13 +68,17 @@ namespace {
 
 constexpr int kLeafSamples = 16;
 
+struct Sample {
+  Eigen::Vector3d p, n;
+};
+
 // The subtree over samples [first, last) (reordered in place); returns its node index.
-int BuildNode(ClosingObject::Impl& im, int first, int last) {
+int BuildNode(ClosingObject::Impl& im, std::vector<Sample>& samples, int first, int last) {
   ClosingObject::Impl::Node n;
   Eigen::AlignedBox3d b;
-  for (int s = first; s < last; ++s) b.extend(im.samples[static_cast<std::size_t>(s)]);
+  for (int s = first; s < last; ++s) b.extend(samples[static_cast<std::size_t>(s)].p);
   n.center = b.center();
-  for (int s = first; s < last; ++s) n.radius = std::max(n.radius, (im.samples[static_cast<std::size_t>(s)] - n.center).norm());
+  for (int s = first; s < last; ++s) n.radius = std::max(n.radius, (samples[static_cast<std::size_t>(s)].p - n.center).norm());
   if (last - first <= kLeafSamples) {
     n.first = first;
     n.count = last - first;
@@ -79,12 +86,13 @@ int BuildNode(ClosingObject::Impl& im, int first, int last) {
     int axis = 0;
     b.sizes().maxCoeff(&axis);
     const int mid = first + (last - first) / 2;
-    auto begin = im.samples.begin();
-    std::nth_element(begin + first, begin + mid, begin + last, [axis](const Eigen::Vector3d& x, const Eigen::Vector3d& y) {
-      return x[axis] < y[axis] || (x[axis] == y[axis] && std::lexicographical_compare(x.data(), x.data() + 3, y.data(), y.data() + 3));
+    auto begin = samples.begin();
+    std::nth_element(begin + first, begin + mid, begin + last, [axis](const Sample& x, const Sample& y) {
+      return x.p[axis] < y.p[axis] ||
+             (x.p[axis] == y.p[axis] && std::lexicographical_compare(x.p.data(), x.p.data() + 3, y.p.data(), y.p.data() + 3));
     });
-    n.left = BuildNode(im, first, mid);
-    n.right = BuildNode(im, mid, last);
+    n.left = BuildNode(im, samples, first, mid);
+    n.right = BuildNode(im, samples, mid, last);
   }
   im.nodes.push_back(n);
   return static_cast<int>(im.nodes.size()) - 1;
@@ -104,32 +112,40 @@ ClosingObject::ClosingObject(const objects::ObjectModel& object, const ClosingPa
   // A lattice on every triangle: its sub-triangles' edges are at most `spacing` long, so
   // every surface point is within spacing / sqrt(3) of a sample (acute sub-triangles).
   constexpr int kMaxSubdivision = 256;
-  std::vector<Eigen::Vector3d> pts;
+  std::vector<Sample> pts;
   for (const auto& t : mesh.triangles) {
     const Eigen::Vector3d& a = mesh.vertices[static_cast<std::size_t>(t[0])];
     const Eigen::Vector3d& b = mesh.vertices[static_cast<std::size_t>(t[1])];
     const Eigen::Vector3d& c = mesh.vertices[static_cast<std::size_t>(t[2])];
+    const Eigen::Vector3d outward = (b - a).cross(c - a);
+    const Eigen::Vector3d inward = outward.norm() > 0.0 ? Eigen::Vector3d(-outward.normalized()) : Eigen::Vector3d::Zero();
     const double longest = std::max({(b - a).norm(), (c - b).norm(), (a - c).norm()});
     const int m = std::clamp(static_cast<int>(std::ceil(longest / params.sample_spacing)), 1, kMaxSubdivision);
     for (int i = 0; i <= m; ++i)
       for (int j = 0; i + j <= m; ++j) {
         const double wb = static_cast<double>(i) / m, wc = static_cast<double>(j) / m, wa = static_cast<double>(m - i - j) / m;
-        pts.push_back(wa * a + wb * b + wc * c);
+        const bool interior = i > 0 && j > 0 && i + j < m;
+        pts.push_back({wa * a + wb * b + wc * c, interior ? inward : Eigen::Vector3d::Zero()});
       }
   }
   // Exact duplicates (shared vertices) once.
-  std::sort(pts.begin(), pts.end(), [](const Eigen::Vector3d& x, const Eigen::Vector3d& y) {
-    return std::lexicographical_compare(x.data(), x.data() + 3, y.data(), y.data() + 3);
+  std::sort(pts.begin(), pts.end(), [](const Sample& x, const Sample& y) {
+    return std::lexicographical_compare(x.p.data(), x.p.data() + 3, y.p.data(), y.p.data() + 3);
   });
-  pts.erase(std::unique(pts.begin(), pts.end()), pts.end());
+  pts.erase(std::unique(pts.begin(), pts.end(), [](const Sample& x, const Sample& y) { return x.p == y.p; }), pts.end());
   // A top-down tree: each node splits its samples at the median of its box's longest
   // side, down to leaves of at most kLeafSamples; every node's ball is centred on its
   // samples' box and holds them exactly, so balls stay tight at every level.
   Eigen::AlignedBox3d box;
-  for (const auto& p : pts) box.extend(p);
+  for (const auto& s : pts) box.extend(s.p);
   im.box = box;
-  im.samples = std::move(pts);
-  im.root = BuildNode(im, 0, static_cast<int>(im.samples.size()));
+  im.root = BuildNode(im, pts, 0, static_cast<int>(pts.size()));
+  im.samples.reserve(pts.size());
+  im.face_normals.reserve(pts.size());
+  for (const auto& s : pts) {
+    im.samples.push_back(s.p);
+    im.face_normals.push_back(s.n);
+  }
 }
 
 ClosingObject::~ClosingObject() = default;
@@ -333,8 +349,11 @@ ClosingHand::ClosingHand(const hands::HandModel& hand, const ClosingParams& para
       std::vector<SweptTimes::MovingLink> links;
       for (std::size_t sl = 0; sl < fm.slots.size(); ++sl)
         if (ph.B[sl] > 0.0) links.push_back({&fm.slots[sl].field, fm.slots[sl].step, ph.B[sl]});
-      fm.swept.emplace_back(finger, links, ph.q0, ph.dq, ph.moves ? ph.s_end : 0.0, params.stop_distance,
-                            params.swept_resolution, region, balls);
+      if (params.swept_times)
+        fm.swept.emplace_back(finger, links, ph.q0, ph.dq, ph.moves ? ph.s_end : 0.0, params.stop_distance,
+                              params.swept_resolution, region, balls);
+      else
+        fm.swept.emplace_back();
     }
   }
   // Coupled jaws: one closing joint each, the same prismatic joint, whose motions at the
@@ -380,7 +399,8 @@ bool ClosingHand::BuiltFrom(const hands::HandModel& hand, const ClosingParams& p
          p.field_resolution == params.field_resolution && p.field_margin == params.field_margin &&
          p.stop_distance == params.stop_distance && p.patch_distance == params.patch_distance &&
          p.patch_angle_deg == params.patch_angle_deg && p.patch_separation == params.patch_separation &&
-         p.max_contacts == params.max_contacts && p.max_steps == params.max_steps;
+         p.max_contacts == params.max_contacts && p.max_steps == params.max_steps && p.swept_times == params.swept_times &&
+         p.swept_resolution == params.swept_resolution && p.window == params.window;
 }
 
 const std::vector<CoupledJaws>& CoupledJawPairs(const ClosingHand& closing_hand) { return closing_hand.impl().jaws; }
@@ -465,6 +485,15 @@ void SamplesWithin(const ClosingObject::Impl& obj, const hands::LinkDistanceFiel
   }
 }
 
+// A contact's normal: the object's face normal where the sample lies inside one face and
+// the face agrees with the direction from the link (within 30 degrees: a face, not an
+// edge the link meets); else that direction, the link's own surface normal there.
+Eigen::Vector3d ContactNormal(const ClosingObject::Impl& obj, int sample, const Eigen::Vector3d& from_link_O) {
+  constexpr double kFaceAgrees = 0.8660254037844386;  // cos 30 degrees
+  const Eigen::Vector3d& face = obj.face_normals[static_cast<std::size_t>(sample)];
+  return face.dot(from_link_O) >= kFaceAgrees ? face : from_link_O;
+}
+
 // The samples whose swept-time values lie within `window` (in s) of the least one, which
 // `lowest` gets; or, with `until` finite, those whose values are at most `until` (lowest
 // is then left as it is). Depth first over the sphere tree, a node pruned by the least
@@ -508,6 +537,95 @@ void ReachedSamples(const ClosingObject::Impl& obj, const SweptTimes& st, const 
   }
   if (first)
     out.erase(std::remove_if(out.begin(), out.end(), [&](const auto& e) { return st.ToS(e.second) > limit(); }), out.end());
+}
+
+// The finger's contacts where it stopped (ClosingParams, patch_*): each touching link (the
+// links that stopped a phase, and any other within stop_distance) touches with a patch,
+// the samples within patch_distance of it where the link's surface faces within
+// patch_angle of its nearest one. A patch wider than patch_separation is given by its
+// extreme points (farthest-point order from the point farthest from its centroid: a flat
+// pad's corners), a narrower one by its nearest sample; every touching link keeps at
+// least one contact within max_contacts.
+void Patches(const ClosingHand::Impl::FingerModel& fm, const ClosingObject::Impl& obj, const Eigen::Isometry3d& X_OP,
+             double stop, const ClosingParams& params, ClosingScratch& sc, FingerClosing& out) {
+  const std::size_t ns = fm.slots.size();
+  sc.candidates.clear();
+  std::array<int, 64> nearest{};
+  nearest.fill(-1);
+  const double patch = std::max(params.patch_distance, stop);
+  for (std::size_t sl = 0; sl < ns; ++sl) {
+    const Eigen::Isometry3d X_OL = X_OP * sc.X_PL[static_cast<std::size_t>(fm.slots[sl].step)];
+    SamplesWithin(obj, fm.slots[sl].field, X_OL.inverse(), patch, sc.stack, [&](int sample, double d, const Eigen::Vector3d& g) {
+      ClosingScratch::Candidate c;
+      c.link_slot = static_cast<int>(sl);
+      c.sample = sample;
+      c.gap = d;
+      c.n_O = (X_OL.linear() * g).normalized();
+      if (nearest[sl] < 0 || d < sc.candidates[static_cast<std::size_t>(nearest[sl])].gap)
+        nearest[sl] = static_cast<int>(sc.candidates.size());
+      sc.candidates.push_back(c);
+    });
+  }
+  // The touching links: those that stopped a phase first, then any other within stop.
+  std::array<int, 64> links{};
+  int nl = 0;
+  for (int i = 0; i < out.num_contacts; ++i)
+    for (std::size_t sl = 0; sl < ns; ++sl)
+      if (fm.slots[sl].link == out.contacts[static_cast<std::size_t>(i)].link && nearest[sl] >= 0 &&
+          std::find(links.begin(), links.begin() + nl, static_cast<int>(sl)) == links.begin() + nl)
+        links[static_cast<std::size_t>(nl++)] = static_cast<int>(sl);
+  for (std::size_t sl = 0; sl < ns; ++sl)
+    if (nearest[sl] >= 0 && sc.candidates[static_cast<std::size_t>(nearest[sl])].gap <= stop &&
+        std::find(links.begin(), links.begin() + nl, static_cast<int>(sl)) == links.begin() + nl)
+      links[static_cast<std::size_t>(nl++)] = static_cast<int>(sl);
+  if (nl == 0) return;  // (cannot happen: a link stopped the finger within stop)
+  const int cap = params.max_contacts;
+  nl = std::min(nl, cap);
+  const double cos_angle = std::cos(params.patch_angle_deg * std::numbers::pi / 180.0);
+  out.num_contacts = 0;
+  auto add = [&](const ClosingScratch::Candidate& c) {
+    ClosingContact& k = out.contacts[static_cast<std::size_t>(out.num_contacts++)];
+    k.link = fm.slots[static_cast<std::size_t>(c.link_slot)].link;
+    k.step = fm.slots[static_cast<std::size_t>(c.link_slot)].step;
+    k.p_O = obj.samples[static_cast<std::size_t>(c.sample)];
+    k.n_O = ContactNormal(obj, c.sample, c.n_O);
+    k.gap = c.gap;
+  };
+  for (int li = 0; li < nl; ++li) {
+    const int sl = links[static_cast<std::size_t>(li)];
+    const auto& first = sc.candidates[static_cast<std::size_t>(nearest[static_cast<std::size_t>(sl)])];
+    // This link's share of the contacts: one each for the links after it, the rest here.
+    const int quota = cap - out.num_contacts - (nl - 1 - li);
+    auto in_patch = [&](const ClosingScratch::Candidate& c) { return c.link_slot == sl && c.n_O.dot(first.n_O) >= cos_angle; };
+    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+    int count = 0;
+    for (const auto& c : sc.candidates)
+      if (in_patch(c)) centroid += obj.samples[static_cast<std::size_t>(c.sample)], ++count;
+    centroid /= std::max(count, 1);
+    const int begin = out.num_contacts;
+    auto min_distance = [&](const Eigen::Vector3d& p) {
+      double m = std::numeric_limits<double>::infinity();
+      for (int i = begin; i < out.num_contacts; ++i) m = std::min(m, (out.contacts[static_cast<std::size_t>(i)].p_O - p).norm());
+      return m;
+    };
+    while (out.num_contacts - begin < quota) {
+      const ClosingScratch::Candidate* best = nullptr;
+      double best_d = out.num_contacts == begin ? -1.0 : params.patch_separation;
+      for (const auto& c : sc.candidates) {
+        if (!in_patch(c)) continue;
+        const Eigen::Vector3d& p = obj.samples[static_cast<std::size_t>(c.sample)];
+        const double d = out.num_contacts == begin ? (p - centroid).norm() : min_distance(p);
+        if (d > best_d) best_d = d, best = &c;
+      }
+      if (best == nullptr) break;
+      add(*best);
+    }
+    // A patch no wider than patch_separation is one contact: its nearest sample.
+    if (out.num_contacts - begin == 1) {
+      out.num_contacts = begin;
+      add(first);
+    }
+  }
 }
 
 }  // namespace
@@ -630,7 +748,7 @@ void CloseFinger(const ClosingHand& closing_hand, const ClosingObject& closing_o
       const Eigen::Isometry3d X_OL = X_OP * sc.X_PL[static_cast<std::size_t>(slot.step)];
       Eigen::Vector3d g;
       slot.field.Distance(X_OL.inverse() * c.p_O, g);
-      c.n_O = (X_OL.linear() * g).normalized();
+      c.n_O = ContactNormal(obj, hit_sample, (X_OL.linear() * g).normalized());
     }
     for (int j = 0; j <= slot.step; ++j) {
       const int k = finger.chain[static_cast<std::size_t>(j)].local_dof;
@@ -642,70 +760,8 @@ void CloseFinger(const ClosingHand& closing_hand, const ClosingObject& closing_o
     return;
   }
   out.status = ClosingStatus::kContact;
-  // The patch: every link of the finger that touches (within stop_distance) gives its
-  // nearest sample; then, while there is room, the sample farthest from those taken
-  // (at least patch_separation) among the samples within patch_distance whose normal is
-  // within patch_angle of its link's nearest one.
   hands::FingerChainPoses(finger, q, sc.X_PL);
-  sc.candidates.clear();
-  std::array<int, 64> nearest{};
-  nearest.fill(-1);
-  const double patch = std::max(params.patch_distance, stop);
-  for (std::size_t sl = 0; sl < ns; ++sl) {
-    const Eigen::Isometry3d X_OL = X_OP * sc.X_PL[static_cast<std::size_t>(fm.slots[sl].step)];
-    SamplesWithin(obj, fm.slots[sl].field, X_OL.inverse(), patch, sc.stack,
-                  [&](int sample, double d, const Eigen::Vector3d& g) {
-                    ClosingScratch::Candidate c;
-                    c.link_slot = static_cast<int>(sl);
-                    c.sample = sample;
-                    c.gap = d;
-                    c.n_O = (X_OL.linear() * g).normalized();
-                    if (nearest[sl] < 0 || d < sc.candidates[static_cast<std::size_t>(nearest[sl])].gap)
-                      nearest[sl] = static_cast<int>(sc.candidates.size());
-                    sc.candidates.push_back(c);
-                  });
-  }
-  auto taken = [&](const Eigen::Vector3d& p) {
-    double m = std::numeric_limits<double>::infinity();
-    for (int i = 0; i < out.num_contacts; ++i) m = std::min(m, (out.contacts[static_cast<std::size_t>(i)].p_O - p).norm());
-    return m;
-  };
-  auto add = [&](const ClosingScratch::Candidate& c) {
-    ClosingContact& k = out.contacts[static_cast<std::size_t>(out.num_contacts++)];
-    k.link = fm.slots[static_cast<std::size_t>(c.link_slot)].link;
-    k.step = fm.slots[static_cast<std::size_t>(c.link_slot)].step;
-    k.p_O = obj.samples[static_cast<std::size_t>(c.sample)];
-    k.n_O = c.n_O;
-    k.gap = c.gap;
-  };
-  const int cap = params.max_contacts;
-  for (std::size_t sl = 0; sl < ns && out.num_contacts < cap; ++sl) {
-    if (nearest[sl] < 0) continue;
-    const auto& c = sc.candidates[static_cast<std::size_t>(nearest[sl])];
-    const bool recorded = std::any_of(out.contacts.begin(), out.contacts.begin() + out.num_contacts,
-                                      [&](const ClosingContact& k) { return k.link == fm.slots[sl].link; });
-    if (!recorded && c.gap <= stop) add(c);
-  }
-  const double cos_angle = std::cos(params.patch_angle_deg * std::numbers::pi / 180.0);
-  while (out.num_contacts < cap) {
-    int best = -1;
-    double best_d = params.patch_separation;
-    for (std::size_t i = 0; i < sc.candidates.size(); ++i) {
-      const auto& c = sc.candidates[i];
-      const int primary = nearest[static_cast<std::size_t>(c.link_slot)];
-      const int link = fm.slots[static_cast<std::size_t>(c.link_slot)].link;
-      const bool touching = std::any_of(out.contacts.begin(), out.contacts.begin() + out.num_contacts,
-                                        [&](const ClosingContact& k) { return k.link == link; });
-      if (!touching || c.n_O.dot(sc.candidates[static_cast<std::size_t>(primary)].n_O) < cos_angle) continue;
-      const double d = taken(obj.samples[static_cast<std::size_t>(c.sample)]);
-      if (d >= best_d) {
-        best_d = d;
-        best = static_cast<int>(i);
-      }
-    }
-    if (best < 0) break;
-    add(sc.candidates[static_cast<std::size_t>(best)]);
-  }
+  Patches(fm, obj, X_OP, stop, params, sc, out);
 }
 
 }  // namespace graspmap::pipeline

@@ -491,7 +491,8 @@ bool ServedMap::CollidesWithScene(std::uint32_t row, const LocalScene& scene, We
   // Open, along the approach: from approach_distance back along the approach axis.
   const Eigen::Vector3d sweep = -scene.approach_distance * (X_OP.linear() * approach_axis_P_);
   if (hits(X_PL_open_, open_bound_P_, sweep)) return true;
-  // Closed at q_goal.
+  // Closed at q_goal, the palm where coupled jaws leave it (palm_offset).
+  X_OP.translation() += PalmOffset(row);
   const auto Q = static_cast<std::size_t>(data_.num_joints);
   sc.q.resize(static_cast<Eigen::Index>(Q));
   for (std::size_t k = 0; k < Q; ++k) sc.q[static_cast<Eigen::Index>(k)] = data_.q_goal[row * Q + k];
@@ -511,18 +512,18 @@ double ServedMap::ComputeWeight(std::uint32_t row, const Eigen::Vector3d& gravit
   sc.X_PL.resize(tree_->links.size());
   ForwardKinematics(*tree_, sc.q, sc.X_PL);
   const Eigen::Matrix3d R_OP = R_OP_[data_.orientation[row]].toRotationMatrix();
-  const Eigen::Vector3d p_OP = VoxelCenter(data_.voxel[row]);
+  const Eigen::Vector3d p_OP = VoxelCenter(data_.voxel[row]) + PalmOffset(row);
   sc.J_P.resize(3, static_cast<Eigen::Index>(Q));
   sc.contacts.clear();
-  for (std::size_t f = 0; f < F; ++f) {
-    if (!(data_.finger_mask[row] >> f & 1u)) continue;
-    const float* p = &data_.contact_p[(row * F + f) * 3];
-    const float* n = &data_.contact_n[(row * F + f) * 3];
+  sc.contact_dofs.clear();
+  // Eq. 3.29 for every stored contact: the point fixed to its link (the fingertip link in
+  // maps before schema 7; a closing finger's contacts may be on any of its links), its
+  // Jacobian in O; joints that carry several contacts share their limits, as in the map.
+  auto add = [&](std::size_t f, const float* p, const float* n, std::int16_t link) {
     const Eigen::Vector3d p_O(p[0], p[1], p[2]);
     pipeline::FingerContact fc;
     fc.contact = pipeline::MakeContact(p_O, Eigen::Vector3d(n[0], n[1], n[2]).normalized());
-    // Eq. 3.29: the contact point fixed to the fingertip link, its Jacobian in O.
-    PointJacobian(*tree_, sc.X_PL, h.tip_link[f], R_OP.transpose() * (p_O - p_OP), sc.J_P);
+    PointJacobian(*tree_, sc.X_PL, link >= 0 ? link : h.tip_link[f], R_OP.transpose() * (p_O - p_OP), sc.J_P);
     const auto& dofs = finger_dofs_[f];
     fc.J_O.resize(3, static_cast<Eigen::Index>(dofs.size()));
     fc.tau_max.resize(static_cast<Eigen::Index>(dofs.size()));
@@ -531,7 +532,17 @@ double ServedMap::ComputeWeight(std::uint32_t row, const Eigen::Vector3d& gravit
       fc.tau_max[static_cast<Eigen::Index>(k)] = h.dof_effort[static_cast<std::size_t>(dofs[k])];
     }
     sc.contacts.push_back(fc);
+    sc.contact_dofs.emplace_back(dofs);
+  };
+  for (std::size_t f = 0; f < F; ++f) {
+    if (!(data_.finger_mask[row] >> f & 1u)) continue;
+    add(f, &data_.contact_p[(row * F + f) * 3], &data_.contact_n[(row * F + f) * 3], data_.contact_link[row * F + f]);
+    for (int k = 0; k < store::kPatchContacts; ++k) {
+      const std::size_t at = (row * F + f) * store::kPatchContacts + static_cast<std::size_t>(k);
+      if (data_.patch_link[at] >= 0) add(f, &data_.patch_p[at * 3], &data_.patch_n[at * 3], data_.patch_link[at]);
+    }
   }
+  pipeline::ShareTorqueLimits(sc.contacts, sc.contact_dofs);
   pipeline::ShootRayTorqueLimited(sc.contacts, grasp_, pipeline::GravityDirection(gravity_O), ray_, sc.ray, sc.result);
   return sc.result.status == pipeline::RayStatus::kNotForceClosure ? 0.0 : sc.result.t;
 }

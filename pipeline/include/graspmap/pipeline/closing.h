@@ -37,7 +37,7 @@ inline constexpr int kMaxClosingContacts = 4;
 struct ClosingParams {
   double stop_distance = 2e-4;       // m: a finger stops when a link is within this of the object
   double patch_distance = 5e-4;      // m: further contacts of the finger lie within this of the object ...
-  double patch_angle_deg = 10.0;     // ... with a normal within this of their link's first contact
+  double patch_angle_deg = 5.0;      // ... where the link's surface is within this of its first contact's (a flat pad)
   double patch_separation = 2e-3;    // m: and at least this far from the contacts already taken
   int max_contacts = kMaxClosingContacts;  // per finger, 1..kMaxClosingContacts
   int max_steps = 256;               // advancement steps per finger
@@ -49,6 +49,9 @@ struct ClosingParams {
   // can reach within `window` of motion.
   double swept_resolution = 2e-3;    // m
   double window = 4e-3;              // m
+  // false: the first phase too advances over the whole sample tree, with the same stops
+  // (the tests' cross-check) and no swept-time fields to build.
+  bool swept_times = true;
 };
 void Validate(const ClosingParams& params, std::string_view where);
 

@@ -85,6 +85,7 @@ struct WeightScratch {
   std::vector<Eigen::Isometry3d> X_PL;
   Eigen::Matrix3Xd J_P;
   std::vector<pipeline::FingerContact> contacts;
+  std::vector<std::span<const int>> contact_dofs;  // the dofs of each contact's finger (ShareTorqueLimits)
   pipeline::RayShootingScratch ray;
   pipeline::RayShootingResult result;
   std::vector<int> hand_planes, hand_boxes;  // scene obstacles the hand's bounding sphere meets
@@ -124,6 +125,10 @@ class ServedMap {
   double d2() const { return d2_; }  // circumscribed radius - d1
   const Eigen::Quaterniond& R_OP(std::uint32_t orientation) const { return R_OP_[orientation]; }
   Eigen::Vector3d VoxelCenter(std::int64_t v) const;
+  // The palm's move from pose row to its grasp (coupled jaws centre the object), O frame.
+  Eigen::Vector3d PalmOffset(std::uint32_t row) const {
+    return {data_.palm_offset[3 * row], data_.palm_offset[3 * row + 1], data_.palm_offset[3 * row + 2]};
+  }
   // The voxel containing p_O, or -1 outside the grid.
   std::int64_t VoxelAt(const Eigen::Vector3d& p_O) const;
   // The cylinder for this gravity direction (object frame): the stored one when it is the

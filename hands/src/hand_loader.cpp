@@ -669,6 +669,7 @@ class HandLoader {
       if (!joint.independent()) Fail("{} in {} [open]: not an independent joint (fixed or mimic)", key.str(), sidecar_.file());
       if (v < joint.lower || v > joint.upper) Fail("{} = {} in {} [open]; need {}..{}", key.str(), v, sidecar_.file(), joint.lower, joint.upper);
       model_.q_open_[joint.dof] = v;
+      open_given_.insert(joint.dof);
     }
   }
 
@@ -823,6 +824,14 @@ class HandLoader {
         const auto& v = votes[dof];
         f.closing[k] = std::all_of(v.begin(), v.end(), [&](int x) { return x == v.front(); }) ? v.front() : 0;
       }
+      // Open is the widest aperture: a closing joint the sidecar does not open starts at the
+      // limit it closes away from (the preshapes and the open hand start there).
+      for (std::size_t k = 0; k < f.dofs.size(); ++k) {
+        const int dof = f.dofs[k];
+        if (f.closing[k] == 0 || open_given_.count(dof)) continue;
+        const Joint& joint = model_.joints_[static_cast<std::size_t>(model_.dof_joints_[static_cast<std::size_t>(dof)])];
+        if (joint.type != JointType::kContinuous) model_.q_open_[dof] = f.closing[k] > 0 ? joint.lower : joint.upper;
+      }
       if (std::all_of(f.closing.begin(), f.closing.end(), [](int c) { return c == 0; })) {
         if (f.method_given)
           Fail("finger {} in {} closes until contact (method close: {}), but none of its joints moves its fingertip along "
@@ -904,6 +913,7 @@ class HandLoader {
     }
   }
 
+  std::set<int> open_given_;  // dofs with an [open] value
   Sidecar sidecar_;
   HandLoadOptions options_;
   HandModel model_;

@@ -23,7 +23,6 @@ void Validate(const ClosingParams& p, std::string_view where) {
   positive(p.sample_spacing, "sample_spacing", 2e-4, 0.01);
   positive(p.field_resolution, "field_resolution", 2e-4, 0.01);
   positive(p.swept_resolution, "swept_resolution", 5e-4, 0.02);
-  positive(p.window, "window", 1e-4, 0.1);
   Require(std::isfinite(p.field_margin) && p.field_margin >= p.field_resolution && p.field_margin <= 0.1,
           "field_margin = {} in {}; need field_resolution..0.1 m", p.field_margin, where);
   Require(std::isfinite(p.patch_angle_deg) && p.patch_angle_deg >= 0.0 && p.patch_angle_deg <= 90.0,
@@ -400,7 +399,7 @@ bool ClosingHand::BuiltFrom(const hands::HandModel& hand, const ClosingParams& p
          p.stop_distance == params.stop_distance && p.patch_distance == params.patch_distance &&
          p.patch_angle_deg == params.patch_angle_deg && p.patch_separation == params.patch_separation &&
          p.max_contacts == params.max_contacts && p.max_steps == params.max_steps && p.swept_times == params.swept_times &&
-         p.swept_resolution == params.swept_resolution && p.window == params.window;
+         p.swept_resolution == params.swept_resolution;
 }
 
 const std::vector<CoupledJaws>& CoupledJawPairs(const ClosingHand& closing_hand) { return closing_hand.impl().jaws; }
@@ -494,49 +493,110 @@ Eigen::Vector3d ContactNormal(const ClosingObject::Impl& obj, int sample, const 
   return face.dot(from_link_O) >= kFaceAgrees ? face : from_link_O;
 }
 
-// The samples whose swept-time values lie within `window` (in s) of the least one, which
-// `lowest` gets; or, with `until` finite, those whose values are at most `until` (lowest
-// is then left as it is). Depth first over the sphere tree, a node pruned by the least
-// value of the blocks its ball meets.
-void ReachedSamples(const ClosingObject::Impl& obj, const SweptTimes& st, const Eigen::Isometry3d& X_PO, double window,
-                    std::uint16_t& lowest, std::vector<std::pair<int, double>>& stack,
-                    std::vector<std::pair<int, std::uint16_t>>& out,
-                    double until = std::numeric_limits<double>::infinity()) {
-  const bool first = !std::isfinite(until);
-  out.clear();
-  auto limit = [&] { return first ? st.ToS(lowest) + window : until; };
-  // Least bound first (a heap on the blocks' least values), so that `lowest` is found
-  // early and prunes the rest.
-  auto later = [](const std::pair<int, double>& a, const std::pair<int, double>& b) { return a.second > b.second; };
-  stack.clear();
-  auto push = [&](int index) {
-    const Node& n = obj.nodes[static_cast<std::size_t>(index)];
-    const std::uint16_t bound = st.Ball(X_PO * n.center, n.radius);
-    if (bound == SweptTimes::kNever || st.ToS(bound) > limit()) return;
-    stack.emplace_back(index, st.ToS(bound));
-    std::push_heap(stack.begin(), stack.end(), later);
+// The first phase by the finger's swept-time field (closing.h, SweptTimes): conservative
+// advancement over one heap of lower bounds on s: a node of the object's sphere tree by
+// the swept-time field (the least value of the blocks its ball meets), and per moving
+// link a leaf or a sample by its distance after its last test ((gap - target) / B later;
+// a sample's bound is also at least its cell's value). No sample can come within
+// `target` of a link before its bound, so a step from s tests only the entries whose
+// bounds fall within it, and the step is the least bound those tests give. A leaf splits
+// into its samples once the link is within the leaf's radius. A retested bound never
+// decreases, so the step and the stop do not depend on the heap's order among equal
+// bounds.
+struct FirstPhaseHit {
+  int slot = -1, sample = -1;
+  double gap = std::numeric_limits<double>::infinity();
+};
+
+// Returns false when max_steps ran out; else s is where the phase stopped (s_end, or at a
+// contact: hit). poses(s, X_LO) gives each slot's link pose X_LO (object in link frame).
+template <class Poses>
+bool SweptFirstPhase(const ClosingHand::Impl::FingerModel& fm, const ClosingObject::Impl& obj, const SweptTimes& st,
+                     const Eigen::Isometry3d& X_PO, const std::array<double, 64>& B, double s_end, double stop,
+                     double target, int max_steps, ClosingScratch& sc, int& steps, double& s, FirstPhaseHit& hit,
+                     Poses&& poses) {
+  using Item = ClosingScratch::Bound;
+  constexpr int kNode = -1;  // else kind = 2 * slot + (1 for a leaf, 0 for a sample)
+  const std::size_t ns = fm.slots.size();
+  auto later = [](const Item& a, const Item& b) { return a.s > b.s; };
+  auto& heap = sc.heap;
+  auto& pending = sc.pending;
+  heap.clear();
+  const auto push = [&](double t, int kind, int index) {
+    if (t > s_end) return;
+    heap.push_back({t, kind, index});
+    std::push_heap(heap.begin(), heap.end(), later);
   };
-  push(obj.root);
-  while (!stack.empty()) {
-    std::pop_heap(stack.begin(), stack.end(), later);
-    const auto [index, bound] = stack.back();
-    stack.pop_back();
-    if (bound > limit()) break;  // every other node is at least as late
+  const auto push_node = [&](int index) {
     const Node& n = obj.nodes[static_cast<std::size_t>(index)];
-    if (n.left < 0) {
+    const std::uint16_t b = st.Ball(X_PO * n.center, n.radius);
+    if (b != SweptTimes::kNever) push(st.ToS(b), kNode, index);
+  };
+  push_node(obj.root);
+  if (heap.empty()) {
+    s = s_end;  // no sample is ever reached
+    return true;
+  }
+  s = std::min(s_end, heap.front().s);
+  std::array<Eigen::Isometry3d, 64> X_LO;
+  for (;;) {
+    if (steps >= max_steps) return false;
+    ++steps;
+    poses(s, X_LO);
+    double step = s_end - s;
+    pending.clear();
+    const auto later_than = [&](std::size_t sl, double gap) {
+      const double t = s + (gap - target) / B[sl];
+      step = std::min(step, t - s);
+      return t;
+    };
+    const auto test_sample = [&](std::size_t sl, int sample) {
+      const double gap = fm.slots[sl].field.Distance(X_LO[sl] * obj.samples[static_cast<std::size_t>(sample)]);
+      if (gap <= stop && gap < hit.gap) hit = {static_cast<int>(sl), sample, gap};
+      const double t = later_than(sl, gap);
+      if (t <= s_end) pending.push_back({t, static_cast<int>(2 * sl), sample});
+    };
+    const auto test_leaf = [&](std::size_t sl, int index) {
+      const Node& n = obj.nodes[static_cast<std::size_t>(index)];
+      const double gap = fm.slots[sl].field.Distance(X_LO[sl] * n.center) - n.radius;
+      if (gap > std::max(stop, n.radius)) {
+        const double t = later_than(sl, gap);
+        if (t <= s_end) pending.push_back({t, static_cast<int>(2 * sl + 1), index});
+        return;
+      }
       for (int k = n.first; k < n.first + n.count; ++k) {
         const std::uint16_t v = st.Cell(X_PO * obj.samples[static_cast<std::size_t>(k)]);
         if (v == SweptTimes::kNever) continue;
-        if (first) lowest = std::min(lowest, v);
-        if (st.ToS(v) <= limit()) out.emplace_back(k, v);
+        if (st.ToS(v) > s + step) {
+          push(st.ToS(v), static_cast<int>(2 * sl), k);  // not due in this step
+        } else {
+          test_sample(sl, k);
+        }
       }
-      continue;
+    };
+    while (!heap.empty() && heap.front().s <= s + step) {
+      std::pop_heap(heap.begin(), heap.end(), later);
+      const Item item = heap.back();
+      heap.pop_back();
+      if (item.kind == kNode) {
+        const Node& n = obj.nodes[static_cast<std::size_t>(item.index)];
+        if (n.left >= 0) {
+          push_node(n.left);
+          push_node(n.right);
+        } else {
+          for (std::size_t sl = 0; sl < ns; ++sl)
+            if (B[sl] > 0.0) test_leaf(sl, item.index);
+        }
+      } else if (item.kind & 1) {
+        test_leaf(static_cast<std::size_t>(item.kind >> 1), item.index);
+      } else {
+        test_sample(static_cast<std::size_t>(item.kind >> 1), item.index);
+      }
     }
-    push(n.left);
-    push(n.right);
+    if (hit.slot >= 0 || s >= s_end) return true;
+    s = std::min(s_end, s + std::max(step, 0.0));
+    for (const Item& item : pending) push(item.s, item.kind, item.index);
   }
-  if (first)
-    out.erase(std::remove_if(out.begin(), out.end(), [&](const auto& e) { return st.ToS(e.second) > limit(); }), out.end());
 }
 
 // The finger's contacts where it stopped (ClosingParams, patch_*): each touching link (the
@@ -696,41 +756,24 @@ void CloseFinger(const ClosingHand& closing_hand, const ClosingObject& closing_o
       }
     };
     if (first && !fm.swept[static_cast<std::size_t>(preshape)].empty()) {
-      // The first phase by its swept-time field: no sample is touched before its cell's
-      // value, so advancement starts at the least value over the samples and, window by
-      // window of `window` metres of motion, tests only the samples whose values fall in
-      // the window. No sample with a value: the finger closes to its limits untouched.
-      const SweptTimes& st = fm.swept[static_cast<std::size_t>(preshape)];
-      const Eigen::Isometry3d X_PO = X_OP.inverse();
-      double b_max = 0.0;
-      for (std::size_t sl = 0; sl < ns; ++sl) b_max = std::max(b_max, B[sl]);
-      const double w = b_max > 0.0 ? params.window / b_max : s_end;
-      std::uint16_t lowest = SweptTimes::kNever;
-      ReachedSamples(obj, st, X_PO, w, lowest, sc.stack, sc.reached);
-      if (lowest == SweptTimes::kNever) {
+      // The first phase by its swept-time field (SweptFirstPhase): no sample is tested
+      // before its cell's value, nor retested before its bound. No sample with a value:
+      // the finger closes to its limits untouched.
+      FirstPhaseHit h;
+      const bool done = SweptFirstPhase(fm, obj, fm.swept[static_cast<std::size_t>(preshape)], X_OP.inverse(), B, s_end, stop,
+                                        target, params.max_steps, sc, out.steps, s, h,
+                                        [&](double at, std::array<Eigen::Isometry3d, 64>& X_LO) {
+                                          for (int k = 0; k < nd; ++k)
+                                            if (active[static_cast<std::size_t>(k)]) q[k] = q0[k] + at * dq[k];
+                                          hands::FingerChainPoses(finger, q, sc.X_PL);
+                                          for (std::size_t sl = 0; sl < ns; ++sl)
+                                            if (B[sl] > 0.0) X_LO[sl] = link_pose(sl);
+                                        });
+      if (!done) out.status = ClosingStatus::kNoConvergence;
+      hit = h.slot, hit_sample = h.sample, hit_gap = h.gap;
+      if (hit < 0)
         for (int k = 0; k < nd; ++k)
-          if (active[static_cast<std::size_t>(k)]) q[k] = q0[k] + s_end * dq[k];
-        break;
-      }
-      s = std::min(s_end, st.ToS(lowest));
-      while (hit < 0) {
-        const double window_end = std::min(s_end, s + w);
-        sc.window.clear();
-        for (const auto& [sample, value] : sc.reached)
-          if (st.ToS(value) <= window_end) sc.window.push_back(sample);
-        advance(window_end, [&](std::size_t sl, double cap, int& arg) {
-          const Eigen::Isometry3d X_LO = link_pose(sl);
-          double d = cap;
-          for (const int sample : sc.window) {
-            const double v = fm.slots[sl].field.Distance(X_LO * obj.samples[static_cast<std::size_t>(sample)]);
-            if (v < d) d = v, arg = sample;
-          }
-          return d;
-        });
-        if (out.status == ClosingStatus::kNoConvergence || hit >= 0 || s >= s_end) break;
-        // The next window: the samples whose values fall before its end.
-        ReachedSamples(obj, st, X_PO, std::numeric_limits<double>::infinity(), lowest, sc.stack, sc.reached, s + w);
-      }
+          if (active[static_cast<std::size_t>(k)]) q[k] = q0[k] + s * dq[k];
     } else {
       advance(s_end, [&](std::size_t sl, double cap, int& arg) {
         return MinDistance(obj, fm.slots[sl].field, link_pose(sl), cap, kStepShare, stop, arg, sc.stack);

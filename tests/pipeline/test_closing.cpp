@@ -281,6 +281,12 @@ TEST(Closing, PlanIsInvariantUnderARigidTransformOfHandAndObject) {
   PlannerParams moved_params;  // gravity turned with the object
   moved_params.gravity_O = X_NO.linear() * PlannerParams{}.gravity_O;
   constexpr double kFrame = 1e-6;   // m: rounding of the moved mesh and samples
+  // Advancement stops anywhere within stop_distance of contact, so rounding that changes
+  // a swept-time cell or a bound changes the stop a little (seen: 4e-8 m of 2e-4) ...
+  constexpr double kStop = 1e-6;    // m
+  // ... and a normal taken from the link's distance-field gradient (where the object's
+  // face disagrees with the link) turns with it (seen: 6e-5).
+  constexpr double kLinkNormal = 1e-3;
   // Relative: Alg. 6's ring support bounds the true one from below, so its result follows
   // the iteration's path (pipeline/README.md, "Frame invariance": up to 0.6 %).
   constexpr double kWeight = 1e-2;
@@ -296,10 +302,11 @@ TEST(Closing, PlanIsInvariantUnderARigidTransformOfHandAndObject) {
     ASSERT_EQ(a.status, b.status) << "pose " << k;
     if (a.status != PlanStatus::kOk) continue;
     ++ok;
+    for (std::size_t f = 0; f < a.closing.size(); ++f) EXPECT_NEAR(a.closing[f].q[0], b.closing[f].q[0], kStop) << "pose " << k;
     ASSERT_EQ(a.goal.size(), b.goal.size());
     for (std::size_t i = 0; i < a.goal.size(); ++i) {
       EXPECT_LT((X_NO * a.goal[i].p_O - b.goal[i].p_O).norm(), kFrame);
-      EXPECT_LT((X_NO.linear() * a.goal[i].n_O - b.goal[i].n_O).norm(), kFrame);
+      EXPECT_LT((X_NO.linear() * a.goal[i].n_O - b.goal[i].n_O).norm(), kLinkNormal);
     }
     EXPECT_LT((X_NO.linear() * a.palm_shift_O - b.palm_shift_O).norm(), kFrame);
     EXPECT_NEAR(a.weight_torque_limited, b.weight_torque_limited, kWeight * a.weight_torque_limited);

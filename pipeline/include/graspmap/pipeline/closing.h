@@ -45,10 +45,8 @@ struct ClosingParams {
   double field_resolution = 1e-3;    // m: link distance fields
   double field_margin = 8e-3;        // m: around each link's geometry
   // The first phase from each preshape is also precomputed as a swept-time field (cells
-  // of this size, palm frame), and advancement then runs over the samples that the links
-  // can reach within `window` of motion.
+  // of this size, palm frame): advancement then tests a sample only from its cell's value on.
   double swept_resolution = 2e-3;    // m
-  double window = 4e-3;              // m
   // false: the first phase too advances over the whole sample tree, with the same stops
   // (the tests' cross-check) and no swept-time fields to build.
   bool swept_times = true;
@@ -120,8 +118,14 @@ struct FingerClosing {
 struct ClosingScratch {
   std::vector<Eigen::Isometry3d> X_PL;  // chain poses
   std::vector<std::pair<int, double>> stack;
-  std::vector<std::pair<int, std::uint16_t>> reached;  // swept-time query: (sample, value)
-  std::vector<int> window;                              // the samples the window's advancement tests
+  // The first phase's lower bounds on s: kind -1 a sphere-tree node, else 2 * link slot
+  // + 1 for a leaf, + 0 for a sample.
+  struct Bound {
+    double s = 0.0;
+    int kind = 0;
+    int index = 0;
+  };
+  std::vector<Bound> heap, pending;
   struct Candidate {
     int link_slot = 0;
     int sample = 0;

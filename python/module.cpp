@@ -210,6 +210,14 @@ py::dict Columns(const py::object& self, bool poses) {
     c["max_weight"] = View(d.max_weight, {P}, self);
     if (d.has_safe_weight()) c["safe_weight"] = View(d.safe_weight, {P}, self);
     c["finger_mask"] = View(d.finger_mask, {P}, self);
+    // Schema 7 (store/SCHEMA.md): closing fingers' preshape, contact links and patches.
+    constexpr py::ssize_t K = store::kPatchContacts;
+    c["preshape"] = View(d.preshape, {P}, self);
+    c["contact_link"] = View(d.contact_link, {P, F}, self);
+    c["patch_p"] = View(d.patch_p, {P, F, K, 3}, self);
+    c["patch_n"] = View(d.patch_n, {P, F, K, 3}, self);
+    c["patch_link"] = View(d.patch_link, {P, F, K}, self);
+    c["palm_offset"] = View(d.palm_offset, {P, 3}, self);
   } else {
     c["valid_count"] = View(d.valid_count, {d.n[0], d.n[1], d.n[2]}, self);
     c["first_pose"] = View(d.first_pose, {static_cast<py::ssize_t>(d.first_pose.size())}, self);
@@ -222,6 +230,19 @@ std::int64_t CheckedVoxel(const store::MapData& d, std::int64_t v) {
   Require(v >= 0 && v < d.num_voxels(), "voxel = {}; the map has voxels 0..{}", v, d.num_voxels() - 1);
   return v;
 }
+// plan(preshape=): None (the first), a name or an index (Hand.info()['preshapes']).
+int PreshapeArg(const hands::HandModel& hand, const py::object& preshape) {
+  if (preshape.is_none()) return 0;
+  if (py::isinstance<py::int_>(preshape)) {
+    const auto i = preshape.cast<std::int64_t>();
+    Require(i >= 0 && static_cast<std::size_t>(i) < hand.preshapes().size(), "preshape = {}: hand {} has preshapes 0..{}", i,
+            hand.name(), hand.preshapes().size() - 1);
+    return static_cast<int>(i);
+  }
+  Require(py::isinstance<py::str>(preshape), "preshape: need None, a name or an index");
+  return cli::ParsePreshape(preshape.cast<std::string>(), hand, "preshape");
+}
+
 std::size_t CheckedRow(const store::MapData& d, std::int64_t row) {
   Require(row >= 0 && static_cast<std::size_t>(row) < d.num_poses(), "row = {}; the map has pose rows 0..{}", row,
           static_cast<std::int64_t>(d.num_poses()) - 1);
@@ -411,9 +432,10 @@ PYBIND11_MODULE(_graspmap, m) {
       "plan",
       [](Hand& hand, const Object& object, const py::object& X_OP, double mu, int cone_edges, double friction_safety,
          double alpha, const std::string& inclusion, std::uint64_t seed, double resolution, const std::string& init,
-         const std::vector<std::string>& fingers, bool optimal, const std::string& cache_dir) {
+         const std::vector<std::string>& fingers, bool optimal, const std::string& cache_dir, const py::object& preshape) {
         const Eigen::Isometry3d pose = PoseArg(X_OP, "X_OP");
         pipeline::PlannerParams params;
+        params.preshape = PreshapeArg(hand.model(), preshape);
         params.grasp.mu = mu;
         params.grasp.cone_edges = cone_edges;
         params.friction_safety = friction_safety;
@@ -442,6 +464,7 @@ PYBIND11_MODULE(_graspmap, m) {
       py::arg("inclusion") = std::string(pipeline::InclusionTestName(pipeline::IcrParams{}.inclusion)), py::arg("seed") = 1,
       py::arg("resolution") = hands::WorkspaceParams{}.resolution, py::arg("init") = "random",
       py::arg("fingers") = std::vector<std::string>{}, py::arg("optimal") = false, py::arg("cache_dir") = "",
+      py::arg("preshape") = py::none(),
       "Plan one palm pose X_OP (object frame): reachable ICRs, goal grasp, weights, as `graspmap plan --json`");
 
   py::class_<Map, std::shared_ptr<Map>>(m, "Map", "A graspability map file (store/SCHEMA.md), read whole")

@@ -119,7 +119,7 @@ std::string FileNamePart(const std::string& s) {
 JobSpec ParseJobTable(const toml::table& root, const std::filesystem::path& file, const std::string& label,
                       const std::string& default_output) {
   const JobReader r(root, file, label);
-  r.Keys(root, "", {"hand", "object", "object_name", "output", "object_params", "workspace", "map", "grasp", "run"});
+  r.Keys(root, "", {"hand", "object", "object_name", "output", "object_params", "workspace", "map", "grasp", "closing", "run"});
   JobSpec job;
   job.file = file;
   job.hand = MaybeRelative(r, r.String(root, "", "hand", true));
@@ -183,6 +183,28 @@ JobSpec ParseJobTable(const toml::table& root, const std::filesystem::path& file
               cm, r.Where("grasp"));
       g.grasp.contact_model = pipeline::ParseContactModel(cm);
     }
+  }
+  // Closing fingers (pipeline/README.md, "Closing fingers"); ranges from Validate below.
+  if (const auto* t = r.Table("closing")) {
+    r.Keys(*t, "closing", {"stop_distance", "patch_distance", "patch_angle_deg", "patch_separation", "max_contacts", "max_steps",
+                              "sample_spacing", "field_resolution", "field_margin", "swept_resolution", "swept_times"});
+    auto& c = g.closing;
+    constexpr double kHuge = 1e9;  // the finite-number check here; Validate gives the ranges
+    c.stop_distance = r.Number(*t, "closing", "stop_distance", c.stop_distance, -kHuge, kHuge);
+    c.patch_distance = r.Number(*t, "closing", "patch_distance", c.patch_distance, -kHuge, kHuge);
+    c.patch_angle_deg = r.Number(*t, "closing", "patch_angle_deg", c.patch_angle_deg, -kHuge, kHuge);
+    c.patch_separation = r.Number(*t, "closing", "patch_separation", c.patch_separation, -kHuge, kHuge);
+    c.max_contacts = static_cast<int>(r.Integer(*t, "closing", "max_contacts", c.max_contacts, 1, pipeline::kMaxClosingContacts));
+    c.max_steps = static_cast<int>(r.Integer(*t, "closing", "max_steps", c.max_steps, 1, 100000));
+    c.sample_spacing = r.Number(*t, "closing", "sample_spacing", c.sample_spacing, -kHuge, kHuge);
+    c.field_resolution = r.Number(*t, "closing", "field_resolution", c.field_resolution, -kHuge, kHuge);
+    c.field_margin = r.Number(*t, "closing", "field_margin", c.field_margin, -kHuge, kHuge);
+    c.swept_resolution = r.Number(*t, "closing", "swept_resolution", c.swept_resolution, -kHuge, kHuge);
+    if (const toml::node* n = t->get("swept_times")) {
+      Require(n->is_boolean(), "swept_times in {} must be true or false", r.Where("closing"));
+      c.swept_times = n->value<bool>().value();
+    }
+    pipeline::Validate(c, r.Where("closing"));
   }
   if (const auto* t = r.Table("run")) {
     r.Keys(*t, "run", {"chunk_voxels", "compression"});

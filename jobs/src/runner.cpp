@@ -75,6 +75,19 @@ std::string Fingerprint(const JobSpec& job, const hands::HandModel& hand, const 
   h.UpdateValue(p.ik_damping);
   h.UpdateValue(p.fingers);
   h.UpdateValue(p.friction_safety);
+  const auto& c = p.closing;  // a hand without closing fingers does not use them, but one fingerprint rule is simpler
+  h.UpdateValue(c.stop_distance);
+  h.UpdateValue(c.patch_distance);
+  h.UpdateValue(c.patch_angle_deg);
+  h.UpdateValue(c.patch_separation);
+  h.UpdateValue(c.max_contacts);
+  h.UpdateValue(c.max_steps);
+  h.UpdateValue(c.sample_spacing);
+  h.UpdateValue(c.field_resolution);
+  h.UpdateValue(c.field_margin);
+  h.UpdateValue(c.swept_resolution);
+  h.UpdateValue(c.swept_times);
+  h.UpdateValue(p.preshape);
   h.UpdateValue(chunk_voxels);
   h.Update(Version());
   h.Update(GitCommit());

@@ -90,7 +90,21 @@ TEST(JobFile, ErrorsNameTheFileTableKeyAndValue) {
   EXPECT_EQ(error(head + "[grasp]\nalpha = -0.5\n"), "alpha = -0.5 in job.toml [grasp]; need 0..1");
   EXPECT_EQ(error(head + "[grasp]\nfriction_safety = 0.9\n"), "friction_safety = 0.9 in job.toml [grasp]; need 1..10");
   EXPECT_EQ(error(head + "[run]\ncompression = \"zip\"\n"), "compression = \"zip\" in job.toml [run]; need auto, deflate or blosc");
+  EXPECT_EQ(error(head + "[closing]\nstop_distance = 0.01\n"), "stop_distance = 0.01 in job.toml [closing]; need 1e-06..0.005 m");
+  EXPECT_EQ(error(head + "[closing]\nmax_contacts = 9\n"), "max_contacts = 9 in job.toml [closing]; need 1..4");
+  EXPECT_EQ(error(head + "[closing]\nswept_times = 1\n"), "swept_times in job.toml [closing] must be true or false");
+  EXPECT_THAT(error(head + "[closing]\nstop = 0.001\n"), HasSubstr("job.toml: unknown key \"stop\" in [closing]"));
   EXPECT_EQ(test::ErrorOf([] { ParseJobFile("/nonexistent/job.toml"); }), "/nonexistent/job.toml: job file not found");
+}
+
+TEST(JobFile, ClosingParametersReachThePlanner) {
+  const JobSpec j = ParseJobText("hand = \"franka_hand_like\"\nobject = \"box:x=0.05,y=0.06,z=0.1\"\n[closing]\n"
+                                 "stop_distance = 0.0003\nmax_contacts = 2\nswept_times = false\n",
+                                 "job.toml");
+  EXPECT_EQ(j.map.planner.closing.stop_distance, 0.0003);
+  EXPECT_EQ(j.map.planner.closing.max_contacts, 2);
+  EXPECT_FALSE(j.map.planner.closing.swept_times);
+  EXPECT_EQ(j.map.planner.closing.patch_distance, pipeline::ClosingParams{}.patch_distance);
 }
 
 TEST(JobList, DefaultsOverridesAndOutputs) {

@@ -228,6 +228,37 @@ class GraspTest(unittest.TestCase):
         with self.assertRaisesRegex(graspmap.Error, "friction_safety = 0.5 in plan\\(\\); need 1..10"):
             graspmap.plan(hand, obj, np.eye(4), friction_safety=0.5)
 
+    def test_closing_map_columns_and_replay(self):
+        # A parallel gripper closes until contact (pipeline/README.md, "Closing fingers"):
+        # the schema-7 columns are there with their shapes, and plan() at a row's pose
+        # replays its grasp (closing is deterministic: no seed).
+        out = TMP / "gripper.h5"
+        cli("build", "--hand", "franka_hand_like", "--object", "box:x=0.05,y=0.06,z=0.1", "--resolution", "0.03",
+            "--k-z", "26", "--k-xy", "6", "-o", out, "--quiet")
+        m = graspmap.load_map(out)
+        p, P = m.poses, m.num_poses
+        self.assertGreater(P, 0)
+        self.assertEqual(p["preshape"].shape, (P,))
+        self.assertEqual(p["contact_link"].shape, (P, 2))
+        self.assertEqual(p["patch_p"].shape, (P, 2, 3, 3))
+        self.assertEqual(p["patch_link"].shape, (P, 2, 3))
+        self.assertEqual(p["palm_offset"].shape, (P, 3))
+        self.assertTrue(np.all(p["contact_link"] >= 0))  # both jaws in every grasp
+        hand, obj = graspmap.Hand("franka_hand_like"), graspmap.Object("box:x=0.05,y=0.06,z=0.1")
+        self.assertEqual([f["method"] for f in hand.info()["fingers"]], ["close", "close"])
+        par = m.meta["parameters"]
+        for row in (0, P // 2):
+            r = graspmap.plan(hand, obj, m.pose_of(row), mu=par["mu"], cone_edges=par["cone_edges"], alpha=par["alpha"],
+                              friction_safety=par["friction_safety"], preshape=int(p["preshape"][row]))
+            self.assertEqual(r["status"], "ok")
+            self.assertAlmostEqual(r["epsilon"], float(p["epsilon"][row]), delta=FLOAT32_TOL)
+            self.assertAlmostEqual(r["max_weight_N"]["safe"], float(p["safe_weight"][row]),
+                                   delta=1e-5 * max(1.0, r["max_weight_N"]["safe"]))
+        with self.assertRaisesRegex(graspmap.Error, "preshape = 5: hand franka_hand_like has preshapes 0..0"):
+            graspmap.plan(hand, obj, m.pose_of(0), preshape=5)
+        with self.assertRaisesRegex(graspmap.Error, "preshape = wide: hand franka_hand_like has the preshapes open"):
+            graspmap.plan(hand, obj, m.pose_of(0), preshape="wide")
+
     def test_long_calls_release_the_gil(self):
         # While another thread is inside the C++ of a slow call, this thread runs.
         spins, done = 0, threading.Event()

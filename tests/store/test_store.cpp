@@ -596,5 +596,101 @@ TEST(MapFile, HandGeometryRoundTripsAndIsChecked) {
   EXPECT_THAT(refused([](HandGeometry& h) { h.sphere_center.pop_back(); }), HasSubstr("/hand sphere columns of different lengths"));
 }
 
+// Schema 7: a closing hand's columns (preshape, contact links, patches, palm offset)
+// round trip, older maps get the single-contact defaults, and bad values are named.
+TEST(MapFile, ClosingColumnsRoundTripAndAreChecked) {
+  const auto dir = test::FreshDir("store_closing");
+  auto closing_map = [] {
+    MapData m = Synthetic();
+    m.hand = SyntheticHand();
+    m.hand->finger_method = {1, 1, 0};
+    m.hand->preshape_names = {"narrow", "wide"};
+    m.hand->preshape_q = m.hand->q_open;
+    m.hand->preshape_q.insert(m.hand->preshape_q.end(), m.hand->q_open.begin(), m.hand->q_open.end());
+    m.hand->preshape_q[7] = 1.0;
+    const std::size_t P = m.num_poses(), F = 3, K = kPatchContacts;
+    for (std::size_t i = 0; i < P; ++i) {
+      m.preshape[i] = static_cast<std::uint8_t>(i % 2);  // one row per (voxel, orientation): any preshape is sorted
+      for (int k = 0; k < 3; ++k) m.palm_offset[3 * i + k] = 0.001f * static_cast<float>(k + 1);
+      for (std::size_t f = 0; f < F; ++f) {
+        if (!((m.finger_mask[i] >> f) & 1u)) continue;
+        m.contact_link[i * F + f] = static_cast<std::int16_t>(m.hand->tip_link[f] - 1);  // a middle link
+        const std::size_t at = (i * F + f) * K;
+        m.patch_link[at] = static_cast<std::int16_t>(m.hand->tip_link[f]);
+        for (int k = 0; k < 3; ++k) {
+          m.patch_p[at * 3 + k] = 0.01f * static_cast<float>(k);
+          m.patch_n[at * 3 + k] = k == 2 ? 1.0f : 0.0f;
+        }
+      }
+    }
+    return m;
+  };
+  const MapData m = closing_map();
+  WriteMap(m, dir / "c.h5");
+  const MapData r = ReadMap(dir / "c.h5");
+  EXPECT_EQ(r.preshape, m.preshape);
+  EXPECT_EQ(r.contact_link, m.contact_link);
+  EXPECT_EQ(r.patch_link, m.patch_link);
+  EXPECT_EQ(r.palm_offset, m.palm_offset);
+  EXPECT_EQ(r.hand->finger_method, m.hand->finger_method);
+  EXPECT_EQ(r.hand->preshape_names, m.hand->preshape_names);
+  EXPECT_EQ(r.hand->preshape_q, m.hand->preshape_q);
+  for (const auto& line : DiffMaps(m, r))
+    EXPECT_TRUE(line.find("patch") == std::string::npos && line.find("preshape") == std::string::npos) << line;
+  EXPECT_EQ(r.num_preshapes(), 2u);
+
+  // What a map without closing fingers (and every map before schema 7) reads as.
+  MapData old = Synthetic();
+  old.hand = SyntheticHand();
+  old.hand->finger_method.clear();
+  old.hand->preshape_names.clear();
+  old.hand->preshape_q.clear();
+  old.preshape.clear();
+  old.contact_link.clear();
+  old.patch_p.clear();
+  old.patch_n.clear();
+  old.patch_link.clear();
+  old.palm_offset.clear();
+  FillSingleContactColumns(old);
+  EXPECT_EQ(old.hand->finger_method, (std::vector<std::int32_t>{0, 0, 0}));
+  EXPECT_EQ(old.hand->preshape_names, std::vector<std::string>{"open"});
+  EXPECT_EQ(old.hand->preshape_q, old.hand->q_open);
+  for (std::size_t i = 0; i < old.num_poses(); ++i) {
+    EXPECT_EQ(old.preshape[i], 0);
+    for (std::size_t f = 0; f < 3; ++f)
+      EXPECT_EQ(old.contact_link[i * 3 + f], (old.finger_mask[i] >> f) & 1u ? old.hand->tip_link[f] : -1);
+  }
+  EXPECT_TRUE(std::all_of(old.patch_link.begin(), old.patch_link.end(), [](std::int16_t l) { return l == -1; }));
+  EXPECT_TRUE(std::all_of(old.palm_offset.begin(), old.palm_offset.end(), [](float v) { return v == 0.0f; }));
+
+  auto refused = [&](const std::function<void(MapData&)>& f) {
+    MapData bad = closing_map();
+    f(bad);
+    return test::ErrorOf([&] { WriteMap(bad, dir / "bad.h5"); });
+  };
+  EXPECT_THAT(refused([](MapData& b) { b.preshape[0] = 2; }), HasSubstr("/poses/preshape[0] = 2; there are 2 preshapes"));
+  EXPECT_THAT(refused([](MapData& b) { b.hand->finger_method[1] = 2; }),
+              HasSubstr("/hand finger_method value 1 = 2; need 0 (icr) or 1 (close)"));
+  EXPECT_THAT(refused([](MapData& b) { b.hand->preshape_q[9] = 3.0; }),
+              HasSubstr("/hand preshape_q [1, 2] = 3; need -0.5..1.5 (the joint's limits)"));
+  EXPECT_THAT(refused([](MapData& b) { b.palm_offset[4] = 2.0f; }), HasSubstr("/poses/palm_offset row 1 = (0.001, 2, 0.003)"));
+  // A link on a finger outside the grasp (the first row with one).
+  const auto outside = [&] {
+    for (std::size_t i = 0; i < m.num_poses(); ++i)
+      for (std::size_t f = 0; f < 3; ++f)
+        if (!((m.finger_mask[i] >> f) & 1u)) return std::pair{i, f};
+    return std::pair{std::size_t{0}, std::size_t{9}};
+  }();
+  ASSERT_LT(outside.second, 3u);
+  EXPECT_THAT(refused([&](MapData& b) { b.contact_link[outside.first * 3 + outside.second] = 3; }),
+              HasSubstr(fmt::format("/poses/contact_link[{}, {}] = 3; need -1", outside.first, outside.second)));
+  EXPECT_THAT(refused([](MapData& b) {
+                std::size_t at = 0;
+                while (b.patch_link[at] == -1) ++at;
+                b.patch_n[at * 3] = 0.5f;
+              }),
+              HasSubstr("need link -1, or a /hand link of a grasp finger with a finite point and a unit normal"));
+}
+
 }  // namespace
 }  // namespace graspmap::store

@@ -493,17 +493,16 @@ Eigen::Vector3d ContactNormal(const ClosingObject::Impl& obj, int sample, const 
   return face.dot(from_link_O) >= kFaceAgrees ? face : from_link_O;
 }
 
-// The first phase by the finger's swept-time field (closing.h, SweptTimes): conservative
-// advancement over one heap of lower bounds on s: a node of the object's sphere tree by
-// the swept-time field (the least value of the blocks its ball meets), and per moving
-// link a leaf or a sample by its distance after its last test ((gap - target) / B later;
-// a sample's bound is also at least its cell's value). No sample can come within
-// `target` of a link before its bound, so a step from s tests only the entries whose
-// bounds fall within it, and the step is the least bound those tests give. A leaf splits
-// into its samples once the link is within the leaf's radius. A retested bound never
-// decreases, so the step and the stop do not depend on the heap's order among equal
-// bounds.
-struct FirstPhaseHit {
+// Conservative advancement over one heap of lower bounds on s. Per moving link, a node
+// of the object's sphere tree or a sample is due again (gap - target) / B after its last
+// test; a node within its radius of the link splits into its children or samples. In the
+// first phase the swept-time field (closing.h, SweptTimes) also bounds them: a node by
+// the least value of the blocks its ball meets (one entry for every link), a sample by
+// its cell's value. No sample can come within `target` of a link before its bound, so a
+// step from s tests only the entries whose bounds fall within it, and the step is the
+// least bound those tests give. A retested bound never decreases, so the step and the
+// stop do not depend on the heap's order among equal bounds.
+struct PhaseHit {
   int slot = -1, sample = -1;
   double gap = std::numeric_limits<double>::infinity();
 };
@@ -511,12 +510,12 @@ struct FirstPhaseHit {
 // Returns false when max_steps ran out; else s is where the phase stopped (s_end, or at a
 // contact: hit). poses(s, X_LO) gives each slot's link pose X_LO (object in link frame).
 template <class Poses>
-bool SweptFirstPhase(const ClosingHand::Impl::FingerModel& fm, const ClosingObject::Impl& obj, const SweptTimes& st,
+bool HeapAdvance(const ClosingHand::Impl::FingerModel& fm, const ClosingObject::Impl& obj, const SweptTimes* st,
                      const Eigen::Isometry3d& X_PO, const std::array<double, 64>& B, double s_end, double stop,
-                     double target, int max_steps, ClosingScratch& sc, int& steps, double& s, FirstPhaseHit& hit,
+                     double target, int max_steps, ClosingScratch& sc, int& steps, double& s, PhaseHit& hit,
                      Poses&& poses) {
   using Item = ClosingScratch::Bound;
-  constexpr int kNode = -1;  // else kind = 2 * slot + (1 for a leaf, 0 for a sample)
+  constexpr int kNode = -1;  // a node by the swept-time field; else 2 * slot + (1 for a node, 0 for a sample)
   const std::size_t ns = fm.slots.size();
   auto later = [](const Item& a, const Item& b) { return a.s > b.s; };
   auto& heap = sc.heap;
@@ -529,10 +528,15 @@ bool SweptFirstPhase(const ClosingHand::Impl::FingerModel& fm, const ClosingObje
   };
   const auto push_node = [&](int index) {
     const Node& n = obj.nodes[static_cast<std::size_t>(index)];
-    const std::uint16_t b = st.Ball(X_PO * n.center, n.radius);
-    if (b != SweptTimes::kNever) push(st.ToS(b), kNode, index);
+    const std::uint16_t b = st->Ball(X_PO * n.center, n.radius);
+    if (b != SweptTimes::kNever) push(st->ToS(b), kNode, index);
   };
-  push_node(obj.root);
+  if (st != nullptr) {
+    push_node(obj.root);
+  } else {
+    for (std::size_t sl = 0; sl < ns; ++sl)
+      if (B[sl] > 0.0) push(0.0, static_cast<int>(2 * sl + 1), obj.root);
+  }
   if (heap.empty()) {
     s = s_end;  // no sample is ever reached
     return true;
@@ -556,23 +560,37 @@ bool SweptFirstPhase(const ClosingHand::Impl::FingerModel& fm, const ClosingObje
       const double t = later_than(sl, gap);
       if (t <= s_end) pending.push_back({t, static_cast<int>(2 * sl), sample});
     };
+    // A node of the tree for one link (a leaf, or without a swept-time field any node):
+    // deferred by its gap, else split into its children or its samples, tested now.
     const auto test_leaf = [&](std::size_t sl, int index) {
-      const Node& n = obj.nodes[static_cast<std::size_t>(index)];
-      const double gap = fm.slots[sl].field.Distance(X_LO[sl] * n.center) - n.radius;
-      if (gap > std::max(stop, n.radius)) {
-        const double t = later_than(sl, gap);
-        if (t <= s_end) pending.push_back({t, static_cast<int>(2 * sl + 1), index});
-        return;
-      }
-      for (int k = n.first; k < n.first + n.count; ++k) {
-        const std::uint16_t v = st.Cell(X_PO * obj.samples[static_cast<std::size_t>(k)]);
-        if (v == SweptTimes::kNever) continue;
-        if (st.ToS(v) > s + step) {
-          push(st.ToS(v), static_cast<int>(2 * sl), k);  // not due in this step
-        } else {
-          test_sample(sl, k);
+      const auto visit = [&](const auto& self, int at) -> void {
+        const Node& n = obj.nodes[static_cast<std::size_t>(at)];
+        const double gap = fm.slots[sl].field.Distance(X_LO[sl] * n.center) - n.radius;
+        if (gap > std::max(stop, n.radius)) {
+          const double t = later_than(sl, gap);
+          if (t <= s_end) pending.push_back({t, static_cast<int>(2 * sl + 1), at});
+          return;
         }
-      }
+        if (n.left >= 0) {
+          self(self, n.left);
+          self(self, n.right);
+          return;
+        }
+        for (int k = n.first; k < n.first + n.count; ++k) {
+          if (st == nullptr) {
+            test_sample(sl, k);
+            continue;
+          }
+          const std::uint16_t v = st->Cell(X_PO * obj.samples[static_cast<std::size_t>(k)]);
+          if (v == SweptTimes::kNever) continue;
+          if (st->ToS(v) > s + step) {
+            push(st->ToS(v), static_cast<int>(2 * sl), k);  // not due in this step
+          } else {
+            test_sample(sl, k);
+          }
+        }
+      };
+      visit(visit, index);
     };
     while (!heap.empty() && heap.front().s <= s + step) {
       std::pop_heap(heap.begin(), heap.end(), later);
@@ -755,12 +773,14 @@ void CloseFinger(const ClosingHand& closing_hand, const ClosingObject& closing_o
         s = std::min(s_stop, s + std::max(step, 0.0));
       }
     };
-    if (first && !fm.swept[static_cast<std::size_t>(preshape)].empty()) {
-      // The first phase by its swept-time field (SweptFirstPhase): no sample is tested
-      // before its cell's value, nor retested before its bound. No sample with a value:
-      // the finger closes to its limits untouched.
-      FirstPhaseHit h;
-      const bool done = SweptFirstPhase(fm, obj, fm.swept[static_cast<std::size_t>(preshape)], X_OP.inverse(), B, s_end, stop,
+    if (params.swept_times) {
+      // By one heap of lower bounds (HeapAdvance); the first phase also by its swept-time
+      // field: no sample is tested before its cell's value, nor retested before its
+      // bound. No sample with a value: the finger closes to its limits untouched.
+      const auto& swept = fm.swept[static_cast<std::size_t>(preshape)];
+      const SweptTimes* st = first && !swept.empty() ? &swept : nullptr;
+      PhaseHit h;
+      const bool done = HeapAdvance(fm, obj, st, X_OP.inverse(), B, s_end, stop,
                                         target, params.max_steps, sc, out.steps, s, h,
                                         [&](double at, std::array<Eigen::Isometry3d, 64>& X_LO) {
                                           for (int k = 0; k < nd; ++k)

@@ -47,8 +47,9 @@ struct ClosingParams {
   // The first phase from each preshape is also precomputed as a swept-time field (cells
   // of this size, palm frame): advancement then tests a sample only from its cell's value on.
   double swept_resolution = 2e-3;    // m
-  // false: the first phase too advances over the whole sample tree, with the same stops
-  // (the tests' cross-check) and no swept-time fields to build.
+  // false: every phase advances by a best-first search over the whole sample tree per
+  // step, with the same stops (the tests' reference) and no swept-time fields to build;
+  // true: by one heap of lower bounds per phase (pipeline/README.md, "Closing fingers").
   bool swept_times = true;
 };
 void Validate(const ClosingParams& params, std::string_view where);
@@ -119,7 +120,7 @@ struct ClosingScratch {
   std::vector<Eigen::Isometry3d> X_PL;  // chain poses
   std::vector<std::pair<int, double>> stack;
   // The first phase's lower bounds on s: kind -1 a sphere-tree node, else 2 * link slot
-  // + 1 for a leaf, + 0 for a sample.
+  // + 1 for a node of that link, + 0 for a sample.
   struct Bound {
     double s = 0.0;
     int kind = 0;

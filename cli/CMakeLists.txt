@@ -1,7 +1,7 @@
 # The commands' shared part: flag helpers and what --json prints for hand, object, icr,
 # plan and quality, as functions of loaded models. The Python module (python/) links it
 # too, so that both give the same fields.
-add_library(graspmap_cli_common STATIC common.cpp hand_commands.cpp object_commands.cpp quality_command.cpp
+add_library(graspmap_cli_common STATIC common.cpp hand_commands.cpp hand_init_command.cpp object_commands.cpp quality_command.cpp
   icr_command.cpp plan_command.cpp)
 target_link_libraries(graspmap_cli_common PUBLIC graspmap::hands graspmap::objects graspmap::pipeline graspmap::store graspmap::server
   CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt)

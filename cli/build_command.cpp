@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <optional>
+#include <set>
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -156,7 +157,9 @@ jobs::JobSpec JobFromFlags(const BuildFlags& f) {
 
 json ResultJson(const jobs::RunResult& r) {
   const MapStats& s = r.stats;
+  const auto thin = ThinMapWarning(s, r.evaluated);
   return {{"output", r.output.string()},
+          {"warnings", thin ? json::array({*thin}) : json::array()},
           {"stats", StatsJson(s)},
           {"chunks", r.chunks_total},
           {"chunks_resumed", r.chunks_resumed},
@@ -202,6 +205,15 @@ void Build(const BuildFlags& f) {
   if (leader) {  // mpirun stops the ranks with SIGTERM when one dies: rank 0 says so
     std::signal(SIGINT, OnInterrupt);
     std::signal(SIGTERM, OnInterrupt);
+  }
+  // graspmap hand check's warnings, once per hand, before the long part.
+  if (leader) {
+    std::set<std::string> checked;
+    for (const auto& job : list) {
+      if (!checked.insert(job.hand).second) continue;
+      const hands::HandModel hand = hands::LoadHand(hands::ResolveHandPath(job.hand));
+      for (const auto& w : CheckHand(hand).warnings) fmt::print(stderr, "graspmap build: warning: hand {}: {}\n", hand.name(), w);
+    }
   }
   json results = json::array();
   for (std::size_t i = 0; i < list.size(); ++i) {
@@ -249,6 +261,8 @@ void Build(const BuildFlags& f) {
       results.push_back(ResultJson(r));
     else
       PrintResult(r, shard_count > 1);
+    if (const auto thin = ThinMapWarning(r.stats, r.evaluated); thin && shard_count == 1)
+      fmt::print(stderr, "graspmap build: warning: {}: {}\n", r.output.string(), *thin);
   }
   if (leader) {
     std::signal(SIGINT, SIG_DFL);
@@ -328,6 +342,7 @@ void Info(const InfoFlags& f) {
              "{} valid\n",
              s.potential, s.collision, s.unreachable, s.one_finger, s.no_fc, s.goal_collision, s.valid);
   fmt::print("  {} voxels with valid poses; per voxel max {}, mean {:.2f}\n", voxels_valid, max_per_voxel, mean);
+  if (const auto thin = ThinMapWarning(s, a.evaluated_poses); thin && !m.shard) fmt::print("  warning: {}\n", *thin);
   fmt::print("  built {} by graspmap {} ({}), {:.1f} s compute\n", a.created_utc, a.software_version, a.git_commit,
              a.compute_seconds);
   if (m.shard)

@@ -55,6 +55,9 @@ objects::ObjectModel LoadObjectWith(const ObjectOptions& options, const std::str
 // `map info --json` of a map read from `file`, and /stats as JSON.
 nlohmann::json MapInfoJson(const store::MapData& map, const std::string& file);
 nlohmann::json StatsJson(const MapStats& stats);
+// A map with no valid pose, or fewer than 0.1 % of its evaluated poses (evaluated <= 0:
+// of its potential ones): the warning naming the most common rejection and its fix.
+std::optional<std::string> ThinMapWarning(const MapStats& stats, std::int64_t evaluated);
 
 // What `--json` prints, as functions of loaded models: the CLI and the Python module
 // (python/) share them, so that both give the same fields.
@@ -98,6 +101,15 @@ nlohmann::json PlanJson(const hands::HandModel& hand, const hands::HandWorkspace
 nlohmann::json EvaluateQuality(const std::string& text, const std::string& file);
 
 void RegisterHandCommands(CLI::App& app);
+void RegisterHandInitCommands(CLI::App* hand);  // hand init, hand check
+
+// graspmap hand check: each finger's contact geometry against its tip link, method,
+// limits and efforts; warnings name the fix. build prints the same warnings first.
+struct HandCheck {
+  nlohmann::json json;
+  std::vector<std::string> warnings;
+};
+HandCheck CheckHand(const hands::HandModel& model);
 void RegisterObjectCommands(CLI::App& app);
 void RegisterQualityCommand(CLI::App& app);
 void RegisterIcrCommand(CLI::App& app);

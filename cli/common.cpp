@@ -1,4 +1,5 @@
 // Helpers every command shares: JSON output, number lists and poses from flags.
+#include <array>
 #include <cmath>
 #include <iostream>
 #include <sstream>
@@ -72,6 +73,35 @@ nlohmann::json StatsJson(const MapStats& s) {
           {"one_finger", s.one_finger}, {"no_fc", s.no_fc}, {"goal_collision", s.goal_collision}, {"valid", s.valid}};
 }
 
+std::optional<std::string> ThinMapWarning(const MapStats& s, std::int64_t evaluated) {
+  // Thin: fewer valid poses than this share of the evaluated (not culled) ones.
+  constexpr double kThinShare = 1e-3;
+  const double base = static_cast<double>(evaluated > 0 ? evaluated : s.potential);
+  if (s.potential == 0 || (s.valid > 0 && static_cast<double>(s.valid) >= kThinShare * base)) return std::nullopt;
+  // Culled poses count as unreachable: measure each cause against the evaluated poses.
+  const std::int64_t culled = evaluated > 0 ? s.potential - evaluated : 0;
+  const std::array<std::pair<std::int64_t, const char*>, 5> causes{{
+      {s.collision, "collision: the open hand intersects the object; open it wider ([open] in the sidecar) or check palm_link "
+                    "and approach_axis"},
+      {s.unreachable - culled, "unreachable: no finger reaches the object's surface; check the fingertip spheres (graspmap hand "
+                               "check) and the map's l_hand"},
+      {s.one_finger, "one finger: only one finger reaches the surface; a finger that moves its tip along a curve (1-2 joints) "
+                     "should close until contact (graspmap hand check shows each finger's method)"},
+      {s.no_fc, "no force closure: the reachable points give no force-closure grasp; a higher mu, or fingers that reach "
+                "opposite sides"},
+      {s.goal_collision, "goal collision: every goal had a link in the object or fingers touching; a fingertip sphere inside "
+                         "its tip link's geometry does this (graspmap hand check says by how many mm), or contact_tolerance "
+                         "is too tight"},
+  }};
+  const auto* top = &causes[0];
+  for (const auto& c : causes)
+    if (c.first > top->first) top = &c;
+  const double share = base > 0 ? static_cast<double>(top->first) / base : 0.0;
+  return fmt::format("{} valid poses of {} evaluated ({:.3f} %); the most common rejection ({:.0f} % of them) is {}", s.valid,
+                     static_cast<std::int64_t>(base), 100.0 * static_cast<double>(s.valid) / std::max(base, 1.0), 100.0 * share,
+                     top->second);
+}
+
 nlohmann::json MapInfoJson(const store::MapData& m, const std::string& file) {
   using nlohmann::json;
   const auto& a = m.attrs;
@@ -101,6 +131,10 @@ nlohmann::json MapInfoJson(const store::MapData& m, const std::string& file) {
           {"shard", m.shard ? json{{"index", m.shard->index}, {"count", m.shard->count}, {"chunks", m.shard->chunks.size()}}
                             : json(nullptr)},
           {"voxels_with_valid_poses", voxels_valid},
+          {"warnings", [&] {
+             const auto thin = m.shard ? std::nullopt : ThinMapWarning(m.stats, a.evaluated_poses);
+             return thin ? json::array({*thin}) : json::array();
+           }()},
           {"max_valid_per_voxel", max_per_voxel},
           {"mean_valid_per_voxel", mean},
           {"provenance",

@@ -259,6 +259,8 @@ void RegisterHandCommands(CLI::App& app) {
   info->add_flag("--json", *json, "Print JSON");
   info->callback([hand_arg, json] { HandInfo(*hand_arg, *json); });
 
+  RegisterHandInitCommands(hand);
+
   auto* fk = hand->add_subcommand("fk", "Forward kinematics: link poses, tip centres, pad axes, Jacobians");
   auto fk_hand = std::make_shared<std::string>();
   auto fk_q = std::make_shared<std::string>();

@@ -145,6 +145,8 @@ Grid ReadGrid(const std::vector<std::string>& files) {
     if (std::find(g.objects.begin(), g.objects.end(), c.object) == g.objects.end()) g.objects.push_back(c.object);
     if (!m.has_safe_weight())
       g.notes.push_back(fmt::format("{} stores no safe_weight (schema {}): its liftable weight is max_weight", file, m.schema_version));
+    if (const auto thin = ThinMapWarning(m.stats, m.attrs.evaluated_poses))
+      g.notes.push_back(fmt::format("{} ({} on {}): {}", file, c.hand, c.object, *thin));
     g.cells.push_back(std::move(c));
     g.data.push_back(std::move(m));
   }

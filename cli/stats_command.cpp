@@ -22,7 +22,9 @@ json DistributionJson(const store::Distribution& d) {
 }
 
 json SummaryJson(const std::string& file, const store::MapData& m, const store::MapSummary& s) {
+  const auto thin = ThinMapWarning(m.stats, m.attrs.evaluated_poses);
   return {{"file", file},
+          {"warnings", thin ? json::array({*thin}) : json::array()},
           {"hand", m.attrs.hand_name},
           {"object", m.attrs.object_name},
           {"table_4_1",
@@ -68,6 +70,7 @@ void Stats(const StatsFlags& f) {
     return;
   }
   fmt::print("{}: {} on {}\n", f.map, m.attrs.hand_name, m.attrs.object_name);
+  if (const auto thin = ThinMapWarning(m.stats, m.attrs.evaluated_poses)) fmt::print(stderr, "graspmap stats: warning: {}\n", *thin);
   fmt::print("  resolution r [m]                  {}\n", s.resolution);
   fmt::print("  number of voxels n_c              {}\n", s.voxels);
   fmt::print("  k_z x k_xy                        {} x {}\n", s.k_z, s.k_xy);

@@ -15,7 +15,7 @@ function(graspmap_test name)
 endfunction()
 
 graspmap_test(core_tests SOURCES core/test_core.cpp LIBS graspmap::core graspmap::mesh_io)
-graspmap_test(hands_tests SOURCES hands/test_hand_model.cpp hands/test_kinematics.cpp hands/test_sphere_cover.cpp hands/test_workspace.cpp LIBS graspmap::hands)
+graspmap_test(hands_tests SOURCES hands/test_hand_model.cpp hands/test_kinematics.cpp hands/test_sphere_cover.cpp hands/test_workspace.cpp hands/test_hand_init.cpp LIBS graspmap::hands)
 graspmap_test(objects_tests SOURCES objects/test_objects.cpp LIBS graspmap::objects fcl)
 
 # The CLI, end to end.

@@ -216,6 +216,15 @@ class HandLoader {
     ParseUrdf();
     ResolveMimics();
     ApplyTorqueLimits();
+    if (options_.tree_only && !t.get("palm_link")) {
+      model_.palm_link_ = 0;
+      for (std::size_t l = 0; l < model_.links_.size(); ++l)
+        if (model_.links_[l].parent_joint < 0) model_.palm_link_ = static_cast<int>(l);
+      model_.approach_axis_P_ = Eigen::Vector3d::UnitZ();
+      ReadOpenConfiguration();
+      model_.content_hash_ = hasher_.HexDigest();
+      return std::move(model_);
+    }
     const std::string palm = sidecar_.String(t, "palm_link", "the top level");
     model_.palm_link_ = model_.FindLink(palm);
     if (model_.palm_link_ < 0)
@@ -568,7 +577,7 @@ class HandLoader {
       } else if (joint.effort <= 0.0 && fallback > 0.0) {
         joint.effort = fallback;
       }
-      if (joint.independent() && joint.effort <= 0.0) {
+      if (joint.independent() && joint.effort <= 0.0 && !options_.tree_only) {  // (hand init reports them)
         Fail("{}: joint {}: effort = {} and no override; set {} = <Nm> or default = <Nm> under [torque_limits] in {}",
              model_.urdf_path_.string(), joint.name, joint.effort, joint.name, sidecar_.file());
       }

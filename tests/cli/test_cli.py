@@ -24,7 +24,7 @@ env = dict(os.environ, GRASPMAP_CACHE_DIR=str(tmp / "cache"))
 
 r = run("--version")
 check("version", r.returncode == 0 and r.stdout.startswith("graspmap 0."), r.stdout + r.stderr)
-for cmd in ([], ["hand"], ["hand", "info"], ["hand", "fk"], ["workspace"], ["object"], ["object", "info"], ["object", "sample"], ["quality"], ["icr"], ["plan"], ["build"], ["map"], ["map", "info"], ["map", "diff"], ["map", "pose"], ["map", "repack"], ["map", "check"], ["stats"], ["compare"], ["report"], ["merge"], ["serve"], ["query"], ["fixture-sim"], ["bench", "server"], ["verify"]):
+for cmd in ([], ["hand"], ["hand", "info"], ["hand", "fk"], ["hand", "init"], ["hand", "check"], ["workspace"], ["object"], ["object", "info"], ["object", "sample"], ["quality"], ["icr"], ["plan"], ["build"], ["map"], ["map", "info"], ["map", "diff"], ["map", "pose"], ["map", "repack"], ["map", "check"], ["stats"], ["compare"], ["report"], ["merge"], ["serve"], ["query"], ["fixture-sim"], ["bench", "server"], ["verify"]):
     r = run(*cmd, "--help")
     check("help " + " ".join(cmd), r.returncode == 0 and "Usage" in r.stdout or "usage" in r.stdout.lower(), r.stderr)
 
@@ -606,5 +606,43 @@ r = run("verify", str(jobdir / "whole.h5"), "--samples", "0", env=env)
 check("verify bad samples", r.returncode == 1 and "--samples = 0; need 1..1000000" in r.stderr, r.stderr)
 r = run("verify", str(jobdir / "broken.h5"), env=env)
 check("verify broken file", r.returncode == 1 and "broken.h5" in r.stderr and "internal" not in r.stderr, r.stderr)
+
+# hand init / hand check (hands/README.md, "A new hand"): a sidecar from a URDF that loads,
+# refuses to overwrite, and says what it chose; check names the contact geometry's fix.
+hi = tmp / "hand_init"
+hi.mkdir()
+urdf = pathlib.Path(__file__).resolve().parents[2] / "hands/data/franka_hand_like/franka_hand_like.urdf"
+r = run("hand", "init", str(urdf), "-o", str(hi / "gripper.toml"), "--json", env=env)
+out = json.loads(r.stdout) if r.returncode == 0 else {}
+check("hand init gripper", r.returncode == 0 and out.get("palm_link") == "hand" and
+      [f["method"] for f in out.get("fingers", [])] == ["close", "close"] and (hi / "gripper.toml").exists(), r.stdout[-400:] + r.stderr)
+r = run("hand", "init", str(urdf), "-o", str(hi / "gripper.toml"), env=env)
+check("hand init keeps an existing sidecar", r.returncode == 1 and "gripper.toml: exists; pass --force to replace it" in r.stderr, r.stderr)
+r = run("hand", "info", str(hi / "gripper.toml"), "--json", env=env)
+check("hand init's sidecar loads", r.returncode == 0 and len(json.loads(r.stdout)["fingers"]) == 2, r.stderr)
+r = run("hand", "check", "dlr_hit2_like", "--json", env=env)
+hc = json.loads(r.stdout) if r.returncode == 0 else {}
+check("hand check", r.returncode == 0 and len(hc.get("fingers", [])) == 5 and
+      all(abs(f["reach_beyond_mm"]) < 1e-6 and f["method"] == "icr" for f in hc["fingers"]), r.stdout[-300:] + r.stderr)
+# A sphere inside its tip link: check says by how much, and the fix.
+bad = (pathlib.Path(__file__).resolve().parents[2] / "hands/data/dlr_hit2_like/dlr_hit2_like.toml").read_text()
+bad = bad.replace('urdf = "dlr_hit2_like.urdf"', 'urdf = "%s"' % (urdf.parent.parent / "dlr_hit2_like/dlr_hit2_like.urdf"))
+bad = bad.replace("sphere_radius = 0.011", "sphere_radius = 0.008", 1)
+(hi / "small.toml").write_text(bad)
+r = run("hand", "check", str(hi / "small.toml"), env=env)
+check("hand check names a sphere inside its link", r.returncode == 0 and
+      "reaches 3.00 mm beyond the fingertip sphere on the pad (tolerance 0.50 mm)" in r.stderr and "sphere_radius = 0.01100" in r.stderr,
+      r.stderr[-600:])
+r = run("hand", "init", str(hi / "missing.urdf"), env=env)
+check("hand init missing URDF", r.returncode == 1 and "missing.urdf: URDF file not found" in r.stderr, r.stderr)
+# A map with no valid pose says why, in build, map info and stats.
+r = run("build", "--hand", "dlr_hit2_like", "--object", "box:x=0.3,y=0.3,z=0.3", "--resolution", "0.05", "--k-z", "14",
+        "--k-xy", "1", "-o", str(hi / "thin.h5"), "--quiet", env=env)
+thin = "0 valid poses of 16492 evaluated (0.000 %); the most common rejection (63 % of them) is collision: the open hand intersects"
+check("build warns about an empty map", r.returncode == 0 and thin in r.stderr, r.stderr[-400:])
+r = run("map", "info", str(hi / "thin.h5"), "--json", env=env)
+check("map info carries the warning", r.returncode == 0 and any(thin in w for w in json.loads(r.stdout)["warnings"]), r.stdout[-300:])
+r = run("stats", str(hi / "thin.h5"), env=env)
+check("stats warns", r.returncode == 0 and thin in r.stderr, r.stderr)
 
 finish()

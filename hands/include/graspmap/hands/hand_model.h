@@ -174,6 +174,9 @@ struct HandLoadOptions {
   std::vector<std::filesystem::path> package_paths;
   // Skip loading collision meshes (kinematics only).
   bool load_collision = true;
+  // The URDF's links and joints only (graspmap hand init): no fingers, palm_link and
+  // approach_axis optional (default: the root link, +z), the open configuration.
+  bool tree_only = false;
 };
 
 // Loads a hand from its sidecar TOML. Throws Error with a one-line message naming the

@@ -419,11 +419,37 @@ SidecarDraft DraftSidecar(const std::filesystem::path& urdf_in, const std::files
     for (const int j : e.dofs) ++users[static_cast<std::size_t>(joints[static_cast<std::size_t>(j)].dof)];
   Eigen::Vector3d approach = Eigen::Vector3d::Zero();
   std::vector<Eigen::Vector3d> flex_L(a.ends.size()), distal_L(a.ends.size()), centre_L(a.ends.size());
+  Eigen::Vector3d tips_sum_P = Eigen::Vector3d::Zero();
+  std::vector<Eigen::Vector3d> finger_dirs;
   for (std::size_t i = 0; i < a.ends.size(); ++i) {
     BoundingRadius(links[static_cast<std::size_t>(a.ends[i].tip_link)], &centre_L[i]);
-    approach += data.X_PL[static_cast<std::size_t>(a.ends[i].tip_link)] * centre_L[i];
+    const Eigen::Vector3d tip_P = data.X_PL[static_cast<std::size_t>(a.ends[i].tip_link)] * centre_L[i];
+    tips_sum_P += tip_P;
+    // The approach: from the palm origin to the fingers' first joints and on to their tips
+    // (the mean of both directions), so that fingers lying sideways at the open hand (a
+    // Barrett's) or a thumb out to the side lean it less.
+    const Joint& first = joints[static_cast<std::size_t>(a.ends[i].dofs.front())];
+    const Eigen::Vector3d base_P = (data.X_PL[static_cast<std::size_t>(first.parent_link)] * first.X_PJ).translation();
+    if (base_P.norm() > 1e-6) approach += base_P.normalized();
+    if ((tip_P - base_P).norm() > 1e-6) {
+      approach += (tip_P - base_P).normalized();
+      finger_dirs.push_back((tip_P - base_P).normalized());
+    }
   }
-  const Eigen::Vector3d tips_mean_P = approach / static_cast<double>(a.ends.size());
+  // A palm axis most fingers point along (within 30 degrees) wins over the mean (an
+  // Allegro's thumb lies sideways at the open hand).
+  constexpr double kAlongCos = 0.8660254037844386;  // cos 30 degrees
+  for (int k = 0; k < 3 && !finger_dirs.empty(); ++k)
+    for (const double sgn : {1.0, -1.0}) {
+      const auto along = std::count_if(finger_dirs.begin(), finger_dirs.end(),
+                                       [&](const Eigen::Vector3d& v) { return v.dot(sgn * Eigen::Vector3d::Unit(k)) >= kAlongCos; });
+      // (Not when another finger points back against it: fingers lying flat and opposed at
+      // the open hand, a Barrett's, say nothing about the approach.)
+      const bool opposed = std::any_of(finger_dirs.begin(), finger_dirs.end(),
+                                       [&](const Eigen::Vector3d& v) { return v.dot(sgn * Eigen::Vector3d::Unit(k)) < -0.5; });
+      if (2 * static_cast<std::size_t>(along) > finger_dirs.size() && !opposed) approach = sgn * Eigen::Vector3d::Unit(k);
+    }
+  const Eigen::Vector3d tips_mean_P = tips_sum_P / static_cast<double>(a.ends.size());
   for (std::size_t i = 0; i < a.ends.size(); ++i) {
     const auto& e = a.ends[i];
     const Eigen::Isometry3d& X_PT = data.X_PL[static_cast<std::size_t>(e.tip_link)];
@@ -462,6 +488,12 @@ SidecarDraft DraftSidecar(const std::filesystem::path& urdf_in, const std::files
     flex_L[i] = f.norm() > 1e-3 * v_L.norm() && f.norm() > 0.0 ? f.normalized() : distal_L[i].unitOrthogonal();
   }
   d.approach_axis_P = approach.norm() > 1e-6 ? approach.normalized() : Eigen::Vector3d::UnitZ();
+  // Palm frames are usually laid out along the hand: a mean within 20 degrees of a palm
+  // axis is that axis (the fingertips' mean leans towards the thumb side).
+  constexpr double kSnapCos = 0.9396926207859084;  // cos 20 degrees
+  for (int k = 0; k < 3; ++k)
+    for (const double sgn : {1.0, -1.0})
+      if (d.approach_axis_P.dot(sgn * Eigen::Vector3d::Unit(k)) >= kSnapCos) d.approach_axis_P = sgn * Eigen::Vector3d::Unit(k);
   for (const int j : std::set<int>(tree.dof_joints().begin(), tree.dof_joints().end()))
     if (joints[static_cast<std::size_t>(j)].effort <= 0.0) d.zero_effort.push_back(joints[static_cast<std::size_t>(j)].name);
   const double half = options.pad_half_angle_deg * std::numbers::pi / 180.0;
@@ -497,7 +529,8 @@ SidecarDraft DraftSidecar(const std::filesystem::path& urdf_in, const std::files
                      d.wrist_joints.empty() ? std::string()
                                             : fmt::format("; the joints above it ({}) move no finger and stay at 0",
                                                           fmt::join(d.wrist_joints, ", ")));
-    t += fmt::format("approach_axis = {}   # GUESSED: palm -> the fingertips' mean, at the open hand\n", Vec(d.approach_axis_P, 4));
+    t += fmt::format("approach_axis = {}   # GUESSED: palm -> finger bases -> tips, mean at the open hand (a palm axis within 20 deg)\n",
+                     Vec(d.approach_axis_P, 4));
     if (!d.zero_effort.empty()) {
       t += fmt::format("\n[torque_limits]\ndefault = {}   # GUESSED: Nm (N for prismatic joints) for the {} joint(s) whose URDF "
                        "effort is <= 0: {}\n",

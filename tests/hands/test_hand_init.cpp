@@ -156,6 +156,7 @@ TEST(HandInit, EveryBundledUrdfDraftsALoadableSidecarWithTheBundledFingers) {
     }
     const HandModel drafted = LoadHand(sidecar);
     EXPECT_EQ(d.palm_link, bundled.links()[static_cast<std::size_t>(bundled.palm_link())].name);
+    EXPECT_LT((drafted.approach_axis_P() - bundled.approach_axis_P()).norm(), kExact);
     ASSERT_EQ(drafted.fingers().size(), bundled.fingers().size());
     std::set<std::string> tips_bundled, tips_drafted;
     for (const auto& f : bundled.fingers()) tips_bundled.insert(bundled.links()[static_cast<std::size_t>(f.tip_link)].name);

@@ -10,6 +10,7 @@
 #include "graspmap/core/error.h"
 #include "graspmap/core/paths.h"
 #include "graspmap/pipeline/planner.h"
+#include "graspmap/pipeline/finger_collision.h"
 
 namespace graspmap::cli {
 using namespace graspmap::pipeline;
@@ -69,6 +70,16 @@ int ParsePreshape(const std::string& text, const hands::HandModel& hand, const s
   }
   Fail("{} = {}: hand {} has the preshapes {} (or their indices 0..{})", what, text, hand.name(), fmt::join(names, ", "),
        names.size() - 1);
+}
+
+// Where the last goal candidate was rejected (finger, link, depth), or null.
+nlohmann::json GoalFailureWhere(const hands::HandModel& hand, const objects::ObjectModel& obj, const Eigen::Isometry3d& X_OP,
+                                const PlanResult& res) {
+  if (res.status != PlanStatus::kGoalCollision || res.goal_failure_finger < 0 || res.goal_failure_link < 0) return nullptr;
+  const double depth = pipeline::LinkPenetration(hand, obj, X_OP, res.goal_failure_finger, res.goal_failure_q, res.goal_failure_link);
+  return {{"finger", hand.fingers()[static_cast<std::size_t>(res.goal_failure_finger)].name},
+          {"link", hand.links()[static_cast<std::size_t>(res.goal_failure_link)].name},
+          {"depth_mm", 1e3 * depth}};
 }
 
 nlohmann::json PlanJson(const hands::HandModel& hand, const hands::HandWorkspace& ws, const objects::ObjectModel& obj,
@@ -144,6 +155,7 @@ nlohmann::json PlanJson(const hands::HandModel& hand, const hands::HandWorkspace
            {"goal_is_initial", res.goal_is_initial},
            {"goal_link_rejections", res.goal_rejections},
            {"goal_failure", res.status == PlanStatus::kGoalCollision ? json(std::string(FingerCollisionName(res.goal_failure))) : json()},
+           {"goal_failure_where", GoalFailureWhere(hand, obj, X_OP, res)},
            {"max_weight_N",
             {{"torque_limited", ok ? json(res.weight_torque_limited) : json()},
              {"unit_normal_forces", ok ? json(res.weight_unit_normal) : json()},
@@ -240,9 +252,17 @@ void Plan(const PlanFlags& f) {
     return;
   }
   fmt::print("{} on {}: {}\n", hand.name(), obj.name(), PlanStatusName(res.status));
-  if (res.status == PlanStatus::kGoalCollision)
-    fmt::print("  no goal with clear links (last reason: {}; {} candidates passed over)\n", FingerCollisionName(res.goal_failure),
+  if (res.status == PlanStatus::kGoalCollision) {
+    const json where = GoalFailureWhere(hand, obj, X_OP, res);
+    fmt::print("  no goal with clear links (last reason: {}{}; {} candidates passed over)\n", FingerCollisionName(res.goal_failure),
+               where.is_null() ? std::string()
+                               : fmt::format(": finger {}, link {}, at least {:.2f} mm inside the object", where["finger"].get<std::string>(),
+                                             where["link"].get<std::string>(), where["depth_mm"].get<double>()),
                res.goal_rejections);
+    if (!where.is_null() && res.goal_failure == FingerCollision::kTipInObject)
+      fmt::print("  (a tip link may touch only inside its fingertip sphere + the contact tolerance: graspmap hand check {} "
+                 "measures the sphere against the link)\n", hand.sidecar_path().string());
+  }
   if (res.status == PlanStatus::kCollision) return;
   if (hand.has_closing_fingers())
     fmt::print("  preshape {}{}\n", hand.preshapes()[static_cast<std::size_t>(params.preshape)].name,

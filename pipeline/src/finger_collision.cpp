@@ -275,8 +275,12 @@ FingerCollision TestAgainstObject(const FingerCollider& collider, const hands::H
     return Collide(o, *sc.against[static_cast<std::size_t>(i)]);
   };
   const auto& fs = collider.finger(f);
+  sc.hit_link = -1;
   for (const int i : fs.body)
-    if (hits(i)) return FingerCollision::kLinkInObject;
+    if (hits(i)) {
+      sc.hit_link = collider.shapes()[static_cast<std::size_t>(i)].link;
+      return FingerCollision::kLinkInObject;
+    }
   const auto& finger = hand.fingers()[static_cast<std::size_t>(f)];
   if (auto& sphere = sc.spheres[static_cast<std::size_t>(f)]) {
     const Eigen::Vector3d c_O = X_OP * (sc.data.X_PL[static_cast<std::size_t>(finger.tip_link)] * finger.p_LC);
@@ -284,11 +288,17 @@ FingerCollision TestAgainstObject(const FingerCollider& collider, const hands::H
       Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
       X.translation() = c_O;
       Place(*sphere, X);
-      if (Collide(*sphere, *sc.object_obb)) return FingerCollision::kTipInObject;
+      if (Collide(*sphere, *sc.object_obb)) {
+        sc.hit_link = finger.tip_link;
+        return FingerCollision::kTipInObject;
+      }
     }
   }
   for (const int i : fs.tip)
-    if (hits(i)) return FingerCollision::kTipInObject;
+    if (hits(i)) {
+      sc.hit_link = finger.tip_link;
+      return FingerCollision::kTipInObject;
+    }
   return FingerCollision::kClear;
 }
 
@@ -319,6 +329,35 @@ FingerCollision CheckClosingMotion(const FingerCollider& collider, const hands::
     if (r != FingerCollision::kClear) return r;
   }
   return FingerCollision::kClear;
+}
+
+double LinkPenetration(const hands::HandModel& hand, const objects::ObjectModel& object, const Eigen::Isometry3d& X_OP, int f,
+                       const hands::FingerQ& q_f, int link) {
+  if (link < 0 || static_cast<std::size_t>(link) >= hand.links().size() || !object.collision_geometry()) return 0.0;
+  Eigen::VectorXd q = hand.q_open();
+  SetFinger(hand, f, q_f, q);
+  hands::HandData data;
+  hands::ForwardKinematics(hand, q, data);
+  const Eigen::Isometry3d X_OL = X_OP * data.X_PL[static_cast<std::size_t>(link)];
+  fcl::CollisionObjectd obj(object.collision_geometry(), fcl::Transform3d::Identity());
+  auto point = std::make_shared<fcl::Sphered>(1e-9);
+  double deepest = 0.0;
+  for (const auto& shape : hand.links()[static_cast<std::size_t>(link)].collisions) {
+    constexpr double kMeshGap = 1e-4;  // m: a primitive's circumscribed mesh
+    const TriangleMesh mesh = shape.kind == hands::CollisionShape::Kind::kMesh && shape.mesh ? *shape.mesh : CircumscribedMesh(shape, kMeshGap);
+    for (const auto& v : mesh.vertices) {
+      const Eigen::Vector3d p_O = X_OL * (shape.X_LG * v);
+      if (!object.IsInside(p_O)) continue;
+      fcl::Transform3d X = fcl::Transform3d::Identity();
+      X.translation() = p_O;
+      fcl::CollisionObjectd pt(point, X);
+      fcl::DistanceRequestd request;
+      fcl::DistanceResultd result;
+      fcl::distance(&pt, &obj, request, result);
+      deepest = std::max(deepest, std::abs(result.min_distance));
+    }
+  }
+  return deepest;
 }
 
 bool FingersTouch(const FingerCollider& collider, const hands::HandModel& hand, int f, const hands::FingerQ& q_f, int g,

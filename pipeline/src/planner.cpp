@@ -762,6 +762,7 @@ const PointGoal& PosePlan::Goal(std::size_t i, std::size_t k) {
   hands::FingertipKinematics(hand_.fingers()[static_cast<std::size_t>(f)], pg.q, st);
   pg.tip_center_O = X_OP_ * st.p_PC;
   pg.collision = links_ ? CheckClosingMotion(*links_, hand_, object_, X_OP_, f, pg.q, sc_.finger_scratch) : FingerCollision::kClear;
+  pg.hit_link = pg.collision == FingerCollision::kClear ? -1 : sc_.finger_scratch.hit_link;
   pg.state = pg.collision == FingerCollision::kClear ? PointGoal::kClear : PointGoal::kCollides;
   return pg;
 }
@@ -903,6 +904,9 @@ bool PosePlan::FingerGoal(std::size_t i, GoalContact& g) {
     if (!((g_overlaps && !hit) || (hit == g_overlaps && pg.ik_error < g.ik_error))) continue;
     if (links_collide(pg)) {
       out_.goal_failure = pg.state != PointGoal::kClear ? pg.collision : FingerCollision::kTouchesFinger;
+      out_.goal_failure_finger = f;
+      out_.goal_failure_link = pg.state != PointGoal::kClear ? pg.hit_link : -1;
+      out_.goal_failure_q = pg.q;
       continue;
     }
     g.finger = f;

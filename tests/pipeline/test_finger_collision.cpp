@@ -118,11 +118,20 @@ TEST(FingerCollision, AnalyticPlacementsAgainstABox) {
   auto check = [&](const BoxCase& b) { return CheckFingerAt(collider, hand, b.object, b.X_OP, f, q, sc); };
   // Touching within the tolerance: clear. Sunk by twice the tolerance: the tip is in.
   EXPECT_EQ(check(PlaceFinger("box:x=0.1,y=0.1,z=0.05", 0.5 * kTolerance, 0.0)), FingerCollision::kClear);
-  EXPECT_EQ(check(PlaceFinger("box:x=0.1,y=0.1,z=0.05", 2.0 * kTolerance, 0.0)), FingerCollision::kTipInObject);
+  const BoxCase sunk = PlaceFinger("box:x=0.1,y=0.1,z=0.05", 2.0 * kTolerance, 0.0);
+  EXPECT_EQ(check(sunk), FingerCollision::kTipInObject);
+  // Named in messages: the link, and how deep its geometry's vertices are (the tip is a
+  // sphere, met through its circumscribed mesh: up to kMeshGap more than 2 tolerances).
+  EXPECT_EQ(sc.hit_link, finger.tip_link);
+  constexpr double kMeshGap = 1e-4;
+  const double depth = LinkPenetration(hand, sunk.object, sunk.X_OP, f, q, finger.tip_link);
+  EXPECT_GT(depth, 2.0 * kTolerance - kMeshGap);
+  EXPECT_LT(depth, 2.0 * kTolerance + kMeshGap);
   EXPECT_EQ(check(PlaceFinger("box:x=0.1,y=0.1,z=0.05", 0.0, 0.001)), FingerCollision::kClear);
   // A 1 cm plate whose top is 8 cm above the fingertip's lowest point: the plate crosses
   // the proximal link (the finger is 5.5 + 2.5 + 2.5 cm plus the tip), not the tip.
   EXPECT_EQ(check(PlaceFinger("box:x=0.1,y=0.1,z=0.01", 0.0, -0.08)), FingerCollision::kLinkInObject);
+  EXPECT_EQ(hand.links()[static_cast<std::size_t>(sc.hit_link)].name, "index_proximal");
   // The closing motion: the proximal joint flexes by 80 degrees, the tip sweeping a
   // quarter circle of radius L about it; a 1 cm cube sits on that circle at 40 degrees.
   // Open and goal configurations are clear (the cube is L sin 40 deg from both finger

@@ -103,6 +103,7 @@ struct FingerColliderScratch {
   std::vector<fcl::CollisionObject<double>*> against;       // per shape, object or object_obb
   Eigen::VectorXd q;
   hands::HandData data;
+  int hit_link = -1;  // the link of the last collision CheckFingerAt found
 };
 
 // Finger f at its joints q_f (the other fingers open): its links against the object.
@@ -115,6 +116,12 @@ FingerCollision CheckFingerAt(const FingerCollider& collider, const hands::HandM
 FingerCollision CheckClosingMotion(const FingerCollider& collider, const hands::HandModel& hand,
                                    const objects::ObjectModel& object, const Eigen::Isometry3d& X_OP, int f,
                                    const hands::FingerQ& q_f, FingerColliderScratch& scratch);
+
+// The deepest any vertex of `link`'s collision geometry (meshes' vertices, primitives'
+// circumscribed meshes') lies inside the object, finger f at q_f (the rest open): a lower
+// bound of the link's penetration (m; 0 when no vertex is inside). For messages.
+double LinkPenetration(const hands::HandModel& hand, const objects::ObjectModel& object, const Eigen::Isometry3d& X_OP, int f,
+                       const hands::FingerQ& q_f, int link);
 
 // Finger f at q_f against finger g at q_g (palm frame; exempt pairs skipped).
 bool FingersTouch(const FingerCollider& collider, const hands::HandModel& hand, int f, const hands::FingerQ& q_f, int g,

@@ -137,6 +137,10 @@ struct PlanResult {
   int tries = 0;                        // initial-grasp candidates tested
   int goal_rejections = 0;              // goal candidates passed over for a link collision
   FingerCollision goal_failure = FingerCollision::kClear;  // with kGoalCollision: the last reason
+  // ... and where: the finger, the link (-1 when unknown, e.g. fingers touching) and the
+  // finger's joints at the rejected candidate (for LinkPenetration).
+  int goal_failure_finger = -1, goal_failure_link = -1;
+  hands::FingerQ goal_failure_q;
   // With PlannerParams::optimal: Alg. 7's contacts (shell points, per grasp finger) and
   // the weight they hold (N); brute-force checked in the tests.
   SuggestionStatus suggestion_status = SuggestionStatus::kNotAsked;
@@ -164,6 +168,7 @@ struct PointGoal {
   State state = kUnknown;
   std::uint32_t pose_stamp = 0;  // the fields hold this pose's values when == PlannerScratch::pose_stamp
   FingerCollision collision = FingerCollision::kClear;
+  int hit_link = -1;  // with kCollides: the link that hit the object
   hands::FingerQ q;  // the stored configuration refined by IK onto the point
   double ik_error = 0.0;
   Eigen::Vector3d tip_center_O = Eigen::Vector3d::Zero();

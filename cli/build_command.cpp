@@ -345,6 +345,7 @@ void Info(const InfoFlags& f) {
   if (const auto thin = ThinMapWarning(s, a.evaluated_poses); thin && !m.shard) fmt::print("  warning: {}\n", *thin);
   fmt::print("  built {} by graspmap {} ({}), {:.1f} s compute\n", a.created_utc, a.software_version, a.git_commit,
              a.compute_seconds);
+  if (!a.hand_source.empty()) fmt::print("  from hand {} and object {}\n", a.hand_source, a.object_source);
   if (m.shard)
     fmt::print("  shard {} of {} ({} chunks of {} voxels): the counts above are this shard's; join all with graspmap merge\n",
                m.shard->index, m.shard->count, m.shard->chunks.size(), m.shard->chunk_voxels);

@@ -55,6 +55,11 @@ objects::ObjectModel LoadObjectWith(const ObjectOptions& options, const std::str
 // `map info --json` of a map read from `file`, and /stats as JSON.
 nlohmann::json MapInfoJson(const store::MapData& map, const std::string& file);
 nlohmann::json StatsJson(const MapStats& stats);
+// The hand and object a map was built from (schema 8 provenance; older maps: the bundled
+// hand and the object of their names), unless `requested` (--hand, --object) is given.
+// A hand file that moved is an error naming it and --hand.
+std::string MapHandSpec(const store::MapData& m, const std::string& map_file, const std::string& requested);
+std::string MapObjectSpec(const store::MapData& m, const std::string& requested);
 // A map with no valid pose, or fewer than 0.1 % of its evaluated poses (evaluated <= 0:
 // of its potential ones): the warning naming the most common rejection and its fix.
 std::optional<std::string> ThinMapWarning(const MapStats& stats, std::int64_t evaluated);

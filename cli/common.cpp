@@ -1,6 +1,7 @@
 // Helpers every command shares: JSON output, number lists and poses from flags.
 #include <array>
 #include <cmath>
+#include <filesystem>
 #include <iostream>
 #include <sstream>
 
@@ -73,6 +74,23 @@ nlohmann::json StatsJson(const MapStats& s) {
           {"one_finger", s.one_finger}, {"no_fc", s.no_fc}, {"goal_collision", s.goal_collision}, {"valid", s.valid}};
 }
 
+std::string MapHandSpec(const store::MapData& m, const std::string& map_file, const std::string& requested) {
+  if (!requested.empty()) return requested;
+  const std::string& source = m.attrs.hand_source;
+  if (source.empty()) return m.attrs.hand_name;  // maps before schema 8: the bundled hand of that name
+  std::error_code ec;
+  const bool bundled = source.find('/') == std::string::npos && source.find('.') == std::string::npos;
+  Require(bundled || std::filesystem::is_regular_file(source, ec),
+          "{}: built with hand {} from {}, which is not there now; pass --hand with that hand's sidecar", map_file,
+          m.attrs.hand_name, source);
+  return source;
+}
+
+std::string MapObjectSpec(const store::MapData& m, const std::string& requested) {
+  if (!requested.empty()) return requested;
+  return m.attrs.object_source.empty() ? m.attrs.object_name : m.attrs.object_source;
+}
+
 std::optional<std::string> ThinMapWarning(const MapStats& s, std::int64_t evaluated) {
   // Thin: fewer valid poses than this share of the evaluated (not culled) ones.
   constexpr double kThinShare = 1e-3;
@@ -131,6 +149,8 @@ nlohmann::json MapInfoJson(const store::MapData& m, const std::string& file) {
           {"shard", m.shard ? json{{"index", m.shard->index}, {"count", m.shard->count}, {"chunks", m.shard->chunks.size()}}
                             : json(nullptr)},
           {"voxels_with_valid_poses", voxels_valid},
+          {"hand_source", a.hand_source},
+          {"object_source", a.object_source},
           {"warnings", [&] {
              const auto thin = m.shard ? std::nullopt : ThinMapWarning(m.stats, a.evaluated_poses);
              return thin ? json::array({*thin}) : json::array();

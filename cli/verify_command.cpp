@@ -175,7 +175,7 @@ void Verify(const VerifyFlags& f) {
   Require(f.samples >= 1 && f.samples <= 1000000, "--samples = {}; need 1..1000000", f.samples);
   const store::MapData m = store::ReadMap(f.map);
   Require(m.num_poses() > 0, "{}: no valid poses to verify", f.map);
-  const hands::HandModel hand = hands::LoadHand(hands::ResolveHandPath(f.hand.empty() ? m.attrs.hand_name : f.hand));
+  const hands::HandModel hand = hands::LoadHand(hands::ResolveHandPath(MapHandSpec(m, f.map, f.hand)));
   std::vector<std::string> dofs;
   for (const int j : hand.dof_joints()) dofs.push_back(hand.joints()[static_cast<std::size_t>(j)].name);
   Require(dofs == m.attrs.joint_names, "{}: hand {} has joints [{}], the map [{}]; pass --hand with the hand it was built with",
@@ -187,7 +187,7 @@ void Verify(const VerifyFlags& f) {
             "built with", f.map, hand.name(), fmt::join(names, ","), fmt::join(m.hand->preshape_names, ","));
   }
   // The object as the map had it: its mass, CM and gravity.
-  const std::string spec = f.object.empty() ? m.attrs.object_name : f.object;
+  const std::string spec = MapObjectSpec(m, f.object);
   objects::ObjectParams op;
   op.mass = m.attrs.object_mass;
   op.com_O = Eigen::Vector3d(m.attrs.com_O[0], m.attrs.com_O[1], m.attrs.com_O[2]);

@@ -27,6 +27,7 @@
 #include "graspmap/jobs/job.h"
 #include "graspmap/store/export.h"
 #include "viewer/assets.h"
+#include "commands.h"
 
 extern char** environ;
 
@@ -115,10 +116,9 @@ std::vector<std::string> Split(const std::string& s) {
 // The hand of the map, when it can be found and fits the map's columns; else a note.
 std::optional<hands::HandModel> FindHand(const store::MapData& m, const std::string& file, const std::string& requested,
                                          std::vector<std::string>& notes, std::string& hand_note) {
-  const std::string name = requested.empty() ? m.attrs.hand_name : requested;
   std::optional<hands::HandModel> hand;
   try {
-    hand = hands::LoadHand(hands::ResolveHandPath(name));
+    hand = hands::LoadHand(hands::ResolveHandPath(MapHandSpec(m, file, requested)));
   } catch (const Error& e) {
     hand_note = fmt::format("hand not shown: {}{}", e.what(),
                             requested.empty() ? "; pass --hand SIDECAR.toml with the hand this map was built with" : "");

@@ -320,6 +320,17 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
   a.hand_sha256 = hand_sha256;
   a.object_name = object.name();
   a.object_sha256 = object_sha256;
+  // Provenance (schema 8): a bundled hand by its name (the data directory moves between
+  // installs), any other by its sidecar's absolute path; an object file absolute, a
+  // generated or YCB object by its spec.
+  {
+    std::error_code ec;
+    const bool bundled = job.hand.find('/') == std::string::npos && job.hand.find('.') == std::string::npos;
+    a.hand_source = bundled ? job.hand : std::filesystem::absolute(hand.sidecar_path(), ec).lexically_normal().string();
+    a.object_source = std::filesystem::is_regular_file(job.object, ec)
+                          ? std::filesystem::absolute(job.object, ec).lexically_normal().string()
+                          : job.object;
+  }
   for (const auto& f : hand.fingers()) a.finger_names.push_back(f.name);
   for (int dof = 0; dof < hand.num_dofs(); ++dof)
     a.joint_names.push_back(hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(dof)])].name);

@@ -799,6 +799,8 @@ void WriteRootAttributes(Writer& w, const MapData& m) {
   w.Attribute<double>(root, "gravity_O", std::vector<double>(a.gravity_O.begin(), a.gravity_O.end()));
   w.Attribute<double>(root, "com_O", std::vector<double>(a.com_O.begin(), a.com_O.end()));
   w.StringAttribute(root, "software_version", a.software_version);
+  w.StringAttribute(root, "hand_source", a.hand_source);
+  w.StringAttribute(root, "object_source", a.object_source);
   w.StringAttribute(root, "git_commit", a.git_commit);
   w.StringAttribute(root, "created_utc", a.created_utc);
   w.Attribute<double>(root, "compute_seconds", a.compute_seconds);
@@ -1048,6 +1050,10 @@ void ReadRootAttributes(Reader& r, const std::string& file, MapData& m) {
   a.software_version = r.String(root, "/", "software_version");
   a.git_commit = r.String(root, "/", "git_commit");
   a.created_utc = r.String(root, "/", "created_utc");
+  if (m.schema_version >= 8) {
+    a.hand_source = r.String(root, "/", "hand_source");
+    a.object_source = r.String(root, "/", "object_source");
+  }
   a.compute_seconds = r.Scalar<double>(root, "/", "compute_seconds");
   // Provenance only, and added within version 1: optional.
   a.evaluated_poses = r.HasAttribute(root, "evaluated_poses") ? r.Scalar<std::int64_t>(root, "/", "evaluated_poses") : -1;

@@ -364,7 +364,7 @@ check("build ok", r.returncode == 0 and j["stats"]["valid"] > 0 and j["chunks"] 
 r = run("map", "info", str(jobdir / "whole.h5"), "--json", env=env)
 j = json.loads(r.stdout) if r.returncode == 0 else {}
 check("map info", r.returncode == 0 and j["hand"] == "dlr_hit2_like" and j["grid"]["n"] == [19, 19, 21] and j["parameters"]["k_z"] == 26
-      and len(j["hand_sha256"]) == 64 and j["schema_version"] == 7, r.stdout[:300] + r.stderr)
+      and len(j["hand_sha256"]) == 64 and j["schema_version"] == 8, r.stdout[:300] + r.stderr)
 
 
 # Issue 24: a YCB-style scan (NAME/google_16k/textured.obj) is named after NAME; --name
@@ -565,7 +565,7 @@ r = run("map", "info", str(jobdir / "broken.h5"), env=env)
 check("map info broken file", r.returncode == 1 and "broken.h5" in r.stderr and "internal" not in r.stderr, r.stderr)
 r = run("map", "check", str(jobdir / "whole.h5"), "--json", env=env)
 j = json.loads(r.stdout) if r.returncode == 0 else {}
-check("map check", j.get("ok") is True and j.get("schema_version") == 7 and j.get("content_digest_verified") is True, r.stdout + r.stderr)
+check("map check", j.get("ok") is True and j.get("schema_version") == 8 and j.get("content_digest_verified") is True, r.stdout + r.stderr)
 r = run("map", "check", str(jobdir / "broken.h5"), env=env)
 check("map check broken file", r.returncode == 1 and "broken.h5" in r.stderr and r.stdout == "", r.stderr)
 
@@ -644,5 +644,18 @@ r = run("map", "info", str(hi / "thin.h5"), "--json", env=env)
 check("map info carries the warning", r.returncode == 0 and any(thin in w for w in json.loads(r.stdout)["warnings"]), r.stdout[-300:])
 r = run("stats", str(hi / "thin.h5"), env=env)
 check("stats warns", r.returncode == 0 and thin in r.stderr, r.stderr)
+# Maps remember the hand and object files they were built from (schema 8): verify finds
+# them there, and says so, naming --hand, when the hand file moved.
+r = run("build", "--hand", str(hi / "gripper.toml"), "--object", "box:x=0.05,y=0.06,z=0.1", "--resolution", "0.03", "--k-z", "14",
+        "--k-xy", "2", "-o", str(hi / "gripper.h5"), "--quiet", env=env)
+info = json.loads(run("map", "info", str(hi / "gripper.h5"), "--json", env=env).stdout) if r.returncode == 0 else {}
+check("map info names its hand file", info.get("hand_source") == str(hi / "gripper.toml") and
+      info.get("object_source") == "box:x=0.05,y=0.06,z=0.1", str(info.get("hand_source")) + r.stderr)
+(hi / "gripper.toml").rename(hi / "moved.toml")
+r = run("verify", str(hi / "gripper.h5"), "--samples", "1", env=env)
+check("verify names a moved hand file", r.returncode == 1 and
+      "built with hand franka_hand_like from %s, which is not there now; pass --hand" % (hi / "gripper.toml") in r.stderr, r.stderr)
+r = run("verify", str(hi / "gripper.h5"), "--samples", "1", "--hand", str(hi / "moved.toml"), "--json", env=env)
+check("verify with --hand", r.returncode == 0 and json.loads(r.stdout).get("samples", 1) >= 1, r.stderr[-300:])
 
 finish()

@@ -15,12 +15,13 @@
 
 namespace graspmap::store {
 
-constexpr int kSchemaVersion = 7;  // 2: /stats goal_collision, chunk_stats [K, 7]; 3: root inclusion;
+constexpr int kSchemaVersion = 8;  // 2: /stats goal_collision, chunk_stats [K, 7]; 3: root inclusion;
                                    // 4: HDF5 1.10 format (checksummed metadata), content_digest;
                                    // 5: /hand (kinematic tree, torque limits, fingertips)
                                    // 6: /poses/safe_weight, friction_safety
                                    // 7: closing fingers: /poses preshape, contact_link, patch_*;
                                    //    /hand finger_method, preshape_names, preshape_q
+                                   // 8: root hand_source, object_source
 
 // Further contacts a closing finger stores besides its first (/poses/patch_*).
 inline constexpr int kPatchContacts = 3;
@@ -46,6 +47,10 @@ struct MapAttributes {
   std::array<double, 3> com_O{0.0, 0.0, 0.0};
   // Provenance.
   std::string software_version, git_commit, created_utc;
+  // Schema 8: where the hand and object came from (the sidecar's absolute path or a bundled
+  // name; the object spec, files absolute), so that verify, view and plan find them.
+  // Empty in older maps.
+  std::string hand_source, object_source;
   double compute_seconds = 0.0;
   std::int64_t evaluated_poses = 0;  // potential poses not culled; -1 when the file does not say
   // The hand's approach axis (palm towards fingertips) in its palm frame P: a_hand of

@@ -120,7 +120,8 @@ int main(int argc, char** argv) try {
   }
   const store::MapData map = store::ReadMap(argv[1]);
   const hands::HandModel hand = hands::LoadHand(hands::ResolveHandPath(map.attrs.hand_name));
-  const objects::ObjectModel object = objects::LoadObject(objects::ParseObjectSpec(map.attrs.object_name));
+  const objects::ObjectModel object =
+      objects::LoadObject(objects::ParseObjectSpec(map.attrs.object_source.empty() ? map.attrs.object_name : map.attrs.object_source));
   const auto P = map.num_poses();
   Require(P > 0, "{}: no valid poses", argv[1]);
   Require(static_cast<int>(map.attrs.joint_names.size()) == hand.num_dofs(), "map joints != hand dofs");
@@ -138,7 +139,10 @@ int main(int argc, char** argv) try {
       link_samples.push_back(std::move(ls));
     }
   std::vector<int> tip_finger(hand.links().size(), -1);
-  for (std::size_t f = 0; f < hand.fingers().size(); ++f) tip_finger[static_cast<std::size_t>(hand.fingers()[f].tip_link)] = static_cast<int>(f);
+  // Closing fingers model no fingertip sphere: all their links count as links (no ball exempt).
+  for (std::size_t f = 0; f < hand.fingers().size(); ++f)
+    if (hand.fingers()[f].method == hands::GraspMethod::kIcr)
+      tip_finger[static_cast<std::size_t>(hand.fingers()[f].tip_link)] = static_cast<int>(f);
   const Eigen::AlignedBox3d box = object.bbox_O();
   std::mt19937_64 rng(seed);
   const int n = std::min<int>(samples, static_cast<int>(P));
@@ -158,6 +162,8 @@ int main(int argc, char** argv) try {
     Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
     X_OP.linear() = Eigen::Quaterniond(qo[0], qo[1], qo[2], qo[3]).normalized().toRotationMatrix();
     X_OP.translation() = Eigen::Vector3d(map.p_min[0], map.p_min[1], map.p_min[2]) + (cell.array() + 0.5).matrix() * map.resolution;
+    // Coupled jaws centre the object: the grasp (q_goal) is at the palm moved by palm_offset.
+    X_OP.translation() += Eigen::Vector3d(map.palm_offset[3 * row], map.palm_offset[3 * row + 1], map.palm_offset[3 * row + 2]);
     Eigen::VectorXd q(Q);
     for (int j = 0; j < Q; ++j) q[j] = map.q_goal[row * static_cast<std::size_t>(Q) + static_cast<std::size_t>(j)];
     hands::ForwardKinematics(hand, q, data);
@@ -195,6 +201,7 @@ int main(int argc, char** argv) try {
   auto pct = [&](double q) { return sphere_depths.empty() ? 0.0 : sphere_depths[static_cast<std::size_t>(q * (sphere_depths.size() - 1))]; };
   std::printf("%s: %s on %s, %d of %zu valid poses, samples %.1f mm apart\n", argv[1], map.attrs.hand_name.c_str(),
               map.attrs.object_name.c_str(), n, P, kSpacing * 1e3);
+  std::printf("  (closing fingers' links all count as non-tip links: they model no fingertip sphere)\n");
   std::printf("  non-tip link > 1 mm inside: %d (%.2f %%), > 3 mm: %d (%.2f %%)\n", link1, Share(link1, n), link3, Share(link3, n));
   std::printf("  tip link > 1 mm inside outside its contact ball (r + 0.5 mm): %d (%.2f %%)\n", tip1, Share(tip1, n));
   std::printf("  any link > 1 mm: %d (%.2f %%)\n", any1, Share(any1, n));

@@ -332,6 +332,7 @@ json MapPayload(const std::string& file, const store::MapData& m, const PayloadO
              {"region_size", Typed("u16", m.region_size)},
              {"finger_mask", Typed("u16", m.finger_mask)},
              {"q_goal", Typed("f32", m.q_goal)},
+             {"palm_offset", Typed("f32", m.palm_offset)},
              {"contact_p", Typed("f32", m.contact_p)}};
   json hand = nullptr;
   std::optional<hands::HandModel> model;

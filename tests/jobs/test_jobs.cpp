@@ -166,7 +166,7 @@ TEST(JobList, ErrorsNameTheJob) {
             "study.toml: job must be a list of tables ([[job]] ... [[job]]), one per hand-object pair");
   EXPECT_EQ(error(head + "[[job]]\nhand = \"dlr_hit2_like\"\nk_z = 62\n"),
             "study.toml [[job]] 1: unknown key \"k_z\" in the top level; known: hand, object, object_name, output, object_params, "
-            "workspace, map, grasp, run");
+            "workspace, map, grasp, closing, run");
   EXPECT_EQ(test::ErrorOf([&] { ParseJobText(head + "[[job]]\nhand = \"dlr_hit2_like\"\n", f); }),
             "study.toml: a job list ([[job]] tables); run it with graspmap build, which takes lists");
 }

@@ -274,12 +274,16 @@ export class MapView {
     return lo;
   }
 
-  // X_OP of a pose: the orientation's R_OP at the voxel centre (store/SCHEMA.md).
+  // X_OP of a pose: the orientation's R_OP at the voxel centre (store/SCHEMA.md), the palm
+  // moved by palm_offset where coupled jaws centre the object (q_goal is there).
   handPose(row) {
     const o = this.map.poses.orientation[row];
     const q = this.map.orientations;
     const quat = new THREE.Quaternion(q[4 * o + 1], q[4 * o + 2], q[4 * o + 3], q[4 * o]);
-    return new THREE.Matrix4().compose(this.voxelCenter(this.voxelOfPose(row)), quat, new THREE.Vector3(1, 1, 1));
+    const p = this.voxelCenter(this.voxelOfPose(row)).clone();
+    const off = this.map.poses.palm_offset;
+    if (off) p.add(new THREE.Vector3(off[3 * row], off[3 * row + 1], off[3 * row + 2]));
+    return new THREE.Matrix4().compose(p, quat, new THREE.Vector3(1, 1, 1));
   }
 
   jointValues(row) {

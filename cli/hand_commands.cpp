@@ -239,9 +239,13 @@ void Workspace(const WorkspaceFlags& flags) {
   }
   fmt::print("workspace of {} at {} m: cache {} ({})\n", model.name(), ws.params.resolution, outcome, cached.file.string());
   for (const auto& f : fingers) {
-    fmt::print("  {:<8} {:>8} reachable of {:>9} grid voxels, {:>8} poses, {:>9} samples, {:.1f} MB\n",
+    fmt::print("  {:<8} {:>8} reachable of {:>9} grid voxels, {:>8} poses, {:>9} samples, {:.1f} MB, {}\n",
                f["name"].get<std::string>(), f["reachable_voxels"].get<int>(), f["grid_voxels"].get<std::int64_t>(),
-               f["poses"].get<std::size_t>(), f["samples"].get<std::uint64_t>(), f["bytes"].get<std::size_t>() / 1e6);
+               f["poses"].get<std::size_t>(), f["samples"].get<std::uint64_t>(), f["bytes"].get<std::size_t>() / 1e6,
+               ws.params.fixed_samples > 0 ? std::string("fixed sample count")
+               : f["converged"].get<bool>() ? std::string("converged")
+                                            : fmt::format("NOT converged (the last round added {:.3g} % of the voxels)",
+                                                          100.0 * f["last_round_growth"].get<double>()));
   }
   fmt::print("  total {:.1f} MB; built in {:.2f} s; this run {:.2f} s\n", ws.bytes() / 1e6, ws.build_seconds, seconds);
 }

@@ -61,6 +61,9 @@ jc = json.loads(r.stdout) if r.returncode == 0 else {}
 check("workspace cap without convergence warns on stderr",
       r.returncode == 0 and not jc["fingers"][0]["converged"] and "finger f1: not converged; the last round added" in r.stderr
       and "raise --max-samples" in r.stderr, r.stderr[:400])
+r = run("workspace", "barrett_bh282", "--resolution", "0.004", "--max-samples", "4096", "--refine-rounds", "0", env=env)
+check("plain workspace says per finger whether it converged", r.returncode == 0 and
+      "NOT converged (the last round added" in r.stdout.splitlines()[1], r.stdout[:400])
 r = run("workspace", "barrett_bh282", "--resolution", "0.004", "--max-samples", "4096", "--json", env=env)
 jc = json.loads(r.stdout) if r.returncode == 0 else {}
 check("workspace refinement converges after the cap",

@@ -1,5 +1,6 @@
 // Workspace cache files: little-endian binary, one file per hand and parameter set,
 // written atomically (temp file + rename) and closed by an XXH3-128 of its contents.
+#include <cmath>
 #include <cctype>
 #include <cstring>
 #include <fstream>
@@ -278,9 +279,11 @@ class WorkspaceIo {
       d.sphere_center_T_ = b.Vec3<Eigen::Vector3d>("tip field");
       d.sphere_radius_ = b.Pod<double>("tip field");
       d.values_ = b.Array<float>("tip field values");
-      if ((d.dims_.array() < 0).any() || static_cast<std::int64_t>(d.values_.size()) != d.dims_.cast<std::int64_t>().prod()) {
+      if (!GridInBounds(d.dims_) || !(d.resolution_ > 0.0 && std::isfinite(d.resolution_)) || !d.origin_T_.allFinite())
+        b.Corrupt(fmt::format("tip field {} grid {} x {} x {} at {} m is out of bounds", i, d.dims_.x(), d.dims_.y(), d.dims_.z(),
+                              d.resolution_));
+      if (static_cast<std::int64_t>(d.values_.size()) != d.dims_.cast<std::int64_t>().prod())
         b.Corrupt(fmt::format("tip field {} is inconsistent", i));
-      }
       ws.tip_fields.push_back(std::move(d));
     }
     if (b.remaining() != 0) b.Corrupt("trailing bytes");
@@ -288,12 +291,20 @@ class WorkspaceIo {
     return ws;
   }
 
+  // A grid's dimensions: each 0..2^20 (a kilometre at 1 mm), so that their product, at
+  // most 2^34 cells, cannot wrap in 64 bits.
+  static bool GridInBounds(const Eigen::Vector3i& dims) {
+    constexpr int kMaxAxis = 1 << 20;
+    constexpr std::int64_t kMaxCells = std::int64_t{1} << 34;
+    if ((dims.array() < 0).any() || (dims.array() > kMaxAxis).any()) return false;
+    return dims.cast<std::int64_t>().prod() <= kMaxCells;
+  }
+
   // Structure checks (a file with a valid checksum may still be written by a buggy or
   // hostile program): every index a lookup follows stays inside its array.
   static void Check(const FingerWorkspace& f, std::uint32_t i, Reader& b) {
     auto bad = [&](std::string_view what) { b.Corrupt(fmt::format("finger {} {}", i, what)); };
-    if (!(f.resolution_ > 0.0) || (f.dims_.array() < 0).any() || f.dims_.cast<std::int64_t>().prod() > (std::int64_t{1} << 34))
-      bad("grid is inconsistent");
+    if (!(f.resolution_ > 0.0 && std::isfinite(f.resolution_)) || !GridInBounds(f.dims_)) bad("grid is inconsistent");
     if (f.dofs_ < 1 || f.dofs_ > kMaxFingerDofs) bad(fmt::format("has {} joints", f.dofs_));
     const Eigen::Vector3i bricks = (f.dims_.array() + 3) / 4;
     if (static_cast<std::int64_t>(f.words_.size()) != bricks.cast<std::int64_t>().prod()) bad("voxel bricks do not match the grid");

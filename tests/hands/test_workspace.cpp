@@ -11,6 +11,7 @@
 
 #include "graspmap/hands/hand_model.h"
 #include "graspmap/hands/kinematics.h"
+#include "graspmap/core/hash.h"
 #include "graspmap/hands/workspace.h"
 #include "synthetic.h"
 
@@ -336,6 +337,42 @@ TEST(WorkspaceCache, DamagedOrInconsistentFileIsRefusedNamingIt) {
   SaveWorkspace(crafted, built.file);
   EXPECT_THAT(test::ErrorOf([&] { LoadOrBuildWorkspace(m, p, dir / "cache"); }),
               HasSubstr(built.file.string() + ": unreadable workspace cache: finger 0 pose source out of range"));
+}
+
+// A crafted cache with a valid checksum whose tip field claims 2^21 x 2^21 x 2^22 cells
+// (a product that wraps to 0 in 64 bits): refused by the dimension bounds, never read.
+TEST(WorkspaceCache, CraftedGridDimensionsAreBounded) {
+  const auto dir = test::FreshDir("ws_crafted_dims");
+  const HandModel m = LoadHand(test::WritePlanarHand(dir));
+  WorkspaceParams p;
+  p.resolution = 0.01;
+  const auto built = LoadOrBuildWorkspace(m, p, dir / "cache");
+  std::string bytes = test::ReadFile(built.file);
+  constexpr std::size_t kDigest = 32;  // hex digits of the file's XXH3-128 at its end
+  // The file's digest: of its header and of the digest of the content after it.
+  auto digest = [&](const std::string& d, std::size_t header) {
+    Hasher content;
+    content.Update(d.data() + header, d.size() - header - kDigest);
+    Hasher h;
+    h.Update(d.data(), header);
+    h.Update(content.HexDigest());
+    return h.HexDigest();
+  };
+  std::size_t header = 0;
+  while (header < bytes.size() - kDigest && digest(bytes, header) != bytes.substr(bytes.size() - kDigest)) ++header;
+  ASSERT_LT(header, bytes.size() - kDigest) << "the header's end was not found";
+  // The tip field's dimensions, found by their bytes after the finger sections.
+  const Eigen::Vector3i dims = built.workspace.tip_fields[0].dims();
+  const std::string pattern(reinterpret_cast<const char*>(dims.data()), sizeof(int) * 3);
+  const std::size_t at = bytes.rfind(pattern);
+  ASSERT_NE(at, std::string::npos);
+  const Eigen::Vector3i huge(1 << 21, 1 << 21, 1 << 22);
+  bytes.replace(at, pattern.size(), std::string(reinterpret_cast<const char*>(huge.data()), sizeof(int) * 3));
+  bytes.replace(bytes.size() - kDigest, kDigest, digest(bytes, header));
+  test::WriteFile(built.file, bytes);
+  const std::string error = test::ErrorOf([&] { LoadOrBuildWorkspace(m, p, dir / "cache"); });
+  EXPECT_THAT(error, HasSubstr("unreadable workspace cache: tip field 0 grid 2097152 x 2097152 x 4194304 at "));
+  EXPECT_THAT(error, HasSubstr(" m is out of bounds; delete it or rerun with --rebuild"));
 }
 
 TEST(WorkspaceParams, ValidationNamesFieldAndValue) {

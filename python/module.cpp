@@ -106,7 +106,9 @@ class Hand {
   }
   const hands::HandModel& model() const { return *model_; }
   // The finger workspaces at `resolution`, built or read from the cache once per Hand.
-  const hands::HandWorkspace& Workspace(double resolution, const std::string& cache_dir) {
+  // Each caller holds its own reference: another thread asking for another resolution
+  // replaces the Hand's, never the one a running plan() uses.
+  std::shared_ptr<const hands::HandWorkspace> Workspace(double resolution, const std::string& cache_dir) {
     std::lock_guard lock(mutex_);
     if (!workspace_ || workspace_->params.resolution != resolution) {
       hands::WorkspaceParams wp;
@@ -115,7 +117,7 @@ class Hand {
       const auto dir = cache_dir.empty() ? CacheDir() : std::filesystem::path(cache_dir);
       workspace_ = std::make_shared<const hands::HandWorkspace>(hands::LoadOrBuildWorkspace(*model_, wp, dir).workspace);
     }
-    return *workspace_;
+    return workspace_;
   }
 
  private:
@@ -452,9 +454,9 @@ PYBIND11_MODULE(_graspmap, m) {
         json out;
         {
           py::gil_scoped_release release;
-          const auto& ws = hand.Workspace(resolution, cache_dir);
+          const std::shared_ptr<const hands::HandWorkspace> ws = hand.Workspace(resolution, cache_dir);  // held for the call
           pipeline::PlanResult res;
-          out = cli::PlanJson(hand.model(), ws, object.model(), pose, params, seed, res);
+          out = cli::PlanJson(hand.model(), *ws, object.model(), pose, params, seed, res);
         }
         return ToPython(out);
       },

@@ -259,6 +259,30 @@ class GraspTest(unittest.TestCase):
         with self.assertRaisesRegex(graspmap.Error, "preshape = wide: hand franka_hand_like has the preshapes open"):
             graspmap.plan(hand, obj, m.pose_of(0), preshape="wide")
 
+    def test_plan_from_two_threads_at_two_resolutions(self):
+        # Each call holds its own workspace: another thread's resolution replaces the
+        # Hand's, never the one in use (it crashed: issue 43, finding 2).
+        hand, obj = graspmap.Hand("dlr_hit2_like"), graspmap.Object("cylinder")
+        pose = graspmap.load_map(MAP).pose_of(0)  # a grasp: the planner reads the workspace throughout
+        ref = {res: plain(without(graspmap.plan(hand, obj, pose, resolution=res), "timing_ms", "load_ms")) for res in (0.004, 0.005)}
+        errors, outs = [], []
+
+        def worker(res):
+            try:
+                for _ in range(30):
+                    outs.append((res, plain(without(graspmap.plan(hand, obj, pose, resolution=res), "timing_ms", "load_ms"))))
+            except Exception as e:  # noqa: BLE001 - reported below
+                errors.append(repr(e))
+        threads = [threading.Thread(target=worker, args=(res,)) for res in (0.004, 0.005)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        self.assertEqual(errors, [])
+        self.assertEqual(len(outs), 60)
+        for res, out in outs:
+            self.assertEqual(out, ref[res])
+
     def test_long_calls_release_the_gil(self):
         # While another thread is inside the C++ of a slow call, this thread runs.
         spins, done = 0, threading.Event()

@@ -352,7 +352,7 @@ std::string WorkspaceDigest(const HandWorkspace& workspace) {
 HandWorkspace LoadWorkspace(const std::filesystem::path& file) {
   // The whole file, mapped (it is checksummed whole): no zero-filled buffer and no copy
   // into it, which were half of a cache hit's time on a 90 MB cache. A file that cannot
-  // be mapped is read into memory in one piece instead.
+  // be mapped, or that others could change (below), is read into memory in one piece.
   auto fail = [&](std::string_view why) {
     Fail("{}: unreadable workspace cache: {}; delete it or rerun with --rebuild", file.string(), why);
   };
@@ -366,7 +366,11 @@ HandWorkspace LoadWorkspace(const std::filesystem::path& file) {
   if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) fail("not a regular file");
   const auto size = static_cast<std::size_t>(st.st_size);
   if (size == 0) return WorkspaceIo::Deserialize(std::string_view(), {}, file.string());
-  if (void* map = ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0); map != MAP_FAILED) {
+  // Mapped only when no one else can change the file: pages of a mapped file that someone
+  // truncates raise SIGBUS when read. Ours and not writable by group or others, it changes
+  // only by our rename (a new inode); anything else is copied into memory.
+  const bool ours = st.st_uid == ::geteuid() && (st.st_mode & (S_IWGRP | S_IWOTH)) == 0;
+  if (void* map = ours ? ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0) : MAP_FAILED; map != MAP_FAILED) {
     // The workspace's arrays view the mapping and keep it. Cache files are replaced by
     // rename, never rewritten in place, so the mapped pages stay those of this file.
     std::shared_ptr<const void> owner(map, [size](const void* p) { ::munmap(const_cast<void*>(p), size); });

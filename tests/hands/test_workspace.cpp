@@ -375,6 +375,21 @@ TEST(WorkspaceCache, CraftedGridDimensionsAreBounded) {
   EXPECT_THAT(error, HasSubstr(" m is out of bounds; delete it or rerun with --rebuild"));
 }
 
+// A cache file others may write is copied into memory, not mapped: truncating it under a
+// loaded workspace (issue 43, finding 3: SIGBUS) leaves the workspace readable.
+TEST(WorkspaceCache, AFileOthersCanWriteIsNotMapped) {
+  const auto dir = test::FreshDir("ws_truncated");
+  const HandModel m = LoadHand(test::WritePlanarHand(dir));
+  WorkspaceParams p;
+  p.resolution = 0.01;
+  const auto built = LoadOrBuildWorkspace(m, p, dir / "cache");
+  std::filesystem::permissions(built.file, std::filesystem::perms::others_write, std::filesystem::perm_options::add);
+  const HandWorkspace loaded = LoadWorkspace(built.file);
+  std::filesystem::resize_file(built.file, 0);
+  EXPECT_EQ(WorkspaceDigest(loaded), built.workspace.digest);  // reads every array
+  EXPECT_EQ(loaded.fingers[0].num_poses(), built.workspace.fingers[0].num_poses());
+}
+
 TEST(WorkspaceParams, ValidationNamesFieldAndValue) {
   WorkspaceParams p;
   p.resolution = 0.0;

@@ -317,11 +317,17 @@ TEST(WorkspaceCache, LoadedWorkspaceOutlivesItsFile) {
   EXPECT_EQ(copy->tip_fields[1].Distance(Eigen::Vector3d(0.01, 0, 0)), built.tip_fields[1].Distance(Eigen::Vector3d(0.01, 0, 0)));
 }
 
+// The planar hand's workspace at 1 cm: the cache tests' file.
+WorkspaceParams CoarseParams() {
+  WorkspaceParams p;
+  p.resolution = 0.01;
+  return p;
+}
+
 TEST(WorkspaceCache, DamagedOrInconsistentFileIsRefusedNamingIt) {
   const auto dir = test::FreshDir("ws_damaged");
   const HandModel m = LoadHand(test::WritePlanarHand(dir));
-  WorkspaceParams p;
-  p.resolution = 0.01;
+  const WorkspaceParams p = CoarseParams();
   const auto built = LoadOrBuildWorkspace(m, p, dir / "cache");
   const std::string bytes = test::ReadFile(built.file);
   // One flipped bit anywhere in the body.
@@ -344,8 +350,7 @@ TEST(WorkspaceCache, DamagedOrInconsistentFileIsRefusedNamingIt) {
 TEST(WorkspaceCache, CraftedGridDimensionsAreBounded) {
   const auto dir = test::FreshDir("ws_crafted_dims");
   const HandModel m = LoadHand(test::WritePlanarHand(dir));
-  WorkspaceParams p;
-  p.resolution = 0.01;
+  const WorkspaceParams p = CoarseParams();
   const auto built = LoadOrBuildWorkspace(m, p, dir / "cache");
   std::string bytes = test::ReadFile(built.file);
   constexpr std::size_t kDigest = 32;  // hex digits of the file's XXH3-128 at its end
@@ -380,8 +385,7 @@ TEST(WorkspaceCache, CraftedGridDimensionsAreBounded) {
 TEST(WorkspaceCache, AFileOthersCanWriteIsNotMapped) {
   const auto dir = test::FreshDir("ws_truncated");
   const HandModel m = LoadHand(test::WritePlanarHand(dir));
-  WorkspaceParams p;
-  p.resolution = 0.01;
+  const WorkspaceParams p = CoarseParams();
   const auto built = LoadOrBuildWorkspace(m, p, dir / "cache");
   std::filesystem::permissions(built.file, std::filesystem::perms::others_write, std::filesystem::perm_options::add);
   const HandWorkspace loaded = LoadWorkspace(built.file);

@@ -675,7 +675,59 @@ void CheckValues(const MapData& m, const std::string& where) {
   }
 }
 
+namespace {
+
+// Where text is not valid UTF-8 or holds a control character (it would go raw into
+// terminals, logs and protobuf strings, which must be UTF-8): its byte offset, else npos.
+std::size_t BadTextAt(std::string_view s) {
+  for (std::size_t i = 0; i < s.size();) {
+    const auto c = static_cast<unsigned char>(s[i]);
+    if (c < 0x20 || c == 0x7F) return i;
+    const int n = c < 0x80 ? 1 : (c >> 5) == 0x6 ? 2 : (c >> 4) == 0xE ? 3 : (c >> 3) == 0x1E ? 4 : 0;
+    if (n == 0 || i + static_cast<std::size_t>(n) > s.size()) return i;
+    for (int k = 1; k < n; ++k)
+      if ((static_cast<unsigned char>(s[i + static_cast<std::size_t>(k)]) >> 6) != 0x2) return i;
+    // Overlong forms, surrogates and code points above U+10FFFF.
+    const auto c1 = n > 1 ? static_cast<unsigned char>(s[i + 1]) : 0;
+    if ((n == 2 && c < 0xC2) || (n == 3 && c == 0xE0 && c1 < 0xA0) || (n == 3 && c == 0xED && c1 >= 0xA0) ||
+        (n == 4 && c == 0xF0 && c1 < 0x90) || (n == 4 && (c > 0xF4 || (c == 0xF4 && c1 >= 0x90))))
+      return i;
+    i += static_cast<std::size_t>(n);
+  }
+  return std::string_view::npos;
+}
+
+// The bytes around a bad one, printable (\xNN for the rest).
+std::string Escaped(std::string_view s) {
+  std::string out;
+  for (const char ch : s.substr(0, 80)) {
+    const auto c = static_cast<unsigned char>(ch);
+    out += c >= 0x20 && c < 0x7F ? std::string(1, ch) : fmt::format("\\x{:02x}", c);
+  }
+  return out;
+}
+
+void CheckText(std::string_view text, const std::string& where, std::string_view field) {
+  const std::size_t at = BadTextAt(text);
+  Require(at == std::string_view::npos, "{}: {} = \"{}\" has a control character or invalid UTF-8 at byte {}; names must be "
+          "printable UTF-8", where, field, Escaped(text), at);
+}
+
+}  // namespace
+
 void CheckConsistent(const MapData& m, const std::string& where) {
+  // Names go to terminals, logs and protobuf strings (which must be UTF-8).
+  const auto& a = m.attrs;
+  for (const auto& [field, text] : std::initializer_list<std::pair<const char*, const std::string*>>{
+           {"hand_name", &a.hand_name}, {"object_name", &a.object_name}, {"hand_source", &a.hand_source},
+           {"object_source", &a.object_source}, {"inclusion", &a.inclusion}})
+    CheckText(*text, where, field);
+  for (const auto& n : a.finger_names) CheckText(n, where, "a finger name");
+  for (const auto& n : a.joint_names) CheckText(n, where, "a joint name");
+  if (m.hand) {
+    for (const auto& n : m.hand->link_names) CheckText(n, where, "a /hand link name");
+    for (const auto& n : m.hand->preshape_names) CheckText(n, where, "a /hand preshape name");
+  }
   const auto P = m.voxel.size();
   const auto F = static_cast<std::size_t>(m.num_fingers), Q = static_cast<std::size_t>(m.num_joints);
   const std::int64_t n_c = m.num_voxels();

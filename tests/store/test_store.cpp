@@ -483,6 +483,26 @@ TEST(MapFile, ValuesAreChecked) {
 
 // A map without safe_weight (as every map before schema 6) writes and reads, and promises
 // max_weight; with it, the promise is safe_weight.
+// Names must be printable UTF-8: they go into terminals, logs and protobuf strings (one
+// map with a non-UTF-8 hand name made ListMaps fail for every client: issue 43, finding 7).
+TEST(MapFile, NamesWithControlCharactersOrInvalidUtf8AreRefused) {
+  const auto dir = test::FreshDir("store_names");
+  auto refused = [&](const std::function<void(MapData&)>& f) {
+    MapData bad = Synthetic();
+    f(bad);
+    return test::ErrorOf([&] { WriteMap(bad, dir / "bad.h5"); });
+  };
+  EXPECT_THAT(refused([](MapData& m) { m.attrs.object_name = "can\x1b[2J"; }),
+              HasSubstr("object_name = \"can\\x1b[2J\" has a control character or invalid UTF-8 at byte 3"));
+  EXPECT_THAT(refused([](MapData& m) { m.attrs.hand_name = "hand\xff"; }), HasSubstr("hand_name = \"hand\\xff\" has a control"));
+  EXPECT_THAT(refused([](MapData& m) { m.attrs.finger_names[1] = "in\ndex"; }), HasSubstr("a finger name = \"in\\x0adex\""));
+  EXPECT_THAT(refused([](MapData& m) { m.attrs.hand_name = "h\xc0\xaf"; }), HasSubstr("invalid UTF-8 at byte 1"));  // overlong '/'
+  MapData fine = Synthetic();
+  fine.attrs.object_name = "caf\xc3\xa9 \xe2\x80\x94 \xf0\x9f\x8d\xb5";  // cafe with an acute e, a dash and a cup
+  WriteMap(fine, dir / "fine.h5");
+  EXPECT_EQ(ReadMap(dir / "fine.h5").attrs.object_name, fine.attrs.object_name);
+}
+
 TEST(MapFile, SafeWeightIsOptionalAndLiftableWeightFallsBack) {
   const auto dir = test::FreshDir("store_safe_weight");
   MapData m = Synthetic();

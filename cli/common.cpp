@@ -79,8 +79,7 @@ std::string MapHandSpec(const store::MapData& m, const std::string& map_file, co
   const std::string& source = m.attrs.hand_source;
   if (source.empty()) return m.attrs.hand_name;  // maps before schema 8: the bundled hand of that name
   std::error_code ec;
-  const bool bundled = source.find('/') == std::string::npos && source.find('.') == std::string::npos;
-  Require(bundled || std::filesystem::is_regular_file(source, ec),
+  Require(hands::IsBundledHandName(source) || std::filesystem::is_regular_file(source, ec),
           "{}: built with hand {} from {}, which is not there now; pass --hand with that hand's sidecar", map_file,
           m.attrs.hand_name, source);
   return source;

@@ -550,14 +550,7 @@ SidecarDraft DraftSidecar(const std::filesystem::path& urdf_in, const std::files
     }
     d.text = t;
     loaded = LoadText(d.text, dir, d.name, lo);
-    bool changed = false;
-    for (std::size_t i = 0; i < a.ends.size(); ++i) {
-      const bool c = loaded.fingers()[i].method == GraspMethod::kClose;
-      changed = changed || c != closing[i];
-      closing[i] = c;
-    }
-    if (round == 1) break;
-    (void)changed;
+    for (std::size_t i = 0; i < a.ends.size(); ++i) closing[i] = loaded.fingers()[i].method == GraspMethod::kClose;
   }
   model = &loaded;
   for (std::size_t i = 0; i < d.fingers.size(); ++i) {

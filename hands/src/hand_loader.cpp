@@ -955,7 +955,7 @@ std::filesystem::path ResolveHandPath(std::string_view name_or_path) {
     const auto candidate = p / (std::filesystem::absolute(p).lexically_normal().filename().string() + ".toml");
     if (std::filesystem::is_regular_file(candidate, ec)) return candidate;
   }
-  if (name_or_path.find('/') == std::string_view::npos && name_or_path.find('.') == std::string_view::npos) {
+  if (IsBundledHandName(name_or_path)) {
     const auto candidate = BundledDataDir("hands") / p / (std::string(name_or_path) + ".toml");
     if (std::filesystem::is_regular_file(candidate, ec)) return candidate;
     const auto names = BundledHandNames();

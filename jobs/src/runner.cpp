@@ -325,8 +325,7 @@ store::MapData ToMapData(const pipeline::GraspMap& map, const hands::HandModel& 
   // generated or YCB object by its spec.
   {
     std::error_code ec;
-    const bool bundled = job.hand.find('/') == std::string::npos && job.hand.find('.') == std::string::npos;
-    a.hand_source = bundled ? job.hand : std::filesystem::absolute(hand.sidecar_path(), ec).lexically_normal().string();
+    a.hand_source = hands::IsBundledHandName(job.hand) ? job.hand : std::filesystem::absolute(hand.sidecar_path(), ec).lexically_normal().string();
     a.object_source = std::filesystem::is_regular_file(job.object, ec)
                           ? std::filesystem::absolute(job.object, ec).lexically_normal().string()
                           : job.object;

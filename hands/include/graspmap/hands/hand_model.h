@@ -184,6 +184,10 @@ struct HandLoadOptions {
 // link, non-finite numbers, limits out of range.
 HandModel LoadHand(const std::filesystem::path& sidecar, const HandLoadOptions& options = {});
 
+// Whether a hand argument names a bundled hand rather than a file (no '/', no '.').
+inline bool IsBundledHandName(std::string_view name_or_path) {
+  return name_or_path.find('/') == std::string_view::npos && name_or_path.find('.') == std::string_view::npos;
+}
 // A bundled hand name (e.g. "dlr_hit2_like") or a path to a sidecar file -> sidecar path.
 std::filesystem::path ResolveHandPath(std::string_view name_or_path);
 std::vector<std::string> BundledHandNames();

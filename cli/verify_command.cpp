@@ -161,13 +161,13 @@ void EpsilonQuartiles(const store::MapData& m, const std::vector<Row>& out, json
 
 void WriteCsv(const std::string& path, const store::MapData& m, const std::vector<Row>& out) {
   std::string csv = "row,voxel,orientation,predicted_N,liftable,outcome,close_translation_m,translation_m,rotation_deg,contacts,"
-                    "load_N,load_capped,load_ratio,seconds,safe_weight_N\n";
+                    "load_N,load_capped,load_ratio,seconds,safe_weight_N,contact_search_m\n";
   for (const auto& r : out)
-    csv += fmt::format("{},{},{},{:.6g},{},{},{:.6g},{:.6g},{:.6g},{},{:.6g},{},{:.6g},{:.6g},{:.6g}\n", r.row, m.voxel[r.row],
+    csv += fmt::format("{},{},{},{:.6g},{},{},{:.6g},{:.6g},{:.6g},{},{:.6g},{},{:.6g},{:.6g},{:.6g},{:.6g}\n", r.row, m.voxel[r.row],
                        m.orientation[r.row], r.predicted_N, r.liftable ? 1 : 0, pipeline::ToString(r.sim.outcome),
                        r.sim.close_translation, r.sim.translation, r.sim.rotation_deg, r.sim.contacts, r.sim.load_N,
                        r.sim.load_capped ? 1 : 0, r.predicted_N > 0.0 ? r.sim.load_N / r.predicted_N : std::nan(""), r.sim.seconds,
-                       m.has_safe_weight() ? static_cast<double>(m.safe_weight[r.row]) : std::nan(""));
+                       m.has_safe_weight() ? static_cast<double>(m.safe_weight[r.row]) : std::nan(""), r.sim.contact_search);
   WriteFileAtomically(path, csv);
 }
 
@@ -227,7 +227,7 @@ void Verify(const VerifyFlags& f) {
   // The summary: success overall and by the map's liftable flag, the confusion matrix,
   // the simulated load over the prediction.
   int held = 0, held_liftable = 0, liftable = 0, held_not = 0, unstable = 0;
-  std::vector<double> ratio, seconds;
+  std::vector<double> ratio, seconds, searched;
   std::vector<std::uint32_t> failing;
   for (const auto& r : out) {
     const bool h = r.sim.outcome == pipeline::SimOutcome::kHeld;
@@ -239,6 +239,7 @@ void Verify(const VerifyFlags& f) {
     if (h && r.predicted_N > 0.0) ratio.push_back(r.sim.load_N / r.predicted_N);
     if (!h && r.liftable) failing.push_back(r.row);
     seconds.push_back(r.sim.seconds);
+    if (r.sim.contact_search > 0.0) searched.push_back(r.sim.contact_search);
   }
   const int total = static_cast<int>(out.size());
   const int not_liftable = total - liftable;
@@ -254,6 +255,9 @@ void Verify(const VerifyFlags& f) {
       {"map_mu", m.attrs.mu},
       {"simulated_mu", pp.mu},
       {"joint_limits", pp.joint_limits},
+      {"servo_damping_ratio", pp.servo_damping_ratio},
+      {"press_with_load", pp.press_with_load},
+      {"contact_search", {{"limit_m", pp.contact_search}, {"grasps", searched.size()}, {"median_m", Median(searched)}}},
       {"liftable_by", m.has_safe_weight() ? "safe_weight" : "max_weight"},
       {"friction_safety", m.has_safe_weight() ? json(m.attrs.friction_safety) : json()},
       {"hull_excess", hull_excess},
@@ -293,6 +297,9 @@ void Verify(const VerifyFlags& f) {
   if (!quartile_text.empty()) fmt::print("  liftable ones held, by epsilon quartile: {}\n", quartile_text);
   fmt::print("  simulated load / max_weight: median {:.2f} (p10 {:.2f}, p90 {:.2f}) over {} held grasps\n", Median(ratio),
              Quantile(ratio, 0.1), Quantile(ratio, 0.9), ratio.size());
+  if (!searched.empty())
+    fmt::print("  {} of {} grasps closed on past the plan to touch (median {:.2f} mm, limit {:.1f} mm)\n", searched.size(), total,
+               1e3 * Median(searched), 1e3 * pp.contact_search);
   fmt::print("  {:.1f} ms per grasp (median); {} unstable\n", 1e3 * Median(seconds), unstable);
   if (!failing.empty())
     fmt::print("  liftable grasps that dropped (graspmap view {} --pose ROW): {}\n", f.map,
@@ -314,6 +321,14 @@ void RegisterVerifyCommand(CLI::App& app) {
   cmd->add_option("--mjcf", f->mjcf, "Write the generated MuJoCo model (palm at the object's origin; each grasp moves it) to this file");
   cmd->add_option("--squeeze", f->physics.squeeze, "Fingertip targets past the contact along the inward normal (m)")->capture_default_str();
   cmd->add_option("--press-weight", f->physics.press_weight_factor, "Internal forces' largest contact force at most this x the weight (0: off)")
+      ->capture_default_str();
+  cmd->add_flag("!--press-fixed", f->physics.press_with_load,
+                "Diagnostic: the internal forces' cap stays at --press-weight x the weight under the load test (default: x the load)");
+  cmd->add_option("--servo-damping-ratio", f->physics.servo_damping_ratio,
+                  "Servo joint damping, as a fraction of critical for the servo's stiffness on the joint's armature")
+      ->capture_default_str();
+  cmd->add_option("--contact-search", f->physics.contact_search,
+                  "A finger that touches nothing after closing goes on along its contact normal by at most this (m; 0: off)")
       ->capture_default_str();
   cmd->add_option("--press", f->physics.press_torque_fraction, "Internal grasp forces' largest joint torque, as a fraction of its limit")
       ->capture_default_str();

@@ -56,6 +56,12 @@ void AppendMesh(std::string& out, const std::string& name, const std::string& wh
   out += "\"/>\n";
 }
 
+// A servo's joint damping (physics.h): servo_damping_ratio of the critical damping of kp
+// on the joint's armature, at least `damping`.
+double ServoDamping(const PhysicsParams& params, double kp, double armature) {
+  return std::max(params.damping, 2.0 * params.servo_damping_ratio * std::sqrt(kp * armature));
+}
+
 struct Builder {
   const hands::HandModel& hand;
   const PhysicsParams& params;
@@ -133,7 +139,7 @@ struct Builder {
       bodies += fmt::format("{}  <joint name=\"J_{}\" type=\"{}\" axis=\"{:.17g} {:.17g} {:.17g}\"{} armature=\"{:.17g}\" "
                             "damping=\"{:.17g}\"/>\n",
                             indent, EscapeMarkup(joint.name), slide ? "slide" : "hinge", a.x(), a.y(), a.z(), range, armature,
-                            params.damping);
+                            joint.independent() ? ServoDamping(params, kp, armature) : params.damping);
       if (joint.independent()) {
         Require(joint.effort > 0.0, "hand {}: joint {} has effort {}; physics needs its torque limit > 0", hand.name(), joint.name,
                 joint.effort);
@@ -219,6 +225,11 @@ void Validate(const PhysicsParams& p, const std::string& where) {
   positive(p.link_mass, "link_mass");
   positive(p.armature, "armature");
   Require(std::isfinite(p.damping) && p.damping >= 0.0, "damping = {} in {}; need >= 0", p.damping, where);
+  Require(std::isfinite(p.servo_damping_ratio) && p.servo_damping_ratio >= 0.0 && p.servo_damping_ratio <= 4.0,
+          "servo_damping_ratio = {} in {}; need 0..4", p.servo_damping_ratio, where);
+  Require(std::isfinite(p.contact_search) && p.contact_search >= 0.0 && p.contact_search <= 0.02,
+          "contact_search = {} in {}; need 0..0.02 (m)", p.contact_search, where);
+  positive(p.contact_search_speed, "contact_search_speed");
   positive(p.servo_deflection, "servo_deflection");
   positive(p.servo_deflection_prismatic, "servo_deflection_prismatic");
   Require(std::isfinite(p.squeeze) && p.squeeze >= 0.0, "squeeze = {} in {}; need >= 0", p.squeeze, where);
@@ -498,6 +509,8 @@ struct GraspSim::Impl {
   std::vector<int> joint_qpos;     // per hand joint (HandModel order), its qpos address or -1
   std::vector<int> dof_actuator;   // per hand dof, its actuator
   std::vector<std::vector<int>> link_geoms;  // per hand link, its geoms
+  std::vector<int> geom_finger;    // per geom, the finger whose chain it is on, or -1
+  std::vector<char> touching;      // per finger, scratch of the contact search
   double object_weight = 0.0;      // N
 
   ~Impl() {
@@ -554,6 +567,12 @@ GraspSim::GraspSim(const hands::HandModel& hand, const objects::ObjectModel& obj
     for (int g = 0; g < s.m->ngeom && body >= 0; ++g)
       if (s.m->geom_bodyid[g] == body) s.link_geoms[l].push_back(g);
   }
+  s.geom_finger.assign(static_cast<std::size_t>(s.m->ngeom), -1);
+  for (std::size_t f = 0; f < hand.fingers().size(); ++f)
+    for (const auto& step : hand.fingers()[f].chain)
+      for (const int g : s.link_geoms[static_cast<std::size_t>(hand.joints()[static_cast<std::size_t>(step.joint)].child_link)])
+        s.geom_finger[static_cast<std::size_t>(g)] = static_cast<int>(f);
+  s.touching.resize(hand.fingers().size());
   s.object_weight = object.mass().mass * params.gravity;
 }
 
@@ -638,8 +657,15 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
     peak = std::max(peak, ((fc[i].J_O.transpose() * f_int[i]).cwiseAbs().array() / fc[i].tau_max.array()).maxCoeff());
   double largest = 0.0;  // the internal forces' largest contact force
   for (const auto& f : f_int) largest = std::max(largest, f.norm());
-  double press = peak > 0.0 ? p.press_torque_fraction / peak : 0.0;
-  if (largest > 0.0 && p.press_weight_factor > 0.0) press = std::min(press, p.press_weight_factor * s.object_weight / largest);
+  // The press at a load (N): at most press_torque_fraction of the torque limits, and the
+  // largest contact force at most press_weight_factor x the load (with press_with_load)
+  // or x the weight.
+  const double press_torque = peak > 0.0 ? p.press_torque_fraction / peak : 0.0;
+  auto press_at = [&](double load_N) {
+    const double l = p.press_with_load ? std::max(load_N, s.object_weight) : s.object_weight;  // grip force grows with the load
+    return largest > 0.0 && p.press_weight_factor > 0.0 ? std::min(press_torque, p.press_weight_factor * l / largest)
+                                                        : press_torque;
+  };
   // Feed-forward of the load (physics.h): Alg. 6's forces along gravity, sum G f_g = -t_g d.
   const Eigen::Vector3d g = gravity_O.normalized();
   std::vector<Eigen::Vector3d> f_g(fc.size(), Eigen::Vector3d::Zero());
@@ -655,6 +681,7 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
   }
   // Per finger dof, the squeeze along the normals, the internal forces' torque and the
   // load's torque per newton.
+  std::vector<Eigen::VectorXd> search_dir(hand.fingers().size());
   Eigen::VectorXd dq_base = Eigen::VectorXd::Zero(Q), tau_int = Eigen::VectorXd::Zero(Q), tau_load = Eigen::VectorXd::Zero(Q),
                   tau_limit = Eigen::VectorXd::Ones(Q);
   for (std::size_t i = 0; i < fc.size(); ++i) {
@@ -677,7 +704,20 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
     const Eigen::Vector3d dx = squeezed ? Eigen::Vector3d::Zero() : Eigen::Vector3d(p.squeeze * (R_PO * fc[i].contact.n_O));
     const Eigen::Matrix3d JJt = J * J.transpose() + kSqueezeDamping * Eigen::Matrix3d::Identity();
     const Eigen::VectorXd dq_squeeze = J.transpose() * JJt.ldlt().solve(dx);
-    const Eigen::VectorXd ti = press * (fc[i].J_O.transpose() * f_int[i]);
+    if (search_dir[static_cast<std::size_t>(contacts[i].finger)].size() == 0) {
+      // The finger's search motion: its first contact along the inward normal, per metre,
+      // by the joints that close it (a closing finger's held joints stay).
+      hands::FingerJacobian Jm = J;
+      if (finger.method == hands::GraspMethod::kClose)
+        for (std::size_t k = 0; k < finger.dofs.size(); ++k)
+          if (finger.closing[k] == 0) Jm.col(static_cast<Eigen::Index>(k)).setZero();
+      const Eigen::Matrix3d JmJt = Jm * Jm.transpose() + kSqueezeDamping * Eigen::Matrix3d::Identity();
+      const Eigen::VectorXd dq_unit = Jm.transpose() * JmJt.ldlt().solve(Eigen::Vector3d(R_PO * fc[i].contact.n_O));
+      Eigen::VectorXd dir = Eigen::VectorXd::Zero(Q);
+      for (std::size_t k = 0; k < finger.dofs.size(); ++k) dir[finger.dofs[k]] = dq_unit[static_cast<Eigen::Index>(k)];
+      search_dir[static_cast<std::size_t>(contacts[i].finger)] = dir;
+    }
+    const Eigen::VectorXd ti = fc[i].J_O.transpose() * f_int[i];  // per unit press
     const Eigen::VectorXd tl = t_g > 0.0 ? Eigen::VectorXd(fc[i].J_O.transpose() * f_g[i] / t_g) : Eigen::VectorXd::Zero(ti.size());
     for (std::size_t k = 0; k < finger.dofs.size(); ++k) {
       const auto kk = static_cast<Eigen::Index>(k);
@@ -697,7 +737,7 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
                         : p.servo_deflection;
   Eigen::VectorXd base = q_goal + dq_base;
   auto targets = [&](double load_N, Eigen::VectorXd& target) {
-    target = base + (tau_int + load_N * tau_load).cwiseQuotient(tau_limit).cwiseProduct(deflection);
+    target = base + (press_at(load_N) * tau_int + load_N * tau_load).cwiseQuotient(tau_limit).cwiseProduct(deflection);
     for (int k = 0; k < Q; ++k) {
       const auto& joint = hand.joints()[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(k)])];
       if (joint.type != hands::JointType::kContinuous) target[k] = std::clamp(target[k], joint.lower, joint.upper);
@@ -730,11 +770,42 @@ GraspSimResult GraspSim::Run(const Eigen::Isometry3d& X_OP, const Eigen::VectorX
   auto settle = [&](double seconds) {
     for (int i = 0, n = seconds > 0.0 ? steps(seconds) : 0; i < n; ++i) mj_step(s.m, s.d);
   };
+  // Close until contact (physics.h): after the first half of the settle, a finger that
+  // does not touch the object goes on along its first contact's inward normal at
+  // contact_search_speed, as a hand's controller closes until its fingers meet
+  // resistance, by at most contact_search.
+  auto search = [&] {
+    if (p.contact_search <= 0.0) return;
+    const double dx = p.contact_search_speed * p.timestep;
+    double advanced = 0.0;
+    for (int i = 0, n = steps(p.contact_search / p.contact_search_speed); i < n; ++i) {
+      std::fill(s.touching.begin(), s.touching.end(), 0);
+      for (int c = 0; c < s.d->ncon; ++c) {
+        const int g1 = s.d->contact[c].geom1, g2 = s.d->contact[c].geom2;
+        const int other = s.m->geom_bodyid[g1] == s.object_body ? g2 : s.m->geom_bodyid[g2] == s.object_body ? g1 : -1;
+        const int f = other >= 0 ? s.geom_finger[static_cast<std::size_t>(other)] : -1;
+        if (f >= 0) s.touching[static_cast<std::size_t>(f)] = 1;
+      }
+      bool moving = false;
+      for (std::size_t f = 0; f < s.touching.size(); ++f) {
+        if (s.touching[f] || search_dir[f].size() == 0) continue;
+        base += dx * search_dir[f];
+        moving = true;
+      }
+      if (!moving) break;
+      advanced += dx;
+      targets(0.0, target);
+      command(target);
+      mj_step(s.m, s.d);
+    }
+    r.contact_search = advanced;
+  };
   if (p.grasp_on_contact) {
     // Where the fingers stopped on the object, they now press with the intended torques
     // alone: the servo error left by the fingers meeting the object a little off the
     // plan (a hull piece bulging 0.5 mm, a link mesh touching first) no longer adds to it.
     settle(0.5 * p.settle_seconds);
+    search();
     for (int k = 0; k < Q; ++k)
       base[k] = s.d->qpos[s.joint_qpos[static_cast<std::size_t>(hand.dof_joints()[static_cast<std::size_t>(k)])]];
     targets(0.0, target);

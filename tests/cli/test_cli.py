@@ -581,9 +581,11 @@ check("verify json and csv", v.get("samples") == 3 and 0 <= v.get("held", -1) <=
       csv_rows[0].startswith("row,voxel,orientation,predicted_N,liftable,outcome"), r.stdout[-300:] + r.stderr)
 # The map's liftable promise is safe_weight (Alg. 6 at mu / 1.5), per CSV row.
 lift_rows = [l.split(",") for l in csv_rows[1:]]
+header = csv_rows[0].split(",") if csv_rows else []
+safe_col = header.index("safe_weight_N") if "safe_weight_N" in header else -1
 check("verify liftable is safe_weight >= weight", v.get("liftable_by") == "safe_weight" and v.get("friction_safety") == 1.5 and
-      csv_rows[0].endswith(",safe_weight_N") and len(lift_rows) == 3 and
-      all((float(c[-1]) >= v["object_weight_N"]) == (c[4] == "1") for c in lift_rows) and
+      safe_col > 0 and "contact_search_m" in header and len(lift_rows) == 3 and
+      all((float(c[safe_col]) >= v["object_weight_N"]) == (c[4] == "1") for c in lift_rows) and
       v.get("liftable") == sum(c[4] == "1" for c in lift_rows), str(csv_rows) + r.stderr)
 r2 = run("verify", str(jobdir / "whole.h5"), "--samples", "3", "--seed", "4", "--json", env=env)
 check("verify is deterministic", r2.returncode == 0 and json.loads(r2.stdout)["held"] == v.get("held") and

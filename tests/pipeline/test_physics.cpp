@@ -1,6 +1,7 @@
 // Physics verification (issue 20): an analytic parallel gripper (two prismatic pads with a
 // force limit F squeezing a box; friction holds up to 2 mu F), its negative controls
 // (no friction, a weight over 2 mu F), and every bundled hand compiled by MuJoCo.
+#include <iostream>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -26,7 +27,7 @@ constexpr double kMeshVolume = 1e-9;  // m^3: a mesh read through assimp in sing
 
 // Two spherical tips (radius 1 cm) on prismatic joints along +-y, 5 cm from the centre
 // when open: the antipodal two-finger grasp of the box of 4 cm, touched at q = 0.02 each.
-std::filesystem::path WriteGripper(const std::filesystem::path& dir) {
+std::filesystem::path WriteGripper(const std::filesystem::path& dir, double pad_force = kPadForce) {
   test::WriteFile(dir / "gripper.urdf", fmt::format(R"(<?xml version="1.0"?>
 <robot name="gripper">
   <link name="palm"><collision><geometry><box size="0.06 0.14 0.02"/></geometry></collision></link>
@@ -35,7 +36,7 @@ std::filesystem::path WriteGripper(const std::filesystem::path& dir) {
   <joint name="jl" type="prismatic"><parent link="palm"/><child link="left"/><origin xyz="0 -0.05 0.06"/><axis xyz="0 1 0"/><limit lower="0" upper="0.05" effort="{0}" velocity="1"/></joint>
   <joint name="jr" type="prismatic"><parent link="palm"/><child link="right"/><origin xyz="0 0.05 0.06"/><axis xyz="0 -1 0"/><limit lower="0" upper="0.05" effort="{0}" velocity="1"/></joint>
 </robot>
-)", kPadForce));
+)", pad_force));
   test::WriteFile(dir / "gripper.toml",
                   "format = 1\nname = \"gripper\"\nurdf = \"gripper.urdf\"\npalm_link = \"palm\"\napproach_axis = [0, 0, 1]\n"
                   "[[fingers]]\nname = \"left\"\ntip_link = \"left\"\nsphere_center = [0, 0, 0]\nsphere_radius = 0.01\n"
@@ -50,9 +51,9 @@ struct GripperCase {
   objects::ObjectModel box;
 };
 
-GripperCase Gripper(double mass) {
+GripperCase Gripper(double mass, double pad_force = kPadForce) {
   const auto dir = test::FreshDir("physics_gripper");
-  GripperCase c{hands::LoadHand(WriteGripper(dir)), {}};
+  GripperCase c{hands::LoadHand(WriteGripper(dir, pad_force)), {}};
   objects::ObjectParams op;
   op.mass = mass;
   c.box = objects::LoadObject(objects::ParseObjectSpec("box:x=0.04,y=0.04,z=0.04"), op);
@@ -72,6 +73,20 @@ objects::ObjectModel BoxFromMeshFile(double mass) {
   return objects::LoadObject(objects::ParseObjectSpec((dir / "box.obj").string()), op);
 }
 
+// The gripper at the box's antipodal grasp (jaws at `goal`, touching at 0.02), gravity
+// along -z, along the pads: only friction holds the box.
+GraspSimResult RunGripper(const GripperCase& c, const PhysicsParams& p, double grasp_mu, double goal, double predicted_N) {
+  GraspSim sim(c.hand, c.box, p);
+  Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
+  X_OP.translation() = Eigen::Vector3d(0.0, 0.0, -0.06);
+  const std::vector<SimContact> contacts = {{0, Eigen::Vector3d(0, -0.02, 0), Eigen::Vector3d::UnitY()},
+                                            {1, Eigen::Vector3d(0, 0.02, 0), -Eigen::Vector3d::UnitY()}};
+  GraspParams grasp;
+  grasp.mu = grasp_mu;
+  return sim.Run(X_OP, Eigen::Vector2d(0.0, 0.0), Eigen::Vector2d(goal, goal), contacts, grasp, RayShootingParams{},
+                 -Eigen::Vector3d::UnitZ(), predicted_N);
+}
+
 GraspSimResult Squeeze(const GripperCase& c, double mu, double predicted_N) {
   PhysicsParams p;
   p.mu = mu;
@@ -80,16 +95,8 @@ GraspSimResult Squeeze(const GripperCase& c, double mu, double predicted_N) {
   p.press_weight_factor = 0.0;
   p.servo_deflection = 0.002;
   p.load_step_fraction = 0.05;
-  GraspSim sim(c.hand, c.box, p);
-  Eigen::Isometry3d X_OP = Eigen::Isometry3d::Identity();
-  X_OP.translation() = Eigen::Vector3d(0.0, 0.0, -0.06);
-  const std::vector<SimContact> contacts = {{0, Eigen::Vector3d(0, -0.02, 0), Eigen::Vector3d::UnitY()},
-                                            {1, Eigen::Vector3d(0, 0.02, 0), -Eigen::Vector3d::UnitY()}};
-  GraspParams grasp;
-  grasp.mu = std::max(mu, 0.1);  // the internal forces need friction cones; the simulation gets mu
-  // Gravity along -z, along the pads: only friction holds the box.
-  return sim.Run(X_OP, Eigen::Vector2d(0.0, 0.0), Eigen::Vector2d(0.02, 0.02), contacts, grasp, RayShootingParams{},
-                 -Eigen::Vector3d::UnitZ(), predicted_N);
+  // The internal forces need friction cones; the simulation gets mu.
+  return RunGripper(c, p, std::max(mu, 0.1), 0.02, predicted_N);
 }
 
 TEST(Physics, ParallelGripperHoldsUpToTwoMuF) {
@@ -99,6 +106,27 @@ TEST(Physics, ParallelGripperHoldsUpToTwoMuF) {
   EXPECT_EQ(r.contacts >= 2, true) << r.contacts;
   EXPECT_FALSE(r.load_capped);
   EXPECT_NEAR(r.load_N, 2.0 * 0.5 * kPadForce, kLoadTolerance * 2.0 * 0.5 * kPadForce);
+}
+
+// The verify protocol (PhysicsParams defaults) on a strong gripper, 20 x 2 mu F over the
+// weight: the load test reaches the prediction when the internal forces grow with the load
+// (press_with_load), and stops short when they stay at 2 x the weight, since Alg. 6's
+// forces for the load alone lie on the cones' edges.
+TEST(Physics, AStrongGripperLiftsItsPredictionWhenThePressGrowsWithTheLoad) {
+  constexpr double kStrongPad = 20.0 * kPadForce;
+  const GripperCase c = Gripper(0.2, kStrongPad);
+  const double predicted = 2.0 * 0.5 * kStrongPad;
+  auto run = [&](bool with_load) {
+    PhysicsParams p;
+    p.press_with_load = with_load;
+    return RunGripper(c, p, 0.5, 0.02, predicted);
+  };
+  const GraspSimResult grows = run(true), fixed = run(false);
+  ASSERT_EQ(grows.outcome, SimOutcome::kHeld);
+  ASSERT_EQ(fixed.outcome, SimOutcome::kHeld);
+  std::cout << "load / prediction: " << grows.load_N / predicted << " growing, " << fixed.load_N / predicted << " fixed\n";
+  EXPECT_GE(grows.load_N, (1.0 - kLoadTolerance) * predicted) << grows.load_N;
+  EXPECT_LT(fixed.load_N, 0.75 * predicted) << fixed.load_N;  // 0.62 x when written
 }
 
 // Two ways to collide the same box, MuJoCo's exact box and the hull of its mesh: the
@@ -262,6 +290,57 @@ TEST(Physics, BadParametersAreNamed) {
   p = {};
   p.hull_tolerance = 0.01;
   EXPECT_THAT([&] { Validate(p, "test"); }, testing::ThrowsMessage<Error>(testing::HasSubstr("hull_tolerance = 0.01 in test; need 0..0.005 m")));
+  p = {};
+  p.servo_damping_ratio = -1.0;
+  EXPECT_THAT([&] { Validate(p, "test"); }, testing::ThrowsMessage<Error>(testing::HasSubstr("servo_damping_ratio = -1 in test; need 0..4")));
+  p = {};
+  p.contact_search = 0.5;
+  EXPECT_THAT([&] { Validate(p, "test"); }, testing::ThrowsMessage<Error>(testing::HasSubstr("contact_search = 0.5 in test; need 0..0.02 (m)")));
+}
+
+// A servo's damping is servo_damping_ratio of critical for kp on its armature: Barrett's
+// 30 N m joints, kp = 30 / 0.05 = 600 N m / rad on the armature kp dt^2 = 0.0096 kg m^2,
+// get 2 x 0.5 x sqrt(600 x 0.0096) = 2.4 N m s / rad; their mimic joints keep `damping`.
+TEST(Physics, ServoDampingIsAFractionOfCritical) {
+  const hands::HandModel hand = hands::LoadHand(hands::ResolveHandPath("barrett_bh282"));
+  objects::ObjectParams op;
+  const objects::ObjectModel cylinder = objects::LoadObject(objects::ParseObjectSpec("cylinder"), op);
+  PhysicsParams p;
+  const std::string xml = BuildGraspMjcf(hand, cylinder, Eigen::Isometry3d::Identity(), p);
+  constexpr double kKp = 30.0 / 0.05, kArmature = kKp * 0.004 * 0.004;
+  const double expected = 2.0 * 0.5 * std::sqrt(kKp * kArmature);
+  EXPECT_NEAR(expected, 2.4, 1e-9);
+  EXPECT_THAT(xml, testing::HasSubstr(fmt::format("name=\"J_bh_j12_joint\" type=\"hinge\"")));
+  const auto at = xml.find("name=\"J_bh_j12_joint\"");
+  const auto damping = xml.find("damping=\"", at);
+  ASSERT_NE(damping, std::string::npos);
+  EXPECT_NEAR(std::stod(xml.substr(damping + 9)), expected, 1e-9);
+  const auto mimic = xml.find("damping=\"", xml.find("name=\"J_bh_j13_joint\""));
+  EXPECT_NEAR(std::stod(xml.substr(mimic + 9)), p.damping, 1e-12);
+}
+
+// Close until contact: the jaws' goal stops 1 mm short of the box's faces, and their
+// servos press only 0.5 mm past it (stiff servos), so they touch only when they close on;
+// the search then reports the ~0.5 mm it went on.
+TEST(Physics, FingersThatStopShortCloseOnUntilTheyTouch) {
+  const GripperCase c = Gripper(0.2);
+  auto run = [&](double search) {
+    PhysicsParams p;
+    p.squeeze = 0.0;
+    p.press_torque_fraction = 1.0;  // the pads press with their full force limit, as in Squeeze
+    p.press_weight_factor = 0.0;
+    p.servo_deflection_prismatic = 0.0005;
+    p.contact_search = search;
+    return RunGripper(c, p, 0.5, 0.019, 2.0 * 0.5 * kPadForce);
+  };
+  constexpr double kServoPress = 0.0005, kGap = 0.001;  // m
+  const GraspSimResult off = run(0.0), on = run(0.002);
+  EXPECT_EQ(off.outcome, SimOutcome::kDropped);
+  EXPECT_EQ(off.contact_search, 0.0);
+  ASSERT_EQ(on.outcome, SimOutcome::kHeld) << "moved " << on.translation << " m";
+  EXPECT_EQ(on.contacts, 2);
+  EXPECT_NEAR(on.contact_search, kGap - kServoPress, 0.25 * kGap);
+  EXPECT_NEAR(on.load_N, 2.0 * 0.5 * kPadForce, kLoadTolerance * 2.0 * 0.5 * kPadForce);
 }
 
 }  // namespace

@@ -18,14 +18,17 @@
 //   contact lost 1 N there). Prismatic joints (grippers' jaws) use 5 mm. A stiff joint gets
 //   the armature that keeps its servo stable at the time step (kp dt^2, when above
 //   `armature`): with a 30 N m joint at 0.05 rad the default 0.002 made it oscillate.
+//   Its damping is half of critical for kp on that armature (servo_damping_ratio), the
+//   same for every hand: a fixed damping left stiff joints ringing at 1 % of critical.
 // - Pressing: internal forces in equilibrium (InternalGraspForces: no net wrench, as far
 //   inside the friction cones as the geometry allows), scaled so that the largest joint
 //   torque is press_torque_fraction of its limit and the largest contact force at most
-//   press_weight_factor x the weight. A servo's target is q_goal + J^T f / kp (it presses
-//   with J^T f while the fingertip stays at the contact), plus `squeeze` along the inward
-//   normal, so that the contact is made. With grasp_on_contact, halfway through the
+//   press_weight_factor x the load (the weight, then the load test's force). A servo's
+//   target is q_goal + J^T f / kp (it presses with J^T f while the fingertip stays at the
+//   contact), plus `squeeze` along the inward normal, so that the contact is made. With grasp_on_contact, halfway through the
 //   settle the targets become where the joints stopped plus J^T f / kp, so that what the
-//   fingers press with no longer depends on where exactly they met the object. With
+//   fingers press with no longer depends on where exactly they met the object; before
+//   that, a finger that touches nothing closes on until it does (contact_search). With
 //   feed_forward, the servos add J^T f for Alg. 6's forces holding the current load
 //   (weight, then the load test's force): a check of the prediction's contact forces in
 //   physics, beyond which the servos saturate at their torque limits and the object
@@ -107,7 +110,12 @@ struct PhysicsParams {
   bool patch_torsion = true;
   double link_mass = 0.02;          // kg, nominal per moving link
   double armature = 0.002;          // kg m^2 (or kg) per joint
-  double damping = 0.05;            // N m s / rad per joint
+  double damping = 0.05;            // N m s / rad per joint, at least
+  // A servo's joint damping is this fraction of critical for its kp on the joint's
+  // armature (and at least `damping`): 2 zeta sqrt(kp I). With `damping` alone a 30 N m
+  // joint rang at zeta 0.01 and its finger bounced off the object (SDH held 57 % of its
+  // liftable soup-can grasps, 73 % with 0.5; 1.0 held fewer gripper grasps).
+  double servo_damping_ratio = 0.5;
   double servo_deflection = 0.05;   // rad, revolute joints: kp = effort / this
   // m, prismatic joints: a gripper's 0.05 m would exceed its stroke, and a target past the
   // joint's limit is clamped, so its jaws could not press with their full force.
@@ -115,6 +123,12 @@ struct PhysicsParams {
   double squeeze = 0.0005;          // m: each fingertip's target past its contact, along the inward normal
   double press_torque_fraction = 0.3;  // of the torque limits, the internal forces' largest joint torque
   double press_weight_factor = 2.0;    // > 0: and their largest contact force at most this x the weight
+  // The internal forces' cap grows with the load (weight plus the load test's force):
+  // press_weight_factor x the load, as a grasp controller squeezes harder under a heavier
+  // load. Off, the cap stays at the weight, and a hand whose torque limits predict 100 x
+  // the weight holds the load test's steps on Alg. 6's forces alone, which lie on the
+  // cones' edges: Barrett's load / max_weight median was 0.12 (docs/RESULTS.md).
+  bool press_with_load = true;
   // Model-based grasp force control: the servos also add the torques of Alg. 6's contact
   // forces for the current load (the weight once gravity is on, plus the load test's
   // force), as a hand that knows its object would. Off: the fingers only press and yield.
@@ -122,6 +136,14 @@ struct PhysicsParams {
   // Halfway through the settle, each servo's target becomes where its joint stopped plus
   // the intended torques, as a grasp controller switches from closing to pressing.
   bool grasp_on_contact = true;
+  // With grasp_on_contact, before the targets are reset: a finger that touches nothing goes
+  // on along its first contact's inward normal at contact_search_speed until it touches,
+  // by at most contact_search (m; 0: off), as a hand closes until its fingers meet
+  // resistance. The planner stops a closing finger within ClosingParams::stop_distance and
+  // the simulated object is its convex pieces, so a finger may stop a fraction of a mm
+  // short of the simulated surface.
+  double contact_search = 0.002;
+  double contact_search_speed = 0.01;  // m/s
   // The joints' limits as MuJoCo limits. Off is a diagnostic: a finger pressed against its
   // limit then holds only by its servo's torque, as Alg. 6 assumes.
   bool joint_limits = true;
@@ -182,6 +204,7 @@ struct GraspSimResult {
   double load_N = 0.0;             // simulated maximum load along gravity (weight + extra force); 0 if not held
   bool load_capped = false;        // held up to load_max_factor x the prediction
   double seconds = 0.0;            // wall time of the simulation
+  double contact_search = 0.0;     // m, the farthest a finger went on past its plan to touch
 };
 
 // One contact of a stored grasp: the finger and the point and inward normal (object frame),

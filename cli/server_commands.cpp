@@ -111,6 +111,8 @@ struct QueryFlags {
   double timeout = 5.0;
   std::optional<double> w4, w5, w6;
   std::string scene;  // JSON scene file
+  std::string weight = "safe";  // f3's weight: safe or max
+  double min_weight = 0.0;      // N
   bool json = false;
   ClientAccess access;
 };
@@ -214,6 +216,7 @@ json ToJson(const pb::Candidate& c) {
           {"orientation", c.grasp().orientation()},
           {"epsilon", c.grasp().epsilon()},
           {"max_weight_N", c.grasp().max_weight_n()},
+          {"safe_weight_N", c.grasp().has_safe_weight_n() ? json(c.grasp().safe_weight_n()) : json()},
           {"weight_N", c.grasp().weight_n()},
           {"region_size_sum", c.grasp().region_size_sum()},
           {"q_goal", std::vector<double>(c.grasp().q_goal().begin(), c.grasp().q_goal().end())},
@@ -228,6 +231,7 @@ const char* ReasonName(pb::Reason r) {
     case pb::OUTSIDE_MOVING_AWAY: return "outside_moving_away";
     case pb::OUTSIDE_NOT_MOVING: return "outside_not_moving";
     case pb::NO_VALID_POSES: return "no_valid_poses";
+    case pb::BELOW_MIN_WEIGHT: return "below_min_weight";
     default: return "unspecified";
   }
 }
@@ -256,6 +260,9 @@ void Query(const QueryFlags& f) {
   Require(f.candidates >= 0, "--candidates = {}; need >= 0", f.candidates);
   request.set_max_candidates(static_cast<std::uint32_t>(f.candidates));
   if (!f.scene.empty()) *request.mutable_scene() = ReadSceneFile(f.scene);
+  Require(f.weight == "safe" || f.weight == "max", "--weight = {}; need safe or max", f.weight);
+  request.set_weight(f.weight == "safe" ? pb::SAFE_WEIGHT : pb::MAX_WEIGHT);
+  if (f.min_weight != 0.0) request.set_min_weight_n(f.min_weight);  // the server checks it
   auto stub = pb::GraspMap::NewStub(grpc::CreateChannel(f.server, f.access.Credentials()));
   grpc::ClientContext context;
   f.access.Authorize(context);
@@ -268,6 +275,8 @@ void Query(const QueryFlags& f) {
   json j = {{"reason", ReasonName(response.reason())},
             {"candidate_count", response.candidate_count()},
             {"scene_skipped", response.scene_skipped()},
+            {"weight_used", response.weight_used() == pb::MAX_WEIGHT ? "max_weight" : "safe_weight"},
+            {"below_min_weight", response.below_min_weight()},
             {"p_o_W", ToJson(response.p_o_w())},
             {"p_out_W", ToJson(response.p_out_w())},
             {"candidates", candidates}};
@@ -291,9 +300,11 @@ void Query(const QueryFlags& f) {
     const auto& q = response.x_wt().q();
     fmt::print("  target X_WT: p = ({:.4f}, {:.4f}, {:.4f}), q = ({:.4f}, {:.4f}, {:.4f}, {:.4f}); lambda {:.4g}\n", p.x(), p.y(),
                p.z(), q.w(), q.x(), q.y(), q.z(), response.lambda());
-    fmt::print("  epsilon {:.4f}, max weight {:.2f} N, rICR points {}, voxel {}, orientation {}\n", response.grasp().epsilon(),
-               response.grasp().max_weight_n(), response.grasp().region_size_sum(), response.grasp().voxel(),
-               response.grasp().orientation());
+    fmt::print("  epsilon {:.4f}, max weight {:.2f} N, safe weight {}, f3 on {} ({:.2f} N), rICR points {}, voxel {}, orientation {}\n",
+               response.grasp().epsilon(), response.grasp().max_weight_n(),
+               response.grasp().has_safe_weight_n() ? fmt::format("{:.2f} N", response.grasp().safe_weight_n()) : std::string("-"),
+               response.weight_used() == pb::MAX_WEIGHT ? "max_weight" : "safe_weight", response.grasp().weight_n(),
+               response.grasp().region_size_sum(), response.grasp().voxel(), response.grasp().orientation());
   }
   // The ranked list of --candidates N (eq. 4.13's lambda, highest first).
   if (response.candidates_size() > 0) {
@@ -666,6 +677,9 @@ void RegisterServerCommands(CLI::App& app) {
   query->add_option("--w6", fq->w6, "Weight of theta_roll (default 2)");
   query->add_option("--timeout", fq->timeout, "Deadline in seconds")->capture_default_str();
   query->add_option("--scene", fq->scene, "Obstacles in the world: a JSON file of planes and boxes (server/README.md, Scenes)");
+  query->add_option("--weight", fq->weight, "f3's and --min-weight's weight: safe (the liftable promise) or max (the thesis's)")
+      ->capture_default_str();
+  query->add_option("--min-weight", fq->min_weight, "Leave out candidates that hold less along the gravity (N)");
   query->add_flag("--json", fq->json, "Print JSON");
   query->callback([fq] { Query(*fq); });
 

@@ -281,6 +281,7 @@ json CandidateJson(const server::ServedMap& map, const Eigen::Isometry3d& X_WO, 
           {"orientation", v.orientation},
           {"epsilon", v.epsilon},
           {"max_weight_N", v.max_weight},
+          {"safe_weight_N", std::isnan(v.safe_weight) ? json() : json(v.safe_weight)},
           {"weight_N", rp.weight},
           {"region_size_sum", v.region_size_sum},
           {"q_goal", std::vector<double>(v.q_goal.begin(), v.q_goal.end())},
@@ -525,8 +526,11 @@ PYBIND11_MODULE(_graspmap, m) {
       "rate",
       [](Map& map, const py::object& hand_pose, const py::object& velocity, const py::object& object_pose,
          const py::object& gravity, const py::object& init_orientation, int candidates, double w4, double w5, double w6,
-         const std::optional<py::dict>& scene) {
+         const std::optional<py::dict>& scene, const std::string& weight, double min_weight) {
         server::RateRequest r;
+        Require(weight == "safe" || weight == "max", "weight = \"{}\"; need \"safe\" or \"max\"", weight);
+        r.weight_kind = weight == "safe" ? server::WeightKind::kSafe : server::WeightKind::kMax;
+        r.min_weight = min_weight;
         r.X_WE = PoseArg(hand_pose, "hand_pose");
         r.v_user_W = Vec3Arg(velocity, "velocity");
         r.X_WO = object_pose.is_none() ? Eigen::Isometry3d::Identity() : PoseArg(object_pose, "object_pose");
@@ -552,6 +556,8 @@ PYBIND11_MODULE(_graspmap, m) {
           out = {{"reason", server::ToString(res.reason)},
                  {"candidate_count", res.candidate_count},
                  {"scene_skipped", res.scene_skipped},
+                 {"weight_used", server::ToString(res.weight_kind)},
+                 {"below_min_weight", res.below_min_weight},
                  {"p_o_W", {res.p_o_W.x(), res.p_o_W.y(), res.p_o_W.z()}},
                  {"p_out_W", {res.p_out_W.x(), res.p_out_W.y(), res.p_out_W.z()}}};
           if (res.reason == server::RateReason::kTargetFound) {
@@ -565,7 +571,9 @@ PYBIND11_MODULE(_graspmap, m) {
       py::arg("map"), py::arg("hand_pose"), py::arg("velocity"), py::kw_only(), py::arg("object_pose") = py::none(),
       py::arg("gravity") = py::make_tuple(0.0, 0.0, -1.0), py::arg("init_orientation") = py::none(), py::arg("candidates") = 0,
       py::arg("w4") = server::RatingWeights{}.w4, py::arg("w5") = server::RatingWeights{}.w5,
-      py::arg("w6") = server::RatingWeights{}.w6, py::arg("scene") = py::none(),
+      py::arg("w6") = server::RatingWeights{}.w6, py::arg("scene") = py::none(), py::arg("weight") = "safe",
+      py::arg("min_weight") = 0.0,
       "Rate the target grasp pose for a hand at hand_pose (world) moving at velocity (m/s), in process (thesis 4.3.1), "
-      "as `graspmap query --json` prints it");
+      "as `graspmap query --json` prints it. f3 and min_weight (N) use weight: \"safe\" (the map's liftable promise, "
+      "safe_weight) or \"max\" (max_weight, the thesis's f3)");
 }

@@ -280,14 +280,16 @@ Local ToObjectFrame(const RateRequest& r) {
 
 // Rates scratch.candidates (rows) in place: raw criteria, then the normalisations of eq.
 // 4.14 over the candidate set, then lambda (eq. 4.13).
-// f3 uses the weight along the request's gravity (ServedMap::WeightAlong).
-void Rate(const ServedMap& map, const Local& l, const GravityCylinder& c, const RatingWeights& w,
+// f3 uses the weight of `kind` along the request's gravity (ServedMap::WeightAlong):
+// safe_weight by default, so that a fixture is guided to grasps the map promises as
+// liftable (issue 39); kMax is the thesis's f3.
+void Rate(const ServedMap& map, const Local& l, const GravityCylinder& c, const RatingWeights& w, WeightKind kind,
           std::vector<RatedPose>& candidates, WeightScratch& scratch) {
   const auto& d = map.data();
   const auto F = static_cast<std::size_t>(d.num_fingers);
   double max_q = 0.0, max_z = 0.0, max_m = 0.0;
   for (auto& rp : candidates) {
-    rp.weight = map.WeightAlong(rp.row, -l.up, scratch);
+    rp.weight = map.WeightAlong(rp.row, -l.up, kind, scratch);
     max_q = std::max(max_q, static_cast<double>(d.epsilon[rp.row]));
     max_m = std::max(max_m, rp.weight);
     double z = 0.0;
@@ -344,6 +346,7 @@ const char* ToString(RateReason r) {
     case RateReason::kOutsideMovingAway: return "outside_moving_away";
     case RateReason::kOutsideNotMoving: return "outside_not_moving";
     case RateReason::kNoValidPoses: return "no_valid_poses";
+    case RateReason::kBelowMinWeight: return "below_min_weight";
   }
   return "?";
 }
@@ -501,7 +504,9 @@ bool ServedMap::CollidesWithScene(std::uint32_t row, const LocalScene& scene, We
   return hits(sc.X_PL, HandBound(sc.X_PL, sc.link_bounds_P), Eigen::Vector3d::Zero());
 }
 
-double ServedMap::ComputeWeight(std::uint32_t row, const Eigen::Vector3d& gravity_O, WeightScratch& sc) const {
+const char* ToString(WeightKind kind) { return kind == WeightKind::kSafe ? "safe_weight" : "max_weight"; }
+
+double ServedMap::ComputeWeight(std::uint32_t row, const Eigen::Vector3d& gravity_O, WeightKind kind, WeightScratch& sc) const {
   Require(tree_.has_value(), "{}: the map has no /hand group (written before schema 5); rebuild it with graspmap build for "
           "weights along another gravity", file_.string());
   Require(row < data_.num_poses(), "{}: pose row {} of {}", file_.string(), row, data_.num_poses());
@@ -543,19 +548,25 @@ double ServedMap::ComputeWeight(std::uint32_t row, const Eigen::Vector3d& gravit
     }
   }
   pipeline::ShareTorqueLimits(sc.contacts, sc.contact_dofs);
-  pipeline::ShootRayTorqueLimited(sc.contacts, grasp_, pipeline::GravityDirection(gravity_O), ray_, sc.ray, sc.result);
+  // The safe weight is the map's (store/SCHEMA.md): Alg. 6 at mu / friction_safety.
+  pipeline::GraspParams grasp = grasp_;
+  if (Served(kind) == WeightKind::kSafe && data_.attrs.friction_safety > 1.0) grasp.mu /= data_.attrs.friction_safety;
+  pipeline::ShootRayTorqueLimited(sc.contacts, grasp, pipeline::GravityDirection(gravity_O), ray_, sc.ray, sc.result);
   return sc.result.status == pipeline::RayStatus::kNotForceClosure ? 0.0 : sc.result.t;
 }
 
-double ServedMap::WeightAlong(std::uint32_t row, const Eigen::Vector3d& gravity_O, WeightScratch& sc) const {
-  if (!tree_ || 1.0 + gravity_O.dot(stored_cylinder_.up_O) < kSameDirection) return data_.max_weight[row];
+double ServedMap::WeightAlong(std::uint32_t row, const Eigen::Vector3d& gravity_O, WeightKind kind, WeightScratch& sc) const {
+  kind = Served(kind);
+  if (!tree_ || 1.0 + gravity_O.dot(stored_cylinder_.up_O) < kSameDirection)
+    return kind == WeightKind::kSafe ? data_.safe_weight[row] : data_.max_weight[row];
   std::shared_ptr<const WeightCache> seen = weights_.load();
   std::shared_ptr<WeightTable> table;
   for (const auto& t : *seen)
-    if (1.0 - gravity_O.dot(t->gravity_O) < kSameDirection) table = t;
+    if (t->kind == kind && 1.0 - gravity_O.dot(t->gravity_O) < kSameDirection) table = t;
   if (!table) {
     table = std::make_shared<WeightTable>();
     table->gravity_O = gravity_O;
+    table->kind = kind;
     table->weight = std::make_unique<std::atomic<float>[]>(data_.num_poses());
     for (std::size_t i = 0; i < data_.num_poses(); ++i) table->weight[i].store(std::numeric_limits<float>::quiet_NaN());
     auto next = std::make_shared<WeightCache>(seen->begin() + (seen->size() >= kWeightCache ? 1 : 0), seen->end());
@@ -565,7 +576,7 @@ double ServedMap::WeightAlong(std::uint32_t row, const Eigen::Vector3d& gravity_
   // Stored as f32 like max_weight; two requests may compute a row at once, to the same value.
   float w = table->weight[row].load(std::memory_order_relaxed);
   if (std::isnan(w)) {
-    w = static_cast<float>(ComputeWeight(row, gravity_O, sc));
+    w = static_cast<float>(ComputeWeight(row, gravity_O, kind, sc));
     table->weight[row].store(w, std::memory_order_relaxed);
   }
   return w;
@@ -716,6 +727,7 @@ GraspView ViewGrasp(const ServedMap& map, std::uint32_t row) {
   g.orientation = d.orientation[row];
   g.epsilon = d.epsilon[row];
   g.max_weight = d.max_weight[row];
+  if (d.has_safe_weight()) g.safe_weight = d.safe_weight[row];
   for (std::size_t f = 0; f < F; ++f) {
     const std::size_t k = row * F + f;
     g.region_size_sum += d.region_size[k];
@@ -731,6 +743,7 @@ GraspView ViewGrasp(const ServedMap& map, std::uint32_t row) {
 RateResult RateTargetPose(const ServedMap& map, const RateRequest& request, RateScratch& scratch) {
   Validate(request);
   RateResult result;
+  result.weight_kind = map.Served(request.weight_kind);
   const auto& d = map.data();
   const Local l = ToObjectFrame(request);
   const GravityCylinder c = map.Cylinder(l.up);
@@ -775,7 +788,16 @@ RateResult RateTargetPose(const ServedMap& map, const RateRequest& request, Rate
     result.reason = RateReason::kNoValidPoses;
     return result;
   }
-  Rate(map, l, c, request.weights, scratch.candidates, scratch.weight);
+  Rate(map, l, c, request.weights, result.weight_kind, scratch.candidates, scratch.weight);
+  if (request.min_weight > 0.0) {
+    const std::size_t before = scratch.candidates.size();
+    std::erase_if(scratch.candidates, [&](const RatedPose& rp) { return rp.weight < request.min_weight; });
+    result.below_min_weight = before - scratch.candidates.size();
+    if (scratch.candidates.empty()) {
+      result.reason = RateReason::kBelowMinWeight;
+      return result;
+    }
+  }
   if (request.scene) {
     // Best first; the first max(1, max_candidates) whose hand stays clear of the scene
     // are the answer, and those before them that meet it are counted.
@@ -848,7 +870,8 @@ NearResult GraspsNear(const ServedMap& map, const RateRequest& request, RateScra
   result.distance = (l.p_msr - map.VoxelCenter(v)).norm();
   scratch.candidates.clear();
   AddVoxelPoses(d, v, scratch.candidates);
-  Rate(map, l, map.Cylinder(l.up), request.weights, scratch.candidates, scratch.weight);
+  result.weight_kind = map.Served(request.weight_kind);
+  Rate(map, l, map.Cylinder(l.up), request.weights, result.weight_kind, scratch.candidates, scratch.weight);
   // The user's filters: weight, approach direction, fingers.
   if (request.min_weight > 0.0 || request.approach_cone_W || request.required_fingers != 0) {
     const Eigen::Matrix3d R_OW = request.X_WO.linear().transpose();

@@ -222,8 +222,17 @@ RateRequest CommonFromProto(const Request& r) {
   RequireRequest(r.max_candidates() <= 100000, "max_candidates = {}; need 0..100000", r.max_candidates());
   q.max_candidates = static_cast<int>(r.max_candidates());
   if (r.has_scene()) q.scene = FromProto(r.scene());
+  if (r.has_min_weight_n()) q.min_weight = r.min_weight_n();
+  switch (r.weight()) {
+    case pb::WEIGHT_KIND_UNSPECIFIED:
+    case pb::SAFE_WEIGHT: q.weight_kind = WeightKind::kSafe; break;
+    case pb::MAX_WEIGHT: q.weight_kind = WeightKind::kMax; break;
+    default: RequireRequest(false, "weight = {}; need SAFE_WEIGHT (1) or MAX_WEIGHT (2)", static_cast<int>(r.weight()));
+  }
   return q;
 }
+
+pb::WeightKind ToProto(WeightKind kind) { return kind == WeightKind::kSafe ? pb::SAFE_WEIGHT : pb::MAX_WEIGHT; }
 
 RateRequest FromProto(const pb::RateTargetPoseRequest& r) {
   RateRequest q = CommonFromProto(r);
@@ -242,6 +251,7 @@ void ToProto(const ServedMap& map, const RatedPose& rp, pb::GraspRecord* g) {
   ToProto(PoseOfRow(map, Eigen::Isometry3d::Identity(), v.row), g->mutable_x_ot());
   g->set_epsilon(v.epsilon);
   g->set_max_weight_n(v.max_weight);
+  if (!std::isnan(v.safe_weight)) g->set_safe_weight_n(v.safe_weight);
   for (const auto& c : v.contacts) {
     auto* out = g->add_contacts();
     out->set_finger(map.data().attrs.finger_names[c.finger]);
@@ -278,6 +288,7 @@ pb::Reason ToProto(RateReason r) {
     case RateReason::kOutsideMovingAway: return pb::OUTSIDE_MOVING_AWAY;
     case RateReason::kOutsideNotMoving: return pb::OUTSIDE_NOT_MOVING;
     case RateReason::kNoValidPoses: return pb::NO_VALID_POSES;
+    case RateReason::kBelowMinWeight: return pb::BELOW_MIN_WEIGHT;
   }
   return pb::REASON_UNSPECIFIED;
 }
@@ -291,6 +302,8 @@ void Rate(const MapRegistry& registry, const pb::RateTargetPoseRequest& request,
   response->set_reason(ToProto(r.reason));
   response->set_candidate_count(static_cast<std::uint32_t>(r.candidate_count));
   response->set_scene_skipped(static_cast<std::uint32_t>(r.scene_skipped));
+  response->set_weight_used(ToProto(r.weight_kind));
+  response->set_below_min_weight(static_cast<std::uint32_t>(r.below_min_weight));
   ToProto(r.p_o_W, response->mutable_p_o_w());
   ToProto(r.p_out_W, response->mutable_p_out_w());
   if (r.reason == RateReason::kTargetFound) {
@@ -402,7 +415,6 @@ class Service final : public pb::GraspMap::Service {
     return Handle(options_, context, [&] {
       const auto m = FindMap(registry_, request->map_id());
       RateRequest q = CommonFromProto(*request);
-      if (request->has_min_weight_n()) q.min_weight = request->min_weight_n();
       if (request->has_approach_cone()) {
         const Eigen::Vector3d axis = FromProto(request->approach_cone().axis_w(), "approach_cone.axis_W");
         const double deg = request->approach_cone().max_angle_deg();
@@ -418,6 +430,7 @@ class Service final : public pb::GraspMap::Service {
       }
       thread_local RateScratch scratch;
       const NearResult r = server::GraspsNear(*m, q, scratch);
+      response->set_weight_used(ToProto(r.weight_kind));
       if (r.voxel < 0) return;
       response->set_scene_skipped(static_cast<std::uint32_t>(r.scene_skipped));
       response->set_voxel(static_cast<std::uint32_t>(r.voxel));

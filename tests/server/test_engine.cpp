@@ -92,6 +92,59 @@ TEST(Engine, WeightsAndTheCurrentTargetsRank) {
   EXPECT_TRUE(RateTargetPose(map, q, scratch).ranked.empty());
 }
 
+// f3 and min_weight use safe_weight, the map's liftable promise, by default (issue 39);
+// max_weight on request; a map without safe_weight serves max_weight and says so.
+TEST(Engine, TheRatingUsesTheSafeWeightAndMinWeight) {
+  store::MapData d = SyntheticMap();
+  d.attrs.friction_safety = 1.5;
+  d.safe_weight.resize(d.num_poses());
+  for (std::size_t i = 0; i < d.num_poses(); ++i) d.safe_weight[i] = 0.5f * d.max_weight[i] + static_cast<float>(i);
+  const ServedMap map("test", "synthetic.h5", d);
+  RateScratch scratch;
+  RateRequest q = Approach();
+  const RateResult safe = RateTargetPose(map, q, scratch);
+  ASSERT_EQ(safe.reason, RateReason::kTargetFound);
+  EXPECT_EQ(safe.weight_kind, WeightKind::kSafe);
+  double most = 0.0;
+  for (const auto& rp : safe.ranked) {
+    EXPECT_EQ(rp.weight, static_cast<double>(d.safe_weight[rp.row])) << rp.row;
+    most = std::max(most, rp.weight);
+  }
+  for (const auto& rp : safe.ranked)  // eq. 4.14 over the safe weights
+    EXPECT_NEAR(rp.terms.f3, 2.0 * std::numbers::pi * (most - rp.weight) / most, kFloatWeight) << rp.row;
+  q.weight_kind = WeightKind::kMax;
+  const RateResult max = RateTargetPose(map, q, scratch);
+  EXPECT_EQ(max.weight_kind, WeightKind::kMax);
+  for (const auto& rp : max.ranked) EXPECT_EQ(rp.weight, static_cast<double>(d.max_weight[rp.row])) << rp.row;
+  // min_weight between the candidates' safe weights: only those holding it remain.
+  q.weight_kind = WeightKind::kSafe;
+  std::vector<double> weights;
+  for (const auto& rp : safe.ranked) weights.push_back(rp.weight);
+  std::sort(weights.begin(), weights.end());
+  ASSERT_GE(weights.size(), 2u);
+  ASSERT_LT(weights.front(), weights.back());
+  q.min_weight = 0.5 * (weights.front() + weights.back());
+  const RateResult some = RateTargetPose(map, q, scratch);
+  ASSERT_EQ(some.reason, RateReason::kTargetFound);
+  EXPECT_GE(some.target.weight, q.min_weight);
+  for (const auto& rp : some.ranked) EXPECT_GE(rp.weight, q.min_weight);
+  EXPECT_GE(some.below_min_weight, 1u);
+  EXPECT_EQ(some.below_min_weight + some.ranked.size(), safe.ranked.size());
+  q.min_weight = weights.back() + 1.0;
+  const RateResult none = RateTargetPose(map, q, scratch);
+  EXPECT_EQ(none.reason, RateReason::kBelowMinWeight);
+  EXPECT_STREQ(ToString(none.reason), "below_min_weight");
+  EXPECT_EQ(none.below_min_weight, none.candidate_count);
+  // GraspsNear takes the same weight.
+  RateRequest near_q = Approach();
+  near_q.X_WE.translation() = map.VoxelCenter(d.voxel[1]);
+  const NearResult near = GraspsNear(map, near_q, scratch);
+  EXPECT_EQ(near.weight_kind, WeightKind::kSafe);
+  for (const auto& rp : near.ranked) EXPECT_EQ(rp.weight, static_cast<double>(d.safe_weight[rp.row]));
+  // Without safe_weight (maps before schema 6): max_weight, said.
+  EXPECT_EQ(RateTargetPose(Map(), Approach(), scratch).weight_kind, WeightKind::kMax);
+}
+
 TEST(Engine, ReasonsOutsideTheMap) {
   const ServedMap map = Map();
   RateScratch scratch;
@@ -245,8 +298,8 @@ TEST(Engine, MapsWithoutHandServeTheStoredWeight) {
   ASSERT_FALSE(map.has_hand());
   WeightScratch sc;
   const Eigen::Vector3d sideways(1.0, 0.0, 0.0);
-  EXPECT_EQ(map.WeightAlong(0, sideways, sc), static_cast<double>(map.data().max_weight[0]));
-  EXPECT_EQ(test::ErrorOf([&] { map.ComputeWeight(0, sideways, sc); }),
+  EXPECT_EQ(map.WeightAlong(0, sideways, WeightKind::kSafe, sc), static_cast<double>(map.data().max_weight[0]));
+  EXPECT_EQ(test::ErrorOf([&] { map.ComputeWeight(0, sideways, WeightKind::kSafe, sc); }),
             "synthetic.h5: the map has no /hand group (written before schema 5); rebuild it with graspmap build for "
             "weights along another gravity");
   RateScratch scratch;

@@ -96,8 +96,31 @@ check("graspmap query --candidates text", q.returncode == 0 and "rank" in q.stdo
 # recomputed from the map's /hand, against `graspmap plan --gravity` at the same pose with
 # the seed the build used (`map pose` prints it), within 1 %. The map's own gravity gives
 # the stored weight back.
-check("the map's gravity serves the stored weight", all(c.grasp.weight_N == c.grasp.max_weight_N for c in res.candidates)
-      and res.grasp.weight_N == res.grasp.max_weight_N, str(res.grasp)[:200])
+# f3 uses the map's liftable promise, safe_weight, unless the request asks for max_weight
+# (issue 39); the reply says which.
+check("the map's gravity serves the stored weight", all(c.grasp.weight_N == c.grasp.safe_weight_N for c in res.candidates)
+      and res.grasp.weight_N == res.grasp.safe_weight_N and res.grasp.HasField("safe_weight_N")
+      and res.grasp.safe_weight_N < res.grasp.max_weight_N and res.weight_used == pb.SAFE_WEIGHT, str(res)[:300])
+as_max = graspmap_client.approach_request(pb, MAP)
+as_max.weight = pb.MAX_WEIGHT
+as_max.max_candidates = 4
+res_max = stub.RateTargetPose(as_max, timeout=30)
+check("weight = MAX_WEIGHT serves max_weight", res_max.weight_used == pb.MAX_WEIGHT
+      and all(c.grasp.weight_N == c.grasp.max_weight_N for c in res_max.candidates), str(res_max)[:300])
+# min_weight_N filters RateTargetPose's candidates: the target then holds at least it,
+# and a bound above every candidate answers BELOW_MIN_WEIGHT.
+floor = sorted(c.grasp.weight_N for c in res.candidates)[len(res.candidates) // 2] if res.candidates else 0.0
+heavy = graspmap_client.approach_request(pb, MAP)
+heavy.min_weight_N = floor
+heavy.max_candidates = 4
+res_heavy = stub.RateTargetPose(heavy, timeout=30)
+heavier = graspmap_client.approach_request(pb, MAP)
+heavier.min_weight_N = 1e5
+res_heavier = stub.RateTargetPose(heavier, timeout=30)
+check("RateTargetPose min_weight_N", floor > 0 and res_heavy.reason == pb.TARGET_FOUND and res_heavy.grasp.weight_N >= floor
+      and all(c.grasp.weight_N >= floor for c in res_heavy.candidates) and res_heavy.below_min_weight > 0
+      and res_heavier.reason == pb.BELOW_MIN_WEIGHT and res_heavier.below_min_weight == res_heavier.candidate_count,
+      f"floor {floor}: {str(res_heavy)[:200]} / {str(res_heavier)[:200]}")
 sideways = graspmap_client.approach_request(pb, MAP)
 sideways.gravity_W.x, sideways.gravity_W.y, sideways.gravity_W.z = 0.6, 0.0, -0.8
 sideways.max_candidates = 4
@@ -132,13 +155,13 @@ for c in side_candidates:
                          "--plan-seed", str(pj["plan_seed"]), "--gravity", "0.6,0,-0.8", "--json"], env=env,
                         capture_output=True, text=True, timeout=120)
     plj = json.loads(pl.stdout) if pl.returncode == 0 else {}
-    planned = (plj.get("max_weight_N") or {}).get("torque_limited")
+    planned = (plj.get("max_weight_N") or {}).get("safe")  # the served weight is safe_weight by default
     planned = float("nan") if planned is None else planned
     rel = abs(c.grasp.weight_N - planned) / max(planned, 1e-9)
     worst = max(worst, rel if rel == rel else float("inf"))
     compared += 1
 check("weight under another gravity matches graspmap plan --gravity within 1 %", compared >= 5 and worst <= 0.01
-      and any(abs(c.grasp.weight_N - c.grasp.max_weight_N) > 0.02 * c.grasp.max_weight_N for c in side_candidates),
+      and any(abs(c.grasp.weight_N - c.grasp.safe_weight_N) > 0.02 * c.grasp.safe_weight_N for c in side_candidates),
       f"compared {compared}, worst relative difference {worst:.2e}; " +
       str([(c.grasp.weight_N, c.grasp.max_weight_N) for c in side_candidates]))
 print(f"weight under gravity (0.6, 0, -0.8) against graspmap plan --gravity: {compared} poses, worst relative difference {worst:.2e}")
@@ -217,7 +240,9 @@ for name, mutate, expect in [
         ("unset object pose", lambda r: r.X_WO.q.Clear(), "X_WO.q has norm 0"),
         ("zero gravity", lambda r: r.gravity_W.Clear(), "gravity_W = (0, 0, 0); need a non-zero vector"),
         ("negative weight", lambda r: setattr(r, "w5", -1.0), "w5 = -1; need 0..1000000"),
-        ("empty map id", lambda r: setattr(r, "map_id", ""), "map_id is empty")]:
+        ("empty map id", lambda r: setattr(r, "map_id", ""), "map_id is empty"),
+        ("unknown weight kind", lambda r: setattr(r, "weight", 7), "weight = 7; need SAFE_WEIGHT (1) or MAX_WEIGHT (2)"),
+        ("negative min weight", lambda r: setattr(r, "min_weight_N", -2.0), "min_weight_N = -2; need 0..1000000")]:
     c, d = bad(mutate)
     check(f"INVALID_ARGUMENT {name}", c == grpc.StatusCode.INVALID_ARGUMENT and expect in d, f"{c} {d}")
 c, d = bad(lambda r: setattr(r, "map_id", "nope"))

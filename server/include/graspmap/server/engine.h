@@ -2,6 +2,7 @@
 // The query engine of the server (thesis 4.3.1, 4.3.3): maps in memory, the online rating
 // of target grasp poses, and the grasps near a pose. No gRPC in here: the service
 // (service.h) is a thin adapter over these functions. Depends on store/ (and core) only.
+#include <limits>
 #include <cstdint>
 #include <filesystem>
 #include <atomic>
@@ -107,6 +108,12 @@ struct WeightScratch {
   std::vector<int> cluster_planes, cluster_boxes;
 };
 
+// Which of a pose's weights the rating and its filters use (issue 39): safe_weight, the
+// map's liftable promise (Alg. 6 at mu / friction_safety), or max_weight (Alg. 6 at mu,
+// the thesis's f3).
+enum class WeightKind { kSafe, kMax };
+const char* ToString(WeightKind kind);
+
 // One map as served: the stored data plus what the rating derives from it once.
 class ServedMap {
  public:
@@ -137,13 +144,17 @@ class ServedMap {
   // Whether the map has /hand (schema 5): the weight under another gravity and the hand's
   // geometry need it.
   bool has_hand() const { return tree_.has_value(); }
+  // The weight kind a request for `kind` gets: kMax when the map has no safe_weight
+  // (written before schema 6).
+  WeightKind Served(WeightKind kind) const { return data_.has_safe_weight() ? kind : WeightKind::kMax; }
   // The torque-limited weight (N, Alg. 6) pose `row` holds along gravity_O (unit, object
-  // frame): the stored max_weight for the map's own gravity; else computed from the
-  // stored contacts, normals and q_goal with the /hand kinematics (each row once per
-  // direction, cached); the stored max_weight when the map has no /hand.
-  double WeightAlong(std::uint32_t row, const Eigen::Vector3d& gravity_O, WeightScratch& scratch) const;
+  // frame), of kind Served(kind) (safe: at mu / friction_safety): the stored value for
+  // the map's own gravity; else computed from the stored contacts, normals and q_goal
+  // with the /hand kinematics (each row once per direction and kind, cached); the stored
+  // value when the map has no /hand.
+  double WeightAlong(std::uint32_t row, const Eigen::Vector3d& gravity_O, WeightKind kind, WeightScratch& scratch) const;
   // The same, computed now, never cached (tests and benchmarks).
-  double ComputeWeight(std::uint32_t row, const Eigen::Vector3d& gravity_O, WeightScratch& scratch) const;
+  double ComputeWeight(std::uint32_t row, const Eigen::Vector3d& gravity_O, WeightKind kind, WeightScratch& scratch) const;
   // Whether pose `row`'s hand meets the scene (see Scene). Throws MapPreconditionError
   // naming the file for a map without /hand.
   bool CollidesWithScene(std::uint32_t row, const LocalScene& scene, WeightScratch& scratch) const;
@@ -176,6 +187,7 @@ class ServedMap {
   // last few directions; published like the cylinders (lock-free snapshots).
   struct WeightTable {
     Eigen::Vector3d gravity_O;
+    WeightKind kind = WeightKind::kMax;
     std::unique_ptr<std::atomic<float>[]> weight;
   };
   using WeightCache = std::vector<std::shared_ptr<WeightTable>>;
@@ -211,13 +223,17 @@ struct RateRequest {
   int max_candidates = 0;  // ranked candidates to return besides the target
   std::optional<std::pair<std::uint32_t, std::uint32_t>> current;  // (voxel, orientation)
   std::optional<Scene> scene;  // skip candidates whose hand meets it
-  // GraspsNear only: poses that fail these are left out (after rating).
-  double min_weight = 0.0;  // N along the request's gravity
+  // f3's weight and min_weight's (a map without safe_weight serves kMax).
+  WeightKind weight_kind = WeightKind::kSafe;
+  // Poses that fail these are left out (after rating); RateTargetPose takes min_weight,
+  // GraspsNear all three.
+  double min_weight = 0.0;  // N along the request's gravity, of weight_kind
   std::optional<std::pair<Eigen::Vector3d, double>> approach_cone_W;  // unit axis, max angle (rad) of the hand's approach axis
   std::uint32_t required_fingers = 0;  // finger bits every pose must use
 };
 
-enum class RateReason { kTargetFound, kOutsideMovingAway, kOutsideNotMoving, kNoValidPoses };
+// kBelowMinWeight: the approach's candidates exist, but none holds min_weight.
+enum class RateReason { kTargetFound, kOutsideMovingAway, kOutsideNotMoving, kNoValidPoses, kBelowMinWeight };
 const char* ToString(RateReason r);
 
 struct RatingTerms {
@@ -227,13 +243,15 @@ struct RatingTerms {
 struct RatedPose {
   std::uint32_t row = 0;  // pose row of the map
   double lambda = 0.0;
-  double weight = 0.0;  // N the pose holds along the request's gravity (f3's input)
+  double weight = 0.0;  // N the pose holds along the request's gravity (f3's input), of the result's weight kind
   RatingTerms terms;
   int rank = 0;  // 1 = best
 };
 
 struct RateResult {
   RateReason reason = RateReason::kNoValidPoses;
+  WeightKind weight_kind = WeightKind::kSafe;  // the kind f3 used
+  std::size_t below_min_weight = 0;            // candidates left out by min_weight
   RatedPose target;
   Eigen::Isometry3d X_WT = Eigen::Isometry3d::Identity();
   std::size_t candidate_count = 0;
@@ -266,6 +284,7 @@ RateResult RateTargetPose(const ServedMap& map, const RateRequest& request, Rate
 // The valid poses of the voxel nearest X_WE's position (or, when it has none, of its
 // nearest valid voxel), rated as RateTargetPose rates candidates, best first.
 struct NearResult {
+  WeightKind weight_kind = WeightKind::kSafe;  // the kind f3 and min_weight used
   std::int64_t voxel = -1;
   double distance = 0.0;
   std::vector<RatedPose> ranked;
@@ -291,6 +310,7 @@ struct GraspContactView {
 struct GraspView {
   std::uint32_t row = 0, voxel = 0, orientation = 0;
   double epsilon = 0.0, max_weight = 0.0;   // N along the map's gravity
+  double safe_weight = std::numeric_limits<double>::quiet_NaN();  // N along the map's gravity; NaN before schema 6
   std::uint32_t region_size_sum = 0;        // over every finger, grasp or not
   std::vector<GraspContactView> contacts;   // the grasp fingers, in finger order
   std::span<const float> q_goal;            // the map's joints (into the map's data)

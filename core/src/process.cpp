@@ -7,6 +7,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cerrno>
 #include <chrono>
 #include <cstring>
@@ -18,6 +19,44 @@
 extern char** environ;
 
 namespace graspmap {
+namespace {
+
+// The children RunProcess waits for, for KillRunningChildren (0: a free slot). Lock-free
+// atomics, so that a signal handler may read them.
+constexpr int kChildSlots = 64;
+std::atomic<pid_t> g_children[kChildSlots];
+static_assert(std::atomic<pid_t>::is_always_lock_free);
+
+// Holds the child's pid in a slot for its lifetime.
+class ChildSlot {
+ public:
+  explicit ChildSlot(pid_t pid) {
+    for (auto& slot : g_children) {
+      pid_t free = 0;
+      if (slot.compare_exchange_strong(free, pid)) {
+        slot_ = &slot;
+        return;
+      }
+    }
+  }
+  ~ChildSlot() {
+    if (slot_) slot_->store(0);
+  }
+  ChildSlot(const ChildSlot&) = delete;
+  ChildSlot& operator=(const ChildSlot&) = delete;
+
+ private:
+  std::atomic<pid_t>* slot_ = nullptr;
+};
+
+}  // namespace
+
+void KillRunningChildren() {
+  for (auto& slot : g_children) {
+    const pid_t pid = slot.load();
+    if (pid > 0) ::kill(pid, SIGKILL);
+  }
+}
 
 ProcessResult RunProcess(const std::vector<std::string>& argv, double timeout_seconds) {
   Require(!argv.empty(), "RunProcess: no program given");
@@ -50,6 +89,7 @@ ProcessResult RunProcess(const std::vector<std::string>& argv, double timeout_se
     ::close(pipe_fd[0]);
     Fail("{}: cannot start: {}", argv[0], std::strerror(spawned));
   }
+  const ChildSlot slot(pid);
   ProcessResult r;
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_seconds);
   char buffer[4096];

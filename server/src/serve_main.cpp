@@ -3,6 +3,8 @@
 // a test runs ldd on it). `graspmap serve ARGS` runs this program with the same ARGS.
 #include <pthread.h>
 #include <signal.h>
+#include <sys/prctl.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
@@ -15,6 +17,7 @@
 
 #include "graspmap/core/error.h"
 #include "graspmap/core/paths.h"
+#include "graspmap/core/process.h"
 #include "graspmap/server/engine.h"
 #include "graspmap/server/service.h"
 #include "graspmap/store/map_file.h"
@@ -63,14 +66,27 @@ int CheckMapFile(const std::string& file) {
 
 // Serves until SIGTERM or SIGINT (graceful: calls in flight finish, up to 5 s); SIGHUP
 // rereads every map file (on error the previous maps stay served).
+// SIGTERM or SIGINT during start-up: the running map check goes too, then the default.
+extern "C" void EndStartUp(int sig) {
+  KillRunningChildren();
+  ::signal(sig, SIG_DFL);
+  ::raise(sig);
+}
+
 int Serve(const ServeFlags& f) {
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGHUP);
+  // Start-up (the token, the map checks) keeps SIGTERM and SIGINT at their default, so
+  // that they end a start-up that waits (issue 43, finding 9); SIGHUP waits for the
+  // serving loop, which rereads the maps. SIGTERM and SIGINT are blocked just before
+  // gRPC starts its threads, so that only sigwait below sees them.
+  sigset_t hup, signals;
+  sigemptyset(&hup);
+  sigaddset(&hup, SIGHUP);
+  pthread_sigmask(SIG_BLOCK, &hup, nullptr);
+  signals = hup;
   sigaddset(&signals, SIGTERM);
   sigaddset(&signals, SIGINT);
-  // Blocked before gRPC starts its threads, so that only sigwait below sees them.
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  ::signal(SIGTERM, EndStartUp);
+  ::signal(SIGINT, EndStartUp);
   // Every map file is first read by `graspmap-serve --check-map FILE` in a child process,
   // so that a file that crashes or hangs the HDF5 reader (a replaced file before a
   // SIGHUP) cannot take the server down.
@@ -95,6 +111,9 @@ int Serve(const ServeFlags& f) {
   if (!IsLocalAddress(f.listen) && f.tls_cert.empty())
     fmt::print(stderr, "graspmap serve: warning: {} accepts connections from other machines without TLS: requests and any "
                "token travel in clear text (give --tls-cert and --tls-key)\n", f.listen);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  ::signal(SIGTERM, SIG_DFL);  // now only sigwait sees them
+  ::signal(SIGINT, SIG_DFL);
   RunningServer running(registry, options);
   std::vector<std::string> ids;
   for (const auto& m : *registry.maps()) ids.push_back(fmt::format("{} ({} poses, {:.1f} MB)", m->id(), m->data().num_poses(),
@@ -151,7 +170,12 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   try {
     app.parse(argc, argv);
-    if (!f.check_map.empty()) return graspmap::server::CheckMapFile(f.check_map);
+    if (!f.check_map.empty()) {
+      // A check dies with the server that started it (a SIGTERM during start-up).
+      ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+      if (::getppid() == 1) return 1;  // the server is already gone
+      return graspmap::server::CheckMapFile(f.check_map);
+    }
     return graspmap::server::Serve(f);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);

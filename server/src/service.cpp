@@ -1,13 +1,21 @@
 // The gRPC adapter: proto <-> engine structs, validation at the edge, one status mapping.
 #include "graspmap/server/service.h"
 
+#include <fcntl.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <sys/un.h>
+#include <unistd.h>
+
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <numbers>
 #include <sstream>
@@ -417,6 +425,9 @@ class Service final : public pb::GraspMap::Service {
       RateRequest q = CommonFromProto(*request);
       if (request->has_approach_cone()) {
         const Eigen::Vector3d axis = FromProto(request->approach_cone().axis_w(), "approach_cone.axis_W");
+        // Checked before it is normalised: 1e200 would overflow to a zero axis.
+        RequireRequest(axis.cwiseAbs().maxCoeff() <= 1e6, "approach_cone.axis_W = ({}, {}, {}); need coordinates within +-1e+06",
+                       axis.x(), axis.y(), axis.z());
         const double deg = request->approach_cone().max_angle_deg();
         RequireFiniteField(deg, "approach_cone.max_angle_deg");
         q.approach_cone_W = std::pair{axis.norm() > 0.0 ? Eigen::Vector3d(axis.normalized()) : axis, deg * std::numbers::pi / 180.0};
@@ -461,13 +472,61 @@ class Service final : public pb::GraspMap::Service {
 };
 
 
-std::string ReadPem(const std::string& file, const char* what) {
+// A PEM file holding a block of `kind` ("CERTIFICATE", or "PRIVATE KEY" for any key):
+// swapped or garbage files are named here, not as a failed listen (issue 43, finding 13).
+std::string ReadPem(const std::string& file, const char* what, std::string_view kind) {
   std::ifstream in(file, std::ios::binary);
   Require(static_cast<bool>(in), "{} {}: cannot read", what, file);
   std::stringstream text;
   text << in.rdbuf();
-  Require(text.str().find("-----BEGIN") != std::string::npos, "{} {}: not a PEM file", what, file);
-  return text.str();
+  const std::string pem = text.str();
+  Require(pem.find("-----BEGIN") != std::string::npos, "{} {}: not a PEM file", what, file);
+  bool found = false;
+  for (std::size_t at = pem.find("-----BEGIN "); at != std::string::npos && !found; at = pem.find("-----BEGIN ", at + 1)) {
+    const auto end = pem.find("-----", at + 11);
+    if (end == std::string::npos) break;
+    const std::string_view label(pem.data() + at + 11, end - at - 11);
+    found = kind == "PRIVATE KEY" ? label.ends_with("PRIVATE KEY") : label == kind;
+  }
+  Require(found, "{} {}: a PEM file without a {} block{}", what, file, kind,
+          pem.find("PRIVATE KEY-----") != std::string::npos && kind == "CERTIFICATE" ? " (it holds a private key: are --tls-cert and --tls-key swapped?)"
+          : pem.find("BEGIN CERTIFICATE") != std::string::npos && kind == "PRIVATE KEY" ? " (it holds a certificate: are --tls-cert and --tls-key swapped?)"
+                                                                                        : "");
+  return pem;
+}
+
+// A --listen address gRPC can bind: unix:PATH, or HOST:PORT with the port given
+// (without one gRPC binds 443). unix-abstract: is refused: its name would be shown wrong
+// and it has no file whose permissions guard it.
+void CheckListenAddress(const std::string& listen) {
+  Require(listen.rfind("unix-abstract:", 0) != 0, "--listen {}: abstract unix sockets are not supported; use unix:PATH", listen);
+  if (listen.rfind("unix:", 0) == 0) {
+    Require(listen.size() > 5, "--listen {}: need unix:PATH", listen);
+    // gRPC replaces a socket file in its way, so a second server would take the path from
+    // a live one (issue 43, finding 8): refuse when one answers there. A stale socket
+    // (connection refused) is replaced, as after a crash.
+    const std::string path = listen.substr(5);
+    sockaddr_un address{};
+    address.sun_family = AF_UNIX;
+    Require(path.size() < sizeof(address.sun_path), "--listen {}: a path of {} bytes; need fewer than {}", listen, path.size(),
+            sizeof(address.sun_path));
+    std::memcpy(address.sun_path, path.data(), path.size());
+    struct stat st {};
+    if (::lstat(path.c_str(), &st) == 0 && S_ISSOCK(st.st_mode)) {
+      const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+      const bool live = fd >= 0 && ::connect(fd, reinterpret_cast<const sockaddr*>(&address), sizeof(address)) == 0;
+      if (fd >= 0) ::close(fd);
+      Require(!live, "--listen {}: a server already answers on this socket; stop it or choose another path", listen);
+    }
+    return;
+  }
+  const auto colon = listen.rfind(':');
+  const bool bracketed = !listen.empty() && listen.front() == '[';
+  Require(colon != std::string::npos && (!bracketed || colon > listen.find(']')),
+          "--listen {}: need HOST:PORT (port 0: any free port) or unix:PATH", listen);
+  const std::string port = listen.substr(colon + 1);
+  Require(!port.empty() && port.size() <= 5 && port.find_first_not_of("0123456789") == std::string::npos && std::stoi(port) <= 65535,
+          "--listen {}: port \"{}\"; need 0..65535", listen, port);
 }
 
 std::shared_ptr<grpc::ServerCredentials> Credentials(const ServeOptions& o) {
@@ -477,9 +536,9 @@ std::shared_ptr<grpc::ServerCredentials> Credentials(const ServeOptions& o) {
   }
   Require(!o.tls_cert_file.empty() && !o.tls_key_file.empty(), "TLS needs both --tls-cert and --tls-key");
   grpc::SslServerCredentialsOptions ssl;
-  ssl.pem_key_cert_pairs.push_back({ReadPem(o.tls_key_file, "--tls-key"), ReadPem(o.tls_cert_file, "--tls-cert")});
+  ssl.pem_key_cert_pairs.push_back({ReadPem(o.tls_key_file, "--tls-key", "PRIVATE KEY"), ReadPem(o.tls_cert_file, "--tls-cert", "CERTIFICATE")});
   if (!o.tls_client_ca_file.empty()) {
-    ssl.pem_root_certs = ReadPem(o.tls_client_ca_file, "--tls-client-ca");
+    ssl.pem_root_certs = ReadPem(o.tls_client_ca_file, "--tls-client-ca", "CERTIFICATE");
     ssl.client_certificate_request = GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY;
   }
   return grpc::SslServerCredentials(ssl);
@@ -488,10 +547,31 @@ std::shared_ptr<grpc::ServerCredentials> Credentials(const ServeOptions& o) {
 }  // namespace
 
 std::string ReadTokenFile(const std::string& file, const char* flag) {
-  std::ifstream in(file);
-  Require(static_cast<bool>(in), "{} {}: cannot read", flag, file);
-  std::string token;
-  std::getline(in, token);
+  // A regular file of bounded size (issue 43, finding 9): a FIFO would block start-up
+  // forever and /dev/zero read until memory ran out. Opened without blocking, then
+  // checked on the descriptor, so that the file checked is the file read.
+  constexpr off_t kMaxTokenFile = 64 * 1024;
+  const int fd = ::open(file.c_str(), O_RDONLY | O_NONBLOCK | O_NOCTTY | O_CLOEXEC);
+  Require(fd >= 0, "{} {}: cannot read: {}", flag, file, std::strerror(errno));
+  struct stat st {};
+  const bool stated = ::fstat(fd, &st) == 0;
+  if (!stated || !S_ISREG(st.st_mode) || st.st_size > kMaxTokenFile) {
+    ::close(fd);
+    Require(stated, "{} {}: cannot stat: {}", flag, file, std::strerror(errno));
+    Require(S_ISREG(st.st_mode), "{} {}: not a regular file; need a file holding the token", flag, file);
+    Fail("{} {}: {} bytes; need a file of at most {} bytes holding the token", flag, file, st.st_size, kMaxTokenFile);
+  }
+  std::string text(static_cast<std::size_t>(st.st_size), '\0');
+  std::size_t got = 0;
+  while (got < text.size()) {
+    const ssize_t n = ::read(fd, text.data() + got, text.size() - got);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) break;
+    got += static_cast<std::size_t>(n);
+  }
+  ::close(fd);
+  text.resize(got);
+  std::string token = text.substr(0, text.find('\n'));
   const auto b = token.find_first_not_of(" \t\r"), e = token.find_last_not_of(" \t\r");
   token = b == std::string::npos ? std::string() : token.substr(b, e - b + 1);
   Require(token.size() >= 16 && token.size() <= 4096, "{} {}: a token of {} characters; need 16..4096", flag, file,
@@ -515,6 +595,7 @@ struct RunningServer::Impl {
 RunningServer::RunningServer(MapRegistry& registry, const ServeOptions& options)
     : impl_(std::make_unique<Impl>(registry, options)) {
   Require(options.max_threads >= 4 && options.max_threads <= 100000, "--max-threads = {}; need 4..100000", options.max_threads);
+  CheckListenAddress(options.listen);
   const auto credentials = Credentials(options);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -534,8 +615,22 @@ RunningServer::RunningServer(MapRegistry& registry, const ServeOptions& options)
   builder.RegisterService(&impl_->service);
   impl_->server = builder.BuildAndStart();
   const bool unix_socket = options.listen.rfind("unix:", 0) == 0;
-  Require(impl_->server != nullptr && (unix_socket || port_ > 0), "cannot listen on {} (address in use or invalid?)",
-          options.listen);
+  if (impl_->server == nullptr || (!unix_socket && port_ == 0)) {
+    // With TLS, the address or the key pair: bind the address alone to tell which.
+    bool address_ok = false;
+    if (!options.tls_cert_file.empty() && !unix_socket) {
+      grpc::ServerBuilder probe;
+      probe.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+      int probe_port = 0;
+      probe.AddListeningPort(options.listen, grpc::InsecureServerCredentials(), &probe_port);
+      auto bound = probe.BuildAndStart();
+      address_ok = bound != nullptr && probe_port > 0;
+      if (bound) bound->Shutdown();
+    }
+    Require(!address_ok, "cannot listen on {} with TLS: --tls-key {} does not match --tls-cert {}, or one of them cannot be used",
+            options.listen, options.tls_key_file, options.tls_cert_file);
+    Fail("cannot listen on {} (address in use or invalid?)", options.listen);
+  }
   const auto colon = options.listen.rfind(':');
   address_ = unix_socket ? options.listen : fmt::format("{}:{}", options.listen.substr(0, colon), port_);
   impl_->server->GetHealthCheckService()->SetServingStatus(true);

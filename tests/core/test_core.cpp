@@ -4,9 +4,12 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <chrono>
+#include <csignal>
 #include <filesystem>
 #include <limits>
 #include <random>
+#include <thread>
 
 #include <fmt/format.h>
 
@@ -303,6 +306,22 @@ TEST(RunProcess, ExitCodesSignalsTimeoutsAndOutput) {
   const ProcessResult loud = RunProcess({"/bin/sh", "-c", "head -c 1000000 /dev/zero"}, 10.0);
   EXPECT_TRUE(loud.ok());
   EXPECT_EQ(loud.output.size(), kMaxProcessOutput);
+}
+
+// KillRunningChildren (a server's start-up signal handler) ends the children RunProcess
+// waits for, from another thread, long before their timeout.
+TEST(RunProcess, RunningChildrenCanBeKilled) {
+  ProcessResult slow;
+  std::thread waiting([&] { slow = RunProcess({"/bin/sleep", "30"}, 60.0); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const auto t0 = std::chrono::steady_clock::now();
+  KillRunningChildren();
+  waiting.join();
+  EXPECT_EQ(slow.signal, SIGKILL);
+  EXPECT_FALSE(slow.timed_out);
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 5.0);
+  KillRunningChildren();  // none left: nothing to do
+  EXPECT_TRUE(RunProcess({"/bin/true"}, 10.0).ok());
 }
 
 // SplitMix64 seeded with 0 gives the published reference sequence (Vigna's splitmix64.c).

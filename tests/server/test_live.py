@@ -217,6 +217,12 @@ filtered.required_fingers.append("pinky")
 st, msg = code(lambda: stub.GraspsNear(filtered, timeout=5))
 check("an unknown required finger is INVALID_ARGUMENT naming it", st == grpc.StatusCode.INVALID_ARGUMENT
       and 'required_fingers: "pinky" is not a finger of map' in msg, msg)
+huge_cone = pb.GraspsNearRequest()
+huge_cone.CopyFrom(near)
+huge_cone.approach_cone.axis_W.x, huge_cone.approach_cone.max_angle_deg = 1e200, 30.0
+st, msg = code(lambda: stub.GraspsNear(huge_cone, timeout=5))
+check("an approach-cone axis of 1e200 is refused, not read as (0, 0, 0)", st == grpc.StatusCode.INVALID_ARGUMENT
+      and "approach_cone.axis_W = (1e+200, 0, 0); need coordinates within +-1e+06" in msg, msg)
 check("Ping", code(lambda: stub.Ping(pb.PingRequest(), timeout=5))[0] == grpc.StatusCode.OK, "")
 
 health = hrpc.HealthStub(channel).Check(hpb.HealthCheckRequest(), timeout=5)
@@ -349,5 +355,41 @@ out, err = server.communicate(timeout=20)
 check("SIGTERM stops gracefully", server.returncode == 0 and "stopping" in out, f"rc {server.returncode}: {out[-200:]} {err[-200:]}")
 check("the damaged file was refused by its check", "reload failed, still serving the previous maps" in err
       and "refused: its check" in err and "damaged HDF5 metadata" in err, err[-600:])
+
+# Issue 43, finding 9: SIGTERM during start-up ends it, and the map check it waits for
+# goes too (it was blocked for the whole start-up: a slow check kept the server alive up
+# to --map-check-timeout). The check is caught and stopped so that start-up waits.
+slow = tmp / "slow_start.h5"
+shutil.copy(tmp / "map.h5", slow)
+caught, ended, check_state = None, None, ""
+for attempt in range(5):
+    starting = subprocess.Popen([EXE, "serve", "--map", str(slow), "--listen", "127.0.0.1:0"], env=env,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while time.time() - t0 < 10 and caught is None and starting.poll() is None:
+        found = subprocess.run(["pgrep", "-f", "--", f"--check-map {slow}"], capture_output=True, text=True).stdout.split()
+        if found:
+            try:
+                os.kill(int(found[0]), signal.SIGSTOP)
+                caught = int(found[0])
+            except ProcessLookupError:  # it finished first: try again
+                break
+    t1 = time.time()
+    starting.send_signal(signal.SIGTERM)
+    try:
+        starting.communicate(timeout=10)
+        ended = time.time() - t1
+    except subprocess.TimeoutExpired:
+        starting.kill()
+        starting.communicate()
+    if caught is not None:
+        time.sleep(0.5)
+        stat = pathlib.Path(f"/proc/{caught}/stat")
+        check_state = stat.read_text().split()[2] if stat.exists() else "gone"
+        if check_state not in ("Z", "gone"):
+            os.kill(caught, signal.SIGKILL)
+        break
+check("SIGTERM during start-up ends it and its map check", caught is not None and ended is not None and ended < 3.0
+      and check_state in ("Z", "gone"), f"check {caught}, ended after {ended} s, check state {check_state}")
 
 finish()

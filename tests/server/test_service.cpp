@@ -5,6 +5,12 @@
 #include <gtest/gtest.h>
 #include <grpcpp/grpcpp.h>
 
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <sys/un.h>
+
+#include <cstring>
+
 #include <fstream>
 #include <numbers>
 #include <random>
@@ -277,6 +283,27 @@ TEST(Service, TokenTlsReloadAndUnixSockets) {
     EXPECT_TRUE(IsLocalAddress(o.listen));
     EXPECT_TRUE(IsLocalAddress("127.0.0.1:50051"));
     EXPECT_FALSE(IsLocalAddress("0.0.0.0:50051"));
+    // Issue 43, finding 8: a second server on the path of a live one is refused, and the
+    // first keeps its socket.
+    EXPECT_EQ(test::ErrorOf([&] { RunningServer second(registry, o); }),
+              "--listen " + o.listen + ": a server already answers on this socket; stop it or choose another path");
+    EXPECT_TRUE(rate(*stub, "").ok());
+  }
+  {
+    // A stale socket file (bound, then closed: its server gone) is replaced, as after a crash.
+    const auto stale = dir / "stale.sock";
+    const int fd = ::socket(AF_UNIX, SOCK_STREAM, 0);
+    sockaddr_un address{};
+    address.sun_family = AF_UNIX;
+    std::strncpy(address.sun_path, stale.c_str(), sizeof(address.sun_path) - 1);
+    ASSERT_EQ(::bind(fd, reinterpret_cast<const sockaddr*>(&address), sizeof(address)), 0);
+    ::close(fd);
+    ASSERT_TRUE(std::filesystem::is_socket(stale));
+    ServeOptions o;
+    o.listen = "unix:" + stale.string();
+    RunningServer server(registry, o);
+    auto stub = pb::GraspMap::NewStub(grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+    EXPECT_TRUE(rate(*stub, "").ok());
   }
   // A CA, and a server and a client certificate it signs (EC keys: quick to make).
   const std::string script =
@@ -311,10 +338,54 @@ TEST(Service, TokenTlsReloadAndUnixSockets) {
   ServeOptions bad = o;
   bad.tls_key_file = (dir / "san.txt").string();
   EXPECT_THAT(test::ErrorOf([&] { RunningServer s(registry, bad); }), testing::HasSubstr("san.txt: not a PEM file"));
+  // Issue 43, finding 13: TLS problems are named, not reported as a failed listen.
+  ServeOptions swapped = o;
+  std::swap(swapped.tls_cert_file, swapped.tls_key_file);
+  swapped.listen = "127.0.0.1:0";
+  EXPECT_THAT(test::ErrorOf([&] { RunningServer s(registry, swapped); }),
+              testing::HasSubstr("server.pem: a PEM file without a PRIVATE KEY block (it holds a certificate: are --tls-cert and "
+                                 "--tls-key swapped?)"));
+  ServeOptions mismatched = o;
+  mismatched.tls_key_file = (dir / "client.key").string();
+  mismatched.listen = "127.0.0.1:0";
+  EXPECT_THAT(test::ErrorOf([&] { RunningServer s(registry, mismatched); }),
+              testing::HasSubstr("with TLS: --tls-key " + mismatched.tls_key_file + " does not match --tls-cert " +
+                                 mismatched.tls_cert_file));
+  for (const auto& [listen, message] :
+       {std::pair<std::string, std::string>{"127.0.0.1", "--listen 127.0.0.1: need HOST:PORT (port 0: any free port) or unix:PATH"},
+        {"127.0.0.1:http", "--listen 127.0.0.1:http: port \"http\"; need 0..65535"},
+        {"127.0.0.1:70000", "--listen 127.0.0.1:70000: port \"70000\"; need 0..65535"},
+        {"[::1]", "--listen [::1]: need HOST:PORT"},
+        {"unix-abstract:graspmap", "--listen unix-abstract:graspmap: abstract unix sockets are not supported; use unix:PATH"}}) {
+    ServeOptions l;
+    l.listen = listen;
+    EXPECT_THAT(test::ErrorOf([&] { RunningServer s(registry, l); }), testing::HasSubstr(message)) << listen;
+  }
 }
 
 // Issue 22 item 18: calls beyond the thread budget are refused with RESOURCE_EXHAUSTED,
 // and the server answers again once they close.
+// Issue 43, finding 9: the token file must be a regular file of bounded size; a FIFO kept
+// start-up waiting forever and /dev/zero read until bad_alloc.
+TEST(Service, TokenFilesAreBoundedRegularFiles) {
+  const auto dir = test::FreshDir("token_files");
+  test::WriteFile(dir / "token", "0123456789abcdef-secret\nignored second line\n");
+  EXPECT_EQ(ReadTokenFile((dir / "token").string()), "0123456789abcdef-secret");
+  test::WriteFile(dir / "short", "abc\n");
+  EXPECT_EQ(test::ErrorOf([&] { ReadTokenFile((dir / "short").string()); }),
+            fmt::format("--token-file {}: a token of 3 characters; need 16..4096", (dir / "short").string()));
+  const auto fifo = dir / "fifo";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  EXPECT_EQ(test::ErrorOf([&] { ReadTokenFile(fifo.string()); }),
+            fmt::format("--token-file {}: not a regular file; need a file holding the token", fifo.string()));
+  EXPECT_EQ(test::ErrorOf([&] { ReadTokenFile("/dev/zero"); }),
+            "--token-file /dev/zero: not a regular file; need a file holding the token");
+  test::WriteFile(dir / "big", std::string(70000, 'x'));
+  EXPECT_EQ(test::ErrorOf([&] { ReadTokenFile((dir / "big").string()); }),
+            fmt::format("--token-file {}: 70000 bytes; need a file of at most 65536 bytes holding the token", (dir / "big").string()));
+  EXPECT_THAT(test::ErrorOf([&] { ReadTokenFile((dir / "missing").string()); }), testing::HasSubstr("cannot read: No such file"));
+}
+
 TEST(Service, StreamsBeyondTheThreadBudgetAreRefused) {
   const auto dir = test::FreshDir("service_threads");
   store::WriteMap(SyntheticMap(), dir / "synthetic.h5");

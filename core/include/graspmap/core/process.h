@@ -19,6 +19,10 @@ inline constexpr std::size_t kMaxProcessOutput = 64 * 1024;
 // up to timeout_seconds before killing it. Throws Error only when it cannot be started.
 ProcessResult RunProcess(const std::vector<std::string>& argv, double timeout_seconds);
 
+// Kills every child RunProcess is waiting for (SIGKILL). Async-signal-safe: for a signal
+// handler that ends the caller, so that no child outlives it.
+void KillRunningChildren();
+
 // "exit code 1", "signal 11 (Segmentation fault)", "no answer within 60 s (killed)".
 std::string DescribeEnd(const ProcessResult& r, double timeout_seconds);
 

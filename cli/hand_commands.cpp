@@ -210,7 +210,9 @@ void Workspace(const WorkspaceFlags& flags) {
   for (const auto& warning : hands::ConvergenceWarnings(model, ws)) fmt::print(stderr, "graspmap: warning: {}\n", warning);
   const char* outcome = cached.outcome == hands::CacheOutcome::kHit            ? "hit"
                         : cached.outcome == hands::CacheOutcome::kRebuiltStale ? "rebuilt (stale)"
-                                                                                : "built";
+                        : cached.outcome == hands::CacheOutcome::kRebuiltUntrusted
+                            ? "rebuilt (the cache file was another user's or writable by others)"
+                            : "built";
   nlohmann::json fingers = nlohmann::json::array();
   for (std::size_t i = 0; i < ws.fingers.size(); ++i) {
     const auto& f = ws.fingers[i];

@@ -40,6 +40,13 @@ TempFile::TempFile(const std::filesystem::path& target) : target_(target) {
   Require(fd_ >= 0, "{}: cannot create a temporary file in {}: {}", target.string(), dir.string(), std::strerror(errno));
   path_ = std::filesystem::path(buffer.data());
   ::fchmod(fd_, 0644);
+  // An open-file-description lock held while this object lives, so that
+  // RemoveStaleTempFiles tells a live writer's temporary from a killed one's. (OFD locks
+  // and HDF5's flock on the same file do not interact.)
+  struct ::flock lock {};
+  lock.l_type = F_WRLCK;
+  lock.l_whence = SEEK_SET;
+  ::fcntl(fd_, F_OFD_SETLK, &lock);
 }
 
 TempFile::~TempFile() {
@@ -90,6 +97,27 @@ bool IsTempFileOf(const std::filesystem::path& candidate, const std::filesystem:
   for (std::size_t i = prefix.size(); i < name.size(); ++i)
     if (!std::isalnum(static_cast<unsigned char>(name[i]))) return false;
   return true;
+}
+
+int RemoveStaleTempFiles(const std::filesystem::path& target) {
+  int removed = 0;
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator(DirOf(target), ec)) {
+    if (!IsTempFileOf(e.path(), target)) continue;
+    const int fd = ::open(e.path().c_str(), O_RDWR | O_NOFOLLOW | O_CLOEXEC | O_NONBLOCK);
+    if (fd < 0) continue;
+    struct ::flock lock {};
+    lock.l_type = F_WRLCK;
+    lock.l_whence = SEEK_SET;
+    struct ::stat opened {}, named {};
+    // Ours to remove only when no writer holds it, and it is still the file we locked.
+    if (::fcntl(fd, F_OFD_SETLK, &lock) == 0 && ::fstat(fd, &opened) == 0 && ::lstat(e.path().c_str(), &named) == 0 &&
+        S_ISREG(named.st_mode) && opened.st_dev == named.st_dev && opened.st_ino == named.st_ino &&
+        ::unlink(e.path().c_str()) == 0)
+      ++removed;
+    ::close(fd);
+  }
+  return removed;
 }
 
 }  // namespace graspmap

@@ -1,6 +1,8 @@
 #include "graspmap/core/paths.h"
 
 #include <dlfcn.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <cstdlib>
 #include <vector>
@@ -64,11 +66,25 @@ std::filesystem::path CacheDir() {
   } else if (const char* home = std::getenv("HOME"); home != nullptr && *home != '\0') {
     dir = std::filesystem::path(home) / ".cache" / "graspmap";
   } else {
-    dir = std::filesystem::temp_directory_path() / "graspmap-cache";
+    // A per-user directory under the shared temp directory (issue 43, finding 12): one
+    // name for everyone let any user plant cache files for all.
+    dir = std::filesystem::temp_directory_path() / fmt::format("graspmap-cache-{}", static_cast<unsigned long>(::geteuid()));
   }
   std::error_code ec;
+  const bool existed = std::filesystem::is_directory(dir, ec);
   std::filesystem::create_directories(dir, ec);
   if (ec) Fail("{}: cannot create cache directory: {}", dir.string(), ec.message());
+  if (!existed) ::chmod(dir.c_str(), 0700);  // ours alone
+  // Caches are code-like input (a crafted one can crash a reader or mislead a plan): the
+  // directory must be ours and writable by no one else.
+  struct ::stat st {};
+  Require(::lstat(dir.c_str(), &st) == 0 && S_ISDIR(st.st_mode), "{}: the cache directory is not a directory (a symlink?)",
+          dir.string());
+  Require(st.st_uid == ::geteuid(), "{}: the cache directory belongs to user {}, not to you ({}); set GRASPMAP_CACHE_DIR to "
+          "a directory of your own", dir.string(), static_cast<unsigned long>(st.st_uid), static_cast<unsigned long>(::geteuid()));
+  Require((st.st_mode & (S_IWGRP | S_IWOTH)) == 0, "{}: the cache directory is writable by {} (mode {:o}); others could "
+          "plant cache files: chmod go-w it, or set GRASPMAP_CACHE_DIR to a directory of your own", dir.string(),
+          (st.st_mode & S_IWOTH) ? "everyone" : "its group", st.st_mode & 07777);
   return dir;
 }
 

@@ -4,13 +4,19 @@
 #include <poll.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <cerrno>
 #include <chrono>
+#include <cmath>
+#include <cstdlib>
 #include <cstring>
+#include <fstream>
+#include <limits>
+#include <string>
 
 #include <fmt/format.h>
 
@@ -117,6 +123,33 @@ ProcessResult RunProcess(const std::vector<std::string>& argv, double timeout_se
   if (WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
   if (WIFSIGNALED(status)) r.signal = WTERMSIG(status);
   return r;
+}
+
+double UsableMemoryBytes() {
+  double usable = std::numeric_limits<double>::infinity();
+  auto read_number = [](const char* file, const char* key) -> double {
+    std::ifstream in(file);
+    std::string word;
+    if (key == nullptr) {  // the file holds one number (or "max")
+      if (!(in >> word) || word == "max") return std::numeric_limits<double>::infinity();
+      return std::strtod(word.c_str(), nullptr);
+    }
+    std::string line;
+    while (std::getline(in, line))
+      if (line.rfind(key, 0) == 0) return 1024.0 * std::strtod(line.c_str() + std::strlen(key), nullptr);  // kB
+    return std::numeric_limits<double>::infinity();
+  };
+  usable = std::min(usable, read_number("/proc/meminfo", "MemAvailable:"));
+  const double limit = read_number("/sys/fs/cgroup/memory.max", nullptr);
+  if (std::isfinite(limit)) {
+    const double used = read_number("/sys/fs/cgroup/memory.current", nullptr);
+    usable = std::min(usable, std::isfinite(used) ? std::max(0.0, limit - used) : limit);
+  }
+  for (const int resource : {RLIMIT_AS, RLIMIT_DATA}) {
+    rlimit r{};
+    if (::getrlimit(resource, &r) == 0 && r.rlim_cur != RLIM_INFINITY) usable = std::min(usable, static_cast<double>(r.rlim_cur));
+  }
+  return usable;
 }
 
 std::string DescribeEnd(const ProcessResult& r, double timeout_seconds) {

@@ -412,6 +412,19 @@ CachedWorkspace LoadOrBuildWorkspace(const HandModel& model, const WorkspacePara
   result.file = WorkspaceCachePath(model, params, cache_dir);
   std::error_code ec;
   const bool exists = std::filesystem::exists(result.file, ec);
+  // A cache file someone else owns or may write is not read (issue 43, finding 12: its
+  // checksum is no signature, so a resealed file would be believed): rebuilt and
+  // replaced by ours.
+  struct ::stat st {};
+  const bool trusted = exists && ::lstat(result.file.c_str(), &st) == 0 && S_ISREG(st.st_mode) && st.st_uid == ::geteuid() &&
+                       (st.st_mode & (S_IWGRP | S_IWOTH)) == 0;
+  if (exists && !trusted) {
+    result.outcome = CacheOutcome::kRebuiltUntrusted;
+    result.workspace = BuildWorkspace(model, params);
+    std::filesystem::remove(result.file, ec);  // a symlink or directory in the way: the write below names it
+    result.workspace.digest = SaveWorkspace(result.workspace, result.file);
+    return result;
+  }
   if (exists && !force_rebuild) {
     HandWorkspace cached = LoadWorkspace(result.file);
     bool same_fingers = cached.fingers.size() == model.fingers().size();

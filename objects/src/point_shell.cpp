@@ -10,6 +10,7 @@
 #include <nanoflann.hpp>
 
 #include "graspmap/core/error.h"
+#include "graspmap/core/process.h"
 #include "graspmap/objects/object_model.h"
 
 namespace graspmap::objects {
@@ -76,6 +77,16 @@ PointShell SamplePointShell(const TriangleMesh& mesh, const ObjectParams& params
   Require(target >= 8, "point_spacing = {} m gives {} points on a surface of {} m^2; need a spacing small enough for >= 8 points",
           d, target, total);
   Require(target <= 5'000'000, "point_spacing = {} m gives {} points; need <= 5e6 (choose a coarser spacing)", d, target);
+  // Peak memory of the sampling and of the shell's per-point data, measured: 2.7-2.9 KB
+  // per point (`object info cylinder --radius 0.05 --height 0.1 --spacing 0.0005` and
+  // 0.0003: 342 MB for 117k points, 899 MB for 325k). Refused before the work when it
+  // would not fit (issue 43, finding 11: 4.7 M points ran 115 s into bad_alloc).
+  constexpr double kBytesPerShellPoint = 3000.0;
+  const double need = kBytesPerShellPoint * static_cast<double>(target), have = UsableMemoryBytes();
+  Require(need <= 0.8 * have,
+          "point_spacing = {} m gives {} points, which need about {:.1f} GB; this process may use {:.1f} GB (available memory, "
+          "cgroup and rlimit): choose a coarser spacing",
+          d, target, need / 1e9, have / 1e9);
 
   // Area-weighted candidates; one seeded stream, consumed in triangle order.
   std::mt19937_64 rng(params.seed * 0x9E3779B97F4A7C15ull + 0x5851F42D4C957F2Dull);

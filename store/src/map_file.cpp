@@ -1034,7 +1034,9 @@ Compression WriteMap(const MapData& m, const std::filesystem::path& path, const 
   if (c == Compression::kBlosc)
     Require(BloscAvailable(), "{}: blosc compression asked for, but the HDF5 blosc filter plugin (id 32001) is not "
             "available; install hdf5-filter-plugin-blosc-serial or use deflate", path.string());
-  // A fresh exclusive temporary beside the target, renamed over it when complete.
+  // A fresh exclusive temporary beside the target, renamed over it when complete; those
+  // of writers killed before (kill -9 during a repack) go first.
+  RemoveStaleTempFiles(path);
   TempFile tmp(path);
   {
     tmp.CheckStillOurs();

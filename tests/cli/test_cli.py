@@ -76,6 +76,15 @@ r = run("object", "info", "cylinder", "--json")
 j = json.loads(r.stdout)
 check("object info", abs(j["bbox"]["size"][2] - 0.1245) < 1e-9 and j["watertight"] and j["point_count"] > 1000, r.stdout[:300])
 check("object cylinder", abs(j["inscribed_cylinder"]["r_c"] - 0.025) < 1e-4, str(j["inscribed_cylinder"]))
+# Issue 43, finding 11: a point shell that would not fit in memory is refused up front
+# (here under a 2 GB address-space limit), not after minutes in bad_alloc.
+import resource
+big = subprocess.run([EXE, "object", "info", "cylinder", "--radius", "0.05", "--height", "0.1", "--spacing", "0.0001"],
+                     capture_output=True, text=True, timeout=60,
+                     preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30)))
+check("a point shell too big for memory is refused before the work", big.returncode == 1
+      and "point_spacing = 0.0001 m gives 2923457 points, which need about 8.8 GB; this process may use" in big.stderr
+      and "choose a coarser spacing" in big.stderr, big.stderr[-400:])
 r = run("object", "info", "cylinder", "--radius", "0.03", "--height", "0.1", "--mass", "0.5", "--json")
 j = json.loads(r.stdout)
 check("object flags", abs(j["bbox"]["size"][0] - 0.06) < 1e-9 and j["mass"] == 0.5, r.stdout[:300])

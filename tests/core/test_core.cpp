@@ -1,7 +1,9 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <sys/resource.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -9,6 +11,8 @@
 #include <filesystem>
 #include <limits>
 #include <random>
+#include <cstdlib>
+#include <optional>
 #include <thread>
 
 #include <fmt/format.h>
@@ -17,6 +21,7 @@
 #include "graspmap/core/distance_transform.h"
 #include "graspmap/core/error.h"
 #include "graspmap/core/hash.h"
+#include "graspmap/core/paths.h"
 #include "graspmap/core/inscribed_cylinder.h"
 #include "graspmap/core/mesh.h"
 #include "graspmap/core/mesh_file.h"
@@ -290,6 +295,94 @@ TEST(TempFile, ExclusiveRemovedOnFailureAndChecked) {
   EXPECT_EQ(test::ReadFile(dir / "victim"), "precious");
   EXPECT_EQ(test::ReadFile(target), "two");
   EXPECT_THAT(test::ErrorOf([&] { WriteFileAtomically(dir / "missing" / "x", "y"); }), testing::HasSubstr("does not exist"));
+}
+
+// Issue 43, finding 13: a writer killed by SIGKILL (a map repack) leaves its temporary;
+// the next write of the target removes it, never a live writer's, a symlink or another
+// target's.
+TEST(TempFile, StaleTemporariesOfKilledWritersAreRemoved) {
+  const auto dir = test::FreshDir("tempfile_stale");
+  const auto target = dir / "map.h5";
+  // A killed writer: a child that makes a temporary and dies with SIGKILL.
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    TempFile t(target);
+    t.Write("partial");
+    ::kill(::getpid(), SIGKILL);
+  }
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  ASSERT_TRUE(WIFSIGNALED(status));
+  std::vector<std::filesystem::path> left;
+  for (const auto& e : std::filesystem::directory_iterator(dir))
+    if (IsTempFileOf(e.path(), target)) left.push_back(e.path());
+  ASSERT_EQ(left.size(), 1u);
+  test::WriteFile(dir / "victim", "precious");
+  std::filesystem::create_symlink(dir / "victim", dir / ".map.h5.tmp-link00");
+  test::WriteFile(dir / ".other.h5.tmp-abc123", "another target's");
+  {
+    TempFile live(target);  // a writer running now
+    EXPECT_EQ(RemoveStaleTempFiles(target), 1);
+    EXPECT_FALSE(std::filesystem::exists(left[0]));
+    EXPECT_TRUE(std::filesystem::exists(live.path()));
+    EXPECT_EQ(RemoveStaleTempFiles(target), 0);
+  }
+  EXPECT_EQ(test::ReadFile(dir / "victim"), "precious");
+  EXPECT_TRUE(std::filesystem::is_symlink(dir / ".map.h5.tmp-link00"));
+  EXPECT_TRUE(std::filesystem::exists(dir / ".other.h5.tmp-abc123"));
+}
+
+// Issue 43, finding 12: the cache directory is the user's own. Without HOME and XDG it is a
+// per-user 0700 directory under the temp directory; a directory others may write is
+// refused, naming it and what to do.
+TEST(CacheDir, IsTheUsersOwnAndWritableByNoOneElse) {
+  struct Env {
+    std::string name;
+    std::optional<std::string> value;
+    explicit Env(std::string n) : name(std::move(n)) {
+      if (const char* v = std::getenv(name.c_str())) value = v;
+    }
+    ~Env() {
+      if (value) ::setenv(name.c_str(), value->c_str(), 1);
+      else ::unsetenv(name.c_str());
+    }
+  } cache("GRASPMAP_CACHE_DIR"), xdg("XDG_CACHE_HOME"), home("HOME"), tmpdir("TMPDIR");
+  const auto dir = test::FreshDir("cache_dir");
+  ::setenv("TMPDIR", dir.c_str(), 1);
+  ::unsetenv("GRASPMAP_CACHE_DIR");
+  ::unsetenv("XDG_CACHE_HOME");
+  ::unsetenv("HOME");
+  const auto fallback = CacheDir();
+  EXPECT_EQ(fallback, dir / fmt::format("graspmap-cache-{}", static_cast<unsigned long>(::geteuid())));
+  struct ::stat st {};
+  ASSERT_EQ(::stat(fallback.c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 0777, 0700u);
+  const auto shared = dir / "shared";
+  std::filesystem::create_directories(shared);
+  ASSERT_EQ(::chmod(shared.c_str(), 0777), 0);
+  ::setenv("GRASPMAP_CACHE_DIR", shared.c_str(), 1);
+  EXPECT_EQ(test::ErrorOf([] { CacheDir(); }),
+            shared.string() + ": the cache directory is writable by everyone (mode 777); others could plant cache files: chmod "
+            "go-w it, or set GRASPMAP_CACHE_DIR to a directory of your own");
+  ASSERT_EQ(::chmod(shared.c_str(), 0755), 0);
+  EXPECT_EQ(CacheDir(), shared);
+}
+
+// UsableMemoryBytes sees an address-space limit (a child sets one: it stays there).
+TEST(RunProcess, UsableMemorySeesTheAddressSpaceLimit) {
+  EXPECT_GT(UsableMemoryBytes(), 0.0);
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    constexpr rlim_t kLimit = rlim_t{3} << 30;
+    const rlimit r{kLimit, kLimit};
+    const bool ok = ::setrlimit(RLIMIT_AS, &r) == 0 && UsableMemoryBytes() <= static_cast<double>(kLimit);
+    ::_exit(ok ? 0 : 1);
+  }
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
 }
 
 TEST(RunProcess, ExitCodesSignalsTimeoutsAndOutput) {

@@ -1,5 +1,7 @@
 // Finger workspaces: analytic 2R annulus, stored poses reproduce their voxels, convergence
 // of the sampling, thread-count independence, tip distance field, and the disk cache.
+#include <sys/stat.h>
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -176,13 +178,24 @@ TEST(WorkspaceCache, BuildHitAndRebuildOnChange) {
   EXPECT_EQ(fourth.workspace.hand_hash, changed.content_hash());
 }
 
-TEST(WorkspaceCache, UnreadableCacheIsAClearError) {
-  const auto dir = test::FreshDir("ws_cache_bad");
-  const auto sidecar = test::WritePlanarHand(dir);
-  const HandModel m = LoadHand(sidecar);
+// The planar test hand's 1 cm workspace, cached in a fresh directory.
+struct PlanarCache {
+  explicit PlanarCache(const char* name)
+      : dir(test::FreshDir(name)), m(LoadHand(test::WritePlanarHand(dir))), p(Params()), built(LoadOrBuildWorkspace(m, p, dir / "cache")) {}
+  static WorkspaceParams Params() {
+    WorkspaceParams p;
+    p.resolution = 0.01;
+    return p;
+  }
+  std::filesystem::path dir;
+  HandModel m;
   WorkspaceParams p;
-  p.resolution = 0.01;
-  const auto built = LoadOrBuildWorkspace(m, p, dir / "cache");
+  CachedWorkspace built;
+};
+
+TEST(WorkspaceCache, UnreadableCacheIsAClearError) {
+  const PlanarCache c("ws_cache_bad");
+  const auto& [dir, m, p, built] = c;
   std::string bytes = test::ReadFile(built.file);
   test::WriteFile(built.file, bytes.substr(0, bytes.size() / 2));
   EXPECT_THAT(test::ErrorOf([&] { LoadOrBuildWorkspace(m, p, dir / "cache"); }),
@@ -191,6 +204,21 @@ TEST(WorkspaceCache, UnreadableCacheIsAClearError) {
   EXPECT_THAT(test::ErrorOf([&] { LoadOrBuildWorkspace(m, p, dir / "cache"); }), HasSubstr("bad magic"));
   // --rebuild recovers.
   EXPECT_EQ(LoadOrBuildWorkspace(m, p, dir / "cache", true).outcome, CacheOutcome::kRebuiltStale);
+  EXPECT_EQ(LoadOrBuildWorkspace(m, p, dir / "cache").outcome, CacheOutcome::kHit);
+}
+
+// Issue 43, finding 12: a cache file writable by others (or another user's) is not read,
+// whatever its checksum says; it is rebuilt and replaced by one of ours.
+TEST(WorkspaceCache, CacheFilesOthersMayWriteAreNotTrusted) {
+  const PlanarCache c("ws_cache_untrusted");
+  const auto& [dir, m, p, built] = c;
+  ASSERT_EQ(::chmod(built.file.c_str(), 0666), 0);
+  const auto again = LoadOrBuildWorkspace(m, p, dir / "cache");
+  EXPECT_EQ(again.outcome, CacheOutcome::kRebuiltUntrusted);
+  EXPECT_EQ(again.workspace.digest, built.workspace.digest);
+  struct ::stat st {};
+  ASSERT_EQ(::stat(built.file.c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & (S_IWGRP | S_IWOTH), 0u);
   EXPECT_EQ(LoadOrBuildWorkspace(m, p, dir / "cache").outcome, CacheOutcome::kHit);
 }
 

@@ -38,4 +38,9 @@ void WriteFileAtomically(const std::filesystem::path& target, std::string_view b
 // digits), e.g. to remove those a killed writer left once no other writer can be running.
 bool IsTempFileOf(const std::filesystem::path& candidate, const std::filesystem::path& target);
 
+// Removes target's temporaries that no live TempFile holds (a killed writer's: each
+// TempFile holds a lock on its file while it lives); returns how many. Safe while other
+// writers of target run.
+int RemoveStaleTempFiles(const std::filesystem::path& target);
+
 }  // namespace graspmap

@@ -23,6 +23,13 @@ ProcessResult RunProcess(const std::vector<std::string>& argv, double timeout_se
 // handler that ends the caller, so that no child outlives it.
 void KillRunningChildren();
 
+// Bytes this process may still allocate, as far as the system says: the least of the
+// memory available now (/proc/meminfo MemAvailable), the cgroup's limit less its usage
+// (cgroup v2 memory.max) and the address-space and data limits (RLIMIT_AS, RLIMIT_DATA).
+// For refusing work up front whose estimated memory exceeds it, instead of ending in
+// bad_alloc after minutes. Infinity when nothing says.
+double UsableMemoryBytes();
+
 // "exit code 1", "signal 11 (Segmentation fault)", "no answer within 60 s (killed)".
 std::string DescribeEnd(const ProcessResult& r, double timeout_seconds);
 

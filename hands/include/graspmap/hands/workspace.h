@@ -251,7 +251,10 @@ TipDistanceField BuildTipDistanceField(const HandModel& model, int finger, const
 // the sample count was fixed.
 std::vector<std::string> ConvergenceWarnings(const HandModel& model, const HandWorkspace& workspace);
 
-enum class CacheOutcome { kHit, kBuiltMissing, kRebuiltStale, kBuiltNoCache };
+// kRebuiltUntrusted: the cache file was someone else's or writable by others, so it was
+// not read (its checksum detects damage, not a deliberate change: anyone who can write
+// the file can reseal it).
+enum class CacheOutcome { kHit, kBuiltMissing, kRebuiltStale, kBuiltNoCache, kRebuiltUntrusted };
 struct CachedWorkspace {
   HandWorkspace workspace;
   CacheOutcome outcome = CacheOutcome::kBuiltNoCache;

@@ -10,6 +10,7 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/support/server_interceptor.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -79,6 +80,44 @@ void Authenticate(const ServeOptions& options, const grpc::ServerContext* contex
     throw CallError{Failure::kUnauthenticated, it == metadata.end() ? "this server needs a token (metadata authorization: Bearer TOKEN)"
                                                                     : "the token is not this server's"};
 }
+
+// Every call of the services gRPC adds (health, reflection) needs the token too (issue
+// 43, finding 4: they answered without it, and token-less reflection streams held every
+// thread). Calls without it are cancelled as their metadata arrives, before any handler
+// can wait on them, so they hold no thread; the client sees CANCELLED (these handlers
+// cannot return UNAUTHENTICATED). Our own service's calls are checked by Handle.
+class TokenInterceptor final : public grpc::experimental::Interceptor {
+ public:
+  TokenInterceptor(grpc::experimental::ServerRpcInfo* info, const std::string* token) : info_(info), token_(token) {}
+  void Intercept(grpc::experimental::InterceptorBatchMethods* methods) override {
+    if (methods->QueryInterceptionHookPoint(grpc::experimental::InterceptionHookPoints::POST_RECV_INITIAL_METADATA)) {
+      const auto* metadata = methods->GetRecvInitialMetadata();
+      bool ok = false;
+      if (metadata) {
+        const auto it = metadata->find("authorization");
+        ok = it != metadata->end() && SameSecret(std::string_view(it->second.data(), it->second.size()), "Bearer " + *token_);
+      }
+      if (!ok) info_->server_context()->TryCancel();
+    }
+    methods->Proceed();
+  }
+
+ private:
+  grpc::experimental::ServerRpcInfo* info_;
+  const std::string* token_;
+};
+
+class TokenInterceptorFactory final : public grpc::experimental::ServerInterceptorFactoryInterface {
+ public:
+  explicit TokenInterceptorFactory(std::string token) : token_(std::move(token)) {}
+  grpc::experimental::Interceptor* CreateServerInterceptor(grpc::experimental::ServerRpcInfo* info) override {
+    if (std::string_view(info->method()).starts_with("/graspmap.v1.GraspMap/")) return nullptr;  // Handle checks these
+    return new TokenInterceptor(info, &token_);
+  }
+
+ private:
+  const std::string token_;
+};
 
 // Runs a handler and maps every failure to its status, here only: RequestError (request
 // conversion, the engine's checks of a request; the message names the field) is
@@ -464,7 +503,10 @@ class Service final : public pb::GraspMap::Service {
     });
   }
 
-  grpc::Status Ping(grpc::ServerContext*, const pb::PingRequest*, pb::PingResponse*) override { return grpc::Status::OK; }
+  // Ping needs the token like every call (issue 43, finding 4).
+  grpc::Status Ping(grpc::ServerContext* context, const pb::PingRequest*, pb::PingResponse*) override {
+    return Handle(options_, context, [] {});
+  }
 
  private:
   MapRegistry& registry_;
@@ -611,6 +653,11 @@ RunningServer::RunningServer(MapRegistry& registry, const ServeOptions& options)
   grpc::ResourceQuota quota("graspmap-serve");
   quota.SetMaxThreads(options.max_threads);
   builder.SetResourceQuota(quota);
+  if (!options.token.empty()) {
+    std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+    interceptors.push_back(std::make_unique<TokenInterceptorFactory>(options.token));
+    builder.experimental().SetInterceptorCreators(std::move(interceptors));
+  }
   builder.AddListeningPort(options.listen, credentials, &port_);
   builder.RegisterService(&impl_->service);
   impl_->server = builder.BuildAndStart();

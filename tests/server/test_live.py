@@ -356,6 +356,45 @@ check("SIGTERM stops gracefully", server.returncode == 0 and "stopping" in out, 
 check("the damaged file was refused by its check", "reload failed, still serving the previous maps" in err
       and "refused: its check" in err and "damaged HDF5 metadata" in err, err[-600:])
 
+# Issue 43, finding 4: with --token-file every service needs the token: Ping answers
+# UNAUTHENTICATED without it; health and reflection calls are cancelled as they arrive,
+# so that 64 token-less reflection streams hold no thread (with --max-threads 8) and a
+# call with the token still answers.
+TOKEN = "0123456789abcdef-live-token"
+(tmp / "token").write_text(TOKEN + "\n")
+guarded = subprocess.Popen([EXE, "serve", "--map", str(tmp / "map.h5"), "--listen", "127.0.0.1:0", "--token-file",
+                            str(tmp / "token"), "--max-threads", "8"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+gline = guarded.stdout.readline()
+gaddress = gline.split("listening on ")[1].split(";")[0].strip() if "listening on " in gline else ""
+gchannel = grpc.insecure_channel(gaddress)
+gstub = rpc.GraspMapStub(gchannel)
+auth = (("authorization", "Bearer " + TOKEN),)
+st, msg = code(lambda: gstub.Ping(pb.PingRequest(), timeout=5))
+check("Ping needs the token", st == grpc.StatusCode.UNAUTHENTICATED and "this server needs a token" in msg, f"{st} {msg}")
+st_h, _ = code(lambda: hrpc.HealthStub(gchannel).Check(hpb.HealthCheckRequest(), timeout=5))
+st_h_ok, _ = code(lambda: hrpc.HealthStub(gchannel).Check(hpb.HealthCheckRequest(), timeout=5, metadata=auth))
+st_r, _ = code(lambda: list(rrpc.ServerReflectionStub(gchannel).ServerReflectionInfo(
+    iter([rpb.ServerReflectionRequest(list_services="")]), timeout=5)))
+check("health and reflection need the token", st_h == grpc.StatusCode.CANCELLED and st_h_ok == grpc.StatusCode.OK
+      and st_r == grpc.StatusCode.CANCELLED, f"{st_h} {st_h_ok} {st_r}")
+
+
+def idle_requests():
+    time.sleep(30)  # a token-less client that keeps its stream open
+    yield rpb.ServerReflectionRequest(list_services="")
+
+
+streams = [rrpc.ServerReflectionStub(gchannel).ServerReflectionInfo(idle_requests(), timeout=20) for _ in range(64)]
+time.sleep(1.0)
+st_ok, _ = code(lambda: gstub.Ping(pb.PingRequest(), timeout=5, metadata=auth))
+rated = code(lambda: gstub.RateTargetPose(graspmap_client.approach_request(pb, MAP), timeout=5, metadata=auth))
+check("64 token-less reflection streams hold no thread", st_ok == grpc.StatusCode.OK and rated[0] == grpc.StatusCode.OK,
+      f"{st_ok} {rated}")
+for s_ in streams:
+    s_.cancel()
+guarded.send_signal(signal.SIGTERM)
+guarded.communicate(timeout=20)
+
 # Issue 43, finding 9: SIGTERM during start-up ends it, and the map check it waits for
 # goes too (it was blocked for the whole start-up: a slow check kept the server alive up
 # to --map-check-timeout). The check is caught and stopped so that start-up waits.

@@ -938,6 +938,37 @@ void CheckInChild(const MapRegistry::Checker& checker, const std::filesystem::pa
 }  // namespace
 
 void MapRegistry::Reload() {
+  std::unique_lock lock(reload_mutex_);
+  const std::uint64_t ticket = ++tickets_;
+  reload_done_.wait(lock, [&] { return !reload_running_; });
+  if (answered_ >= ticket) {  // a run that started after this call answered it
+    if (last_error_) std::rethrow_exception(last_error_);
+    return;
+  }
+  reload_running_ = true;
+  const std::uint64_t covers = tickets_;
+  lock.unlock();
+  std::exception_ptr error;
+  try {
+    ReloadNow();
+  } catch (...) {
+    error = std::current_exception();
+  }
+  lock.lock();
+  reload_running_ = false;
+  answered_ = covers;
+  last_error_ = error;
+  ++runs_;
+  reload_done_.notify_all();
+  if (error) std::rethrow_exception(error);
+}
+
+std::uint64_t MapRegistry::reloads_run() const {
+  std::lock_guard lock(reload_mutex_);
+  return runs_;
+}
+
+void MapRegistry::ReloadNow() {
   auto set = std::make_shared<Set>();
   for (const auto& e : entries_) {
     if (!checker_.command.empty()) CheckInChild(checker_, e.file);

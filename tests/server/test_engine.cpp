@@ -4,6 +4,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <cmath>
 #include <filesystem>
 #include <numbers>
@@ -345,6 +346,46 @@ TEST(MapRegistry, ChildChecksGuardEveryLoad) {
   checker.command = {"/nonexistent/checker"};
   EXPECT_THAT(test::ErrorOf([&] { MapRegistry({{"m", dir / "m.h5"}}, checker); }),
               testing::HasSubstr("/nonexistent/checker: cannot start"));
+}
+
+// Issue 43, finding 10: 16 concurrent reloads run one check at a time, and the calls that
+// arrive during a reload are all answered by one more (2 runs, not 16); a failed run's
+// error reaches every call it answered.
+TEST(MapRegistry, ConcurrentReloadsRunOneAtATime) {
+  const auto dir = test::FreshDir("registry_concurrent");
+  store::WriteMap(SyntheticMap(), dir / "m.h5");
+  // The checker notes how many checks run at once (a directory per running check).
+  MapChecker checker;
+  checker.command = {"/bin/sh", "-c",
+                     "d=\"$0.running.$$\"; mkdir \"$d\"; n=$(ls -d \"$0\".running.* | wc -l); echo $n >> \"$0.counts\"; "
+                     "sleep 0.3; rmdir \"$d\"; [ -e \"$0.fail\" ] && { echo broken; exit 3; }; exit 0"};
+  checker.timeout_seconds = 30.0;
+  MapRegistry registry({{"m", dir / "m.h5"}}, checker);
+  ASSERT_EQ(registry.reloads_run(), 1u);
+  std::filesystem::remove(dir / "m.h5.counts");
+  std::atomic<int> failures{0};
+  auto reload_all = [&](int n) {
+    std::vector<std::thread> threads;
+    for (int i = 0; i < n; ++i)
+      threads.emplace_back([&] {
+        try {
+          registry.Reload();
+        } catch (const Error&) {
+          ++failures;
+        }
+      });
+    for (auto& t : threads) t.join();
+  };
+  reload_all(16);
+  EXPECT_EQ(failures.load(), 0);
+  EXPECT_LE(registry.reloads_run(), 3u);  // the constructor's, the first call's, one for the rest
+  const std::string counts = test::ReadFile(dir / "m.h5.counts");
+  EXPECT_EQ(counts.find_first_not_of("1\n"), std::string::npos) << counts;  // never two checks at once
+  test::WriteFile(dir / "m.h5.fail", "");
+  const auto before = registry.reloads_run();
+  reload_all(8);
+  EXPECT_EQ(failures.load(), 8);  // every call hears of the failed run that answered it
+  EXPECT_LE(registry.reloads_run() - before, 2u);
 }
 
 }  // namespace

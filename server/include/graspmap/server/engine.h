@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <atomic>
 #include <memory>
+#include <condition_variable>
+#include <exception>
 #include <mutex>
 #include <optional>
 #include <span>
@@ -340,14 +342,27 @@ class MapRegistry {
   // Null when no map has this id.
   std::shared_ptr<const ServedMap> Find(const std::string& id) const;
   // Rereads all files (each checked by the checker first); on any failure, an exception of
-  // any kind included, keeps the current set and throws Error naming the file.
+  // any kind included, keeps the current set and throws Error naming the file. One reload
+  // runs at a time (issue 43, finding 10: 16 concurrent ones ran 16 checks and peaked at
+  // 18 x a map's memory): a call while one runs waits, and all such calls are answered by
+  // the one reload that starts after it, which reads the files as they are then.
   void Reload();
+  // Reloads run so far (for tests).
+  std::uint64_t reloads_run() const;
 
  private:
+  void ReloadNow();
   std::vector<Entry> entries_;
   Checker checker_;
   mutable std::mutex mutex_;
   std::shared_ptr<const Set> maps_;
+  // The reload queue: calls take tickets; a run answers every ticket issued before it
+  // started.
+  mutable std::mutex reload_mutex_;
+  std::condition_variable reload_done_;
+  bool reload_running_ = false;
+  std::uint64_t tickets_ = 0, answered_ = 0, runs_ = 0;
+  std::exception_ptr last_error_;
 };
 
 }  // namespace graspmap::server

@@ -313,6 +313,14 @@ TEST(Engine, MapsWithoutHandServeTheStoredWeight) {
 }
 
 
+// A map checker that is a shell script (the map's path is its $0).
+MapChecker ShellChecker(const std::string& script, double timeout_seconds) {
+  MapChecker checker;
+  checker.command = {"/bin/sh", "-c", script};
+  checker.timeout_seconds = timeout_seconds;
+  return checker;
+}
+
 // Issue 22 item 3: a file whose check crashes, hangs or fails in the child is refused with
 // what the child said, and the registry keeps serving the maps it had.
 TEST(MapRegistry, ChildChecksGuardEveryLoad) {
@@ -320,11 +328,10 @@ TEST(MapRegistry, ChildChecksGuardEveryLoad) {
   store::WriteMap(SyntheticMap(), dir / "m.h5");
   // The checker: a shell that crashes, hangs or fails when a marker file sits beside the
   // map (the map's path is its $0), and passes otherwise.
-  MapChecker checker;
-  checker.command = {"/bin/sh", "-c",
-                     "[ -e \"$0.segv\" ] && kill -SEGV $$; [ -e \"$0.hang\" ] && sleep 30; "
-                     "[ -e \"$0.fail\" ] && { echo 'graspmap: error: it is broken'; exit 3; }; exit 0"};
-  checker.timeout_seconds = 1.0;
+  MapChecker checker = ShellChecker(
+      "[ -e \"$0.segv\" ] && kill -SEGV $$; [ -e \"$0.hang\" ] && sleep 30; "
+      "[ -e \"$0.fail\" ] && { echo 'graspmap: error: it is broken'; exit 3; }; exit 0",
+      1.0);
   MapRegistry registry({{"m", dir / "m.h5"}}, checker);
   const auto before = registry.maps();
   ASSERT_EQ(before->size(), 1u);
@@ -355,11 +362,10 @@ TEST(MapRegistry, ConcurrentReloadsRunOneAtATime) {
   const auto dir = test::FreshDir("registry_concurrent");
   store::WriteMap(SyntheticMap(), dir / "m.h5");
   // The checker notes how many checks run at once (a directory per running check).
-  MapChecker checker;
-  checker.command = {"/bin/sh", "-c",
-                     "d=\"$0.running.$$\"; mkdir \"$d\"; n=$(ls -d \"$0\".running.* | wc -l); echo $n >> \"$0.counts\"; "
-                     "sleep 0.3; rmdir \"$d\"; [ -e \"$0.fail\" ] && { echo broken; exit 3; }; exit 0"};
-  checker.timeout_seconds = 30.0;
+  const MapChecker checker = ShellChecker(
+      "d=\"$0.running.$$\"; mkdir \"$d\"; n=$(ls -d \"$0\".running.* | wc -l); echo $n >> \"$0.counts\"; "
+      "sleep 0.3; rmdir \"$d\"; [ -e \"$0.fail\" ] && { echo broken; exit 3; }; exit 0",
+      30.0);
   MapRegistry registry({{"m", dir / "m.h5"}}, checker);
   ASSERT_EQ(registry.reloads_run(), 1u);
   std::filesystem::remove(dir / "m.h5.counts");

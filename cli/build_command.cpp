@@ -18,6 +18,7 @@
 #include "graspmap/jobs/mpi.h"
 #include "graspmap/objects/object_model.h"
 #include "graspmap/pipeline/map.h"
+#include "graspmap/server/engine.h"
 #include "graspmap/store/map_file.h"
 
 namespace graspmap::cli {
@@ -454,15 +455,21 @@ struct CheckFlags {
 void CheckMap(const CheckFlags& f) {
   store::ReadOptions options;
   options.allow_shard = true;
-  const store::MapData m = store::ReadMap(f.map, options);
+  store::MapData m = store::ReadMap(f.map, options);
   const bool digest = m.schema_version >= 4;
+  const int schema = m.schema_version;
+  const std::size_t poses = m.num_poses(), voxels = m.num_voxels();
+  const std::optional<store::ShardInfo> shard = m.shard;
+  // A full map is also built as the server serves it (its object against the grid, its
+  // /hand and grasp parameters), so that `map check` passes what `serve` serves.
+  if (!shard) const server::ServedMap served("check", f.map, std::move(m));
   if (f.json) {
-    PrintJson({{"map", f.map}, {"ok", true}, {"schema_version", m.schema_version}, {"poses", m.num_poses()},
-               {"voxels", m.num_voxels()}, {"shard", m.shard.has_value()}, {"content_digest_verified", digest}});
+    PrintJson({{"map", f.map}, {"ok", true}, {"schema_version", schema}, {"poses", poses}, {"voxels", voxels},
+               {"shard", shard.has_value()}, {"servable", !shard}, {"content_digest_verified", digest}});
     return;
   }
-  fmt::print("{}: ok (schema {}, {} valid poses, {} voxels{}; {})\n", f.map, m.schema_version, m.num_poses(), m.num_voxels(),
-             m.shard ? fmt::format(", shard {} of {}", m.shard->index, m.shard->count) : "",
+  fmt::print("{}: ok (schema {}, {} valid poses, {} voxels{}; {})\n", f.map, schema, poses, voxels,
+             shard ? fmt::format(", shard {} of {}", shard->index, shard->count) : ", servable",
              digest ? "content digest verified"
                     : "no content digest before schema 4: `graspmap map repack FILE FILE` rewrites it with one");
 }

@@ -25,6 +25,12 @@ constexpr double kSameDirection = 1e-9;     // gravity directions treated as equ
 constexpr double kCylinderSpacing = 0.003;  // m, samples on the stored mesh for other gravity
 constexpr std::size_t kCylinderCache = 8;
 constexpr std::size_t kWeightCache = 8;  // gravity directions whose per-row weights are kept
+// A served map's box is at most this big (m) and this far from the object's origin: a
+// hand's reach around an object is a few metres at most.
+constexpr double kMaxMapExtent = 100.0;
+// Surface samples for other gravity directions (24 B each): 4e6 are 96 MB; a YCB object at
+// 3 mm has a few thousand.
+constexpr double kMaxSurfaceSamples = 4e6;
 
 Eigen::Vector3d Vec(const std::array<double, 3>& a) { return {a[0], a[1], a[2]}; }
 
@@ -351,6 +357,49 @@ const char* ToString(RateReason r) {
   return "?";
 }
 
+// The stored object against the grid (issue 43, findings 5 and 6): a map whose digest is
+// valid may still be crafted. Its display mesh, CM and inscribed cylinder must lie in the
+// map's box (the grid is the object's box grown by the hand's reach), and the mesh's
+// surface samples for other gravity directions must stay few: an inscribed cylinder of
+// 5e7 m made each rating sample an approach line of 1e9 voxels, a mesh scaled x1000 asked
+// for 4.9 GB of samples, a p_min of 1e300 offered poses 1e300 m away.
+void ServedMap::CheckObjectGeometry(const store::ObjectGeometry& og) const {
+  const std::string& f = file_.string();
+  Require(box_O_.min().allFinite() && box_O_.max().allFinite() && box_O_.sizes().maxCoeff() <= kMaxMapExtent,
+          "{}: /grid spans ({}, {}, {}) to ({}, {}, {}); need a box within {} m", f, box_O_.min().x(), box_O_.min().y(),
+          box_O_.min().z(), box_O_.max().x(), box_O_.max().y(), box_O_.max().z(), kMaxMapExtent);
+  Require(box_O_.min().cwiseAbs().maxCoeff() <= kMaxMapExtent, "{}: /grid p_min = ({}, {}, {}); need within +-{} m of the object",
+          f, box_O_.min().x(), box_O_.min().y(), box_O_.min().z(), kMaxMapExtent);
+  const Eigen::AlignedBox3d near = Eigen::AlignedBox3d(box_O_.min() - Eigen::Vector3d::Constant(data_.resolution),
+                                                       box_O_.max() + Eigen::Vector3d::Constant(data_.resolution));
+  Require(near.contains(com_O_), "{}: com_O = ({}, {}, {}) lies outside the map's box ({}, {}, {}) to ({}, {}, {})", f, com_O_.x(),
+          com_O_.y(), com_O_.z(), box_O_.min().x(), box_O_.min().y(), box_O_.min().z(), box_O_.max().x(), box_O_.max().y(),
+          box_O_.max().z());
+  for (std::size_t i = 0; i + 2 < og.vertices.size(); i += 3) {
+    const Eigen::Vector3d v(og.vertices[i], og.vertices[i + 1], og.vertices[i + 2]);
+    Require(v.allFinite() && near.contains(v), "{}: /object/vertices row {} = ({}, {}, {}) lies outside the map's box", f, i / 3,
+            v.x(), v.y(), v.z());
+  }
+  // The cylinder lies in the object, so in the box (the display mesh may be decimated).
+  const GravityCylinder& c = og.cylinder;
+  const double reach = box_O_.sizes().norm();
+  Require(c.up_O.allFinite() && std::abs(c.up_O.norm() - 1.0) < 1e-3, "{}: /object cylinder up_O = ({}, {}, {}); need a unit vector",
+          f, c.up_O.x(), c.up_O.y(), c.up_O.z());
+  for (const auto& [v, name] : {std::pair{c.r_c, "r_c"}, std::pair{c.h_t, "h_t"}, std::pair{c.h_b, "h_b"}})
+    Require(std::isfinite(v) && v >= 0.0 && v <= reach, "{}: /object cylinder {} = {} m; need 0..{} m (the map box's diagonal)", f, name,
+            v, reach);
+  // Surface samples at kCylinderSpacing: about area / spacing^2 of them.
+  double area = 0.0;
+  const TriangleMesh mesh = store::ObjectMesh(og);
+  for (const auto& t : mesh.triangles)
+    area += 0.5 * (mesh.vertices[static_cast<std::size_t>(t[1])] - mesh.vertices[static_cast<std::size_t>(t[0])])
+                      .cross(mesh.vertices[static_cast<std::size_t>(t[2])] - mesh.vertices[static_cast<std::size_t>(t[0])])
+                      .norm();
+  const double samples = 2.0 * area / (kCylinderSpacing * kCylinderSpacing) + static_cast<double>(mesh.vertices.size());
+  Require(samples <= kMaxSurfaceSamples, "{}: /object's display mesh has {:.3g} m^2 of surface, {:.3g} samples at {} m; need at most {:.3g}",
+          f, area, samples, kCylinderSpacing, kMaxSurfaceSamples);
+}
+
 ServedMap::ServedMap(std::string id, std::filesystem::path file, store::MapData data)
     : id_(std::move(id)), file_(std::move(file)), data_(std::move(data)), grid_(data_.grid()) {
   Require(data_.object.has_value() && data_.attrs.approach_axis_P.has_value(),
@@ -373,6 +422,7 @@ ServedMap::ServedMap(std::string id, std::filesystem::path file, store::MapData 
     R_OP_.push_back(Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized());
   }
   const auto& og = *data_.object;
+  CheckObjectGeometry(og);
   stored_cylinder_ = og.cylinder;
   stored_cylinder_.up_O.normalize();
   // Another gravity direction than the map's (the object placed otherwise) takes the
@@ -772,7 +822,10 @@ RateResult RateTargetPose(const ServedMap& map, const RateRequest& request, Rate
   // nearest valid voxel (4.3.3). Samples on the box's far faces are pulled inside.
   scratch.voxels.clear();
   const double length = (p_o - p_out).norm();
-  const int samples = static_cast<int>(std::ceil(length / d.resolution));
+  // At most the box's diagonal in voxels: p_out and p_o lie in or at the box (the stored
+  // cylinder is checked against it), so the clamp only bounds a rating's work.
+  const double most = std::ceil(map.box_O().sizes().norm() / d.resolution) + 1.0;
+  const int samples = static_cast<int>(std::min(std::ceil(length / d.resolution), most));
   const Eigen::Vector3d inset = Eigen::Vector3d::Constant(1e-9 * d.resolution);
   for (int k = 0; k <= samples; ++k) {
     const Eigen::Vector3d p = samples > 0 ? Eigen::Vector3d(p_out + (p_o - p_out) * (static_cast<double>(k) / samples)) : p_out;

@@ -4,11 +4,13 @@
 #include <pthread.h>
 #include <signal.h>
 #include <sys/prctl.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
 #include <exception>
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -56,11 +58,33 @@ std::vector<MapRegistry::Entry> MapEntries(const std::vector<std::string>& maps)
 
 // The child side of the map check: reads the whole file as the server would (shards
 // too) and exits 0 only when it is sound (`graspmap map check` does the same).
+// Then, unless it is a shard, it builds the served map as the server will (issue 43,
+// finding 6: a map that read fine could still be refused, or ask for gigabytes, when
+// served), under an address-space cap: 1 GiB plus 64 x the file's size (maps compress
+// well below 64 x), at most half the machine's memory.
 int CheckMapFile(const std::string& file) {
+  std::error_code ec;
+  const auto bytes = std::filesystem::file_size(file, ec);
+  const double phys = static_cast<double>(::sysconf(_SC_PHYS_PAGES)) * static_cast<double>(::sysconf(_SC_PAGE_SIZE));
+  double cap = (1u << 30) + 64.0 * static_cast<double>(ec ? 0 : bytes);
+  if (phys > 0.0) cap = std::min(cap, std::max(0.5 * phys, static_cast<double>(1u << 30)));
+  const rlimit limit{static_cast<rlim_t>(cap), static_cast<rlim_t>(cap)};
+  ::setrlimit(RLIMIT_AS, &limit);
   store::ReadOptions options;
   options.allow_shard = true;
-  const store::MapData m = store::ReadMap(file, options);
-  fmt::print("{}: ok (schema {}, {} valid poses, {} voxels)\n", file, m.schema_version, m.num_poses(), m.num_voxels());
+  store::MapData m = store::ReadMap(file, options);
+  const auto schema = m.schema_version;
+  const auto poses = m.num_poses();
+  const auto voxels = m.num_voxels();
+  const bool shard = m.shard.has_value();
+  if (!shard) {
+    try {
+      const ServedMap served("check", file, std::move(m));
+    } catch (const std::bad_alloc&) {
+      Fail("{}: serving it needs more than the check's {:.1f} GB", file, cap / 1e9);
+    }
+  }
+  fmt::print("{}: ok (schema {}, {} valid poses, {} voxels{})\n", file, schema, poses, voxels, shard ? ", a shard" : ", servable");
   return 0;
 }
 

@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <numbers>
 #include <thread>
 #include <vector>
@@ -312,6 +313,45 @@ TEST(Engine, MapsWithoutHandServeTheStoredWeight) {
   for (const auto& rp : near.ranked) EXPECT_EQ(rp.weight, static_cast<double>(map.data().max_weight[rp.row]));
 }
 
+
+// Issue 43, findings 5 and 6: a map whose digest is valid but whose stored object does
+// not fit its grid is refused when served, naming the field and value: a 5e7 m cylinder
+// (35 s per rating), a CM or p_min far away, display-mesh vertices scaled x1000 (4.9 GB
+// of surface samples), a display mesh of too much surface.
+TEST(Engine, CraftedObjectGeometryIsRefusedWhenServed) {
+  auto refused = [](const std::function<void(store::MapData&)>& craft) {
+    store::MapData d = SyntheticMap();
+    craft(d);
+    return test::ErrorOf([&] { ServedMap("x", "crafted.h5", d); });
+  };
+  EXPECT_EQ(refused([](store::MapData& d) { d.object->cylinder.r_c = 5e7; }),
+            "crafted.h5: /object cylinder r_c = 50000000 m; need 0..0.5196152422706632 m (the map box's diagonal)");
+  EXPECT_EQ(refused([](store::MapData& d) { d.object->cylinder.h_b = 1e300; }),
+            "crafted.h5: /object cylinder h_b = 1e+300 m; need 0..0.5196152422706632 m (the map box's diagonal)");
+  EXPECT_THAT(refused([](store::MapData& d) { d.attrs.com_O = {1e15, 0.0, 0.0}; }),
+              testing::StartsWith("crafted.h5: com_O = (1000000000000000, 0, 0) lies outside the map's box"));
+  EXPECT_EQ(refused([](store::MapData& d) { d.p_min = {1e300, 0.0, 0.0}; }),
+            "crafted.h5: /grid p_min = (1e+300, 0, 0); need within +-100 m of the object");
+  EXPECT_EQ(refused([](store::MapData& d) {
+              for (auto& v : d.object->vertices) v *= 1000.0f;
+            }),
+            "crafted.h5: /object/vertices row 1 = (10, 0, 0) lies outside the map's box");
+  EXPECT_THAT(refused([](store::MapData& d) {
+                d.p_min = {-5.0, -5.0, -5.0};
+                d.resolution = d.attrs.resolution = 10.0 / 3.0;
+                d.attrs.com_O = {0.0, 0.0, 0.0};
+                d.object->vertices = {-4.9f, -4.9f, 0.0f, 4.9f, -4.9f, 0.0f, 0.0f, 4.9f, 0.0f};
+              }),
+              testing::HasSubstr("crafted.h5: /object's display mesh has 48 m^2 of surface, 1.07e+07 samples at 0.003 m; need at most 4e+06"));
+  EXPECT_NO_THROW(ServedMap("ok", "synthetic.h5", SyntheticMap()));
+  // Written to a file (its digest valid), the registry refuses it and names the file.
+  const auto dir = test::FreshDir("crafted_object");
+  store::MapData d = SyntheticMap();
+  d.object->cylinder.r_c = 5e7;
+  store::WriteMap(d, dir / "crafted.h5");
+  EXPECT_EQ(test::ErrorOf([&] { MapRegistry({{"m", dir / "crafted.h5"}}); }),
+            (dir / "crafted.h5").string() + ": /object cylinder r_c = 50000000 m; need 0..0.5196152422706632 m (the map box's diagonal)");
+}
 
 // A map checker that is a shell script (the map's path is its $0).
 MapChecker ShellChecker(const std::string& script, double timeout_seconds) {

@@ -206,6 +206,8 @@ class ServedMap {
   std::vector<Eigen::Vector4d> link_bounds_;
   std::vector<Eigen::Isometry3d> X_PL_open_;
   Eigen::Vector4d open_bound_P_ = Eigen::Vector4d::Zero();  // the open hand's bounding sphere, palm frame
+  // Throws Error naming the file when the stored object does not fit the grid (below).
+  void CheckObjectGeometry(const store::ObjectGeometry& object) const;
   // The bounding sphere (palm frame) of the links' bounds at link poses X_PL.
   Eigen::Vector4d HandBound(const std::vector<Eigen::Isometry3d>& X_PL, std::vector<Eigen::Vector4d>& buffer) const;
 };

@@ -289,12 +289,21 @@ Local ToObjectFrame(const RateRequest& r) {
 // f3 uses the weight of `kind` along the request's gravity (ServedMap::WeightAlong):
 // safe_weight by default, so that a fixture is guided to grasps the map promises as
 // liftable (issue 39); kMax is the thesis's f3.
+// DeadlineError once `deadline` has passed; `done` of `total` name the progress.
+void CheckDeadline(std::chrono::steady_clock::time_point deadline, std::size_t done, std::size_t total, const char* what) {
+  if (deadline != std::chrono::steady_clock::time_point::max() && std::chrono::steady_clock::now() > deadline)
+    throw DeadlineError(fmt::format("the deadline passed after {} of {} candidates {}", done, total, what));
+}
+constexpr std::size_t kDeadlineStride = 64;  // candidates between deadline checks (a clock read is ~20 ns)
+
 void Rate(const ServedMap& map, const Local& l, const GravityCylinder& c, const RatingWeights& w, WeightKind kind,
-          std::vector<RatedPose>& candidates, WeightScratch& scratch) {
+          std::vector<RatedPose>& candidates, WeightScratch& scratch, std::chrono::steady_clock::time_point deadline) {
   const auto& d = map.data();
   const auto F = static_cast<std::size_t>(d.num_fingers);
   double max_q = 0.0, max_z = 0.0, max_m = 0.0;
+  std::size_t done = 0;
   for (auto& rp : candidates) {
+    if (done++ % kDeadlineStride == 0) CheckDeadline(deadline, done - 1, candidates.size(), "rated");
     rp.weight = map.WeightAlong(rp.row, -l.up, kind, scratch);
     max_q = std::max(max_q, static_cast<double>(d.epsilon[rp.row]));
     max_m = std::max(max_m, rp.weight);
@@ -841,7 +850,7 @@ RateResult RateTargetPose(const ServedMap& map, const RateRequest& request, Rate
     result.reason = RateReason::kNoValidPoses;
     return result;
   }
-  Rate(map, l, c, request.weights, result.weight_kind, scratch.candidates, scratch.weight);
+  Rate(map, l, c, request.weights, result.weight_kind, scratch.candidates, scratch.weight, request.deadline);
   if (request.min_weight > 0.0) {
     const std::size_t before = scratch.candidates.size();
     std::erase_if(scratch.candidates, [&](const RatedPose& rp) { return rp.weight < request.min_weight; });
@@ -861,7 +870,9 @@ RateResult RateTargetPose(const ServedMap& map, const RateRequest& request, Rate
     std::vector<RatedPose>& clear = scratch.clear;
     clear.clear();
     bool current_seen = false;
+    std::size_t tested = 0;
     for (const auto& rp : scratch.candidates) {
+      if (tested++ % kDeadlineStride == 0) CheckDeadline(request.deadline, tested - 1, scratch.candidates.size(), "tested against the scene");
       const bool is_current = request.current && d.voxel[rp.row] == request.current->first &&
                               d.orientation[rp.row] == request.current->second;
       if (clear.size() >= want && (!request.current || current_seen)) break;
@@ -924,7 +935,7 @@ NearResult GraspsNear(const ServedMap& map, const RateRequest& request, RateScra
   scratch.candidates.clear();
   AddVoxelPoses(d, v, scratch.candidates);
   result.weight_kind = map.Served(request.weight_kind);
-  Rate(map, l, map.Cylinder(l.up), request.weights, result.weight_kind, scratch.candidates, scratch.weight);
+  Rate(map, l, map.Cylinder(l.up), request.weights, result.weight_kind, scratch.candidates, scratch.weight, request.deadline);
   // The user's filters: weight, approach direction, fingers.
   if (request.min_weight > 0.0 || request.approach_cone_W || request.required_fingers != 0) {
     const Eigen::Matrix3d R_OW = request.X_WO.linear().transpose();
@@ -941,8 +952,10 @@ NearResult GraspsNear(const ServedMap& map, const RateRequest& request, RateScra
     ToObjectFrame(*request.scene, request.X_WO, scratch.scene);
     const LocalScene& scene = scratch.scene;
     std::sort(scratch.candidates.begin(), scratch.candidates.end(), Better);
+    std::size_t tested = 0;
     for (const auto& rp : scratch.candidates) {
       if (static_cast<int>(result.ranked.size()) >= limit) break;
+      if (tested++ % kDeadlineStride == 0) CheckDeadline(request.deadline, tested - 1, scratch.candidates.size(), "tested against the scene");
       if (map.CollidesWithScene(rp.row, scene, scratch.weight)) {
         ++result.scene_skipped;
         continue;

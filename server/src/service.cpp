@@ -142,6 +142,8 @@ grpc::Status Handle(const ServeOptions& options, grpc::ServerContext* context, F
     return ToStatus({Failure::kInvalidArgument, e.what()});
   } catch (const MapPreconditionError& e) {
     return ToStatus({Failure::kFailedPrecondition, e.what()});
+  } catch (const DeadlineError& e) {
+    return ToStatus({Failure::kDeadlineExceeded, e.what()});
   } catch (const std::exception& e) {
     return ToStatus({Failure::kInternal, e.what()});
   }
@@ -340,10 +342,19 @@ pb::Reason ToProto(RateReason r) {
   return pb::REASON_UNSPECIFIED;
 }
 
+// The call's deadline on the engine's clock (none: max).
+std::chrono::steady_clock::time_point DeadlineOf(const grpc::ServerContext& context) {
+  const auto deadline = context.deadline();
+  if (deadline >= std::chrono::system_clock::time_point::max() - std::chrono::hours(24 * 365)) return std::chrono::steady_clock::time_point::max();
+  return std::chrono::steady_clock::now() +
+         std::chrono::duration_cast<std::chrono::steady_clock::duration>(deadline - std::chrono::system_clock::now());
+}
+
 void Rate(const MapRegistry& registry, const pb::RateTargetPoseRequest& request, RateScratch& scratch,
-          pb::RateTargetPoseResponse* response) {
+          pb::RateTargetPoseResponse* response, std::chrono::steady_clock::time_point deadline) {
   const auto map = FindMap(registry, request.map_id());
-  const RateRequest q = FromProto(request);
+  RateRequest q = FromProto(request);
+  q.deadline = deadline;
   const RateResult r = RateTargetPose(*map, q, scratch);
   response->set_request_id(request.request_id());
   response->set_reason(ToProto(r.reason));
@@ -429,7 +440,7 @@ class Service final : public pb::GraspMap::Service {
                               pb::RateTargetPoseResponse* response) override {
     return Handle(options_, context, [&] {
       thread_local RateScratch scratch;  // gRPC's sync server runs calls on its own pool
-      Rate(registry_, *request, scratch, response);
+      Rate(registry_, *request, scratch, response, DeadlineOf(*context));
     });
   }
 
@@ -437,6 +448,7 @@ class Service final : public pb::GraspMap::Service {
                           grpc::ServerReaderWriter<pb::RateTargetPoseResponse, pb::RateTargetPoseRequest>* stream) override {
     return Handle(options_, context, [&] {
       RateScratch scratch;
+      const auto deadline = DeadlineOf(*context);  // the stream's
       pb::RateTargetPoseRequest request;
       pb::RateTargetPoseResponse response;
       while (stream->Read(&request)) {
@@ -444,11 +456,13 @@ class Service final : public pb::GraspMap::Service {
         // A bad request ends the stream with INVALID_ARGUMENT naming the field and the
         // request id, so that the client knows which one.
         try {
-          Rate(registry_, request, scratch, &response);
+          Rate(registry_, request, scratch, &response, deadline);
         } catch (const RequestError& e) {
           throw RequestError(fmt::format("request_id {}: {}", request.request_id(), e.what()));
         } catch (const MapPreconditionError& e) {
           throw MapPreconditionError(fmt::format("request_id {}: {}", request.request_id(), e.what()));
+        } catch (const DeadlineError& e) {
+          throw DeadlineError(fmt::format("request_id {}: {}", request.request_id(), e.what()));
         } catch (const Error& e) {
           throw Error(fmt::format("request_id {}: {}", request.request_id(), e.what()));
         }
@@ -462,6 +476,7 @@ class Service final : public pb::GraspMap::Service {
     return Handle(options_, context, [&] {
       const auto m = FindMap(registry_, request->map_id());
       RateRequest q = CommonFromProto(*request);
+      q.deadline = DeadlineOf(*context);
       if (request->has_approach_cone()) {
         const Eigen::Vector3d axis = FromProto(request->approach_cone().axis_w(), "approach_cone.axis_W");
         // Checked before it is normalised: 1e200 would overflow to a zero axis.

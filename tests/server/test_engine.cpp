@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <functional>
@@ -351,6 +352,23 @@ TEST(Engine, CraftedObjectGeometryIsRefusedWhenServed) {
   store::WriteMap(d, dir / "crafted.h5");
   EXPECT_EQ(test::ErrorOf([&] { MapRegistry({{"m", dir / "crafted.h5"}}); }),
             (dir / "crafted.h5").string() + ": /object cylinder r_c = 50000000 m; need 0..0.5196152422706632 m (the map box's diagonal)");
+}
+
+// Issue 43, finding 5: a rating stops once its deadline has passed (DeadlineError, mapped
+// to DEADLINE_EXCEEDED), and one with time left answers as without a deadline.
+TEST(Engine, RatingsStopAtTheirDeadline) {
+  const ServedMap map = Map();
+  RateScratch scratch;
+  RateRequest q = Approach();
+  q.deadline = std::chrono::steady_clock::now() - std::chrono::milliseconds(1);
+  EXPECT_THAT(test::ErrorOf([&] { RateTargetPose(map, q, scratch); }),
+              testing::StartsWith("the deadline passed after 0 of 3 candidates rated"));
+  EXPECT_THROW(RateTargetPose(map, q, scratch), DeadlineError);
+  EXPECT_THROW(GraspsNear(map, q, scratch), DeadlineError);
+  q.deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  const RateResult r = RateTargetPose(map, q, scratch);
+  EXPECT_EQ(r.reason, RateReason::kTargetFound);
+  EXPECT_EQ(r.target.row, RateTargetPose(map, Approach(), scratch).target.row);
 }
 
 // A map checker that is a shell script (the map's path is its $0).

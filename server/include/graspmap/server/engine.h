@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <atomic>
+#include <chrono>
 #include <memory>
 #include <condition_variable>
 #include <exception>
@@ -43,6 +44,13 @@ void RequireRequest(bool condition, fmt::format_string<Args...> format, Args&&..
 // A map lacks what a request needs (a scene without /hand): FAILED_PRECONDITION, not a
 // bad request.
 class MapPreconditionError : public Error {
+ public:
+  using Error::Error;
+};
+
+// The request's deadline passed while it was computed (issue 43, finding 5: work went on
+// past expired deadlines): DEADLINE_EXCEEDED.
+class DeadlineError : public Error {
  public:
   using Error::Error;
 };
@@ -234,6 +242,8 @@ struct RateRequest {
   double min_weight = 0.0;  // N along the request's gravity, of weight_kind
   std::optional<std::pair<Eigen::Vector3d, double>> approach_cone_W;  // unit axis, max angle (rad) of the hand's approach axis
   std::uint32_t required_fingers = 0;  // finger bits every pose must use
+  // Rating stops with DeadlineError once this passes (checked every few candidates).
+  std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
 };
 
 // kBelowMinWeight: the approach's candidates exist, but none holds min_weight.

@@ -37,6 +37,9 @@ target_compile_definitions(jobs_tests PRIVATE GRASPMAP_SOURCE_DIR="${PROJECT_SOU
 add_test(NAME cluster_tests COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/jobs/test_cluster.py $<TARGET_FILE:graspmap> ${PROJECT_SOURCE_DIR})
 set_tests_properties(cluster_tests PROPERTIES TIMEOUT 900)
 graspmap_test(server_tests SOURCES server/test_engine.cpp server/test_service.cpp LIBS graspmap::server graspmap_proto gRPC::grpc++)
+# The map check child the server runs (graspmap-serve --check-map), for the registry tests.
+add_dependencies(server_tests graspmap-serve)
+target_compile_definitions(server_tests PRIVATE GRASPMAP_SERVE_EXE="$<TARGET_FILE:graspmap-serve>")
 # import graspmap (python/), from the build tree's package.
 add_test(NAME python_tests COMMAND ${Python_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/python/test_python.py)
 set_tests_properties(python_tests PROPERTIES TIMEOUT 900

@@ -352,6 +352,17 @@ TEST(Engine, CraftedObjectGeometryIsRefusedWhenServed) {
   store::WriteMap(d, dir / "crafted.h5");
   EXPECT_EQ(test::ErrorOf([&] { MapRegistry({{"m", dir / "crafted.h5"}}); }),
             (dir / "crafted.h5").string() + ": /object cylinder r_c = 50000000 m; need 0..0.5196152422706632 m (the map box's diagonal)");
+  // The server's check child builds the served map too (finding 6: it only read the file),
+  // so the map is refused by its check, in the child.
+  MapChecker child;
+  child.command = {GRASPMAP_SERVE_EXE, "--check-map"};
+  child.timeout_seconds = 60.0;
+  EXPECT_THAT(test::ErrorOf([&] { MapRegistry({{"m", dir / "crafted.h5"}}, child); }),
+              testing::AllOf(testing::HasSubstr("crafted.h5: refused: its check (`"),
+                             testing::HasSubstr("ended with exit code 1: graspmap serve: error: "),
+                             testing::HasSubstr("/object cylinder r_c = 50000000 m")));
+  store::WriteMap(SyntheticMap(), dir / "sound.h5");
+  EXPECT_NO_THROW(MapRegistry({{"m", dir / "sound.h5"}}, child));
 }
 
 // Issue 43, finding 5: a rating stops once its deadline has passed (DeadlineError, mapped

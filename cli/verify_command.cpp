@@ -4,6 +4,7 @@
 #include <cmath>
 #include <numeric>
 #include <optional>
+#include <numbers>
 #include <random>
 
 #include <fmt/format.h>
@@ -11,6 +12,7 @@
 #include "commands.h"
 #include "graspmap/core/atomic_file.h"
 #include "graspmap/core/error.h"
+#include "graspmap/core/splitmix.h"
 #include "graspmap/hands/hand_model.h"
 #include "graspmap/jobs/job.h"
 #include "graspmap/pipeline/physics.h"
@@ -29,7 +31,18 @@ struct VerifyFlags {
   pipeline::PhysicsParams physics;
   std::uint64_t seed = 1;
   std::optional<double> mu;  // default: the map's
+  std::string pose_noise;    // "TRANS,ROT": m, degrees
+  int trials = 5;
   bool json = false;
+};
+
+// Object pose error (issue 39, item 3): each trial places the object displaced by
+// trans_m along a random direction and turned by rot_deg about a random axis, while the
+// hand goes to the stored pose and closes to the stored goal (and on until it touches).
+struct PoseNoise {
+  double trans_m = 0.0, rot_deg = 0.0;
+  int trials = 0;  // 0: off
+  std::uint64_t seed = 1;
 };
 
 struct Row {
@@ -37,7 +50,24 @@ struct Row {
   double predicted_N = 0.0;
   bool liftable = false;
   pipeline::GraspSimResult sim;
+  int noise_held = 0;  // trials held under pose noise
 };
+
+// The palm pose relative to an object displaced by E (a seeded error of trial t of
+// row): E^-1 X_OP. Every trial's error is seeded by (seed, row, t) alone.
+Eigen::Isometry3d NoisyPalmPose(const Eigen::Isometry3d& X_OP, const PoseNoise& noise, std::uint32_t row, int t) {
+  std::uint64_t state = Mix64(noise.seed ^ Mix64((static_cast<std::uint64_t>(row) << 20) + static_cast<std::uint64_t>(t)));
+  std::mt19937_64 rng(SplitMix64(state));
+  std::normal_distribution<double> n01;
+  auto direction = [&] {
+    Eigen::Vector3d v(n01(rng), n01(rng), n01(rng));
+    return v.norm() > 1e-12 ? Eigen::Vector3d(v.normalized()) : Eigen::Vector3d::UnitX();
+  };
+  Eigen::Isometry3d E = Eigen::Isometry3d::Identity();
+  E.linear() = Eigen::AngleAxisd(noise.rot_deg * std::numbers::pi / 180.0, direction()).toRotationMatrix();
+  E.translation() = noise.trans_m * direction();
+  return E.inverse() * X_OP;
+}
 
 double Median(std::vector<double> v) {
   if (v.empty()) return std::nan("");
@@ -87,7 +117,7 @@ void MapAlg6Params(const store::MapData& m, const Eigen::Vector3d& com_O, pipeli
 // Each row's stored grasp simulated: the palm at its pose, the fingers from open to q_goal.
 std::vector<Row> SimulateRows(const store::MapData& m, const hands::HandModel& hand, pipeline::GraspSim& sim,
                               const std::vector<std::uint32_t>& rows, const pipeline::GraspParams& grasp,
-                              const pipeline::RayShootingParams& ray, double weight_N) {
+                              const pipeline::RayShootingParams& ray, double weight_N, const PoseNoise& noise) {
   const Eigen::Vector3d g(m.attrs.gravity_O[0], m.attrs.gravity_O[1], m.attrs.gravity_O[2]);
   const auto Q = static_cast<std::size_t>(m.num_joints);
   // The map's /hand links as the hand's (contact_link, patch_link index them).
@@ -136,6 +166,10 @@ std::vector<Row> SimulateRows(const store::MapData& m, const hands::HandModel& h
     r.liftable = m.liftable_weight(row) >= weight_N;
     // The fingers start from the pose's preshape (the open hand for icr hands).
     r.sim = sim.Run(X_OP, hand.preshapes()[m.preshape[row]].q, q, contacts, grasp, ray, g, r.predicted_N);
+    for (int t = 0; t < noise.trials; ++t)
+      r.noise_held += sim.Run(NoisyPalmPose(X_OP, noise, row, t), hand.preshapes()[m.preshape[row]].q, q, contacts, grasp, ray, g,
+                              r.predicted_N)
+                          .outcome == pipeline::SimOutcome::kHeld;
     out.push_back(r);
   }
   return out;
@@ -161,13 +195,13 @@ void EpsilonQuartiles(const store::MapData& m, const std::vector<Row>& out, json
 
 void WriteCsv(const std::string& path, const store::MapData& m, const std::vector<Row>& out) {
   std::string csv = "row,voxel,orientation,predicted_N,liftable,outcome,close_translation_m,translation_m,rotation_deg,contacts,"
-                    "load_N,load_capped,load_ratio,seconds,safe_weight_N,contact_search_m\n";
+                    "load_N,load_capped,load_ratio,seconds,safe_weight_N,contact_search_m,noise_held\n";
   for (const auto& r : out)
-    csv += fmt::format("{},{},{},{:.6g},{},{},{:.6g},{:.6g},{:.6g},{},{:.6g},{},{:.6g},{:.6g},{:.6g},{:.6g}\n", r.row, m.voxel[r.row],
+    csv += fmt::format("{},{},{},{:.6g},{},{},{:.6g},{:.6g},{:.6g},{},{:.6g},{},{:.6g},{:.6g},{:.6g},{:.6g},{}\n", r.row, m.voxel[r.row],
                        m.orientation[r.row], r.predicted_N, r.liftable ? 1 : 0, pipeline::ToString(r.sim.outcome),
                        r.sim.close_translation, r.sim.translation, r.sim.rotation_deg, r.sim.contacts, r.sim.load_N,
                        r.sim.load_capped ? 1 : 0, r.predicted_N > 0.0 ? r.sim.load_N / r.predicted_N : std::nan(""), r.sim.seconds,
-                       m.has_safe_weight() ? static_cast<double>(m.safe_weight[r.row]) : std::nan(""), r.sim.contact_search);
+                       m.has_safe_weight() ? static_cast<double>(m.safe_weight[r.row]) : std::nan(""), r.sim.contact_search, r.noise_held);
   WriteFileAtomically(path, csv);
 }
 
@@ -223,7 +257,15 @@ void Verify(const VerifyFlags& f) {
   pipeline::RayShootingParams ray;
   MapAlg6Params(m, op.com_O.value(), grasp, ray);
   const double weight_N = object.mass().mass * pp.gravity;
-  const std::vector<Row> out = SimulateRows(m, hand, sim, rows, grasp, ray, weight_N);
+  PoseNoise noise;
+  if (!f.pose_noise.empty()) {
+    const auto v = ParseNumberList(f.pose_noise, "--pose-noise");
+    Require(v.size() == 2 && std::isfinite(v[0]) && std::isfinite(v[1]) && v[0] >= 0.0 && v[0] <= 0.05 && v[1] >= 0.0 && v[1] <= 45.0,
+            "--pose-noise = {}; need TRANS,ROT with 0 <= TRANS <= 0.05 m and 0 <= ROT <= 45 degrees", f.pose_noise);
+    Require(f.trials >= 1 && f.trials <= 100, "--trials = {}; need 1..100", f.trials);
+    noise = {v[0], v[1], f.trials, f.seed};
+  }
+  const std::vector<Row> out = SimulateRows(m, hand, sim, rows, grasp, ray, weight_N, noise);
   // The summary: success overall and by the map's liftable flag, the confusion matrix,
   // the simulated load over the prediction.
   int held = 0, held_liftable = 0, liftable = 0, held_not = 0, unstable = 0;
@@ -243,6 +285,15 @@ void Verify(const VerifyFlags& f) {
   }
   const int total = static_cast<int>(out.size());
   const int not_liftable = total - liftable;
+  // Under pose noise: the liftable grasps' trials held, overall and per grasp.
+  int noise_trials = 0, noise_held = 0;
+  std::vector<double> noise_share;
+  for (const auto& r : out)
+    if (r.liftable && noise.trials > 0) {
+      noise_trials += noise.trials;
+      noise_held += r.noise_held;
+      noise_share.push_back(static_cast<double>(r.noise_held) / noise.trials);
+    }
   json quartiles = json::array();
   std::string quartile_text;
   EpsilonQuartiles(m, out, quartiles, quartile_text);
@@ -278,6 +329,11 @@ void Verify(const VerifyFlags& f) {
       {"load_ratio", {{"count", ratio.size()}, {"p10", Quantile(ratio, 0.1)}, {"median", Median(ratio)}, {"p90", Quantile(ratio, 0.9)}}},
       {"seconds_per_grasp", {{"median", Median(seconds)}, {"max", seconds.empty() ? 0.0 : *std::max_element(seconds.begin(), seconds.end())}}},
       {"failing_liftable_rows", failing},
+      {"pose_noise", noise.trials == 0 ? json()
+                                       : json{{"translation_m", noise.trans_m}, {"rotation_deg", noise.rot_deg}, {"trials", noise.trials},
+                                              {"liftable_trials", noise_trials}, {"liftable_held", noise_held},
+                                              {"held_share_liftable", noise_trials ? static_cast<double>(noise_held) / noise_trials : std::nan("")},
+                                              {"per_grasp_share", {{"p10", Quantile(noise_share, 0.1)}, {"median", Median(noise_share)}}}}},
       {"notes", notes}};
   if (f.json) {
     PrintJson(summary);
@@ -297,6 +353,10 @@ void Verify(const VerifyFlags& f) {
   if (!quartile_text.empty()) fmt::print("  liftable ones held, by epsilon quartile: {}\n", quartile_text);
   fmt::print("  simulated load / max_weight: median {:.2f} (p10 {:.2f}, p90 {:.2f}) over {} held grasps\n", Median(ratio),
              Quantile(ratio, 0.1), Quantile(ratio, 0.9), ratio.size());
+  if (noise.trials > 0)
+    fmt::print("  under pose noise ({} m, {} degrees, {} trials each): {} of {} liftable trials held ({:.1f} %); per grasp median {:.2f}, p10 {:.2f}\n",
+               noise.trans_m, noise.rot_deg, noise.trials, noise_held, noise_trials, noise_trials ? 100.0 * noise_held / noise_trials : 0.0,
+               Median(noise_share), Quantile(noise_share, 0.1));
   if (!searched.empty())
     fmt::print("  {} of {} grasps closed on past the plan to touch (median {:.2f} mm, limit {:.1f} mm)\n", searched.size(), total,
                1e3 * Median(searched), 1e3 * pp.contact_search);
@@ -344,6 +404,10 @@ void RegisterVerifyCommand(CLI::App& app) {
                 "Fingers only press and yield: no servo torques for the load from the map's Alg. 6 contact forces");
   cmd->add_flag("!--no-joint-limits", f->physics.joint_limits,
                 "Diagnostic: no joint limits in the model, so that a finger at its limit holds only by its servo's torque, as Alg. 6 assumes");
+  cmd->add_option("--pose-noise", f->pose_noise,
+                  "TRANS,ROT: also simulate each grasp --trials times with the object displaced TRANS m and turned ROT degrees "
+                  "(random directions, seeded), e.g. 0.005,5");
+  cmd->add_option("--trials", f->trials, "Trials per grasp under --pose-noise")->capture_default_str();
   cmd->add_flag("--json", f->json, "Print JSON");
   cmd->callback([f] { Verify(*f); });
 }

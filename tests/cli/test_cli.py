@@ -596,6 +596,23 @@ check("verify liftable is safe_weight >= weight", v.get("liftable_by") == "safe_
       safe_col > 0 and "contact_search_m" in header and len(lift_rows) == 3 and
       all((float(c[safe_col]) >= v["object_weight_N"]) == (c[4] == "1") for c in lift_rows) and
       v.get("liftable") == sum(c[4] == "1" for c in lift_rows), str(csv_rows) + r.stderr)
+# --pose-noise (issue 39, item 3): without error the trials repeat the exact run (the
+# simulation is deterministic), with one they are seeded; a bad value is named.
+rn = run("verify", str(jobdir / "whole.h5"), "--samples", "3", "--seed", "4", "--json", "--pose-noise", "0,0", "--trials", "2",
+         "--csv", str(exp / "noise0.csv"), env=env)
+vn = json.loads(rn.stdout) if rn.returncode == 0 else {}
+n_lines = (exp / "noise0.csv").read_text().splitlines() if rn.returncode == 0 else [""]
+n_rows = [dict(zip(n_lines[0].split(","), l.split(","))) for l in n_lines[1:]]
+check("verify --pose-noise 0,0 repeats the exact run", rn.returncode == 0 and vn.get("pose_noise", {}).get("trials") == 2
+      and len(n_rows) == 3 and all(int(c["noise_held"]) == (2 if c["outcome"] == "held" else 0) for c in n_rows),
+      rn.stdout[-300:] + rn.stderr[-300:])
+ra = run("verify", str(jobdir / "whole.h5"), "--samples", "3", "--seed", "4", "--json", "--pose-noise", "0.005,5", "--trials", "2", env=env)
+rb = run("verify", str(jobdir / "whole.h5"), "--samples", "3", "--seed", "4", "--json", "--pose-noise", "0.005,5", "--trials", "2", env=env)
+check("verify --pose-noise is seeded", ra.returncode == 0 and rb.returncode == 0
+      and json.loads(ra.stdout)["pose_noise"] == json.loads(rb.stdout)["pose_noise"], ra.stderr[-300:])
+rc_ = run("verify", str(jobdir / "whole.h5"), "--samples", "3", "--pose-noise", "0.5,5", env=env)
+check("verify bad --pose-noise", rc_.returncode == 1 and "--pose-noise = 0.5,5; need TRANS,ROT with 0 <= TRANS <= 0.05 m" in rc_.stderr,
+      rc_.stderr[-300:])
 r2 = run("verify", str(jobdir / "whole.h5"), "--samples", "3", "--seed", "4", "--json", env=env)
 check("verify is deterministic", r2.returncode == 0 and json.loads(r2.stdout)["held"] == v.get("held") and
       json.loads(r2.stdout)["load_ratio"] == v.get("load_ratio"), r2.stderr)

@@ -13,6 +13,7 @@
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
+#include <pybind11/stl/filesystem.h>
 
 #include "cli/commands.h"
 #include "graspmap/core/error.h"
@@ -471,7 +472,18 @@ PYBIND11_MODULE(_graspmap, m) {
       "Plan one palm pose X_OP (object frame): reachable ICRs, goal grasp, weights, as `graspmap plan --json`");
 
   py::class_<Map, std::shared_ptr<Map>>(m, "Map", "A graspability map file (store/SCHEMA.md), read whole")
-      .def(py::init<const std::string&>(), py::arg("path"))
+      // A str or any os.PathLike (issue 42: Map(Path) was a TypeError); a missing file is
+      // FileNotFoundError, as open() says it.
+      .def(py::init([](const std::filesystem::path& path) {
+             std::error_code ec;
+             if (!std::filesystem::exists(path, ec)) {
+               PyErr_SetObject(PyExc_FileNotFoundError,
+                               py::make_tuple(ENOENT, "map file not found", path.string()).ptr());
+               throw py::error_already_set();
+             }
+             return std::make_shared<Map>(path.string());
+           }),
+           py::arg("path"))
       .def_property_readonly("path", &Map::path)
       .def_property_readonly("meta", [](const Map& map) { return ToPython(cli::MapInfoJson(map.data(), map.path())); },
                              "What `graspmap map info --json` prints")

@@ -16,6 +16,9 @@ import json as _json
 from ._graspmap import Error, Hand, Map, Object, __version__, icr, plan, rate  # noqa: F401
 from . import _graspmap
 
+Error.__doc__ = ("A graspmap error: bad input (a file, field or value, named in the message) or a result that "
+                 "cannot be computed. A ValueError; the message is the one the CLI prints.")
+
 __all__ = ["Error", "Hand", "Map", "Object", "load_map", "quality", "icr", "plan", "rate", "connect", "__version__"]
 
 
@@ -23,7 +26,7 @@ def load_map(path):
     """Reads a map file (HDF5, store/SCHEMA.md) whole: ``.meta`` (as ``graspmap map info
     --json``), ``.poses`` and ``.voxels`` (dicts of NumPy views), ``.grid``,
     ``.orientations``, ``pose_of(row)`` and ``rows_in_voxel(v)``."""
-    return Map(str(path))
+    return Map(path)
 
 
 def _plain(value):

@@ -120,8 +120,16 @@ class MapTest(unittest.TestCase):
             self.m.pose_of(-1)
         with self.assertRaisesRegex(graspmap.Error, r"voxel = 99999999; the map has voxels 0\.\.\d+"):
             self.m.rows_in_voxel(99999999)
-        with self.assertRaisesRegex(graspmap.Error, "nowhere.h5"):
+        # A missing file is FileNotFoundError naming it (issue 42), for Map(Path) too.
+        with self.assertRaises(FileNotFoundError) as missing:
             graspmap.load_map(TMP / "nowhere.h5")
+        self.assertEqual(missing.exception.filename, str(TMP / "nowhere.h5"))
+        self.assertIn("map file not found", str(missing.exception))
+        with self.assertRaises(FileNotFoundError):
+            graspmap.Map(TMP / "nowhere.h5")
+        np.testing.assert_array_equal(graspmap.Map(pathlib.Path(MAP)).poses["epsilon"], graspmap.load_map(str(MAP)).poses["epsilon"])
+        self.assertTrue(issubclass(graspmap.Error, ValueError))
+        self.assertIn("the message is the one the CLI prints", graspmap.Error.__doc__)
         bad = TMP / "bad.h5"
         bad.write_bytes(b"not an HDF5 file at all")
         with self.assertRaisesRegex(graspmap.Error, "bad.h5"):

@@ -72,6 +72,10 @@ check("workspace refinement converges after the cap",
 r = run("workspace", "barrett_bh282", "--resolution", "0", env=env)
 check("workspace bad resolution", r.returncode == 1 and "workspace resolution = 0" in r.stderr, r.stderr)
 
+# Typos get a suggestion (issue 42), and keep CLI11's exit codes.
+t1, t2, t3 = run("biuld"), run("stats", "--jsn", "x.h5"), run("zzzzzzzz")
+check("a mistyped command or option is suggested", t1.returncode != 0 and 'unknown command "biuld"; did you mean "build"?' in t1.stderr
+      and t2.returncode != 0 and "did you mean --json?" in t2.stderr and "did you mean" not in t3.stderr, t1.stderr + t2.stderr + t3.stderr)
 r = run("object", "info", "cylinder", "--json")
 j = json.loads(r.stdout)
 check("object info", abs(j["bbox"]["size"][2] - 0.1245) < 1e-9 and j["watertight"] and j["point_count"] > 1000, r.stdout[:300])

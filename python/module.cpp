@@ -350,7 +350,16 @@ PYBIND11_MODULE(_graspmap, m) {
       .def(
           "fk",
           [](const Hand& h, const std::optional<std::vector<double>>& q) {
-            return ToPython(cli::HandFkJson(h.model(), q.value_or(std::vector<double>{}), "q"));
+            // Fingers and links in the hand's order (issue 42: a JSON object's keys come
+            // sorted, so fingers ran index, little, ... against Hand.fingers' thumb, index, ...).
+            const json j = cli::HandFkJson(h.model(), q.value_or(std::vector<double>{}), "q");
+            py::dict out = ToPython(j);
+            py::dict fingers, links;
+            for (const auto& f : h.model().fingers()) fingers[py::str(f.name)] = ToPython(j["fingers"][f.name]);
+            for (const auto& l : h.model().links()) links[py::str(l.name)] = ToPython(j["links"][l.name]);
+            out["fingers"] = fingers;
+            out["links"] = links;
+            return out;
           },
           py::arg("q") = py::none(), "Forward kinematics at q (default: open), as `graspmap hand fk --json`")
       .def("__repr__", [](const Hand& h) { return fmt::format("<graspmap.Hand {} ({} dof)>", h.model().name(), h.model().num_dofs()); });

@@ -144,6 +144,10 @@ class HandObjectTest(unittest.TestCase):
         q = [0.1] * 15
         self.assertEqual(plain(hand.fk(q)), cli("hand", "fk", "dlr_hit2_like", "--q", ",".join(["0.1"] * 15), "--json"))
         np.testing.assert_allclose(hand.fk()["q"], hand.info()["q_open"], atol=TOL)
+        # Fingers in the hand's order, as Hand.fingers and the map's columns (issue 42).
+        shadow = graspmap.Hand("shadow_hand_right")
+        self.assertEqual(list(shadow.fk()["fingers"]), [f["name"] for f in shadow.info()["fingers"]])
+        self.assertEqual(list(shadow.fk()["fingers"])[0], "thumb")
 
     def test_hand_errors_name_the_value(self):
         with self.assertRaisesRegex(graspmap.Error, "q has 2 values; hand dlr_hit2_like has 15 independent joints"):

@@ -65,12 +65,19 @@ def connect(address, timeout=5.0):
     """The gRPC client of a running ``graspmap serve``: returns (pb, stub), the messages
     module graspmap.v1.graspmap_pb2 and a GraspMapStub on an insecure channel (use
     grpc.secure_channel and graspmap.v1.graspmap_pb2_grpc for TLS). Waits up to
-    ``timeout`` s for the channel. graspmap.client has request helpers
+    ``timeout`` s for the channel (ConnectionError naming the address if none answers).
+    graspmap.client has request helpers
     (approach_request, scene_from_json)."""
     import grpc
 
     from .v1 import graspmap_pb2, graspmap_pb2_grpc
 
     channel = grpc.insecure_channel(address)
-    grpc.channel_ready_future(channel).result(timeout=timeout)
+    try:
+        grpc.channel_ready_future(channel).result(timeout=timeout)
+    except grpc.FutureTimeoutError:
+        channel.close()
+        # (issue 42: grpc's own timeout error has an empty message)
+        raise ConnectionError(f"no graspmap server answers at {address} within {timeout} s "
+                              "(is `graspmap serve` running there?)") from None
     return graspmap_pb2, graspmap_pb2_grpc.GraspMapStub(channel)

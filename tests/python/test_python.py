@@ -313,6 +313,10 @@ class GraspTest(unittest.TestCase):
 class RateTest(unittest.TestCase):
     HAND = [0, 0.4, 0, 0.7071067811865476, -0.7071067811865476, 0, 0]
 
+    def test_connect_to_nothing_names_the_address(self):
+        with self.assertRaisesRegex(ConnectionError, r"no graspmap server answers at 127\.0\.0\.1:1 within 0\.5 s"):
+            graspmap.connect("127.0.0.1:1", timeout=0.5)
+
     def test_rate_in_process_is_the_servers(self):
         server = subprocess.Popen([EXE, "serve", "--map", str(MAP), "--listen", "127.0.0.1:0"], env=ENV,
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -426,8 +426,7 @@ void Pose(const PoseFlags& f) {
                   {"max_weight_N", m.max_weight[i]},
                   {"safe_weight_N", !m.has_safe_weight() ? json() : json(m.safe_weight[i])},
                   // The seed the build planned this pose with: `graspmap plan --plan-seed` replays it.
-                  {"plan_seed", pipeline::PoseSeed(m.attrs.seed, static_cast<std::uint64_t>(v) * m.num_orientations() +
-                                                                     m.orientation[i])},
+                  {"plan_seed", PlanSeedOfRow(m, i)},
                   {"fingers", fingers},
                   {"q_goal", q_goal}};
   if (f.json) {

@@ -59,6 +59,8 @@ nlohmann::json StatsJson(const MapStats& stats);
 // hand and the object of their names), unless `requested` (--hand, --object) is given.
 // A hand file that moved is an error naming it and --hand.
 std::string MapHandSpec(const store::MapData& m, const std::string& map_file, const std::string& requested);
+// The seed the build planned pose row `row` with (its preshape included).
+std::uint64_t PlanSeedOfRow(const store::MapData& m, std::size_t row);
 std::string MapObjectSpec(const store::MapData& m, const std::string& requested);
 // A map with no valid pose, or fewer than 0.1 % of its evaluated poses (evaluated <= 0:
 // of its potential ones): the warning naming the most common rejection and its fix.

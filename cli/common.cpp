@@ -7,6 +7,7 @@
 
 #include "commands.h"
 #include "graspmap/core/error.h"
+#include "graspmap/pipeline/map.h"
 #include "graspmap/server/engine.h"
 #include "graspmap/store/map_file.h"
 
@@ -72,6 +73,12 @@ Eigen::Isometry3d ParsePose(const std::string& text, const std::string& flag) {
 nlohmann::json StatsJson(const MapStats& s) {
   return {{"potential", s.potential}, {"collision", s.collision}, {"unreachable", s.unreachable},
           {"one_finger", s.one_finger}, {"no_fc", s.no_fc}, {"goal_collision", s.goal_collision}, {"valid", s.valid}};
+}
+
+std::uint64_t PlanSeedOfRow(const store::MapData& m, std::size_t row) {
+  const std::size_t presets = m.hand && !m.hand->preshape_names.empty() ? m.hand->preshape_names.size() : 1;
+  return pipeline::PoseSeedOf(m.attrs.seed, m.voxel[row], m.orientation[row], m.preshape.empty() ? 0 : m.preshape[row],
+                              m.num_orientations(), presets);
 }
 
 std::string MapHandSpec(const store::MapData& m, const std::string& map_file, const std::string& requested) {

@@ -2,6 +2,7 @@
 #include <bit>
 #include <chrono>
 #include <cmath>
+#include <optional>
 
 #include <Eigen/Geometry>
 #include <fmt/format.h>
@@ -34,7 +35,39 @@ struct PlanFlags {
   std::string init = "random";
   std::string fingers;  // comma-separated finger names; empty: all
   std::string preshape;  // name or index; empty: the first
+  std::string map;       // with row: replay a map's pose (issue 42)
+  std::optional<std::uint32_t> row;
 };
+
+// `plan --map FILE --row R` (issue 42: the default --plan-seed gave another grasp than the
+// stored one): the map's hand and object (as built), the row's pose, preshape and seed,
+// and the map's friction, cone edges, alpha, inclusion test, friction safety, object mass
+// and gravity, unless given. Settings a map does not store (workspace resolution, shell
+// spacing, closing parameters) stay the flags' (the defaults, as in a default build).
+void ApplyMapRow(CLI::App& cmd, PlanFlags& f) {
+  Require(f.row.has_value(), "--map {} needs --row R (a pose row of the map)", f.map);
+  const store::MapData m = store::ReadMap(f.map);
+  const std::uint32_t row = *f.row;
+  Require(row < m.num_poses(), "--row = {}; map {} has pose rows 0..{}", row, f.map, static_cast<std::int64_t>(m.num_poses()) - 1);
+  auto given = [&](const char* flag) { return cmd.count(flag) > 0; };
+  if (!given("--hand")) f.hand = MapHandSpec(m, f.map, "");
+  if (f.object.spec.empty()) f.object.spec = MapObjectSpec(m, "");
+  if (f.object.mass.empty()) f.object.mass = fmt::format("{:.17g}", m.attrs.object_mass);
+  if (f.object.gravity.empty())
+    f.object.gravity = fmt::format("{:.17g},{:.17g},{:.17g}", m.attrs.gravity_O[0], m.attrs.gravity_O[1], m.attrs.gravity_O[2]);
+  if (!given("--pose")) {
+    const float* q = &m.orientations[4 * static_cast<std::size_t>(m.orientation[row])];
+    const auto c = m.grid().Center(m.voxel[row]);
+    f.pose = fmt::format("{:.17g} {:.17g} {:.17g} {:.9g} {:.9g} {:.9g} {:.9g}", c[0], c[1], c[2], q[0], q[1], q[2], q[3]);
+  }
+  if (!given("--plan-seed")) f.plan_seed = PlanSeedOfRow(m, row);
+  if (!given("--preshape") && !m.preshape.empty()) f.preshape = std::to_string(m.preshape[row]);
+  if (!given("--mu")) f.mu = m.attrs.mu;
+  if (!given("--cone-edges")) f.cone_edges = m.attrs.cone_edges;
+  if (!given("--alpha")) f.alpha = m.attrs.alpha;
+  if (!given("--inclusion")) f.inclusion = m.attrs.inclusion;
+  if (!given("--friction-safety") && m.has_safe_weight()) f.friction_safety = m.attrs.friction_safety;
+}
 
 json Vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
@@ -324,10 +357,13 @@ void Plan(const PlanFlags& f) {
 void RegisterPlanCommand(CLI::App& app) {
   auto f = std::make_shared<PlanFlags>();
   auto* cmd = app.add_subcommand("plan", "Plan one hand pose: reachable ICRs, goal grasp and liftable weight (thesis 3.5-3.6)");
-  cmd->add_option("--hand", f->hand, "Bundled hand name or sidecar path")->required();
+  cmd->add_option("--hand", f->hand, "Bundled hand name or sidecar path (required without --map)");
   AddObjectOptions(cmd, f->object, false);
-  cmd->add_option("--pose", f->pose, "Palm pose in the object frame: \"x y z qw qx qy qz\" or 16 numbers (4x4 row-major)")
-      ->required();
+  if (CLI::Option* object = cmd->get_option_no_throw("--object")) object->required(false);  // --map gives it
+  cmd->add_option("--pose", f->pose, "Palm pose in the object frame: \"x y z qw qx qy qz\" or 16 numbers (4x4 row-major)");
+  cmd->add_option("--map", f->map, "Replay pose row --row of this map: its hand, object, pose, preshape, seed and grasp "
+                                   "parameters (flags given override them)");
+  cmd->add_option("--row", f->row, "With --map: the pose row to replay");
   cmd->add_option("--mu", f->mu, "Friction coefficient")->capture_default_str();
   cmd->add_option("--cone-edges", f->cone_edges, "Edges of the linearised friction cone")->capture_default_str();
   cmd->add_option("--friction-safety", f->friction_safety, "The safe (liftable) weight is Alg. 6 at mu / this")
@@ -342,7 +378,14 @@ void RegisterPlanCommand(CLI::App& app) {
   cmd->add_flag("--optimal", f->optimal, "Also search the regions for the contacts that hold the most (Alg. 7)");
   cmd->add_option("--preshape", f->preshape, "Preshape the closing fingers start from: a name (hand info lists them) or an index (default: the first)");
   cmd->add_flag("--json", f->object.json, "Print JSON");
-  cmd->callback([f] { Plan(*f); });
+  cmd->callback([f, cmd] {
+    if (!f->map.empty()) ApplyMapRow(*cmd, *f);
+    Require(!f->map.empty() || !f->row.has_value(), "--row needs --map FILE");
+    Require(!f->hand.empty(), "graspmap plan: give --hand (or --map FILE --row R)");
+    Require(!f->object.spec.empty(), "graspmap plan: give --object (or --map FILE --row R)");
+    Require(!f->pose.empty(), "graspmap plan: give --pose \"x y z qw qx qy qz\" (or --map FILE --row R)");
+    Plan(*f);
+  });
 }
 
 }  // namespace graspmap::cli

@@ -520,9 +520,7 @@ PYBIND11_MODULE(_graspmap, m) {
       .def(
           "plan_seed",
           [](const Map& map, std::int64_t row) {
-            const auto& d = map.data();
-            const std::size_t i = CheckedRow(d, row);
-            return pipeline::PoseSeed(d.attrs.seed, static_cast<std::uint64_t>(d.voxel[i]) * d.num_orientations() + d.orientation[i]);
+            return cli::PlanSeedOfRow(map.data(), CheckedRow(map.data(), row));
           },
           py::arg("row"), "The seed the build planned row `row` with: plan(..., seed=...) replays it")
       .def(

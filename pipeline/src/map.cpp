@@ -301,12 +301,10 @@ struct MapComputation::Impl {
           ++vo.stats.collision;  // Alg. 9 line 3
           continue;
         }
-        const std::uint64_t pose_index =
-            (static_cast<std::uint64_t>(v) * static_cast<std::uint64_t>(n_o) + static_cast<std::uint64_t>(o)) *
-                static_cast<std::uint64_t>(n_s) +
-            static_cast<std::uint64_t>(ps);
-        PlanPose(hand, ws, object, index, X_OP, planners[static_cast<std::size_t>(ps)], PoseSeed(params.seed, pose_index),
-                 sc.planner, sc.result);
+        const std::uint64_t seed = PoseSeedOf(params.seed, static_cast<std::uint64_t>(v), static_cast<std::uint64_t>(o),
+                                              static_cast<std::uint64_t>(ps), static_cast<std::uint64_t>(n_o),
+                                              static_cast<std::uint64_t>(n_s));
+        PlanPose(hand, ws, object, index, X_OP, planners[static_cast<std::size_t>(ps)], seed, sc.planner, sc.result);
         const PlanResult& res = sc.result;
         switch (res.status) {
           case PlanStatus::kCollision: ++vo.stats.collision; continue;

@@ -411,6 +411,20 @@ for row in rows:
     q = run("quality", "--contacts", str(cj), "--json", env=env)
     fc += r.returncode == 0 and q.returncode == 0 and json.loads(q.stdout)["force_closure"]
 check("stored goals are force closure (graspmap quality)", fc == len(rows) and len(rows) >= 5, f"{fc} of {len(rows)}")
+# plan --map FILE --row R replays a stored pose (issue 42): the same epsilon and weights
+# (the job's workspace resolution, which a map does not store, given as the job had it).
+replayed = 0
+for row in rows[:3]:
+    stored = json.loads(run("map", "pose", str(jobdir / "whole.h5"), str(row), "--json", env=env).stdout)
+    p = run("plan", "--map", str(jobdir / "whole.h5"), "--row", str(row), "--resolution", "0.002", "--json", env=env)
+    pj = json.loads(p.stdout) if p.returncode == 0 else {}
+    replayed += (pj.get("status") == "ok" and abs(pj["epsilon"] - stored["epsilon"]) <= 1e-6 * max(1.0, stored["epsilon"])
+                 and abs(pj["max_weight_N"]["torque_limited"] - stored["max_weight_N"]) <= 1e-5 * max(1.0, stored["max_weight_N"]))
+check("plan --map --row replays the stored grasp", replayed == 3, f"{replayed} of 3")
+r = run("plan", "--row", "3", env=env)
+check("plan --row without --map", r.returncode == 1 and "--row needs --map FILE" in r.stderr, r.stderr[-200:])
+r = run("plan", "--map", str(jobdir / "whole.h5"), "--row", str(valid), env=env)
+check("plan --map bad row", r.returncode == 1 and f"--row = {valid}; map " in r.stderr, r.stderr[-200:])
 r = run("map", "pose", str(jobdir / "whole.h5"), str(valid), env=env)
 check("map pose bad row", r.returncode == 1 and f"row = {valid}; " in r.stderr and f"holds poses 0..{valid - 1}" in r.stderr, r.stderr)
 r = run("stats", str(jobdir / "whole.h5"), "--json", env=env)

@@ -159,6 +159,12 @@ GraspMap BuildGraspMap(const hands::HandModel& hand, const hands::HandWorkspace&
 // The seed of pose (voxel, orientation, preshape): SplitMix64 of the job seed and the pose
 // index (v O + o) S + s, which for one preshape is v O + o.
 std::uint64_t PoseSeed(std::uint64_t seed, std::uint64_t pose_index);
+// The seed a build planned pose (voxel, orientation, preshape) with, of num_orientations
+// and num_preshapes (map.cpp's pose index): what `plan` replays the pose with.
+inline std::uint64_t PoseSeedOf(std::uint64_t seed, std::uint64_t voxel, std::uint64_t orientation, std::uint64_t preshape,
+                                std::uint64_t num_orientations, std::uint64_t num_preshapes) {
+  return PoseSeed(seed, (voxel * num_orientations + orientation) * num_preshapes + preshape);
+}
 
 // Exact nearest valid voxel (Euclidean distance between voxel centres; ties go to the
 // lower index) for every voxel, by a separable exact distance transform (Felzenszwalb and

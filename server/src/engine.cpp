@@ -372,7 +372,7 @@ const char* ToString(RateReason r) {
 // surface samples for other gravity directions must stay few: an inscribed cylinder of
 // 5e7 m made each rating sample an approach line of 1e9 voxels, a mesh scaled x1000 asked
 // for 4.9 GB of samples, a p_min of 1e300 offered poses 1e300 m away.
-void ServedMap::CheckObjectGeometry(const store::ObjectGeometry& og) const {
+void ServedMap::CheckObjectGeometry(const store::ObjectGeometry& og, const TriangleMesh& mesh) const {
   const std::string& f = file_.string();
   Require(box_O_.min().allFinite() && box_O_.max().allFinite() && box_O_.sizes().maxCoeff() <= kMaxMapExtent,
           "{}: /grid spans ({}, {}, {}) to ({}, {}, {}); need a box within {} m", f, box_O_.min().x(), box_O_.min().y(),
@@ -399,7 +399,6 @@ void ServedMap::CheckObjectGeometry(const store::ObjectGeometry& og) const {
             v, reach);
   // Surface samples at kCylinderSpacing: about area / spacing^2 of them.
   double area = 0.0;
-  const TriangleMesh mesh = store::ObjectMesh(og);
   for (const auto& t : mesh.triangles)
     area += 0.5 * (mesh.vertices[static_cast<std::size_t>(t[1])] - mesh.vertices[static_cast<std::size_t>(t[0])])
                       .cross(mesh.vertices[static_cast<std::size_t>(t[2])] - mesh.vertices[static_cast<std::size_t>(t[0])])
@@ -431,13 +430,14 @@ ServedMap::ServedMap(std::string id, std::filesystem::path file, store::MapData 
     R_OP_.push_back(Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized());
   }
   const auto& og = *data_.object;
-  CheckObjectGeometry(og);
+  const TriangleMesh mesh = store::ObjectMesh(og);
+  CheckObjectGeometry(og, mesh);
   stored_cylinder_ = og.cylinder;
   stored_cylinder_.up_O.normalize();
   // Another gravity direction than the map's (the object placed otherwise) takes the
   // cylinder from the stored display mesh, sampled at 3 mm: approximate where the mesh
   // was decimated; eq. 4.8 only uses it to tell top, side and bottom approaches apart.
-  surface_O_ = SurfaceSamples(store::ObjectMesh(og), kCylinderSpacing);
+  surface_O_ = SurfaceSamples(mesh, kCylinderSpacing);
   cylinders_.store(std::make_shared<const CylinderCache>());
   weights_.store(std::make_shared<const WeightCache>());
   if (data_.hand) {

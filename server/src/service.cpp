@@ -88,14 +88,14 @@ void Authenticate(const ServeOptions& options, const grpc::ServerContext* contex
 // cannot return UNAUTHENTICATED). Our own service's calls are checked by Handle.
 class TokenInterceptor final : public grpc::experimental::Interceptor {
  public:
-  TokenInterceptor(grpc::experimental::ServerRpcInfo* info, const std::string* token) : info_(info), token_(token) {}
+  TokenInterceptor(grpc::experimental::ServerRpcInfo* info, const std::string* expected) : info_(info), expected_(expected) {}
   void Intercept(grpc::experimental::InterceptorBatchMethods* methods) override {
     if (methods->QueryInterceptionHookPoint(grpc::experimental::InterceptionHookPoints::POST_RECV_INITIAL_METADATA)) {
       const auto* metadata = methods->GetRecvInitialMetadata();
       bool ok = false;
       if (metadata) {
         const auto it = metadata->find("authorization");
-        ok = it != metadata->end() && SameSecret(std::string_view(it->second.data(), it->second.size()), "Bearer " + *token_);
+        ok = it != metadata->end() && SameSecret(std::string_view(it->second.data(), it->second.size()), *expected_);
       }
       if (!ok) info_->server_context()->TryCancel();
     }
@@ -104,19 +104,19 @@ class TokenInterceptor final : public grpc::experimental::Interceptor {
 
  private:
   grpc::experimental::ServerRpcInfo* info_;
-  const std::string* token_;
+  const std::string* expected_;  // "Bearer TOKEN"
 };
 
 class TokenInterceptorFactory final : public grpc::experimental::ServerInterceptorFactoryInterface {
  public:
-  explicit TokenInterceptorFactory(std::string token) : token_(std::move(token)) {}
+  explicit TokenInterceptorFactory(const std::string& token) : expected_("Bearer " + token) {}
   grpc::experimental::Interceptor* CreateServerInterceptor(grpc::experimental::ServerRpcInfo* info) override {
     if (std::string_view(info->method()).starts_with("/graspmap.v1.GraspMap/")) return nullptr;  // Handle checks these
-    return new TokenInterceptor(info, &token_);
+    return new TokenInterceptor(info, &expected_);
   }
 
  private:
-  const std::string token_;
+  const std::string expected_;
 };
 
 // Runs a handler and maps every failure to its status, here only: RequestError (request

@@ -2,14 +2,14 @@
 // The query engine of the server (thesis 4.3.1, 4.3.3): maps in memory, the online rating
 // of target grasp poses, and the grasps near a pose. No gRPC in here: the service
 // (service.h) is a thin adapter over these functions. Depends on store/ (and core) only.
-#include <limits>
-#include <cstdint>
-#include <filesystem>
 #include <atomic>
 #include <chrono>
-#include <memory>
 #include <condition_variable>
+#include <cstdint>
 #include <exception>
+#include <filesystem>
+#include <limits>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <span>
@@ -21,6 +21,7 @@
 #include "graspmap/core/error.h"
 #include "graspmap/core/hand_tree.h"
 #include "graspmap/core/inscribed_cylinder.h"
+#include "graspmap/core/mesh.h"
 #include "graspmap/pipeline/ray_shooting.h"
 #include "graspmap/store/map_file.h"
 #include "graspmap/store/map_stats.h"
@@ -215,7 +216,7 @@ class ServedMap {
   std::vector<Eigen::Isometry3d> X_PL_open_;
   Eigen::Vector4d open_bound_P_ = Eigen::Vector4d::Zero();  // the open hand's bounding sphere, palm frame
   // Throws Error naming the file when the stored object does not fit the grid (below).
-  void CheckObjectGeometry(const store::ObjectGeometry& object) const;
+  void CheckObjectGeometry(const store::ObjectGeometry& object, const TriangleMesh& mesh) const;
   // The bounding sphere (palm frame) of the links' bounds at link poses X_PL.
   Eigen::Vector4d HandBound(const std::vector<Eigen::Isometry3d>& X_PL, std::vector<Eigen::Vector4d>& buffer) const;
 };
